@@ -1,0 +1,130 @@
+"""What every qg node shares: QoS, the scenario parameter, stamps, and a main() that exits cleanly.
+
+This is the only ROS-facing module of qg_plant_sim besides ``node.py``; the nodes of
+the other packages use it too, so that every node reports a user's mistake (a bad
+scenario file, a wrong parameter) in one line with a non-zero exit instead of a
+traceback, and ends on Ctrl-C or SIGTERM without one.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Callable, Optional, Sequence
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .scenario import Scenario, ScenarioError, load_scenario
+
+# Topic names of the graph, in one place.
+ENCODER_TOPIC = '/encoder'
+CURRENT_COMMAND_TOPIC = '/current_command'
+TRACKING_ERROR_TOPIC = '/tracking_error'
+STEP_INJECTION_TOPIC = '/step_injection'
+PLANT_DIAGNOSTICS_TOPIC = '/plant/diagnostics'
+CLOCK_TOPIC = '/clock'
+
+
+class NodeConfigError(RuntimeError):
+    """A node cannot start with the parameters it was given (one-line message)."""
+
+
+def loop_qos(depth: int = 100) -> QoSProfile:
+    """RELIABLE: one lost message would stall a lockstep loop. The depth lets a recorder catch up."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos() -> QoSProfile:
+    """TRANSIENT_LOCAL depth 1: a late subscriber gets the last message (step-injection parameters)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def sim_stamp(time_s: float) -> Time:
+    """builtin_interfaces/Time of a simulated time [s], exact on the 1 ms grid."""
+    nanoseconds = int(round(time_s * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def step_stamp(step: int, sample_period_s: float) -> Time:
+    """Stamp of control step k: t = k Ts, computed in integer nanoseconds (no drift)."""
+    nanoseconds = step * int(round(sample_period_s * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def is_finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def declare_scenario(node: Node) -> Scenario:
+    """Declare the read-only ``scenario_file`` parameter and load the scenario it names."""
+    path = node.declare_parameter(
+        'scenario_file', '',
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='YAML scenario file read by every node; empty: the default scenario',
+        )).value
+    scenario = load_scenario(path or None)
+    node.get_logger().info(f'scenario "{scenario.name}" from {scenario.source_path}')
+    return scenario
+
+
+def spin_until_done(node: Node, executor, is_done: Callable[[], bool]) -> None:
+    """Spin in short slices (the EventsExecutor needs a timeout) until the node says it is done."""
+    while rclpy.ok() and not is_done():
+        executor.spin_once(timeout_sec=0.05)
+
+
+def make_executor(kind: str = 'events'):
+    """The EventsExecutor is the fastest measured here; SingleThreaded is the fallback."""
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None,
+             executor_kind: str = 'events') -> int:
+    """rclpy.init, build the node, run it, and turn user mistakes into one line + exit code.
+
+    The node may define ``run(executor) -> int`` (its own loop) or ``done`` (a bool
+    attribute) and ``exit_code`` (an int attribute).
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = make_executor(executor_kind)
+        executor.add_node(node)
+        if hasattr(node, 'run'):
+            code = node.run(executor)
+        else:
+            spin_until_done(node, executor, lambda: getattr(node, 'done', False))
+            code = getattr(node, 'exit_code', 0)
+    except (ScenarioError, NodeConfigError) as exc:
+        sys.stderr.write(f'error: {exc}\n')
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code
