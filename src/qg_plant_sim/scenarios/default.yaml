@@ -27,7 +27,7 @@ plant:                             # the simulated stage; what is not given here
 
 controller:
   closed_loop_bandwidth_hz: 25.0   # quadruple closed-loop pole at -wc, wc = 2 pi 25 rad/s
-  current_limit_a: 10.0            # limit on the total commanded current
+  current_limit_a: 20.0            # limit on the total commanded current (a peak drive current)
   friction_table_resolution_m: 1.0e-7   # 0.1 um over 0..10 um (Fig. 5)
   friction_table_file: ""          # empty: table made from friction_model (no modelling error)
 
