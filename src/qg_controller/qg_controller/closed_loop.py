@@ -1,0 +1,113 @@
+"""Controller core and plant core in one process: the reference run of the node graph.
+
+Per sample k: read the encoder x_k (quantized), u_k = controller.update(k, x_k), then step the
+plant over [k Ts, (k+1) Ts] with u_k held (ZOH). The node graph does the same over ROS topics in
+lockstep, so both must give the same numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from qg_plant_sim.scenario import Scenario
+
+from .friction_table import FrictionTable
+from .law import Controller
+from .step_injection import StepInjectionSet
+
+__all__ = ['default_simulator', 'simulate', 'default_steps']
+
+SimulatorFactory = Callable[[Scenario], object]
+
+
+def default_simulator(scenario: Scenario):
+    """The simulated stage of the scenario (the same factory the plant node uses)."""
+    from qg_plant_sim.factory import simulator_from_scenario
+    return simulator_from_scenario(scenario)
+
+
+def default_steps(scenario: Scenario) -> int:
+    """Samples covering the reference: round(duration / Ts)."""
+    return int(round(scenario.reference.duration_s / scenario.sample_period_s))
+
+
+def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
+             step_injections: Optional[StepInjectionSet] = None,
+             simulator_factory: Optional[SimulatorFactory] = None,
+             friction_table: Optional[FrictionTable] = None,
+             record_substeps: bool = False) -> Dict[str, np.ndarray]:
+    """Run ``steps`` samples (default: the reference's duration) of mode 'none' /
+    'conventional' / 'proposed'; return per-sample arrays, index k, time t = k Ts:
+
+    t [s]; r, x_true (plant position at t), x_encoder (what the controller read), e (= r -
+    x_encoder, the controller's error), e_true (= r - x_true) [m]; u_ff, u_fb, u_fric, u_step,
+    u (commanded, after the limit) [A]; limited (bool); tau [s] since the last reversal and
+    direction (+1/-1); friction_nm: the plant friction averaged over [t, t + Ts] [N m]
+    (NaN if the simulator does not report it), friction_a = friction_nm / K_T, and
+    disturbance_a = friction_a - u_fric, the equivalent input disturbance of Fig. 6(e).
+    With record_substeps, friction_substeps_nm has shape (steps, N).
+
+    simulator_factory(scenario) -> object with step(current_a), position_m,
+    encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
+    """
+    controller = Controller(scenario, mode, step_injections=step_injections,
+                            friction_table=friction_table)
+    plant = (simulator_factory or default_simulator)(scenario)
+    n = default_steps(scenario) if steps is None else int(steps)
+    if n < 0:
+        raise ValueError(f'steps must be >= 0, got {steps!r}')
+
+    names = ('r', 'x_true', 'x_encoder', 'e', 'u_ff', 'u_fb', 'u_fric', 'u_step', 'u',
+             'tau', 'friction_nm')
+    columns = {name: np.empty(n) for name in names}
+    limited = np.zeros(n, dtype=bool)
+    direction = np.zeros(n, dtype=np.int8)
+    has_friction = hasattr(plant, 'last_period_friction_nm')
+    substeps = None
+    if record_substeps and has_friction:
+        substeps = np.empty((n, len(plant.last_period_friction_nm)))
+
+    # Local names: this loop is the whole cost of an offline run.
+    r_, xt_, xe_, e_ = columns['r'], columns['x_true'], columns['x_encoder'], columns['e']
+    uff_, ufb_, ufr_, ust_, u_ = (columns['u_ff'], columns['u_fb'], columns['u_fric'],
+                                  columns['u_step'], columns['u'])
+    tau_, fr_ = columns['tau'], columns['friction_nm']
+    update = controller.update
+    step = plant.step
+    for k in range(n):
+        x_true = plant.position_m
+        x_meas = plant.encoder_position_m
+        out = update(k, x_meas)
+        step(out.total_a)
+        r_[k] = out.reference_m
+        xt_[k] = x_true
+        xe_[k] = x_meas
+        e_[k] = out.error_m
+        uff_[k] = out.feedforward_a
+        ufb_[k] = out.feedback_a
+        ufr_[k] = out.friction_compensation_a
+        ust_[k] = out.step_injection_a
+        u_[k] = out.total_a
+        limited[k] = out.limited
+        tau_[k] = out.time_since_reversal_s
+        direction[k] = out.reversal_direction
+        if has_friction:
+            period = plant.last_period_friction_nm
+            fr_[k] = sum(period) / len(period)
+            if substeps is not None:
+                substeps[k, :] = period
+        else:
+            fr_[k] = np.nan
+
+    result = dict(columns)
+    result['t'] = np.arange(n) * scenario.sample_period_s
+    result['e_true'] = columns['r'] - columns['x_true']
+    result['limited'] = limited
+    result['direction'] = direction
+    result['friction_a'] = columns['friction_nm'] / scenario.plant.torque_constant_nm_per_a
+    result['disturbance_a'] = result['friction_a'] - columns['u_fric']
+    if substeps is not None:
+        result['friction_substeps_nm'] = substeps
+    return result

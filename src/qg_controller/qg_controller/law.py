@@ -1,0 +1,181 @@
+"""The per-sample control law of Fig. 4, without ROS.
+
+At sample k (t = k Ts), with the encoder position x_k [m]:
+
+    r_k    = r(k Ts)                                    reference [m]
+    e_k    = r_k - x_k                                  tracking error [m]
+    u_fb   = C_FB(z) e_k                                Tustin PID of eq. (6) [A]
+    u_ff   = C_FF(k)                                    multirate feedforward [A]
+    u_fric = T_rf_hat(|r_k - r_rev|, d) / K_T           friction table read with the reference
+    u_step = -d g_s  once tau = t - t_rev >= tau_s      injected step (mode 'proposed')
+    u      = clip(u_ff + u_fb + u_fric + u_step, +-current_limit_a)
+
+(t_rev, r_rev, d) is the last reversal of the reference at or before t (the start of motion at
+t = 0 counts, direction +1: the stage starts at rest after a move in -x). The output is held by
+the plant's ZOH over [k Ts, (k+1) Ts]. Modes: 'none' (no friction compensation),
+'conventional' (u_fric), 'proposed' (u_fric + u_step).
+
+Call ``update`` with consecutive k from 0 (the PID has state); ``reset`` restarts.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Optional
+
+from qg_plant_sim.scenario import Scenario
+
+from . import friction_table as friction_table_module
+from .design import PidDesign, design_from_scenario
+from .feedback import DiscreteFilter, pid_filter
+from .feedforward import MultirateFeedforward
+from .friction_table import FrictionTable
+from .reference import CosineReference, from_scenario as reference_from_scenario
+from .step_injection import (TIME_TOLERANCE_S, StepInjection, StepInjectionError,
+                             StepInjectionSet, validate_step_injection)
+
+__all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES']
+
+MODES = ('none', 'conventional', 'proposed')
+
+# Any real encoder reading is far inside this; NaN and +-inf are not (would poison the PID).
+_POSITION_BOUND_M = 1e6
+
+
+class ControllerError(ValueError):
+    """Invalid controller configuration."""
+
+
+class ControlOutput(NamedTuple):
+    """One sample of the control law. Positions/errors [m], currents [A], time [s].
+
+    total_a is the commanded current after the limit; limited tells whether the limit cut it.
+    reversal_direction is +1 / -1 (sign of the reference velocity after the last reversal).
+    """
+
+    reference_m: float
+    position_m: float
+    error_m: float
+    feedforward_a: float
+    feedback_a: float
+    friction_compensation_a: float
+    step_injection_a: float
+    total_a: float
+    limited: bool
+    time_since_reversal_s: float
+    reversal_direction: int
+
+
+class Controller:
+    """Feedforward + PID + friction table + injected step, one ``update`` per sample."""
+
+    def __init__(self, scenario: Scenario, mode: str,
+                 step_injections: Optional[StepInjectionSet] = None,
+                 friction_table: Optional[FrictionTable] = None,
+                 inject_at_start: bool = True) -> None:
+        """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
+        friction_table: None reads the scenario's (file or nominal model).
+        inject_at_start: apply the to-positive injection after the start anchor too (the start
+        from rest after a move in -x is a reversal to +x for the friction)."""
+        if mode not in MODES:
+            raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        self.scenario = scenario
+        self.mode = mode
+        self.sample_period_s = float(scenario.sample_period_s)
+        self.current_limit_a = float(scenario.controller.current_limit_a)
+        self.inject_at_start = bool(inject_at_start)
+        self.design: PidDesign = design_from_scenario(scenario)
+        self.reference: CosineReference = reference_from_scenario(scenario)
+        self.feedforward = MultirateFeedforward(scenario.nominal_model, self.sample_period_s,
+                                                self.reference)
+        self.friction_table: FrictionTable = (friction_table if friction_table is not None
+                                              else friction_table_module.from_scenario(scenario))
+        self._pid: DiscreteFilter = pid_filter(self.design)
+        self._inv_torque_constant = 1.0 / scenario.nominal_model.torque_constant_nm_per_a
+        self._compensate = mode != 'none'
+        self._inject = mode == 'proposed'
+        self._injections = StepInjectionSet()
+        if step_injections is not None:
+            for direction in (1, -1):
+                self.set_step_injection(direction, step_injections.for_direction(direction))
+
+    # -- configuration ----------------------------------------------------------
+    @property
+    def step_injections(self) -> StepInjectionSet:
+        return self._injections
+
+    def set_step_injection(self, direction: int, injection: Optional[StepInjection]) -> None:
+        """Replace the injection of reversals of ``direction`` (+1 / -1); None removes it.
+
+        Raises StepInjectionError (a ValueError) with the reason and keeps the old value when
+        the injection is invalid (non-finite, tau_s < 0, |g_s| above the current limit).
+        """
+        if direction not in (1, -1):
+            raise StepInjectionError(f'direction must be +1 or -1, got {direction!r}')
+        if injection is not None:
+            if not isinstance(injection, StepInjection):
+                raise StepInjectionError(f'expected a StepInjection, got {type(injection).__name__}')
+            reason = validate_step_injection(injection.tau_s, injection.g_s_a, self.current_limit_a)
+            if reason is not None:
+                raise StepInjectionError(reason)
+        self._injections = self._injections.with_direction(direction, injection)
+
+    def set_mode(self, mode: str) -> None:
+        """Switch the friction compensation live ('none' / 'conventional' / 'proposed').
+
+        The PID state is kept (no bump in the feedback); raises ControllerError for an
+        unknown mode and keeps the old one.
+        """
+        if mode not in MODES:
+            raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        self.mode = mode
+        self._compensate = mode != 'none'
+        self._inject = mode == 'proposed'
+
+    def reset(self) -> None:
+        """Zero the PID state (start a new run from k = 0)."""
+        self._pid.reset()
+
+    @property
+    def pid_state(self):
+        """The PID filter state (for diagnostics / checkpoints)."""
+        return self._pid.state
+
+    # -- hot path ---------------------------------------------------------------
+    def update(self, k: int, measured_position_m: float) -> ControlOutput:
+        """The current [A] to hold over [k Ts, (k+1) Ts] given the position x_k [m].
+
+        Raises ControllerError for a non-finite position, before touching the PID state.
+        """
+        if not -_POSITION_BOUND_M < measured_position_m < _POSITION_BOUND_M:
+            raise ControllerError(f'measured position must be finite, got {measured_position_m!r}')
+        t = k * self.sample_period_s
+        reference = self.reference
+        r = reference.position_m(t)
+        e = r - measured_position_m
+        u_fb = self._pid.step(e)
+        u_ff = self.feedforward.current_a(k)
+        rev = reference.last_reversal(t)
+        direction = rev.direction
+        tau = t - rev.time_s
+        u_fric = 0.0
+        u_step = 0.0
+        if self._compensate:
+            disp = r - rev.position_m
+            u_fric = self.friction_table.torque_nm(disp if disp >= 0.0 else -disp, direction) \
+                * self._inv_torque_constant
+            if self._inject and (self.inject_at_start or not rev.is_start):
+                injection = (self._injections.to_positive if direction > 0
+                             else self._injections.to_negative)
+                if injection is not None and tau >= injection.tau_s - TIME_TOLERANCE_S:
+                    u_step = -injection.g_s_a if direction > 0 else injection.g_s_a
+        total = u_ff + u_fb + u_fric + u_step
+        limit = self.current_limit_a
+        limited = False
+        if total > limit:
+            total, limited = limit, True
+        elif total < -limit:
+            total, limited = -limit, True
+        elif total != total:  # NaN from an overflowing state: command nothing rather than NaN
+            total, limited = 0.0, True
+        return ControlOutput(r, measured_position_m, e, u_ff, u_fb, u_fric, u_step, total,
+                             limited, tau, direction)

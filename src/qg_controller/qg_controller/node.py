@@ -1,0 +1,213 @@
+"""The controller of Fig. 4 as a ROS 2 node: one current command per encoder sample.
+
+Subscribes /encoder (qg_msgs/EncoderSample) and /step_injection (qg_msgs/StepInjectionSet,
+transient local); publishes /current_command (qg_msgs/CurrentCommand) with the step of the
+sample it answers, and /tracking_error (qg_msgs/TrackingError) with every part of the current.
+All control is in ``qg_controller.law``; this node converts messages and parameters.
+
+Parameters (settable live with ``ros2 param set`` except those marked read-only):
+  scenario_file (read-only), mode (none | conventional | proposed),
+  step_injection.to_negative.tau_s / .g_s_a, step_injection.to_positive.tau_s / .g_s_a,
+  stop_after_steps (read-only).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import List, Optional
+
+from qg_msgs.msg import CurrentCommand, EncoderSample
+from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg, TrackingError
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from qg_plant_sim.node_support import (
+    CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC,
+    NodeConfigError, declare_scenario, latched_qos, loop_qos, run_node,
+)
+
+from .law import MODES, Controller, ControllerError
+from .step_injection import StepInjection, validate_step_injection
+
+DIRECTIONS = {'to_positive': 1, 'to_negative': -1}
+MAX_TAU_S = 10.0
+
+
+def injection_parameter(direction_name: str, field: str) -> str:
+    return f'step_injection.{direction_name}.{field}'
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__('controller')
+        self.scenario = declare_scenario(self)
+        limit = self.scenario.controller.current_limit_a
+        mode = self.declare_parameter('mode', 'conventional', ParameterDescriptor(
+            description='none: no friction compensation; conventional: friction table; '
+                        'proposed: friction table + injected step',
+            additional_constraints='one of: ' + ', '.join(MODES))).value
+        if mode not in MODES:
+            raise NodeConfigError(f'parameter mode must be one of {", ".join(MODES)}, got "{mode}"')
+        for name in DIRECTIONS:
+            self.declare_parameter(injection_parameter(name, 'tau_s'), 0.0, ParameterDescriptor(
+                description=f'time after a reversal {name.replace("_", " ")} velocity at which '
+                            'the step is injected [s]',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=MAX_TAU_S)]))
+            self.declare_parameter(injection_parameter(name, 'g_s_a'), 0.0, ParameterDescriptor(
+                description='size of the injected step [A]; the current applied is '
+                            f'{"-" if DIRECTIONS[name] > 0 else "+"}g_s',
+                floating_point_range=[FloatingPointRange(from_value=-limit, to_value=limit)]))
+        self.stop_after_steps = self.declare_parameter(
+            'stop_after_steps', 0, ParameterDescriptor(
+                read_only=True, description='exit after answering this step (0: run until stopped)',
+                integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])).value
+
+        self.controller = Controller(self.scenario, mode)
+        self._apply_injections_from_parameters()
+        self.get_logger().info(self.controller.design.describe())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos(10))
+        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos(1000))
+        self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10))
+        self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
+                                 latched_qos())
+        self.sample_period_s = self.scenario.sample_period_s
+        self.last_step: Optional[int] = None
+        self.last_command: Optional[CurrentCommand] = None
+        self.clip_count = 0
+        self.done = False
+        self.exit_code = 0
+        self.get_logger().info(f'mode {mode}, current limit {limit:g} A')
+
+    # -- parameters --------------------------------------------------------------
+    def _injection_from_parameters(self, direction_name: str, overrides: dict) -> StepInjection:
+        def value(field: str) -> float:
+            name = injection_parameter(direction_name, field)
+            return float(overrides.get(name, self.get_parameter(name).value))
+        return StepInjection(value('tau_s'), value('g_s_a'))
+
+    def _apply_injections_from_parameters(self, overrides: Optional[dict] = None) -> None:
+        for name, direction in DIRECTIONS.items():
+            self.controller.set_step_injection(
+                direction, self._injection_from_parameters(name, overrides or {}))
+
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """Validate every change first; apply all or nothing, so the last good values stay."""
+        overrides = {}
+        new_mode = None
+        for param in params:
+            if param.name == 'mode':
+                if param.value not in MODES:
+                    return SetParametersResult(
+                        successful=False, reason=f'mode must be one of {", ".join(MODES)}')
+                new_mode = param.value
+            elif param.name.startswith('step_injection.'):
+                if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{param.name} must be a number')
+                overrides[param.name] = float(param.value)
+        limit = self.scenario.controller.current_limit_a
+        for name in DIRECTIONS:
+            tau = overrides.get(injection_parameter(name, 'tau_s'),
+                                self.get_parameter(injection_parameter(name, 'tau_s')).value)
+            g_s = overrides.get(injection_parameter(name, 'g_s_a'),
+                                self.get_parameter(injection_parameter(name, 'g_s_a')).value)
+            reason = validate_step_injection(float(tau), float(g_s), limit)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=f'{name}: {reason}')
+        if overrides:
+            self._apply_injections_from_parameters(overrides)
+            self.get_logger().info('step injection: ' + ', '.join(
+                f'{k} = {v:.6g}' for k, v in sorted(overrides.items())))
+        if new_mode is not None and new_mode != self.controller.mode:
+            self.controller.set_mode(new_mode)
+            self.get_logger().info(f'mode {new_mode}')
+        return SetParametersResult(successful=True)
+
+    def _on_step_injection(self, msg: StepInjectionSetMsg) -> None:
+        """The tuner's result: applied through the parameters, so ``ros2 param get`` shows it."""
+        params = []
+        for entry in msg.injections:
+            name = {1: 'to_positive', -1: 'to_negative'}.get(entry.reversal_direction)
+            if name is None:
+                self.get_logger().warning(
+                    f'ignored a step injection with reversal_direction {entry.reversal_direction}')
+                continue
+            params += [Parameter(injection_parameter(name, 'tau_s'), value=float(entry.tau_s)),
+                       Parameter(injection_parameter(name, 'g_s_a'), value=float(entry.g_s_a))]
+        if not params:
+            return
+        result = self.set_parameters_atomically(params)
+        if result.successful:
+            self.get_logger().info(f'step injection from {msg.source or "the step-injection topic"}')
+        else:
+            self.get_logger().error(f'rejected the step injection from {msg.source or "topic"}: '
+                                    f'{result.reason}; keeping the last good values')
+
+    # -- loop --------------------------------------------------------------------
+    def _on_sample(self, msg: EncoderSample) -> None:
+        if self.done:
+            return
+        step = msg.step
+        if self.last_step is not None and step <= self.last_step:
+            if step == self.last_step and self.last_command is not None:
+                self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
+            return
+        if not math.isfinite(msg.position_m):
+            self.get_logger().warning(f'dropped a non-finite encoder sample at step {step}')
+            return
+        if self.last_step is not None and step != self.last_step + 1:
+            self.get_logger().warning(f'encoder jumped from step {self.last_step} to {step}')
+        try:
+            out = self.controller.update(step, msg.position_m)
+        except ControllerError as exc:
+            self.get_logger().warning(f'dropped encoder sample {step}: {exc}')
+            return
+        stamp = msg.header.stamp
+        command = CurrentCommand()
+        command.header.stamp = stamp
+        command.step = step
+        command.current_a = out.total_a
+        self.command_pub.publish(command)
+        self.last_step = step
+        self.last_command = command
+        if out.limited:
+            self.clip_count += 1
+            if self.clip_count == 1 or self.clip_count % 1000 == 0:
+                self.get_logger().warning(
+                    f'current limit {self.controller.current_limit_a:g} A clipped the command at '
+                    f'step {step} ({self.clip_count} samples so far)')
+        self.error_pub.publish(self._tracking_error(step, stamp, out))
+        if self.stop_after_steps and step >= self.stop_after_steps:
+            self.done = True
+
+    def _tracking_error(self, step: int, stamp, out) -> TrackingError:
+        msg = TrackingError()
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'x_axis'
+        msg.step = step
+        msg.reference_m = out.reference_m
+        msg.position_m = out.position_m
+        msg.error_m = out.error_m
+        msg.current_feedforward_a = out.feedforward_a
+        msg.current_feedback_a = out.feedback_a
+        msg.current_friction_compensation_a = out.friction_compensation_a
+        msg.current_step_injection_a = out.step_injection_a
+        msg.current_total_a = out.total_a
+        msg.current_limited = out.limited
+        msg.time_since_reversal_s = out.time_since_reversal_s
+        msg.reversal_direction = out.reversal_direction
+        msg.mode = self.controller.mode
+        return msg
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(ControllerNode, args))
+
+
+if __name__ == '__main__':
+    main()
