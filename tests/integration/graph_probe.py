@@ -10,7 +10,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from qg_plant_sim.node_support import (STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC, latched_qos,
                                        loop_qos)
-from ros_processes import wait_until
+from qg_processes import wait_until
 
 
 class GraphProbe:

@@ -14,7 +14,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
 from qg_plant_sim.node_support import loop_qos  # noqa: E402
 from qg_plant_sim.scenario import load_scenario  # noqa: E402
-from ros_processes import ros_params, wait_until  # noqa: E402
+from qg_processes import ros_params, wait_until  # noqa: E402
 
 STEPS = 600
 

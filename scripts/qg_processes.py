@@ -1,0 +1,117 @@
+"""Start the graph's nodes as separate processes (no launch), and end every one of them.
+
+Used by ``run_stack.py`` and by the integration tests. Every process of a group
+runs with the group's ``ROS_DOMAIN_ID`` and, unless the caller's environment chose
+another range, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; ``stop_all`` ends them
+(SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+REPO = Path(__file__).resolve().parent.parent
+_domains = itertools.count()
+
+
+def fresh_domain_id() -> int:
+    """A domain id not used by another test of this run (nor, likely, by another run)."""
+    return 1 + (os.getpid() * 7 + next(_domains)) % 100
+
+
+def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Dict[str, str]:
+    """The caller's environment with a domain (None: keep the caller's) and loopback discovery.
+
+    Tests force LOCALHOST; run_stack keeps a range the user set (force_localhost=False).
+    """
+    env = dict(os.environ)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    if force_localhost or not env.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def ros_params(**params) -> List[str]:
+    args = ['--ros-args']
+    for name, value in params.items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        args += ['-p', f'{name}:={value}']
+    return args
+
+
+class NodeProcess:
+    """A node started as ``python -m MODULE --ros-args ...``, its output kept in a log file."""
+
+    def __init__(self, module: str, args: Sequence[str], env: Dict[str, str], log_dir: Path,
+                 name: Optional[str] = None) -> None:
+        self.name = name or module.split('.')[0]
+        self.log_path = Path(log_dir) / f'{self.name}.log'
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen([sys.executable, '-m', module, *args], env=env,
+                                     stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    def wait(self, timeout: float) -> int:
+        return self.proc.wait(timeout=timeout)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        """End the process: the signal, then SIGTERM, then SIGKILL; returns its exit code."""
+        for current in (sig, signal.SIGTERM, signal.SIGKILL):
+            if self.proc.poll() is not None:
+                break
+            try:
+                os.killpg(self.proc.pid, current)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        self._log.close()
+        return self.proc.returncode
+
+
+class ProcessGroup:
+    """The processes of one test; ``stop_all`` ends every one of them."""
+
+    def __init__(self, log_dir: Path, domain_id: Optional[int] = None,
+                 force_localhost: bool = True) -> None:
+        self.domain_id = fresh_domain_id() if domain_id is None else domain_id
+        self.env = ros_env(self.domain_id, force_localhost)
+        self.log_dir = Path(log_dir)
+        self.processes: List[NodeProcess] = []
+
+    def start(self, module: str, *args: str, name: Optional[str] = None) -> NodeProcess:
+        process = NodeProcess(module, args, self.env, self.log_dir, name)
+        self.processes.append(process)
+        return process
+
+    def stop_all(self) -> None:
+        for process in reversed(self.processes):
+            process.stop()
+
+
+def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return predicate()
