@@ -105,10 +105,10 @@ class PlantNode(Node):
         msg.position_counts = sim.encoder_counts
         msg.position_m = sim.encoder_position_m
         msg.resolution_m = sim.encoder_resolution_m
+        self.encoder_pub.publish(msg)
         clock = Clock()
         clock.clock = stamp
         self.clock_pub.publish(clock)
-        self.encoder_pub.publish(msg)
 
     def _publish_diagnostics(self, period_step: int, current_a: float) -> None:
         sim = self.sim
@@ -129,9 +129,10 @@ class PlantNode(Node):
         """One control period with ``current_a`` held, then the next sample."""
         step = self.sim.step_index
         self.sim.step(current_a)
+        # The sample first: the controller computes while this process publishes the rest.
+        self._publish_sample()
         if self.publish_diagnostics:
             self._publish_diagnostics(step, current_a)
-        self._publish_sample()
         if self.stop_after_steps and self.sim.step_index >= self.stop_after_steps:
             self.get_logger().info(f'stopping after {self.sim.step_index} steps '
                                    f'(missed deadlines: {self.missed_deadlines}, '
