@@ -91,11 +91,19 @@ def test_components_at_tracking(scenario):
     expected = -FrictionTable(c['conventional'].friction_table.displacement_m,
                               c['conventional'].friction_table.values_nm).branch_nm(d) / KT
     assert conv[503].friction_compensation_a == pytest.approx(expected)
-    # step: -d g_s from tau_s on, held until the next reversal
+    # square waveform (default): at tau_s the level switches to -d g_s / 2 and holds through
+    # the next reversal until its tau_s, so each switch is a step of (g+ + g-) / 2
     steps = [o.step_injection_a for o in prop]
+    assert steps[3] == 0.0 and steps[4] == -0.1                               # at start too
+    assert steps[508] == -0.1 and steps[509] == 0.1379 / 2 and steps[999] == 0.1379 / 2
+    assert steps[1000] == 0.1379 / 2 and steps[1003] == 0.1379 / 2 and steps[1004] == -0.1
+    assert steps[1509] == 0.1379 / 2
+    # step waveform: Fig. 7 literally, -d g_s from tau_s on, released at the next reversal
+    literal = Controller(scenario, 'proposed', step_injections=inj, step_waveform='step')
+    steps = [literal.update(k, ref.position_m(k * TS)).step_injection_a for k in range(1600)]
     assert steps[508] == 0.0 and steps[509] == 0.1379 and steps[999] == 0.1379
     assert steps[1000] == 0.0 and steps[1003] == 0.0 and steps[1004] == -0.2
-    assert steps[4] == -0.2 and steps[3] == 0.0                               # at start too
+    assert steps[4] == -0.2 and steps[3] == 0.0
     assert steps[1509] == 0.1379
     for o in prop:
         assert o.total_a == pytest.approx(o.feedforward_a + o.feedback_a

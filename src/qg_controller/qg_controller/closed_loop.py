@@ -37,7 +37,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
              step_injections: Optional[StepInjectionSet] = None,
              simulator_factory: Optional[SimulatorFactory] = None,
              friction_table: Optional[FrictionTable] = None,
-             record_substeps: bool = False) -> Dict[str, np.ndarray]:
+             record_substeps: bool = False,
+             step_waveform: str = 'square') -> Dict[str, np.ndarray]:
     """Run ``steps`` samples (default: the reference's duration) of mode 'none' /
     'conventional' / 'proposed'; return per-sample arrays, index k, time t = k Ts:
 
@@ -53,7 +54,7 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
     """
     controller = Controller(scenario, mode, step_injections=step_injections,
-                            friction_table=friction_table)
+                            friction_table=friction_table, step_waveform=step_waveform)
     plant = (simulator_factory or default_simulator)(scenario)
     n = default_steps(scenario) if steps is None else int(steps)
     if n < 0:

@@ -7,7 +7,8 @@ At sample k (t = k Ts), with the encoder position x_k [m]:
     u_fb   = C_FB(z) e_k                                Tustin PID of eq. (6) [A]
     u_ff   = C_FF(k)                                    multirate feedforward [A]
     u_fric = T_rf_hat(|r_k - r_rev|, d) / K_T           friction table read with the reference
-    u_step = -d g_s  once tau = t - t_rev >= tau_s      injected step (mode 'proposed')
+    u_step = -d g_s / 2 once tau = t - t_rev >= tau_s  injected step (mode 'proposed'; the
+                                                        'square' waveform, see step_injection)
     u      = clip(u_ff + u_fb + u_fric + u_step, +-current_limit_a)
 
 (t_rev, r_rev, d) is the last reversal of the reference at or before t (the start of motion at
@@ -30,8 +31,8 @@ from .feedback import DiscreteFilter, pid_filter
 from .feedforward import MultirateFeedforward
 from .friction_table import FrictionTable
 from .reference import CosineReference, from_scenario as reference_from_scenario
-from .step_injection import (TIME_TOLERANCE_S, StepInjection, StepInjectionError,
-                             StepInjectionSet, validate_step_injection)
+from .step_injection import (WAVEFORMS, StepInjection, StepInjectionError, StepInjectionSet,
+                             validate_step_injection)
 
 __all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES']
 
@@ -71,9 +72,10 @@ class Controller:
     def __init__(self, scenario: Scenario, mode: str,
                  step_injections: Optional[StepInjectionSet] = None,
                  friction_table: Optional[FrictionTable] = None,
-                 inject_at_start: bool = True) -> None:
+                 inject_at_start: bool = True, step_waveform: str = 'square') -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the scenario's (file or nominal model).
+        step_waveform: 'square' or 'step', see qg_controller.step_injection.
         inject_at_start: apply the to-positive injection after the start anchor too (the start
         from rest after a move in -x is a reversal to +x for the friction)."""
         if mode not in MODES:
@@ -83,6 +85,10 @@ class Controller:
         self.sample_period_s = float(scenario.sample_period_s)
         self.current_limit_a = float(scenario.controller.current_limit_a)
         self.inject_at_start = bool(inject_at_start)
+        if step_waveform not in WAVEFORMS:
+            raise ControllerError(f'step_waveform must be one of {", ".join(WAVEFORMS)}, '
+                                  f'got {step_waveform!r}')
+        self.step_waveform = step_waveform
         self.design: PidDesign = design_from_scenario(scenario)
         self.reference: CosineReference = reference_from_scenario(scenario)
         self.feedforward = MultirateFeedforward(scenario.nominal_model, self.sample_period_s,
@@ -164,10 +170,8 @@ class Controller:
             u_fric = self.friction_table.torque_nm(disp if disp >= 0.0 else -disp, direction) \
                 * self._inv_torque_constant
             if self._inject and (self.inject_at_start or not rev.is_start):
-                injection = (self._injections.to_positive if direction > 0
-                             else self._injections.to_negative)
-                if injection is not None and tau >= injection.tau_s - TIME_TOLERANCE_S:
-                    u_step = -injection.g_s_a if direction > 0 else injection.g_s_a
+                u_step = self._injections.current_a(tau, direction, self.step_waveform,
+                                                    rev.is_start)
         total = u_ff + u_fb + u_fric + u_step
         limit = self.current_limit_a
         limited = False

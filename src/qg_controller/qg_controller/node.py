@@ -8,7 +8,7 @@ All control is in ``qg_controller.law``; this node converts messages and paramet
 Parameters (settable live with ``ros2 param set`` except those marked read-only):
   scenario_file (read-only), mode (none | conventional | proposed),
   step_injection.to_negative.tau_s / .g_s_a, step_injection.to_positive.tau_s / .g_s_a,
-  stop_after_steps (read-only).
+  step_waveform (read-only: square | step), stop_after_steps (read-only).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from qg_plant_sim.node_support import (
 )
 
 from .law import MODES, Controller, ControllerError
-from .step_injection import StepInjection, validate_step_injection
+from .step_injection import WAVEFORMS, StepInjection, validate_step_injection
 
 DIRECTIONS = {'to_positive': 1, 'to_negative': -1}
 MAX_TAU_S = 10.0
@@ -60,12 +60,21 @@ class ControllerNode(Node):
                 description='size of the injected step [A]; the current applied is '
                             f'{"-" if DIRECTIONS[name] > 0 else "+"}g_s',
                 floating_point_range=[FloatingPointRange(from_value=-limit, to_value=limit)]))
+        waveform = self.declare_parameter('step_waveform', 'square', ParameterDescriptor(
+            read_only=True,
+            description='square: each tau_s switches the injected level to -d g_s/2 (no release '
+                        'step at the next reversal); step: Fig. 7 literally, released at the '
+                        'next reversal',
+            additional_constraints='one of: ' + ', '.join(WAVEFORMS))).value
+        if waveform not in WAVEFORMS:
+            raise NodeConfigError(f'parameter step_waveform must be one of {", ".join(WAVEFORMS)}, '
+                                  f'got "{waveform}"')
         self.stop_after_steps = self.declare_parameter(
             'stop_after_steps', 0, ParameterDescriptor(
                 read_only=True, description='exit after answering this step (0: run until stopped)',
                 integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])).value
 
-        self.controller = Controller(self.scenario, mode)
+        self.controller = Controller(self.scenario, mode, step_waveform=waveform)
         self._apply_injections_from_parameters()
         self.get_logger().info(self.controller.design.describe())
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -1,14 +1,23 @@
 """The injected step of Section IV (Fig. 7): a current step of size g_s at tau_s after a reversal.
 
-tau [s] is the time since the last reversal of the reference. For a reversal of direction d
-(the sign of the reference velocity after it, design.md) the applied current is
+tau [s] is the time since the last reversal of the reference; d the reversal's direction (the
+sign of the reference velocity after it, design.md). g_s is the paper's signed size for that
+direction: at the paper's reversal (t = 0.5 s, d = -1) the inverse response is positive, a
+positive current step gives e_us <= 0 (eq. 9), and g_s > 0 (0.1379 A at tau_s = 9 ms in the
+paper's simulation). tau_s is meant to lie on the Ts grid (1 ns slack).
 
-    i_s(tau) = -d * g_s   for tau >= tau_s  (1 ns slack: tau_s is meant to lie on the Ts grid)
-    i_s(tau) = 0          before,
+Two waveforms, for a motion with many reversals:
 
-held until the next reversal. So g_s is the paper's signed size for that direction: at the
-paper's reversal (t = 0.5 s, d = -1) the inverse response is positive, a positive current step
-gives e_us <= 0 (eq. 9), and g_s > 0 (0.1379 A at tau_s = 9 ms in the paper's simulation).
+* ``square`` (default): at tau_s after a reversal of direction d the injected current switches
+  to -d g_s(d) / 2 and holds through the next reversal until that one's tau_s. Each switch is
+  then a step of size (g_s(+) + g_s(-)) / 2 in the direction the paper asks for, which is the
+  paper's step when both directions have the same size, and no other step is ever added: the
+  superposition of eq. (4) holds at every reversal (the level held in between is a constant
+  input disturbance, which the PID's integrator rejects). With an injection for one direction
+  only there is no second level, and that direction gets the plain ``step``.
+* ``step``: Fig. 7 literally, -d g_s from tau_s until the next reversal, then 0. Exact for a
+  single reversal; in a repetitive motion the release at the next reversal is one more step,
+  at tau = 0, which enlarges that reversal's glitch (measured: +19 % on the default scenario).
 """
 
 from __future__ import annotations
@@ -18,7 +27,9 @@ from dataclasses import dataclass
 from typing import Optional
 
 __all__ = ['StepInjectionError', 'StepInjection', 'StepInjectionSet', 'validate_step_injection',
-           'TIME_TOLERANCE_S']
+           'TIME_TOLERANCE_S', 'WAVEFORMS']
+
+WAVEFORMS = ('square', 'step')
 
 TIME_TOLERANCE_S = 1e-9
 
@@ -76,9 +87,20 @@ class StepInjectionSet:
             return StepInjectionSet(injection, self.to_negative)
         return StepInjectionSet(self.to_positive, injection)
 
-    def current_a(self, time_since_reversal_s: float, direction: int) -> float:
-        """Injected current [A] at tau [s] after a reversal of ``direction``."""
+    def current_a(self, time_since_reversal_s: float, direction: int,
+                  waveform: str = 'square', after_start: bool = False) -> float:
+        """Injected current [A] at tau [s] after a reversal of ``direction`` (+1 / -1).
+
+        after_start: the last "reversal" is the start of motion, so no earlier level is held.
+        """
         injection = self.to_positive if direction > 0 else self.to_negative
-        if injection is None:
+        previous = self.to_negative if direction > 0 else self.to_positive
+        # A square wave needs both levels; with one direction only, that one is a plain step.
+        square = waveform == 'square' and injection is not None and previous is not None
+        if injection is not None and time_since_reversal_s >= injection.tau_s - TIME_TOLERANCE_S:
+            size = 0.5 * injection.g_s_a if square else injection.g_s_a
+            return -size if direction > 0 else size
+        if not square or after_start:
             return 0.0
-        return injection.current_a(time_since_reversal_s, direction)
+        # The level of the previous reversal (direction -d) holds until this one's tau_s.
+        return 0.5 * previous.g_s_a if direction > 0 else -0.5 * previous.g_s_a
