@@ -1,0 +1,146 @@
+"""Figures like Fig. 6 and Fig. 9 of the paper, from recorded runs (matplotlib, no display).
+
+Colours follow the paper: no compensation black solid, conventional magenta dash-dot,
+proposed blue dotted. Errors in micrometres, currents in amperes (friction torque divided by
+K_T, as the paper does), time in milliseconds after the reversal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = ['CaseTrace', 'STYLES', 'error_figure', 'friction_figure', 'overview_figure']
+
+STYLES = {
+    'none': dict(color='black', linestyle='-', label='without compensation'),
+    'conventional': dict(color='magenta', linestyle='-.', label='conventional compensation'),
+    'proposed': dict(color='tab:blue', linestyle=':', linewidth=2.0, label='proposed (injected step)'),
+}
+
+
+@dataclass(frozen=True)
+class CaseTrace:
+    """One case's samples (t [s], r, e [m], friction compensation and step currents [A]) and,
+    when the plant's diagnostics were recorded, the true friction at every substep [A]."""
+
+    t_s: np.ndarray
+    reference_m: np.ndarray
+    error_m: np.ndarray
+    friction_compensation_a: np.ndarray
+    step_injection_a: np.ndarray
+    substep_t_s: Optional[np.ndarray] = None
+    substep_friction_a: Optional[np.ndarray] = None
+
+
+def _window(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    return (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+
+
+def error_figure(cases: Dict[str, CaseTrace], reversal_s: float, direction: int,
+                 path: Path, before_s: float = 0.02, after_s: float = 0.15,
+                 title: str = '') -> Path:
+    """Fig. 9(a)-(b): the tracking error of each case around one reversal, and a zoom."""
+    fig, (ax_full, ax_zoom) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
+    zoom = 0.0
+    for name, case in cases.items():
+        sel = _window(case.t_s, reversal_s - before_s, reversal_s + after_s)
+        tau_ms = (case.t_s[sel] - reversal_s) * 1e3
+        e_um = case.error_m[sel] * 1e6
+        style = STYLES.get(name, dict(label=name))
+        ax_full.plot(tau_ms, e_um, drawstyle='steps-post', **style)
+        ax_zoom.plot(tau_ms, e_um, drawstyle='steps-post', **style)
+        if name != 'none' and e_um.size:
+            zoom = max(zoom, float(np.abs(e_um).max()))
+    for ax in (ax_full, ax_zoom):
+        ax.axhline(0.0, color='0.6', linewidth=0.8)
+        ax.axvline(0.0, color='0.6', linewidth=0.8, linestyle='--')
+        ax.grid(True, alpha=0.3)
+        ax.set_ylabel('tracking error e = r - x [µm]')
+    if zoom > 0.0:
+        ax_zoom.set_ylim(-1.3 * zoom, 1.3 * zoom)
+    kind = 'positive to negative' if direction < 0 else 'negative to positive'
+    ax_full.set_title(title or f'Tracking error around the reversal at t = {reversal_s:.3f} s '
+                      f'(velocity {kind})')
+    ax_zoom.set_title('zoom on the compensated cases: quadrant glitch, then inverse response')
+    ax_zoom.set_xlabel('time after the reversal of the reference τ [ms]')
+    ax_full.legend(loc='best')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
+                    before_s: float = 0.005, after_s: float = 0.03) -> Optional[Path]:
+    """Fig. 6(d)-(f): applied friction vs its compensation, and the equivalent input
+    disturbance (friction minus compensation) between the samples, which the ZOH makes
+    spike-like (Section III-B)."""
+    shown = {n: c for n, c in cases.items() if c.substep_friction_a is not None}
+    if not shown:
+        return None
+    fig, (ax_f, ax_d) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
+    plotted_friction = False
+    for name, case in shown.items():
+        sub = _window(case.substep_t_s, reversal_s - before_s, reversal_s + after_s)
+        tau_sub_ms = (case.substep_t_s[sub] - reversal_s) * 1e3
+        friction = case.substep_friction_a[sub]
+        # The compensation is held over each period: expand it onto the substep grid.
+        held = np.interp(case.substep_t_s[sub], case.t_s,
+                         case.friction_compensation_a + case.step_injection_a)
+        idx = np.searchsorted(case.t_s, case.substep_t_s[sub], side='right') - 1
+        held = (case.friction_compensation_a + case.step_injection_a)[np.clip(idx, 0, None)]
+        style = STYLES.get(name, dict(label=name))
+        if not plotted_friction:
+            ax_f.plot(tau_sub_ms, friction, color='tab:orange', linewidth=1.5,
+                      label='applied rolling friction T_rf / K_T (every 10 µs)')
+            plotted_friction = True
+        if name != 'none':
+            ax_f.plot(tau_sub_ms, held, drawstyle='steps-post',
+                      **dict(style, label=f'compensation input, {style["label"]}'))
+        ax_d.plot(tau_sub_ms, friction - held, **style)
+    for ax in (ax_f, ax_d):
+        ax.axvline(0.0, color='0.6', linewidth=0.8, linestyle='--')
+        ax.axhline(0.0, color='0.6', linewidth=0.8)
+        ax.grid(True, alpha=0.3)
+    ax_f.set_ylabel('current [A]')
+    ax_f.set_title(f'Applied friction and its compensation around t = {reversal_s:.3f} s')
+    ax_d.set_ylabel('equivalent input disturbance [A]')
+    ax_d.set_title('friction minus compensation: small at the samples, large between them (ZOH)')
+    ax_d.set_xlabel('time after the reversal of the reference τ [ms]')
+    ax_f.legend(loc='best', fontsize=8)
+    ax_d.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def overview_figure(cases: Dict[str, CaseTrace], reversals_s: List[float], path: Path) -> Path:
+    """Fig. 6(a)-(b): the reference and the tracking error of each case over the whole run."""
+    fig, (ax_r, ax_e) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    first = next(iter(cases.values()))
+    ax_r.plot(first.t_s, first.reference_m * 1e3, color='black')
+    ax_r.set_ylabel('reference r [mm]')
+    ax_r.set_title('Position reference r = A (1 - cos 2πft) and the tracking error of each case')
+    for name, case in cases.items():
+        ax_e.plot(case.t_s, case.error_m * 1e6, **STYLES.get(name, dict(label=name)))
+    for ax in (ax_r, ax_e):
+        for t_rev in reversals_s:
+            ax.axvline(t_rev, color='0.7', linewidth=0.8, linestyle='--')
+        ax.grid(True, alpha=0.3)
+    ax_e.set_ylabel('tracking error e [µm]')
+    ax_e.set_xlabel('time t [s]')
+    ax_e.legend(loc='best')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
