@@ -5,7 +5,7 @@ import math
 import pytest
 
 from qg_plant_sim.scenario import load_scenario
-from qg_controller.reference import CosineReference, ReferenceError, Reversal, from_scenario
+from qg_controller.reference import CosineReference, ReferenceSpecError, Reversal, from_scenario
 
 
 @pytest.fixture(scope='module')
@@ -76,5 +76,5 @@ def test_one_cycle_and_bad_parameters():
     assert ref.duration_s == 0.5
     for args in ((0.0, 1.0, 1), (1e-3, -1.0, 1), (1e-3, 1.0, 0), (1e-3, 1.0, 1.5),
                  (float('nan'), 1.0, 1)):
-        with pytest.raises(ReferenceError):
+        with pytest.raises(ReferenceSpecError):
             CosineReference(*args)

@@ -74,6 +74,14 @@ class ControllerNode(Node):
                 read_only=True, description='exit after answering this step (0: run until stopped)',
                 integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])).value
 
+        # A recorder must be matched before the first command, or it would miss it.
+        self.min_command_subscribers, self.min_error_subscribers = (
+            self.declare_parameter(f'min_{name}_subscribers', default, ParameterDescriptor(
+                read_only=True, description=f'do not answer a sample before {topic} has this '
+                'many matched subscribers (the plant re-sends it)',
+                integer_range=[IntegerRange(from_value=0, to_value=100, step=1)])).value
+            for name, topic, default in (('command', CURRENT_COMMAND_TOPIC, 1),
+                                         ('error', TRACKING_ERROR_TOPIC, 0)))
         self.controller = Controller(self.scenario, mode, step_waveform=waveform)
         self._apply_injections_from_parameters()
         self.get_logger().info(self.controller.design.describe())
@@ -166,6 +174,8 @@ class ControllerNode(Node):
             if step == self.last_step and self.last_command is not None:
                 self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
             return
+        if self.last_step is None and not self._subscribers_ready():
+            return
         if not math.isfinite(msg.position_m):
             self.get_logger().warning(f'dropped a non-finite encoder sample at step {step}')
             return
@@ -193,6 +203,10 @@ class ControllerNode(Node):
         self.error_pub.publish(self._tracking_error(step, stamp, out))
         if self.stop_after_steps and step >= self.stop_after_steps:
             self.done = True
+
+    def _subscribers_ready(self) -> bool:
+        return (self.command_pub.get_subscription_count() >= self.min_command_subscribers
+                and self.error_pub.get_subscription_count() >= self.min_error_subscribers)
 
     def _tracking_error(self, step: int, stamp, out) -> TrackingError:
         msg = TrackingError()

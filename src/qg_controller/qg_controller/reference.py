@@ -21,13 +21,13 @@ from typing import List
 
 from qg_plant_sim.scenario import Scenario
 
-__all__ = ['ReferenceError', 'Reversal', 'CosineReference', 'from_scenario']
+__all__ = ['ReferenceSpecError', 'Reversal', 'CosineReference', 'from_scenario']
 
 # Times on the sample grid (k * Ts) are compared to reversal times with this slack [s].
 _TIME_TOLERANCE_S = 1e-9
 
 
-class ReferenceError(ValueError):
+class ReferenceSpecError(ValueError):
     """Invalid reference parameters."""
 
 
@@ -53,11 +53,11 @@ class CosineReference:
 
     def __init__(self, amplitude_m: float, frequency_hz: float, cycles: int) -> None:
         if not (math.isfinite(amplitude_m) and amplitude_m > 0.0):
-            raise ReferenceError(f'amplitude_m must be finite and > 0, got {amplitude_m!r}')
+            raise ReferenceSpecError(f'amplitude_m must be finite and > 0, got {amplitude_m!r}')
         if not (math.isfinite(frequency_hz) and frequency_hz > 0.0):
-            raise ReferenceError(f'frequency_hz must be finite and > 0, got {frequency_hz!r}')
+            raise ReferenceSpecError(f'frequency_hz must be finite and > 0, got {frequency_hz!r}')
         if isinstance(cycles, bool) or int(cycles) != cycles or cycles < 1:
-            raise ReferenceError(f'cycles must be an integer >= 1, got {cycles!r}')
+            raise ReferenceSpecError(f'cycles must be an integer >= 1, got {cycles!r}')
         self.amplitude_m = float(amplitude_m)
         self.frequency_hz = float(frequency_hz)
         self.cycles = int(cycles)

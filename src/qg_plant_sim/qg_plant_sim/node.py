@@ -54,6 +54,13 @@ class PlantNode(Node):
                                   f'got "{self.on_controller_loss}"')
         self.publish_diagnostics = self._declare(
             'publish_diagnostics', True, 'publish the true friction of each period')
+        # A recorder must be matched before step 0, or it would miss the first samples.
+        self.min_subscribers = {
+            topic: self._declare(f'min_{name}_subscribers', default,
+                                 f'do not start before {topic} has this many matched subscribers',
+                                 integer_range=(0, 100))
+            for name, topic, default in (('encoder', ENCODER_TOPIC, 1), ('clock', CLOCK_TOPIC, 0),
+                                         ('diagnostics', PLANT_DIAGNOSTICS_TOPIC, 0))}
 
         self.sim = simulator_from_scenario(self.scenario)
         self.sample_period_s = self.scenario.sample_period_s
@@ -74,7 +81,10 @@ class PlantNode(Node):
         self.dropped_commands = 0
         self._last_progress_wall = time.monotonic()
         self._timeout_reported = False
-        self._publish_sample()
+        self.started = False
+        self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
+                                     PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
+        self._try_start()
         if self.mode == 'lockstep':
             # Wall-clock watchdog: re-sends the sample (a controller may have joined late) and
             # reports a lost controller. The plant's own clock is the wall clock; it *is* /clock.
@@ -93,6 +103,18 @@ class PlantNode(Node):
             descriptor.floating_point_range = [FloatingPointRange(from_value=float_range[0],
                                                                   to_value=float_range[1])]
         return self.declare_parameter(name, default, descriptor).value
+
+    def _subscribers_ready(self) -> bool:
+        return all(self._publishers_by_topic[topic].get_subscription_count() >= count
+                   for topic, count in self.min_subscribers.items())
+
+    def _try_start(self) -> bool:
+        """Publish sample 0 once every required subscriber is matched."""
+        if not self.started and self._subscribers_ready():
+            self.started = True
+            self._last_progress_wall = time.monotonic()
+            self._publish_sample()
+        return self.started
 
     # -- messages ----------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -163,7 +185,7 @@ class PlantNode(Node):
             self._advance(msg.current_a)
 
     def _watchdog(self) -> None:
-        if self.done:
+        if self.done or not self._try_start():
             return
         waited = time.monotonic() - self._last_progress_wall
         if waited < self.command_timeout_s:
@@ -190,6 +212,8 @@ class PlantNode(Node):
 
     def _run_realtime(self, executor) -> int:
         """Sleep to absolute deadlines (no drift); between them, take in commands."""
+        while not self._try_start():
+            executor.spin_once(timeout_sec=0.05)
         period = self.sample_period_s
         next_deadline = time.monotonic() + period
         while not self.done:
