@@ -19,45 +19,31 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'src' / 'qg_plant_sim'))
+_SRC = Path(__file__).resolve().parent.parent / 'src'
+sys.path[:0] = [str(_SRC / 'qg_plant_sim'), str(_SRC / 'qg_controller')]
 
-from qg_plant_sim.dynamics import RigidStageModel  # noqa: E402
-from qg_plant_sim.friction import reversal_branch_torque_nm  # noqa: E402
-from qg_plant_sim.simulator import BallScrewSimulator  # noqa: E402
+from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
+from qg_plant_sim.scenario import load_scenario  # noqa: E402
 
-R, KT, J, D = 1.91e-3, 0.715, 0.015, 0.1     # eq. (1), paper's nominal values
-TC, D_PR, N_SHAPE = 3.4, 10e-6, 2.0           # rolling friction (default scenario)
-TS, N_SUB = 1e-3, 100
-AMPLITUDE_M, FREQUENCY_HZ = 5e-3, 1.0
+SCENARIO = load_scenario()
+TS = SCENARIO.sample_period_s
+N_SUB = SCENARIO.plant.substeps_per_sample
 
 
 def feedforward_currents(steps: int) -> list:
-    """i_k [A] for r = A (1 - cos 2 pi f t): J r''/R + D r'/R + friction branch, over K_T."""
-    w = 2.0 * math.pi * FREQUENCY_HZ
-    currents = []
-    for k in range(steps):
-        t = k * TS
-        r = AMPLITUDE_M * (1.0 - math.cos(w * t))
-        dr = AMPLITUDE_M * w * math.sin(w * t)
-        ddr = AMPLITUDE_M * w * w * math.cos(w * t)
-        if (t * FREQUENCY_HZ) % 1.0 < 0.5:
-            friction = reversal_branch_torque_nm(r, TC, D_PR, N_SHAPE)
-        else:
-            friction = -reversal_branch_torque_nm(2.0 * AMPLITUDE_M - r, TC, D_PR, N_SHAPE)
-        currents.append((J * ddr / R + D * dr / R + friction) / KT)
-    return currents
+    """The currents the controller commands (conventional mode) for the scenario's reference."""
+    cycles = max(1, int(round(steps * TS * SCENARIO.reference.frequency_hz)))
+    return list(simulate(SCENARIO.with_reference(cycles=cycles), 'conventional')['u'][:steps])
 
 
 def sine_currents(steps: int) -> list:
-    return [6.0 * math.sin(2.0 * math.pi * FREQUENCY_HZ * k * TS) for k in range(steps)]
+    f = SCENARIO.reference.frequency_hz
+    return [6.0 * math.sin(2.0 * math.pi * f * k * TS) for k in range(steps)]
 
 
 def run(currents: list, shortcut: bool) -> tuple:
-    sim = BallScrewSimulator(
-        RigidStageModel(R, KT, J, D), coulomb_torque_nm=TC, pre_rolling_displacement_m=D_PR,
-        shape_exponent=N_SHAPE, substeps_per_sample=N_SUB, sample_period_s=TS,
-        encoder_resolution_m=1e-9, initial_position_m=0.0, initial_friction_direction=-1,
-        rolling_shortcut=shortcut)
+    sim = simulator_from_scenario(SCENARIO, rolling_shortcut=shortcut)
     step = sim.step
     start = time.perf_counter()
     for current in currents:
@@ -76,7 +62,7 @@ def main() -> None:
           f'os.cpu_count() = {os.cpu_count()}, {platform.machine()}')
     print(f'{args.seconds:g} simulated s = {steps} control steps of Ts = {TS * 1e3:g} ms, '
           f'N = {N_SUB} substeps; best of {args.repeat}')
-    for name, currents in (('feedforward r = 5(1 - cos 2 pi t) mm', feedforward_currents(steps)),
+    for name, currents in (('closed-loop currents, conventional mode, r = 5(1 - cos 2 pi t) mm', feedforward_currents(steps)),
                            ('i = 6 sin(2 pi t) A', sine_currents(steps))):
         print(f'\n{name}')
         for shortcut in (True, False):

@@ -1,0 +1,63 @@
+"""run_stack end to end, as a user runs it: a short run on its own ROS domain."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from qg_processes import REPO, fresh_domain_id, ros_env  # noqa: E402
+
+
+def processes_mentioning(text: str) -> list:
+    """PIDs of live processes whose command line mentions ``text`` (e.g. the run folder)."""
+    found = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if text in cmdline and int(entry.name) != os.getpid():
+            found.append(int(entry.name))
+    return found
+
+
+def test_run_stack_end_to_end(tmp_path):
+    out = tmp_path / 'run'
+    summary_path = tmp_path / 'summary.json'
+    env = ros_env(fresh_domain_id())
+    result = subprocess.run(
+        [sys.executable, str(REPO / 'scripts' / 'run_stack.py'), '--cycles', '2', '--out', str(out),
+         '--json', str(summary_path)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True,
+        timeout=600)
+    assert result.returncode == 0, result.stdout[-4000:]
+    assert not processes_mentioning(str(out)), 'run_stack left processes behind'
+
+    summary = json.loads(summary_path.read_text())
+    for case in ('none', 'conventional', 'proposed'):
+        assert (out / 'bags' / case / 'metadata.yaml').is_file()
+    assert summary['figures'] and all(Path(f).is_file() for f in summary['figures'])
+    assert {row['direction'] for row in summary['tuning']} == {1, -1}
+
+    cases = summary['cases']
+    period_s = 1.0  # the default reference: 1 Hz
+    conventional = {r['t_s']: r for r in cases['conventional']['reversals']}
+    proposed = {r['t_s']: r for r in cases['proposed']['reversals']}
+    later = [t for t in conventional if t > period_s - 1e-9]
+    assert later, summary
+    for t in later:
+        c, p = conventional[t], proposed[t]
+        assert p['inverse_peak_um'] <= 0.1 * c['inverse_peak_um'], (t, c, p)
+        assert p['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, p)
+    for r in cases['none']['reversals']:
+        assert r['glitch_um'] > 10.0
+    assert 'recorded' in result.stdout and ' 0 missing' in result.stdout
