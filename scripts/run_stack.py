@@ -206,6 +206,7 @@ class Stack:
 
     def _progress(self, case: str, plant, *others) -> None:
         duration = self.scenario.reference.duration_s
+        self.monitor.sim_time_s = 0.0
         wall0 = time.monotonic()
         sim0 = None
         last_print = wall0
@@ -215,7 +216,7 @@ class Stack:
             now = time.monotonic()
             if sim0 is None and self.monitor.sim_time_s > 0.0:
                 sim0, wall0 = self.monitor.sim_time_s, now
-            if now - last_print >= 1.0 and sim0 is not None:
+            if now - last_print >= 1.0 and sim0 is not None and now - wall0 > 0.5:
                 rate = (self.monitor.sim_time_s - sim0) / max(now - wall0, 1e-9)
                 say(f'  [{case}] simulated {self.monitor.sim_time_s:6.3f} s of {duration:.3f} s '
                     f'({rate:.2f}x real time)')

@@ -87,8 +87,8 @@ class ControllerNode(Node):
         self.get_logger().info(self.controller.design.describe())
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos(10))
-        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos(1000))
+        self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos())
+        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
         self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10))
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())

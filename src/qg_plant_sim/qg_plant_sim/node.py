@@ -113,6 +113,9 @@ class PlantNode(Node):
         if not self.started and self._subscribers_ready():
             self.started = True
             self._last_progress_wall = time.monotonic()
+            self.get_logger().info('subscribers matched: ' + ', '.join(
+                f'{topic} {self._publishers_by_topic[topic].get_subscription_count()}'
+                for topic in self.min_subscribers) + f'; starting at step {self.sim.step_index}')
             self._publish_sample()
         return self.started
 

@@ -34,7 +34,12 @@ class NodeConfigError(RuntimeError):
     """A node cannot start with the parameters it was given (one-line message)."""
 
 
-def loop_qos(depth: int = 100) -> QoSProfile:
+# Writer history of the graph's topics: 10 s at 1 kHz, so that a recorder that falls behind
+# under load catches up instead of losing samples (RELIABLE keeps them until acknowledged).
+PUBLISHER_DEPTH = 10000
+
+
+def loop_qos(depth: int = PUBLISHER_DEPTH) -> QoSProfile:
     """RELIABLE: one lost message would stall a lockstep loop. The depth lets a recorder catch up."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,

@@ -78,10 +78,10 @@ def result_table(results: Dict[int, TuningResult]) -> str:
     units = f'{"":<12}{"[ms]":>8}{"[um]":>10}{"[ms]":>8}{"[ms]":>8}{"[A]":>10}{"[um]":>10}{"[um]":>10}'
     lines = [header, units]
     for row in results_as_dicts(results):
-        name = '+ to -' if row['direction'] < 0 else '- to +'
+        name = ('+ to -' if row['direction'] < 0 else '- to +') + f' (x{row["n_reversals"]})'
         relaxed = row['relaxation'] if row['relaxed'] else 'no'
         lines.append(
-            f'{name + f" (x{row["n_reversals"]})":<12}{row["tau_q_s"] * 1e3:>8.0f}'
+            f'{name:<12}{row["tau_q_s"] * 1e3:>8.0f}'
             f'{row["e_q_m"] * 1e6:>10.4f}{row["tau_i_s"] * 1e3:>8.0f}{row["tau_s"] * 1e3:>8.0f}'
             f'{row["g_s_a"]:>10.5f}{row["predicted_error_min_m"] * 1e6:>10.4f}'
             f'{row["predicted_error_max_m"] * 1e6:>10.4f}  {relaxed}')

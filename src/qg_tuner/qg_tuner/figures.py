@@ -87,35 +87,36 @@ def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
     shown = {n: c for n, c in cases.items() if c.substep_friction_a is not None}
     if not shown:
         return None
-    fig, (ax_f, ax_d) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
-    plotted_friction = False
+    fig, (ax_f, ax_d, ax_z) = plt.subplots(3, 1, figsize=(9, 10), sharex=True)
     for name, case in shown.items():
         sub = _window(case.substep_t_s, reversal_s - before_s, reversal_s + after_s)
         tau_sub_ms = (case.substep_t_s[sub] - reversal_s) * 1e3
         friction = case.substep_friction_a[sub]
-        # The compensation is held over each period: expand it onto the substep grid.
-        held = np.interp(case.substep_t_s[sub], case.t_s,
-                         case.friction_compensation_a + case.step_injection_a)
+        # The compensation is held over each period (ZOH): expand it onto the substep grid.
         idx = np.searchsorted(case.t_s, case.substep_t_s[sub], side='right') - 1
         held = (case.friction_compensation_a + case.step_injection_a)[np.clip(idx, 0, None)]
         style = STYLES.get(name, dict(label=name))
-        if not plotted_friction:
+        if name == 'conventional':  # Fig. 6(d): the friction that acts, and what compensates it
             ax_f.plot(tau_sub_ms, friction, color='tab:orange', linewidth=1.5,
                       label='applied rolling friction T_rf / K_T (every 10 µs)')
-            plotted_friction = True
-        if name != 'none':
             ax_f.plot(tau_sub_ms, held, drawstyle='steps-post',
-                      **dict(style, label=f'compensation input, {style["label"]}'))
+                      **dict(style, label='compensation input (held over each 1 ms)'))
         ax_d.plot(tau_sub_ms, friction - held, **style)
-    for ax in (ax_f, ax_d):
+        if name != 'none':
+            ax_z.plot(tau_sub_ms, friction - held, **style)
+    for ax in (ax_f, ax_d, ax_z):
         ax.axvline(0.0, color='0.6', linewidth=0.8, linestyle='--')
         ax.axhline(0.0, color='0.6', linewidth=0.8)
         ax.grid(True, alpha=0.3)
     ax_f.set_ylabel('current [A]')
-    ax_f.set_title(f'Applied friction and its compensation around t = {reversal_s:.3f} s')
+    ax_f.set_title(f'Conventional compensation: applied friction and its compensation, '
+                   f't = {reversal_s:.3f} s')
     ax_d.set_ylabel('equivalent input disturbance [A]')
-    ax_d.set_title('friction minus compensation: small at the samples, large between them (ZOH)')
-    ax_d.set_xlabel('time after the reversal of the reference τ [ms]')
+    ax_d.set_title('equivalent input disturbance = applied friction - compensation: a step '
+                   'without compensation')
+    ax_z.set_ylabel('equivalent input disturbance [A]')
+    ax_z.set_title('zoom, compensated: small at the samples, spike-like between them (ZOH)')
+    ax_z.set_xlabel('time after the reversal of the reference τ [ms]')
     ax_f.legend(loc='best', fontsize=8)
     ax_d.legend(loc='best', fontsize=8)
     fig.tight_layout()
