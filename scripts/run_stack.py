@@ -34,12 +34,12 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Dict, List, Optional  # noqa: E402
 
-import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from qg_processes import ProcessGroup, ros_params  # noqa: E402
 
 CASES = (('none', 'none'), ('conventional', 'conventional'), ('proposed', 'proposed'))
+RECORDER_IDLE_S = 1.5
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
 
@@ -168,8 +168,9 @@ class Stack:
         scenario_param = str(self.scenario_path)
         bag = self.out_dir / 'bags' / case
         bag.parent.mkdir(parents=True, exist_ok=True)
-        recorder = self.group.start('qg_tuner.recorder', *ros_params(output=str(bag)),
-                                    name=f'recorder_{case}')
+        # The recorder ends by itself once the graph has gone quiet, with everything drained.
+        recorder = self.group.start('qg_tuner.recorder', *ros_params(
+            output=str(bag), idle_timeout_s=RECORDER_IDLE_S), name=f'recorder_{case}')
         controller = self.group.start('qg_controller.node', *ros_params(
             scenario_file=scenario_param, mode=mode, stop_after_steps=self.steps - 1,
             min_command_subscribers=2, min_error_subscribers=1), name=f'controller_{case}')
@@ -192,8 +193,10 @@ class Stack:
             controller.wait(timeout=30)
         except subprocess.TimeoutExpired:
             raise StackError(f'the controller did not finish; log: {controller.log_path}') from None
-        self.monitor.spin(0.5)  # let the recorder take in the last messages
-        code = recorder.stop(signal.SIGINT, timeout=30)
+        try:
+            code = recorder.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            code = recorder.stop(signal.SIGINT, timeout=30)
         report = [line.split(']: ', 1)[-1] for line in recorder.log().splitlines()
                   if 'recorded' in line or 'missing' in line]
         self.recorder_reports[case] = report

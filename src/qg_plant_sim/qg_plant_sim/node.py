@@ -188,23 +188,28 @@ class PlantNode(Node):
             self._advance(msg.current_a)
 
     def _watchdog(self) -> None:
-        if self.done or not self._try_start():
+        if self.done:
             return
+        started = self._try_start()
         waited = time.monotonic() - self._last_progress_wall
         if waited < self.command_timeout_s:
-            if waited > 0.5:
+            if started and waited > 0.5:
                 self._publish_sample()  # a controller may have missed it while discovering
             return
         if not self._timeout_reported:
             self._timeout_reported = True
-            self.get_logger().error(
-                f'no current command for step {self.sim.step_index} in {waited:.1f} s: '
-                f'controller lost; {"waiting for a new one" if self.on_controller_loss == "wait" else "exiting"}')
+            what = (f'no current command for step {self.sim.step_index}' if started else
+                    'not every required subscriber matched (' + ', '.join(
+                        f'{topic} {self._publishers_by_topic[topic].get_subscription_count()}'
+                        f' of {count}' for topic, count in self.min_subscribers.items()) + ')')
+            action = 'waiting for a new one' if self.on_controller_loss == 'wait' else 'exiting'
+            self.get_logger().error(f'{what} in {waited:.1f} s: controller lost; {action}')
             if self.on_controller_loss == 'exit':
                 self.exit_code = EXIT_CONTROLLER_LOST
                 self.done = True
                 return
-        self._publish_sample()
+        if started:
+            self._publish_sample()
 
     # -- loops -------------------------------------------------------------------
     def run(self, executor) -> int:

@@ -100,6 +100,21 @@ def make_executor(kind: str = 'events'):
     return SingleThreadedExecutor()
 
 
+def wait_until_delivered(node: Node, timeout_s: float = 5.0) -> None:
+    """Before a node exits: wait until every reliable subscriber acknowledged what it published.
+
+    A reliable reader that fell behind (a recorder under load) asks the writer again for what it
+    missed; once this process is gone nobody could answer, and those samples would be lost.
+    """
+    from rclpy.duration import Duration
+    deadline = Duration(seconds=timeout_s)
+    for publisher in list(node.publishers):
+        try:
+            publisher.wait_for_all_acked(deadline)
+        except Exception:  # noqa: BLE001 - best effort at shutdown (context already gone)
+            return
+
+
 def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None,
              executor_kind: str = 'events') -> int:
     """rclpy.init, build the node, run it, and turn user mistakes into one line + exit code.
@@ -129,6 +144,8 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            if code == 0:
+                wait_until_delivered(node)
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>qg_tuner</name>
+  <version>0.1.0</version>
+  <description>Offline tuner of the injected step of Section IV: records rosbag2 (MCAP) bags of the node graph and reads the tracking error from them.</description>
+  <maintainer email="qg@example.com">qg developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>qg_msgs</exec_depend>
+  <exec_depend>qg_plant_sim</exec_depend>
+  <exec_depend>qg_controller</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,288 @@
+"""The ``recorder`` node: records the graph's topics into a rosbag2 bag (MCAP + metadata.yaml v9).
+
+Subscribes every topic with ``raw=True`` and hands the CDR bytes, undecoded, to
+``qg_tuner.recording.BagRecorder`` (time stamps, counts, gap detection, the bag itself).
+The bag embeds the message definitions, so another machine decodes it without qg_msgs;
+``ros2 bag info``, rosbags' AnyReader and the mcap readers open it.
+
+Parameters (all read-only):
+  output               bag folder to create; must not exist yet.
+  topics               string array: ``/name`` (one of the graph's topics) or
+                       ``/name:pkg/msg/Type``; default: every topic of the graph.
+  stop_after_messages  stop by itself after this many messages in all (0: never).
+  duration_s           stop by itself after this long, wall clock [s] (0: never).
+  idle_timeout_s       stop by itself when nothing arrived for this long after the first
+                       message, wall clock [s] (0: never): the end of a run, all drained.
+
+QoS: RELIABLE, KEEP_LAST 10000 (at 1 kHz, 10 s of backlog before anything is lost),
+VOLATILE; /step_injection TRANSIENT_LOCAL, so the last tuning result is recorded too.
+Each callback also takes whatever else is already waiting (one executor event per burst
+instead of per message). A recorder starved of CPU loses nothing either: what overflows its
+receive queue is sent again from the publishers' history (RELIABLE, 10 s deep in this graph).
+(No transport profile of its own: one would bypass ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.)
+
+Readiness: when a subscription matches a publisher the node logs
+``/tracking_error: matched 1 publisher``; a script that must not lose the first samples
+waits for that line (the publisher seeing the recorder is not enough: discovery is two
+one-way matches).
+
+Cost measured here (2 cores, EventsExecutor, Fast DDS shared memory): about 35 us of CPU
+per message in all, of which 9 us are the bag (``BagRecorder.write``); the rest is rclpy
+and DDS. It kept up without loss with 3 topics at 5 kHz (15,000 messages/s).
+
+Stopping: SIGINT or SIGTERM (when started through ``main``) only ask the node to stop;
+the spin loop ends after the current callback, the messages already received by DDS
+are taken and written, and the bag is closed. So no signal lands in the middle of a
+write, and a bag on disk opens after either signal. A per-topic summary, e.g.
+``/tracking_error: recorded 5000 of 5000 published (steps 0..4999, 0 missing)``, is
+logged at the end.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import List, Optional, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+
+from qg_plant_sim.node_support import NodeConfigError, run_node
+
+from .recording import DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, parse_topics
+
+RECORD_DEPTH = 10000
+DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long
+BATCH_LIMIT = 2000       # messages taken per callback at most, so the executor still runs
+
+
+def record_qos(spec: TopicSpec) -> QoSProfile:
+    """RELIABLE and deep enough that a 1 kHz stream survives a slow disk or a busy core."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1 if spec.transient_local else RECORD_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of ``pkg/msg/Type``."""
+    package, kind, name = msgtype.split('/')
+    try:
+        return getattr(importlib.import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        raise NodeConfigError(f'message type {msgtype} is not installed (source the '
+                              'workspace that builds it)') from None
+
+
+def _qos_time(duration) -> QosTime:
+    nanoseconds = int(duration.nanoseconds)
+    return QosTime(nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbags stores it in metadata.yaml (same enum numbers)."""
+    def enum(kind, value, unknown):
+        try:
+            return kind(int(value))
+        except ValueError:
+            return unknown
+    return Qos(
+        history=enum(QosHistory, profile.history, QosHistory.UNKNOWN),
+        depth=int(profile.depth),
+        reliability=enum(QosReliability, profile.reliability, QosReliability.UNKNOWN),
+        durability=enum(QosDurability, profile.durability, QosDurability.UNKNOWN),
+        deadline=_qos_time(profile.deadline),
+        lifespan=_qos_time(profile.lifespan),
+        liveliness=enum(QosLiveliness, profile.liveliness, QosLiveliness.UNKNOWN),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+class RecorderNode(Node):
+    """Subscribes raw, writes every message into the bag, closes it on ``close()``."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        output = self.declare_parameter('output', '', ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description='bag folder to create (must not exist yet)')).value
+        topics = self.declare_parameter(
+            'topics', [spec.name for spec in DEFAULT_TOPICS], ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                description='topics to record: /name, or /name:pkg/msg/Type for a topic '
+                            'outside the graph')).value
+        self.stop_after_messages = self.declare_parameter(
+            'stop_after_messages', 0, ParameterDescriptor(
+                read_only=True, description='stop after this many messages in all (0: never)',
+                integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])).value
+        self.duration_s = self.declare_parameter('duration_s', 0.0, ParameterDescriptor(
+            read_only=True, description='stop after this long, wall clock [s] (0: never)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
+        self.idle_timeout_s = self.declare_parameter('idle_timeout_s', 0.0, ParameterDescriptor(
+            read_only=True, description='stop when nothing arrived for this long after the first '
+                                        'message, wall clock [s] (0: never): the end of a run',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
+        if not output:
+            raise NodeConfigError('parameter output (the bag folder to create) is required')
+        try:
+            specs = parse_topics(list(topics))
+        except RecordingError as exc:
+            raise NodeConfigError(f'parameter topics: {exc}') from None
+        classes = {spec.name: message_class(spec.msgtype) for spec in specs}
+        try:
+            self.bag = BagRecorder(Path(output), specs, offered_qos=self._offered_qos,
+                                   clock_ns=lambda: self.get_clock().now().nanoseconds)
+        except RecordingError as exc:
+            raise NodeConfigError(str(exc)) from None
+
+        self._subscriptions_by_topic = {}
+        try:
+            for spec in specs:
+                self._subscriptions_by_topic[spec.name] = self.create_subscription(
+                    classes[spec.name], spec.name, self._writer_for(spec.name), record_qos(spec),
+                    raw=True, event_callbacks=SubscriptionEventCallbacks(
+                        matched=self._matched_logger(spec.name)))
+        except Exception as exc:  # noqa: BLE001 - leave a closed (empty) bag, say why in one line
+            self.bag.close()
+            raise NodeConfigError(f'cannot subscribe to {spec.name}: '
+                                  f'{" ".join(str(exc).split())}') from None
+        self._takers = [(name, sub.handle, sub.msg_type)
+                        for name, sub in self._subscriptions_by_topic.items()]
+        self.stop_requested = False
+        self._failed = False
+        self.exit_code = 0
+        self._deadline = time.monotonic() + self.duration_s if self.duration_s > 0 else None
+        self._last_message_wall: Optional[float] = None
+        self._latched_topics = {spec.name for spec in specs if spec.transient_local}
+        self._closed = False
+        self.get_logger().info(
+            f'recording {len(specs)} topics into {self.bag.path} (MCAP, metadata v9): '
+            + ', '.join(spec.name for spec in specs))
+
+    # -- messages ------------------------------------------------------------------
+    def _writer_for(self, topic: str):
+        def on_message(raw: bytes) -> None:
+            if self._closed or self._failed:
+                return
+            self._write(topic, raw)
+            self._take_waiting(BATCH_LIMIT)
+        return on_message
+
+    def _write(self, topic: str, raw: bytes) -> bool:
+        if topic not in self._latched_topics:  # a latched message is not the graph running
+            self._last_message_wall = time.monotonic()
+        try:
+            self.bag.write(topic, raw)
+            return True
+        except (RecordingError, OSError, ValueError) as exc:   # e.g. disk full: stop, keep the bag
+            self.get_logger().error(f'cannot write to {self.bag.path}: {exc}; stopping')
+            self._failed = True
+            self.exit_code = 1
+            return False
+
+    def _matched_logger(self, topic: str):
+        def on_matched(status) -> None:
+            # 'matched': this reader now knows the publisher, so nothing it sends is lost to
+            # discovery; a script may wait for this line before starting the loop.
+            self.get_logger().info(f'{topic}: matched {status.current_count} publisher'
+                                   f'{"" if status.current_count == 1 else "s"}')
+        return on_matched
+
+    def _offered_qos(self, topic: str) -> List[Qos]:
+        return [to_bag_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
+
+    # -- stopping ----------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        """True once asked to stop (signal), or when a stop parameter is reached."""
+        if self.stop_requested or self._failed:
+            return True
+        if self.stop_after_messages and self.bag.message_count >= self.stop_after_messages:
+            return True
+        if (self.idle_timeout_s and self._last_message_wall is not None
+                and time.monotonic() - self._last_message_wall >= self.idle_timeout_s):
+            return True
+        return self._deadline is not None and time.monotonic() >= self._deadline
+
+    def request_stop(self) -> None:
+        self.stop_requested = True
+
+    def _take_waiting(self, limit: int) -> int:
+        """Take and write what DDS already holds, at most ``limit`` messages.
+
+        Called from each callback, this takes a burst in one go instead of one executor
+        event per message (the events of messages taken here find nothing later).
+        """
+        taken = 0
+        for topic, handle, msg_type in self._takers:
+            while taken < limit and not self._failed:
+                try:
+                    with handle:
+                        result = handle.take_message(msg_type, True)
+                except Exception as exc:  # noqa: BLE001 - context or handle gone: nothing to take
+                    self.get_logger().debug(f'{topic}: cannot take ({exc})')
+                    break
+                if result is None or not self._write(topic, result[0]):
+                    break
+                taken += 1
+        return taken
+
+    def _drain(self) -> int:
+        """At the end: take what DDS holds for every topic (nothing received is lost)."""
+        deadline = time.monotonic() + DRAIN_LIMIT_S
+        taken = 0
+        while time.monotonic() < deadline:
+            burst = self._take_waiting(BATCH_LIMIT)
+            taken += burst
+            if burst < BATCH_LIMIT:
+                break
+        return taken
+
+    def close(self) -> None:
+        """Write what is left, finish the bag (metadata.yaml) and log the summary; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        drained = 0
+        try:
+            drained = self._drain()
+        finally:
+            try:
+                summary = self.bag.close()
+            except RecordingError as exc:
+                self.get_logger().error(str(exc))
+                self.exit_code = 1
+                return
+        logger = self.get_logger()
+        if drained:
+            logger.info(f'{drained} messages taken from the queues at the end')
+        for line in summary.lines():
+            logger.info(line)
+
+
+def _stop_on_signals(node: RecorderNode) -> RecorderNode:
+    """SIGINT/SIGTERM ask the node to stop; a second one ends the process the usual way."""
+    def on_signal(signum, frame) -> None:
+        if node.stop_requested:
+            raise KeyboardInterrupt
+        node.request_stop()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    return node
+
+
+def main(args: Optional[Sequence[str]] = None) -> None:
+    sys.exit(run_node(lambda: _stop_on_signals(RecorderNode()), args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,316 @@
+"""Writing a rosbag2 bag (MCAP storage, metadata.yaml version 9) of serialized messages (no rclpy).
+
+``BagRecorder`` is the whole recorder except for the subscriptions: it takes the CDR
+bytes of each message as received, time-stamps it, writes it unchanged, and keeps
+per-topic counts. The ``recorder`` node only feeds it.
+
+Time stamps: a message whose type starts with a ``std_msgs/Header`` or a
+``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``) is written at that stamp, read
+straight from the CDR bytes (the graph runs on simulated time, so the bag's time axis
+is the simulated one and does not depend on delivery jitter). Other messages are
+written at the latest stamp seen so far, or at the receive time before any stamp.
+
+Gaps: for types that start with ``Header header`` then ``uint64 step`` (TrackingError,
+EncoderSample, CurrentCommand, PlantDiagnostics) the step of each message is read too;
+the published count of such a topic is ``last - first + 1`` and the summary says how
+many steps are missing. Steps are expected in increasing order per topic (a reliable
+DDS reader keeps each publisher's order); a step not above the last one is counted as
+repeated.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+from rosbags.interfaces import Connection, Qos
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys.store import Typestore
+
+from .bag_types import (CLOCK_TYPE, CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, HEADER_TYPE,
+                        PLANT_DIAGNOSTICS_TYPE, STEP_INJECTION_SET_TYPE, TIME_TYPE,
+                        TRACKING_ERROR_TYPE, BagTypesError, first_fields, qg_typestore)
+
+BAG_VERSION = 9
+
+
+class RecordingError(RuntimeError):
+    """The bag cannot be created or written (one-line message)."""
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One recorded topic: its name, its full type name, and whether it is latched."""
+
+    name: str
+    msgtype: str                 # e.g. 'qg_msgs/msg/TrackingError'
+    transient_local: bool = False
+
+
+DEFAULT_TOPICS: Tuple[TopicSpec, ...] = (
+    TopicSpec('/tracking_error', TRACKING_ERROR_TYPE),
+    TopicSpec('/encoder', ENCODER_SAMPLE_TYPE),
+    TopicSpec('/current_command', CURRENT_COMMAND_TYPE),
+    TopicSpec('/plant/diagnostics', PLANT_DIAGNOSTICS_TYPE),
+    TopicSpec('/step_injection', STEP_INJECTION_SET_TYPE, transient_local=True),
+    TopicSpec('/clock', CLOCK_TYPE),
+)
+_KNOWN = {spec.name: spec for spec in DEFAULT_TOPICS}
+_TOPIC_NAME = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+
+
+def parse_topics(entries: Sequence[str]) -> List[TopicSpec]:
+    """Topic specs from ``'/name'`` (one of the graph's topics) or ``'/name:pkg/msg/Type'``."""
+    specs: List[TopicSpec] = []
+    for entry in entries:
+        entry = entry.strip()
+        name, _, msgtype = entry.partition(':')
+        if not _TOPIC_NAME.match(name):
+            raise RecordingError(f'topic "{entry}" must be an absolute ROS name like /tracking_error')
+        if msgtype:
+            if msgtype.count('/') == 1:                      # pkg/Type -> pkg/msg/Type
+                msgtype = msgtype.replace('/', '/msg/')
+            if msgtype.count('/') != 2:
+                raise RecordingError(f'topic "{entry}": type must be pkg/msg/Type')
+            known = _KNOWN.get(name)
+            specs.append(TopicSpec(name, msgtype,
+                                   known is not None and known.msgtype == msgtype
+                                   and known.transient_local))
+        elif name in _KNOWN:
+            specs.append(_KNOWN[name])
+        else:
+            raise RecordingError(
+                f'topic "{name}" is not one of the graph\'s topics ('
+                + ', '.join(_KNOWN) + '): give its type as /name:pkg/msg/Type')
+        if [s.name for s in specs].count(name) > 1:
+            raise RecordingError(f'topic "{name}" is listed twice')
+    if not specs:
+        raise RecordingError('no topics to record')
+    return specs
+
+
+# -- reading the header stamp and the step straight from CDR bytes ----------------------
+_STAMP_LE = struct.Struct('<iI')
+_STAMP_BE = struct.Struct('>iI')
+_LE = struct.Struct('<iIi')          # header: sec, nanosec, frame_id length
+_BE = struct.Struct('>iIi')
+_STEP_LE = struct.Struct('<Q')
+_STEP_BE = struct.Struct('>Q')
+
+
+@dataclass(frozen=True)
+class CdrLayout:
+    """What can be read from a type's CDR bytes without decoding it."""
+
+    stamped: bool        # the type starts with a Header or a builtin_interfaces/Time
+    has_header: bool     # ... with a Header (sec, nanosec, frame_id)
+    has_step: bool       # ... then a uint64 named step
+
+
+def cdr_layout(typestore: Typestore, msgtype: str) -> CdrLayout:
+    fields = first_fields(typestore, msgtype, 2)
+    has_header = bool(fields) and fields[0][1] == HEADER_TYPE
+    stamped = has_header or (bool(fields) and fields[0][1] == TIME_TYPE)
+    has_step = has_header and len(fields) > 1 and fields[1] == ('step', 'uint64')
+    return CdrLayout(stamped, has_header, has_step)
+
+
+def cdr_stamp_ns(raw: bytes) -> Optional[int]:
+    """The leading stamp [ns] of a CDR message that starts with a Time or Header; None if unreadable."""
+    if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
+        return None          # not plain CDR (XCDR2, parameter lists): no fast path
+    sec, nanosec = (_STAMP_LE if raw[1] else _STAMP_BE).unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def cdr_header_step(raw: bytes) -> Optional[int]:
+    """The ``uint64 step`` that follows a Header at the start of a CDR message; None if unreadable."""
+    if len(raw) < 16 or raw[0] != 0 or raw[1] not in (0, 1):
+        return None
+    little = bool(raw[1])
+    _, _, frame_len = (_LE if little else _BE).unpack_from(raw, 4)
+    body = 12 + frame_len            # offset within the CDR body (after the 4-byte encapsulation)
+    body += -body % 8                # uint64 is aligned to 8 within the body
+    if frame_len < 0 or 4 + body + 8 > len(raw):
+        return None
+    return (_STEP_LE if little else _STEP_BE).unpack_from(raw, 4 + body)[0]
+
+
+# -- per-topic statistics ------------------------------------------------------------
+@dataclass
+class TopicStats:
+    """Counts of one topic; step statistics only for types with a step."""
+
+    topic: str
+    has_step: bool
+    count: int = 0
+    first_step: Optional[int] = None
+    last_step: Optional[int] = None
+    repeated: int = 0            # messages whose step was not above the last one
+    unreadable_steps: int = 0
+
+    def add(self, step: Optional[int]) -> None:
+        self.count += 1
+        if not self.has_step:
+            return
+        if step is None:
+            self.unreadable_steps += 1
+        elif self.last_step is None:
+            self.first_step = self.last_step = step
+        elif step > self.last_step:
+            self.last_step = step
+        else:
+            self.repeated += 1
+
+    @property
+    def published(self) -> Optional[int]:
+        """Messages the publisher sent, as told by the steps (``last - first + 1``)."""
+        if self.first_step is None or self.last_step is None:
+            return None
+        return self.last_step - self.first_step + 1
+
+    @property
+    def missing(self) -> int:
+        """Steps between the first and the last one that never arrived."""
+        published = self.published
+        if published is None:
+            return 0
+        return max(0, published - (self.count - self.repeated - self.unreadable_steps))
+
+    def summary(self) -> str:
+        if self.has_step and self.published is not None:
+            text = (f'{self.topic}: recorded {self.count} of {self.published} published '
+                    f'(steps {self.first_step}..{self.last_step}, {self.missing} missing')
+            if self.repeated:
+                text += f', {self.repeated} repeated'
+            if self.unreadable_steps:
+                text += f', {self.unreadable_steps} without a readable step'
+            return text + ')'
+        return f'{self.topic}: recorded {self.count} message{"" if self.count == 1 else "s"}'
+
+
+# -- the recorder ----------------------------------------------------------------------
+@dataclass
+class _Topic:
+    spec: TopicSpec
+    layout: CdrLayout
+    stats: TopicStats
+    connection: Optional[Connection] = None
+
+
+QosProvider = Callable[[str], Sequence[Qos]]
+
+
+@dataclass
+class BagSummary:
+    """What a closed bag holds."""
+
+    path: Path
+    topics: List[TopicStats] = field(default_factory=list)
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics)
+
+    @property
+    def missing(self) -> int:
+        return sum(t.missing for t in self.topics)
+
+    def lines(self) -> List[str]:
+        return [t.summary() for t in self.topics] + [
+            f'bag {self.path}: {self.message_count} messages on {len(self.topics)} topics, '
+            f'{self.missing} missing']
+
+
+class BagRecorder:
+    """A rosbag2 bag (MCAP, metadata.yaml v9) being written; ``close()`` makes it complete.
+
+    ``offered_qos(topic)`` is asked once per topic, at its first message, for the QoS
+    profiles its publishers offer (stored in the bag like ``ros2 bag record`` does).
+    ``clock_ns()`` gives the receive time [ns] of messages without a stamp.
+    """
+
+    def __init__(self, path: Path, topics: Sequence[TopicSpec],
+                 typestore: Optional[Typestore] = None,
+                 offered_qos: Optional[QosProvider] = None,
+                 clock_ns: Optional[Callable[[], int]] = None) -> None:
+        self.path = Path(path)
+        if self.path.exists():
+            raise RecordingError(f'output {self.path} exists already: choose a new bag folder')
+        try:
+            self.typestore = typestore or qg_typestore()
+            self._topics: Dict[str, _Topic] = {}
+            for spec in topics:
+                layout = cdr_layout(self.typestore, spec.msgtype)
+                self._topics[spec.name] = _Topic(spec, layout, TopicStats(spec.name, layout.has_step))
+        except BagTypesError as exc:
+            raise RecordingError(str(exc)) from None
+        self._offered_qos = offered_qos or (lambda topic: ())
+        self._clock_ns = clock_ns or (lambda: 0)
+        self._last_stamp_ns: Optional[int] = None
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        try:
+            self._writer.open()
+        except (WriterError, OSError) as exc:
+            raise RecordingError(f'cannot create {self.path}: {exc}') from None
+        self._open = True
+        self._summary: Optional[BagSummary] = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    @property
+    def topics(self) -> List[TopicSpec]:
+        return [t.spec for t in self._topics.values()]
+
+    def stats(self, topic: str) -> TopicStats:
+        return self._topics[topic].stats
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.stats.count for t in self._topics.values())
+
+    def _connect(self, topic: _Topic) -> Connection:
+        try:
+            qos = list(self._offered_qos(topic.spec.name))
+        except Exception:  # noqa: BLE001 - a graph query failing must not lose the message
+            qos = []
+        topic.connection = self._writer.add_connection(
+            topic.spec.name, topic.spec.msgtype, typestore=self.typestore,
+            serialization_format='cdr', offered_qos_profiles=qos)
+        return topic.connection
+
+    def write(self, topic_name: str, raw: bytes) -> None:
+        """Write one serialized (CDR) message of ``topic_name`` as it came."""
+        if not self._open:
+            raise RecordingError(f'bag {self.path} is closed')
+        topic = self._topics[topic_name]
+        layout = topic.layout
+        stamp = cdr_stamp_ns(raw) if layout.stamped else None
+        if stamp is None:
+            stamp = self._last_stamp_ns if self._last_stamp_ns is not None else self._clock_ns()
+        else:
+            self._last_stamp_ns = stamp
+        connection = topic.connection or self._connect(topic)
+        self._writer.write(connection, stamp, raw)
+        topic.stats.add(cdr_header_step(raw) if layout.has_step else None)
+
+    def close(self) -> BagSummary:
+        """Finish the MCAP file and write metadata.yaml; idempotent."""
+        if self._summary is not None:
+            return self._summary
+        self._open = False
+        try:
+            for topic in self._topics.values():
+                if topic.connection is None:       # listed in the bag with 0 messages
+                    self._connect(topic)
+            self._writer.close()
+        except (WriterError, OSError) as exc:
+            raise RecordingError(f'cannot finish bag {self.path}: {exc}') from None
+        finally:
+            self._summary = BagSummary(self.path, [t.stats for t in self._topics.values()])
+        return self._summary

@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = 'qg_tuner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='qg developers',
+    maintainer_email='qg@example.com',
+    description='Bag recorder and offline tuner of the injected step for the qg node graph.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'recorder = qg_tuner.recorder:main',
+            'tune = qg_tuner.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,276 @@
+"""Reading e_c from bags written by rosbags' own Writer (and mcap's): exact values, one-line errors."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
+from qg_tuner.bag_types import (ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir,
+                                qg_typestore)
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def tracking_error(k: int, mode: str = 'conventional', error_m: Optional[float] = None):
+    """A TrackingError of step k with distinct values in every field."""
+    ts = qg_typestore()
+    header = ts.types['std_msgs/msg/Header'](
+        stamp=ts.types['builtin_interfaces/msg/Time'](sec=k // 1000, nanosec=(k % 1000) * 1_000_000),
+        frame_id='x_axis')
+    return ts.types[TRACKING_ERROR_TYPE](
+        header=header, step=k, reference_m=1e-3 * math.sin(k / 50.0), position_m=1e-3 * math.sin(k / 51.0),
+        error_m=(1e-6 * math.cos(k / 7.0)) if error_m is None else error_m,
+        current_feedforward_a=0.1 * k, current_feedback_a=-0.01 * k, current_friction_compensation_a=0.25,
+        current_step_injection_a=0.5 if k % 3 == 0 else 0.0, current_total_a=0.09 * k + 0.25,
+        current_limited=(k % 5 == 0), time_since_reversal_s=1e-3 * (k % 100),
+        reversal_direction=(-1, 0, 1)[k % 3], mode=mode)
+
+
+def write_bag(path: Path, messages, topic: str = '/tracking_error', msgtype: str = TRACKING_ERROR_TYPE,
+              storage: StoragePlugin = StoragePlugin.MCAP, extra_topics=()) -> Path:
+    ts = qg_typestore()
+    with Writer(path, version=9, storage_plugin=storage) as writer:
+        connection = writer.add_connection(topic, msgtype, typestore=ts)
+        for name, extra_type in extra_topics:
+            writer.add_connection(name, extra_type, typestore=ts)
+        for k, msg in enumerate(messages):
+            writer.write(connection, 1_000_000 * k, ts.serialize_cdr(msg, msgtype))
+    return path
+
+
+def assert_one_line(exc: BaseException, *words: str) -> None:
+    text = str(exc)
+    assert '\n' not in text and text.strip() == text and text
+    for word in words:
+        assert word in text, text
+
+
+def assert_trace_equals(trace: TrackingErrorTrace, msgs) -> None:
+    assert len(trace) == len(msgs)
+    assert trace.step.tolist() == [m.step for m in msgs]
+    assert trace.t_s.tolist() == [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e9 for m in msgs]
+    for name in ('reference_m', 'position_m', 'error_m', 'current_feedforward_a', 'current_feedback_a',
+                 'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
+                 'time_since_reversal_s'):
+        assert getattr(trace, name).tolist() == [getattr(m, name) for m in msgs], name   # bit-exact
+    assert trace.current_limited.tolist() == [m.current_limited for m in msgs]
+    assert trace.reversal_direction.tolist() == [m.reversal_direction for m in msgs]
+    assert list(trace.modes) == [m.mode for m in msgs]
+
+
+# -- reading back exactly --------------------------------------------------------------
+@pytest.mark.parametrize('storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_reads_back_exactly(tmp_path, storage):
+    msgs = [tracking_error(k) for k in range(1500)]
+    bag = write_bag(tmp_path / 'bag', msgs, storage=storage)
+    trace = read_tracking_error(bag)
+    assert_trace_equals(trace, msgs)
+    assert trace.mode == 'conventional' and trace.missing_steps == 0
+    assert trace.source == str(bag) and trace.topic == '/tracking_error'
+    assert trace.step.dtype == np.int64 and trace.reversal_direction.dtype == np.int8
+    with pytest.raises(ValueError):
+        trace.error_m[0] = 1.0           # read-only arrays: the trace is really frozen
+
+
+def test_metadata_is_version_9_mcap(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(0)])
+    text = (bag / 'metadata.yaml').read_text()
+    assert 'version: 9' in text and 'storage_identifier: mcap' in text
+
+
+def test_bare_mcap_file_and_folder_without_metadata(tmp_path):
+    msgs = [tracking_error(k) for k in range(50)]
+    bag = write_bag(tmp_path / 'bag', msgs)
+    assert_trace_equals(read_tracking_error(bag / 'bag.mcap'), msgs)
+    assert_trace_equals(read_tracking_error(bag / 'metadata.yaml'), msgs)
+    (bag / 'metadata.yaml').unlink()                   # a recording whose metadata was never written
+    assert_trace_equals(read_tracking_error(bag), msgs)
+
+
+def test_mixed_modes_and_other_topic_name(tmp_path):
+    msgs = [tracking_error(k, 'conventional' if k < 10 else 'proposed') for k in range(20)]
+    bag = write_bag(tmp_path / 'bag', msgs, topic='/run2/tracking_error')
+    trace = read_tracking_error(bag, topic='/run2/tracking_error')
+    assert trace.mode == 'mixed'
+    proposed = trace.with_mode('proposed')
+    assert proposed.mode == 'proposed' and proposed.step.tolist() == list(range(10, 20))
+
+
+def test_gaps_are_reported_not_hidden(tmp_path):
+    steps = [0, 1, 2, 5, 6]
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in steps])
+    trace = read_tracking_error(bag)
+    assert trace.step.tolist() == steps and trace.missing_steps == 2
+
+
+def test_bag_without_embedded_definitions_uses_the_qg_typestore(tmp_path):
+    """Older rosbag2 SQLite3 bags carry no message definitions."""
+    import sqlite3
+    msgs = [tracking_error(k) for k in range(30)]
+    bag = write_bag(tmp_path / 'bag', msgs, storage=StoragePlugin.SQLITE3)
+    db = bag / 'bag.db3'
+    with sqlite3.connect(db) as con:
+        con.execute('DELETE FROM message_definitions')
+    assert_trace_equals(read_tracking_error(bag), msgs)
+
+
+def test_bag_from_the_mcap_library_with_commented_definitions(tmp_path):
+    """A bag like Jazzy's ``ros2 bag record``: original .msg text (comments) embedded by another writer."""
+    from mcap_ros2.writer import Writer as McapRos2Writer
+    sep = '=' * 80 + '\n'
+    msgdef = ((find_msg_dir() / 'TrackingError.msg').read_text()
+              + sep + 'MSG: std_msgs/Header\n# Standard metadata\n'
+              + 'builtin_interfaces/Time stamp\nstring frame_id\n'
+              + sep + 'MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n')
+    folder = tmp_path / 'ros2_bag'
+    folder.mkdir()
+    msgs = [tracking_error(k) for k in range(100)]
+    with open(folder / 'ros2_bag_0.mcap', 'wb') as stream:
+        writer = McapRos2Writer(stream)
+        schema = writer.register_msgdef(TRACKING_ERROR_TYPE, msgdef)
+        for k, msg in enumerate(msgs):
+            fields = {name: getattr(msg, name) for name in msg.__dataclass_fields__ if name != 'header'}
+            fields['header'] = {'stamp': {'sec': msg.header.stamp.sec, 'nanosec': msg.header.stamp.nanosec},
+                                'frame_id': msg.header.frame_id}
+            writer.write_message('/tracking_error', schema, fields,
+                                 log_time=k * 10**6, publish_time=k * 10**6)
+        writer.finish()
+    assert_trace_equals(read_tracking_error(folder / 'ros2_bag_0.mcap'), msgs)
+    assert_trace_equals(read_tracking_error(folder), msgs)
+
+
+def test_mcap_reader_decodes_a_rosbags_bag(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    msgs = [tracking_error(k) for k in range(200)]
+    bag = write_bag(tmp_path / 'bag', msgs, extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
+    with open(bag / 'bag.mcap', 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = [(channel.topic, schema.name, schema.encoding, msg)
+                   for schema, channel, _, msg in reader.iter_decoded_messages(topics=['/tracking_error'])]
+    assert len(decoded) == 200
+    assert {(t, n, e) for t, n, e, _ in decoded} == {('/tracking_error', TRACKING_ERROR_TYPE, 'ros2msg')}
+    for (_, _, _, got), want in zip(decoded, msgs):
+        assert got.step == want.step and got.error_m == want.error_m and got.mode == want.mode
+        assert got.header.stamp.nanosec == want.header.stamp.nanosec
+
+
+def test_bag_topics(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(0)], extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
+    assert bag_topics(bag) == {'/tracking_error': (TRACKING_ERROR_TYPE, 1),
+                               '/encoder': (ENCODER_SAMPLE_TYPE, 0)}
+
+
+# -- bad bags: one line each -----------------------------------------------------------
+def test_missing_path(tmp_path):
+    with pytest.raises(BagError) as info:
+        read_tracking_error(tmp_path / 'nope')
+    assert_one_line(info.value, 'nope', 'does not exist')
+
+
+def test_random_file_is_not_a_bag(tmp_path):
+    junk = tmp_path / 'junk.bin'
+    junk.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(BagError) as info:
+        read_tracking_error(junk)
+    assert_one_line(info.value, 'junk.bin', 'not a rosbag2 bag')
+
+
+def test_random_bytes_named_mcap(tmp_path):
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(np.random.default_rng(1).bytes(4096))
+    with pytest.raises(BagError) as info:
+        read_tracking_error(junk)
+    assert_one_line(info.value, 'junk.mcap', 'MCAP')
+
+
+def test_folder_without_metadata_or_storage(tmp_path):
+    (tmp_path / 'empty').mkdir()
+    (tmp_path / 'empty' / 'notes.txt').write_text('hello')
+    with pytest.raises(BagError) as info:
+        read_tracking_error(tmp_path / 'empty')
+    assert_one_line(info.value, 'empty', 'not a rosbag2 bag', 'metadata.yaml')
+
+
+@pytest.mark.parametrize('bare', [False, True])
+def test_truncated_mcap(tmp_path, bare):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20000)])   # several chunks
+    mcap = bag / 'bag.mcap'
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) // 2])
+    with pytest.raises(BagError) as info:
+        read_tracking_error(mcap if bare else bag)
+    assert_one_line(info.value, 'truncated or corrupt')
+
+
+def test_corrupt_metadata(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(0)])
+    (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9\n  - [oops')
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'metadata')
+
+
+def test_no_tracking_error_topic_lists_the_topics(tmp_path):
+    ts = qg_typestore()
+    encoder = ts.types[ENCODER_SAMPLE_TYPE](
+        header=ts.types['std_msgs/msg/Header'](
+            stamp=ts.types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
+        step=0, position_counts=0, position_m=0.0, resolution_m=1e-9)
+    bag = write_bag(tmp_path / 'bag', [encoder], topic='/encoder', msgtype=ENCODER_SAMPLE_TYPE)
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'no topic /tracking_error', '/encoder', ENCODER_SAMPLE_TYPE)
+
+
+def test_no_messages(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [])
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, '/tracking_error has no messages')
+
+
+def test_non_finite_samples(tmp_path):
+    msgs = [tracking_error(k, error_m=(math.nan if k in (7, 9) else math.inf if k == 12 else None))
+            for k in range(20)]
+    bag = write_bag(tmp_path / 'bag', msgs)
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, '3 samples', 'NaN or infinite', 'step 7', 'error_m')
+
+
+def test_wrong_message_type(tmp_path):
+    ts = qg_typestore()
+    clock = ts.types['rosgraph_msgs/msg/Clock'](
+        clock=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0))
+    bag = write_bag(tmp_path / 'bag', [clock], msgtype='rosgraph_msgs/msg/Clock')
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'rosgraph_msgs/msg/Clock', 'not qg_msgs/msg/TrackingError')
+
+
+def test_bag_error_is_a_value_error():
+    assert issubclass(BagError, ValueError)
+
+
+# -- the typestore ---------------------------------------------------------------------
+def test_typestore_hash_matches_rosidl():
+    """The RIHS01 hash rosbags computes from the .msg equals rosidl's (ros2 bag info / readers check it)."""
+    import json
+    generated = REPO / 'ros2_ws' / 'install' / 'qg_msgs' / 'share' / 'qg_msgs' / 'msg' / 'TrackingError.json'
+    if not generated.is_file():
+        pytest.skip('qg_msgs is not built')
+    hashes = json.loads(generated.read_text())['type_hashes']
+    rosidl = next(h['hash_string'] for h in hashes if h['type_name'] == TRACKING_ERROR_TYPE)
+    assert qg_typestore().hash_rihs01(TRACKING_ERROR_TYPE) == rosidl
+
+
+def test_msg_dir_source_tree_fallback():
+    assert find_msg_dir(REPO / 'src' / 'qg_msgs' / 'msg').name == 'msg'
+    assert (find_msg_dir() / 'TrackingError.msg').is_file()

@@ -1,0 +1,128 @@
+"""The recorder's ROS-free core: stamps and steps read from CDR bytes, counts, gaps, the bag it writes."""
+
+from __future__ import annotations
+
+import pytest
+
+from qg_tuner.bag import read_tracking_error
+from qg_tuner.bag_types import (CLOCK_TYPE, CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE,
+                                PLANT_DIAGNOSTICS_TYPE, STEP_INJECTION_SET_TYPE, TRACKING_ERROR_TYPE,
+                                qg_typestore)
+from qg_tuner.recording import (DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, TopicStats,
+                                cdr_header_step, cdr_layout, cdr_stamp_ns, parse_topics)
+from test_bag import tracking_error
+
+TS = qg_typestore()
+
+
+def header(sec: int, nanosec: int, frame_id: str):
+    return TS.types['std_msgs/msg/Header'](
+        stamp=TS.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+
+def stepped(msgtype: str, step: int, frame_id: str, sec: int = 3, nanosec: int = 4_000_000):
+    h = header(sec, nanosec, frame_id)
+    if msgtype == ENCODER_SAMPLE_TYPE:
+        return TS.types[msgtype](header=h, step=step, position_counts=-5, position_m=-5e-9, resolution_m=1e-9)
+    if msgtype == CURRENT_COMMAND_TYPE:
+        return TS.types[msgtype](header=h, step=step, current_a=1.5)
+    if msgtype == PLANT_DIAGNOSTICS_TYPE:
+        import numpy as np
+        return TS.types[msgtype](header=h, step=step, substep_period_s=1e-5, current_a=0.0,
+                                 friction_torque_nm=np.arange(100, dtype=np.float64), position_m=0.0,
+                                 velocity_mps=0.0, torque_constant_nm_per_a=0.1, missed_deadlines=0)
+    msg = tracking_error(step)
+    msg.header = h
+    return msg
+
+
+@pytest.mark.parametrize('msgtype', [TRACKING_ERROR_TYPE, ENCODER_SAMPLE_TYPE, CURRENT_COMMAND_TYPE,
+                                     PLANT_DIAGNOSTICS_TYPE])
+@pytest.mark.parametrize('frame_id', ['', 'x', 'x_axis', 'abcdefgh', 'a' * 13])
+@pytest.mark.parametrize('little_endian', [True, False])
+def test_stamp_and_step_from_cdr(msgtype, frame_id, little_endian):
+    step = 2**40 + 17
+    raw = bytes(TS.serialize_cdr(stepped(msgtype, step, frame_id), msgtype, little_endian=little_endian))
+    assert cdr_layout(TS, msgtype).has_step
+    assert cdr_header_step(raw) == step
+    assert cdr_stamp_ns(raw) == 3_004_000_000
+
+
+def test_clock_stamp_and_layouts():
+    clock = TS.types[CLOCK_TYPE](clock=TS.types['builtin_interfaces/msg/Time'](sec=12, nanosec=34))
+    raw = bytes(TS.serialize_cdr(clock, CLOCK_TYPE))
+    assert cdr_stamp_ns(raw) == 12_000_000_034
+    layout = cdr_layout(TS, CLOCK_TYPE)
+    assert layout.stamped and not layout.has_step
+    layout = cdr_layout(TS, STEP_INJECTION_SET_TYPE)
+    assert layout.stamped and not layout.has_step
+    assert not cdr_layout(TS, 'std_msgs/msg/String').stamped
+    assert cdr_stamp_ns(b'\x00\x01') is None and cdr_header_step(b'\x00\x01\x00\x00') is None
+
+
+def test_topic_stats_gaps_and_repeats():
+    stats = TopicStats('/encoder', has_step=True)
+    for step in [10, 11, 12, 12, 15, 16]:
+        stats.add(step)
+    assert (stats.count, stats.published, stats.missing, stats.repeated) == (6, 7, 2, 1)
+    assert stats.summary() == '/encoder: recorded 6 of 7 published (steps 10..16, 2 missing, 1 repeated)'
+    clock = TopicStats('/clock', has_step=False)
+    clock.add(None)
+    assert clock.summary() == '/clock: recorded 1 message'
+
+
+def test_parse_topics():
+    assert parse_topics(['/tracking_error', '/step_injection']) == [DEFAULT_TOPICS[0], DEFAULT_TOPICS[4]]
+    assert parse_topics(['/chatter:std_msgs/String']) == [TopicSpec('/chatter', 'std_msgs/msg/String')]
+    for bad in (['/unknown'], ['relative'], [], ['/encoder', '/encoder'], ['/x:nonsense'],
+                ['/a//b:std_msgs/String'], ['/1abc:std_msgs/String']):
+        with pytest.raises(RecordingError) as info:
+            parse_topics(bad)
+        assert '\n' not in str(info.value)
+
+
+def test_recorder_writes_a_complete_bag(tmp_path):
+    offered = []
+    bag = BagRecorder(tmp_path / 'bag', DEFAULT_TOPICS,
+                      offered_qos=lambda topic: offered.append(topic) or (), clock_ns=lambda: 123)
+    injection = TS.types[STEP_INJECTION_SET_TYPE](header=header(0, 0, ''), injections=[], source='manual')
+    bag.write('/step_injection', bytes(TS.serialize_cdr(injection, STEP_INJECTION_SET_TYPE)))
+    for k in list(range(0, 100)) + list(range(103, 200)):
+        bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(k), TRACKING_ERROR_TYPE)))
+    summary = bag.close()
+    assert summary is bag.close()                              # idempotent
+    # asked once per topic: at its first message, or at the end for topics without any
+    assert offered[:2] == ['/step_injection', '/tracking_error']
+    assert sorted(offered) == sorted(spec.name for spec in DEFAULT_TOPICS)
+    lines = summary.lines()
+    assert lines[0] == '/tracking_error: recorded 197 of 200 published (steps 0..199, 3 missing)'
+    assert '/step_injection: recorded 1 message' in lines
+    assert lines[-1].endswith('198 messages on 6 topics, 3 missing')
+    trace = read_tracking_error(tmp_path / 'bag')
+    assert trace.step.tolist() == list(range(0, 100)) + list(range(103, 200))
+    text = (tmp_path / 'bag' / 'metadata.yaml').read_text()
+    assert 'version: 9' in text and 'storage_identifier: mcap' in text
+    assert text.count('name: /') == 6                          # topics without messages are listed too
+    with pytest.raises(RecordingError):
+        bag.write('/tracking_error', b'')
+
+
+def test_recorder_stamps_messages_without_header_at_the_latest_stamp(tmp_path):
+    from rosbags.highlevel import AnyReader
+    bag = BagRecorder(tmp_path / 'bag', parse_topics(['/tracking_error', '/chatter:std_msgs/msg/String']),
+                      clock_ns=lambda: 777)
+    chatter = bytes(TS.serialize_cdr(TS.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
+    bag.write('/chatter', chatter)                                   # before any stamp: the clock
+    bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(2500), TRACKING_ERROR_TYPE)))
+    bag.write('/chatter', chatter)                                   # after: the latest stamp
+    bag.close()
+    with AnyReader([tmp_path / 'bag']) as reader:
+        stamps = [(c.topic, t) for c, t, _ in reader.messages()]
+    assert stamps == [('/chatter', 777), ('/tracking_error', 2_500_000_000), ('/chatter', 2_500_000_000)]
+
+
+def test_output_must_not_exist(tmp_path):
+    (tmp_path / 'bag').mkdir()
+    with pytest.raises(RecordingError) as info:
+        BagRecorder(tmp_path / 'bag', DEFAULT_TOPICS)
+    assert 'exists already' in str(info.value) and '\n' not in str(info.value)
