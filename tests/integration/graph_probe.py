@@ -14,7 +14,7 @@ from qg_processes import wait_until
 
 
 class GraphProbe:
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, subscribe_step_injection: bool = False) -> None:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('graph_probe', context=self.context)
@@ -25,6 +25,10 @@ class GraphProbe:
             TrackingError, TRACKING_ERROR_TOPIC, self._on_error, loop_qos(10000))
         self.injection_pub = self.node.create_publisher(StepInjectionSet, STEP_INJECTION_TOPIC,
                                                         latched_qos())
+        self.step_injections = []
+        if subscribe_step_injection:
+            self.node.create_subscription(StepInjectionSet, STEP_INJECTION_TOPIC,
+                                          self.step_injections.append, latched_qos())
 
     def _on_error(self, msg: TrackingError) -> None:
         self.errors[msg.step] = msg
@@ -37,6 +41,22 @@ class GraphProbe:
 
     def wait_for_controller(self, timeout: float = 30.0) -> bool:
         return self.spin_until(lambda: self.error_sub.get_publisher_count() > 0, timeout)
+
+    def controller_parameters(self, names, timeout: float = 10.0) -> dict:
+        """The controller's current values of ``names`` (as ``ros2 param get`` would)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        client = self.node.create_client(GetParameters, '/controller/get_parameters')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                return {}
+            future = client.call_async(GetParameters.Request(names=list(names)))
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            if not future.done():
+                return {}
+            return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+        finally:
+            self.node.destroy_client(client)
 
     def close(self) -> None:
         self.node.destroy_node()

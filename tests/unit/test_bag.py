@@ -8,8 +8,9 @@ from typing import Optional
 
 import numpy as np
 import pytest
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 
+from bag_helpers import write_bag
 from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
 from qg_tuner.bag_types import (ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir,
                                 qg_typestore)
@@ -30,18 +31,6 @@ def tracking_error(k: int, mode: str = 'conventional', error_m: Optional[float] 
         current_step_injection_a=0.5 if k % 3 == 0 else 0.0, current_total_a=0.09 * k + 0.25,
         current_limited=(k % 5 == 0), time_since_reversal_s=1e-3 * (k % 100),
         reversal_direction=(-1, 0, 1)[k % 3], mode=mode)
-
-
-def write_bag(path: Path, messages, topic: str = '/tracking_error', msgtype: str = TRACKING_ERROR_TYPE,
-              storage: StoragePlugin = StoragePlugin.MCAP, extra_topics=()) -> Path:
-    ts = qg_typestore()
-    with Writer(path, version=9, storage_plugin=storage) as writer:
-        connection = writer.add_connection(topic, msgtype, typestore=ts)
-        for name, extra_type in extra_topics:
-            writer.add_connection(name, extra_type, typestore=ts)
-        for k, msg in enumerate(messages):
-            writer.write(connection, 1_000_000 * k, ts.serialize_cdr(msg, msgtype))
-    return path
 
 
 def assert_one_line(exc: BaseException, *words: str) -> None:

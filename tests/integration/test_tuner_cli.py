@@ -1,0 +1,121 @@
+"""The tuner command on bags from another writer, on bad bags, and live to a running controller."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytest.importorskip('rclpy')
+
+from bag_helpers import tracking_error_messages, write_bag  # noqa: E402
+from graph_probe import GraphProbe  # noqa: E402
+from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_controller.design import design_from_scenario  # noqa: E402
+from qg_plant_sim.scenario import load_scenario  # noqa: E402
+from qg_processes import ros_params  # noqa: E402
+from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
+from qg_tuner.tuning import tune_trace  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope='module')
+def conventional(scenario):
+    return simulate(scenario, 'conventional')
+
+
+@pytest.fixture
+def good_bag(tmp_path, scenario, conventional):
+    """e_c of the conventional compensation, written by rosbags' Writer (not by qg's recorder)."""
+    return write_bag(tmp_path / 'conventional', tracking_error_messages(
+        conventional, 'conventional', scenario.sample_period_s))
+
+
+def tune(args, env=None, tmp_path=None):
+    return subprocess.run([sys.executable, '-m', 'qg_tuner.cli', *map(str, args)], env=env,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True,
+                          timeout=120, cwd=tmp_path)
+
+
+def test_tunes_a_bag_from_another_writer(tmp_path, good_bag, scenario, conventional):
+    out = tmp_path / 'step.yaml'
+    result = tune([good_bag, '--output', out, '--dry-run'], tmp_path=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert 'dry run: nothing published' in result.stdout
+    params = yaml.safe_load(out.read_text())['controller']['ros__parameters']
+    expected = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
+                          design_from_scenario(scenario), scenario.nominal_model,
+                          scenario.sample_period_s, t=conventional['t'],
+                          noise_floor_m=scenario.plant.encoder_resolution_m)
+    assert params['mode'] == 'proposed'
+    for direction, name in ((1, 'to_positive'), (-1, 'to_negative')):
+        assert params['step_injection'][name]['tau_s'] == expected[direction].tau_s
+        assert params['step_injection'][name]['g_s_a'] == expected[direction].g_s_a
+
+
+def bad_bags(tmp_path: Path, good_bag: Path, scenario, conventional) -> dict:
+    bags = {}
+    mcap = next(good_bag.glob('*.mcap'))
+    truncated = tmp_path / 'truncated'
+    truncated.mkdir()
+    data = mcap.read_bytes()
+    (truncated / 'cut.mcap').write_bytes(data[:len(data) // 2])
+    bags['truncated'] = truncated / 'cut.mcap'
+    bags['not a bag'] = tmp_path / 'notes.txt'
+    bags['not a bag'].write_text('this is not a bag\n')
+    bags['no /tracking_error'] = write_bag(tmp_path / 'other', [], topic='/encoder',
+                                           msgtype=ENCODER_SAMPLE_TYPE)
+    head = {k: v[:400] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    bags['no reversal'] = write_bag(tmp_path / 'short', tracking_error_messages(
+        head, 'conventional', scenario.sample_period_s))
+    nan = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in conventional.items()}
+    nan['e'][700] = np.nan
+    bags['NaN'] = write_bag(tmp_path / 'nan', tracking_error_messages(
+        nan, 'conventional', scenario.sample_period_s))
+    return bags
+
+
+def test_bad_bags_give_one_line_and_publish_nothing(tmp_path, good_bag, scenario, conventional,
+                                                    ros_processes):
+    probe = GraphProbe(ros_processes.domain_id, subscribe_step_injection=True)
+    try:
+        for name, bag in bad_bags(tmp_path, good_bag, scenario, conventional).items():
+            result = tune([bag, '--output', tmp_path / 'out.yaml', '--wait-s', '1'],
+                          env=ros_processes.env, tmp_path=tmp_path)
+            assert result.returncode == 2, (name, result.stdout, result.stderr)
+            lines = result.stderr.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith('error: '), (name, result.stderr)
+            assert 'Traceback' not in result.stderr + result.stdout
+            assert not (tmp_path / 'out.yaml').exists(), name
+        probe.spin_until(lambda: False, timeout=1.0)
+        assert probe.step_injections == []
+    finally:
+        probe.close()
+
+
+def test_publishes_to_a_running_controller(tmp_path, good_bag, ros_processes):
+    controller = ros_processes.start('qg_controller.node', *ros_params(mode='proposed'))
+    probe = GraphProbe(ros_processes.domain_id)
+    try:
+        assert probe.wait_for_controller(), controller.log()
+        result = tune([good_bag, '--output', tmp_path / 'step.yaml', '--require-subscriber',
+                       '--wait-s', '20'], env=ros_processes.env, tmp_path=tmp_path)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert 'published on /step_injection' in result.stdout
+        params = yaml.safe_load((tmp_path / 'step.yaml').read_text())['controller'][
+            'ros__parameters']['step_injection']
+        names = {f'step_injection.{d}.{f}': params[d][f]
+                 for d in ('to_positive', 'to_negative') for f in ('tau_s', 'g_s_a')}
+        assert probe.spin_until(lambda: probe.controller_parameters(list(names)) == names,
+                                timeout=20.0), probe.controller_parameters(list(names))
+    finally:
+        probe.close()
+    assert controller.alive()
