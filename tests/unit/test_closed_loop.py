@@ -6,7 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
 from qg_controller.closed_loop import simulate
 from qg_controller.friction_table import FrictionTable
 from qg_controller.step_injection import StepInjection, StepInjectionSet
@@ -43,11 +42,6 @@ class ExactZohPlant:
         if self._res is None:
             return self._x
         return round(self._x / self._res) * self._res
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
 
 
 def test_perfect_tracking_without_quantization(scenario):

@@ -7,26 +7,11 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from qg_plant_sim.scenario import NominalModel, load_scenario
+from qg_plant_sim.scenario import NominalModel
 from qg_controller.design import (DesignError, closed_loop_characteristic_polynomial,
-                                  design_from_scenario, design_pid, discrete_feedback_tf,
+                                  design_pid, discrete_feedback_tf,
                                   feedback_tf, nominal_plant_tf, sensitivity_times_plant_tf)
 from qg_controller.feedback import DiscreteFilter, FilterError, pid_filter
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
-
-
-@pytest.fixture(scope='module')
-def model(scenario):
-    return scenario.nominal_model
-
-
-@pytest.fixture(scope='module')
-def design(scenario):
-    return design_from_scenario(scenario)
 
 
 def _constants(model):

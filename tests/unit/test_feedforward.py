@@ -5,14 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
 from qg_controller.feedforward import MultirateFeedforward, zoh_state_space
 from qg_controller.reference import from_scenario as reference_from_scenario
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
 
 
 @pytest.fixture(scope='module')

@@ -21,11 +21,6 @@ def branch(d, fp=FRICTION):
 
 
 @pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
-
-
-@pytest.fixture(scope='module')
 def table(scenario):
     return from_scenario(scenario)
 

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
 from qg_controller.design import design_from_scenario
 from qg_controller.feedback import pid_filter
 from qg_controller.friction_table import FrictionTable
@@ -14,11 +13,6 @@ from qg_controller.step_injection import (StepInjection, StepInjectionError, Ste
                                           validate_step_injection)
 
 TS = 1e-3
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
 
 
 def _run(controller, positions, start=0):

@@ -5,28 +5,12 @@ import pytest
 import control
 from scipy.linalg import expm
 
-from qg_plant_sim.scenario import load_scenario
-from qg_controller.design import design_from_scenario, sensitivity_times_plant_tf
+from qg_controller.design import sensitivity_times_plant_tf
 from qg_controller.feedback import pid_filter
 from qg_tuner.step_response import (StepResponseError, continuous_model_tf,
                                     continuous_unit_step_error, unit_step_error)
 
 N = 400
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
-
-
-@pytest.fixture(scope='module')
-def design(scenario):
-    return design_from_scenario(scenario)
-
-
-@pytest.fixture(scope='module')
-def model(scenario):
-    return scenario.nominal_model
 
 
 @pytest.fixture(scope='module')

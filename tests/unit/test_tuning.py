@@ -5,9 +5,7 @@ traces, and the result on the real closed loop."""
 import numpy as np
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
 from qg_controller.closed_loop import simulate
-from qg_controller.design import design_from_scenario
 from qg_controller.step_injection import StepInjectionSet
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import (RELAXATIONS, TuningError, predict_error, reversal_features,
@@ -18,21 +16,6 @@ N = 300                  # samples per synthetic window
 K_Q, K_S0, K_Z = 10, 14, 40
 GLITCH_M = 700e-9
 G_S0 = 0.15
-
-
-@pytest.fixture(scope='module')
-def scenario():
-    return load_scenario()
-
-
-@pytest.fixture(scope='module')
-def design(scenario):
-    return design_from_scenario(scenario)
-
-
-@pytest.fixture(scope='module')
-def model(scenario):
-    return scenario.nominal_model
 
 
 @pytest.fixture(scope='module')

@@ -231,6 +231,17 @@ def _messages(reader: AnyReader, connections: List[Connection], path: Path) -> I
         raise _open_error(path, exc) from None
 
 
+def _decoded(reader: AnyReader, connections: List[Connection], path: Path, store: Typestore,
+             msgtype: str, topic: str) -> Iterator[object]:
+    """The messages of ``connections``, decoded; a message that does not decode is a BagError."""
+    for index, raw in _messages(reader, connections, path):
+        try:
+            yield store.deserialize_cdr(raw, msgtype)
+        except Exception as exc:  # noqa: BLE001 - any decoding failure is a corrupt message
+            raise BagError(f'{path}: message {index} of {topic} cannot be decoded '
+                           f'({_one_line(exc) or type(exc).__name__})') from None
+
+
 def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> TrackingErrorTrace:
     """The ``qg_msgs/TrackingError`` samples of ``topic`` in the bag at ``path``.
 
@@ -248,12 +259,7 @@ def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> Tr
         store = _typestore_for(reader, connections, path)
         columns: Dict[str, list] = {name: [] for name in (
             'step', 't_s', *_FLOAT_FIELDS, 'current_limited', 'reversal_direction', 'mode')}
-        for index, raw in _messages(reader, connections, path):
-            try:
-                msg = store.deserialize_cdr(raw, TRACKING_ERROR_TYPE)
-            except Exception as exc:  # noqa: BLE001 - any decoding failure is a corrupt message
-                raise BagError(f'{path}: message {index} of {topic} cannot be decoded '
-                               f'({_one_line(exc) or type(exc).__name__})') from None
+        for msg in _decoded(reader, connections, path, store, TRACKING_ERROR_TYPE, topic):
             try:
                 stamp = msg.header.stamp
                 columns['step'].append(int(msg.step))
@@ -328,12 +334,7 @@ def read_plant_diagnostics(path: PathLike,
         store = (reader.typestore if PLANT_DIAGNOSTICS_TYPE in reader.typestore.fielddefs
                  else _default_typestore())
         steps, starts, currents, sub_t, sub_f = [], [], [], [], []
-        for index, raw in _messages(reader, connections, path):
-            try:
-                msg = store.deserialize_cdr(raw, PLANT_DIAGNOSTICS_TYPE)
-            except Exception as exc:  # noqa: BLE001 - any decoding failure is a corrupt message
-                raise BagError(f'{path}: message {index} of {topic} cannot be decoded '
-                               f'({_one_line(exc) or type(exc).__name__})') from None
+        for msg in _decoded(reader, connections, path, store, PLANT_DIAGNOSTICS_TYPE, topic):
             t0 = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9
             friction = np.asarray(msg.friction_torque_nm, dtype=float)
             steps.append(int(msg.step))
