@@ -17,6 +17,18 @@ Conventions
 * Branch after a reversal from the rolling region to +x, at displacement d >= 0
   from the reversal: T = -Tc + 2 Tc shape(d / d_pr).
 * Virgin curve (Masing: branch = 2 F0(d / 2)): F0(delta) = Tc shape(2 delta / d_pr).
+
+Direction-dependent Tc (a plant variant, DirectionalRollingFriction): +Tc_pos while rolling
+in +x, -Tc_neg while rolling in -x. Masing's rules keep every branch the doubled virgin curve,
+so the branch from a reversal in the rolling region spans the whole Tc_pos + Tc_neg over the
+pre-rolling width: from -Tc_neg to +Tc_pos, T = -Tc_neg + (Tc_pos + Tc_neg) shape(d / d_pr),
+and from +Tc_pos to -Tc_neg its mirror. That is exactly the symmetric model with the mean
+Tc_m = (Tc_pos + Tc_neg) / 2 plus the constant T_b = (Tc_pos - Tc_neg) / 2: in the
+Maxwell-slip picture, each element's slip window [-delta_i, delta_i] shifted by the same
+fraction of its width. Nested reversals inside pre-rolling therefore close their loops and
+wipe out exactly as in the symmetric model, with no jump. Physically T_b is a force of
+constant sign on the table whatever its motion: the weight component of an inclined axis, the
+pull of a cable carrier or a bellows cover, an asymmetric preload of the guide blocks.
 """
 
 from __future__ import annotations
@@ -30,6 +42,8 @@ __all__ = [
     'reversal_branch_torque_nm',
     'virgin_curve_torque_nm',
     'RollingFriction',
+    'directional_branch_torque_nm',
+    'DirectionalRollingFriction',
 ]
 
 def _check_params(coulomb_torque_nm: float, pre_rolling_displacement_m: float,
@@ -221,3 +235,122 @@ class RollingFriction:
         return (f'RollingFriction(Tc={self._coulomb!r} Nm, d_pr={self._width!r} m, '
                 f'n={self._exponent!r}, direction={self.direction}, x={self._position!r} m, '
                 f'T={self._torque!r} Nm, turning_points={len(self._stack) // 2})')
+
+
+def directional_branch_torque_nm(displacement_m: Union[float, np.ndarray], direction: int,
+                                 coulomb_torque_positive_nm: float,
+                                 coulomb_torque_negative_nm: float,
+                                 pre_rolling_displacement_m: float,
+                                 shape_exponent: float) -> Union[float, np.ndarray]:
+    """Friction [N m] after a reversal from the rolling region, direction-dependent Tc.
+
+    direction +1: from -Tc_neg (rolling in -x) to +Tc_pos, T = -Tc_neg + (Tc_pos + Tc_neg)
+    shape(d / d_pr); direction -1: from +Tc_pos to -Tc_neg, T = Tc_pos - (Tc_pos + Tc_neg)
+    shape(d / d_pr). ``displacement_m`` [m] >= 0 from the reversal, float or numpy array.
+    """
+    if direction not in (1, -1):
+        raise ValueError(f'direction must be +1 or -1, got {direction!r}')
+    if not (coulomb_torque_positive_nm >= 0.0 and coulomb_torque_negative_nm >= 0.0):
+        raise ValueError('coulomb_torque_positive_nm and coulomb_torque_negative_nm must be >= 0')
+    span = coulomb_torque_positive_nm + coulomb_torque_negative_nm
+    _check_params(0.5 * span, pre_rolling_displacement_m, shape_exponent)
+    shape = shape_function(displacement_m / pre_rolling_displacement_m, shape_exponent)
+    if direction > 0:
+        return -coulomb_torque_negative_nm + span * shape
+    return coulomb_torque_positive_nm - span * shape
+
+
+class DirectionalRollingFriction:
+    """Rolling friction with a direction-dependent Tc: +Tc_pos rolling in +x, -Tc_neg in -x.
+
+    Exactly RollingFriction with the mean Tc_m = (Tc_pos + Tc_neg) / 2 plus the constant
+    T_b = (Tc_pos - Tc_neg) / 2 (module docstring), so it has the same state, memory of
+    reversals and O(1) cost; with Tc_pos = Tc_neg it is RollingFriction plus 0.0. Same
+    interface as RollingFriction (torque_at, is_rolling, direction, torque_nm, ...);
+    coulomb_torque_nm is the mean Tc_m and ``symmetric`` the RollingFriction inside.
+    """
+
+    __slots__ = ('_symmetric', '_bias', '_positive', '_negative')
+
+    def __init__(self, coulomb_torque_positive_nm: float, coulomb_torque_negative_nm: float,
+                 pre_rolling_displacement_m: float, shape_exponent: float,
+                 initial_position_m: float = 0.0, initial_direction: int = -1) -> None:
+        if not (coulomb_torque_positive_nm >= 0.0 and coulomb_torque_negative_nm >= 0.0):
+            raise ValueError('coulomb_torque_positive_nm and coulomb_torque_negative_nm must '
+                             f'be >= 0, got {coulomb_torque_positive_nm!r}, '
+                             f'{coulomb_torque_negative_nm!r}')
+        self._positive = float(coulomb_torque_positive_nm)
+        self._negative = float(coulomb_torque_negative_nm)
+        self._bias = 0.5 * (self._positive - self._negative)
+        self._symmetric = RollingFriction(0.5 * (self._positive + self._negative),
+                                          pre_rolling_displacement_m, shape_exponent,
+                                          initial_position_m, initial_direction)
+
+    def torque_at(self, position_m: float) -> float:
+        """Move to ``position_m`` [m] and return the friction torque there [N m]."""
+        return self._symmetric.torque_at(position_m) + self._bias
+
+    def rolling_torque_nm(self, direction: float) -> float:
+        """The saturated friction while rolling in ``direction`` (+1: Tc_pos, -1: -Tc_neg)."""
+        return self._positive if direction > 0 else -self._negative
+
+    @property
+    def symmetric(self) -> RollingFriction:
+        return self._symmetric
+
+    @property
+    def bias_torque_nm(self) -> float:
+        """T_b = (Tc_pos - Tc_neg) / 2 [N m]."""
+        return self._bias
+
+    @property
+    def is_rolling(self) -> bool:
+        return self._symmetric.is_rolling
+
+    @property
+    def direction(self) -> int:
+        return self._symmetric.direction
+
+    @property
+    def torque_nm(self) -> float:
+        return self._symmetric.torque_nm + self._bias
+
+    @property
+    def position_m(self) -> float:
+        return self._symmetric.position_m
+
+    @property
+    def coulomb_torque_nm(self) -> float:
+        """The mean Tc_m [N m]."""
+        return self._symmetric.coulomb_torque_nm
+
+    @property
+    def coulomb_torque_positive_nm(self) -> float:
+        return self._positive
+
+    @property
+    def coulomb_torque_negative_nm(self) -> float:
+        return self._negative
+
+    @property
+    def pre_rolling_displacement_m(self) -> float:
+        return self._symmetric.pre_rolling_displacement_m
+
+    @property
+    def shape_exponent(self) -> float:
+        return self._symmetric.shape_exponent
+
+    @property
+    def turning_points(self) -> Tuple[Tuple[float, float], ...]:
+        """((x_j [m], T_j [N m]), ...) with the torques including T_b."""
+        return tuple((x, t + self._bias) for x, t in self._symmetric.turning_points)
+
+    def copy(self) -> 'DirectionalRollingFriction':
+        other = DirectionalRollingFriction.__new__(DirectionalRollingFriction)
+        other._positive, other._negative, other._bias = self._positive, self._negative, self._bias
+        other._symmetric = self._symmetric.copy()
+        return other
+
+    def __repr__(self) -> str:
+        return (f'DirectionalRollingFriction(Tc_pos={self._positive!r} Nm, '
+                f'Tc_neg={self._negative!r} Nm, inner={self._symmetric!r})')

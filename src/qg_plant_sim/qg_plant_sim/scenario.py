@@ -5,6 +5,20 @@ physical constant of a run once: the nominal model P_n used for design, the
 nominal rolling-friction model, the simulated plant (which may differ from the
 nominal model), the controller settings and the reference. Units are in the key
 names (``_m``, ``_s``, ``_a``, ``_nm``).
+
+The ``plant`` section describes the simulated stage only; ``nominal_model`` and
+``friction_model`` stay the controller's (and tuner's) design model. Besides
+overriding R, K_T, J, D and the friction of the rigid plant, it can select plant
+variants (see qg_plant_sim.plant_variants and the scenario files' comments):
+
+* ``two_inertia``: motor and table coupled by the ball-screw stiffness (a mapping,
+  see TwoInertiaParams); the linear encoder reads the table;
+* ``friction: coulomb_torque_positive_nm / coulomb_torque_negative_nm``:
+  direction-dependent Tc (instead of ``coulomb_torque_nm``);
+* ``current_loop_time_constant_s``: first-order lag of the current loop;
+* ``encoder_noise_std_m``, ``encoder_noise_seed``: Gaussian encoder noise.
+
+Every one defaults to the rigid plant of eq. (1) with the behaviour of before.
 """
 
 from __future__ import annotations
@@ -13,12 +27,12 @@ import math
 import os
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Mapping, Optional, Union
+from typing import Any, Mapping, Optional, Tuple, Union
 
 import yaml
 
 __all__ = [
-    'ScenarioError', 'NominalModel', 'FrictionParams', 'PlantParams',
+    'ScenarioError', 'NominalModel', 'FrictionParams', 'TwoInertiaParams', 'PlantParams',
     'ControllerParams', 'ReferenceParams', 'Scenario', 'load_scenario',
     'default_scenario_path', 'scenario_directory',
 ]
@@ -40,11 +54,69 @@ class NominalModel:
 
 @dataclass(frozen=True)
 class FrictionParams:
-    """Rolling friction: Tc in the rolling region, pre-rolling width and shape."""
+    """Rolling friction: Tc in the rolling region, pre-rolling width and shape.
+
+    coulomb_torque_positive_nm / coulomb_torque_negative_nm (plant only; None: both equal
+    coulomb_torque_nm): a direction-dependent Tc, +Tc_pos rolling in +x and -Tc_neg rolling in
+    -x. coulomb_torque_nm is then their mean (the symmetric, hysteretic part; see
+    qg_plant_sim.friction.DirectionalRollingFriction).
+    """
 
     coulomb_torque_nm: float
     pre_rolling_displacement_m: float
     shape_exponent: float
+    coulomb_torque_positive_nm: Optional[float] = None
+    coulomb_torque_negative_nm: Optional[float] = None
+
+    @property
+    def is_direction_dependent(self) -> bool:
+        return (self.coulomb_torque_positive_nm is not None
+                and self.coulomb_torque_negative_nm is not None
+                and self.coulomb_torque_positive_nm != self.coulomb_torque_negative_nm)
+
+    @property
+    def tc_positive_nm(self) -> float:
+        """Tc_pos [N m]: the friction while rolling in +x."""
+        return (self.coulomb_torque_nm if self.coulomb_torque_positive_nm is None
+                else self.coulomb_torque_positive_nm)
+
+    @property
+    def tc_negative_nm(self) -> float:
+        """Tc_neg [N m] >= 0: the friction is -Tc_neg while rolling in -x."""
+        return (self.coulomb_torque_nm if self.coulomb_torque_negative_nm is None
+                else self.coulomb_torque_negative_nm)
+
+
+@dataclass(frozen=True)
+class TwoInertiaParams:
+    """Two-inertia stage (ref. [11]): motor side and table side coupled by the ball screw.
+
+    All at the motor shaft (rad, N m): motor_inertia_kgm2 J_m (rotor, coupling, screw),
+    table_inertia_kgm2 J_t (table mass M as M R^2), stiffness_nm_per_rad k and
+    damping_nms_per_rad c of the screw / nut / support-bearing chain, motor_viscosity and
+    table_viscosity (D_m, D_t, adding to the plant's total D), and
+    motor_side_friction_fraction in [0, 1]: the part of the rolling friction acting on the
+    motor side (support bearings); the rest (ball-screw nut and linear guides) acts on the table.
+    """
+
+    motor_inertia_kgm2: float
+    table_inertia_kgm2: float
+    stiffness_nm_per_rad: float
+    damping_nms_per_rad: float
+    motor_viscosity_nms_per_rad: float
+    table_viscosity_nms_per_rad: float
+    motor_side_friction_fraction: float = 0.0
+
+    @property
+    def anti_resonance_rad_s(self) -> float:
+        """w_ar = sqrt(k / J_t) [rad/s] (undamped): the zero of motor torque -> motor angle."""
+        return math.sqrt(self.stiffness_nm_per_rad / self.table_inertia_kgm2)
+
+    @property
+    def resonance_rad_s(self) -> float:
+        """w_r = sqrt(k (J_m + J_t) / (J_m J_t)) [rad/s] (undamped): the pole pair."""
+        jm, jt = self.motor_inertia_kgm2, self.table_inertia_kgm2
+        return math.sqrt(self.stiffness_nm_per_rad * (jm + jt) / (jm * jt))
 
 
 @dataclass(frozen=True)
@@ -60,6 +132,25 @@ class PlantParams:
     encoder_resolution_m: float
     initial_position_m: float
     initial_friction_direction: int
+    two_inertia: Optional[TwoInertiaParams] = None   # None: the rigid stage of eq. (1)
+    current_loop_time_constant_s: float = 0.0        # 0: torque = K_T i at once (the paper)
+    encoder_noise_std_m: float = 0.0                 # 0: no noise
+    encoder_noise_seed: int = 0
+
+    @property
+    def variants(self) -> Tuple[str, ...]:
+        """The structural plant variants in use (empty: the rigid plant of eq. (1), the
+        simulator of before). Parameter changes (J, D, Tc, shape) are not listed."""
+        names = []
+        if self.two_inertia is not None:
+            names.append('two_inertia')
+        if self.friction.is_direction_dependent:
+            names.append('direction_dependent_tc')
+        if self.current_loop_time_constant_s > 0.0:
+            names.append('current_loop_lag')
+        if self.encoder_noise_std_m > 0.0:
+            names.append('encoder_noise')
+        return tuple(names)
 
 
 @dataclass(frozen=True)
@@ -163,21 +254,153 @@ def _integer(section: Mapping[str, Any], key: str, where: str, *, default: Optio
     return value
 
 
+_DIRECTIONAL_KEYS = ('coulomb_torque_positive_nm', 'coulomb_torque_negative_nm')
+_FRICTION_KEYS = ('coulomb_torque_nm', 'pre_rolling_displacement_m', 'shape_exponent')
+_PLANT_KEYS = tuple(f.name for f in fields(NominalModel)) + (
+    'friction', 'substeps_per_sample', 'encoder_resolution_m', 'initial_position_m',
+    'initial_friction_direction', 'two_inertia', 'current_loop_time_constant_s',
+    'encoder_noise_std_m', 'encoder_noise_seed')
+_TWO_INERTIA_KEYS = ('motor_inertia_kgm2', 'table_inertia_kgm2', 'stiffness_nm_per_rad',
+                     'damping_nms_per_rad', 'motor_viscosity_nms_per_rad',
+                     'table_viscosity_nms_per_rad', 'motor_side_friction_fraction')
+# Two values given for one quantity (e.g. the total inertia and J_m + J_t) must agree this well.
+_CONSISTENCY_RTOL = 1e-9
+
+
+def _check_keys(section: Mapping[str, Any], allowed: Tuple[str, ...], where: str) -> None:
+    """A misspelt key of a plant variant would silently select the nominal plant: refuse it."""
+    for key in section:
+        if key not in allowed:
+            raise ScenarioError(f'{where}: unknown key "{key}" (known: {", ".join(allowed)})')
+
+
 def _friction(section: Mapping[str, Any], where: str,
-              base: Optional[FrictionParams] = None) -> FrictionParams:
+              base: Optional[FrictionParams] = None, plant: bool = False) -> FrictionParams:
     def get(key: str, **kw: Any) -> float:
         default = getattr(base, key) if base is not None else None
         return _number(section, key, where, default=default, **kw)
 
+    directional = [key for key in _DIRECTIONAL_KEYS if key in section]
+    if directional and not plant:
+        raise ScenarioError(f'{where}: "{directional[0]}" is a plant variant only (the '
+                            'controller\'s friction model is odd-symmetric); put it in plant: friction')
+    if plant:
+        _check_keys(section, _FRICTION_KEYS + _DIRECTIONAL_KEYS, where)
+    positive = negative = None
+    if directional:
+        if len(directional) != 2:
+            raise ScenarioError(f'{where}: give both "coulomb_torque_positive_nm" and '
+                                '"coulomb_torque_negative_nm", or neither')
+        if 'coulomb_torque_nm' in section:
+            raise ScenarioError(f'{where}: give either "coulomb_torque_nm" or the pair '
+                                '"coulomb_torque_positive_nm" / "coulomb_torque_negative_nm"')
+        positive = _number(section, 'coulomb_torque_positive_nm', where, nonnegative=True)
+        negative = _number(section, 'coulomb_torque_negative_nm', where, nonnegative=True)
+        coulomb = 0.5 * (positive + negative)
+    else:
+        coulomb = get('coulomb_torque_nm', nonnegative=True)
+
     params = FrictionParams(
-        coulomb_torque_nm=get('coulomb_torque_nm', nonnegative=True),
+        coulomb_torque_nm=coulomb,
         pre_rolling_displacement_m=get('pre_rolling_displacement_m', positive=True),
         shape_exponent=get('shape_exponent', positive=True),
+        coulomb_torque_positive_nm=positive,
+        coulomb_torque_negative_nm=negative,
     )
     if params.shape_exponent < 1.0:
         # Below 1 the branch is convex: a negative density of slip elements, not physical.
         raise ScenarioError(f'{where}: "shape_exponent" must be >= 1, got {params.shape_exponent!r}')
     return params
+
+
+def _agrees(a: float, b: float) -> bool:
+    return abs(a - b) <= _CONSISTENCY_RTOL * max(abs(a), abs(b))
+
+
+def _two_inertia(plant_section: Mapping[str, Any], where: str, inertia_kgm2: float,
+                 viscosity_nms_per_rad: float) -> Tuple[Optional[TwoInertiaParams], float, float]:
+    """(two-inertia parameters or None, total inertia, total viscosity) of the plant section.
+
+    The plant's inertia_kgm2 / viscosity_nms_per_rad are the totals J_m + J_t and D_m + D_t:
+    left out, they follow from the two_inertia section; given, they must agree with it. Left
+    out, D_m and D_t split the total viscosity in proportion to the inertias (D_m / J_m =
+    D_t / J_t: the rigid-body mode then decays as D / J, as in eq. (1)).
+    """
+    section = plant_section.get('two_inertia')
+    if section is None:
+        return None, inertia_kgm2, viscosity_nms_per_rad
+    ti_where = f'{where}: two_inertia'
+    if not isinstance(section, Mapping):
+        raise ScenarioError(f'{where}: "two_inertia" must be a mapping (or null for the rigid stage)')
+    _check_keys(section, _TWO_INERTIA_KEYS, ti_where)
+    j_m = _number(section, 'motor_inertia_kgm2', ti_where, positive=True)
+    j_t = _number(section, 'table_inertia_kgm2', ti_where, positive=True)
+    k = _number(section, 'stiffness_nm_per_rad', ti_where, positive=True)
+    c = _number(section, 'damping_nms_per_rad', ti_where, default=0.0, nonnegative=True)
+    j_total = j_m + j_t
+    if 'inertia_kgm2' in plant_section and not _agrees(inertia_kgm2, j_total):
+        raise ScenarioError(f'{where}: "inertia_kgm2" {inertia_kgm2!r} must equal motor + table '
+                            f'inertia {j_total!r} of two_inertia, or be left out')
+    given = [key for key in ('motor_viscosity_nms_per_rad', 'table_viscosity_nms_per_rad')
+             if key in section]
+    if len(given) == 1:
+        raise ScenarioError(f'{ti_where}: give both "motor_viscosity_nms_per_rad" and '
+                            '"table_viscosity_nms_per_rad", or neither')
+    if given:
+        d_m = _number(section, 'motor_viscosity_nms_per_rad', ti_where, nonnegative=True)
+        d_t = _number(section, 'table_viscosity_nms_per_rad', ti_where, nonnegative=True)
+        d_total = d_m + d_t
+        if not d_total > 0.0:
+            raise ScenarioError(f'{ti_where}: motor + table viscosity must be > 0')
+        if 'viscosity_nms_per_rad' in plant_section and not _agrees(viscosity_nms_per_rad,
+                                                                    d_total):
+            raise ScenarioError(f'{where}: "viscosity_nms_per_rad" {viscosity_nms_per_rad!r} '
+                                f'must equal motor + table viscosity {d_total!r} of two_inertia, '
+                                'or be left out')
+    else:
+        d_total = viscosity_nms_per_rad
+        d_m, d_t = d_total * j_m / j_total, d_total * j_t / j_total
+    fraction = _number(section, 'motor_side_friction_fraction', ti_where, default=0.0,
+                       nonnegative=True)
+    if fraction > 1.0:
+        raise ScenarioError(f'{ti_where}: "motor_side_friction_fraction" must be in [0, 1], '
+                            f'got {fraction!r}')
+    params = TwoInertiaParams(
+        motor_inertia_kgm2=j_m, table_inertia_kgm2=j_t, stiffness_nm_per_rad=k,
+        damping_nms_per_rad=c, motor_viscosity_nms_per_rad=d_m, table_viscosity_nms_per_rad=d_t,
+        motor_side_friction_fraction=fraction)
+    return params, j_total, d_total
+
+
+def _plant(plant_section: Mapping[str, Any], where: str, nominal: NominalModel,
+           friction: FrictionParams) -> PlantParams:
+    _check_keys(plant_section, _PLANT_KEYS, where)
+    direction = _integer(plant_section, 'initial_friction_direction', where,
+                         default=-1, minimum=-1)
+    if direction not in (-1, 1):
+        raise ScenarioError(f'{where}: "initial_friction_direction" must be -1 or 1')
+    linear = {f.name: _number(plant_section, f.name, where, default=getattr(nominal, f.name),
+                              positive=True)
+              for f in fields(NominalModel)}
+    two_inertia, linear['inertia_kgm2'], linear['viscosity_nms_per_rad'] = _two_inertia(
+        plant_section, where, linear['inertia_kgm2'], linear['viscosity_nms_per_rad'])
+    return PlantParams(
+        **linear,
+        friction=_friction(_section(plant_section, 'friction', where),
+                           f'{where}: friction', base=friction, plant=True),
+        substeps_per_sample=_integer(plant_section, 'substeps_per_sample', where, default=100),
+        encoder_resolution_m=_number(plant_section, 'encoder_resolution_m', where,
+                                     default=1e-9, positive=True),
+        initial_position_m=_number(plant_section, 'initial_position_m', where, default=0.0),
+        initial_friction_direction=direction,
+        two_inertia=two_inertia,
+        current_loop_time_constant_s=_number(plant_section, 'current_loop_time_constant_s',
+                                             where, default=0.0, nonnegative=True),
+        encoder_noise_std_m=_number(plant_section, 'encoder_noise_std_m', where, default=0.0,
+                                    nonnegative=True),
+        encoder_noise_seed=_integer(plant_section, 'encoder_noise_seed', where, default=0,
+                                    minimum=0),
+    )
 
 
 def _from_mapping(data: Mapping[str, Any], where: str) -> Scenario:
@@ -188,24 +411,7 @@ def _from_mapping(data: Mapping[str, Any], where: str) -> Scenario:
     })
     friction = _friction(_section(data, 'friction_model', where), f'{where}: friction_model')
 
-    plant_section = _section(data, 'plant', where)
-    plant_where = f'{where}: plant'
-    direction = _integer(plant_section, 'initial_friction_direction', plant_where,
-                         default=-1, minimum=-1)
-    if direction not in (-1, 1):
-        raise ScenarioError(f'{plant_where}: "initial_friction_direction" must be -1 or 1')
-    plant = PlantParams(
-        **{f.name: _number(plant_section, f.name, plant_where,
-                           default=getattr(nominal, f.name), positive=True)
-           for f in fields(NominalModel)},
-        friction=_friction(_section(plant_section, 'friction', plant_where),
-                           f'{plant_where}: friction', base=friction),
-        substeps_per_sample=_integer(plant_section, 'substeps_per_sample', plant_where, default=100),
-        encoder_resolution_m=_number(plant_section, 'encoder_resolution_m', plant_where,
-                                     default=1e-9, positive=True),
-        initial_position_m=_number(plant_section, 'initial_position_m', plant_where, default=0.0),
-        initial_friction_direction=direction,
-    )
+    plant = _plant(_section(data, 'plant', where), f'{where}: plant', nominal, friction)
 
     ctrl_section = _section(data, 'controller', where)
     ctrl_where = f'{where}: controller'

@@ -41,6 +41,13 @@ class CaseTrace:
     substep_friction_a: Optional[np.ndarray] = None
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
 def _window(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
 
@@ -73,10 +80,7 @@ def error_figure(cases: Dict[str, CaseTrace], reversal_s: float, direction: int,
     ax_zoom.set_title('zoom on the compensated cases: quadrant glitch, then inverse response')
     ax_zoom.set_xlabel('time after the reversal of the reference τ [ms]')
     ax_full.legend(loc='best')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
@@ -119,10 +123,7 @@ def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
     ax_z.set_xlabel('time after the reversal of the reference τ [ms]')
     ax_f.legend(loc='best', fontsize=8)
     ax_d.legend(loc='best', fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
 
 
 def overview_figure(cases: Dict[str, CaseTrace], reversals_s: List[float], path: Path) -> Path:
@@ -141,7 +142,4 @@ def overview_figure(cases: Dict[str, CaseTrace], reversals_s: List[float], path:
     ax_e.set_ylabel('tracking error e [µm]')
     ax_e.set_xlabel('time t [s]')
     ax_e.legend(loc='best')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, path)
