@@ -49,7 +49,7 @@ class CosineReference:
     """r(t) = A (1 - cos 2 pi f t) over ``cycles`` periods, then held at r = 0."""
 
     __slots__ = ('amplitude_m', 'frequency_hz', 'cycles', 'duration_s', '_omega',
-                 '_reversals', '_start')
+                 '_start', '_last_index', '_last')
 
     def __init__(self, amplitude_m: float, frequency_hz: float, cycles: int) -> None:
         if not (math.isfinite(amplitude_m) and amplitude_m > 0.0):
@@ -64,11 +64,15 @@ class CosineReference:
         self.duration_s = self.cycles / self.frequency_hz
         self._omega = 2.0 * math.pi * self.frequency_hz
         self._start = Reversal(0.0, 0.0, +1, is_start=True)
-        self._reversals = tuple(
-            Reversal(m / (2.0 * self.frequency_hz),
-                     2.0 * self.amplitude_m if m % 2 else 0.0,
-                     -1 if m % 2 else +1)
-            for m in range(1, 2 * self.cycles))
+        # Reversals are made on demand (a long run has millions); the last one is kept.
+        self._last_index = 0
+        self._last = self._start
+
+    def _reversal(self, m: int) -> Reversal:
+        """The m-th reversal (m = 1 .. 2 cycles - 1): t = m / 2f, odd m at the top (to -x)."""
+        return Reversal(m / (2.0 * self.frequency_hz),
+                        2.0 * self.amplitude_m if m % 2 else 0.0,
+                        -1 if m % 2 else +1)
 
     def _moving(self, t: float) -> bool:
         return 0.0 <= t < self.duration_s
@@ -93,7 +97,7 @@ class CosineReference:
 
     def reversals(self) -> List[Reversal]:
         """The velocity reversals inside the run, in time order (the start anchor excluded)."""
-        return list(self._reversals)
+        return [self._reversal(m) for m in range(1, 2 * self.cycles)]
 
     @property
     def start(self) -> Reversal:
@@ -105,8 +109,10 @@ class CosineReference:
         m = int(math.floor(2.0 * self.frequency_hz * (t + _TIME_TOLERANCE_S)))
         if m < 1:
             return self._start
-        last = len(self._reversals)
-        return self._reversals[(m if m < last else last) - 1]
+        m = min(m, 2 * self.cycles - 1)
+        if m != self._last_index:
+            self._last_index, self._last = m, self._reversal(m)
+        return self._last
 
 
 def from_scenario(scenario: Scenario) -> CosineReference:
