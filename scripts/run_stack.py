@@ -76,8 +76,10 @@ class Monitor:
         from rosgraph_msgs.msg import Clock
 
         self.rclpy = rclpy
+        from rclpy.signals import SignalHandlerOptions
         self.context = rclpy.context.Context()
-        rclpy.init(context=self.context)
+        # run_stack handles SIGINT/SIGTERM itself (stop every node); rclpy must not take them.
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('run_stack', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -234,7 +236,9 @@ class Stack:
                '--scenario', str(self.scenario_path),
                '--output', str(self.out_dir / 'step_injection.yaml'),
                '--json', str(self.out_dir / 'tuning.json')]
-        cmd += ['--require-subscriber', '--wait-s', '20'] if publish else ['--dry-run']
+        # Live: the controller and the recorder both subscribe to /step_injection.
+        cmd += (['--require-subscriber', '--min-subscribers', '2', '--wait-s', '20'] if publish
+                else ['--dry-run'])
         result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, universal_newlines=True)
         for line in result.stdout.splitlines():
@@ -281,8 +285,15 @@ class Stack:
             self.monitor.spin(1.0)
 
     def close(self) -> None:
-        self.group.stop_all()
-        self.monitor.close()
+        # A second Ctrl-C must not leave nodes behind: stopping is not interrupted.
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN), signal.signal(signal.SIGTERM,
+                                                                                signal.SIG_IGN)
+        try:
+            self.group.stop_all()
+            self.monitor.close()
+        finally:
+            signal.signal(signal.SIGINT, previous[0])
+            signal.signal(signal.SIGTERM, previous[1])
 
 
 def evaluate(stack: Stack, tuning: List[dict]) -> dict:

@@ -10,7 +10,7 @@ of Fig. 8 (qg_tuner.tuning), prints a table, writes a ROS parameter file the con
 local), so a running controller applies it at once. ``--dry-run`` publishes nothing.
 
 Exit codes: 0 done; 2 a bad bag, scenario or option (one line on stderr, nothing published);
-4 ``--require-subscriber`` and no controller subscribed in time.
+4 ``--require-subscriber`` and fewer than ``--min-subscribers`` subscribed in time.
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def parameter_file_text(results: Dict[int, TuningResult], source: str) -> str:
 
 
 def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
-            require_subscriber: bool) -> int:
+            require_subscriber: bool, min_subscribers: int = 1) -> int:
     """Publish on /step_injection (transient local) and wait until it is acknowledged."""
     import rclpy
     from qg_msgs.msg import StepInjection, StepInjectionSet
@@ -124,16 +124,17 @@ def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
                 predicted_error_min_m=float(r.e_p_m.min()),
                 predicted_error_max_m=float(r.e_p_m.max())))
         deadline = time.monotonic() + wait_s
-        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        while pub.get_subscription_count() < min_subscribers and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
         subscribers = pub.get_subscription_count()
         pub.publish(msg)
-        if subscribers:
+        if subscribers >= min_subscribers:
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=max(wait_s, 1.0)))
             print(f'published on {STEP_INJECTION_TOPIC} to {subscribers} subscriber(s)')
             return 0
-        print(f'no subscriber on {STEP_INJECTION_TOPIC} within {wait_s:g} s: nothing applied '
-              f'live (load the parameter file instead)', file=sys.stderr)
+        print(f'{subscribers} of {min_subscribers} subscriber(s) on {STEP_INJECTION_TOPIC} within '
+              f'{wait_s:g} s: perhaps nothing applied live (load the parameter file instead)',
+              file=sys.stderr)
         return EXIT_NO_SUBSCRIBER if require_subscriber else 0
     finally:
         node.destroy_node()
@@ -163,7 +164,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--wait-s', type=float, default=5.0,
                    help='how long to wait for a controller to subscribe')
     p.add_argument('--require-subscriber', action='store_true',
-                   help='exit 4 when no controller subscribed in time')
+                   help='exit 4 when fewer than --min-subscribers subscribed in time')
+    p.add_argument('--min-subscribers', type=int, default=1,
+                   help='subscribers to wait for (a controller, and a recorder if one runs)')
     return p
 
 
@@ -196,7 +199,8 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     if args.dry_run:
         print('dry run: nothing published')
         sys.exit(0)
-    sys.exit(publish(results, source, args.wait_s, args.require_subscriber))
+    sys.exit(publish(results, source, args.wait_s, args.require_subscriber,
+                     max(1, args.min_subscribers)))
 
 
 if __name__ == '__main__':

@@ -11,8 +11,9 @@ Parameters (all read-only):
                        ``/name:pkg/msg/Type``; default: every topic of the graph.
   stop_after_messages  stop by itself after this many messages in all (0: never).
   duration_s           stop by itself after this long, wall clock [s] (0: never).
-  idle_timeout_s       stop by itself when nothing arrived for this long after the first
-                       message, wall clock [s] (0: never): the end of a run, all drained.
+  idle_timeout_s       stop by itself when, after the first message, every publisher of the
+                       recorded topics has gone and nothing arrived for this long, wall
+                       clock [s] (0: never): the end of a run, everything delivered.
 
 QoS: RELIABLE, KEEP_LAST 10000 (at 1 kHz, 10 s of backlog before anything is lost),
 VOLATILE; /step_injection TRANSIENT_LOCAL, so the last tuning result is recorded too.
@@ -128,8 +129,9 @@ class RecorderNode(Node):
             read_only=True, description='stop after this long, wall clock [s] (0: never)',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
         self.idle_timeout_s = self.declare_parameter('idle_timeout_s', 0.0, ParameterDescriptor(
-            read_only=True, description='stop when nothing arrived for this long after the first '
-                                        'message, wall clock [s] (0: never): the end of a run',
+            read_only=True, description='stop when, after the first message, every publisher has '
+                                        'gone and nothing arrived for this long, wall clock [s] '
+                                        '(0: never): the end of a run',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
         if not output:
             raise NodeConfigError('parameter output (the bag folder to create) is required')
@@ -209,9 +211,18 @@ class RecorderNode(Node):
         if self.stop_after_messages and self.bag.message_count >= self.stop_after_messages:
             return True
         if (self.idle_timeout_s and self._last_message_wall is not None
-                and time.monotonic() - self._last_message_wall >= self.idle_timeout_s):
+                and time.monotonic() - self._last_message_wall >= self.idle_timeout_s
+                and self._publishers_gone()):
             return True
         return self._deadline is not None and time.monotonic() >= self._deadline
+
+    def _publishers_gone(self) -> bool:
+        """Every publisher of the streamed topics has left. A publisher of this graph leaves only
+        once its subscribers acknowledged everything (node_support.wait_until_delivered), so the
+        bag then holds it all, retransmissions included (which can come seconds late)."""
+        return all(sub.get_publisher_count() == 0
+                   for name, sub in self._subscriptions_by_topic.items()
+                   if name not in self._latched_topics)
 
     def request_stop(self) -> None:
         self.stop_requested = True
