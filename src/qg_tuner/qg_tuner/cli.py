@@ -28,7 +28,7 @@ from qg_plant_sim.scenario import Scenario, ScenarioError, load_scenario
 
 from .bag import BagError, TrackingErrorTrace, read_tracking_error
 from .step_response import STEP_MODELS
-from .tuning import RELAXATIONS, TuningError, TuningResult, tune_trace
+from .tuning import RELAXATIONS, TuningError, TuningResult, fill_short_gaps, tune_trace
 
 __all__ = ['tune_bag', 'parameter_file_text', 'result_table', 'results_as_dicts', 'main']
 
@@ -40,20 +40,28 @@ EXIT_NO_SUBSCRIBER = 4
 def tune_bag(bag: Path, scenario: Scenario, *, topic: str = '/tracking_error',
              step_model: str = 'continuous', relaxation: str = 'cutoff',
              glitch_tolerance: float = 0.05, noise_floor_m: Optional[float] = None,
-             window_s: Optional[float] = None) -> Dict[int, TuningResult]:
+             window_s: Optional[float] = None, max_gap_samples: int = 3,
+             report=print) -> Dict[int, TuningResult]:
     """Read the bag's tracking error and tune every reversal direction it holds.
 
     noise_floor_m None: the scenario's encoder resolution (an error below one count is no
-    inverse response). Raises BagError or TuningError with one-line messages.
+    inverse response). Gaps of up to max_gap_samples missing steps (a real-time recording)
+    are filled by interpolation and reported. Raises BagError or TuningError (one line).
     """
     trace: TrackingErrorTrace = read_tracking_error(bag, topic)
     if trace.modes and set(trace.modes) != {'conventional'}:
         raise TuningError(f'{bag}: the tuner needs e_c of the conventional compensation, the bag '
                           f'holds mode(s) {", ".join(sorted(set(trace.modes)))}')
     floor = scenario.plant.encoder_resolution_m if noise_floor_m is None else noise_floor_m
-    return tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction,
+    dense = fill_short_gaps(trace.step, trace.time_since_reversal_s, trace.error_m,
+                            trace.reversal_direction, trace.t_s, scenario.sample_period_s,
+                            max_gap_samples)
+    if dense.n_filled or dense.n_gaps_left:
+        report(f'{dense.n_filled} missing sample(s) filled by interpolation; '
+               f'{dense.n_gaps_left} longer gap(s) left (their reversal windows are not used)')
+    return tune_trace(dense.tau, dense.e, dense.direction,
                       design_from_scenario(scenario), scenario.nominal_model,
-                      scenario.sample_period_s, t=trace.t_s, window_s=window_s,
+                      scenario.sample_period_s, t=dense.t, window_s=window_s,
                       step_model=step_model, relaxation=relaxation,
                       glitch_tolerance=glitch_tolerance, noise_floor_m=floor)
 
@@ -160,6 +168,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--noise-floor-m', type=float, default=None,
                    help='error that counts as none (default: the encoder resolution)')
     p.add_argument('--window-s', type=float, default=None, help='window after each reversal')
+    p.add_argument('--max-gap-samples', type=int, default=3,
+                   help='fill gaps of up to this many missing samples by interpolation')
     p.add_argument('--dry-run', action='store_true', help='publish nothing')
     p.add_argument('--wait-s', type=float, default=5.0,
                    help='how long to wait for a controller to subscribe')
@@ -181,7 +191,8 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
         scenario = load_scenario(args.scenario or None)
         results = tune_bag(args.bag, scenario, topic=args.topic, step_model=args.step_model,
                            relaxation=args.relaxation, glitch_tolerance=args.glitch_tolerance,
-                           noise_floor_m=args.noise_floor_m, window_s=args.window_s)
+                           noise_floor_m=args.noise_floor_m, window_s=args.window_s,
+                           max_gap_samples=max(0, args.max_gap_samples))
     except (BagError, TuningError, ScenarioError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)

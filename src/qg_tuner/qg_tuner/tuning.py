@@ -43,7 +43,7 @@ from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
 __all__ = ['TuningError', 'RELAXATIONS', 'ReversalFeatures', 'reversal_features',
            'predict_error', 'TuningResult', 'tune_direction', 'TraceWindows',
-           'split_reversals', 'tune_trace']
+           'split_reversals', 'tune_trace', 'FilledTrace', 'fill_short_gaps']
 
 RELAXATIONS = ('cutoff', 'inverse', 'glitch', 'none')
 
@@ -493,3 +493,54 @@ def tune_trace(tau: np.ndarray, e: np.ndarray, direction: np.ndarray, design: Pi
         except TuningError as exc:
             raise TuningError(f'direction {d:+d}: {exc}') from None
     return results
+
+
+@dataclass(frozen=True, eq=False)
+class FilledTrace:
+    """A trace on the dense step grid, short gaps filled (see fill_short_gaps)."""
+
+    tau: np.ndarray
+    e: np.ndarray
+    direction: np.ndarray
+    t: np.ndarray
+    n_filled: int
+    n_gaps_left: int
+
+
+def fill_short_gaps(step: np.ndarray, tau: np.ndarray, e: np.ndarray, direction: np.ndarray,
+                    t: np.ndarray, sample_period_s: float, max_gap: int = 3) -> FilledTrace:
+    """Fill gaps of at most ``max_gap`` missing steps by linear interpolation of e.
+
+    A real-time recording can miss a sample now and then (a controller that answered late);
+    without this, every reversal window with one missing sample would be left out. A gap is
+    filled only inside one reversal window (same direction on both sides, tau advancing by
+    exactly one Ts per missing step); longer gaps are left, and their windows stay incomplete.
+    Arrays per recorded sample; step: the control step k of each.
+    """
+    step = np.asarray(step, dtype=np.int64)
+    order = np.argsort(step, kind='stable')
+    step, tau, e, direction, t = (np.asarray(a)[order] for a in (step, tau, e, direction, t))
+    keep = np.concatenate(([True], np.diff(step) > 0))      # repeated steps: first one
+    step, tau, e, direction, t = (a[keep] for a in (step, tau, e, direction, t))
+    jumps = np.diff(step) - 1
+    fill_tau, fill_e, fill_dir, fill_t = [], [], [], []
+    n_left = 0
+    for i in np.flatnonzero(jumps > 0):
+        missing = int(jumps[i])
+        consistent = (direction[i] == direction[i + 1] and abs(
+            tau[i + 1] - tau[i] - (missing + 1) * sample_period_s) < 0.5 * sample_period_s)
+        if missing > max_gap or not consistent:
+            n_left += 1
+            continue
+        frac = np.arange(1, missing + 1) / (missing + 1)
+        fill_tau.append(tau[i] + frac * (tau[i + 1] - tau[i]))
+        fill_e.append(e[i] + frac * (e[i + 1] - e[i]))
+        fill_t.append(t[i] + frac * (t[i + 1] - t[i]))
+        fill_dir.append(np.full(missing, direction[i]))
+    if not fill_tau:
+        return FilledTrace(tau, e, direction, t, 0, n_left)
+    merged_t = np.concatenate([t] + fill_t)
+    order = np.argsort(merged_t, kind='stable')
+    return FilledTrace(np.concatenate([tau] + fill_tau)[order], np.concatenate([e] + fill_e)[order],
+                       np.concatenate([direction] + fill_dir)[order], merged_t[order],
+                       int(sum(a.size for a in fill_e)), n_left)
