@@ -403,7 +403,8 @@ def main(argv=None) -> int:
         stack.run_case('proposed', 'proposed', before_plant=lambda: stack.apply_tuned_step_live(tuning))
         summary = evaluate(stack, tuning)
         summary['wall_time_s'] = time.monotonic() - started
-        say('\nTuned step per reversal direction (the paper, Section V-A: 0.1379 A at 9 ms):')
+        say('\nTuned step per reversal direction (the paper: 0.1379 A at 9 ms in simulation, '
+            'Section V-A; 1.73 A at 5 ms on the real stage, Section V-B):')
         for row in summary['tuning']:
             say(f'  {"+ to -" if row["direction"] < 0 else "- to +"}: tau_s = '
                 f'{row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A, relaxed: '
