@@ -1,0 +1,103 @@
+"""Run a qg node with one proposed change applied at run time, to measure its gain (bench only).
+
+    python -m bench_whatif [--loop future|as-is] [--nice N] MODULE [node arguments ...]
+
+--loop future: ``qg_plant_sim.node_support.spin_until_done`` (the loop of every lockstep
+node: ``spin_once(timeout_sec=0.05)`` and ``rclpy.ok()`` once per event) replaced by one
+``spin_until_future_complete`` whose future a 50 ms wall timer completes once the node is
+done, so the executor stays in C++ between messages.
+--nice N: the process lowers its own priority first (os.nice), e.g. for the recorder, which
+has a 10 s backlog and takes what is waiting in bursts when it runs behind.
+--recorder-drain MS (qg_tuner.recorder only): the recorder's subscriptions are taken out of
+the executor (no event and no callback per message) and a timer every MS milliseconds takes
+and writes whatever is waiting (``RecorderNode._take_waiting``), as the bench's probe does.
+Nothing on disk is changed: the function is replaced in the imported module before the
+node's ``main`` runs. The bench uses this to show what a proposed fix would gain, before
+anyone makes it; it is not a way to run the project.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+
+def spin_until_done_future(node, executor, is_done) -> None:
+    import rclpy
+    from rclpy.task import Future
+
+    done = Future()
+
+    def check() -> None:
+        if is_done() and not done.done():
+            done.set_result(True)
+
+    timer = node.create_timer(0.05, check)
+    try:
+        while rclpy.ok() and not is_done():
+            executor.spin_until_future_complete(done, timeout_sec=1.0)
+    finally:
+        node.destroy_timer(timer)
+
+
+def drain_recorder_by_timer(period_ms: float) -> None:
+    """Patch RecorderNode: subscriptions invisible to the executor, a timer drains them."""
+    from qg_tuner import recorder as recorder_module
+    cls = recorder_module.RecorderNode
+    original_init, original_destroy = cls.__init__, cls.destroy_node
+
+    def __init__(self, *args, **kwargs) -> None:
+        original_init(self, *args, **kwargs)
+        self._bench_hidden_subscriptions = list(self._subscriptions)
+        self._subscriptions.clear()
+
+        def drain() -> None:
+            if not (self._closed or self._failed):
+                self._take_waiting(recorder_module.BATCH_LIMIT)
+        self.create_timer(period_ms * 1e-3, drain)
+
+    def destroy_node(self) -> None:
+        self._subscriptions.extend(getattr(self, '_bench_hidden_subscriptions', []))
+        return original_destroy(self)
+
+    cls.__init__ = __init__
+    cls.destroy_node = destroy_node
+
+
+def main() -> int:
+    argv = sys.argv[1:]
+    loop, nice, drain_ms = 'future', 0, None
+    while argv and argv[0].startswith('--'):
+        flag, value = argv[0], argv[1]
+        argv = argv[2:]
+        if flag == '--loop':
+            loop = value
+        elif flag == '--nice':
+            nice = int(value)
+        elif flag == '--recorder-drain':
+            drain_ms = float(value)
+        else:
+            print(f'unknown option {flag}', file=sys.stderr)
+            return 2
+    if not argv:
+        print(__doc__, file=sys.stderr)
+        return 2
+    module_name = argv[0]
+    sys.argv = [module_name] + argv[1:]
+    if nice:
+        os.nice(nice)
+    module = importlib.import_module(module_name)
+    if drain_ms:
+        drain_recorder_by_timer(drain_ms)
+    if loop == 'future':
+        import qg_plant_sim.node_support as node_support
+        node_support.spin_until_done = spin_until_done_future
+        if hasattr(module, 'spin_until_done'):      # imported by name (the plant node)
+            module.spin_until_done = spin_until_done_future
+    module.main()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
