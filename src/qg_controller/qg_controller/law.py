@@ -10,17 +10,27 @@ At sample k (t = k Ts), with the encoder position x_k [m]:
     u_step = -d g_s / 2 once tau = t - t_rev >= tau_s  injected step (mode 'proposed'; the
                                                         'square' waveform, see step_injection)
     u      = clip(u_ff + u_fb + u_fric + u_step, +-current_limit_a)
+    u      = 0 from the first sample with |e_k| > following_error_limit_m on (latched)
 
 (t_rev, r_rev, d) is the last reversal of the reference at or before t (the start of motion at
 t = 0 counts, direction +1: the stage starts at rest after a move in -x). The output is held by
 the plant's ZOH over [k Ts, (k+1) Ts]. Modes: 'none' (no friction compensation),
 'conventional' (u_fric), 'proposed' (u_fric + u_step).
 
-Call ``update`` with consecutive k from 0 (the PID has state); ``reset`` restarts.
+Call ``update`` with consecutive k from 0 (the PID has state); ``reset`` restarts. A controller
+may also start at any k (a controller restarted in a run in progress): the feedforward, the
+reference and the friction table are functions of k, only the PID starts from rest.
+
+Limits: |u| <= current_limit_a whatever the inputs (a NaN sum from an overflowing state commands
+0 A). With ``following_error_limit_m`` > 0 (default 0: off; the node's default is 1 mm), the
+first sample with |e| above it stops the motion, as a servo drive's following-error alarm: that
+sample and every later one command 0 A with every part zero, ``limited`` and ``stopped`` set, and
+the PID is no longer stepped (no wind-up), until ``reset``. ``following_error_alarm`` says where.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Optional
 
 from qg_plant_sim.scenario import Scenario
@@ -29,6 +39,7 @@ from . import friction_table as friction_table_module
 from .design import PidDesign, design_from_scenario
 from .feedback import DiscreteFilter, pid_filter
 from .feedforward import MultirateFeedforward
+from .following_error import FollowingErrorAlarm, validate_following_error_limit
 from .friction_table import FrictionTable
 from .reference import CosineReference, from_scenario as reference_from_scenario
 from .step_injection import (WAVEFORMS, StepInjection, StepInjectionError, StepInjectionSet,
@@ -51,6 +62,7 @@ class ControlOutput(NamedTuple):
 
     total_a is the commanded current after the limit; limited tells whether the limit cut it.
     reversal_direction is +1 / -1 (sign of the reference velocity after the last reversal).
+    stopped: the following-error alarm is latched; every current is 0 and limited is True.
     """
 
     reference_m: float
@@ -64,6 +76,7 @@ class ControlOutput(NamedTuple):
     limited: bool
     time_since_reversal_s: float
     reversal_direction: int
+    stopped: bool = False
 
 
 class Controller:
@@ -72,14 +85,24 @@ class Controller:
     def __init__(self, scenario: Scenario, mode: str,
                  step_injections: Optional[StepInjectionSet] = None,
                  friction_table: Optional[FrictionTable] = None,
-                 inject_at_start: bool = True, step_waveform: str = 'square') -> None:
+                 inject_at_start: bool = True, step_waveform: str = 'square',
+                 following_error_limit_m: float = 0.0) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the scenario's (file or nominal model).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
         inject_at_start: apply the to-positive injection after the start anchor too (the start
-        from rest after a move in -x is a reversal to +x for the friction)."""
+        from rest after a move in -x is a reversal to +x for the friction).
+        following_error_limit_m: stop the motion when |e| exceeds it [m]; 0 disables."""
         if mode not in MODES:
             raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        reason = validate_following_error_limit(following_error_limit_m)
+        if reason is not None:
+            raise ControllerError(reason)
+        self._following_error_limit_m = float(following_error_limit_m)
+        # inf when disabled, so that the hot path has one comparison and no branch on "enabled"
+        self._error_bound_m = self._following_error_limit_m or math.inf
+        self._stopped = False
+        self.following_error_alarm: Optional[FollowingErrorAlarm] = None
         self.scenario = scenario
         self.mode = mode
         self.sample_period_s = float(scenario.sample_period_s)
@@ -138,8 +161,20 @@ class Controller:
         self._inject = mode == 'proposed'
 
     def reset(self) -> None:
-        """Zero the PID state (start a new run from k = 0)."""
+        """Zero the PID state and clear a following-error alarm (start a new run from k = 0)."""
         self._pid.reset()
+        self._stopped = False
+        self.following_error_alarm = None
+
+    @property
+    def following_error_limit_m(self) -> float:
+        """|e| above this [m] stops the motion (0: never); fixed at construction."""
+        return self._following_error_limit_m
+
+    @property
+    def stopped(self) -> bool:
+        """True once the following-error alarm latched (0 A is commanded until ``reset``)."""
+        return self._stopped
 
     @property
     def pid_state(self):
@@ -158,6 +193,9 @@ class Controller:
         reference = self.reference
         r = reference.position_m(t)
         e = r - measured_position_m
+        bound = self._error_bound_m
+        if self._stopped or not -bound <= e <= bound:
+            return self._stop(k, t, r, measured_position_m, e)
         u_fb = self._pid.step(e)
         u_ff = self.feedforward.current_a(k)
         rev = reference.last_reversal(t)
@@ -183,3 +221,13 @@ class Controller:
             total, limited = 0.0, True
         return ControlOutput(r, measured_position_m, e, u_ff, u_fb, u_fric, u_step, total,
                              limited, tau, direction)
+
+    def _stop(self, k: int, t: float, r: float, x: float, e: float) -> ControlOutput:
+        """The drive is disabled: 0 A, the PID left alone; the first call latches the alarm."""
+        if not self._stopped:
+            self._stopped = True
+            self.following_error_alarm = FollowingErrorAlarm(k, t, e,
+                                                             self._following_error_limit_m)
+        rev = self.reference.last_reversal(t)
+        return ControlOutput(r, x, e, 0.0, 0.0, 0.0, 0.0, 0.0, True, t - rev.time_s,
+                             rev.direction, True)

@@ -8,7 +8,45 @@ All control is in ``qg_controller.law``; this node converts messages and paramet
 Parameters (settable live with ``ros2 param set`` except those marked read-only):
   scenario_file (read-only), mode (none | conventional | proposed),
   step_injection.to_negative.tau_s / .g_s_a, step_injection.to_positive.tau_s / .g_s_a,
-  step_waveform (read-only: square | step), stop_after_steps (read-only).
+  step_waveform (read-only: square | step), stop_after_steps (read-only),
+  following_error_limit_m (read-only, default 1 mm, 0 disables), wait_for_step_injection
+  (read-only, default false: do not answer the first sample before a step injection arrived on
+  /step_injection and was applied; the plant re-sends it), min_command_subscribers and
+  min_error_subscribers (read-only).
+
+A set from outside (``ros2 param set``, the SetParameters services, /step_injection) is
+validated as a whole and refused with a reason, keeping every old value: a value of the wrong
+type, a read-only parameter, tau_s outside [0, 10] s, |g_s| above the current limit, NaN or
+inf, an unknown mode. On the command line the same mistakes end the node with one line
+``error: ...`` and exit code 2.
+
+Faults (every dropped sample is counted; the first 10 of each kind are logged, then every
+1000th):
+* An encoder sample with a NaN or +-inf position: dropped, ``dropped a non-finite encoder
+  sample at step K``; beyond 1e6 m: ``dropped encoder sample K: ...``; the PID is not touched.
+* A sample for a step already answered: the same sample again (the plant re-sent it) is
+  answered again with the same command; another position for that step is dropped,
+  ``dropped a repeated sample for step K ...``; an older step is dropped, ``dropped an old
+  sample for step K: already at step N``.
+* A sample ahead of the next step (K > N + 1): dropped, ``dropped a sample for step K while
+  at step N ...``; if the next sample continues from it (K + 1: samples were really lost) the
+  controller follows the plant there, ``encoder resumed at step K + 1 after a gap ...``.
+* The first sample may be any step: a controller started in a run in progress (e.g. restarted
+  after a crash) starts at the plant's step N and logs ``joining the run at step N ...``. Its
+  PID starts from rest, so the feedback current is not the one the old controller had: expect
+  a transient (largest where the integrator held much, e.g. friction in mode none).
+* The current limit: every command is within +-current_limit_a of the scenario (the first clip
+  and every 1000th are logged, ``current limit 20 A clipped the command at step K``).
+* The following-error limit: the first sample with |e| > following_error_limit_m stops the
+  motion: the controller logs one error line ``following error |e| = ... mm at step K (...)
+  exceeds the limit 1 mm: motion stopped, 0 A commanded from now on (latched)`` and from then
+  answers every sample with 0 A (current_limited true on /tracking_error, every part of the
+  current 0), like a servo drive whose following-error alarm disabled it: a lockstep plant
+  runs on with the drive off. The alarm stays latched until the node is restarted; the node
+  then exits with code 4 (at stop_after_steps, or on SIGINT/SIGTERM).
+
+Exit codes: 0 done (stop_after_steps) or SIGINT/SIGTERM; 2 a bad scenario or parameter at
+start; 4 the following-error alarm latched during the run.
 """
 
 from __future__ import annotations
@@ -26,14 +64,17 @@ from rclpy.parameter import Parameter
 
 from qg_plant_sim.node_support import (
     CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC,
-    NodeConfigError, declare_scenario, latched_qos, loop_qos, run_node,
+    DropReporter, NodeConfigError, declare_scenario, latched_qos, loop_qos, run_node,
 )
 
+from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M, validate_following_error_limit
 from .law import MODES, Controller, ControllerError
 from .step_injection import WAVEFORMS, StepInjection, validate_step_injection
 
 DIRECTIONS = {'to_positive': 1, 'to_negative': -1}
 MAX_TAU_S = 10.0
+MAX_FOLLOWING_ERROR_LIMIT_M = 1.0
+EXIT_FOLLOWING_ERROR = 4
 
 
 def injection_parameter(direction_name: str, field: str) -> str:
@@ -82,7 +123,28 @@ class ControllerNode(Node):
                 integer_range=[IntegerRange(from_value=0, to_value=100, step=1)])).value
             for name, topic, default in (('command', CURRENT_COMMAND_TOPIC, 1),
                                          ('error', TRACKING_ERROR_TOPIC, 0)))
-        self.controller = Controller(self.scenario, mode, step_waveform=waveform)
+        # Dynamically typed so that ``-p following_error_limit_m:=0`` (an integer) disables it;
+        # the value is checked here instead.
+        following_error_limit_m = self.declare_parameter(
+            'following_error_limit_m', DEFAULT_FOLLOWING_ERROR_LIMIT_M, ParameterDescriptor(
+                read_only=True, dynamic_typing=True,
+                description='stop the motion (0 A from then on, latched) when |e| exceeds this '
+                            f'[m], at most {MAX_FOLLOWING_ERROR_LIMIT_M:g} m; 0 disables',
+                floating_point_range=[FloatingPointRange(
+                    from_value=0.0, to_value=MAX_FOLLOWING_ERROR_LIMIT_M)])).value
+        reason = validate_following_error_limit(following_error_limit_m)
+        if reason is None and following_error_limit_m > MAX_FOLLOWING_ERROR_LIMIT_M:
+            reason = (f'following_error_limit_m must be at most {MAX_FOLLOWING_ERROR_LIMIT_M:g} m, '
+                      f'got {following_error_limit_m!r}')
+        if reason is not None:
+            raise NodeConfigError(f'parameter {reason}')
+        following_error_limit_m = float(following_error_limit_m)
+        self.wait_for_step_injection = self.declare_parameter(
+            'wait_for_step_injection', False, ParameterDescriptor(
+                read_only=True, description='do not answer the first sample before a step '
+                'injection from /step_injection was applied (the plant re-sends it)')).value
+        self.controller = Controller(self.scenario, mode, step_waveform=waveform,
+                                     following_error_limit_m=following_error_limit_m)
         self._apply_injections_from_parameters()
         self.get_logger().info(self.controller.design.describe())
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -94,11 +156,20 @@ class ControllerNode(Node):
                                  latched_qos())
         self.sample_period_s = self.scenario.sample_period_s
         self.last_step: Optional[int] = None
+        self.last_position_m: Optional[float] = None
         self.last_command: Optional[CurrentCommand] = None
+        self._dropped_ahead: Optional[int] = None   # the last sample dropped as ahead of the next
+        self.step_injection_applied = False
+        self._waiting_reported = False
         self.clip_count = 0
+        self.drops = DropReporter(self.get_logger())
         self.done = False
         self.exit_code = 0
-        self.get_logger().info(f'mode {mode}, current limit {limit:g} A')
+        # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
+        self.deliver_before_exit = True
+        self.get_logger().info(
+            f'mode {mode}, current limit {limit:g} A, following-error limit '
+            + (f'{following_error_limit_m * 1e3:g} mm' if following_error_limit_m else 'off'))
 
     # -- parameters --------------------------------------------------------------
     def _injection_from_parameters(self, direction_name: str, overrides: dict) -> StepInjection:
@@ -160,7 +231,11 @@ class ControllerNode(Node):
             return
         result = self.set_parameters_atomically(params)
         if result.successful:
-            self.get_logger().info(f'step injection from {msg.source or "the step-injection topic"}')
+            self.step_injection_applied = True
+            at = ('before the first sample' if self.last_step is None
+                  else f'after step {self.last_step}')
+            self.get_logger().info(
+                f'step injection from {msg.source or "the step-injection topic"} applied {at}')
         else:
             self.get_logger().error(f'rejected the step injection from {msg.source or "topic"}: '
                                     f'{result.reason}; keeping the last good values')
@@ -170,21 +245,43 @@ class ControllerNode(Node):
         if self.done:
             return
         step = msg.step
-        if self.last_step is not None and step <= self.last_step:
-            if step == self.last_step and self.last_command is not None:
+        position = msg.position_m
+        last = self.last_step
+        if last is not None and step <= last:
+            if step < last:
+                self.drops.drop('old', f'dropped an old sample for step {step}: already at '
+                                f'step {last}')
+            elif position == self.last_position_m:
                 self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
+            else:
+                self.drops.drop('repeated', f'dropped a repeated sample for step {step} with '
+                                f'another position ({position!r} m, answered '
+                                f'{self.last_position_m!r} m)')
             return
-        if self.last_step is None and not self._subscribers_ready():
+        if last is None and not self._ready_to_start():
             return
-        if not math.isfinite(msg.position_m):
-            self.get_logger().warning(f'dropped a non-finite encoder sample at step {step}')
+        if not math.isfinite(position):
+            self.drops.drop('non-finite', f'dropped a non-finite encoder sample at step {step} '
+                            f'({position!r} m)')
             return
-        if self.last_step is not None and step != self.last_step + 1:
-            self.get_logger().warning(f'encoder jumped from step {self.last_step} to {step}')
+        if last is None:
+            if step:
+                self.get_logger().warning(
+                    f'joining the run at step {step} (t = {step * self.sample_period_s:g} s): the '
+                    'PID starts from rest (integrator zero), expect a transient')
+        elif step != last + 1:
+            if self._dropped_ahead is None or step != self._dropped_ahead + 1:
+                self._dropped_ahead = step
+                self.drops.drop('ahead', f'dropped a sample for step {step} while at step {last} '
+                                f'(expected {last + 1})')
+                return
+            self.get_logger().warning(f'encoder resumed at step {step} after a gap from step '
+                                      f'{last}: following it, the PID continues')
+        self._dropped_ahead = None
         try:
-            out = self.controller.update(step, msg.position_m)
+            out = self.controller.update(step, position)
         except ControllerError as exc:
-            self.get_logger().warning(f'dropped encoder sample {step}: {exc}')
+            self.drops.drop('invalid', f'dropped encoder sample {step}: {exc}')
             return
         stamp = msg.header.stamp
         command = CurrentCommand()
@@ -193,8 +290,13 @@ class ControllerNode(Node):
         command.current_a = out.total_a
         self.command_pub.publish(command)
         self.last_step = step
+        self.last_position_m = position
         self.last_command = command
-        if out.limited:
+        if out.stopped:
+            if self.exit_code != EXIT_FOLLOWING_ERROR:
+                self.exit_code = EXIT_FOLLOWING_ERROR
+                self.get_logger().error(self.controller.following_error_alarm.describe())
+        elif out.limited:
             self.clip_count += 1
             if self.clip_count == 1 or self.clip_count % 1000 == 0:
                 self.get_logger().warning(
@@ -203,10 +305,22 @@ class ControllerNode(Node):
         self.error_pub.publish(self._tracking_error(step, stamp, out))
         if self.stop_after_steps and step >= self.stop_after_steps:
             self.done = True
+            if self.controller.stopped:
+                self.get_logger().error(f'stopping after step {step} with the following-error '
+                                        f'alarm latched since step '
+                                        f'{self.controller.following_error_alarm.step}')
 
-    def _subscribers_ready(self) -> bool:
-        return (self.command_pub.get_subscription_count() >= self.min_command_subscribers
-                and self.error_pub.get_subscription_count() >= self.min_error_subscribers)
+    def _ready_to_start(self) -> bool:
+        if (self.command_pub.get_subscription_count() < self.min_command_subscribers
+                or self.error_pub.get_subscription_count() < self.min_error_subscribers):
+            return False
+        if self.wait_for_step_injection and not self.step_injection_applied:
+            if not self._waiting_reported:
+                self._waiting_reported = True
+                self.get_logger().info('waiting for a step injection on /step_injection before '
+                                       'answering the first sample')
+            return False
+        return True
 
     def _tracking_error(self, step: int, stamp, out) -> TrackingError:
         msg = TrackingError()

@@ -9,6 +9,27 @@ Real time: the node is paced by the wall clock at 1/Ts, holds the last command
 Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock),
 /plant/diagnostics (qg_msgs/PlantDiagnostics); subscribes /current_command
 (qg_msgs/CurrentCommand).
+
+Faults (every dropped message is counted; the first 10 of each kind are logged, then every
+1000th, and the total is in the line at the end of the run):
+* A command whose current is NaN or +-inf: dropped,
+  ``dropped a non-finite current command for step K (nan A) while at step N``.
+* A command for a step other than the current one: dropped. A future step (the plant never
+  runs ahead of its commands) and, in lockstep, an old step that is not a repeat of the command
+  just applied (e.g. a second controller) log ``dropped a command for step K while at step N
+  (...)``; a repeat of the last applied command (the controller answering a re-sent sample
+  twice) and, in real time, a late command (a missed deadline, counted as such) only at debug.
+  Nothing of a dropped command reaches the plant: the run's numbers do not change.
+* Lockstep without a command (the controller died or never came): the plant does not step; it
+  re-sends the current sample every 0.2 s after 0.5 s, and after ``command_timeout_s`` logs once
+  ``no current command for step N in T s: controller lost; waiting for a new one`` (or
+  ``...; exiting``). With ``on_controller_loss:=wait`` it goes on re-sending the sample, so a
+  restarted controller takes over at step N (``commands resumed at step N after T s``: the
+  plant resumes exactly where it was). With ``exit`` it exits with code 3. The same timeout
+  applies before the start (``not every required subscriber matched (...)``).
+
+Exit codes: 0 after ``stop_after_steps`` or on SIGINT/SIGTERM; 2 a bad scenario or parameter
+(one line ``error: ...``); 3 controller lost with ``on_controller_loss:=exit``.
 """
 
 from __future__ import annotations
@@ -23,8 +44,8 @@ from rosgraph_msgs.msg import Clock
 
 from .factory import simulator_from_scenario
 from .node_support import (
-    CLOCK_TOPIC, CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC, NodeConfigError,
-    declare_scenario, is_finite, loop_qos, run_node, spin_until_done, step_stamp,
+    CLOCK_TOPIC, CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC, DropReporter,
+    NodeConfigError, declare_scenario, is_finite, loop_qos, run_node, spin_until_done, step_stamp,
 )
 
 MODES = ('lockstep', 'realtime')
@@ -78,7 +99,7 @@ class PlantNode(Node):
         self.held_current_a = 0.0     # the ZOH value: last good command
         self.latest_command_step = -1
         self.missed_deadlines = 0
-        self.dropped_commands = 0
+        self.drops = DropReporter(self.get_logger())
         self._last_progress_wall = time.monotonic()
         self._timeout_reported = False
         self.started = False
@@ -108,11 +129,16 @@ class PlantNode(Node):
         return all(self._publishers_by_topic[topic].get_subscription_count() >= count
                    for topic, count in self.min_subscribers.items())
 
+    @property
+    def dropped_commands(self) -> int:
+        return self.drops.total
+
     def _try_start(self) -> bool:
         """Publish sample 0 once every required subscriber is matched."""
         if not self.started and self._subscribers_ready():
             self.started = True
             self._last_progress_wall = time.monotonic()
+            self._timeout_reported = False   # a late start is no lost controller: this line says it
             self.get_logger().info('subscribers matched: ' + ', '.join(
                 f'{topic} {self._publishers_by_topic[topic].get_subscription_count()}'
                 for topic in self.min_subscribers) + f'; starting at step {self.sim.step_index}')
@@ -169,22 +195,33 @@ class PlantNode(Node):
             return
         expected = self.sim.step_index
         if not is_finite(msg.current_a):
-            self.dropped_commands += 1
-            self.get_logger().warning(f'dropped a non-finite current command for step {msg.step}')
+            self.drops.drop('non-finite', f'dropped a non-finite current command for step '
+                            f'{msg.step} ({msg.current_a} A) while at step {expected}')
             return
         if msg.step != expected:
-            # A stale duplicate (a re-sent sample answered twice) or a command from the future.
-            self.dropped_commands += 1
-            level = self.get_logger().debug if msg.step < expected else self.get_logger().warning
-            level(f'dropped a command for step {msg.step} while at step {expected}')
+            if msg.step > expected:
+                self.drops.drop('future', f'dropped a command for step {msg.step} while at step '
+                                f'{expected} (a step the plant has not sampled yet)')
+            elif self.mode == 'realtime':
+                self.drops.drop('late', f'dropped a late command for step {msg.step} while at '
+                                f'step {expected}', level='debug')
+            elif msg.step == self.latest_command_step and msg.current_a == self.held_current_a:
+                # The controller answered a re-sent sample twice: the same command again.
+                self.drops.drop('repeated', f'dropped a repeated command for step {msg.step} '
+                                f'while at step {expected}', level='debug')
+            else:
+                self.drops.drop('old', f'dropped a command for step {msg.step} while at step '
+                                f'{expected} (a step already done; a second controller?)')
             return
         self.held_current_a = msg.current_a
         self.latest_command_step = msg.step
         if self.mode == 'lockstep':
-            self._last_progress_wall = time.monotonic()
+            now = time.monotonic()
             if self._timeout_reported:
-                self.get_logger().info(f'commands resumed at step {expected}')
+                self.get_logger().info(f'commands resumed at step {expected} after '
+                                       f'{now - self._last_progress_wall:.1f} s')
                 self._timeout_reported = False
+            self._last_progress_wall = now
             self._advance(msg.current_a)
 
     def _watchdog(self) -> None:
@@ -235,7 +272,8 @@ class PlantNode(Node):
             self._advance(self.held_current_a)
             next_deadline += period
         self.get_logger().info(f'real time: {self.sim.step_index} steps, '
-                               f'{self.missed_deadlines} missed deadlines')
+                               f'{self.missed_deadlines} missed deadlines, '
+                               f'{self.dropped_commands} dropped commands')
         return 0
 
 

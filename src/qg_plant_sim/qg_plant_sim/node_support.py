@@ -4,6 +4,11 @@ This is the only ROS-facing module of qg_plant_sim besides ``node.py``; the node
 the other packages use it too, so that every node reports a user's mistake (a bad
 scenario file, a wrong parameter) in one line with a non-zero exit instead of a
 traceback, and ends on Ctrl-C or SIGTERM without one.
+
+Exit codes of ``run_node`` (every node): 0 done or stopped by SIGINT/SIGTERM; 2 a user's
+mistake at start (``error: ...`` on stderr, one line: bad scenario file, a parameter of the
+wrong type or out of its range on the command line); any other code is the node's own
+``exit_code`` (also after SIGINT/SIGTERM, so that a latched fault is not reported as success).
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from typing import Callable, Optional, Sequence
 import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -69,6 +75,33 @@ def is_finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+class DropReporter:
+    """Counts the messages a node drops, per kind, and logs them without flooding the log.
+
+    The first ``first`` drops of each kind are logged (one line each, at the given level),
+    then every ``every``-th with the count so far: a faulty publisher at 1 kHz costs a few
+    lines, not a thousand per second.
+    """
+
+    def __init__(self, logger, first: int = 10, every: int = 1000) -> None:
+        self._logger = logger
+        self._first = first
+        self._every = every
+        self.counts: dict = {}
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def drop(self, kind: str, text: str, level: str = 'warning') -> None:
+        count = self.counts.get(kind, 0) + 1
+        self.counts[kind] = count
+        if count <= self._first:
+            getattr(self._logger, level)(text)
+        elif count % self._every == 0:
+            getattr(self._logger, level)(f'{text} ({count} {kind} messages dropped so far)')
+
+
 def declare_scenario(node: Node) -> Scenario:
     """Declare the read-only ``scenario_file`` parameter and load the scenario it names."""
     path = node.declare_parameter(
@@ -100,7 +133,7 @@ def make_executor(kind: str = 'events'):
     return SingleThreadedExecutor()
 
 
-def wait_until_delivered(node: Node, timeout_s: float = 5.0) -> None:
+def wait_until_delivered(node: Node, timeout_s: float = 10.0) -> None:
     """Before a node exits: wait until every reliable subscriber acknowledged what it published.
 
     A reliable reader that fell behind (a recorder under load) asks the writer again for what it
@@ -120,7 +153,10 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
     """rclpy.init, build the node, run it, and turn user mistakes into one line + exit code.
 
     The node may define ``run(executor) -> int`` (its own loop) or ``done`` (a bool
-    attribute) and ``exit_code`` (an int attribute).
+    attribute) and ``exit_code`` (an int attribute). On SIGINT/SIGTERM the exit code is the
+    node's ``exit_code`` (0 unless the node latched a fault). Before exiting with 0, or with
+    any code when the node sets ``deliver_before_exit`` (its subscribers are still there),
+    the node waits until its reliable subscribers acknowledged what it published.
     """
     rclpy.init(args=args)
     node = None
@@ -137,14 +173,18 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
     except (ScenarioError, NodeConfigError) as exc:
         sys.stderr.write(f'error: {exc}\n')
         code = 2
+    except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+        # A -p name:=value on the command line of the wrong type or outside its range.
+        sys.stderr.write(f'error: {" ".join(str(exc).split())}\n')
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
+        code = int(getattr(node, 'exit_code', 0) or 0) if node is not None else 0
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
-            if code == 0:
+            if code == 0 or getattr(node, 'deliver_before_exit', False):
                 wait_until_delivered(node)
             node.destroy_node()
         if rclpy.ok():

@@ -1,0 +1,688 @@
+"""The nodes under faults, as real processes over DDS (each test on its own ROS_DOMAIN_ID).
+
+1. The controller killed (SIGKILL) mid-run in lockstep: the plant does not step, reports the
+   loss after command_timeout_s and waits for a new controller (which takes over at the
+   plant's step, with the last step injection and a fresh PID) or exits with code 3.
+2. The recorder stopped by SIGINT or SIGTERM mid-run: the bag opens and holds every step
+   from the first, contiguous; the run goes on unaffected.
+3. Bad messages (NaN / inf, a future step, an old or repeated step) into a running plant and
+   a running controller: dropped with a log line, the node runs on, the numbers are those of
+   the undisturbed run.
+4. Bad parameter sets from outside (the SetParameters services, as ``ros2 param set``) and on
+   the command line: refused with a reason, the old values stay.
+5. The current limit holds at the maximum injection, and the following-error limit stops the
+   motion of a jammed axis (0 A from then on, latched, exit code 4).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+
+from qg_msgs.msg import (CurrentCommand, EncoderSample, StepInjection,  # noqa: E402
+                         StepInjectionSet)
+from rclpy.parameter import Parameter  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from graph_probe import GraphProbe  # noqa: E402
+from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_controller.design import design_from_scenario  # noqa: E402
+from qg_controller.feedback import pid_filter  # noqa: E402
+from qg_controller.law import Controller  # noqa: E402
+from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
+from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
+from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
+from qg_plant_sim.node_support import (CURRENT_COMMAND_TOPIC, ENCODER_TOPIC,  # noqa: E402
+                                       loop_qos, step_stamp)
+from qg_plant_sim.scenario import default_scenario_path, load_scenario  # noqa: E402
+from qg_processes import ros_params, wait_until  # noqa: E402
+from qg_tuner.bag import read_tracking_error  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+STEPS = 2000                     # the whole reference: reversals at 0.5, 1.0 and 1.5 s
+TS = 1e-3
+PAPER_INJECTION = (0.009, 0.1379)   # to-negative (tau_s, g_s) of the paper's simulation
+TO_POSITIVE = (0.004, 0.2)          # one for the other direction, so a level is always held
+TIMEOUT_S = 2.0                     # command_timeout_s of the plant (also before its start)
+EXIT_TIMEOUT_S = 5.0                # the default: discovery on a busy machine may take seconds
+
+
+@pytest.fixture(scope='module')
+def scenario():
+    return load_scenario()
+
+
+# -- helpers ------------------------------------------------------------------------------------
+
+class FaultProbe(GraphProbe):
+    """The graph probe, plus /encoder and /current_command seen, and the parameter services."""
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id)
+        self.encoder_steps = []               # every sample's step, in arrival order
+        self.commands = {}                    # step -> current of the first command seen
+        self.node.create_subscription(EncoderSample, ENCODER_TOPIC,
+                                      lambda m: self.encoder_steps.append(m.step), loop_qos())
+        self.command_sub = self.node.create_subscription(
+            CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command, loop_qos())
+
+    def wait_for_controller(self, timeout: float = 30.0) -> bool:
+        """Both of the controller's topics matched on this side (no first message lost)."""
+        return self.spin_until(lambda: self.error_sub.get_publisher_count() > 0
+                               and self.command_sub.get_publisher_count() > 0, timeout)
+
+    def _on_command(self, msg: CurrentCommand) -> None:
+        self.commands.setdefault(msg.step, msg.current_a)
+
+    def has_steps(self, steps: int) -> bool:
+        """/tracking_error and /current_command of every step 0 .. steps - 1 seen."""
+        return (len(self.errors) >= steps and len(self.commands) >= steps
+                and all(k in self.errors and k in self.commands for k in range(steps)))
+
+    def describe(self) -> str:
+        def span(keys):
+            return f'{len(keys)} steps {min(keys)}..{max(keys)}' if keys else 'none'
+        return (f'\nprobe: /tracking_error {span(self.errors)}, /current_command '
+                f'{span(self.commands)}, /encoder {span(self.encoder_steps)}')
+
+    def publish_injection(self, source: str, **by_direction) -> None:
+        """(tau_s, g_s) per direction name; kept by this node's latched publisher."""
+        msg = StepInjectionSet(source=source)
+        msg.injections = [StepInjection(reversal_direction={'to_positive': 1, 'to_negative': -1}[name],
+                                        tau_s=tau, g_s_a=g, method='manual')
+                          for name, (tau, g) in by_direction.items()]
+        self.injection_pub.publish(msg)
+
+    def _call(self, srv_type, service: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, service)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f'no service {service}'
+            future = client.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            assert future.done(), f'{service} did not answer'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameters(self, atomically: bool = False, **values):
+        """As ``ros2 param set /controller name value``: the results (successful, reason)."""
+        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+        params = [Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
+                  for name, value in values.items()]
+        if atomically:
+            return [self._call(SetParametersAtomically, '/controller/set_parameters_atomically',
+                               SetParametersAtomically.Request(parameters=params)).result]
+        return self._call(SetParameters, '/controller/set_parameters',
+                          SetParameters.Request(parameters=params)).results
+
+
+INJECTION_PARAMETERS = ['step_injection.to_negative.tau_s', 'step_injection.to_negative.g_s_a',
+                        'step_injection.to_positive.tau_s', 'step_injection.to_positive.g_s_a']
+
+
+LOST_WAITING = re.compile(r'no current command for step (\d+) in [\d.]+ s: controller lost; '
+                          r'waiting for a new one')
+
+
+def log_of(process) -> str:
+    return process.log_path.read_text()
+
+
+def core_injections(to_negative=None, to_positive=None) -> CoreInjectionSet:
+    return CoreInjectionSet(to_positive and CoreInjection(*to_positive),
+                            to_negative and CoreInjection(*to_negative))
+
+
+def restarted_run(scenario, mode, injections, restart_step, steps):
+    """The run the graph must give: controller A up to restart_step - 1, then a fresh B."""
+    plant = simulator_from_scenario(scenario)
+    a = Controller(scenario, mode, step_injections=injections)
+    b = Controller(scenario, mode, step_injections=injections)
+    outs = []
+    for k in range(steps):
+        out = (a if k < restart_step else b).update(k, plant.encoder_position_m)
+        plant.step(out.total_a)
+        outs.append(out)
+    return outs
+
+
+def write_scenario(tmp_path: Path, name: str, **sections) -> Path:
+    data = yaml.safe_load(default_scenario_path().read_text())
+    for section, values in sections.items():
+        data[section] = {**(data.get(section) or {}), **values}
+    data['name'] = name
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+# -- 1. the controller killed mid-run -----------------------------------------------------------
+
+def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_processes, scenario):
+    probe = FaultProbe(ros_processes.domain_id)
+    # No stop_after_steps: the second controller is asked for its parameters after the run.
+    common = dict(mode='proposed', wait_for_step_injection=True, min_command_subscribers=2,
+                  min_error_subscribers=1)
+    try:
+        # A tuner's result, published before any controller and kept alive (transient local).
+        probe.publish_injection('fault test', to_negative=PAPER_INJECTION,
+                                to_positive=TO_POSITIVE)
+        first = ros_processes.start('qg_controller.node', *ros_params(**common),
+                                    name='controller_a')
+        assert probe.wait_for_controller(), log_of(first)
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
+            stop_after_steps=STEPS, command_timeout_s=TIMEOUT_S, on_controller_loss='wait',
+            min_encoder_subscribers=2), name='plant')
+        # Kill mid-run (the probe lags the loop: the plant is further on by then).
+        assert probe.spin_until(lambda: len(probe.errors) >= 300, 120), log_of(plant)
+        os.killpg(first.proc.pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        assert first.wait(timeout=10) == -signal.SIGKILL
+
+        assert probe.spin_until(lambda: LOST_WAITING.search(log_of(plant)), 30), log_of(plant)
+        reported_after = time.monotonic() - killed_at
+        probe.spin_until(lambda: False, 0.5)          # the plant goes on re-sending, not stepping
+        at = max(probe.encoder_steps)
+        assert int(LOST_WAITING.search(log_of(plant)).group(1)) == at, log_of(plant)
+        assert probe.encoder_steps.count(at) >= 3      # re-sent, never advanced
+        assert reported_after >= TIMEOUT_S - 0.05      # command_timeout_s after the last command
+        assert plant.alive() and at < STEPS - 400, f'killed at step {at}: too late a kill'
+
+        second = ros_processes.start('qg_controller.node', *ros_params(**common),
+                                     name='controller_b')
+        assert probe.spin_until(lambda: STEPS - 1 in probe.errors
+                                and probe.encoder_steps[-1] == STEPS, 120), \
+            log_of(plant) + log_of(second)
+        assert plant.wait(timeout=30) == 0, log_of(plant)
+        params = probe.controller_parameters(INJECTION_PARAMETERS)
+        assert second.stop(signal.SIGINT) == 0, log_of(second)
+    finally:
+        probe.close()
+
+    plant_log, second_log = log_of(plant), log_of(second)
+    assert f'commands resumed at step {at}' in plant_log, plant_log
+    assert f'joining the run at step {at}' in second_log, second_log
+    assert 'step injection from fault test applied before the first sample' in second_log
+    assert params == {'step_injection.to_negative.tau_s': PAPER_INJECTION[0],
+                      'step_injection.to_negative.g_s_a': PAPER_INJECTION[1],
+                      'step_injection.to_positive.tau_s': TO_POSITIVE[0],
+                      'step_injection.to_positive.g_s_a': TO_POSITIVE[1]}
+    # The plant resumed exactly where it was: each step in order to the end, none skipped
+    # (a step seen several times in a row is the plant re-sending the sample it waits on).
+    steps_seen = [s for i, s in enumerate(probe.encoder_steps)
+                  if i == 0 or s != probe.encoder_steps[i - 1]]
+    assert steps_seen == list(range(steps_seen[0], STEPS + 1)) and steps_seen[0] < at
+
+    # B started at the plant's step with its PID at rest: its first feedback current is the
+    # first output of a fresh PID for that error.
+    first_b = probe.errors[at]
+    fresh = pid_filter(design_from_scenario(scenario))
+    assert first_b.current_feedback_a == fresh.step(first_b.error_m)
+    # B had the tuner's injection (and applied it: the numbers below include it).
+    injections = core_injections(to_negative=PAPER_INJECTION, to_positive=TO_POSITIVE)
+    expected = restarted_run(scenario, 'proposed', injections, at, STEPS)
+    got = [probe.errors[k] for k in range(STEPS) if k in probe.errors]
+    assert len(got) >= STEPS - 5                 # A's last messages may have died with it
+    for msg in got:
+        out = expected[msg.step]
+        assert (msg.error_m, msg.current_total_a) == (out.error_m, out.total_a), msg.step
+        assert msg.current_step_injection_a == out.step_injection_a
+    # The physics of the restart: lockstep froze the plant, so nothing moved while no controller
+    # ran; but B's integrator starts from zero where A's held the current that cancelled the
+    # injected square-wave level (+-g_s / 2: -0.1 A from 4 ms, +0.069 A from 0.509 s, ...; the
+    # friction itself is compensated by the table), so after the restart the error departs from
+    # the uninterrupted run by a transient of a few tenths of a um, which B's own integrator
+    # removes within ~0.3 s (the 25 Hz loop).
+    uninterrupted = simulate(scenario, 'proposed', steps=STEPS, step_injections=injections)
+    deviation = np.array([o.error_m for o in expected]) - uninterrupted['e']
+    assert np.all(deviation[:at] == 0.0)
+    assert 0.1e-6 < np.abs(deviation[at:]).max() < 2e-6
+    assert np.abs(deviation[-100:]).max() <= 2e-9     # gone at the end of the run
+
+
+def test_killed_controller_plant_exits_non_zero(ros_processes):
+    probe = FaultProbe(ros_processes.domain_id)
+    try:
+        controller = ros_processes.start('qg_controller.node', *ros_params(
+            mode='conventional', min_command_subscribers=2))
+        assert probe.wait_for_controller(), log_of(controller)
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
+            stop_after_steps=STEPS, command_timeout_s=EXIT_TIMEOUT_S, on_controller_loss='exit',
+            min_encoder_subscribers=2))
+        assert probe.spin_until(lambda: len(probe.errors) >= 300, 120), log_of(plant)
+        os.killpg(controller.proc.pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        assert probe.spin_until(lambda: not plant.alive(), 30), log_of(plant)
+        exited_after = time.monotonic() - killed_at
+        probe.spin_until(lambda: False, 0.2)
+    finally:
+        probe.close()
+    assert plant.wait(timeout=10) == 3, log_of(plant)
+    at = max(probe.encoder_steps)
+    log = log_of(plant)
+    assert f'no current command for step {at} in ' in log and 'controller lost; exiting' in log
+    assert 'Traceback' not in log
+    assert exited_after >= EXIT_TIMEOUT_S - 0.05 and 300 <= at < STEPS
+    steps_seen = [s for i, s in enumerate(probe.encoder_steps)    # never stepped past it
+                  if i == 0 or s != probe.encoder_steps[i - 1]]
+    assert steps_seen == list(range(steps_seen[0], at + 1))
+
+
+# -- 2. the recorder stopped mid-run ------------------------------------------------------------
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_recorder_signalled_mid_run_leaves_a_complete_bag(ros_processes, scenario, tmp_path, sig):
+    bag = tmp_path / 'bag'
+    probe = GraphProbe(ros_processes.domain_id)
+    try:
+        recorder = ros_processes.start('qg_tuner.recorder', *ros_params(output=str(bag)),
+                                       name='recorder')
+        controller = ros_processes.start('qg_controller.node', *ros_params(
+            mode='conventional', stop_after_steps=STEPS - 1, min_command_subscribers=2,
+            min_error_subscribers=2))
+        assert probe.spin_until(lambda: probe.error_sub.get_publisher_count() > 0
+                                and '/tracking_error: matched 1 publisher' in log_of(recorder),
+                                60), log_of(recorder) + log_of(controller)
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
+            stop_after_steps=STEPS, min_encoder_subscribers=2, min_clock_subscribers=1,
+            min_diagnostics_subscribers=1))
+        assert probe.spin_until(lambda: len(probe.errors) >= 800, 120), log_of(plant)
+        recorder.proc.send_signal(sig)
+        seen_at_signal = len(probe.errors)
+        assert recorder.wait(timeout=30) == 0, log_of(recorder)
+        # The graph does not depend on the recorder: the run goes on to the end, unchanged.
+        assert probe.spin_until(lambda: len(probe.errors) >= STEPS and all(
+            k in probe.errors for k in range(STEPS)), 120), log_of(plant)
+        assert plant.wait(timeout=30) == 0, log_of(plant)
+        assert controller.wait(timeout=30) == 0, log_of(controller)
+    finally:
+        probe.close()
+    log = log_of(recorder)
+    assert 'Traceback' not in log
+
+    # Each topic of the bag holds every message from its first up to where the recorder was:
+    # contiguous steps, nothing missing, the run's values. (Not all topics end at the same step:
+    # on a busy machine one DDS reader of the recorder may lag the others by hundreds of steps,
+    # seen here: /encoder up to step 218 while /tracking_error was at 801, and the recorder
+    # closes with what DDS holds then.)
+    trace = read_tracking_error(bag)
+    steps = trace.step.tolist()
+    assert steps == list(range(len(steps))), 'not contiguous from step 0'
+    # (After the signal it takes what DDS already holds, for at most 5 s: a recorder lagging
+    # the loop may so reach the end of this short run.)
+    assert 100 <= len(steps) <= STEPS, (seen_at_signal, len(steps), log)
+    assert f'/tracking_error: recorded {len(steps)} of {len(steps)} published ' \
+           f'(steps 0..{len(steps) - 1}, 0 missing)' in log, log
+    assert ', 0 missing' in log.splitlines()[-1], log
+    offline = simulate(scenario, 'conventional', steps=STEPS)
+    np.testing.assert_array_equal(trace.error_m, offline['e'][:len(steps)])
+    np.testing.assert_array_equal([probe.errors[k].error_m for k in range(STEPS)], offline['e'])
+    with AnyReader([bag]) as reader:
+        for topic in ('/encoder', '/clock', '/current_command'):
+            connections = [c for c in reader.connections if c.topic == topic]
+            assert connections, topic
+            messages = list(reader.messages(connections))
+            assert messages, (topic, log)
+            if topic != '/clock':
+                got = [reader.deserialize(raw, c.msgtype).step for c, _, raw in messages]
+                assert got == list(range(got[0], got[0] + len(got))), (topic, log)
+
+
+# -- 3. bad messages ----------------------------------------------------------------------------
+
+class _Driver:
+    """An in-test node on its own context that plays one side of the loop."""
+
+    def __init__(self, domain_id: int, name: str) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate, timeout: float, every=None) -> bool:
+        last = [time.monotonic()]
+
+        def spun() -> bool:
+            self.executor.spin_once(timeout_sec=0.01)
+            if every is not None and time.monotonic() - last[0] > 0.3:
+                last[0] = time.monotonic()
+                every()
+            return predicate()
+        return wait_until(spun, timeout, interval=0.0)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def test_drop_reporter_logs_the_first_ten_then_every_thousandth():
+    from qg_plant_sim.node_support import DropReporter
+
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text):
+            self.lines.append(('warning', text))
+
+        def debug(self, text):
+            self.lines.append(('debug', text))
+
+    logger = Logger()
+    drops = DropReporter(logger)
+    for i in range(2500):
+        drops.drop('old', f'old {i}')
+    drops.drop('future', 'future 0', level='debug')
+    assert [text for _, text in logger.lines[:10]] == [f'old {i}' for i in range(10)]
+    assert logger.lines[10:] == [('warning', 'old 999 (1000 old messages dropped so far)'),
+                                 ('warning', 'old 1999 (2000 old messages dropped so far)'),
+                                 ('debug', 'future 0')]
+    assert drops.total == 2501 and drops.counts == {'old': 2500, 'future': 1}
+
+
+BAD_AT = 100          # the step at which the bad messages come
+SHORT = 300           # steps of the bad-message runs
+
+
+class ControllerDriver(_Driver):
+    """Plays the controller for a real plant: the core law answers each sample; at BAD_AT bad
+    commands come first, on the same publisher (so in this order, before the real one)."""
+
+    def __init__(self, domain_id: int, scenario) -> None:
+        super().__init__(domain_id, 'fault_controller_driver')
+        self.law = Controller(scenario, 'conventional')
+        self.answers = {}
+        self.samples = {}
+        self.pub = self.node.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos(10))
+        self.sub = self.node.create_subscription(EncoderSample, ENCODER_TOPIC, self.on_sample,
+                                                 loop_qos())
+
+    def command(self, step: int, current: float) -> None:
+        msg = CurrentCommand()
+        msg.header.stamp = step_stamp(step, TS)
+        msg.step = step
+        msg.current_a = current
+        self.pub.publish(msg)
+
+    def on_sample(self, msg: EncoderSample) -> None:
+        k = msg.step
+        if k in self.answers:                      # re-sent by the plant: answer again
+            self.command(k, self.answers[k])
+            return
+        if k >= SHORT:
+            self.samples.setdefault(k, msg.position_m)
+            return
+        self.samples[k] = msg.position_m
+        current = self.law.update(k, msg.position_m).total_a
+        if k == BAD_AT:
+            self.command(k, float('nan'))                   # NaN current
+            self.command(k, float('-inf'))                  # -inf current
+            self.command(k + 1, 1.0)                        # a step in the future
+            self.command(k - 1, 7.0)                        # an old step, another current
+            self.command(k - 1, self.answers[k - 1])        # the last command again (benign)
+        self.answers[k] = current
+        self.command(k, current)
+
+
+def test_plant_drops_bad_commands_and_runs_on(ros_processes, scenario):
+    driver = ControllerDriver(ros_processes.domain_id, scenario)
+    try:
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(stop_after_steps=SHORT))
+        assert driver.spin_until(lambda: SHORT in driver.samples, 60), log_of(plant)
+        assert plant.wait(timeout=30) == 0, log_of(plant)
+    finally:
+        driver.close()
+    log = log_of(plant)
+    assert f'dropped a non-finite current command for step {BAD_AT} (nan A) while at step ' \
+           f'{BAD_AT}' in log, log
+    assert f'dropped a non-finite current command for step {BAD_AT} (-inf A)' in log
+    assert f'dropped a command for step {BAD_AT + 1} while at step {BAD_AT} (a step the ' \
+           'plant has not sampled yet)' in log
+    assert f'dropped a command for step {BAD_AT - 1} while at step {BAD_AT} (a step already ' \
+           'done' in log
+    dropped = int(log.split('dropped commands: ')[1].split(')')[0])
+    assert dropped >= 5 and 'Traceback' not in log     # (+1 if discovery made it re-send 0)
+    # Nothing of them reached the stage: the positions are those of the undisturbed run.
+    offline = simulate(scenario, 'conventional', steps=SHORT + 1)
+    assert [driver.samples[k] for k in range(SHORT + 1)] == list(offline['x_encoder'])
+
+
+class PlantDriver(_Driver):
+    """Plays the plant for a real controller (the core simulator, lockstep); bad samples come on
+    the same publisher around step BAD_AT."""
+
+    def __init__(self, domain_id: int, scenario) -> None:
+        super().__init__(domain_id, 'fault_plant_driver')
+        self.sim = simulator_from_scenario(scenario)
+        self.commands = {}
+        self.duplicates = []
+        self.pub = self.node.create_publisher(EncoderSample, ENCODER_TOPIC, loop_qos(10))
+        self.sub = self.node.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC,
+                                                 self.on_command, loop_qos())
+
+    def sample(self, step: int, position_m: float) -> None:
+        msg = EncoderSample()
+        msg.header.stamp = step_stamp(step, TS)
+        msg.step = step
+        msg.position_m = position_m
+        msg.resolution_m = 1e-9
+        self.pub.publish(msg)
+
+    def current_sample(self) -> None:
+        self.sample(self.sim.step_index, self.sim.encoder_position_m)
+
+    def on_command(self, msg: CurrentCommand) -> None:
+        k = msg.step
+        if k in self.commands or k != self.sim.step_index:
+            self.duplicates.append((k, msg.current_a))
+            return
+        self.commands[k] = msg.current_a
+        if k == BAD_AT:
+            x = self.sim.encoder_position_m
+            self.sample(k, x + 1e-6)                         # the same step, another position
+            self.sample(k, x)                                # the same sample again (a re-send)
+            self.sample(k - 50, 0.0)                         # an old step
+            self.sample(10**6, 0.0)                          # a step far ahead
+        self.sim.step(msg.current_a)
+        if self.sim.step_index == BAD_AT:
+            self.sample(BAD_AT, float('nan'))                # NaN, then the real sample
+            self.sample(BAD_AT, float('inf'))
+        if self.sim.step_index < SHORT:
+            self.current_sample()
+
+
+def test_controller_drops_bad_samples_and_runs_on(ros_processes, scenario):
+    driver = PlantDriver(ros_processes.domain_id, scenario)
+    try:
+        controller = ros_processes.start('qg_controller.node', *ros_params(
+            mode='conventional', stop_after_steps=SHORT - 1))
+        # Like the plant: send sample 0 until it is answered (discovery may lose the first).
+        assert driver.spin_until(lambda: 0 in driver.commands, 60,
+                                 every=lambda: 0 not in driver.commands and driver.current_sample()
+                                 ), log_of(controller)
+        assert driver.spin_until(lambda: SHORT - 1 in driver.commands, 60), log_of(controller)
+        assert controller.wait(timeout=30) == 0, log_of(controller)
+    finally:
+        driver.close()
+    log = log_of(controller)
+    assert f'dropped a non-finite encoder sample at step {BAD_AT} (nan m)' in log, log
+    assert f'dropped a non-finite encoder sample at step {BAD_AT} (inf m)' in log
+    assert f'dropped a repeated sample for step {BAD_AT} with another position' in log
+    assert f'dropped an old sample for step {BAD_AT - 50}: already at step {BAD_AT}' in log
+    assert f'dropped a sample for step {10**6} while at step {BAD_AT} (expected ' \
+           f'{BAD_AT + 1})' in log
+    assert 'Traceback' not in log
+    # The re-sent sample got the same answer again; nothing else was answered twice.
+    assert [d for d in driver.duplicates if d[0] != 0] == [(BAD_AT, driver.commands[BAD_AT])]
+    offline = simulate(scenario, 'conventional', steps=SHORT)
+    assert [driver.commands[k] for k in range(SHORT)] == list(offline['u'])
+
+
+# -- 4. bad parameters --------------------------------------------------------------------------
+
+def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scenario):
+    limit = scenario.controller.current_limit_a
+    probe = FaultProbe(ros_processes.domain_id)
+    try:
+        controller = ros_processes.start('qg_controller.node', *ros_params(mode='proposed'))
+        assert probe.wait_for_controller(), log_of(controller)
+        good = probe.set_parameters(step_injection__to_negative__tau_s=0.009,
+                                    step_injection__to_negative__g_s_a=0.1379)
+        assert [r.successful for r in good] == [True, True], good
+        before = probe.controller_parameters(INJECTION_PARAMETERS + ['mode', 'step_waveform',
+                                                                     'following_error_limit_m'])
+        refused = {
+            'NaN g_s': ({'step_injection__to_negative__g_s_a': math.nan}, 'g_s_a'),
+            'inf g_s': ({'step_injection__to_positive__g_s_a': -math.inf}, 'g_s_a'),
+            'negative tau_s': ({'step_injection__to_negative__tau_s': -0.001}, 'tau_s'),
+            '|g_s| over the limit': ({'step_injection__to_negative__g_s_a': 1.01 * limit},
+                                     str(limit)),
+            'string tau_s': ({'step_injection__to_negative__tau_s': '0.01'}, 'type'),
+            'unknown mode': ({'mode': 'turbo'}, 'mode must be one of'),
+            'mode of the wrong type': ({'mode': 2}, 'type'),
+            'read-only waveform': ({'step_waveform': 'step'}, 'read-only'),
+            'read-only following-error limit': ({'following_error_limit_m': 0.0}, 'read-only'),
+            'read-only scenario': ({'scenario_file': '/tmp/x.yaml'}, 'read-only'),
+        }
+        for what, (values, why) in refused.items():
+            (result,) = probe.set_parameters(**values)
+            assert not result.successful, what
+            assert why in result.reason and '\n' not in result.reason, (what, result.reason)
+        # All or nothing: a good tau_s with a bad g_s leaves both.
+        (result,) = probe.set_parameters(atomically=True,
+                                         step_injection__to_negative__tau_s=0.02,
+                                         step_injection__to_negative__g_s_a=2 * limit)
+        assert not result.successful and result.reason
+        # A bad tuner result on the topic is refused as well.
+        probe.publish_injection('bad tuner', to_negative=(math.nan, 0.1))
+        assert probe.spin_until(lambda: 'rejected the step injection from bad tuner' in
+                                log_of(controller), 20), log_of(controller)
+        after = probe.controller_parameters(list(before))
+        assert controller.alive(), log_of(controller)
+    finally:
+        probe.close()
+    assert after == before
+    assert before['step_injection.to_negative.tau_s'] == 0.009
+    assert before['step_injection.to_negative.g_s_a'] == 0.1379
+    assert before['mode'] == 'proposed' and before['following_error_limit_m'] == 1e-3
+
+
+@pytest.mark.parametrize('module, params, what', [
+    ('qg_controller.node', {'following_error_limit_m': -0.001}, 'following_error_limit_m'),
+    ('qg_controller.node', {'following_error_limit_m': 'off'}, 'following_error_limit_m'),
+    ('qg_controller.node', {'step_injection.to_negative.g_s_a': '.nan'}, 'g_s_a'),
+    ('qg_controller.node', {'mode': 'turbo'}, 'mode'),
+    ('qg_plant_sim.node', {'command_timeout_s': 0.0}, 'command_timeout_s'),
+    ('qg_plant_sim.node', {'stop_after_steps': 'many'}, 'stop_after_steps'),
+], ids=['negative-limit', 'string-limit', 'nan-g_s', 'unknown-mode', 'zero-timeout', 'string-steps'])
+def test_bad_command_line_parameter_is_one_line_error(ros_processes, module, params, what):
+    process = ros_processes.start(module, *ros_params(**params))
+    assert process.wait(timeout=30) == 2, log_of(process)
+    log = log_of(process)
+    errors = [line for line in log.splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and what in errors[0], log
+    assert 'Traceback' not in log
+
+
+def test_following_error_limit_zero_disables_it(ros_processes):
+    """``-p following_error_limit_m:=0`` (an integer on the command line) is accepted."""
+    controller = ros_processes.start('qg_controller.node', *ros_params(following_error_limit_m=0))
+    assert wait_until(lambda: 'following-error limit off' in log_of(controller)
+                      or not controller.alive(), 30), log_of(controller)
+    assert controller.stop(signal.SIGINT) == 0, log_of(controller)
+
+
+# -- 5. current limit and following-error limit -------------------------------------------------
+
+def test_current_stays_within_the_limit_at_the_maximum_injection(ros_processes, scenario):
+    limit = scenario.controller.current_limit_a
+    probe = FaultProbe(ros_processes.domain_id)
+    try:
+        # The largest injection the controller accepts, in both directions, Fig. 7's waveform
+        # (the full g_s, not half of it): with the feedforward and the friction compensation the
+        # total asks for more than the limit.
+        probe.publish_injection('maximum', to_negative=(0.0, limit), to_positive=(0.0, limit))
+        controller = ros_processes.start('qg_controller.node', *ros_params(
+            mode='proposed', step_waveform='step', wait_for_step_injection=True,
+            stop_after_steps=STEPS - 1, min_command_subscribers=2, min_error_subscribers=1))
+        assert probe.wait_for_controller(), log_of(controller)
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
+            stop_after_steps=STEPS, min_encoder_subscribers=2))
+        assert probe.spin_until(lambda: probe.has_steps(STEPS), 120), \
+            log_of(plant) + log_of(controller)
+        assert plant.wait(timeout=30) == 0, log_of(plant)
+        assert controller.wait(timeout=30) == 0, log_of(controller)
+    finally:
+        probe.close()
+    currents = np.array([probe.commands[k] for k in range(STEPS)])
+    assert np.all(np.abs(currents) <= limit)
+    assert np.sum(np.abs(currents) == limit) >= 5            # the limit did cut the total
+    errors = [probe.errors[k] for k in range(STEPS)]
+    for msg in errors:
+        parts = (msg.current_feedforward_a + msg.current_feedback_a
+                 + msg.current_friction_compensation_a + msg.current_step_injection_a)
+        assert msg.current_limited == (abs(parts) > limit)
+        assert msg.current_total_a == probe.commands[msg.step]
+    assert max(abs(m.current_step_injection_a) for m in errors) == limit
+    assert f'current limit {limit:g} A clipped the command at step' in log_of(controller)
+    offline = simulate(scenario, 'proposed', steps=STEPS, step_waveform='step',
+                       step_injections=core_injections((0.0, limit), (0.0, limit)))
+    np.testing.assert_array_equal(currents, offline['u'])
+
+
+def test_following_error_stops_a_jammed_axis(ros_processes, tmp_path):
+    """A jammed axis: plant friction 34 N m, ten times the controller's table and more than the
+    20 A limit can drive (14.3 N m). The stage cannot follow; at |e| > 1 mm (the default limit)
+    the controller stops the motion: 0 A from then on, latched, and exit code 4 at the end."""
+    path = write_scenario(tmp_path, 'jammed_axis', plant={'friction': {'coulomb_torque_nm': 34.0}})
+    jammed = load_scenario(path)
+    steps = 400
+    probe = FaultProbe(ros_processes.domain_id)
+    try:
+        controller = ros_processes.start('qg_controller.node', *ros_params(
+            scenario_file=str(path), mode='conventional', stop_after_steps=steps - 1,
+            min_command_subscribers=2, min_error_subscribers=1))
+        assert probe.wait_for_controller(), log_of(controller)
+        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
+            scenario_file=str(path), stop_after_steps=steps, min_encoder_subscribers=2))
+        assert probe.spin_until(lambda: probe.has_steps(steps), 120), \
+            log_of(plant) + log_of(controller) + probe.describe()
+        assert plant.wait(timeout=30) == 0, log_of(plant)         # it ran on, drive off
+        assert controller.wait(timeout=30) == 4, log_of(controller)
+    finally:
+        probe.close()
+    expected = Controller(jammed, 'conventional', following_error_limit_m=1e-3)
+    sim = simulator_from_scenario(jammed)
+    for k in range(steps):
+        out = expected.update(k, sim.encoder_position_m)
+        sim.step(out.total_a)
+    alarm = expected.following_error_alarm
+    assert alarm is not None and 50 < alarm.step < steps
+    log = log_of(controller)
+    lines = [line for line in log.splitlines() if 'following error |e| = ' in line]
+    assert len(lines) == 1 and '[ERROR]' in lines[0], log
+    assert f'at step {alarm.step} ' in lines[0] and 'exceeds the limit 1 mm' in lines[0]
+    assert 'latched' in lines[0]
+    assert f'following-error alarm latched since step {alarm.step}' in log
+    for k in range(steps):
+        msg = probe.errors[k]
+        if k < alarm.step:
+            assert abs(msg.error_m) <= 1e-3 and probe.commands[k] != 0.0
+        else:
+            assert probe.commands[k] == 0.0 and msg.current_total_a == 0.0
+            assert msg.current_limited and msg.current_feedback_a == 0.0
+    assert abs(probe.errors[alarm.step].error_m) > 1e-3
+    assert probe.errors[alarm.step].error_m == alarm.error_m
