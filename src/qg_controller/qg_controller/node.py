@@ -180,8 +180,10 @@ class ControllerNode(Node):
 
     def _apply_injections_from_parameters(self, overrides: Optional[dict] = None) -> None:
         for name, direction in DIRECTIONS.items():
-            self.controller.set_step_injection(
-                direction, self._injection_from_parameters(name, overrides or {}))
+            injection = self._injection_from_parameters(name, overrides or {})
+            # g_s = 0 is no injection for that direction: the other one is then a plain step
+            # of its full size, not half of a square wave (qg_controller.step_injection).
+            self.controller.set_step_injection(direction, injection if injection.g_s_a else None)
 
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
         """Validate every change first; apply all or nothing, so the last good values stay."""

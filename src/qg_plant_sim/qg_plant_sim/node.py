@@ -266,6 +266,9 @@ class PlantNode(Node):
                 remaining = next_deadline - time.monotonic()
                 if remaining <= 0.0:
                     break
+                if self.latest_command_step == self.sim.step_index:
+                    time.sleep(remaining)  # the command is in: sleeping costs less than waiting
+                    break
                 executor.spin_once(timeout_sec=remaining)
             if self.latest_command_step != self.sim.step_index:
                 self.missed_deadlines += 1  # hold the last good command (ZOH)
