@@ -321,8 +321,8 @@ def test_two_inertia_scenario_keys_and_totals():
     # Viscosity split in proportion to the inertias, adding to D.
     assert ti.motor_viscosity_nms_per_rad == pytest.approx(0.08)
     assert ti.table_viscosity_nms_per_rad == pytest.approx(0.02)
-    assert ti.anti_resonance_rad_s == pytest.approx(1000.0)
     model = variant_stage_model(scenario.plant)
+    assert model.anti_resonance_rad_s == pytest.approx(1000.0)
     assert isinstance(model, TwoInertiaStageModel) and model.stiffness_nm_per_rad == 3000.0
     assert isinstance(simulator_from_scenario(scenario), VariantStageSimulator)
 
@@ -606,8 +606,8 @@ def test_experiment_scenario_is_the_variant_stage(experiment):
                                             'current_loop_lag', 'encoder_noise'}
     assert scenario.nominal_model == load_scenario().nominal_model
     assert scenario.friction_model == load_scenario().friction_model
-    ti = scenario.plant.two_inertia
-    assert ti.anti_resonance_rad_s / (2 * math.pi) == pytest.approx(450.2, abs=0.1)
+    assert variant_stage_model(scenario.plant).anti_resonance_rad_s / (2 * math.pi) == \
+        pytest.approx(450.2, abs=0.1)
     assert scenario.plant.inertia_kgm2 == pytest.approx(J, rel=1e-9)
     assert isinstance(simulator_from_scenario(scenario), VariantStageSimulator)
 

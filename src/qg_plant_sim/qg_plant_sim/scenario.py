@@ -107,16 +107,6 @@ class TwoInertiaParams:
     table_viscosity_nms_per_rad: float
     motor_side_friction_fraction: float = 0.0
 
-    @property
-    def anti_resonance_rad_s(self) -> float:
-        """w_ar = sqrt(k / J_t) [rad/s] (undamped): the zero of motor torque -> motor angle."""
-        return math.sqrt(self.stiffness_nm_per_rad / self.table_inertia_kgm2)
-
-    @property
-    def resonance_rad_s(self) -> float:
-        """w_r = sqrt(k (J_m + J_t) / (J_m J_t)) [rad/s] (undamped): the pole pair."""
-        jm, jt = self.motor_inertia_kgm2, self.table_inertia_kgm2
-        return math.sqrt(self.stiffness_nm_per_rad * (jm + jt) / (jm * jt))
 
 
 @dataclass(frozen=True)
