@@ -51,6 +51,17 @@ from qg_tuner.bag import read_tracking_error  # noqa: E402
 pytestmark = pytest.mark.integration
 
 STEPS = 2000                     # the whole reference: reversals at 0.5, 1.0 and 1.5 s
+LONG_CYCLES = 10                 # runs in which a controller is killed mid-run
+LONG_STEPS = 1000 * LONG_CYCLES
+
+
+def long_scenario(tmp_path):
+    """The default scenario with LONG_CYCLES of the reference, and its file for the nodes."""
+    data = yaml.safe_load(Path(default_scenario_path()).read_text())
+    data['reference']['cycles'] = LONG_CYCLES
+    path = tmp_path / 'long.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return load_scenario(path), path
 TS = 1e-3
 PAPER_INJECTION = (0.009, 0.1379)   # to-negative (tau_s, g_s) of the paper's simulation
 TO_POSITIVE = (0.004, 0.2)          # one for the other direction, so a level is always held
@@ -169,11 +180,15 @@ def write_scenario(tmp_path: Path, name: str, **sections) -> Path:
 
 # -- 1. the controller killed mid-run -----------------------------------------------------------
 
-def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_processes, scenario):
+def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_processes, tmp_path):
+    # A run long enough that the kill lands mid-run even on an idle machine (the loop runs at
+    # several kHz there): LONG_CYCLES of the reference, read by every node from one file.
+    scenario, scenario_file = long_scenario(tmp_path)
+    STEPS = LONG_STEPS  # noqa: N806 - the run length of this test
     probe = FaultProbe(ros_processes.domain_id)
     # No stop_after_steps: the second controller is asked for its parameters after the run.
     common = dict(mode='proposed', wait_for_step_injection=True, min_command_subscribers=2,
-                  min_error_subscribers=1)
+                  min_error_subscribers=1, scenario_file=str(scenario_file))
     try:
         # A tuner's result, published before any controller and kept alive (transient local).
         probe.publish_injection('fault test', to_negative=PAPER_INJECTION,
@@ -183,7 +198,7 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
         assert probe.wait_for_controller(), log_of(first)
         plant = ros_processes.start('qg_plant_sim.node', *ros_params(
             stop_after_steps=STEPS, command_timeout_s=TIMEOUT_S, on_controller_loss='wait',
-            min_encoder_subscribers=2), name='plant')
+            min_encoder_subscribers=2, scenario_file=str(scenario_file)), name='plant')
         # Kill mid-run (the probe lags the loop: the plant is further on by then).
         assert probe.spin_until(lambda: len(probe.errors) >= 300, 120), log_of(plant)
         os.killpg(first.proc.pid, signal.SIGKILL)
@@ -258,8 +273,8 @@ def test_killed_controller_plant_exits_non_zero(ros_processes):
             mode='conventional', min_command_subscribers=2))
         assert probe.wait_for_controller(), log_of(controller)
         plant = ros_processes.start('qg_plant_sim.node', *ros_params(
-            stop_after_steps=STEPS, command_timeout_s=EXIT_TIMEOUT_S, on_controller_loss='exit',
-            min_encoder_subscribers=2))
+            stop_after_steps=LONG_STEPS, command_timeout_s=EXIT_TIMEOUT_S,
+            on_controller_loss='exit', min_encoder_subscribers=2))
         assert probe.spin_until(lambda: len(probe.errors) >= 300, 120), log_of(plant)
         os.killpg(controller.proc.pid, signal.SIGKILL)
         killed_at = time.monotonic()
@@ -273,7 +288,7 @@ def test_killed_controller_plant_exits_non_zero(ros_processes):
     log = log_of(plant)
     assert f'no current command for step {at} in ' in log and 'controller lost; exiting' in log
     assert 'Traceback' not in log
-    assert exited_after >= EXIT_TIMEOUT_S - 0.05 and 300 <= at < STEPS
+    assert exited_after >= EXIT_TIMEOUT_S - 0.05 and 300 <= at < LONG_STEPS
     steps_seen = [s for i, s in enumerate(probe.encoder_steps)    # never stepped past it
                   if i == 0 or s != probe.encoder_steps[i - 1]]
     assert steps_seen == list(range(steps_seen[0], at + 1))
