@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import TYPE_CHECKING, Tuple
 
-import control
 import numpy as np
+
+if TYPE_CHECKING:  # python-control is imported where its transfer functions are built
+    import control
 
 from qg_plant_sim.scenario import NominalModel, Scenario
 
@@ -70,8 +72,9 @@ class PidDesign:
                 f'T_f={self.T_f_s:.6g} s')
 
 
-def nominal_plant_tf(nominal_model: NominalModel) -> control.TransferFunction:
+def nominal_plant_tf(nominal_model: NominalModel) -> 'control.TransferFunction':
     """P_n(s) = R K_T / (J_n s^2 + D_n s) of eq. (1): current [A] to position [m]."""
+    import control
     gain = nominal_model.lead_m_per_rad * nominal_model.torque_constant_nm_per_a
     return control.tf([gain], [nominal_model.inertia_kgm2, nominal_model.viscosity_nms_per_rad, 0.0])
 
@@ -128,10 +131,14 @@ def design_pid(nominal_model: NominalModel, wc_rad_s: float, sample_period_s: fl
     ki = b0 / a1
     kp = (b1 - ki) / a1
     kd = (b2 - kp) / a1
-    continuous = control.tf([b2, b1, b0], [1.0, a1, 0.0])
-    discrete = control.c2d(continuous, sample_period_s, 'tustin')
-    num = np.atleast_1d(np.squeeze(discrete.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(discrete.den[0][0])).astype(float)
+    # Tustin by scipy (python-control's c2d gives the same, tested; importing python-control
+    # costs the controller and the tuner about 1 s of start-up, so only the functions returning
+    # its transfer functions import it).
+    from scipy.signal import cont2discrete
+    num, den, _ = cont2discrete(([b2, b1, b0], [1.0, a1, 0.0]), sample_period_s,
+                                method='bilinear')
+    num = np.atleast_1d(np.squeeze(num)).astype(float)
+    den = np.atleast_1d(np.squeeze(den)).astype(float)
     num, den = num / den[0], den / den[0]
     return PidDesign(kp=kp, ki=ki, kd=kd, T_f_s=T_f, a1=a1, b0=b0, b1=b1, b2=b2,
                      wc_rad_s=float(wc_rad_s), sample_period_s=float(sample_period_s),
@@ -145,13 +152,15 @@ def design_from_scenario(scenario: Scenario) -> PidDesign:
                       scenario.sample_period_s)
 
 
-def feedback_tf(design: PidDesign) -> control.TransferFunction:
+def feedback_tf(design: PidDesign) -> 'control.TransferFunction':
     """Continuous C_FB(s) of eq. (6): error [m] to current [A]."""
+    import control
     return control.tf([design.b2, design.b1, design.b0], [1.0, design.a1, 0.0])
 
 
-def discrete_feedback_tf(design: PidDesign) -> control.TransferFunction:
+def discrete_feedback_tf(design: PidDesign) -> 'control.TransferFunction':
     """Tustin C_FB(z) over design.sample_period_s: error [m] to current [A]."""
+    import control
     return control.tf(list(design.discrete_num), list(design.discrete_den), design.sample_period_s)
 
 
@@ -163,7 +172,7 @@ def closed_loop_characteristic_polynomial(nominal_model: NominalModel, design: P
                       B * np.array([design.b2, design.b1, design.b0]))
 
 
-def sensitivity_times_plant_tf(nominal_model: NominalModel, design: PidDesign) -> control.TransferFunction:
+def sensitivity_times_plant_tf(nominal_model: NominalModel, design: PidDesign) -> 'control.TransferFunction':
     """S_n P_n = P_n/(1 + C_FB P_n) of eq. (8): input-disturbance current [A] to position [m].
 
     Built from polynomials so the cancellation is exact:
@@ -171,6 +180,7 @@ def sensitivity_times_plant_tf(nominal_model: NominalModel, design: PidDesign) -
     which is (R K_T / J)(s^2 + a1 s)/(s + wc)^4 for the pole-placement design. The error due to
     an input disturbance d is e = -S_n P_n d (e = r - x).
     """
+    import control
     B = nominal_model.lead_m_per_rad * nominal_model.torque_constant_nm_per_a
     return control.tf(B * np.array([1.0, design.a1, 0.0]),
                       closed_loop_characteristic_polynomial(nominal_model, design))

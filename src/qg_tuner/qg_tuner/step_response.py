@@ -20,9 +20,12 @@ Both are evaluated on the sample grid tau = k Ts, k = 0 .. n-1; e_us[0] = 0 in b
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
+
+if TYPE_CHECKING:  # python-control is imported where its transfer functions are built
+    import control
 
 from qg_controller.design import (PidDesign, discrete_feedback_tf, nominal_plant_tf,
                                   sensitivity_times_plant_tf)
@@ -53,6 +56,7 @@ def continuous_unit_step_error(design: PidDesign, nominal_model: NominalModel,
 def sampled_unit_step_error(design: PidDesign, nominal_model: NominalModel,
                             n_samples: int) -> np.ndarray:
     """Step response of -P_d/(1 + C_d P_d) at k Ts, k = 0..n-1 [m/A] (Ts of the design)."""
+    import control  # here: importing python-control costs the tuner's start-up about 1 s
     period = design.sample_period_s
     plant = control.c2d(nominal_plant_tf(nominal_model), period, 'zoh')
     loop = -control.feedback(plant, discrete_feedback_tf(design))   # -P_d / (1 + C_d P_d)
@@ -83,6 +87,6 @@ def unit_step_error(design: PidDesign, nominal_model: NominalModel, sample_perio
     return sampled_unit_step_error(design, nominal_model, n)
 
 
-def continuous_model_tf(design: PidDesign, nominal_model: NominalModel) -> control.TransferFunction:
+def continuous_model_tf(design: PidDesign, nominal_model: NominalModel) -> 'control.TransferFunction':
     """-S_n P_n of eq. (8): injected current [A] to error [m]; its step response is eq. (9)."""
     return -sensitivity_times_plant_tf(nominal_model, design)
