@@ -116,3 +116,22 @@ def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
             return True
         time.sleep(interval)
     return predicate()
+
+
+def get_node_parameters(node, executor, names, target: str = '/controller',
+                        timeout_s: float = 10.0) -> Optional[dict]:
+    """``names`` of the node ``target`` as Python values (as ``ros2 param get`` reads them),
+    asked through its GetParameters service from ``node``; None when it does not answer."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+    client = node.create_client(GetParameters, f'{target}/get_parameters')
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        future = client.call_async(GetParameters.Request(names=list(names)))
+        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        if not future.done():
+            return None
+        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+    finally:
+        node.destroy_client(client)

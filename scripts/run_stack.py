@@ -36,7 +36,7 @@ from typing import Dict, List, Optional  # noqa: E402
 
 import yaml  # noqa: E402
 
-from qg_processes import ProcessGroup, ros_params  # noqa: E402
+from qg_processes import ProcessGroup, get_node_parameters, ros_params  # noqa: E402
 
 CASES = (('none', 'none'), ('conventional', 'conventional'), ('proposed', 'proposed'))
 RECORDER_IDLE_S = 1.5
@@ -100,18 +100,10 @@ class Monitor:
                 else self.node.count_subscribers(topic))
 
     def controller_parameters(self, names: List[str], timeout_s: float = 10.0) -> Dict[str, float]:
-        from rcl_interfaces.srv import GetParameters
-        client = self.node.create_client(GetParameters, '/controller/get_parameters')
-        try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                raise StackError('the controller does not answer /controller/get_parameters')
-            future = client.call_async(GetParameters.Request(names=names))
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-            if not future.done():
-                raise StackError('no answer from /controller/get_parameters')
-            return {n: v.double_value for n, v in zip(names, future.result().values)}
-        finally:
-            self.node.destroy_client(client)
+        values = get_node_parameters(self.node, self.executor, names, timeout_s=timeout_s)
+        if values is None:
+            raise StackError('the controller does not answer /controller/get_parameters')
+        return values
 
     def hold_step_injection(self, parameter_file: Path, source: str) -> None:
         """Keep the tuned step on /step_injection (transient local) while the stack runs, so

@@ -10,7 +10,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from qg_plant_sim.node_support import (STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC, latched_qos,
                                        loop_qos)
-from qg_processes import wait_until
+from qg_processes import get_node_parameters, wait_until
 
 
 class GraphProbe:
@@ -44,19 +44,7 @@ class GraphProbe:
 
     def controller_parameters(self, names, timeout: float = 10.0) -> dict:
         """The controller's current values of ``names`` (as ``ros2 param get`` would)."""
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
-        client = self.node.create_client(GetParameters, '/controller/get_parameters')
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                return {}
-            future = client.call_async(GetParameters.Request(names=list(names)))
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-            if not future.done():
-                return {}
-            return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
-        finally:
-            self.node.destroy_client(client)
+        return get_node_parameters(self.node, self.executor, names, timeout_s=timeout) or {}
 
     def close(self) -> None:
         self.node.destroy_node()

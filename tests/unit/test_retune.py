@@ -11,11 +11,10 @@ from qg_tuner.retune import (RetuneError, direction_windows, retune_direction, r
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import predict_error, tune_direction, tune_trace
 
+from planted import G_S0, K_S0, planted_e_c
+
 TS = 1e-3
 N = 500                       # samples per reversal window (0.5 s, the default reference)
-K_Q, K_S0, K_Z = 10, 14, 40
-GLITCH_M = 700e-9
-G_S0 = 0.15
 
 
 @pytest.fixture(scope='module')
@@ -24,23 +23,6 @@ def setting():
     design = design_from_scenario(scenario)
     e_us = unit_step_error(design, scenario.nominal_model, TS, N, 'continuous')
     return scenario, design, e_us
-
-
-def planted_e_p():
-    """Mirrored e_p meeting (5): a flat-bottomed glitch back to exactly 0 at K_Z (test_tuning)."""
-    k = np.arange(N, dtype=float)
-    shape = np.zeros(N)
-    rise = k <= K_Q
-    shape[rise] = np.sin(0.5 * np.pi * k[rise] / K_Q) ** 2
-    shape[(k > K_Q) & (k <= K_S0)] = 1.0
-    fall = (k > K_S0) & (k < K_Z)
-    shape[fall] = np.cos(0.5 * np.pi * (k[fall] - K_S0) / (K_Z - K_S0)) ** 2
-    return -GLITCH_M * shape
-
-
-def planted_e_c(e_us):
-    """The conventional error whose tuned step is (K_S0 Ts, G_S0) exactly."""
-    return predict_error(planted_e_p(), e_us, K_S0, -G_S0)
 
 
 def tau():

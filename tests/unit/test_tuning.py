@@ -11,34 +11,15 @@ from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import (RELAXATIONS, TuningError, predict_error, reversal_features,
                              split_reversals, tune_direction, tune_trace)
 
+from planted import G_S0, GLITCH_M, K_Q, K_S0, K_Z, planted_e_c, planted_e_p
+
 TS = 1e-3
 N = 300                  # samples per synthetic window
-K_Q, K_S0, K_Z = 10, 14, 40
-GLITCH_M = 700e-9
-G_S0 = 0.15
 
 
 @pytest.fixture(scope='module')
 def e_us(design, model):
     return {m: unit_step_error(design, model, TS, N, m) for m in ('continuous', 'sampled')}
-
-
-def planted_e_p():
-    """An e_p meeting (5) with margin (mirrored frame): a negative glitch whose bottom is flat
-    from K_Q to K_S0 (so no earlier timing can keep (11)), back to exactly 0 at K_Z."""
-    k = np.arange(N, dtype=float)
-    shape = np.zeros(N)
-    rise = k <= K_Q
-    shape[rise] = np.sin(0.5 * np.pi * k[rise] / K_Q) ** 2
-    shape[(k > K_Q) & (k <= K_S0)] = 1.0
-    fall = (k > K_S0) & (k < K_Z)
-    shape[fall] = np.cos(0.5 * np.pi * (k[fall] - K_S0) / (K_Z - K_S0)) ** 2
-    return -GLITCH_M * shape
-
-
-def planted_e_c(e_us_model):
-    """e_c = e_p - g_s0 e_us(tau - tau_s0): the conventional error that eq. (4) undoes."""
-    return predict_error(planted_e_p(), e_us_model, K_S0, -G_S0)
 
 
 def infeasible_e_c(e_us_model):
@@ -132,7 +113,7 @@ def test_planted_step_is_recovered(design, model, e_us, step_model, direction):
     assert step_model in result.method and result.n_reversals == 1
     assert result.tau_q_s == pytest.approx(K_Q * TS) and result.e_q_m == pytest.approx(GLITCH_M)
     np.testing.assert_array_equal(result.e_c_m, e_c)
-    np.testing.assert_allclose(result.e_p_m, -direction * planted_e_p(), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(result.e_p_m, -direction * planted_e_p(N), rtol=0, atol=1e-15)
     assert result.e_p_min_m >= -result.e_q_m * (1 + 1e-9) and result.e_p_max_m <= 1e-15
     np.testing.assert_array_equal(result.tau_grid_s, tau_grid())
     assert result.step_injection().g_s_a == result.g_s_a
