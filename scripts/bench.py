@@ -63,7 +63,7 @@ import yaml  # noqa: E402
 from bench_support import (ProcessWatcher, TopicProbe, first_event, interval_stats_ms,  # noqa: E402
                            intruders, linear_slope, log_events, percentile,
                            pick_quiet_domain, recorder_summary, summarize_pyspy)
-from qg_processes import ProcessGroup, ros_params  # noqa: E402
+from qg_stack.processes import ProcessGroup, ros_params  # noqa: E402
 
 PROFILE_RATE_HZ = 500
 RECORDER_IDLE_S = 1.5          # as run_stack: the recorder ends once the graph went quiet
@@ -115,7 +115,7 @@ def describe_load(load: dict) -> str:
 # -- scenario of a run --------------------------------------------------------------------
 def write_scenario(out_dir: Path, seconds: float) -> Path:
     """The default scenario with enough cycles of the reference for ``seconds``."""
-    from qg_plant_sim.scenario import default_scenario_path, load_scenario
+    from qg_common.scenario import default_scenario_path, load_scenario
     source = default_scenario_path()
     base = load_scenario(source)
     cycles = max(1, int(math.ceil(seconds * base.reference.frequency_hz - 1e-9)))
@@ -133,7 +133,7 @@ def write_scenario(out_dir: Path, seconds: float) -> Path:
 # -- the bench ------------------------------------------------------------------------------
 class Bench:
     def __init__(self, args: argparse.Namespace, out_dir: Path) -> None:
-        from qg_plant_sim.scenario import load_scenario
+        from qg_common.scenario import load_scenario
         self.args = args
         self.out_dir = out_dir
         self.watcher = ProcessWatcher(interval_s=0.2)
@@ -488,10 +488,10 @@ class Bench:
 
     # -- 2. the cores in one process -------------------------------------------------------------
     def core(self) -> dict:
-        from qg_controller.closed_loop import simulate
+        from qg_stack.closed_loop import simulate
         from qg_controller.law import Controller
         from qg_plant_sim.factory import simulator_from_scenario
-        from qg_plant_sim.scenario import load_scenario
+        from qg_common.scenario import load_scenario
         scenario = load_scenario(write_scenario(self.out_dir, self.args.seconds))
         steps = int(round(self.args.seconds / self.ts))
         walls, run = [], None
@@ -529,7 +529,8 @@ class Bench:
         from rosgraph_msgs.msg import Clock
 
         from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, TrackingError
-        from qg_plant_sim.node_support import loop_qos, step_stamp
+        from qg_common.qos import loop_qos
+        from qg_common.stamps import step_stamp
         n = 5000
         friction = [0.1 * i for i in range(100)]
 
@@ -625,9 +626,9 @@ class Bench:
     # -- 4. the tuner -------------------------------------------------------------------------
     def tuner(self) -> dict:
         from bench_bags import write_tracking_error_bag
-        from qg_controller.closed_loop import simulate
+        from qg_stack.closed_loop import simulate
         from qg_controller.design import design_from_scenario
-        from qg_plant_sim.scenario import load_scenario
+        from qg_common.scenario import load_scenario
         from qg_tuner.bag import read_tracking_error
         from qg_tuner.cli import tune_bag
         from qg_tuner.tuning import tune_trace

@@ -1,6 +1,6 @@
 """Bags of the conventional compensation for scripts/bench.py, made without the node graph.
 
-The tracking error of ``qg_controller.closed_loop.simulate`` (the same cores the graph runs,
+The tracking error of ``qg_stack.closed_loop.simulate`` (the same cores the graph runs,
 bit-identical to it) written with rosbags' Writer (MCAP, metadata.yaml v9) as the
 controller would publish it on /tracking_error, like tests/bag_helpers.py does.
 """

@@ -35,7 +35,8 @@ def main(argv=None) -> int:
     from rclpy.task import Future
 
     from qg_msgs.msg import CurrentCommand, EncoderSample
-    from qg_plant_sim.node_support import loop_qos, make_executor
+    from qg_common.node_runner import make_executor
+    from qg_common.qos import loop_qos
 
     rclpy.init()
     node = rclpy.create_node(f'bench_{args.role}')

@@ -22,9 +22,9 @@ from pathlib import Path
 _SRC = Path(__file__).resolve().parent.parent / 'src'
 sys.path[:0] = [str(_SRC / 'qg_plant_sim'), str(_SRC / 'qg_controller')]
 
-from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_plant_sim.scenario import load_scenario  # noqa: E402
+from qg_common.scenario import load_scenario  # noqa: E402
 
 SCENARIO = load_scenario()
 TS = SCENARIO.sample_period_s

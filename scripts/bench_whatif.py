@@ -2,7 +2,7 @@
 
     python -m bench_whatif [--loop future|as-is] [--nice N] MODULE [node arguments ...]
 
---loop future: ``qg_plant_sim.node_support.spin_until_done`` (the loop of every lockstep
+--loop future: ``qg_common.node_runner.spin_until_done`` (the loop of every lockstep
 node: ``spin_once(timeout_sec=0.05)`` and ``rclpy.ok()`` once per event) replaced by one
 ``spin_until_future_complete`` whose future a 50 ms wall timer completes once the node is
 done, so the executor stays in C++ between messages.
@@ -91,7 +91,7 @@ def main() -> int:
     if drain_ms:
         drain_recorder_by_timer(drain_ms)
     if loop == 'future':
-        import qg_plant_sim.node_support as node_support
+        import qg_common.node_runner as node_support
         node_support.spin_until_done = spin_until_done_future
         if hasattr(module, 'spin_until_done'):      # imported by name (the plant node)
             module.spin_until_done = spin_until_done_future

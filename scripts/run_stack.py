@@ -36,7 +36,7 @@ from typing import Dict, List, Optional  # noqa: E402
 
 import yaml  # noqa: E402
 
-from qg_processes import ProcessGroup, get_node_parameters, ros_params  # noqa: E402
+from qg_stack.processes import ProcessGroup, get_node_parameters, ros_params  # noqa: E402
 
 CASES = (('none', 'none'), ('conventional', 'conventional'), ('proposed', 'proposed'))
 RECORDER_IDLE_S = 1.5
@@ -54,7 +54,7 @@ def say(text: str) -> None:
 
 def write_run_scenario(source: Path, out_dir: Path, cycles: Optional[int]) -> Path:
     """The scenario of this run, kept beside its results (with --cycles applied)."""
-    from qg_plant_sim.scenario import load_scenario
+    from qg_common.scenario import load_scenario
     load_scenario(source)  # one-line ScenarioError before anything starts
     data = yaml.safe_load(source.read_text())
     if cycles is not None:
@@ -109,7 +109,8 @@ class Monitor:
         """Keep the tuned step on /step_injection (transient local) while the stack runs, so
         a controller started later (or restarted) gets it too."""
         from qg_msgs.msg import StepInjection, StepInjectionSet
-        from qg_plant_sim.node_support import STEP_INJECTION_TOPIC, latched_qos
+        from qg_common.qos import latched_qos
+        from qg_common.topics import STEP_INJECTION_TOPIC
         params = yaml.safe_load(parameter_file.read_text())['controller']['ros__parameters']
         msg = StepInjectionSet(source=source)
         for name, direction in (('to_positive', 1), ('to_negative', -1)):
@@ -129,7 +130,7 @@ class Monitor:
 
 class Stack:
     def __init__(self, args: argparse.Namespace, out_dir: Path, scenario_path: Path) -> None:
-        from qg_plant_sim.scenario import load_scenario
+        from qg_common.scenario import load_scenario
         self.args = args
         self.out_dir = out_dir
         self.scenario_path = scenario_path
@@ -359,7 +360,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    from qg_plant_sim.scenario import ScenarioError, default_scenario_path
+    from qg_common.scenario import ScenarioError, default_scenario_path
 
     args = parse_args(argv)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')

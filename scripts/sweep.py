@@ -11,7 +11,7 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
   (100 kg table, damping ratio 0.05, 30 % of the friction on the motor side, as in
   scenarios/experiment.yaml), the current-loop lag tau_i, and the encoder noise sigma,
 
-it runs in process (qg_controller.closed_loop.simulate, the cores of the node graph):
+it runs in process (qg_stack.closed_loop.simulate, the cores of the node graph):
   1. the conventional compensation;
   2. the tuning (qg_tuner.tuning.tune_trace, relaxation 'cutoff', noise floor = encoder
      resolution) and the proposed compensation with that step;
@@ -60,12 +60,12 @@ from typing import Dict, List, Optional  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_controller.design import design_from_scenario, discrete_feedback_tf  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet  # noqa: E402
 from qg_plant_sim.factory import variant_stage_model  # noqa: E402
 from qg_plant_sim.plant_variants import linear_plant  # noqa: E402
-from qg_plant_sim.scenario import Scenario, default_scenario_path, scenario_from_mapping  # noqa: E402
+from qg_common.scenario import Scenario, default_scenario_path, scenario_from_mapping  # noqa: E402
 from qg_tuner.evaluation import reversal_metrics  # noqa: E402
 from qg_tuner.retune import retune_loop  # noqa: E402
 from qg_tuner.tuning import TuningError, tune_trace  # noqa: E402

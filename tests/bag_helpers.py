@@ -23,7 +23,7 @@ def write_bag(path: Path, messages, topic: str = '/tracking_error', msgtype: str
 
 
 def tracking_error_messages(run: dict, mode: str, sample_period_s: float):
-    """TrackingError messages of an in-process run (qg_controller.closed_loop.simulate)."""
+    """TrackingError messages of an in-process run (qg_stack.closed_loop.simulate)."""
     ts = qg_typestore()
     Header, Time = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
     TrackingError = ts.types[TRACKING_ERROR_TYPE]

@@ -11,7 +11,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>qg_msgs</exec_depend>
-  <exec_depend>qg_plant_sim</exec_depend>
+  <exec_depend>qg_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

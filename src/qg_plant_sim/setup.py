@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'qg_plant_sim'
@@ -11,7 +9,6 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/scenarios', glob('scenarios/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -23,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant = qg_plant_sim.node:main',
+            'write_friction_table = qg_plant_sim.friction_table_writer:main',
         ],
     },
 )

@@ -9,7 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>qg_msgs</exec_depend>
-  <exec_depend>qg_plant_sim</exec_depend>
+  <exec_depend>qg_common</exec_depend>
   <exec_depend>qg_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

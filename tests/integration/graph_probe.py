@@ -8,9 +8,9 @@ import rclpy
 from qg_msgs.msg import StepInjectionSet, TrackingError
 from rclpy.executors import SingleThreadedExecutor
 
-from qg_plant_sim.node_support import (STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC, latched_qos,
-                                       loop_qos)
-from qg_processes import get_node_parameters, wait_until
+from qg_common.qos import latched_qos, loop_qos
+from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
+from qg_stack.processes import get_node_parameters, wait_until
 
 
 class GraphProbe:

@@ -13,10 +13,10 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from qg_controller.closed_loop import simulate  # noqa: E402
-from qg_plant_sim.scenario import load_scenario  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_common.scenario import load_scenario  # noqa: E402
 from graph_probe import GraphProbe  # noqa: E402
-from qg_processes import ros_params  # noqa: E402
+from qg_stack.processes import ros_params  # noqa: E402
 
 STEPS = 700            # through the reversal at 0.5 s and 200 ms past it
 REVERSAL_S = 0.5

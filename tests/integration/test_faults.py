@@ -35,17 +35,16 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from graph_probe import GraphProbe  # noqa: E402
-from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_controller.design import design_from_scenario  # noqa: E402
 from qg_controller.feedback import pid_filter  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_plant_sim.node_support import (CURRENT_COMMAND_TOPIC, ENCODER_TOPIC,  # noqa: E402
-                                       loop_qos, step_stamp)
-from qg_plant_sim.scenario import default_scenario_path, load_scenario  # noqa: E402
-from qg_processes import ros_params, wait_until  # noqa: E402
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC
+from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
+from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_tuner.bag import read_tracking_error  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -384,7 +383,7 @@ class _Driver:
 
 
 def test_drop_reporter_logs_the_first_ten_then_every_thousandth():
-    from qg_plant_sim.node_support import DropReporter
+    from qg_common.node_runner import DropReporter
 
     class Logger:
         def __init__(self):

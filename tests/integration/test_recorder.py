@@ -23,9 +23,10 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from qg_plant_sim.node_support import latched_qos, loop_qos, step_stamp  # noqa: E402
+from qg_common.qos import latched_qos, loop_qos
+from qg_common.stamps import step_stamp
 from qg_tuner.bag import read_tracking_error  # noqa: E402
-from qg_processes import ros_params, wait_until  # noqa: E402
+from qg_stack.processes import ros_params, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.integration
 

@@ -12,7 +12,9 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from qg_processes import REPO, fresh_domain_id, ros_env  # noqa: E402
+from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def processes_mentioning(text: str) -> list:

@@ -14,10 +14,10 @@ pytest.importorskip('rclpy')
 
 from bag_helpers import tracking_error_messages, write_bag  # noqa: E402
 from graph_probe import GraphProbe  # noqa: E402
-from qg_controller.closed_loop import simulate  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_controller.design import design_from_scenario  # noqa: E402
-from qg_plant_sim.scenario import load_scenario  # noqa: E402
-from qg_processes import ros_params  # noqa: E402
+from qg_common.scenario import load_scenario  # noqa: E402
+from qg_stack.processes import ros_params  # noqa: E402
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
 from qg_tuner.tuning import tune_trace  # noqa: E402
 

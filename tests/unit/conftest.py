@@ -3,7 +3,7 @@
 import pytest
 
 from qg_controller.design import design_from_scenario
-from qg_plant_sim.scenario import load_scenario
+from qg_common.scenario import load_scenario
 
 
 @pytest.fixture(scope='module')

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from qg_controller.closed_loop import simulate
+from qg_stack.closed_loop import simulate
 from qg_controller.friction_table import FrictionTable
 from qg_controller.step_injection import StepInjection, StepInjectionSet
 

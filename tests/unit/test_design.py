@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from qg_plant_sim.scenario import NominalModel
+from qg_common.scenario import NominalModel
 from qg_controller.design import (DesignError, closed_loop_characteristic_polynomial,
                                   design_pid, discrete_feedback_tf,
                                   feedback_tf, nominal_plant_tf, sensitivity_times_plant_tf)

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
+from qg_common.scenario import load_scenario
 from qg_controller.friction_table import (FrictionTable, FrictionTableError, from_scenario,
-                                          load_table, save_csv, table_from_friction_model)
+                                          load_table, save_csv)
 
 
 FRICTION = load_scenario().friction_model
@@ -126,13 +126,6 @@ def test_constructor_checks():
         FrictionTable([0.0, 1.0], [1.0])
     with pytest.raises(FrictionTableError):
         FrictionTable([0.0, float('nan')], [1.0, 2.0])
-
-
-def test_model_table_resolution(scenario):
-    t = table_from_friction_model(scenario.friction_model, 3e-6)   # 10 um not a multiple
-    assert t.displacement_m == pytest.approx([0.0, 3e-6, 6e-6, 9e-6, 10e-6])
-    with pytest.raises(FrictionTableError):
-        table_from_friction_model(scenario.friction_model, 0.0)
 
 
 def test_from_scenario_reads_the_file(tmp_path, scenario):

@@ -16,7 +16,7 @@ from qg_plant_sim.friction import (DirectionalRollingFriction, RollingFriction,
                                    directional_branch_torque_nm, reversal_branch_torque_nm)
 from qg_plant_sim.plant_variants import (EncoderNoise, VariantStageSimulator, linear_plant,
                                          INPUT_CURRENT)
-from qg_plant_sim.scenario import (ScenarioError, default_scenario_path, load_scenario,
+from qg_common.scenario import (ScenarioError, default_scenario_path, load_scenario,
                                    scenario_directory, scenario_from_mapping)
 from qg_plant_sim.simulator import BallScrewSimulator
 
@@ -491,7 +491,7 @@ def test_encoder_noise_statistics_quantisation_and_determinism():
 
 
 def test_encoder_noise_scenario_keys_and_closed_loop_determinism():
-    from qg_controller.closed_loop import simulate
+    from qg_stack.closed_loop import simulate
     scenario = scenario_with(encoder_noise_std_m=2e-9, encoder_noise_seed=5)
     assert scenario.plant.variants == ('encoder_noise',)
     one = simulate(scenario, 'conventional', steps=600)
@@ -587,7 +587,7 @@ def test_two_inertia_explicit_viscosities_and_null_section():
 
 @pytest.fixture(scope='module')
 def experiment():
-    from qg_controller.closed_loop import simulate
+    from qg_stack.closed_loop import simulate
     from qg_controller.design import design_from_scenario
     scenario = load_scenario(scenario_directory() / 'experiment.yaml')
     conventional = simulate(scenario, 'conventional')
@@ -632,7 +632,7 @@ def test_experiment_scenario_relaxed_tuning_halves_the_inverse_response(experime
     """Threshold of the brief: at the reversals after the first cycle (1.0 s and 1.5 s) the
     inverse-response peak falls by at least 50 % and the glitch grows by at most 10 %.
     Measured: 6.67 um -> 0.09 um (-99 %), glitch 1.516 um unchanged."""
-    from qg_controller.closed_loop import simulate
+    from qg_stack.closed_loop import simulate
     from qg_controller.step_injection import StepInjectionSet
     from qg_tuner.tuning import tune_trace
     scenario, design, conventional = experiment

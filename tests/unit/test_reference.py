@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from qg_plant_sim.scenario import load_scenario
+from qg_common.scenario import load_scenario
 from qg_controller.reference import CosineReference, ReferenceSpecError, Reversal, from_scenario
 
 

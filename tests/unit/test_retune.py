@@ -6,7 +6,7 @@ import pytest
 
 from qg_controller.design import design_from_scenario
 from qg_controller.step_injection import StepInjection, StepInjectionSet
-from qg_plant_sim.scenario import load_scenario
+from qg_common.scenario import load_scenario
 from qg_tuner.retune import (RetuneError, direction_windows, retune_direction, retune_loop)
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import predict_error, tune_direction, tune_trace

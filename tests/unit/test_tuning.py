@@ -5,7 +5,7 @@ traces, and the result on the real closed loop."""
 import numpy as np
 import pytest
 
-from qg_controller.closed_loop import simulate
+from qg_stack.closed_loop import simulate
 from qg_controller.step_injection import StepInjectionSet
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import (RELAXATIONS, TuningError, predict_error, reversal_features,

@@ -23,17 +23,14 @@ import numpy as np
 if TYPE_CHECKING:  # python-control is imported where its transfer functions are built
     import control
 
-from qg_plant_sim.scenario import NominalModel, Scenario
+from qg_common.scenario import NominalModel, Scenario
+from .errors import DesignError
 
 __all__ = [
     'DesignError', 'PidDesign', 'design_pid', 'design_from_scenario', 'nominal_plant_tf',
     'feedback_tf', 'discrete_feedback_tf', 'sensitivity_times_plant_tf',
     'closed_loop_characteristic_polynomial',
 ]
-
-
-class DesignError(ValueError):
-    """The requested design is not possible (bad numbers or a singular Diophantine system)."""
 
 
 @dataclass(frozen=True)

@@ -9,15 +9,12 @@ from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING, Sequence, Tuple
+from .errors import FilterError
 
 if TYPE_CHECKING:  # design imports python-control; the hot path does not need it
     from .design import PidDesign
 
 __all__ = ['FilterError', 'DiscreteFilter', 'pid_filter']
-
-
-class FilterError(ValueError):
-    """Bad transfer-function coefficients."""
 
 
 class DiscreteFilter:

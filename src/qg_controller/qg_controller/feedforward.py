@@ -29,7 +29,7 @@ from typing import Tuple
 import numpy as np
 from scipy.signal import cont2discrete
 
-from qg_plant_sim.scenario import NominalModel
+from qg_common.scenario import NominalModel
 
 from .reference import CosineReference
 

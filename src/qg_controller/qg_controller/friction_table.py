@@ -10,21 +10,9 @@ region), before its first point the first value. For a reversal to negative velo
 Sign convention: the friction opposes motion, J theta'' + D theta' = K_T i - T_rf, so the
 compensation current is +T_rf_hat / K_T.
 
-File formats read by ``load_table`` (chosen by the file extension):
-
-* CSV (``.csv``, ``.txt``): lines starting with ``#`` and blank lines are ignored; the first
-  other line is the header ``displacement_m,torque_nm``; then one ``d,T`` pair per line::
-
-      # measured 2024-05-02, x axis
-      displacement_m,torque_nm
-      0.0,-3.4
-      1.0e-7,-3.33
-      ...
-
-* YAML (``.yaml``, ``.yml``): a mapping with two equally long lists of numbers::
-
-      displacement_m: [0.0, 1.0e-7, ...]
-      torque_nm: [-3.4, -3.33, ...]
+The file format (CSV or YAML, with provenance comments) is ``qg_common.friction_table_file``;
+the tools that write tables are elsewhere (``qg_plant_sim``'s ``write_friction_table`` from a
+plant model; an identification from a recording): the controller only reads a file.
 
 The displacement must start at >= 0 and increase strictly; every value must be finite; at
 least two points. Any problem raises FrictionTableError with a one-line message.
@@ -37,17 +25,16 @@ from bisect import bisect_right
 from pathlib import Path
 from typing import List, Sequence, Union
 
-from qg_plant_sim.scenario import FrictionParams, Scenario
+from qg_common.friction_table_file import (CSV_HEADER, FrictionTableFileError, read_table_file,
+                                          write_table_csv)
+from qg_common.scenario import Scenario
 
-__all__ = ['FrictionTableError', 'FrictionTable', 'load_table', 'save_csv',
-           'table_from_friction_model', 'from_scenario', 'CSV_HEADER']
+from .errors import FrictionTableError
 
-CSV_HEADER = 'displacement_m,torque_nm'
+__all__ = ['FrictionTableError', 'FrictionTable', 'load_table', 'save_csv', 'from_scenario',
+           'CSV_HEADER']
+
 PathLike = Union[str, Path]
-
-
-class FrictionTableError(ValueError):
-    """A friction table (or its file) is invalid; the message is one line."""
 
 
 class FrictionTable:
@@ -120,74 +107,6 @@ class FrictionTable:
                 f'{self._t[0]:.4g}..{self._t[-1]:.4g} Nm)')
 
 
-def table_from_friction_model(friction_params: FrictionParams, resolution_m: float) -> FrictionTable:
-    """The table of the nominal friction model: points every resolution_m [m] over
-    0..d_pr (d_pr itself always included), torque from the reversal branch of qg_plant_sim."""
-    from qg_plant_sim.friction import reversal_branch_torque_nm  # the plant's model: one formula
-
-    width = friction_params.pre_rolling_displacement_m
-    if not (math.isfinite(resolution_m) and resolution_m > 0.0):
-        raise FrictionTableError(f'friction table: resolution must be finite and > 0, got {resolution_m!r}')
-    if resolution_m > width:
-        raise FrictionTableError(f'friction table: resolution {resolution_m!r} m exceeds the '
-                                 f'pre-rolling width {width!r} m')
-    count = int(math.floor(width / resolution_m + 1e-9))
-    grid = [i * resolution_m for i in range(count + 1)]
-    if width - grid[-1] > 1e-6 * resolution_m:
-        grid.append(width)
-    else:
-        grid[-1] = width
-    torque = [float(reversal_branch_torque_nm(d, friction_params.coulomb_torque_nm, width,
-                                              friction_params.shape_exponent)) for d in grid]
-    return FrictionTable(grid, torque)
-
-
-def _read_csv(path: Path, text: str) -> FrictionTable:
-    header_seen = False
-    d: List[float] = []
-    t: List[float] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith('#'):
-            continue
-        cells = [c.strip() for c in line.split(',')]
-        if not header_seen:
-            if cells != CSV_HEADER.split(','):
-                raise FrictionTableError(f'{path}: line {number}: header must be '
-                                         f'"{CSV_HEADER}", got "{line}"')
-            header_seen = True
-            continue
-        if len(cells) != 2:
-            raise FrictionTableError(f'{path}: line {number}: expected 2 columns, got {len(cells)}')
-        try:
-            d.append(float(cells[0]))
-            t.append(float(cells[1]))
-        except ValueError:
-            raise FrictionTableError(f'{path}: line {number}: not a number: "{line}"') from None
-    if not header_seen:
-        raise FrictionTableError(f'{path}: no header "{CSV_HEADER}"')
-    return _checked(path, d, t)
-
-
-def _read_yaml(path: Path, text: str) -> FrictionTable:
-    import yaml
-
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise FrictionTableError(f'{path}: not valid YAML ({exc.__class__.__name__})') from None
-    if not isinstance(data, dict):
-        raise FrictionTableError(f'{path}: a YAML friction table must be a mapping')
-    for key in ('displacement_m', 'torque_nm'):
-        if key not in data:
-            raise FrictionTableError(f'{path}: missing "{key}"')
-        values = data[key]
-        if not isinstance(values, list) or any(
-                isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
-            raise FrictionTableError(f'{path}: "{key}" must be a list of numbers')
-    return _checked(path, data['displacement_m'], data['torque_nm'])
-
-
 def _checked(path: Path, d: Sequence[float], t: Sequence[float]) -> FrictionTable:
     try:
         return FrictionTable(d, t)
@@ -197,36 +116,25 @@ def _checked(path: Path, d: Sequence[float], t: Sequence[float]) -> FrictionTabl
 
 
 def load_table(path: PathLike) -> FrictionTable:
-    """Read a friction table from a CSV or YAML file (formats in the module docstring)."""
-    resolved = Path(path)
-    suffix = resolved.suffix.lower()
-    if suffix not in ('.csv', '.txt', '.yaml', '.yml'):
-        raise FrictionTableError(f'{resolved}: unknown friction table format "{suffix}" '
-                                 '(use .csv or .yaml)')
+    """Read a friction table from a CSV or YAML file (``qg_common.friction_table_file``)."""
     try:
-        text = resolved.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise FrictionTableError(f'cannot read friction table {resolved}: '
-                                 f'{exc.strerror or exc}') from None
-    except UnicodeDecodeError:
-        raise FrictionTableError(f'{resolved}: not a UTF-8 text file') from None
-    if suffix in ('.yaml', '.yml'):
-        return _read_yaml(resolved, text)
-    return _read_csv(resolved, text)
+        points = read_table_file(path)
+    except FrictionTableFileError as exc:
+        raise FrictionTableError(str(exc)) from None
+    return _checked(Path(path), *points)
 
 
-def save_csv(table: FrictionTable, path: PathLike) -> None:
+def save_csv(table: FrictionTable, path: PathLike, provenance: Sequence[str] = ()) -> None:
     """Write the table as CSV (full float precision), readable by ``load_table``."""
-    lines = ['# friction torque [N m] vs displacement [m] from the last reversal, reversal to +x',
-             CSV_HEADER]
-    lines += [f'{d!r},{t!r}' for d, t in zip(table.displacement_m, table.values_nm)]
-    Path(path).write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    write_table_csv(path, table.displacement_m, table.values_nm, provenance)
 
 
 def from_scenario(scenario: Scenario) -> FrictionTable:
-    """The scenario's table: its ``controller.friction_table_file`` if set, else the nominal
-    friction model sampled at ``controller.friction_table_resolution_m``."""
-    ctrl = scenario.controller
-    if ctrl.friction_table_file:
-        return load_table(ctrl.friction_table_file)
-    return table_from_friction_model(scenario.friction_model, ctrl.friction_table_resolution_m)
+    """The scenario's table: the file named by ``controller.friction_table_file``."""
+    path = scenario.controller.friction_table_file
+    if not path:
+        raise FrictionTableError(
+            f'{scenario.source_path or "the scenario"}: controller.friction_table_file is empty; '
+            'the controller needs a friction table file (write one from a plant model with '
+            '"ros2 run qg_plant_sim write_friction_table", or identify one from a recording)')
+    return load_table(path)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Optional
 
-from qg_plant_sim.scenario import Scenario
+from qg_common.scenario import Scenario
 
 from . import friction_table as friction_table_module
 from .design import PidDesign, design_from_scenario
@@ -44,6 +44,7 @@ from .friction_table import FrictionTable
 from .reference import CosineReference, from_scenario as reference_from_scenario
 from .step_injection import (WAVEFORMS, StepInjection, StepInjectionError, StepInjectionSet,
                              validate_step_injection)
+from .errors import ControllerError
 
 __all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES']
 
@@ -51,10 +52,6 @@ MODES = ('none', 'conventional', 'proposed')
 
 # Any real encoder reading is far inside this; NaN and +-inf are not (would poison the PID).
 _POSITION_BOUND_M = 1e6
-
-
-class ControllerError(ValueError):
-    """Invalid controller configuration."""
 
 
 class ControlOutput(NamedTuple):
@@ -88,7 +85,7 @@ class Controller:
                  inject_at_start: bool = True, step_waveform: str = 'square',
                  following_error_limit_m: float = 0.0) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
-        friction_table: None reads the scenario's (file or nominal model).
+        friction_table: None reads the file named by the scenario (controller.friction_table_file).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
         inject_at_start: apply the to-positive injection after the start anchor too (the start
         from rest after a move in -x is a reversal to +x for the friction).

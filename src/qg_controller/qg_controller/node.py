@@ -62,10 +62,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from qg_plant_sim.node_support import (
-    CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC,
-    DropReporter, NodeConfigError, declare_scenario, latched_qos, loop_qos, run_node,
-)
+from qg_common.errors import NodeConfigError
+from qg_common.node_runner import DropReporter, declare_scenario, run_node
+from qg_common.qos import latched_qos, loop_qos
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 
 from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M, validate_following_error_limit
 from .law import MODES, Controller, ControllerError

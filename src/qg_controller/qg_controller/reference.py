@@ -19,16 +19,13 @@ import math
 from dataclasses import dataclass
 from typing import List
 
-from qg_plant_sim.scenario import Scenario
+from qg_common.scenario import Scenario
+from .errors import ReferenceSpecError
 
 __all__ = ['ReferenceSpecError', 'Reversal', 'CosineReference', 'from_scenario']
 
 # Times on the sample grid (k * Ts) are compared to reversal times with this slack [s].
 _TIME_TOLERANCE_S = 1e-9
-
-
-class ReferenceSpecError(ValueError):
-    """Invalid reference parameters."""
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Optional
+from .errors import StepInjectionError
 
 __all__ = ['StepInjectionError', 'StepInjection', 'StepInjectionSet', 'validate_step_injection',
            'TIME_TOLERANCE_S', 'WAVEFORMS']
@@ -32,10 +33,6 @@ __all__ = ['StepInjectionError', 'StepInjection', 'StepInjectionSet', 'validate_
 WAVEFORMS = ('square', 'step')
 
 TIME_TOLERANCE_S = 1e-9
-
-
-class StepInjectionError(ValueError):
-    """An invalid step injection (the message says why)."""
 
 
 def validate_step_injection(tau_s: float, g_s_a: float, current_limit_a: float) -> Optional[str]:

@@ -13,7 +13,7 @@ from typing import Union
 
 from .dynamics import RigidStageModel, TwoInertiaStageModel
 from .plant_variants import VariantStageSimulator
-from .scenario import PlantParams, Scenario
+from qg_common.scenario import PlantParams, Scenario
 from .simulator import BallScrewSimulator
 
 __all__ = ['stage_model', 'variant_stage_model', 'simulator_from_scenario']

@@ -43,10 +43,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from .factory import simulator_from_scenario
-from .node_support import (
-    CLOCK_TOPIC, CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC, DropReporter,
-    NodeConfigError, declare_scenario, is_finite, loop_qos, run_node, spin_until_done, step_stamp,
-)
+from qg_common.errors import NodeConfigError
+from qg_common.node_runner import DropReporter, declare_scenario, is_finite, run_node, spin_until_done
+from qg_common.qos import loop_qos
+from qg_common.stamps import step_stamp
+from qg_common.topics import CLOCK_TOPIC, CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC
 
 MODES = ('lockstep', 'realtime')
 ON_CONTROLLER_LOSS = ('wait', 'exit')

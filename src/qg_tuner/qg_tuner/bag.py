@@ -33,14 +33,12 @@ from rosbags.typesys.store import Typestore
 
 from .bag_types import TRACKING_ERROR_TYPE, BagTypesError, qg_typestore
 
+from .errors import BagError
+
 TRACKING_ERROR_TOPIC = '/tracking_error'
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 
 PathLike = Union[str, Path]
-
-
-class BagError(ValueError):
-    """A bag cannot be used: the message is one line and names the bag."""
 
 
 def _one_line(text: object) -> str:

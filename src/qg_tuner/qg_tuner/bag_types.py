@@ -21,6 +21,8 @@ from typing import Dict, List, Optional, Tuple
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from .errors import BagTypesError
+
 PACKAGE = 'qg_msgs'
 
 # Full rosbags / rosbag2 type names of the messages the graph publishes.
@@ -34,10 +36,6 @@ CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 HEADER_TYPE = 'std_msgs/msg/Header'
 TIME_TYPE = 'builtin_interfaces/msg/Time'
-
-
-class BagTypesError(RuntimeError):
-    """The qg_msgs definitions cannot be found or parsed (one-line message)."""
 
 
 def _share_dirs_from_ament() -> List[Path]:

@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 from qg_controller.design import design_from_scenario
-from qg_plant_sim.scenario import Scenario, ScenarioError, load_scenario
+from qg_common.errors import QgError, one_line
+from qg_common.scenario import Scenario, load_scenario
 
 from .bag import BagError, TrackingErrorTrace, read_tracking_error
 from .step_response import STEP_MODELS
@@ -116,7 +117,8 @@ def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
     import rclpy
     from qg_msgs.msg import StepInjection, StepInjectionSet
 
-    from qg_plant_sim.node_support import STEP_INJECTION_TOPIC, latched_qos
+    from qg_common.qos import latched_qos
+    from qg_common.topics import STEP_INJECTION_TOPIC
 
     rclpy.init()
     node = rclpy.create_node('tuner')
@@ -193,8 +195,8 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
                            relaxation=args.relaxation, glitch_tolerance=args.glitch_tolerance,
                            noise_floor_m=args.noise_floor_m, window_s=args.window_s,
                            max_gap_samples=max(0, args.max_gap_samples))
-    except (BagError, TuningError, ScenarioError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
+    except QgError as exc:   # a bad bag, scenario, design or tuning: the user's to fix
+        print(f'error: {one_line(exc)}', file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
     print(f'tuned from {args.bag} (scenario "{scenario.name}", e_us model {args.step_model})')
     print(result_table(results))

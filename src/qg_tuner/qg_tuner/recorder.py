@@ -55,7 +55,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
 
-from qg_plant_sim.node_support import NodeConfigError, run_node
+from qg_common.errors import NodeConfigError
+from qg_common.node_runner import run_node
 
 from .recording import DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, parse_topics
 
@@ -218,7 +219,7 @@ class RecorderNode(Node):
 
     def _publishers_gone(self) -> bool:
         """Every publisher of the streamed topics has left. A publisher of this graph leaves only
-        once its subscribers acknowledged everything (node_support.wait_until_delivered), so the
+        once its subscribers acknowledged everything (qg_common.node_runner.wait_until_delivered), so the
         bag then holds it all, retransmissions included (which can come seconds late)."""
         return all(sub.get_publisher_count() == 0
                    for name, sub in self._subscriptions_by_topic.items()

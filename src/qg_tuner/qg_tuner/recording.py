@@ -34,11 +34,9 @@ from .bag_types import (CLOCK_TYPE, CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, H
                         PLANT_DIAGNOSTICS_TYPE, STEP_INJECTION_SET_TYPE, TIME_TYPE,
                         TRACKING_ERROR_TYPE, BagTypesError, first_fields, qg_typestore)
 
+from .errors import RecordingError
+
 BAG_VERSION = 9
-
-
-class RecordingError(RuntimeError):
-    """The bag cannot be created or written (one-line message)."""
 
 
 @dataclass(frozen=True)

@@ -50,11 +50,13 @@ import numpy as np
 
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection, StepInjectionSet
-from qg_plant_sim.scenario import NominalModel
+from qg_common.scenario import NominalModel
 
 from .evaluation import DEFAULT_WINDOW_S, ReversalMetrics, reversal_metrics
 from .step_response import StepResponseError, unit_step_error
 from .tuning import TuningError, TuningResult, predict_error, split_reversals, tune_direction
+
+from .errors import RetuneError
 
 __all__ = ['RetuneError', 'RetuneStep', 'RetuneRound', 'RetuneResult', 'direction_windows',
            'retune_direction', 'evaluate_trace', 'retune_loop']
@@ -64,10 +66,6 @@ Runner = Callable[[StepInjectionSet], Trace]
 
 # Two timings are the same when they differ by less than this fraction of Ts.
 _SAME_TIME_FRACTION = 1e-3
-
-
-class RetuneError(ValueError):
-    """Re-tuning impossible (no usable window, bad option); one-line message."""
 
 
 @dataclass(frozen=True)

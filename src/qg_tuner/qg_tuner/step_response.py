@@ -29,16 +29,14 @@ if TYPE_CHECKING:  # python-control is imported where its transfer functions are
 
 from qg_controller.design import (PidDesign, discrete_feedback_tf, nominal_plant_tf,
                                   sensitivity_times_plant_tf)
-from qg_plant_sim.scenario import NominalModel
+from qg_common.scenario import NominalModel
+
+from .errors import StepResponseError
 
 __all__ = ['StepResponseError', 'STEP_MODELS', 'continuous_unit_step_error',
            'sampled_unit_step_error', 'unit_step_error', 'continuous_model_tf']
 
 STEP_MODELS = ('continuous', 'sampled')
-
-
-class StepResponseError(ValueError):
-    """Bad arguments for an e_us model (the message says which)."""
 
 
 def continuous_unit_step_error(design: PidDesign, nominal_model: NominalModel,

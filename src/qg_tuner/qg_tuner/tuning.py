@@ -37,9 +37,11 @@ import numpy as np
 
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection
-from qg_plant_sim.scenario import NominalModel
+from qg_common.scenario import NominalModel
 
 from .step_response import STEP_MODELS, StepResponseError, unit_step_error
+
+from .errors import TuningError
 
 __all__ = ['TuningError', 'RELAXATIONS', 'ReversalFeatures', 'reversal_features',
            'predict_error', 'TuningResult', 'tune_direction', 'TraceWindows',
@@ -53,10 +55,6 @@ _E_US_ZERO_FRACTION = 1e-9
 _ROUNDING_FRACTION = 1e-9
 # A sample of tau is on the Ts grid within this fraction of Ts.
 _GRID_FRACTION = 1e-3
-
-
-class TuningError(ValueError):
-    """No usable tuning (no glitch, no zero-cross, no solution, bad input); one-line message."""
 
 
 @dataclass(frozen=True)

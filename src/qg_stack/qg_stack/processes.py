@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-REPO = Path(__file__).resolve().parent.parent
 _domains = itertools.count()
 
 

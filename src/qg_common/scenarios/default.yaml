@@ -29,7 +29,8 @@ controller:
   closed_loop_bandwidth_hz: 25.0   # quadruple closed-loop pole at -wc, wc = 2 pi 25 rad/s
   current_limit_a: 20.0            # limit on the total commanded current (a peak drive current)
   friction_table_resolution_m: 1.0e-7   # 0.1 um over 0..10 um (Fig. 5)
-  friction_table_file: ""          # empty: table made from friction_model (no modelling error)
+  friction_table_file: friction_tables/paper_n2.csv   # the table of friction_model (no modelling
+                                   # error), written by: ros2 run qg_plant_sim write_friction_table
 
 reference:                         # r = A (1 - cos 2 pi f t)
   amplitude_m: 5.0e-3

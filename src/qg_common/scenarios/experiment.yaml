@@ -82,7 +82,7 @@ controller:                        # as in the default scenario
   closed_loop_bandwidth_hz: 25.0
   current_limit_a: 20.0
   friction_table_resolution_m: 1.0e-7
-  friction_table_file: ""
+  friction_table_file: friction_tables/paper_n2.csv   # the default scenario's table (friction_model)
 
 reference:
   amplitude_m: 5.0e-3

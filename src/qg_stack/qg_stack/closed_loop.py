@@ -11,21 +11,32 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from qg_plant_sim.scenario import Scenario
+from qg_common.scenario import Scenario
 
-from .friction_table import FrictionTable
-from .law import Controller
-from .step_injection import StepInjectionSet
+from qg_controller.friction_table import FrictionTable
+from qg_controller.law import Controller
+from qg_controller.step_injection import StepInjectionSet
+from qg_plant_sim.factory import simulator_from_scenario
+from qg_plant_sim.friction_table_writer import model_friction_table
 
-__all__ = ['default_simulator', 'simulate', 'default_steps']
+__all__ = ['default_simulator', 'scenario_friction_table', 'simulate', 'default_steps']
 
 SimulatorFactory = Callable[[Scenario], object]
 
 
 def default_simulator(scenario: Scenario):
     """The simulated stage of the scenario (the same factory the plant node uses)."""
-    from qg_plant_sim.factory import simulator_from_scenario
     return simulator_from_scenario(scenario)
+
+
+def scenario_friction_table(scenario: Scenario) -> FrictionTable:
+    """The controller's table: the scenario's file, or for a scenario without one (built in
+    memory by a test or a sweep) the table of its ``friction_model``, as the plant tool writes it."""
+    if scenario.controller.friction_table_file:
+        from qg_controller.friction_table import load_table
+        return load_table(scenario.controller.friction_table_file)
+    return FrictionTable(*model_friction_table(scenario.friction_model,
+                                               scenario.controller.friction_table_resolution_m))
 
 
 def default_steps(scenario: Scenario) -> int:
@@ -53,6 +64,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     simulator_factory(scenario) -> object with step(current_a), position_m,
     encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
     """
+    if friction_table is None:
+        friction_table = scenario_friction_table(scenario)
     controller = Controller(scenario, mode, step_injections=step_injections,
                             friction_table=friction_table, step_waveform=step_waveform)
     plant = (simulator_factory or default_simulator)(scenario)

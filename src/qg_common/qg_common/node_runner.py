@@ -1,9 +1,8 @@
-"""What every qg node shares: QoS, the scenario parameter, stamps, and a main() that exits cleanly.
+"""The main() of every qg node: one line and exit code 2 for a user's mistake, clean stops.
 
-This is the only ROS-facing module of qg_plant_sim besides ``node.py``; the nodes of
-the other packages use it too, so that every node reports a user's mistake (a bad
-scenario file, a wrong parameter) in one line with a non-zero exit instead of a
-traceback, and ends on Ctrl-C or SIGTERM without one.
+Every node of every package runs through :func:`run_node`, so that a user's mistake (a bad
+scenario file, a wrong parameter, any :class:`qg_common.errors.QgError`) is one line with a
+non-zero exit instead of a traceback, and Ctrl-C or SIGTERM end it without one.
 
 Exit codes of ``run_node`` (every node): 0 done or stopped by SIGINT/SIGTERM; 2 a user's
 mistake at start (``error: ...`` on stderr, one line: bad scenario file, a parameter of the
@@ -18,57 +17,13 @@ import sys
 from typing import Callable, Optional, Sequence
 
 import rclpy
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .scenario import Scenario, ScenarioError, load_scenario
-
-# Topic names of the graph, in one place.
-ENCODER_TOPIC = '/encoder'
-CURRENT_COMMAND_TOPIC = '/current_command'
-TRACKING_ERROR_TOPIC = '/tracking_error'
-STEP_INJECTION_TOPIC = '/step_injection'
-PLANT_DIAGNOSTICS_TOPIC = '/plant/diagnostics'
-CLOCK_TOPIC = '/clock'
-
-
-class NodeConfigError(RuntimeError):
-    """A node cannot start with the parameters it was given (one-line message)."""
-
-
-# Writer history of the graph's topics: 10 s at 1 kHz, so that a recorder that falls behind
-# under load catches up instead of losing samples (RELIABLE keeps them until acknowledged).
-PUBLISHER_DEPTH = 10000
-
-
-def loop_qos(depth: int = PUBLISHER_DEPTH) -> QoSProfile:
-    """RELIABLE: one lost message would stall a lockstep loop. The depth lets a recorder catch up."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-
-
-def latched_qos() -> QoSProfile:
-    """TRANSIENT_LOCAL depth 1: a late subscriber gets the last message (step-injection parameters)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def sim_stamp(time_s: float) -> Time:
-    """builtin_interfaces/Time of a simulated time [s], exact on the 1 ms grid."""
-    nanoseconds = int(round(time_s * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def step_stamp(step: int, sample_period_s: float) -> Time:
-    """Stamp of control step k: t = k Ts, computed in integer nanoseconds (no drift)."""
-    nanoseconds = step * int(round(sample_period_s * 1e9))
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+from .errors import EXIT_USER_ERROR, QgError, one_line
+from .scenario import Scenario, load_scenario
 
 
 def is_finite(*values: float) -> bool:
@@ -170,13 +125,11 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
         else:
             spin_until_done(node, executor, lambda: getattr(node, 'done', False))
             code = getattr(node, 'exit_code', 0)
-    except (ScenarioError, NodeConfigError) as exc:
-        sys.stderr.write(f'error: {exc}\n')
-        code = 2
-    except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-        # A -p name:=value on the command line of the wrong type or outside its range.
-        sys.stderr.write(f'error: {" ".join(str(exc).split())}\n')
-        code = 2
+    except (QgError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+        # A bad scenario or table, a design that fails, a -p name:=value of the wrong type or
+        # outside its range: the user's mistake, in one line.
+        sys.stderr.write(f'error: {one_line(exc)}\n')
+        code = EXIT_USER_ERROR
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0) or 0) if node is not None else 0
     finally:

@@ -31,15 +31,13 @@ from typing import Any, Mapping, Optional, Tuple, Union
 
 import yaml
 
+from .errors import ScenarioError
+
 __all__ = [
     'ScenarioError', 'NominalModel', 'FrictionParams', 'TwoInertiaParams', 'PlantParams',
     'ControllerParams', 'ReferenceParams', 'Scenario', 'load_scenario',
     'default_scenario_path', 'scenario_directory',
 ]
-
-
-class ScenarioError(ValueError):
-    """A scenario file is missing, unreadable or holds an invalid value."""
 
 
 @dataclass(frozen=True)
@@ -189,10 +187,10 @@ class Scenario:
 
 
 def scenario_directory() -> Path:
-    """Folder of the scenario files: the installed share/ of qg_plant_sim, else the source tree."""
+    """Folder of the scenario files: the installed share/ of qg_common, else the source tree."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory('qg_plant_sim')) / 'scenarios'
+        installed = Path(get_package_share_directory('qg_common')) / 'scenarios'
         if installed.is_dir():
             return installed
     except Exception:  # noqa: BLE001 - not installed, or no ament index: use the source tree
@@ -393,7 +391,8 @@ def _plant(plant_section: Mapping[str, Any], where: str, nominal: NominalModel,
     )
 
 
-def _from_mapping(data: Mapping[str, Any], where: str) -> Scenario:
+def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
+                  require_friction_table: bool = True) -> Scenario:
     nominal_section = _section(data, 'nominal_model', where)
     nominal = NominalModel(**{
         f.name: _number(nominal_section, f.name, f'{where}: nominal_model', positive=True)
@@ -408,8 +407,10 @@ def _from_mapping(data: Mapping[str, Any], where: str) -> Scenario:
     table_file = ctrl_section.get('friction_table_file', '') or ''
     if not isinstance(table_file, str):
         raise ScenarioError(f'{ctrl_where}: "friction_table_file" must be a path string')
-    if table_file and not os.path.isabs(table_file) and where != '<mapping>':
-        table_file = str((Path(where).parent / table_file).resolve())
+    if table_file and not os.path.isabs(table_file):
+        table_file = str((base_dir / table_file).resolve())
+    if table_file and require_friction_table and not os.path.isfile(table_file):
+        raise ScenarioError(f'{ctrl_where}: friction_table_file {table_file} does not exist')
     controller = ControllerParams(
         closed_loop_bandwidth_hz=_number(ctrl_section, 'closed_loop_bandwidth_hz', ctrl_where,
                                          positive=True),
@@ -441,8 +442,12 @@ def _from_mapping(data: Mapping[str, Any], where: str) -> Scenario:
     )
 
 
-def load_scenario(path: Union[str, Path, None] = None) -> Scenario:
+def load_scenario(path: Union[str, Path, None] = None, *,
+                  require_friction_table: bool = True) -> Scenario:
     """Read and check a scenario file; ``None`` or ``''`` reads the default scenario.
+
+    The friction table file it names (relative to the scenario file) must exist, unless
+    ``require_friction_table`` is false (the tool that writes it).
 
     Raises ScenarioError with a one-line message on any problem.
     """
@@ -457,9 +462,12 @@ def load_scenario(path: Union[str, Path, None] = None) -> Scenario:
         raise ScenarioError(f'{resolved}: not valid YAML ({exc.__class__.__name__})') from None
     if not isinstance(data, Mapping):
         raise ScenarioError(f'{resolved}: a scenario must be a YAML mapping')
-    return _from_mapping(data, str(resolved))
+    return _from_mapping(data, str(resolved), resolved.parent, require_friction_table)
 
 
-def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
-    """Build a scenario from an in-memory mapping (tests, sweeps)."""
-    return _from_mapping(data, '<mapping>')
+def scenario_from_mapping(data: Mapping[str, Any],
+                          base_dir: Union[str, Path, None] = None) -> Scenario:
+    """Build a scenario from an in-memory mapping (tests, sweeps). A relative
+    ``friction_table_file`` is resolved in ``base_dir`` (default: the bundled scenarios' folder)."""
+    return _from_mapping(data, '<mapping>',
+                         Path(base_dir) if base_dir is not None else scenario_directory())
