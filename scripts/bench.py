@@ -509,7 +509,7 @@ class Bench:
         t_ctrl = time.perf_counter() - t0
         sim = simulator_from_scenario(scenario)
         step = sim.step
-        currents = run['u'].tolist()
+        currents = run['current_total_a'].tolist()
         t0 = time.perf_counter()
         for u in currents:
             step(u)

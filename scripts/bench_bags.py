@@ -26,7 +26,7 @@ def write_tracking_error_bag(path: Path, run: Dict[str, np.ndarray], steps: int,
     serialize = ts.serialize_cdr
     period_ns = int(round(sample_period_s * 1e9))
     cols = {name: run[name][:steps].tolist() for name in (
-        'r', 'x_encoder', 'e', 'u_ff', 'u_fb', 'u_fric', 'u_step', 'u', 'tau')}
+        'r', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a', 'tau')}
     limited = run['limited'][:steps].tolist()
     direction = run['direction'][:steps].astype(int).tolist()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
@@ -37,10 +37,10 @@ def write_tracking_error_bag(path: Path, run: Dict[str, np.ndarray], steps: int,
                 header=Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
                               frame_id='x_axis'),
                 step=k, reference_m=cols['r'][k], position_m=cols['x_encoder'][k],
-                error_m=cols['e'][k], current_feedforward_a=cols['u_ff'][k],
-                current_feedback_a=cols['u_fb'][k],
-                current_friction_compensation_a=cols['u_fric'][k],
-                current_step_injection_a=cols['u_step'][k], current_total_a=cols['u'][k],
+                error_m=cols['e'][k], current_feedforward_a=cols['current_feedforward_a'][k],
+                current_feedback_a=cols['current_feedback_a'][k],
+                current_friction_compensation_a=cols['current_friction_compensation_a'][k],
+                current_step_injection_a=cols['current_step_injection_a'][k], current_total_a=cols['current_total_a'][k],
                 current_limited=bool(limited[k]), time_since_reversal_s=cols['tau'][k],
                 reversal_direction=direction[k], mode=mode)
             writer.write(connection, ns, serialize(msg, TRACKING_ERROR_TYPE))

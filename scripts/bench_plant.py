@@ -34,7 +34,7 @@ N_SUB = SCENARIO.plant.substeps_per_sample
 def feedforward_currents(steps: int) -> list:
     """The currents the controller commands (conventional mode) for the scenario's reference."""
     cycles = max(1, int(round(steps * TS * SCENARIO.reference.frequency_hz)))
-    return list(simulate(SCENARIO.with_reference(cycles=cycles), 'conventional')['u'][:steps])
+    return list(simulate(SCENARIO.with_reference(cycles=cycles), 'conventional')['current_total_a'][:steps])
 
 
 def sine_currents(steps: int) -> list:

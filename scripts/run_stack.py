@@ -302,8 +302,8 @@ def evaluate(stack: Stack, tuning: List[dict]) -> dict:
         diag = read_plant_diagnostics(bag)
         traces[case] = CaseTrace(
             t_s=trace.t_s, reference_m=trace.reference_m, error_m=trace.error_m,
-            friction_compensation_a=trace.current_friction_compensation_a,
-            step_injection_a=trace.current_step_injection_a,
+            current_friction_compensation_a=trace.current_friction_compensation_a,
+            current_step_injection_a=trace.current_step_injection_a,
             substep_t_s=diag.substep_t_s if diag is not None else None,
             substep_friction_a=diag.substep_friction_a if diag is not None else None)
         metrics[case] = reversal_metrics(trace.t_s, trace.error_m, trace.time_since_reversal_s,

@@ -34,9 +34,9 @@ def tracking_error_messages(run: dict, mode: str, sample_period_s: float):
             header=Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
                           frame_id='x_axis'),
             step=k, reference_m=float(run['r'][k]), position_m=float(run['x_encoder'][k]),
-            error_m=float(run['e'][k]), current_feedforward_a=float(run['u_ff'][k]),
-            current_feedback_a=float(run['u_fb'][k]),
-            current_friction_compensation_a=float(run['u_fric'][k]),
-            current_step_injection_a=float(run['u_step'][k]), current_total_a=float(run['u'][k]),
+            error_m=float(run['e'][k]), current_feedforward_a=float(run['current_feedforward_a'][k]),
+            current_feedback_a=float(run['current_feedback_a'][k]),
+            current_friction_compensation_a=float(run['current_friction_compensation_a'][k]),
+            current_step_injection_a=float(run['current_step_injection_a'][k]), current_total_a=float(run['current_total_a'][k]),
             current_limited=bool(run['limited'][k]), time_since_reversal_s=float(run['tau'][k]),
             reversal_direction=int(np.int8(run['direction'][k])), mode=mode)

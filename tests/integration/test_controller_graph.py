@@ -39,8 +39,8 @@ def run_graph(ros_processes, mode: str) -> dict:
         probe.close()
     return {
         'e': np.array([m.error_m for m in msgs]),
-        'u': np.array([m.current_total_a for m in msgs]),
-        'u_fric': np.array([m.current_friction_compensation_a for m in msgs]),
+        'current_total_a': np.array([m.current_total_a for m in msgs]),
+        'current_friction_compensation_a': np.array([m.current_friction_compensation_a for m in msgs]),
         'tau': np.array([m.time_since_reversal_s for m in msgs]),
         'mode': {m.mode for m in msgs},
     }
@@ -60,7 +60,7 @@ def test_graph_equals_in_process_run_and_reproduces_fig6(ros_processes, mode):
     assert graph['mode'] == {mode}
     # Same cores, same order of operations: bit-identical, not merely close.
     np.testing.assert_array_equal(graph['e'], offline['e'])
-    np.testing.assert_array_equal(graph['u'], offline['u'])
+    np.testing.assert_array_equal(graph['current_total_a'], offline['current_total_a'])
 
     e, tau = around_reversal(graph['e'], scenario.sample_period_s)
     q = int(np.argmin(e))
@@ -77,4 +77,4 @@ def test_graph_equals_in_process_run_and_reproduces_fig6(ros_processes, mode):
         assert 0.05 < glitch_um < 1.0
         assert inverse_um > 0.05
         assert tau[q] < tau[q + int(np.argmax(e[q:]))]
-        assert np.abs(graph['u_fric']).max() > 4.0   # the table reached about Tc/K_T = 4.76 A
+        assert np.abs(graph['current_friction_compensation_a']).max() > 4.0   # the table reached about Tc/K_T = 4.76 A

@@ -42,7 +42,9 @@ from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC
+from qg_common.qos import loop_qos  # noqa: E402
+from qg_common.stamps import step_stamp  # noqa: E402
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC  # noqa: E402
 from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_tuner.bag import read_tracking_error  # noqa: E402
@@ -162,7 +164,7 @@ def restarted_run(scenario, mode, injections, restart_step, steps):
     outs = []
     for k in range(steps):
         out = (a if k < restart_step else b).update(k, plant.encoder_position_m)
-        plant.step(out.total_a)
+        plant.step(out.current_total_a)
         outs.append(out)
     return outs
 
@@ -250,8 +252,8 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
     assert len(got) >= STEPS - 5                 # A's last messages may have died with it
     for msg in got:
         out = expected[msg.step]
-        assert (msg.error_m, msg.current_total_a) == (out.error_m, out.total_a), msg.step
-        assert msg.current_step_injection_a == out.step_injection_a
+        assert (msg.error_m, msg.current_total_a) == (out.error_m, out.current_total_a), msg.step
+        assert msg.current_step_injection_a == out.current_step_injection_a
     # The physics of the restart: lockstep froze the plant, so nothing moved while no controller
     # ran; but B's integrator starts from zero where A's held the current that cancelled the
     # injected square-wave level (+-g_s / 2: -0.1 A from 4 ms, +0.069 A from 0.509 s, ...; the
@@ -440,7 +442,7 @@ class ControllerDriver(_Driver):
             self.samples.setdefault(k, msg.position_m)
             return
         self.samples[k] = msg.position_m
-        current = self.law.update(k, msg.position_m).total_a
+        current = self.law.update(k, msg.position_m).current_total_a
         if k == BAD_AT:
             self.command(k, float('nan'))                   # NaN current
             self.command(k, float('-inf'))                  # -inf current
@@ -542,7 +544,7 @@ def test_controller_drops_bad_samples_and_runs_on(ros_processes, scenario):
     # The re-sent sample got the same answer again; nothing else was answered twice.
     assert [d for d in driver.duplicates if d[0] != 0] == [(BAD_AT, driver.commands[BAD_AT])]
     offline = simulate(scenario, 'conventional', steps=SHORT)
-    assert [driver.commands[k] for k in range(SHORT)] == list(offline['u'])
+    assert [driver.commands[k] for k in range(SHORT)] == list(offline['current_total_a'])
 
 
 # -- 4. bad parameters --------------------------------------------------------------------------
@@ -654,7 +656,7 @@ def test_current_stays_within_the_limit_at_the_maximum_injection(ros_processes, 
     assert f'current limit {limit:g} A clipped the command at step' in log_of(controller)
     offline = simulate(scenario, 'proposed', steps=STEPS, step_waveform='step',
                        step_injections=core_injections((0.0, limit), (0.0, limit)))
-    np.testing.assert_array_equal(currents, offline['u'])
+    np.testing.assert_array_equal(currents, offline['current_total_a'])
 
 
 def test_following_error_stops_a_jammed_axis(ros_processes, tmp_path):
@@ -682,7 +684,7 @@ def test_following_error_stops_a_jammed_axis(ros_processes, tmp_path):
     sim = simulator_from_scenario(jammed)
     for k in range(steps):
         out = expected.update(k, sim.encoder_position_m)
-        sim.step(out.total_a)
+        sim.step(out.current_total_a)
     alarm = expected.following_error_alarm
     assert alarm is not None and 50 < alarm.step < steps
     log = log_of(controller)

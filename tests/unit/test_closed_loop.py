@@ -131,20 +131,20 @@ def test_glitch_signs_and_inverse_response(runs):
 
 def test_runs_are_deterministic_and_limited(scenario, runs):
     again = simulate(scenario, 'conventional')
-    for key in ('e', 'u', 'x_true', 'friction_nm'):
+    for key in ('e', 'current_total_a', 'x_true', 'friction_nm'):
         assert np.array_equal(again[key], runs['conventional'][key])
     limit = scenario.controller.current_limit_a
     for res in runs.values():
-        assert np.all(np.abs(res['u']) <= limit)
+        assert np.all(np.abs(res['current_total_a']) <= limit)
     # equivalent input disturbance of Fig. 6(e): friction minus compensation
     conv = runs['conventional']
-    np.testing.assert_allclose(conv['disturbance_a'], conv['friction_a'] - conv['u_fric'])
+    np.testing.assert_allclose(conv['disturbance_a'], conv['friction_a'] - conv['current_friction_compensation_a'])
 
 
 def test_limit_holds_with_an_absurd_table(scenario):
     res = simulate(scenario, 'conventional', steps=700,
                    friction_table=FrictionTable([0.0, 1e-6], [-1e4, 1e4]))
-    assert np.all(np.abs(res['u']) <= scenario.controller.current_limit_a)
+    assert np.all(np.abs(res['current_total_a']) <= scenario.controller.current_limit_a)
     assert res['limited'].any()
 
 

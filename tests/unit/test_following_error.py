@@ -38,7 +38,7 @@ def closed_loop(scenario, controller, steps):
     outs = []
     for k in range(steps):
         out = controller.update(k, plant.encoder_position_m)
-        plant.step(out.total_a)
+        plant.step(out.current_total_a)
         outs.append(out)
     return outs
 
@@ -55,7 +55,7 @@ def test_default_limit_never_trips_on_the_papers_runs(scenario):
                                                 following_error_limit_m=1e-3), 2000)
         reference = simulate(scenario, mode, steps=2000, step_injections=injections)
         assert not any(o.stopped for o in outs)
-        np.testing.assert_array_equal([o.total_a for o in outs], reference['u'])
+        np.testing.assert_array_equal([o.current_total_a for o in outs], reference['current_total_a'])
         assert np.abs(reference['e']).max() < 0.05 * DEFAULT_FOLLOWING_ERROR_LIMIT_M
 
 
@@ -71,9 +71,9 @@ def test_trips_at_the_first_sample_over_the_limit_and_latches(scenario):
     state = c.pid_state
     out = c.update(51, r(51 * TS) - 3e-6)          # e = +3 um > 1 um
     assert out.stopped and out.limited
-    assert out.total_a == 0.0
-    assert (out.feedforward_a, out.feedback_a, out.friction_compensation_a,
-            out.step_injection_a) == (0.0, 0.0, 0.0, 0.0)
+    assert out.current_total_a == 0.0
+    assert (out.current_feedforward_a, out.current_feedback_a, out.current_friction_compensation_a,
+            out.current_step_injection_a) == (0.0, 0.0, 0.0, 0.0)
     assert out.error_m == pytest.approx(3e-6) and out.reference_m == r(51 * TS)
     alarm = c.following_error_alarm
     assert alarm == FollowingErrorAlarm(51, 51 * TS, out.error_m, limit)
@@ -83,7 +83,7 @@ def test_trips_at_the_first_sample_over_the_limit_and_latches(scenario):
     # latched: back on track, still 0 A; the PID is no longer stepped (no wind-up)
     for k in range(52, 300):
         later = c.update(k, r(k * TS))
-        assert later.stopped and later.total_a == 0.0 and later.limited
+        assert later.stopped and later.current_total_a == 0.0 and later.limited
     assert c.pid_state == state and c.stopped
     assert c.following_error_alarm.step == 51           # the first one is kept
     # a new run clears it
@@ -96,7 +96,7 @@ def test_negative_error_trips_too(scenario):
     c = Controller(scenario, 'none', following_error_limit_m=1e-3)
     assert c.update(0, 0.0).error_m == 0.0
     out = c.update(1, c.reference.position_m(TS) + 1.5e-3)   # the stage 1.5 mm ahead: e < 0
-    assert out.stopped and out.error_m < -1e-3 and out.total_a == 0.0
+    assert out.stopped and out.error_m < -1e-3 and out.current_total_a == 0.0
 
 
 def test_zero_disables(scenario):
@@ -125,10 +125,10 @@ def test_jammed_axis_trips_where_the_error_first_exceeds_the_limit():
                        400)
     stopped = [o.stopped for o in outs]
     assert stopped == [False] * first_over + [True] * (400 - first_over)
-    assert [o.total_a for o in outs[:first_over]] == [o.total_a for o in free[:first_over]]
-    assert all(o.total_a == 0.0 for o in outs[first_over:])
+    assert [o.current_total_a for o in outs[:first_over]] == [o.current_total_a for o in free[:first_over]]
+    assert all(o.current_total_a == 0.0 for o in outs[first_over:])
     # the 20 A limit was reached before the alarm: the drive could not hold the axis
-    assert any(o.limited and abs(o.total_a) == 20.0 for o in outs[:first_over])
+    assert any(o.limited and abs(o.current_total_a) == 20.0 for o in outs[:first_over])
 
 
 # -- the current limit --------------------------------------------------------------------------
@@ -166,16 +166,16 @@ def test_commanded_current_never_exceeds_the_limit(scenario):
                 k = k + 1 if rng.random() < 0.9 else int(rng.integers(0, 10**6))
                 x = float(rng.choice([-1.0, 1.0])) * 10.0 ** rng.uniform(-9.0, 5.99)
                 out = c.update(k, x)
-                assert math.isfinite(out.total_a)
-                assert -limit <= out.total_a <= limit, (trial, i, out)
+                assert math.isfinite(out.current_total_a)
+                assert -limit <= out.current_total_a <= limit, (trial, i, out)
                 if out.stopped:
-                    assert out.total_a == 0.0 and out.limited
+                    assert out.current_total_a == 0.0 and out.limited
                 else:
-                    parts = (out.feedforward_a + out.feedback_a + out.friction_compensation_a
-                             + out.step_injection_a)
+                    parts = (out.current_feedforward_a + out.current_feedback_a + out.current_friction_compensation_a
+                             + out.current_step_injection_a)
                     assert out.limited == (abs(parts) > limit or parts != parts)
                     if not out.limited:
-                        assert out.total_a == parts
+                        assert out.current_total_a == parts
 
 
 def test_the_maximum_injection_is_accepted_and_stays_within_the_limit(scenario):
@@ -184,6 +184,6 @@ def test_the_maximum_injection_is_accepted_and_stays_within_the_limit(scenario):
     injections = StepInjectionSet(StepInjection(0.0, limit), StepInjection(0.0, limit))
     run = simulate(scenario, 'proposed', steps=2000, step_injections=injections,
                    step_waveform='step')
-    assert np.abs(run['u']).max() == limit and run['limited'].any()
-    assert np.all(np.abs(run['u']) <= limit)
+    assert np.abs(run['current_total_a']).max() == limit and run['limited'].any()
+    assert np.all(np.abs(run['current_total_a']) <= limit)
     assert np.abs(run['e']).max() < DEFAULT_FOLLOWING_ERROR_LIMIT_M   # no alarm at the maximum

@@ -69,43 +69,43 @@ def test_components_at_tracking(scenario):
     outs = {m: [c[m].update(k, ref.position_m(k * TS)) for k in range(1600)] for m in MODES}
     for m in MODES:
         for o in outs[m]:
-            assert o.error_m == 0.0 and o.feedback_a == 0.0
+            assert o.error_m == 0.0 and o.current_feedback_a == 0.0
     none, conv, prop = outs['none'], outs['conventional'], outs['proposed']
-    assert all(o.friction_compensation_a == 0.0 and o.step_injection_a == 0.0 for o in none)
+    assert all(o.current_friction_compensation_a == 0.0 and o.current_step_injection_a == 0.0 for o in none)
     # start anchor: reversal to + from rest, table starts at -Tc
-    assert conv[0].friction_compensation_a == pytest.approx(-Tc / KT)
+    assert conv[0].current_friction_compensation_a == pytest.approx(-Tc / KT)
     assert conv[0].reversal_direction == +1
-    assert conv[499].friction_compensation_a == pytest.approx(Tc / KT)     # rolling in +x
+    assert conv[499].current_friction_compensation_a == pytest.approx(Tc / KT)     # rolling in +x
     # reversal at 0.5 s (k = 500): direction -1, mirror table from +Tc to -Tc
     assert conv[500].reversal_direction == -1 and conv[500].time_since_reversal_s == 0.0
-    assert conv[500].friction_compensation_a == pytest.approx(Tc / KT)
-    assert conv[600].friction_compensation_a == pytest.approx(-Tc / KT)
+    assert conv[500].current_friction_compensation_a == pytest.approx(Tc / KT)
+    assert conv[600].current_friction_compensation_a == pytest.approx(-Tc / KT)
     r_rev = ref.position_m(0.5)
     d = abs(ref.position_m(0.503) - r_rev)
     expected = -FrictionTable(c['conventional'].friction_table.displacement_m,
                               c['conventional'].friction_table.values_nm).branch_nm(d) / KT
-    assert conv[503].friction_compensation_a == pytest.approx(expected)
+    assert conv[503].current_friction_compensation_a == pytest.approx(expected)
     # square waveform (default): at tau_s the level switches to -d g_s / 2 and holds through
     # the next reversal until its tau_s, so each switch is a step of (g+ + g-) / 2
-    steps = [o.step_injection_a for o in prop]
+    steps = [o.current_step_injection_a for o in prop]
     assert steps[3] == 0.0 and steps[4] == -0.1                               # at start too
     assert steps[508] == -0.1 and steps[509] == 0.1379 / 2 and steps[999] == 0.1379 / 2
     assert steps[1000] == 0.1379 / 2 and steps[1003] == 0.1379 / 2 and steps[1004] == -0.1
     assert steps[1509] == 0.1379 / 2
     # step waveform: Fig. 7 literally, -d g_s from tau_s on, released at the next reversal
     literal = Controller(scenario, 'proposed', step_injections=inj, step_waveform='step')
-    steps = [literal.update(k, ref.position_m(k * TS)).step_injection_a for k in range(1600)]
+    steps = [literal.update(k, ref.position_m(k * TS)).current_step_injection_a for k in range(1600)]
     assert steps[508] == 0.0 and steps[509] == 0.1379 and steps[999] == 0.1379
     assert steps[1000] == 0.0 and steps[1003] == 0.0 and steps[1004] == -0.2
     assert steps[4] == -0.2 and steps[3] == 0.0
     assert steps[1509] == 0.1379
     for o in prop:
-        assert o.total_a == pytest.approx(o.feedforward_a + o.feedback_a
-                                          + o.friction_compensation_a + o.step_injection_a)
+        assert o.current_total_a == pytest.approx(o.current_feedforward_a + o.current_feedback_a
+                                          + o.current_friction_compensation_a + o.current_step_injection_a)
         assert not o.limited
     # no injection at start when asked
     c2 = Controller(scenario, 'proposed', step_injections=inj, inject_at_start=False)
-    assert [c2.update(k, ref.position_m(k * TS)).step_injection_a for k in range(10)] == [0.0] * 10
+    assert [c2.update(k, ref.position_m(k * TS)).current_step_injection_a for k in range(10)] == [0.0] * 10
 
 
 def test_feedback_is_the_tustin_pid(scenario):
@@ -116,8 +116,8 @@ def test_feedback_is_the_tustin_pid(scenario):
         x = float(rng.normal(0.0, 1e-6))
         out = c.update(k, x)
         assert out.error_m == out.reference_m - x
-        assert out.feedback_a == pid.step(out.error_m)
-        assert out.feedforward_a == c.feedforward.current_a(k)
+        assert out.current_feedback_a == pid.step(out.error_m)
+        assert out.current_feedforward_a == c.feedforward.current_a(k)
 
 
 def test_set_step_injection_validates_and_keeps_old(scenario):
@@ -155,9 +155,9 @@ def test_current_limit_always_holds(scenario):
                                      StepInjection(float(rng.uniform(0, 0.05)), g))
             x = float(rng.normal(0.0, 10.0 ** rng.uniform(-9, 3)))
             out = c.update(k, x)
-            assert -limit <= out.total_a <= limit
-            unclipped = (out.feedforward_a + out.feedback_a + out.friction_compensation_a
-                         + out.step_injection_a)
+            assert -limit <= out.current_total_a <= limit
+            unclipped = (out.current_feedforward_a + out.current_feedback_a + out.current_friction_compensation_a
+                         + out.current_step_injection_a)
             assert out.limited == (abs(unclipped) > limit or unclipped != unclipped)
 
 
@@ -169,7 +169,7 @@ def test_non_finite_position_is_rejected_without_touching_the_pid(scenario):
         with pytest.raises(ControllerError):
             c.update(1, bad)
         assert c.pid_state == state
-    assert math.isfinite(c.update(1, 2e-7).total_a)
+    assert math.isfinite(c.update(1, 2e-7).current_total_a)
     c.reset()
     assert c.pid_state == (0.0, 0.0)
 
@@ -177,22 +177,22 @@ def test_non_finite_position_is_rejected_without_touching_the_pid(scenario):
 def test_output_is_a_namedtuple(scenario):
     out = Controller(scenario, 'none').update(0, 0.0)
     assert isinstance(out, ControlOutput)
-    assert set(out._asdict()) >= {'reference_m', 'position_m', 'error_m', 'feedforward_a',
-                                  'feedback_a', 'friction_compensation_a', 'step_injection_a',
-                                  'total_a', 'limited', 'time_since_reversal_s',
+    assert set(out._asdict()) >= {'reference_m', 'position_m', 'error_m', 'current_feedforward_a',
+                                  'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a',
+                                  'current_total_a', 'limited', 'time_since_reversal_s',
                                   'reversal_direction'}
 
 
 def test_set_mode_live(scenario):
     inj = StepInjectionSet(to_positive=StepInjection(0.0, 0.3))
     c = Controller(scenario, 'none', step_injections=inj)
-    assert c.update(0, 0.0).friction_compensation_a == 0.0
+    assert c.update(0, 0.0).current_friction_compensation_a == 0.0
     c.set_mode('proposed')
     out = c.update(1, 0.0)
-    assert c.mode == 'proposed' and out.friction_compensation_a != 0.0
-    assert out.step_injection_a == -0.3
+    assert c.mode == 'proposed' and out.current_friction_compensation_a != 0.0
+    assert out.current_step_injection_a == -0.3
     with pytest.raises(ControllerError):
         c.set_mode('off')
     assert c.mode == 'proposed'
     c.set_mode('conventional')
-    assert c.update(2, 0.0).step_injection_a == 0.0
+    assert c.update(2, 0.0).current_step_injection_a == 0.0

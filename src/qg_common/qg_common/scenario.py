@@ -408,7 +408,11 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
     if not isinstance(table_file, str):
         raise ScenarioError(f'{ctrl_where}: "friction_table_file" must be a path string')
     if table_file and not os.path.isabs(table_file):
-        table_file = str((base_dir / table_file).resolve())
+        # Beside the scenario file; else in the bundled scenarios' folder, so that a copy of a
+        # bundled scenario edited elsewhere keeps its table.
+        beside = (base_dir / table_file).resolve()
+        bundled = (scenario_directory() / table_file).resolve()
+        table_file = str(bundled if not beside.is_file() and bundled.is_file() else beside)
     if table_file and require_friction_table and not os.path.isfile(table_file):
         raise ScenarioError(f'{ctrl_where}: friction_table_file {table_file} does not exist')
     controller = ControllerParams(

@@ -57,7 +57,7 @@ _POSITION_BOUND_M = 1e6
 class ControlOutput(NamedTuple):
     """One sample of the control law. Positions/errors [m], currents [A], time [s].
 
-    total_a is the commanded current after the limit; limited tells whether the limit cut it.
+    current_total_a is the commanded current after the limit; limited tells whether the limit cut it.
     reversal_direction is +1 / -1 (sign of the reference velocity after the last reversal).
     stopped: the following-error alarm is latched; every current is 0 and limited is True.
     """
@@ -65,11 +65,11 @@ class ControlOutput(NamedTuple):
     reference_m: float
     position_m: float
     error_m: float
-    feedforward_a: float
-    feedback_a: float
-    friction_compensation_a: float
-    step_injection_a: float
-    total_a: float
+    current_feedforward_a: float
+    current_feedback_a: float
+    current_friction_compensation_a: float
+    current_step_injection_a: float
+    current_total_a: float
     limited: bool
     time_since_reversal_s: float
     reversal_direction: int

@@ -289,7 +289,7 @@ class ControllerNode(Node):
         command = CurrentCommand()
         command.header.stamp = stamp
         command.step = step
-        command.current_a = out.total_a
+        command.current_a = out.current_total_a
         self.command_pub.publish(command)
         self.last_step = step
         self.last_position_m = position
@@ -332,11 +332,11 @@ class ControllerNode(Node):
         msg.reference_m = out.reference_m
         msg.position_m = out.position_m
         msg.error_m = out.error_m
-        msg.current_feedforward_a = out.feedforward_a
-        msg.current_feedback_a = out.feedback_a
-        msg.current_friction_compensation_a = out.friction_compensation_a
-        msg.current_step_injection_a = out.step_injection_a
-        msg.current_total_a = out.total_a
+        msg.current_feedforward_a = out.current_feedforward_a
+        msg.current_feedback_a = out.current_feedback_a
+        msg.current_friction_compensation_a = out.current_friction_compensation_a
+        msg.current_step_injection_a = out.current_step_injection_a
+        msg.current_total_a = out.current_total_a
         msg.current_limited = out.limited
         msg.time_since_reversal_s = out.time_since_reversal_s
         msg.reversal_direction = out.reversal_direction

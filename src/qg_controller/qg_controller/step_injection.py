@@ -101,3 +101,20 @@ class StepInjectionSet:
             return 0.0
         # The level of the previous reversal (direction -d) holds until this one's tau_s.
         return 0.5 * previous.g_s_a if direction > 0 else -0.5 * previous.g_s_a
+
+
+@dataclass(frozen=True)
+class TunedStepInjection:
+    """A step injection for one reversal direction with how it was obtained (what
+    /step_injection carries): direction +1 / -1, the step, and the tuner's report."""
+
+    direction: int
+    injection: StepInjection
+    relaxed: bool = False
+    method: str = 'manual'
+    predicted_error_min_m: float = math.nan   # min of e_p of eq. (4) [m]; NaN: not predicted
+    predicted_error_max_m: float = math.nan   # max of e_p of eq. (4) [m]; NaN: not predicted
+
+    def __post_init__(self) -> None:
+        if self.direction not in (1, -1):
+            raise StepInjectionError(f'reversal direction must be +1 or -1, got {self.direction!r}')

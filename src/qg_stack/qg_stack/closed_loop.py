@@ -73,7 +73,7 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     if n < 0:
         raise ValueError(f'steps must be >= 0, got {steps!r}')
 
-    names = ('r', 'x_true', 'x_encoder', 'e', 'u_ff', 'u_fb', 'u_fric', 'u_step', 'u',
+    names = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
              'tau', 'friction_nm')
     columns = {name: np.empty(n) for name in names}
     limited = np.zeros(n, dtype=bool)
@@ -85,8 +85,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
 
     # Local names: this loop is the whole cost of an offline run.
     r_, xt_, xe_, e_ = columns['r'], columns['x_true'], columns['x_encoder'], columns['e']
-    uff_, ufb_, ufr_, ust_, u_ = (columns['u_ff'], columns['u_fb'], columns['u_fric'],
-                                  columns['u_step'], columns['u'])
+    uff_, ufb_, ufr_, ust_, u_ = (columns['current_feedforward_a'], columns['current_feedback_a'], columns['current_friction_compensation_a'],
+                                  columns['current_step_injection_a'], columns['current_total_a'])
     tau_, fr_ = columns['tau'], columns['friction_nm']
     update = controller.update
     step = plant.step
@@ -94,16 +94,16 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
         x_true = plant.position_m
         x_meas = plant.encoder_position_m
         out = update(k, x_meas)
-        step(out.total_a)
+        step(out.current_total_a)
         r_[k] = out.reference_m
         xt_[k] = x_true
         xe_[k] = x_meas
         e_[k] = out.error_m
-        uff_[k] = out.feedforward_a
-        ufb_[k] = out.feedback_a
-        ufr_[k] = out.friction_compensation_a
-        ust_[k] = out.step_injection_a
-        u_[k] = out.total_a
+        uff_[k] = out.current_feedforward_a
+        ufb_[k] = out.current_feedback_a
+        ufr_[k] = out.current_friction_compensation_a
+        ust_[k] = out.current_step_injection_a
+        u_[k] = out.current_total_a
         limited[k] = out.limited
         tau_[k] = out.time_since_reversal_s
         direction[k] = out.reversal_direction
@@ -121,7 +121,7 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     result['limited'] = limited
     result['direction'] = direction
     result['friction_a'] = columns['friction_nm'] / scenario.plant.torque_constant_nm_per_a
-    result['disturbance_a'] = result['friction_a'] - columns['u_fric']
+    result['disturbance_a'] = result['friction_a'] - columns['current_friction_compensation_a']
     if substeps is not None:
         result['friction_substeps_nm'] = substeps
     return result

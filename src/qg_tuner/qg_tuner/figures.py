@@ -35,8 +35,8 @@ class CaseTrace:
     t_s: np.ndarray
     reference_m: np.ndarray
     error_m: np.ndarray
-    friction_compensation_a: np.ndarray
-    step_injection_a: np.ndarray
+    current_friction_compensation_a: np.ndarray
+    current_step_injection_a: np.ndarray
     substep_t_s: Optional[np.ndarray] = None
     substep_friction_a: Optional[np.ndarray] = None
 
@@ -98,7 +98,7 @@ def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
         friction = case.substep_friction_a[sub]
         # The compensation is held over each period (ZOH): expand it onto the substep grid.
         idx = np.searchsorted(case.t_s, case.substep_t_s[sub], side='right') - 1
-        held = (case.friction_compensation_a + case.step_injection_a)[np.clip(idx, 0, None)]
+        held = (case.current_friction_compensation_a + case.current_step_injection_a)[np.clip(idx, 0, None)]
         style = STYLES.get(name, dict(label=name))
         if name == 'conventional':  # Fig. 6(d): the friction that acts, and what compensates it
             ax_f.plot(tau_sub_ms, friction, color='tab:orange', linewidth=1.5,

@@ -1,0 +1,86 @@
+"""Conversions between the controller's core values and qg_msgs messages (the only place).
+
+The core (``law``, ``step_injection``) knows nothing of ROS; the node, the tuner and the
+stack convert through these functions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, List, Optional
+
+from builtin_interfaces.msg import Time
+from qg_msgs.msg import CurrentCommand, StepInjection as StepInjectionMsg
+from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg, TrackingError
+
+from qg_common.topics import AXIS_FRAME_ID
+
+from .law import ControlOutput
+from .step_injection import StepInjection, StepInjectionError, TunedStepInjection
+
+__all__ = ['current_command_msg', 'tracking_error_msg', 'step_injection_set_msg',
+           'tuned_step_injections_from_msg']
+
+
+def current_command_msg(step: int, stamp: Time, current_a: float) -> CurrentCommand:
+    """The command answering encoder sample ``step`` (stamped like that sample)."""
+    msg = CurrentCommand()
+    msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.step = step
+    msg.current_a = current_a
+    return msg
+
+
+def tracking_error_msg(step: int, stamp: Time, out: ControlOutput, mode: str) -> TrackingError:
+    """Every part of one sample of the control law, as /tracking_error shows it."""
+    msg = TrackingError()
+    msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.step = step
+    msg.reference_m = out.reference_m
+    msg.position_m = out.position_m
+    msg.error_m = out.error_m
+    msg.current_feedforward_a = out.current_feedforward_a
+    msg.current_feedback_a = out.current_feedback_a
+    msg.current_friction_compensation_a = out.current_friction_compensation_a
+    msg.current_step_injection_a = out.current_step_injection_a
+    msg.current_total_a = out.current_total_a
+    msg.current_limited = out.limited
+    msg.time_since_reversal_s = out.time_since_reversal_s
+    msg.reversal_direction = out.reversal_direction
+    msg.mode = mode
+    return msg
+
+
+def step_injection_set_msg(steps: Iterable[TunedStepInjection], source: str,
+                           stamp: Optional[Time] = None) -> StepInjectionSetMsg:
+    """/step_injection: one entry per direction, with the tuner's report (NaN: not predicted)."""
+    msg = StepInjectionSetMsg()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.source = source
+    for step in sorted(steps, key=lambda s: s.direction):
+        msg.injections.append(StepInjectionMsg(
+            reversal_direction=step.direction, tau_s=float(step.injection.tau_s),
+            g_s_a=float(step.injection.g_s_a), relaxed=bool(step.relaxed), method=step.method,
+            predicted_error_min_m=float(step.predicted_error_min_m),
+            predicted_error_max_m=float(step.predicted_error_max_m)))
+    return msg
+
+
+def tuned_step_injections_from_msg(msg: StepInjectionSetMsg) -> List[TunedStepInjection]:
+    """The entries of a /step_injection message; StepInjectionError (one line) for a bad one."""
+    steps = []
+    for entry in msg.injections:
+        if not (math.isfinite(entry.tau_s) and math.isfinite(entry.g_s_a)):
+            raise StepInjectionError(f'step injection for direction {entry.reversal_direction}: '
+                                     f'tau_s {entry.tau_s!r} and g_s_a {entry.g_s_a!r} must be finite')
+        steps.append(TunedStepInjection(
+            direction=int(entry.reversal_direction),
+            injection=StepInjection(float(entry.tau_s), float(entry.g_s_a)),
+            relaxed=bool(entry.relaxed), method=str(entry.method),
+            predicted_error_min_m=float(entry.predicted_error_min_m),
+            predicted_error_max_m=float(entry.predicted_error_max_m)))
+    return steps
