@@ -134,9 +134,9 @@ def test_jammed_axis_trips_where_the_error_first_exceeds_the_limit():
 # -- the current limit --------------------------------------------------------------------------
 
 def _random_scenario(rng):
-    """Random gains (bandwidth 1 Hz .. 1 kHz) and a random current limit (1 mA .. 1 MA)."""
+    """Random gains (bandwidth 1 Hz .. 400 Hz, below Nyquist) and a random current limit (1 mA .. 1 MA)."""
     return scenario_with(controller={
-        'closed_loop_bandwidth_hz': float(10.0 ** rng.uniform(0.0, 3.0)),
+        'closed_loop_bandwidth_hz': float(10.0 ** rng.uniform(0.0, math.log10(400.0))),
         'current_limit_a': float(10.0 ** rng.uniform(-3.0, 6.0))})
 
 

@@ -23,8 +23,10 @@ Every one defaults to the rigid plant of eq. (1) with the behaviour of before.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
+import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Optional, Tuple, Union
@@ -248,6 +250,15 @@ _PLANT_KEYS = tuple(f.name for f in fields(NominalModel)) + (
     'friction', 'substeps_per_sample', 'encoder_resolution_m', 'initial_position_m',
     'initial_friction_direction', 'two_inertia', 'current_loop_time_constant_s',
     'encoder_noise_std_m', 'encoder_noise_seed')
+_TOP_KEYS = ('name', 'description', 'sample_period_s', 'nominal_model', 'friction_model', 'plant',
+             'controller', 'reference')
+_CONTROLLER_KEYS = ('closed_loop_bandwidth_hz', 'current_limit_a', 'friction_table_resolution_m',
+                    'friction_table_file')
+_REFERENCE_KEYS = ('amplitude_m', 'frequency_hz', 'cycles')
+# Bounds that keep a run sane (each with its reason in the error).
+SAMPLE_PERIOD_RANGE_S = (1e-5, 0.1)     # 100 kHz .. 10 Hz control loops
+MAX_SUBSTEPS_PER_SAMPLE = 10000         # the plant's cost grows with it; 100 is the paper's
+MAX_CYCLES = 100000                     # ~28 h at the paper's 1 Hz
 _TWO_INERTIA_KEYS = ('motor_inertia_kgm2', 'table_inertia_kgm2', 'stiffness_nm_per_rad',
                      'damping_nms_per_rad', 'motor_viscosity_nms_per_rad',
                      'table_viscosity_nms_per_rad', 'motor_side_friction_fraction')
@@ -256,10 +267,13 @@ _CONSISTENCY_RTOL = 1e-9
 
 
 def _check_keys(section: Mapping[str, Any], allowed: Tuple[str, ...], where: str) -> None:
-    """A misspelt key of a plant variant would silently select the nominal plant: refuse it."""
+    """A misspelt key would silently run with a default (``cycle: 1`` two cycles): refuse it,
+    naming the nearest known key."""
     for key in section:
         if key not in allowed:
-            raise ScenarioError(f'{where}: unknown key "{key}" (known: {", ".join(allowed)})')
+            near = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+            hint = f'did you mean "{near[0]}"? ' if near else ''
+            raise ScenarioError(f'{where}: unknown key "{key}" ({hint}known: {", ".join(allowed)})')
 
 
 def _friction(section: Mapping[str, Any], where: str,
@@ -272,8 +286,7 @@ def _friction(section: Mapping[str, Any], where: str,
     if directional and not plant:
         raise ScenarioError(f'{where}: "{directional[0]}" is a plant variant only (the '
                             'controller\'s friction model is odd-symmetric); put it in plant: friction')
-    if plant:
-        _check_keys(section, _FRICTION_KEYS + _DIRECTIONAL_KEYS, where)
+    _check_keys(section, _FRICTION_KEYS + _DIRECTIONAL_KEYS, where)
     positive = negative = None
     if directional:
         if len(directional) != 2:
@@ -360,6 +373,15 @@ def _two_inertia(plant_section: Mapping[str, Any], where: str, inertia_kgm2: flo
     return params, j_total, d_total
 
 
+def _bounded_substeps(plant_section: Mapping[str, Any], where: str) -> int:
+    substeps = _integer(plant_section, 'substeps_per_sample', where, default=100)
+    if substeps > MAX_SUBSTEPS_PER_SAMPLE:
+        raise ScenarioError(f'{where}: "substeps_per_sample" {substeps} exceeds '
+                            f'{MAX_SUBSTEPS_PER_SAMPLE} (the plant would compute for hours per '
+                            'simulated second; the paper integrates at Ts/100)')
+    return substeps
+
+
 def _plant(plant_section: Mapping[str, Any], where: str, nominal: NominalModel,
            friction: FrictionParams) -> PlantParams:
     _check_keys(plant_section, _PLANT_KEYS, where)
@@ -376,7 +398,7 @@ def _plant(plant_section: Mapping[str, Any], where: str, nominal: NominalModel,
         **linear,
         friction=_friction(_section(plant_section, 'friction', where),
                            f'{where}: friction', base=friction, plant=True),
-        substeps_per_sample=_integer(plant_section, 'substeps_per_sample', where, default=100),
+        substeps_per_sample=_bounded_substeps(plant_section, where),
         encoder_resolution_m=_number(plant_section, 'encoder_resolution_m', where,
                                      default=1e-9, positive=True),
         initial_position_m=_number(plant_section, 'initial_position_m', where, default=0.0),
@@ -391,9 +413,36 @@ def _plant(plant_section: Mapping[str, Any], where: str, nominal: NominalModel,
     )
 
 
+def _bandwidth_hz(section: Mapping[str, Any], where: str, nominal: NominalModel,
+                  sample_period_s: float) -> float:
+    """f_c of the quadruple pole at -2 pi f_c, within the range where the PID exists.
+
+    With (s + wc)^4 as the closed loop of eq. (8), the PID's a1 = 4 wc - D_n / J_n must be
+    > 0 (T_f = 1 / a1 a positive time constant); and f_c must be below the Nyquist frequency.
+    """
+    bandwidth_hz = _number(section, 'closed_loop_bandwidth_hz', where, positive=True)
+    lowest_hz = nominal.viscosity_nms_per_rad / nominal.inertia_kgm2 / (8.0 * math.pi)
+    nyquist_hz = 0.5 / sample_period_s
+    if bandwidth_hz <= lowest_hz:
+        raise ScenarioError(f'{where}: "closed_loop_bandwidth_hz" {bandwidth_hz!r} gives no PID: '
+                            f'it must exceed D_n / (8 pi J_n) = {lowest_hz:.4g} Hz')
+    if bandwidth_hz >= nyquist_hz:
+        raise ScenarioError(f'{where}: "closed_loop_bandwidth_hz" {bandwidth_hz!r} must be below '
+                            f'the Nyquist frequency {nyquist_hz:g} Hz of sample_period_s')
+    return bandwidth_hz
+
+
 def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
                   require_friction_table: bool = True) -> Scenario:
+    _check_keys(data, _TOP_KEYS, where)
+    sample_period_s = _number(data, 'sample_period_s', where, positive=True)
+    low, high = SAMPLE_PERIOD_RANGE_S
+    if not low <= sample_period_s <= high:
+        raise ScenarioError(f'{where}: "sample_period_s" must be within [{low:g}, {high:g}] s '
+                            f'(a servo loop of 10 Hz to 100 kHz), got {sample_period_s!r}')
     nominal_section = _section(data, 'nominal_model', where)
+    _check_keys(nominal_section, tuple(f.name for f in fields(NominalModel)),
+                f'{where}: nominal_model')
     nominal = NominalModel(**{
         f.name: _number(nominal_section, f.name, f'{where}: nominal_model', positive=True)
         for f in fields(NominalModel)
@@ -404,6 +453,7 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
 
     ctrl_section = _section(data, 'controller', where)
     ctrl_where = f'{where}: controller'
+    _check_keys(ctrl_section, _CONTROLLER_KEYS, ctrl_where)
     table_file = ctrl_section.get('friction_table_file', '') or ''
     if not isinstance(table_file, str):
         raise ScenarioError(f'{ctrl_where}: "friction_table_file" must be a path string')
@@ -416,8 +466,7 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
     if table_file and require_friction_table and not os.path.isfile(table_file):
         raise ScenarioError(f'{ctrl_where}: friction_table_file {table_file} does not exist')
     controller = ControllerParams(
-        closed_loop_bandwidth_hz=_number(ctrl_section, 'closed_loop_bandwidth_hz', ctrl_where,
-                                         positive=True),
+        closed_loop_bandwidth_hz=_bandwidth_hz(ctrl_section, ctrl_where, nominal, sample_period_s),
         current_limit_a=_number(ctrl_section, 'current_limit_a', ctrl_where, positive=True),
         friction_table_resolution_m=_number(ctrl_section, 'friction_table_resolution_m',
                                             ctrl_where, default=1e-7, positive=True),
@@ -426,13 +475,16 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
 
     ref_section = _section(data, 'reference', where)
     ref_where = f'{where}: reference'
+    _check_keys(ref_section, _REFERENCE_KEYS, ref_where)
+    cycles = _integer(ref_section, 'cycles', ref_where, default=2)
+    if cycles > MAX_CYCLES:
+        raise ScenarioError(f'{ref_where}: "cycles" {cycles} exceeds {MAX_CYCLES} '
+                            '(days of simulated motion)')
     reference = ReferenceParams(
         amplitude_m=_number(ref_section, 'amplitude_m', ref_where, positive=True),
         frequency_hz=_number(ref_section, 'frequency_hz', ref_where, positive=True),
-        cycles=_integer(ref_section, 'cycles', ref_where, default=2),
+        cycles=cycles,
     )
-
-    sample_period_s = _number(data, 'sample_period_s', where, positive=True)
     return Scenario(
         name=str(data.get('name', Path(where).stem)),
         description=str(data.get('description', '')),
@@ -444,6 +496,23 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
         reference=reference,
         source_path=where if where != '<mapping>' else '',
     )
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """YAML 1.1 reads ``1.0e6`` and ``5e-3`` as strings (it wants ``1.0e+6``); a person's
+    spelling of a number is a number here."""
+
+
+_ScenarioLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)(?:[eE][-+]?[0-9]+)?$'
+               r'|^[-+]?\.(?:inf|Inf|INF)$|^\.(?:nan|NaN|NAN)$'),
+    list('-+0123456789.'))
+
+
+def read_scenario_yaml(text: str) -> Any:
+    """The YAML of a scenario file, numbers read as a person writes them."""
+    return yaml.load(text, Loader=_ScenarioLoader)  # noqa: S506 - a SafeLoader subclass
 
 
 def load_scenario(path: Union[str, Path, None] = None, *,
@@ -460,8 +529,10 @@ def load_scenario(path: Union[str, Path, None] = None, *,
         text = resolved.read_text(encoding='utf-8')
     except OSError as exc:
         raise ScenarioError(f'cannot read scenario file {resolved}: {exc.strerror or exc}') from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f'{resolved}: not a UTF-8 text file') from None
     try:
-        data = yaml.safe_load(text)
+        data = read_scenario_yaml(text)
     except yaml.YAMLError as exc:
         raise ScenarioError(f'{resolved}: not valid YAML ({exc.__class__.__name__})') from None
     if not isinstance(data, Mapping):
