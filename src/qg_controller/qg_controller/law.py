@@ -46,7 +46,8 @@ from .step_injection import (WAVEFORMS, StepInjection, StepInjectionError, StepI
                              validate_step_injection)
 from .errors import ControllerError
 
-__all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES']
+__all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES',
+           'MAX_FRICTION_TABLE_TIME_OFFSET_S', 'validate_friction_table_time_offset']
 
 MODES = ('none', 'conventional', 'proposed')
 
@@ -76,6 +77,20 @@ class ControlOutput(NamedTuple):
     stopped: bool = False
 
 
+MAX_FRICTION_TABLE_TIME_OFFSET_S = 0.01
+
+
+def validate_friction_table_time_offset(offset_s: float) -> Optional[str]:
+    """None if ``offset_s`` [s] is a usable friction-table time offset, else the reason."""
+    if isinstance(offset_s, bool) or not isinstance(offset_s, (int, float)) \
+            or not math.isfinite(offset_s):
+        return f'friction_table_time_offset_s must be a finite number, got {offset_s!r}'
+    if not 0.0 <= offset_s <= MAX_FRICTION_TABLE_TIME_OFFSET_S:
+        return (f'friction_table_time_offset_s must be within [0, '
+                f'{MAX_FRICTION_TABLE_TIME_OFFSET_S:g}] s, got {offset_s!r}')
+    return None
+
+
 class Controller:
     """Feedforward + PID + friction table + injected step, one ``update`` per sample."""
 
@@ -83,13 +98,16 @@ class Controller:
                  step_injections: Optional[StepInjectionSet] = None,
                  friction_table: Optional[FrictionTable] = None,
                  inject_at_start: bool = True, step_waveform: str = 'square',
-                 following_error_limit_m: float = 0.0) -> None:
+                 following_error_limit_m: float = 0.0,
+                 friction_table_time_offset_s: float = 0.0) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the file named by the scenario (controller.friction_table_file).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
         inject_at_start: apply the to-positive injection after the start anchor too (the start
         from rest after a move in -x is a reversal to +x for the friction).
-        following_error_limit_m: stop the motion when |e| exceeds it [m]; 0 disables."""
+        following_error_limit_m: stop the motion when |e| exceeds it [m]; 0 disables.
+        friction_table_time_offset_s: read the table at the reference of t_k + offset [s]
+        (0: the paper's conventional compensation; see ``set_friction_table_time_offset``)."""
         if mode not in MODES:
             raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         reason = validate_following_error_limit(following_error_limit_m)
@@ -119,6 +137,8 @@ class Controller:
         self._inv_torque_constant = 1.0 / scenario.nominal_model.torque_constant_nm_per_a
         self._compensate = mode != 'none'
         self._inject = mode == 'proposed'
+        self._table_offset_s = 0.0
+        self.set_friction_table_time_offset(friction_table_time_offset_s)
         self._injections = StepInjectionSet()
         if step_injections is not None:
             for direction in (1, -1):
@@ -144,6 +164,24 @@ class Controller:
             if reason is not None:
                 raise StepInjectionError(reason)
         self._injections = self._injections.with_direction(direction, injection)
+
+    def set_friction_table_time_offset(self, offset_s: float) -> None:
+        """Read the friction table at the reference's displacement from its last reversal at
+        t_k + offset_s [s] instead of t_k (a compensation time offset, as drives offer).
+
+        The ZOH holds each sample's compensation over the period, about a delay of Ts/2; a lead
+        of that size centres the held value on the friction it cancels. The reference is known
+        ahead, so the read is exact. Raises ControllerError (keeping the old value) outside
+        [0, MAX_FRICTION_TABLE_TIME_OFFSET_S] or for a non-finite value.
+        """
+        reason = validate_friction_table_time_offset(offset_s)
+        if reason is not None:
+            raise ControllerError(reason)
+        self._table_offset_s = float(offset_s)
+
+    @property
+    def friction_table_time_offset_s(self) -> float:
+        return self._table_offset_s
 
     def set_mode(self, mode: str) -> None:
         """Switch the friction compensation live ('none' / 'conventional' / 'proposed').
@@ -201,9 +239,17 @@ class Controller:
         u_fric = 0.0
         u_step = 0.0
         if self._compensate:
-            disp = r - rev.position_m
-            u_fric = self.friction_table.torque_nm(disp if disp >= 0.0 else -disp, direction) \
-                * self._inv_torque_constant
+            offset = self._table_offset_s
+            if offset:
+                table_t = t + offset
+                table_rev = reference.last_reversal(table_t)
+                disp = reference.position_m(table_t) - table_rev.position_m
+                table_direction = table_rev.direction
+            else:
+                disp = r - rev.position_m
+                table_direction = direction
+            u_fric = self.friction_table.torque_nm(disp if disp >= 0.0 else -disp,
+                                                   table_direction) * self._inv_torque_constant
             if self._inject and (self.inject_at_start or not rev.is_start):
                 u_step = self._injections.current_a(tau, direction, self.step_waveform,
                                                     rev.is_start)

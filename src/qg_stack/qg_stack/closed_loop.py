@@ -49,7 +49,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
              simulator_factory: Optional[SimulatorFactory] = None,
              friction_table: Optional[FrictionTable] = None,
              record_substeps: bool = False,
-             step_waveform: str = 'square') -> Dict[str, np.ndarray]:
+             step_waveform: str = 'square',
+             friction_table_time_offset_s: float = 0.0) -> Dict[str, np.ndarray]:
     """Run ``steps`` samples (default: the reference's duration) of mode 'none' /
     'conventional' / 'proposed'; return per-sample arrays, index k, time t = k Ts:
 
@@ -67,7 +68,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     if friction_table is None:
         friction_table = scenario_friction_table(scenario)
     controller = Controller(scenario, mode, step_injections=step_injections,
-                            friction_table=friction_table, step_waveform=step_waveform)
+                            friction_table=friction_table, step_waveform=step_waveform,
+                            friction_table_time_offset_s=friction_table_time_offset_s)
     plant = (simulator_factory or default_simulator)(scenario)
     n = default_steps(scenario) if steps is None else int(steps)
     if n < 0:
