@@ -6,8 +6,7 @@ import pytest
 import yaml
 
 from qg_common.errors import QgError, ScenarioError
-from qg_common.scenario import (default_scenario_path, load_scenario, read_scenario_yaml,
-                                scenario_from_mapping)
+from qg_common.scenario import default_scenario_path, load_scenario, read_scenario_yaml, scenario_from_mapping
 
 BASE = yaml.safe_load(default_scenario_path().read_text())
 
