@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'recorder = qg_tuner.recorder:main',
             'tune = qg_tuner.cli:main',
+            'identify = qg_tuner.identify_cli:main',
         ],
     },
 )
