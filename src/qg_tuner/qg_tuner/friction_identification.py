@@ -237,6 +237,9 @@ class IdentificationModel:
     lead_m_per_rad: float
     sample_period_s: float
     table_resolution_m: float = 1e-7
+    # The pre-rolling width the motion was designed for (the scenario's friction_model): it
+    # bounds the analysed displacement (IdentificationOptions.analysis_widths); None: no bound.
+    nominal_pre_rolling_m: Optional[float] = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> 'IdentificationModel':
@@ -246,7 +249,8 @@ class IdentificationModel:
                    viscosity_nms_per_rad=nominal.viscosity_nms_per_rad,
                    lead_m_per_rad=nominal.lead_m_per_rad,
                    sample_period_s=scenario.sample_period_s,
-                   table_resolution_m=scenario.controller.friction_table_resolution_m)
+                   table_resolution_m=scenario.controller.friction_table_resolution_m,
+                   nominal_pre_rolling_m=scenario.friction_model.pre_rolling_displacement_m)
 
 
 @dataclass(frozen=True)
@@ -262,6 +266,9 @@ class IdentificationOptions:
     min_samples_per_fit: the local regression at each grid point uses at least this many
     samples (its bandwidth grows until it does), never a bandwidth below the resolution.
     plateau_tolerance: the curve is on its plateau within max(this x Tc, 3 x its noise).
+    The displacement analysed after each reversal: max_displacement_m, else 0.9 x the shortest
+    travel used, at most analysis_widths x the nominal pre-rolling width (the plateau is
+    taken from the second half of it, so the width found may be up to half of it).
     """
 
     smoother_window: int = 15
@@ -271,7 +278,8 @@ class IdentificationOptions:
     min_repeats: int = 2
     min_samples_per_fit: int = 24
     plateau_tolerance: float = 0.0025
-    max_displacement_m: Optional[float] = None   # None: 0.9 x the shortest travel used
+    max_displacement_m: Optional[float] = None
+    analysis_widths: float = 5.0
 
 
 # -- the result ------------------------------------------------------------------------------
@@ -626,8 +634,15 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
                 f'{DIRECTION_NAMES[direction]}, need {options.min_repeats} (run more cycles)')
 
     travel_used = min(min(reversals[j].travel_after_m for j, *_ in used_ranges), typical)
-    d_max = (options.max_displacement_m if options.max_displacement_m is not None
-             else 0.9 * travel_used)
+    if options.max_displacement_m is not None:
+        d_max = float(options.max_displacement_m)
+    else:
+        d_max = 0.9 * travel_used
+        if model.nominal_pre_rolling_m is not None:
+            d_max = min(d_max, options.analysis_widths * model.nominal_pre_rolling_m)
+    if not d_max > 20 * model.table_resolution_m:
+        raise IdentificationError(f'{source}: the motion is too short after its reversals '
+                                  f'({d_max * 1e6:.3g} um analysed)')
 
     # Branch samples: periods that start at or after the reversal and end before the next.
     k_period = np.arange(n - 1, dtype=float)
