@@ -93,10 +93,14 @@ class IdentificationMotion:
         """Reversals of the cosine: m = 1 .. 2 cycles - 1, odd m to -x (cycles), even to +x."""
         return {1: self.cycles - 1, -1: self.cycles}
 
+    def as_reference(self) -> Dict[str, object]:
+        """The reference fields, for ``scenario.with_reference(**motion.as_reference())``."""
+        return {'amplitude_m': self.amplitude_m, 'frequency_hz': self.frequency_hz,
+                'cycles': self.cycles}
+
     def apply(self, scenario: Scenario) -> Scenario:
         """``scenario`` with this motion as its reference (any scenario: the plant is kept)."""
-        return scenario.with_reference(amplitude_m=self.amplitude_m,
-                                       frequency_hz=self.frequency_hz, cycles=self.cycles)
+        return scenario.with_reference(**self.as_reference())
 
     def describe(self) -> str:
         text = (f'r = A (1 - cos 2 pi f t), A = {self.amplitude_m * 1e6:.4g} um, '
@@ -422,12 +426,11 @@ def _contiguous_runs(valid: np.ndarray) -> List[Tuple[int, int]]:
 
 
 def _smooth(position: np.ndarray, window: int, order: int,
-            period: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed position, velocity and acceleration at the samples (NaN where a run of
-    recorded samples is shorter than the window)."""
+            period: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Smoothed position and velocity at the samples (NaN where a run of recorded samples
+    is shorter than the window, and over the half window at each end of a run)."""
     xs = np.full(position.shape, np.nan)
     vs = np.full(position.shape, np.nan)
-    acc = np.full(position.shape, np.nan)
     for start, stop in _contiguous_runs(np.isfinite(position)):
         if stop - start < window:
             continue
@@ -436,13 +439,12 @@ def _smooth(position: np.ndarray, window: int, order: int,
         offset = chunk[0]
         xs[start:stop] = savgol_filter(chunk - offset, window, order) + offset
         vs[start:stop] = savgol_filter(chunk, window, order, deriv=1, delta=period)
-        acc[start:stop] = savgol_filter(chunk, window, order, deriv=2, delta=period)
         # The filter's edges extrapolate a polynomial: not measured, dropped.
         half = window // 2
-        for a in (xs, vs, acc):
+        for a in (xs, vs):
             a[start:start + half] = np.nan
             a[stop - half:stop] = np.nan
-    return xs, vs, acc
+    return xs, vs
 
 
 def _turning_points(x: np.ndarray, hysteresis: float) -> List[int]:
@@ -571,7 +573,7 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
                      'periods around them are not used')
 
     x = recording.position_m
-    xs, vs, acc = _smooth(x, window, order, ts)
+    xs, vs = _smooth(x, window, order, ts)
     r_lead = model.lead_m_per_rad
     # Period k = [t_k, t_k+1]: current i_k held; exact period means of theta'' and theta'.
     acc_mid = (vs[1:] - vs[:-1]) / ts
@@ -693,16 +695,23 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     noise = float(np.sqrt(np.mean(curve_err[tail] ** 2)))
     spread = float(np.std(curve[tail]))
     tolerance = max(options.plateau_tolerance * t_sat, 3.0 * noise, 3.0 * spread)
-    below = np.flatnonzero(curve < t_sat - tolerance)
-    if below.size == 0:
+    on_plateau = curve >= t_sat - tolerance
+    if on_plateau[0]:
         raise IdentificationError(f'{source}: the friction shows no pre-rolling region (the '
-                                  'curve is flat from the reversal on)')
-    width_index = int(below[-1]) + 1
+                                  'curve is on its plateau from the reversal on)')
+    # The first point from which the curve stays on the plateau over a stretch (5 % of the
+    # range analysed): noise does not end the pre-rolling region early, nor a slow trend of
+    # the plateau (a viscosity D_n off) move its end late.
+    stretch = max(5, grid.size // 20)
+    staying = np.flatnonzero(np.convolve(on_plateau.astype(float), np.ones(stretch),
+                                         mode='valid') == stretch)
+    width_index = int(staying[0]) if staying.size else grid.size - 1
     if grid[width_index] > 0.5 * d_max:
         raise IdentificationError(
-            f'{source}: no plateau: the friction still rises {grid[width_index] * 1e6:.3g} um '
-            f'after the reversals, past half of the {d_max * 1e6:.3g} um analysed (use a longer '
-            'stroke)')
+            f'{source}: no plateau: the friction settles within {tolerance:.3g} N m of its final '
+            f'{t_sat:.4g} N m only {grid[width_index] * 1e6:.3g} um after the reversals, past half '
+            f'of the {d_max * 1e6:.3g} um analysed (use a longer stroke, or a slower motion if the '
+            'inertia torque removed is large)')
     rise = np.polyfit(grid[tail], curve[tail], 1)[0] * (grid[tail][-1] - grid[tail][0])
     if abs(rise) > 0.05 * t_sat:
         notes.append(f'the plateau is not flat: it changes by {rise:+.3g} N m over '
