@@ -281,12 +281,14 @@ def identification_figure(result: IdentificationResult, path, title: str = '') -
                  f'{result.pre_rolling_width_m * 1e6:.3g} um')
     ax.grid(True, alpha=0.3)
     ax.legend(loc='lower right', fontsize=8)
-    fitted = result.table_at(samples.displacement_m[shown])
-    ax_res.plot(samples.displacement_m[shown] * 1e6, samples.torque_nm[shown] - fitted, '.',
-                ms=2, color='k', alpha=0.4)
+    for direction in (1, -1):
+        mask = shown & (samples.direction == direction)
+        fitted = result.table_at(samples.displacement_m[mask])
+        ax_res.plot(samples.displacement_m[mask] * 1e6, samples.torque_nm[mask] - fitted, '.',
+                    ms=2, color=colours[direction], alpha=0.4)
     ax_res.axhline(0.0, color='grey', lw=0.8)
     ax_res.set_xlabel('displacement from the reversal d [um]')
-    ax_res.set_ylabel('residual [N m]')
+    ax_res.set_ylabel('about the table [N m]')
     ax_res.set_title(f'residual RMS {result.residual_rms_nm:.3g} N m '
                      f'({result.residual_fraction:.2%} of Tc)', fontsize=9)
     ax_res.grid(True, alpha=0.3)
