@@ -600,7 +600,8 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     min_travel = options.min_travel_fraction * typical
 
     reversals: List[Reversal] = []
-    used_ranges: List[Tuple[int, float, float, int, float]] = []   # (index, t_rev, t_next, s, x_rev)
+    # (turning point, its sub-sample index, the next one's, direction, position)
+    used_ranges: List[Tuple[int, float, float, int, float]] = []
     for j in range(len(turning)):
         k_sub, x_rev = refined[j]
         before, after = float(travels[j]), float(travels[j + 1])
