@@ -22,6 +22,7 @@ setup(
             'recorder = qg_tuner.recorder:main',
             'tune = qg_tuner.cli:main',
             'reindex = qg_tuner.reindex:main',
+            'identify = qg_tuner.identify_cli:main',
         ],
     },
 )
