@@ -37,7 +37,8 @@ from .errors import ScenarioError
 
 __all__ = [
     'ScenarioError', 'NominalModel', 'FrictionParams', 'TwoInertiaParams', 'PlantParams',
-    'ControllerParams', 'ReferenceParams', 'Scenario', 'load_scenario',
+    'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
+    'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'load_scenario',
     'default_scenario_path', 'scenario_directory',
 ]
 
@@ -160,15 +161,80 @@ class ControllerParams:
 
 @dataclass(frozen=True)
 class ReferenceParams:
-    """r(t) = A (1 - cos 2 pi f t) [m], run for ``cycles`` periods."""
+    """r(t) = A (1 - cos 2 pi f t) [m], run for ``cycles`` periods (``shape: cosine``, the
+    paper's Fig. 6(a) and the default)."""
 
     amplitude_m: float
     frequency_hz: float
     cycles: int
 
     @property
+    def shape(self) -> str:
+        return 'cosine'
+
+    @property
     def duration_s(self) -> float:
         return self.cycles / self.frequency_hz
+
+
+REFERENCE_SHAPES = ('cosine', 'circle')
+CIRCLE_DIRECTIONS = ('ccw', 'cw')
+CIRCLE_AXES = ('x', 'y')
+
+
+@dataclass(frozen=True)
+class CircleReferenceParams:
+    """One axis of a circle of radius R at feed F (``shape: circle``; ISO 230-4 circular test).
+
+    The path starts at rest on the diagonal where both axes move in +x / +y from rest (315 deg
+    for ccw, 135 deg for cw), the angular speed rises to v / R over ``lead_in_s`` (a smooth
+    ramp: the angular acceleration is a raised cosine, so the tangential acceleration is
+    continuous), runs ``turns`` turns in all and falls to rest over ``lead_out_s`` back at the
+    start point. The lead-in and lead-out arcs are below 45 deg, so that every reversal of
+    each axis (x at 0 and 180 deg, y at 90 and 270 deg, at a = v^2 / R) is at constant feed.
+    See qg_controller.reference.CircleReference.
+    """
+
+    radius_m: float
+    feed_m_per_min: float
+    direction: str
+    turns: int
+    axis: str
+    lead_in_s: float
+    lead_out_s: float
+
+    @property
+    def shape(self) -> str:
+        return 'circle'
+
+    @property
+    def speed_m_per_s(self) -> float:
+        """v = F / 60 [m/s]."""
+        return self.feed_m_per_min / 60.0
+
+    @property
+    def angular_speed_rad_s(self) -> float:
+        """omega = v / R [rad/s] at constant feed."""
+        return self.speed_m_per_s / self.radius_m
+
+    @property
+    def reversal_acceleration_m_s2(self) -> float:
+        """a = v^2 / R [m/s^2], the acceleration of an axis at its reversal."""
+        return self.speed_m_per_s ** 2 / self.radius_m
+
+    @property
+    def lead_in_arc_rad(self) -> float:
+        return 0.5 * self.angular_speed_rad_s * self.lead_in_s
+
+    @property
+    def lead_out_arc_rad(self) -> float:
+        return 0.5 * self.angular_speed_rad_s * self.lead_out_s
+
+    @property
+    def duration_s(self) -> float:
+        """Lead-in, constant feed and lead-out: 2 pi turns / omega + (lead_in + lead_out) / 2."""
+        return (2.0 * math.pi * self.turns / self.angular_speed_rad_s
+                + 0.5 * (self.lead_in_s + self.lead_out_s))
 
 
 @dataclass(frozen=True)
@@ -180,12 +246,16 @@ class Scenario:
     friction_model: FrictionParams
     plant: PlantParams
     controller: ControllerParams
-    reference: ReferenceParams
+    reference: Union[ReferenceParams, CircleReferenceParams]
     source_path: str = ''
 
     def with_reference(self, **changes: Any) -> 'Scenario':
-        """A copy with some reference fields changed (e.g. ``cycles=1``)."""
-        return replace(self, reference=replace(self.reference, **changes))
+        """A copy with some reference fields changed (e.g. ``cycles=1``; ``feed_m_per_min=2.0``,
+        checked as the file would be: ScenarioError)."""
+        reference = replace(self.reference, **changes)
+        if isinstance(reference, CircleReferenceParams):
+            _check_circle(reference, f'{self.source_path or self.name}: reference')
+        return replace(self, reference=reference)
 
 
 def scenario_directory() -> Path:
@@ -254,7 +324,13 @@ _TOP_KEYS = ('name', 'description', 'sample_period_s', 'nominal_model', 'frictio
              'controller', 'reference')
 _CONTROLLER_KEYS = ('closed_loop_bandwidth_hz', 'current_limit_a', 'friction_table_resolution_m',
                     'friction_table_file')
-_REFERENCE_KEYS = ('amplitude_m', 'frequency_hz', 'cycles')
+_REFERENCE_KEYS = ('shape', 'amplitude_m', 'frequency_hz', 'cycles')
+_CIRCLE_KEYS = ('shape', 'radius_m', 'feed_m_per_min', 'direction', 'turns', 'axis', 'lead_in_s',
+                'lead_out_s')
+MAX_TURNS = 10000                       # hours of simulated motion at any usable feed
+CIRCLE_RADIUS_RANGE_M = (1e-4, 10.0)    # a grid encoder's 0.1 mm to the longest ballbar
+MAX_FEED_M_PER_MIN = 200.0              # far above any machine tool's rapid traverse
+MAX_LEAD_ARC_RAD = math.pi / 4          # each reversal at constant feed (module docstring)
 # Bounds that keep a run sane (each with its reason in the error).
 SAMPLE_PERIOD_RANGE_S = (1e-5, 0.1)     # 100 kHz .. 10 Hz control loops
 MAX_SUBSTEPS_PER_SAMPLE = 10000         # the plant's cost grows with it; 100 is the paper's
@@ -432,6 +508,86 @@ def _bandwidth_hz(section: Mapping[str, Any], where: str, nominal: NominalModel,
     return bandwidth_hz
 
 
+def _choice(section: Mapping[str, Any], key: str, where: str, choices: Tuple[str, ...],
+            default: Optional[str] = None) -> str:
+    if key not in section:
+        if default is None:
+            raise ScenarioError(f'{where}: missing "{key}" (one of {", ".join(choices)})')
+        return default
+    value = section[key]
+    if value not in choices:
+        raise ScenarioError(f'{where}: "{key}" must be one of {", ".join(choices)}, got {value!r}')
+    return str(value)
+
+
+def _cosine_reference(section: Mapping[str, Any], where: str) -> ReferenceParams:
+    _check_keys(section, _REFERENCE_KEYS, where)
+    cycles = _integer(section, 'cycles', where, default=2)
+    if cycles > MAX_CYCLES:
+        raise ScenarioError(f'{where}: "cycles" {cycles} exceeds {MAX_CYCLES} '
+                            '(days of simulated motion)')
+    return ReferenceParams(
+        amplitude_m=_number(section, 'amplitude_m', where, positive=True),
+        frequency_hz=_number(section, 'frequency_hz', where, positive=True),
+        cycles=cycles,
+    )
+
+
+def _check_circle(params: CircleReferenceParams, where: str) -> CircleReferenceParams:
+    """The bounds of a circle's parameters, each with its reason (ScenarioError)."""
+    low, high = CIRCLE_RADIUS_RANGE_M
+    if not low <= params.radius_m <= high:
+        raise ScenarioError(f'{where}: "radius_m" must be within [{low:g}, {high:g}] m, '
+                            f'got {params.radius_m!r}')
+    if not 0.0 < params.feed_m_per_min <= MAX_FEED_M_PER_MIN:
+        raise ScenarioError(f'{where}: "feed_m_per_min" must be within (0, {MAX_FEED_M_PER_MIN:g}]'
+                            f' m/min (the feed is in m/min), got {params.feed_m_per_min!r}')
+    if params.direction not in CIRCLE_DIRECTIONS:
+        raise ScenarioError(f'{where}: "direction" must be one of {", ".join(CIRCLE_DIRECTIONS)}, '
+                            f'got {params.direction!r}')
+    if params.axis not in CIRCLE_AXES:
+        raise ScenarioError(f'{where}: "axis" must be one of {", ".join(CIRCLE_AXES)}, '
+                            f'got {params.axis!r}')
+    if isinstance(params.turns, bool) or not isinstance(params.turns, int) \
+            or not 1 <= params.turns <= MAX_TURNS:
+        raise ScenarioError(f'{where}: "turns" must be an integer in [1, {MAX_TURNS}], '
+                            f'got {params.turns!r}')
+    for key in ('lead_in_s', 'lead_out_s'):
+        value = getattr(params, key)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ScenarioError(f'{where}: "{key}" must be finite and > 0, got {value!r}')
+    for key, arc in (('lead_in_s', params.lead_in_arc_rad),
+                     ('lead_out_s', params.lead_out_arc_rad)):
+        if not arc < MAX_LEAD_ARC_RAD:
+            raise ScenarioError(
+                f'{where}: "{key}" {getattr(params, key)!r} s gives a ramp arc of '
+                f'{math.degrees(arc):.1f} deg at {params.angular_speed_rad_s:.4g} rad/s; it must '
+                f'be below 45 deg (below {2 * MAX_LEAD_ARC_RAD / params.angular_speed_rad_s:.4g} '
+                's) so that every reversal is at constant feed')
+    return params
+
+
+def _circle_reference(section: Mapping[str, Any], where: str) -> CircleReferenceParams:
+    _check_keys(section, _CIRCLE_KEYS, where)
+    lead_in = _number(section, 'lead_in_s', where, positive=True)
+    return _check_circle(CircleReferenceParams(
+        radius_m=_number(section, 'radius_m', where, positive=True),
+        feed_m_per_min=_number(section, 'feed_m_per_min', where, positive=True),
+        direction=_choice(section, 'direction', where, CIRCLE_DIRECTIONS),
+        turns=_integer(section, 'turns', where, default=2),
+        axis=_choice(section, 'axis', where, CIRCLE_AXES),
+        lead_in_s=lead_in,
+        lead_out_s=_number(section, 'lead_out_s', where, default=lead_in, positive=True)), where)
+
+
+def _reference(section: Mapping[str, Any],
+               where: str) -> Union[ReferenceParams, CircleReferenceParams]:
+    shape = _choice(section, 'shape', where, REFERENCE_SHAPES, default='cosine')
+    if shape == 'circle':
+        return _circle_reference(section, where)
+    return _cosine_reference(section, where)
+
+
 def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
                   require_friction_table: bool = True) -> Scenario:
     _check_keys(data, _TOP_KEYS, where)
@@ -473,18 +629,7 @@ def _from_mapping(data: Mapping[str, Any], where: str, base_dir: Path,
         friction_table_file=table_file,
     )
 
-    ref_section = _section(data, 'reference', where)
-    ref_where = f'{where}: reference'
-    _check_keys(ref_section, _REFERENCE_KEYS, ref_where)
-    cycles = _integer(ref_section, 'cycles', ref_where, default=2)
-    if cycles > MAX_CYCLES:
-        raise ScenarioError(f'{ref_where}: "cycles" {cycles} exceeds {MAX_CYCLES} '
-                            '(days of simulated motion)')
-    reference = ReferenceParams(
-        amplitude_m=_number(ref_section, 'amplitude_m', ref_where, positive=True),
-        frequency_hz=_number(ref_section, 'frequency_hz', ref_where, positive=True),
-        cycles=cycles,
-    )
+    reference = _reference(_section(data, 'reference', where), f'{where}: reference')
     return Scenario(
         name=str(data.get('name', Path(where).stem)),
         description=str(data.get('description', '')),

@@ -31,7 +31,7 @@ from scipy.signal import cont2discrete
 
 from qg_common.scenario import NominalModel
 
-from .reference import CosineReference
+from .reference import Reference
 
 __all__ = ['MultirateFeedforward', 'zoh_state_space']
 
@@ -51,13 +51,14 @@ def zoh_state_space(nominal_model: NominalModel, sample_period_s: float) -> Tupl
 
 
 class MultirateFeedforward:
-    """Perfect-tracking feedforward current [A] for a CosineReference on the nominal plant."""
+    """Perfect-tracking feedforward current [A] for a reference (qg_controller.reference: it reads
+    position_m and velocity_mps at the frame ends) on the nominal plant."""
 
     __slots__ = ('sample_period_s', 'frame_period_s', 'reference', 'A_d', 'B_d', 'B_f',
                  '_Binv', '_Ad2', '_frame', '_u0', '_u1')
 
     def __init__(self, nominal_model: NominalModel, sample_period_s: float,
-                 reference: CosineReference) -> None:
+                 reference: Reference) -> None:
         if not sample_period_s > 0.0:
             raise ValueError(f'sample_period_s must be > 0, got {sample_period_s!r}')
         self.sample_period_s = float(sample_period_s)

@@ -9,6 +9,9 @@ At sample k (t = k Ts), with the encoder position x_k [m]:
     u_fric = T_rf_hat(|r_k - r_rev|, d) / K_T           friction table read with the reference
     u_step = -d g_s / 2 once tau = t - t_rev >= tau_s  injected step (mode 'proposed'; the
                                                         'square' waveform, see step_injection)
+                                                        (tau_s, g_s): fixed per direction, or
+                                                        from a table over the reversal's
+                                                        acceleration when one is set
     u      = clip(u_ff + u_fb + u_fric + u_step, +-current_limit_a)
     u      = 0 from the first sample with |e_k| > following_error_limit_m on (latched)
 
@@ -26,6 +29,11 @@ Limits: |u| <= current_limit_a whatever the inputs (a NaN sum from an overflowin
 first sample with |e| above it stops the motion, as a servo drive's following-error alarm: that
 sample and every later one command 0 A with every part zero, ``limited`` and ``stopped`` set, and
 the PID is no longer stepped (no wind-up), until ``reset``. ``following_error_alarm`` says where.
+
+The reference is any of qg_controller.reference (the paper's cosine, one axis of a circle).
+With a step-injection table (``set_step_injection_table``) the step of each reversal is the
+table's at the reference's acceleration at that reversal, evaluated once per reversal; without
+one (the default) the fixed injections apply, bit for bit as before.
 """
 
 from __future__ import annotations
@@ -37,14 +45,21 @@ from qg_common.scenario import Scenario
 
 from . import friction_table as friction_table_module
 from .design import PidDesign, design_from_scenario
+from .errors import ControllerError
 from .feedback import DiscreteFilter, pid_filter
 from .feedforward import MultirateFeedforward
 from .following_error import FollowingErrorAlarm, validate_following_error_limit
 from .friction_table import FrictionTable
-from .reference import CosineReference, from_scenario as reference_from_scenario
-from .step_injection import (WAVEFORMS, StepInjection, StepInjectionError, StepInjectionSet,
-                             validate_step_injection)
-from .errors import ControllerError
+from .reference import Reference
+from .reference import from_scenario as reference_from_scenario
+from .step_injection import (
+    WAVEFORMS,
+    StepInjection,
+    StepInjectionError,
+    StepInjectionSet,
+    StepInjectionTable,
+    validate_step_injection,
+)
 
 __all__ = ['ControllerError', 'ControlOutput', 'Controller', 'MODES',
            'MAX_FRICTION_TABLE_TIME_OFFSET_S', 'validate_friction_table_time_offset']
@@ -99,7 +114,8 @@ class Controller:
                  friction_table: Optional[FrictionTable] = None,
                  inject_at_start: bool = True, step_waveform: str = 'square',
                  following_error_limit_m: float = 0.0,
-                 friction_table_time_offset_s: float = 0.0) -> None:
+                 friction_table_time_offset_s: float = 0.0,
+                 step_injection_table: Optional[StepInjectionTable] = None) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the file named by the scenario (controller.friction_table_file).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
@@ -107,7 +123,9 @@ class Controller:
         from rest after a move in -x is a reversal to +x for the friction).
         following_error_limit_m: stop the motion when |e| exceeds it [m]; 0 disables.
         friction_table_time_offset_s: read the table at the reference of t_k + offset [s]
-        (0: the paper's conventional compensation; see ``set_friction_table_time_offset``)."""
+        (0: the paper's conventional compensation; see ``set_friction_table_time_offset``).
+        step_injection_table: (tau_s, g_s) over the reversal's acceleration, used in mode
+        'proposed' instead of step_injections (see ``set_step_injection_table``)."""
         if mode not in MODES:
             raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         reason = validate_following_error_limit(following_error_limit_m)
@@ -128,7 +146,7 @@ class Controller:
                                   f'got {step_waveform!r}')
         self.step_waveform = step_waveform
         self.design: PidDesign = design_from_scenario(scenario)
-        self.reference: CosineReference = reference_from_scenario(scenario)
+        self.reference: Reference = reference_from_scenario(scenario)
         self.feedforward = MultirateFeedforward(scenario.nominal_model, self.sample_period_s,
                                                 self.reference)
         self.friction_table: FrictionTable = (friction_table if friction_table is not None
@@ -143,6 +161,11 @@ class Controller:
         if step_injections is not None:
             for direction in (1, -1):
                 self.set_step_injection(direction, step_injections.for_direction(direction))
+        self._table: Optional[StepInjectionTable] = None
+        self._table_key = None
+        self._table_injections = StepInjectionSet()
+        if step_injection_table is not None:
+            self.set_step_injection_table(step_injection_table)
 
     # -- configuration ----------------------------------------------------------
     @property
@@ -164,6 +187,42 @@ class Controller:
             if reason is not None:
                 raise StepInjectionError(reason)
         self._injections = self._injections.with_direction(direction, injection)
+
+    @property
+    def step_injection_table(self) -> Optional[StepInjectionTable]:
+        """The table over the reversal's acceleration in use (None: the fixed injections)."""
+        return self._table
+
+    def set_step_injection_table(self, table: Optional[StepInjectionTable]) -> None:
+        """Use (tau_s, g_s) from ``table`` at each reversal's acceleration (mode 'proposed');
+        None goes back to the fixed injections of ``set_step_injection``.
+
+        The table is read at each reversal with the reference's acceleration there
+        (``reference.reversal_acceleration_mps2``), once per reversal; a direction without points
+        has no injection. Both levels of the square waveform come from the table at that
+        reversal's acceleration: exact when consecutive reversals share one acceleration (the
+        cosine, a circle at constant feed); where the acceleration changes from one reversal to
+        the next, the held level changes at the reversal by half the table's difference.
+        Raises StepInjectionError (a ValueError) with the reason and keeps the last good table
+        when ``table`` is not a StepInjectionTable or a g_s exceeds the current limit.
+        """
+        if table is not None:
+            if not isinstance(table, StepInjectionTable):
+                raise StepInjectionError(f'expected a StepInjectionTable, got {type(table).__name__}')
+            reason = table.check(self.current_limit_a)
+            if reason is not None:
+                raise StepInjectionError(reason)
+        self._table = table
+        self._table_key = None
+
+    def _injections_of(self, rev) -> StepInjectionSet:
+        """The table's injections at the acceleration of reversal ``rev`` (cached per reversal)."""
+        key = (rev.time_s, rev.direction, rev.is_start)
+        if key != self._table_key:
+            self._table_injections = self._table.injections_at(
+                self.reference.reversal_acceleration_mps2(rev))
+            self._table_key = key
+        return self._table_injections
 
     def set_friction_table_time_offset(self, offset_s: float) -> None:
         """Read the friction table at the reference's displacement from its last reversal at
@@ -251,8 +310,8 @@ class Controller:
             u_fric = self.friction_table.torque_nm(disp if disp >= 0.0 else -disp,
                                                    table_direction) * self._inv_torque_constant
             if self._inject and (self.inject_at_start or not rev.is_start):
-                u_step = self._injections.current_a(tau, direction, self.step_waveform,
-                                                    rev.is_start)
+                injections = self._injections if self._table is None else self._injections_of(rev)
+                u_step = injections.current_a(tau, direction, self.step_waveform, rev.is_start)
         total = u_ff + u_fb + u_fric + u_step
         limit = self.current_limit_a
         limited = False

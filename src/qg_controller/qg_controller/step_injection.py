@@ -18,17 +18,41 @@ Two waveforms, for a motion with many reversals:
 * ``step``: Fig. 7 literally, -d g_s from tau_s until the next reversal, then 0. Exact for a
   single reversal; in a repetitive motion the release at the next reversal is one more step,
   at tau = 0, which enlarges that reversal's glitch (measured: +19 % on the default scenario).
+
+**A table over the reversal's acceleration** (``StepInjectionTable``), as industrial quadrant
+compensations adapt their pulse to the acceleration at the quadrant (a characteristic over
+acceleration): per direction, points (a [m/s^2], tau_s [s], g_s [A]); at a reversal of
+acceleration a both tau_s and g_s are interpolated linearly in a between the two neighbouring
+points and held at the table's ends. The controller evaluates it at each reversal from the
+reference's acceleration there (qg_controller.reference: ``reversal_acceleration_mps2``) and
+applies the result exactly as a fixed StepInjectionSet (``injections_at``); an interpolated
+tau_s between samples takes effect at the first sample at or after it. A direction without
+points has no injection. The file (``load_step_injection_table``, ``save_step_injection_table``)
+is CSV: ``#`` lines and blank lines ignored (provenance), the header
+``direction,acceleration_m_s2,tau_s,g_s_a``, then one point per line, direction +1 or -1 (the
+sign of the velocity after the reversal), acceleration > 0 [m/s^2], tau_s >= 0 [s], g_s [A] in
+the paper's sign for that direction (as the fixed step)::
+
+    # tuned by scripts/circle_test.py from the conventional runs, R = 25 mm
+    direction,acceleration_m_s2,tau_s,g_s_a
+    -1,0.0444444,0.016,0.0971
+    -1,0.1,0.012,0.1402
+    +1,0.0444444,0.016,0.0975
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Optional
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
+
 from .errors import StepInjectionError
 
 __all__ = ['StepInjectionError', 'StepInjection', 'StepInjectionSet', 'validate_step_injection',
-           'TIME_TOLERANCE_S', 'WAVEFORMS']
+           'TIME_TOLERANCE_S', 'WAVEFORMS', 'StepInjectionTable', 'TABLE_CSV_HEADER',
+           'load_step_injection_table', 'save_step_injection_table']
 
 WAVEFORMS = ('square', 'step')
 
@@ -118,3 +142,157 @@ class TunedStepInjection:
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise StepInjectionError(f'reversal direction must be +1 or -1, got {self.direction!r}')
+
+
+TABLE_CSV_HEADER = 'direction,acceleration_m_s2,tau_s,g_s_a'
+TablePoint = Tuple[float, float, float]          # (acceleration [m/s^2], tau_s [s], g_s [A])
+
+
+def _checked_points(direction: int, points: Iterable[Sequence[float]],
+                    current_limit_a: float) -> Tuple[TablePoint, ...]:
+    name = 'to_positive' if direction > 0 else 'to_negative'
+    rows: List[TablePoint] = []
+    for point in points:
+        try:
+            a, tau_s, g_s = point
+        except (TypeError, ValueError):
+            raise StepInjectionError(f'{name}: a point is (acceleration_m_s2, tau_s, g_s_a), '
+                                     f'got {point!r}') from None
+        if isinstance(a, bool) or not isinstance(a, (int, float)) \
+                or not (math.isfinite(a) and a > 0.0):
+            raise StepInjectionError(f'{name}: acceleration must be finite and > 0 m/s^2, '
+                                     f'got {a!r}')
+        reason = validate_step_injection(tau_s, g_s, current_limit_a)
+        if reason is not None:
+            raise StepInjectionError(f'{name} at {a:.6g} m/s^2: {reason}')
+        rows.append((float(a), float(tau_s), float(g_s)))
+    rows.sort()
+    for (a0, _, _), (a1, _, _) in zip(rows, rows[1:]):
+        if a1 == a0:
+            raise StepInjectionError(f'{name}: two points at {a0:.6g} m/s^2')
+    return tuple(rows)
+
+
+class StepInjectionTable:
+    """(tau_s, g_s) per reversal direction over the reversal's acceleration (module docstring).
+
+    to_positive / to_negative: points (acceleration_m_s2 > 0, tau_s >= 0, g_s_a), any order,
+    distinct accelerations; at least one point in all. current_limit_a: |g_s| above it is
+    refused (the controller checks its own limit again). Immutable; raises StepInjectionError.
+    """
+
+    __slots__ = ('_points', '_a')
+
+    def __init__(self, to_positive: Iterable[Sequence[float]] = (),
+                 to_negative: Iterable[Sequence[float]] = (),
+                 current_limit_a: float = math.inf) -> None:
+        self._points: Dict[int, Tuple[TablePoint, ...]] = {
+            1: _checked_points(1, to_positive, current_limit_a),
+            -1: _checked_points(-1, to_negative, current_limit_a)}
+        if not (self._points[1] or self._points[-1]):
+            raise StepInjectionError('a step-injection table needs at least one point')
+        self._a = {d: [p[0] for p in pts] for d, pts in self._points.items()}
+
+    def points(self, direction: int) -> Tuple[TablePoint, ...]:
+        """The points of one direction, by increasing acceleration."""
+        return self._points[1 if direction > 0 else -1]
+
+    def rows(self) -> List[Tuple[int, float, float, float]]:
+        """(direction, acceleration, tau_s, g_s) of every point: -1 first, by acceleration."""
+        return [(d,) + p for d in (-1, 1) for p in self._points[d]]
+
+    def check(self, current_limit_a: float) -> Optional[str]:
+        """None when every g_s is within current_limit_a [A], else the reason."""
+        for d, a, tau_s, g_s in self.rows():
+            reason = validate_step_injection(tau_s, g_s, current_limit_a)
+            if reason is not None:
+                return f'{"to_positive" if d > 0 else "to_negative"} at {a:.6g} m/s^2: {reason}'
+        return None
+
+    def injection(self, direction: int, acceleration_mps2: float) -> Optional[StepInjection]:
+        """The step for a reversal of ``direction`` at |a| = acceleration_mps2 [m/s^2]: linear
+        in a between points, held beyond the ends; None when the direction has no point."""
+        d = 1 if direction > 0 else -1
+        points = self._points[d]
+        if not points:
+            return None
+        a = abs(acceleration_mps2)
+        i = bisect_right(self._a[d], a)
+        if i == 0:
+            return StepInjection(points[0][1], points[0][2])
+        if i == len(points):
+            return StepInjection(points[-1][1], points[-1][2])
+        (a0, tau0, g0), (a1, tau1, g1) = points[i - 1], points[i]
+        w = (a - a0) / (a1 - a0)
+        return StepInjection(tau0 + w * (tau1 - tau0), g0 + w * (g1 - g0))
+
+    def injections_at(self, acceleration_mps2: float) -> StepInjectionSet:
+        """Both directions at one acceleration, as the controller applies them."""
+        return StepInjectionSet(self.injection(1, acceleration_mps2),
+                                self.injection(-1, acceleration_mps2))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, StepInjectionTable) and self._points == other._points
+
+    def __hash__(self) -> int:
+        return hash(tuple(self.rows()))
+
+    def __repr__(self) -> str:
+        return (f'StepInjectionTable(to_positive={list(self._points[1])!r}, '
+                f'to_negative={list(self._points[-1])!r})')
+
+
+PathLike = Union[str, Path]
+
+
+def load_step_injection_table(path: PathLike) -> StepInjectionTable:
+    """Read a table file (CSV, module docstring); StepInjectionError with the file and line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except OSError as exc:
+        raise StepInjectionError(f'cannot read step-injection table {path}: '
+                                 f'{exc.strerror or exc}') from None
+    except UnicodeDecodeError:
+        raise StepInjectionError(f'{path}: not a UTF-8 text file') from None
+    header_seen = False
+    points: Dict[int, List[TablePoint]] = {1: [], -1: []}
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith('#'):
+            continue
+        cells = [c.strip() for c in line.split(',')]
+        if not header_seen:
+            if cells != TABLE_CSV_HEADER.split(','):
+                raise StepInjectionError(f'{path}: line {number}: header must be '
+                                         f'"{TABLE_CSV_HEADER}", got "{line}"')
+            header_seen = True
+            continue
+        if len(cells) != 4:
+            raise StepInjectionError(f'{path}: line {number}: expected 4 columns, got {len(cells)}')
+        try:
+            direction = int(cells[0])
+            a, tau_s, g_s = (float(c) for c in cells[1:])
+        except ValueError:
+            raise StepInjectionError(f'{path}: line {number}: not a number: "{line}"') from None
+        if direction not in (1, -1):
+            raise StepInjectionError(f'{path}: line {number}: direction must be +1 or -1, '
+                                     f'got {cells[0]}')
+        points[direction].append((a, tau_s, g_s))
+    if not header_seen:
+        raise StepInjectionError(f'{path}: no header "{TABLE_CSV_HEADER}"')
+    try:
+        return StepInjectionTable(points[1], points[-1])
+    except StepInjectionError as exc:
+        raise StepInjectionError(f'{path}: {exc}') from None
+
+
+def save_step_injection_table(path: PathLike, table: StepInjectionTable,
+                              comments: Sequence[str] = ()) -> Path:
+    """Write a table file (CSV, full float precision); comments become ``#`` lines."""
+    path = Path(path)
+    lines = [f'# {c}' for text in comments for c in str(text).splitlines()]
+    lines.append(TABLE_CSV_HEADER)
+    lines += [f'{d:+d},{a!r},{tau_s!r},{g_s!r}' for d, a, tau_s, g_s in table.rows()]
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return path

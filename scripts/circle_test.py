@@ -1,0 +1,124 @@
+#!/usr/bin/env python3
+"""A circular test (ISO 230-4) of the friction compensations, both axes in process.
+
+    python scripts/circle_test.py [--feeds MM_MIN ...] [--check-feeds MM_MIN ...]
+                                  [--radius-mm R] [--directions ccw cw] [--turns N]
+                                  [--tuning-feed MM_MIN] [--out DIR] [--json PATH]
+                                  [--no-figures] [--quick] [--x-scenario FILE] [--y-scenario FILE]
+
+Per feed and direction, the X and Y axes (scenarios circle_x.yaml, circle_y.yaml: each its own
+stage, friction and controller) run a circle with the cases none, conventional,
+proposed_fixed (the paper's step, tuned at the middle feed) and proposed_table (the step read
+at each reversal from a table over the reversal acceleration v^2 / R, which the tuner fills
+from the conventional runs of every --feeds feed; the --check-feeds feeds are not tuned, the
+table interpolates there). Prints a table (circular deviation G about the least-squares centre,
+largest glitch, inverse response of each axis), writes the tuned tables (CSV, the controller's
+format) and per feed a polar plot of the radial deviation and the error around the reversals
+in --out (default runs/circle/<time>), and with --json a summary. Core:
+qg_stack.circle_study (qg_stack.circle, qg_tuner.acceleration_table, qg_tuner.circular_test).
+"""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import qg_env  # noqa: E402
+
+if __name__ == '__main__':
+    qg_env.ensure()
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+
+def _parser() -> argparse.ArgumentParser:
+    from qg_stack.circle_study import (
+        DEFAULT_FEEDS_M_PER_MIN,
+        DEFAULT_LEAD_ARC_DEG,
+        DEFAULT_RADIUS_M,
+        DIRECTIONS,
+    )
+    p = argparse.ArgumentParser(prog='circle_test.py', description=__doc__.split('\n\n')[0])
+    p.add_argument('--feeds', type=float, nargs='+', metavar='MM_MIN',
+                   default=[f * 1000.0 for f in DEFAULT_FEEDS_M_PER_MIN],
+                   help='feeds to tune and test [mm/min] (default: %(default)s)')
+    p.add_argument('--check-feeds', type=float, nargs='*', metavar='MM_MIN',
+                   default=[2500.0, 3500.0],
+                   help='feeds tested but not tuned: the table interpolates (default: %(default)s)')
+    p.add_argument('--radius-mm', type=float, default=DEFAULT_RADIUS_M * 1e3,
+                   help='circle radius [mm] (default: %(default)s)')
+    p.add_argument('--directions', nargs='+', choices=DIRECTIONS, default=list(DIRECTIONS))
+    p.add_argument('--turns', type=int, default=2,
+                   help='whole turns, ramps included (default: %(default)s)')
+    p.add_argument('--lead-arc-deg', type=float, default=DEFAULT_LEAD_ARC_DEG,
+                   help='arc of the lead-in and lead-out ramps (default: %(default)s)')
+    p.add_argument('--tuning-feed', type=float, metavar='MM_MIN', default=None,
+                   help='feed whose step proposed_fixed uses (default: the middle --feeds)')
+    p.add_argument('--out', type=Path, default=None,
+                   help='folder for tables and figures (default: runs/circle/<time>)')
+    p.add_argument('--json', type=Path, default=None, help='write the summary here')
+    p.add_argument('--no-figures', action='store_true', help='no plots (faster)')
+    p.add_argument('--quick', action='store_true',
+                   help='one turn, ccw only, no check feeds, no figures (a test run, ~15 s)')
+    p.add_argument('--x-scenario', default=None, help='X axis scenario (default: circle_x.yaml)')
+    p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
+    p.add_argument('--quiet', action='store_true', help='no progress lines')
+    return p
+
+
+def main(argv=None) -> int:
+    from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
+    from qg_stack.circle_study import StudyOptions, format_table, run_study
+
+    args = _parser().parse_args(argv)
+    if args.quick:
+        args.turns, args.directions, args.check_feeds, args.no_figures = 1, ['ccw'], [], True
+    out = args.out or Path(qg_env.REPO) / 'runs' / 'circle' / datetime.datetime.now().strftime(
+        '%Y%m%d-%H%M%S')
+    say = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
+    try:
+        options = StudyOptions(
+            radius_m=args.radius_mm * 1e-3, feeds_m_per_min=[f / 1000.0 for f in args.feeds],
+            check_feeds_m_per_min=[f / 1000.0 for f in args.check_feeds or []],
+            directions=args.directions, turns=args.turns, lead_arc_deg=args.lead_arc_deg,
+            tuning_feed_m_per_min=None if args.tuning_feed is None else args.tuning_feed / 1000.0,
+            out_dir=out, figures=not args.no_figures, x_scenario=args.x_scenario,
+            y_scenario=args.y_scenario)
+        say(f'qg circle test: R = {args.radius_mm:g} mm, feeds {args.feeds} mm/min '
+            f'(check {args.check_feeds or []}), {" and ".join(args.directions)}, '
+            f'{args.turns} turn(s); output in {out}')
+        summary = run_study(options, log=say)
+    except QgError as exc:
+        sys.stderr.write(f'error: {one_line(exc)}\n')
+        return EXIT_USER_ERROR
+    print()
+    print(format_table(summary))
+    print()
+    print(f'Tuned steps (tuning feed {summary["tuning_feed_mm_min"]:.0f} mm/min for '
+          'proposed_fixed):')
+    for row in summary['tuning_table']:
+        print(f'  {row["axis"]} d={row["direction"]:+d} a={row["acceleration_m_s2"]:.4f} m/s^2: '
+              f'tau_s = {row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A '
+              f'(glitch {row["glitch_um"]:.3f} um, relaxation {row["relaxation"]})')
+    for axis, path in summary['table_files'].items():
+        print(f'table {axis}: {path}')
+    for path in summary['figures']:
+        print(f'figure: {path}')
+    limited = [(e['feed_mm_min'], e['direction'], c) for e in summary['feeds']
+               for c, m in e['cases'].items()
+               if any(m['axes'][a]['limited_samples'] for a in ('x', 'y'))]
+    if limited:
+        print(f'warning: the current limit cut the command in {len(limited)} run(s), e.g. '
+              f'{limited[0]}: the feed is too high for the drive')
+    print(f'wall time {summary["wall_time_s"]:.1f} s')
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=1) + '\n')
+        print(f'summary: {args.json}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

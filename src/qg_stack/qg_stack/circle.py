@@ -1,0 +1,217 @@
+"""A circular test (ISO 230-4) in one process: two axes, each its own plant and controller.
+
+Each axis is a scenario file with ``reference: shape: circle`` (``scenarios/circle_x.yaml``,
+``circle_y.yaml``): its own stage, friction and controller, both describing the same circle
+(radius, feed, direction, turns, lead-in and lead-out; checked) and one sample period. Per
+sample k both axes read their encoder, both controllers compute, then both plants step over
+[k Ts, (k+1) Ts] (the order is fixed, so a run is deterministic; the axes do not interact in
+the plants, so each axis' numbers equal ``qg_stack.closed_loop.simulate`` of its scenario alone,
+which the tests check). The two-axis node graph will do the same over ROS, one namespace per
+axis on one /clock.
+
+The result holds each axis' per-sample arrays (as ``simulate``), the reference angle, the
+radial deviation of the actual path (the plants' true positions, as a ballbar sees them, not
+the 1 nm encoder) from the nominal circle, and which samples are at constant feed (the metrics
+use only those; qg_tuner.circular_test).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Mapping, Optional, Tuple, Union
+
+import numpy as np
+
+from qg_common.errors import ScenarioError
+from qg_common.scenario import CircleReferenceParams, Scenario, load_scenario, scenario_directory
+from qg_controller.law import Controller
+from qg_controller.reference import CirclePath, circle_from_params
+from qg_controller.step_injection import StepInjectionSet, StepInjectionTable
+
+from .closed_loop import default_simulator, scenario_friction_table
+
+__all__ = ['AXES', 'CircleScenarios', 'CircleRun', 'load_circle_scenarios', 'simulate_circle',
+           'default_circle_paths']
+
+AXES = ('x', 'y')
+_SAME_CIRCLE = ('radius_m', 'feed_m_per_min', 'direction', 'turns', 'lead_in_s', 'lead_out_s')
+PathLike = Union[str, Path]
+
+
+def default_circle_paths() -> Tuple[Path, Path]:
+    """The bundled X and Y scenario files."""
+    folder = scenario_directory()
+    return folder / 'circle_x.yaml', folder / 'circle_y.yaml'
+
+
+@dataclass(frozen=True)
+class CircleScenarios:
+    """The scenarios of the X and Y axes of one circle (checked by ``check``)."""
+
+    x: Scenario
+    y: Scenario
+
+    def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
+        """ScenarioError (one line) unless both are circles of one path, axes x and y, one Ts."""
+        for axis in AXES:
+            ref = self.axis(axis).reference
+            if not isinstance(ref, CircleReferenceParams):
+                raise ScenarioError(f'{self.axis(axis).source_path or axis}: the {axis} axis needs '
+                                    f'"reference: shape: circle", got shape {ref.shape}')
+            if ref.axis != axis:
+                raise ScenarioError(f'{self.axis(axis).source_path or axis}: given as the {axis} '
+                                    f'axis but its reference says axis {ref.axis}')
+        for key in _SAME_CIRCLE:
+            vx, vy = getattr(self.x.reference, key), getattr(self.y.reference, key)
+            if vx != vy:
+                raise ScenarioError(f'the x and y scenarios describe different circles: '
+                                    f'reference "{key}" is {vx!r} on x, {vy!r} on y')
+        if self.x.sample_period_s != self.y.sample_period_s:
+            raise ScenarioError(f'the x and y scenarios have different sample_period_s '
+                                f'({self.x.sample_period_s!r}, {self.y.sample_period_s!r} s)')
+
+    def axis(self, name: str) -> Scenario:
+        return self.x if name == 'x' else self.y
+
+    @property
+    def circle(self) -> CircleReferenceParams:
+        """The circle's parameters (those of the x scenario; the y scenario's are equal)."""
+        return self.x.reference
+
+    def path(self) -> CirclePath:
+        return circle_from_params(self.x.reference).path
+
+    def with_circle(self, **changes) -> 'CircleScenarios':
+        """Both scenarios with the same circle fields changed (feed_m_per_min=..., direction=...),
+        checked as the files are (ScenarioError: e.g. a lead-in arc too long at a higher feed)."""
+        unknown = set(changes) - set(_SAME_CIRCLE)
+        if unknown:
+            raise ScenarioError(f'not a circle parameter: {", ".join(sorted(unknown))}')
+        return CircleScenarios(*(s.with_reference(**changes) for s in (self.x, self.y)))
+
+
+def load_circle_scenarios(x_path: Optional[PathLike] = None,
+                          y_path: Optional[PathLike] = None) -> CircleScenarios:
+    """Read both axes' scenario files (default: the bundled circle_x.yaml, circle_y.yaml)."""
+    default_x, default_y = default_circle_paths()
+    return CircleScenarios(load_scenario(x_path or default_x), load_scenario(y_path or default_y))
+
+
+@dataclass(frozen=True, eq=False)
+class CircleRun:
+    """One run of both axes.
+
+    axes: {'x' | 'y': per-sample arrays as ``simulate`` returns them}; t [s]; theta_rad: the
+    reference angle about the circle's centre (unwrapped); actual_m: (n, 2) the plants' true
+    positions in circle coordinates (about the nominal centre); radial_deviation_m: |actual| -
+    R at each sample [m]; constant_feed: bool per sample, t inside the constant-feed part;
+    path: the CirclePath; mode and the scenarios.
+    """
+
+    scenarios: CircleScenarios
+    mode: str
+    path: CirclePath
+    t: np.ndarray
+    theta_rad: np.ndarray
+    actual_m: np.ndarray
+    radial_deviation_m: np.ndarray
+    constant_feed: np.ndarray
+    axes: Dict[str, Dict[str, np.ndarray]]
+
+    @property
+    def sample_period_s(self) -> float:
+        return self.scenarios.x.sample_period_s
+
+
+class _AxisRecorder:
+    """The columns of one axis, filled sample by sample (the names of ``simulate``)."""
+
+    NAMES = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
+             'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
+             'tau')
+
+    def __init__(self, n: int) -> None:
+        self.columns = {name: np.empty(n) for name in self.NAMES}
+        self.limited = np.zeros(n, dtype=bool)
+        self.direction = np.zeros(n, dtype=np.int8)
+
+    def result(self, scenario: Scenario, n: int) -> Dict[str, np.ndarray]:
+        out = dict(self.columns)
+        out['t'] = np.arange(n) * scenario.sample_period_s
+        out['e_true'] = out['r'] - out['x_true']
+        out['limited'] = self.limited
+        out['direction'] = self.direction
+        return out
+
+
+def simulate_circle(scenarios: CircleScenarios, mode: str, *,
+                    step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
+                    step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
+                    settle_s: float = 0.0, step_waveform: str = 'square') -> CircleRun:
+    """Run the circle with both axes in mode 'none' / 'conventional' / 'proposed'.
+
+    step_injections / step_injection_tables: per axis ('x', 'y'), the fixed step or the table
+    over acceleration (a table wins where both are given). settle_s: samples run after the end
+    of the motion [s]. Raises ControllerError / StepInjectionError for bad settings.
+    """
+    scenarios.check()
+    step_injections = dict(step_injections or {})
+    step_injection_tables = dict(step_injection_tables or {})
+    for given in (step_injections, step_injection_tables):
+        unknown = set(given) - set(AXES)
+        if unknown:
+            raise ValueError(f'axes are x and y, got {", ".join(sorted(unknown))}')
+    if not (math.isfinite(settle_s) and settle_s >= 0.0):
+        raise ValueError(f'settle_s must be finite and >= 0, got {settle_s!r}')
+    controllers, plants = [], []
+    for axis in AXES:
+        scenario = scenarios.axis(axis)
+        controllers.append(Controller(
+            scenario, mode, step_injections=step_injections.get(axis),
+            friction_table=scenario_friction_table(scenario), step_waveform=step_waveform,
+            step_injection_table=step_injection_tables.get(axis)))
+        plants.append(default_simulator(scenario))
+    ts = scenarios.x.sample_period_s
+    path = controllers[0].reference.path
+    n = int(math.ceil((path.duration_s + settle_s) / ts - 1e-9)) + 1
+    recorders = [_AxisRecorder(n) for _ in AXES]
+
+    (cx, cy), (px, py), (rx, ry) = controllers, plants, recorders
+    ux_, uy_ = cx.update, cy.update
+    sx_, sy_ = px.step, py.step
+    for k in range(n):
+        xt, yt = px.position_m, py.position_m
+        ox = ux_(k, px.encoder_position_m)
+        oy = uy_(k, py.encoder_position_m)
+        sx_(ox.current_total_a)
+        sy_(oy.current_total_a)
+        for rec, out, true in ((rx, ox, xt), (ry, oy, yt)):
+            c = rec.columns
+            c['r'][k] = out.reference_m
+            c['x_true'][k] = true
+            c['x_encoder'][k] = out.position_m
+            c['e'][k] = out.error_m
+            c['current_feedforward_a'][k] = out.current_feedforward_a
+            c['current_feedback_a'][k] = out.current_feedback_a
+            c['current_friction_compensation_a'][k] = out.current_friction_compensation_a
+            c['current_step_injection_a'][k] = out.current_step_injection_a
+            c['current_total_a'][k] = out.current_total_a
+            c['tau'][k] = out.time_since_reversal_s
+            rec.limited[k] = out.limited
+            rec.direction[k] = out.reversal_direction
+
+    axes = {axis: rec.result(scenarios.axis(axis), n) for axis, rec in zip(AXES, recorders)}
+    t = np.arange(n) * ts
+    centre = path.centre_m
+    actual = np.column_stack([axes['x']['x_true'] - centre[0], axes['y']['x_true'] - centre[1]])
+    radial = np.hypot(actual[:, 0], actual[:, 1]) - path.radius_m
+    theta = np.array([path.theta(v) for v in t])
+    constant = (t >= path.constant_feed_start_s) & (t <= path.constant_feed_end_s)
+    return CircleRun(scenarios=scenarios, mode=mode, path=path, t=t, theta_rad=theta,
+                     actual_m=actual, radial_deviation_m=radial, constant_feed=constant,
+                     axes=axes)

@@ -1,0 +1,352 @@
+"""The circular test of issue 15 in process: feeds x directions x cases, a table over acceleration.
+
+Per feed F of a list, at one radius R (reversal acceleration a = v^2 / R, v = F / 60) and per
+direction (ccw, cw), both axes (``qg_stack.circle``) run the cases
+
+* ``none``: no friction compensation;
+* ``conventional``: the friction table read with the reference (the paper's Section III);
+* ``proposed_fixed``: the paper's step, one (tau_s, g_s) per axis and reversal direction,
+  tuned at the tuning feed (the middle one) and used at every feed;
+* ``proposed_table``: the step read at each reversal from a table over the reversal
+  acceleration (``qg_controller.step_injection.StepInjectionTable``), whose points the tuner
+  finds at every tuned feed (``qg_tuner.acceleration_table``: the paper's Fig. 8 on each axis'
+  conventional error, ccw and cw runs together).
+
+Feeds listed as check feeds are run but not tuned: the table interpolates there. The ramps of
+the angular speed are given as an arc (``lead_arc_deg``, the same at every feed), so the peak
+tangential acceleration of the lead-in stays a fixed multiple of v^2 / R.
+
+Metrics (``qg_tuner.circular_test``, constant-feed part only): the circular deviation G about
+the least-squares centre, the radial-deviation range about the nominal centre, and on each
+axis' own error the largest quadrant glitch and inverse response over its reversals.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from qg_common.errors import QgError
+from qg_controller.design import design_from_scenario
+from qg_controller.reference import circle_from_params
+from qg_controller.step_injection import (
+    StepInjection,
+    StepInjectionSet,
+    StepInjectionTable,
+    save_step_injection_table,
+)
+from qg_tuner.acceleration_table import ConventionalTrace, TablePoint, tune_acceleration_table
+from qg_tuner.circular_test import (
+    axis_reversal_metrics,
+    circular_deviation,
+    polar_figure,
+    reversal_error_figure,
+)
+from qg_tuner.evaluation import DEFAULT_WINDOW_S
+
+from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, simulate_circle
+
+__all__ = ['CASES', 'DIRECTIONS', 'CircleStudyError', 'StudyOptions', 'circle_at', 'case_metrics',
+           'run_study', 'format_table']
+
+CASES = ('none', 'conventional', 'proposed_fixed', 'proposed_table')
+DIRECTIONS = ('ccw', 'cw')
+DEFAULT_RADIUS_M = 25e-3
+DEFAULT_FEEDS_M_PER_MIN = (2.0, 3.0, 4.0)          # a = 0.044, 0.1, 0.178 m/s^2 at R = 25 mm
+DEFAULT_LEAD_ARC_DEG = 22.5
+# The error figure shows this much around a reversal [s].
+_BEFORE_S, _AFTER_S = 0.01, 0.15
+# The tuner's window after each reversal [s]: glitch, inverse lobe and the decay of e_us; the
+# runs go on this long after the motion, so that the last reversal's window is complete too.
+TUNING_WINDOW_S = 0.3
+
+
+class CircleStudyError(QgError, ValueError):
+    """Options of the circular test that cannot be run (one line)."""
+
+
+@dataclass
+class StudyOptions:
+    """What to run. feeds_m_per_min are tuned; check_feeds_m_per_min only evaluated.
+    tuning_feed_m_per_min: the feed of proposed_fixed (None: the middle tuned feed)."""
+
+    radius_m: float = DEFAULT_RADIUS_M
+    feeds_m_per_min: Sequence[float] = DEFAULT_FEEDS_M_PER_MIN
+    check_feeds_m_per_min: Sequence[float] = ()
+    directions: Sequence[str] = DIRECTIONS
+    turns: int = 2
+    lead_arc_deg: float = DEFAULT_LEAD_ARC_DEG
+    tuning_feed_m_per_min: Optional[float] = None
+    out_dir: Optional[Path] = None
+    figures: bool = True
+    window_s: float = DEFAULT_WINDOW_S
+    tuning_window_s: float = TUNING_WINDOW_S
+    x_scenario: Optional[str] = None
+    y_scenario: Optional[str] = None
+    tuned_feed_set: Tuple[float, ...] = field(init=False, default=())
+
+    def __post_init__(self) -> None:
+        self.feeds_m_per_min = tuple(float(f) for f in self.feeds_m_per_min)
+        self.check_feeds_m_per_min = tuple(float(f) for f in self.check_feeds_m_per_min)
+        if not self.feeds_m_per_min:
+            raise CircleStudyError('at least one feed to tune')
+        for feed in self.feeds_m_per_min + self.check_feeds_m_per_min:
+            if not (math.isfinite(feed) and feed > 0.0):
+                raise CircleStudyError(f'feeds must be finite and > 0, got {feed!r}')
+        if not self.directions:
+            raise CircleStudyError('at least one direction (ccw, cw)')
+        for direction in self.directions:
+            if direction not in DIRECTIONS:
+                raise CircleStudyError(f'direction must be ccw or cw, got {direction!r}')
+        if not 0.0 < self.lead_arc_deg < 45.0:
+            raise CircleStudyError(f'lead_arc_deg must be within (0, 45) deg, got '
+                                   f'{self.lead_arc_deg!r}')
+        if self.tuning_feed_m_per_min is None:
+            ordered = sorted(self.feeds_m_per_min)
+            self.tuning_feed_m_per_min = ordered[(len(ordered) - 1) // 2]
+        elif float(self.tuning_feed_m_per_min) not in self.feeds_m_per_min:
+            raise CircleStudyError(f'the tuning feed {self.tuning_feed_m_per_min!r} m/min must '
+                                   'be one of the tuned feeds')
+        self.tuned_feed_set = tuple(self.feeds_m_per_min)
+
+
+def circle_at(base: CircleScenarios, radius_m: float, feed_m_per_min: float, direction: str,
+              turns: int, lead_arc_deg: float) -> CircleScenarios:
+    """Both axes' scenarios on the circle (R, F, direction), ramps of lead_arc_deg."""
+    omega = feed_m_per_min / 60.0 / radius_m
+    ramp_s = 2.0 * math.radians(lead_arc_deg) / omega
+    return base.with_circle(radius_m=radius_m, feed_m_per_min=feed_m_per_min,
+                            direction=direction, turns=turns, lead_in_s=ramp_s,
+                            lead_out_s=ramp_s)
+
+
+def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
+    """The JSON metrics of one run (micrometres): G, radial deviation, per-axis reversals."""
+    path = run.path
+    cf = run.constant_feed
+    dev = circular_deviation(run.actual_m[cf, 0], run.actual_m[cf, 1], path.radius_m)
+    axes = {}
+    for axis in AXES:
+        a = run.axes[axis]
+        rows = axis_reversal_metrics(
+            a['t'], a['e'], a['tau'], a['direction'], run.sample_period_s,
+            constant_feed_s=(path.constant_feed_start_s, path.constant_feed_end_s),
+            window_s=window_s)
+        axes[axis] = {
+            'max_glitch_um': max((m.glitch_m for m in rows), default=math.nan) * 1e6,
+            'max_inverse_um': max((m.inverse_peak_m for m in rows), default=math.nan) * 1e6,
+            'limited_samples': int(np.count_nonzero(a['limited'])),
+            'reversals': [m.as_json() for m in rows],
+        }
+    return {
+        'circular_deviation_um': dev.circular_deviation_m * 1e6,
+        'radial_deviation_range_um': dev.nominal_range_m * 1e6,
+        'radial_deviation_min_um': dev.radial_min_m * 1e6,
+        'radial_deviation_max_um': dev.radial_max_m * 1e6,
+        'lsq_centre_offset_um': [dev.circle.centre_x_m * 1e6, dev.circle.centre_y_m * 1e6],
+        'lsq_radius_error_um': (dev.circle.radius_m - path.radius_m) * 1e6,
+        'max_glitch_um': max(axes[a]['max_glitch_um'] for a in AXES),
+        'max_inverse_um': max(axes[a]['max_inverse_um'] for a in AXES),
+        'axes': axes,
+    }
+
+
+@dataclass
+class _Reduced:
+    """What is kept of a run: metrics, the polar trace, the error around one reversal of each
+    axis and direction, and (conventional) the traces the tuner needs."""
+
+    metrics: dict
+    polar: Tuple[np.ndarray, np.ndarray]
+    windows: Dict[Tuple[str, int], Tuple[float, np.ndarray, np.ndarray]]
+    traces: Dict[str, ConventionalTrace] = field(default_factory=dict)
+
+
+def _reduce(run: CircleRun, window_s: float, keep_traces: bool, label: str) -> _Reduced:
+    cf = run.constant_feed
+    windows = {}
+    for axis in AXES:
+        a = run.axes[axis]
+        reference = circle_from_params(run.scenarios.axis(axis).reference)
+        for rev in reference.reversals():
+            key = (axis, rev.direction)
+            if key in windows or rev.time_s < run.path.constant_feed_start_s \
+                    or rev.time_s + _AFTER_S > run.path.constant_feed_end_s:
+                continue
+            sel = (run.t >= rev.time_s - _BEFORE_S) & (run.t <= rev.time_s + _AFTER_S)
+            windows[key] = (rev.time_s, run.t[sel] - rev.time_s, a['e'][sel].copy())
+    traces = {}
+    if keep_traces:
+        acceleration = run.path.reversal_acceleration_mps2
+        for axis in AXES:
+            a = run.axes[axis]
+            traces[axis] = ConventionalTrace(acceleration, a['t'], a['tau'], a['e'],
+                                             a['direction'], f'{axis} {label}')
+    return _Reduced(case_metrics(run, window_s), (run.theta_rad[cf], run.radial_deviation_m[cf]),
+                    windows, traces)
+
+
+def _fixed_from(points: List[TablePoint], acceleration: float) -> StepInjectionSet:
+    for point in points:
+        if abs(point.acceleration_m_s2 - acceleration) <= 1e-12 * acceleration:
+            inj = {d: StepInjection(r.tau_s, r.g_s_a) for d, r in point.results.items()}
+            return StepInjectionSet(inj.get(1), inj.get(-1))
+    raise CircleStudyError(f'no tuned point at {acceleration!r} m/s^2')
+
+
+def _figures(out: Path, feed: float, acceleration: float, radius_m: float,
+             reduced: Dict[Tuple[str, str], _Reduced], directions: Sequence[str]) -> List[Path]:
+    stem = f'circle_F{feed * 1000:.0f}mm_min'
+    title = (f'R = {radius_m * 1e3:g} mm, F = {feed * 1000:.0f} mm/min, '
+             f'a = v²/R = {acceleration:.3g} m/s²')
+    panels = []
+    for direction in directions:
+        panels.append((f'{direction}: without and with the conventional compensation', direction,
+                       {c: reduced[(direction, c)].polar for c in ('none', 'conventional')}))
+        panels.append((f'{direction}: conventional and the proposed steps (zoom)', direction,
+                       {c: reduced[(direction, c)].polar
+                        for c in ('conventional', 'proposed_fixed', 'proposed_table')}))
+    polar = polar_figure(panels, out / f'{stem}_polar.png',
+                         suptitle=f'Radial deviation, magnified (ballbar plot): {title}')
+    first = directions[0]
+    error_panels = []
+    for axis in AXES:
+        for d in (-1, 1):
+            rows = {c: reduced[(first, c)].windows.get((axis, d)) for c in CASES}
+            if any(v is None for v in rows.values()):
+                continue
+            t_rev = rows['conventional'][0]
+            kind = 'top, + to -' if d < 0 else 'bottom, - to +'
+            error_panels.append((f'{axis.upper()} axis, reversal at {t_rev:.4f} s ({kind}), '
+                                 f'{first}', {c: (v[1], v[2]) for c, v in rows.items()}))
+    errors = reversal_error_figure(error_panels, out / f'{stem}_reversals.png',
+                                   suptitle=f'Axis error around the reversals: {title}')
+    return [polar, errors]
+
+
+def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
+              log: Callable[[str], None] = lambda _: None) -> dict:
+    """Run everything; return the summary (the ``--json`` document of scripts/circle_test.py).
+
+    Writes the tuned tables (``step_injection_table_x.csv``, ``..._y.csv``) and, with
+    options.figures, per feed a polar plot and the error around the reversals, in out_dir.
+    """
+    started = time.monotonic()
+    base = base or load_circle_scenarios(options.x_scenario, options.y_scenario)
+    out = Path(options.out_dir) if options.out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    feeds = sorted(set(options.feeds_m_per_min) | set(options.check_feeds_m_per_min))
+    circles = {(f, d): circle_at(base, options.radius_m, f, d, options.turns, options.lead_arc_deg)
+               for f in feeds for d in options.directions}
+    reduced: Dict[Tuple[float, str, str], _Reduced] = {}
+
+    def run(feed: float, direction: str, case: str, **kw) -> None:
+        mode = {'none': 'none', 'conventional': 'conventional'}.get(case, 'proposed')
+        t0 = time.monotonic()
+        result = simulate_circle(circles[(feed, direction)], mode,
+                                 settle_s=options.tuning_window_s, **kw)
+        reduced[(feed, direction, case)] = _reduce(
+            result, options.window_s, case == 'conventional',
+            f'{feed * 1000:.0f} mm/min {direction}')
+        log(f'  {feed * 1000:6.0f} mm/min {direction:3s} {case:15s} '
+            f'{result.t[-1]:6.2f} s simulated in {time.monotonic() - t0:5.2f} s')
+
+    for feed in feeds:
+        for direction in options.directions:
+            for case in ('none', 'conventional'):
+                run(feed, direction, case)
+
+    # The tuner on each axis' conventional error, every tuned feed, both directions together.
+    tables: Dict[str, StepInjectionTable] = {}
+    points: Dict[str, List[TablePoint]] = {}
+    for axis in AXES:
+        scenario = base.axis(axis)
+        traces = [reduced[(f, d, 'conventional')].traces[axis]
+                  for f in options.feeds_m_per_min for d in options.directions]
+        tables[axis], points[axis] = tune_acceleration_table(
+            traces, design_from_scenario(scenario), scenario.nominal_model,
+            scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
+            window_s=options.tuning_window_s, current_limit_a=scenario.controller.current_limit_a)
+    tuning_acc = circles[(options.tuning_feed_m_per_min, options.directions[0])] \
+        .circle.reversal_acceleration_m_s2
+    fixed = {axis: _fixed_from(points[axis], tuning_acc) for axis in AXES}
+    table_files = {}
+    if out is not None:
+        for axis in AXES:
+            table_files[axis] = str(save_step_injection_table(
+                out / f'step_injection_table_{axis}.csv', tables[axis], comments=[
+                    f'{axis} axis, tuned by qg_tuner.acceleration_table (Fig. 8, eqs. (10)-(12)) '
+                    f'from the conventional runs of a circle R = {options.radius_m * 1e3:g} mm',
+                    'feeds ' + ', '.join(f'{f * 1000:.0f}' for f in options.feeds_m_per_min)
+                    + ' mm/min, ' + ' and '.join(options.directions)]))
+
+    for feed in feeds:
+        for direction in options.directions:
+            run(feed, direction, 'proposed_fixed', step_injections=fixed)
+            run(feed, direction, 'proposed_table', step_injection_tables=tables)
+
+    figures: List[str] = []
+    entries = []
+    for feed in feeds:
+        acceleration = circles[(feed, options.directions[0])].circle.reversal_acceleration_m_s2
+        for direction in options.directions:
+            entries.append({
+                'feed_mm_min': feed * 1000.0, 'acceleration_m_s2': acceleration,
+                'direction': direction, 'tuned': feed in options.feeds_m_per_min,
+                'cases': {c: reduced[(feed, direction, c)].metrics for c in CASES}})
+        if options.figures and out is not None:
+            paths = _figures(out, feed, acceleration, options.radius_m,
+                             {(d, c): reduced[(feed, d, c)] for d in options.directions
+                              for c in CASES}, options.directions)
+            figures += [str(p) for p in paths]
+    tuning_rows = []
+    for axis in AXES:
+        for point in points[axis]:
+            for d in (-1, 1):
+                r = point.results.get(d)
+                if r is None:
+                    continue
+                tuning_rows.append({
+                    'axis': axis, 'direction': d, 'acceleration_m_s2': point.acceleration_m_s2,
+                    'tau_s': r.tau_s, 'g_s_a': r.g_s_a, 'relaxation': r.relaxation,
+                    'glitch_um': r.e_q_m * 1e6,
+                    'predicted_inverse_um': max(r.e_p_max_m, 0.0) * 1e6,
+                    'n_reversals': r.n_reversals})
+    return {
+        'radius_mm': options.radius_m * 1e3,
+        'tuning_feed_mm_min': options.tuning_feed_m_per_min * 1000.0,
+        'lead_arc_deg': options.lead_arc_deg, 'turns': options.turns,
+        'feeds': entries, 'tuning_table': tuning_rows, 'table_files': table_files,
+        'figures': figures, 'wall_time_s': time.monotonic() - started,
+    }
+
+
+def format_table(summary: dict) -> str:
+    """The feeds x cases table: G, and the largest glitch and inverse response of X / Y."""
+    short = {'none': 'none', 'conventional': 'conv', 'proposed_fixed': 'fixed',
+             'proposed_table': 'table'}
+    head1 = f'{"feed":>6} {"a":>7} {"dir":>4}  ' + ''.join(
+        f'| {short[c]:^26}' for c in CASES)
+    head2 = f'{"mm/min":>6} {"m/s^2":>7} {"":>4}  ' + ''.join(
+        f'| {"G":>6} {"glitch":>6} {"inv x":>6} {"inv y":>6}' for _ in CASES)
+    lines = [head1, head2, '-' * len(head2)]
+    for entry in summary['feeds']:
+        mark = '' if entry['tuned'] else '*'
+        row = (f'{entry["feed_mm_min"]:>5.0f}{mark:1s} {entry["acceleration_m_s2"]:>7.4f} '
+               f'{entry["direction"]:>4}  ')
+        for c in CASES:
+            m = entry['cases'][c]
+            row += (f'| {m["circular_deviation_um"]:>6.3f} {m["max_glitch_um"]:>6.3f} '
+                    f'{m["axes"]["x"]["max_inverse_um"]:>6.3f} '
+                    f'{m["axes"]["y"]["max_inverse_um"]:>6.3f}')
+        lines.append(row)
+    lines.append('G: circular deviation about the least-squares centre [um]; glitch: the larger '
+                 'of X and Y [um]; inv x / y: inverse response of each axis [um]; * not tuned '
+                 '(table interpolated)')
+    return '\n'.join(lines)
