@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--json', type=Path, default=None, help='write the summary here')
     p.add_argument('--no-figures', action='store_true', help='no plots (faster)')
     p.add_argument('--quick', action='store_true',
-                   help='one turn, ccw only, no check feeds, no figures (a test run, ~15 s)')
+                   help='ccw only, no check feeds, no figures (a test run, ~15 s)')
     p.add_argument('--x-scenario', default=None, help='X axis scenario (default: circle_x.yaml)')
     p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
     p.add_argument('--quiet', action='store_true', help='no progress lines')
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
 
     args = _parser().parse_args(argv)
     if args.quick:
-        args.turns, args.directions, args.check_feeds, args.no_figures = 1, ['ccw'], [], True
+        args.directions, args.check_feeds, args.no_figures = ['ccw'], [], True
     out = args.out or Path(qg_env.REPO) / 'runs' / 'circle' / datetime.datetime.now().strftime(
         '%Y%m%d-%H%M%S')
     say = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))

@@ -107,8 +107,10 @@ def tune_acceleration_table(traces: Sequence[ConventionalTrace], design: PidDesi
                             window_s: Optional[float] = None,
                             current_limit_a: float = float('inf'),
                             ) -> Tuple[StepInjectionTable, List[TablePoint]]:
-    """Tune one axis' table: traces of equal acceleration are tuned together (their windows
-    averaged per direction by tune_trace), each acceleration gives one point per direction.
+    """Tune one axis' table: traces of equal acceleration (to 12 digits) are tuned together
+    (their windows averaged per direction by tune_trace); each acceleration gives one point per
+    direction, at the first trace's acceleration exactly (so that the controller, reading the
+    table at that reference's acceleration, gets the tuned step itself).
 
     design, nominal_model, sample_period_s: the axis' own (its scenario's). Options go to
     tune_trace. Raises TuningError naming the acceleration and traces when one cannot be tuned.
@@ -123,8 +125,9 @@ def tune_acceleration_table(traces: Sequence[ConventionalTrace], design: PidDesi
         groups.setdefault(_group_key(trace.acceleration_m_s2), []).append(trace)
     points: List[TablePoint] = []
     rows: Dict[int, List[Tuple[float, float, float]]] = {1: [], -1: []}
-    for acceleration in sorted(groups):
-        members = groups[acceleration]
+    for key in sorted(groups):
+        members = groups[key]
+        acceleration = float(members[0].acceleration_m_s2)   # the reference's own value
         labels = tuple(m.label for m in members)
         tau, e, direction, is_start = _stacked(members, sample_period_s)
         try:
