@@ -19,6 +19,13 @@ variants (see qg_plant_sim.plant_variants and the scenario files' comments):
 * ``encoder_noise_std_m``, ``encoder_noise_seed``: Gaussian encoder noise.
 
 Every one defaults to the rigid plant of eq. (1) with the behaviour of before.
+
+The ``reference`` section has a ``shape``: ``cosine`` (the default, the paper's Fig. 6(a):
+``amplitude_m``, ``frequency_hz``, ``cycles``) or ``circle`` (one axis of an ISO 230-4
+circular test: ``radius_m``, ``feed_m_per_min``, ``direction`` ccw | cw, ``turns``, ``axis``
+x | y, ``lead_in_s``, ``lead_out_s``; see CircleReferenceParams). Each shape accepts its own
+keys only; the other axis of a circle is another scenario file (``circle_x.yaml``,
+``circle_y.yaml``).
 """
 
 from __future__ import annotations

@@ -262,6 +262,17 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
             for case in ('none', 'conventional'):
                 run(feed, direction, case)
 
+    for feed in options.feeds_m_per_min:
+        for direction in options.directions:
+            for axis, values in reduced[(feed, direction, 'conventional')].metrics['axes'].items():
+                if values['limited_samples']:
+                    limit = base.axis(axis).controller.current_limit_a
+                    raise CircleStudyError(
+                        f'the {axis} axis reaches its current limit ({limit:g} A) in '
+                        f'{values["limited_samples"]} samples of the conventional run at '
+                        f'{feed * 1000:.0f} mm/min {direction}: no e_c to tune from; lower the '
+                        'feed, raise the radius or lengthen the ramps (lead_arc_deg)')
+
     # The tuner on each axis' conventional error, every tuned feed, both directions together.
     tables: Dict[str, StepInjectionTable] = {}
     points: Dict[str, List[TablePoint]] = {}
