@@ -125,6 +125,15 @@ def circle_at(base: CircleScenarios, radius_m: float, feed_m_per_min: float, dir
                             lead_out_s=ramp_s)
 
 
+def _largest(values) -> Optional[float]:
+    known = [v for v in values if v is not None]
+    return max(known) if known else None
+
+
+def _um(value: Optional[float]) -> str:
+    return f'{value:>6.3f}' if value is not None else f'{"-":>6}'
+
+
 def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
     """The JSON metrics of one run (micrometres): G, radial deviation, per-axis reversals."""
     path = run.path
@@ -137,9 +146,10 @@ def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
             a['t'], a['e'], a['tau'], a['direction'], run.sample_period_s,
             constant_feed_s=(path.constant_feed_start_s, path.constant_feed_end_s),
             window_s=window_s)
+        # None (JSON null) when no reversal window of the axis lies in the constant-feed part
         axes[axis] = {
-            'max_glitch_um': max((m.glitch_m for m in rows), default=math.nan) * 1e6,
-            'max_inverse_um': max((m.inverse_peak_m for m in rows), default=math.nan) * 1e6,
+            'max_glitch_um': max(m.glitch_m for m in rows) * 1e6 if rows else None,
+            'max_inverse_um': max(m.inverse_peak_m for m in rows) * 1e6 if rows else None,
             'limited_samples': int(np.count_nonzero(a['limited'])),
             'reversals': [m.as_json() for m in rows],
         }
@@ -150,8 +160,8 @@ def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
         'radial_deviation_max_um': dev.radial_max_m * 1e6,
         'lsq_centre_offset_um': [dev.circle.centre_x_m * 1e6, dev.circle.centre_y_m * 1e6],
         'lsq_radius_error_um': (dev.circle.radius_m - path.radius_m) * 1e6,
-        'max_glitch_um': max(axes[a]['max_glitch_um'] for a in AXES),
-        'max_inverse_um': max(axes[a]['max_inverse_um'] for a in AXES),
+        'max_glitch_um': _largest(axes[a]['max_glitch_um'] for a in AXES),
+        'max_inverse_um': _largest(axes[a]['max_inverse_um'] for a in AXES),
         'axes': axes,
     }
 
@@ -353,9 +363,9 @@ def format_table(summary: dict) -> str:
                f'{entry["direction"]:>4}  ')
         for c in CASES:
             m = entry['cases'][c]
-            row += (f'| {m["circular_deviation_um"]:>6.3f} {m["max_glitch_um"]:>6.3f} '
-                    f'{m["axes"]["x"]["max_inverse_um"]:>6.3f} '
-                    f'{m["axes"]["y"]["max_inverse_um"]:>6.3f}')
+            row += (f'| {_um(m["circular_deviation_um"])} {_um(m["max_glitch_um"])} '
+                    f'{_um(m["axes"]["x"]["max_inverse_um"])} '
+                    f'{_um(m["axes"]["y"]["max_inverse_um"])}')
         lines.append(row)
     lines.append('G: circular deviation about the least-squares centre [um]; glitch: the larger '
                  'of X and Y [um]; inv x / y: inverse response of each axis [um]; * not tuned '
