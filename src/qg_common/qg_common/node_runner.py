@@ -12,59 +12,26 @@ wrong type or out of its range on the command line); any other code is the node'
 
 from __future__ import annotations
 
-import math
 import sys
 from typing import Callable, Optional, Sequence
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from .drop_reporter import DropReporter
 from .errors import EXIT_USER_ERROR, QgError, one_line
+from .parameters import SCENARIO_FILE, declare_parameter
 from .scenario import Scenario, load_scenario
 
-
-def is_finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
-class DropReporter:
-    """Counts the messages a node drops, per kind, and logs them without flooding the log.
-
-    The first ``first`` drops of each kind are logged (one line each, at the given level),
-    then every ``every``-th with the count so far: a faulty publisher at 1 kHz costs a few
-    lines, not a thousand per second.
-    """
-
-    def __init__(self, logger, first: int = 10, every: int = 1000) -> None:
-        self._logger = logger
-        self._first = first
-        self._every = every
-        self.counts: dict = {}
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
-
-    def drop(self, kind: str, text: str, level: str = 'warning') -> None:
-        count = self.counts.get(kind, 0) + 1
-        self.counts[kind] = count
-        if count <= self._first:
-            getattr(self._logger, level)(text)
-        elif count % self._every == 0:
-            getattr(self._logger, level)(f'{text} ({count} {kind} messages dropped so far)')
+__all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'spin_until_done',
+           'wait_until_delivered']
 
 
 def declare_scenario(node: Node) -> Scenario:
     """Declare the read-only ``scenario_file`` parameter and load the scenario it names."""
-    path = node.declare_parameter(
-        'scenario_file', '',
-        ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='YAML scenario file read by every node; empty: the default scenario',
-        )).value
+    path = declare_parameter(node, SCENARIO_FILE)
     scenario = load_scenario(path or None)
     node.get_logger().info(f'scenario "{scenario.name}" from {scenario.source_path}')
     return scenario

@@ -5,7 +5,7 @@ Subscribes every topic with ``raw=True`` and hands the CDR bytes, undecoded, to
 The bag embeds the message definitions, so another machine decodes it without qg_msgs;
 ``ros2 bag info``, rosbags' AnyReader and the mcap readers open it.
 
-Parameters (all read-only):
+Parameters (all read-only; declared from ``PARAMETERS``):
   output               bag folder to create; must not exist yet.
   topics               string array: ``/name`` (one of the graph's topics) or
                        ``/name:pkg/msg/Type``; default: every topic of the graph.
@@ -48,21 +48,34 @@ import time
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                QosTime)
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from qg_common.errors import NodeConfigError
 from qg_common.node_runner import run_node
+from qg_common.parameters import ParameterSpec, ParameterTable
 
 from .recording import DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, parse_topics
 
 RECORD_DEPTH = 10000
 DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long
 BATCH_LIMIT = 2000       # messages taken per callback at most, so the executor still runs
+
+# Every parameter of the recorder; all read-only (set on the command line).
+PARAMETERS = (
+    ParameterSpec('output', '', 'bag folder to create (must not exist yet)', read_only=True),
+    ParameterSpec('topics', tuple(spec.name for spec in DEFAULT_TOPICS), 'topics to record: '
+                  '/name, or /name:pkg/msg/Type for a topic outside the graph', read_only=True),
+    ParameterSpec('stop_after_messages', 0, 'stop after this many messages in all (0: never)',
+                  read_only=True, integer_range=(0, 2**62)),
+    ParameterSpec('duration_s', 0.0, 'stop after this long, wall clock [s] (0: never)',
+                  read_only=True, float_range=(0.0, 1e9)),
+    ParameterSpec('idle_timeout_s', 0.0, 'stop when, after the first message, every publisher '
+                  'has gone and nothing arrived for this long, wall clock [s] (0: never): the '
+                  'end of a run', read_only=True, float_range=(0.0, 1e9)),
+)
 
 
 def record_qos(spec: TopicSpec) -> QoSProfile:
@@ -114,26 +127,11 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder')
-        output = self.declare_parameter('output', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='bag folder to create (must not exist yet)')).value
-        topics = self.declare_parameter(
-            'topics', [spec.name for spec in DEFAULT_TOPICS], ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-                description='topics to record: /name, or /name:pkg/msg/Type for a topic '
-                            'outside the graph')).value
-        self.stop_after_messages = self.declare_parameter(
-            'stop_after_messages', 0, ParameterDescriptor(
-                read_only=True, description='stop after this many messages in all (0: never)',
-                integer_range=[IntegerRange(from_value=0, to_value=2**62, step=1)])).value
-        self.duration_s = self.declare_parameter('duration_s', 0.0, ParameterDescriptor(
-            read_only=True, description='stop after this long, wall clock [s] (0: never)',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
-        self.idle_timeout_s = self.declare_parameter('idle_timeout_s', 0.0, ParameterDescriptor(
-            read_only=True, description='stop when, after the first message, every publisher has '
-                                        'gone and nothing arrived for this long, wall clock [s] '
-                                        '(0: never): the end of a run',
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e9)])).value
+        params = ParameterTable(PARAMETERS).declare(self)
+        output, topics = params['output'], params['topics']
+        self.stop_after_messages = params['stop_after_messages']
+        self.duration_s = params['duration_s']
+        self.idle_timeout_s = params['idle_timeout_s']
         if not output:
             raise NodeConfigError('parameter output (the bag folder to create) is required')
         try:
