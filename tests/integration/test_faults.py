@@ -29,23 +29,22 @@ import yaml
 
 rclpy = pytest.importorskip('rclpy')
 
-from qg_msgs.msg import (CurrentCommand, EncoderSample, StepInjection,  # noqa: E402
-                         StepInjectionSet)
+from graph_probe import GraphProbe  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from graph_probe import GraphProbe  # noqa: E402
-from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_common.qos import loop_qos  # noqa: E402
+from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
+from qg_common.stamps import step_stamp  # noqa: E402
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC  # noqa: E402
 from qg_controller.design import design_from_scenario  # noqa: E402
 from qg_controller.feedback import pid_filter  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
+from qg_msgs.msg import CurrentCommand, EncoderSample, StepInjection, StepInjectionSet  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_common.qos import loop_qos  # noqa: E402
-from qg_common.stamps import step_stamp  # noqa: E402
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC  # noqa: E402
-from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_tuner.bag import read_tracking_error  # noqa: E402
 
@@ -384,30 +383,7 @@ class _Driver:
         rclpy.shutdown(context=self.context)
 
 
-def test_drop_reporter_logs_the_first_ten_then_every_thousandth():
-    from qg_common.node_runner import DropReporter
-
-    class Logger:
-        def __init__(self):
-            self.lines = []
-
-        def warning(self, text):
-            self.lines.append(('warning', text))
-
-        def debug(self, text):
-            self.lines.append(('debug', text))
-
-    logger = Logger()
-    drops = DropReporter(logger)
-    for i in range(2500):
-        drops.drop('old', f'old {i}')
-    drops.drop('future', 'future 0', level='debug')
-    assert [text for _, text in logger.lines[:10]] == [f'old {i}' for i in range(10)]
-    assert logger.lines[10:] == [('warning', 'old 999 (1000 old messages dropped so far)'),
-                                 ('warning', 'old 1999 (2000 old messages dropped so far)'),
-                                 ('debug', 'future 0')]
-    assert drops.total == 2501 and drops.counts == {'old': 2500, 'future': 1}
-
+# (DropReporter itself: tests/unit/test_drop_reporter.py.)
 
 BAD_AT = 100          # the step at which the bad messages come
 SHORT = 300           # steps of the bad-message runs
