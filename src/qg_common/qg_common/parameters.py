@@ -62,9 +62,10 @@ class ParameterSpec:
     choices: Optional[Tuple[str, ...]] = None
 
     def __post_init__(self) -> None:
-        if type(self.default) not in _TYPES:
+        if type(self.default) not in _TYPES or (
+                isinstance(self.default, tuple) and not all(isinstance(v, str) for v in self.default)):
             raise TypeError(f'parameter {self.name}: default of unsupported type '
-                            f'{type(self.default).__name__}')
+                            f'{type(self.default).__name__} (bool, int, float, str, tuple of str)')
         if self.float_range is not None and self.type != ParameterType.PARAMETER_DOUBLE:
             raise TypeError(f'parameter {self.name}: float_range on a non-double parameter')
         if self.integer_range is not None and self.type != ParameterType.PARAMETER_INTEGER:
