@@ -531,6 +531,14 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
     try:
         controller = ros_processes.start('qg_controller.node', *ros_params(mode='proposed'))
         assert probe.wait_for_controller(), log_of(controller)
+        # An integer for a double, as ``ros2 param set`` sends ``1``: accepted as 1.0; ``-1``
+        # then refused for its range, which the reason names.
+        (as_integer,) = probe.set_parameters(step_injection__to_negative__tau_s=1)
+        assert as_integer.successful, as_integer.reason
+        assert probe.controller_parameters(['step_injection.to_negative.tau_s']) == \
+            {'step_injection.to_negative.tau_s': 1.0}
+        (negative,) = probe.set_parameters(step_injection__to_negative__tau_s=-1)
+        assert not negative.successful and 'Min: 0.0, Max: 10.0' in negative.reason, negative.reason
         good = probe.set_parameters(step_injection__to_negative__tau_s=0.009,
                                     step_injection__to_negative__g_s_a=0.1379)
         assert [r.successful for r in good] == [True, True], good
