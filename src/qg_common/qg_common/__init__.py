@@ -2,6 +2,7 @@
 
 Pure modules (no rclpy): ``errors`` (the base of every error reported as one line),
 ``scenario`` (the scenario schema; the scenario files are in this package's share/),
-``topics`` (the graph's topic names). ROS-facing: ``qos``, ``stamps``, ``node_runner``
+``topics`` (the graph's topic names), ``drop_reporter`` (dropped messages counted, logged
+sparsely). ROS-facing: ``qos``, ``stamps``, ``node_runner``
 (the main() of every node), ``parameters`` (parameters declared from one table).
 """

@@ -136,7 +136,12 @@ def _number(value: Union[int, float]) -> str:
 
 
 class ParameterTable:
-    """The parameters of one node, by name; declares them and checks values against them."""
+    """The parameters of one node, by name; declares them and checks values against them.
+
+    A node with parameters settable live registers :meth:`coerce` (pre-set) and calls
+    :meth:`reason` from its set-parameters callback; a node whose parameters are all
+    read-only needs neither (rclpy refuses every set).
+    """
 
     def __init__(self, specs: Iterable[ParameterSpec]) -> None:
         self.specs: Dict[str, ParameterSpec] = {}

@@ -3,7 +3,9 @@
 Subscribes /encoder (qg_msgs/EncoderSample) and /step_injection (qg_msgs/StepInjectionSet,
 transient local); publishes /current_command (qg_msgs/CurrentCommand) with the step of the
 sample it answers, and /tracking_error (qg_msgs/TrackingError) with every part of the current.
-All control is in ``qg_controller.law``; this node converts messages and parameters.
+All control is in ``qg_controller.law``, the rules of which sample is answered in
+``qg_controller.sample_sequencing``, the messages in ``qg_controller.messages``; this node
+moves messages and parameters (declared from ``PARAMETERS``) to and from them.
 
 Parameters (settable live with ``ros2 param set`` except those marked read-only):
   scenario_file (read-only), mode (none | conventional | proposed),
@@ -202,8 +204,9 @@ class ControllerNode(Node):
         an integer for a double a double); the table adds the choices, this the injections.
         """
         reason = self.parameters.reason(params)
-        overrides = {p.name: float(p.value) for p in params if p.name.startswith('step_injection.')}
         if reason is None:
+            overrides = {p.name: float(p.value) for p in params
+                         if p.name.startswith('step_injection.')}
             reason = self._injections_reason(overrides)
         if reason is not None:
             return SetParametersResult(successful=False, reason=reason)

@@ -6,6 +6,10 @@ step k has arrived, so a run gives the same numbers whatever the load.
 Real time: the node is paced by the wall clock at 1/Ts, holds the last command
 (ZOH) when the one for this step is late, and counts those missed deadlines.
 
+The rules (which command is applied, when to re-send, when the controller is lost) are in
+``qg_plant_sim.lockstep``, the messages in ``qg_plant_sim.messages``, the parameters in
+``PARAMETERS`` (all read-only); this node moves messages to and from them and the simulator.
+
 Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock),
 /plant/diagnostics (qg_msgs/PlantDiagnostics); subscribes /current_command
 (qg_msgs/CurrentCommand).
