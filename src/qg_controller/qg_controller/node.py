@@ -259,14 +259,14 @@ class ControllerNode(Node):
         # The readiness check is only needed (and only made) before the first answer.
         ready = self.sequencer.started or self._ready_to_start()
         decision = self.sequencer.decide(msg.step, msg.position_m, ready)
-        if decision.action is SampleAction.REPEAT:
-            self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
-        elif decision.action is SampleAction.DROP:
-            self.drops.drop(decision.kind, decision.text)
-        elif decision.runs_the_law:
+        if decision.runs_the_law:          # first: the path of (nearly) every sample
             if decision.text is not None:
                 self.get_logger().warning(decision.text)   # joining, or resumed after a gap
             self._answer(msg)
+        elif decision.action is SampleAction.REPEAT:
+            self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
+        elif decision.action is SampleAction.DROP:
+            self.drops.drop(decision.kind, decision.text)
 
     def _answer(self, msg: EncoderSample) -> None:
         """Run the law on the sample, publish its command and its tracking error."""

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 __all__ = ['SampleAction', 'SampleDecision', 'SampleSequencer']
@@ -48,16 +48,21 @@ class SampleAction(enum.Enum):
 
 @dataclass(frozen=True)
 class SampleDecision:
-    """One decision; ``kind`` (DROP only) and ``text`` (DROP, JOIN, RESUME) are for the log."""
+    """One decision; ``kind`` (DROP only) and ``text`` (DROP, JOIN, RESUME) are for the log.
+
+    ``runs_the_law``: true for ANSWER, JOIN and RESUME, the decisions on which the node computes
+    and publishes a new command. A field, not a property: it is read once per sample at 1 kHz,
+    and an Enum member lookup costs ~0.3 us in CPython 3.11.
+    """
 
     action: SampleAction
     kind: Optional[str] = None
     text: Optional[str] = None
+    runs_the_law: bool = field(init=False, repr=False)
 
-    @property
-    def runs_the_law(self) -> bool:
-        """True for the decisions on which the node computes and publishes a new command."""
-        return self.action in (SampleAction.ANSWER, SampleAction.JOIN, SampleAction.RESUME)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'runs_the_law', self.action in (
+            SampleAction.ANSWER, SampleAction.JOIN, SampleAction.RESUME))
 
 
 _ANSWER = SampleDecision(SampleAction.ANSWER)
