@@ -3,7 +3,7 @@
 <package format="3">
   <name>qg_stack</name>
   <version>0.1.0</version>
-  <description>The qg graph put together: nodes started as separate processes (no launch), the cases of a run (run_stack), the sweep, the in-process closed loop of plant and controller cores.</description>
+  <description>The qg graph put together: nodes started as separate processes (no launch), one run of the graph, the cases of run_stack, the sweep, the in-process closed loop of plant and controller cores.</description>
   <maintainer email="qg@example.com">qg developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -17,6 +17,7 @@
   <exec_depend>qg_tuner</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'qg_stack'
@@ -16,8 +14,14 @@ setup(
     zip_safe=True,
     maintainer='qg developers',
     maintainer_email='qg@example.com',
-    description='The qg graph put together: nodes started as processes, the cases of a run, the in-process closed loop.',
+    description='The qg graph put together: one graph run, the cases of run_stack, the sweep, '
+                'the in-process closed loop.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
-    entry_points={'console_scripts': []},
+    entry_points={
+        'console_scripts': [
+            'run_stack = qg_stack.run_stack:main',
+            'sweep = qg_stack.sweep_cli:main',
+        ],
+    },
 )

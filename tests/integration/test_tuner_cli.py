@@ -12,13 +12,13 @@ import yaml
 
 pytest.importorskip('rclpy')
 
-from bag_helpers import tracking_error_messages, write_bag  # noqa: E402
 from graph_probe import GraphProbe  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_controller.design import design_from_scenario  # noqa: E402
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_stack.processes import ros_params  # noqa: E402
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
+from qg_tuner.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 from qg_tuner.tuning import tune_trace  # noqa: E402
 
 
@@ -35,8 +35,8 @@ def conventional(scenario):
 @pytest.fixture
 def good_bag(tmp_path, scenario, conventional):
     """e_c of the conventional compensation, written by rosbags' Writer (not by qg's recorder)."""
-    return write_bag(tmp_path / 'conventional', tracking_error_messages(
-        conventional, 'conventional', scenario.sample_period_s))
+    return write_tracking_error_bag(tmp_path / 'conventional', conventional, 'conventional',
+                                    scenario.sample_period_s)
 
 
 def tune(args, env=None, tmp_path=None):
@@ -71,15 +71,14 @@ def bad_bags(tmp_path: Path, good_bag: Path, scenario, conventional) -> dict:
     bags['truncated'] = truncated / 'cut.mcap'
     bags['not a bag'] = tmp_path / 'notes.txt'
     bags['not a bag'].write_text('this is not a bag\n')
-    bags['no /tracking_error'] = write_bag(tmp_path / 'other', [], topic='/encoder',
-                                           msgtype=ENCODER_SAMPLE_TYPE)
-    head = {k: v[:400] for k, v in conventional.items() if isinstance(v, np.ndarray)}
-    bags['no reversal'] = write_bag(tmp_path / 'short', tracking_error_messages(
-        head, 'conventional', scenario.sample_period_s))
+    bags['no /tracking_error'] = write_messages(tmp_path / 'other', [], topic='/encoder',
+                                                msgtype=ENCODER_SAMPLE_TYPE)
+    bags['no reversal'] = write_tracking_error_bag(tmp_path / 'short', conventional, 'conventional',
+                                                   scenario.sample_period_s, steps=400)
     nan = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in conventional.items()}
     nan['e'][700] = np.nan
-    bags['NaN'] = write_bag(tmp_path / 'nan', tracking_error_messages(
-        nan, 'conventional', scenario.sample_period_s))
+    bags['NaN'] = write_tracking_error_bag(tmp_path / 'nan', nan, 'conventional',
+                                           scenario.sample_period_s)
     return bags
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin
 
-from bag_helpers import write_bag
+from qg_tuner.bag_writing import write_messages
 from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
 from qg_tuner.bag_types import (ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir,
                                 qg_typestore)
@@ -57,7 +57,7 @@ def assert_trace_equals(trace: TrackingErrorTrace, msgs) -> None:
 @pytest.mark.parametrize('storage', [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
 def test_reads_back_exactly(tmp_path, storage):
     msgs = [tracking_error(k) for k in range(1500)]
-    bag = write_bag(tmp_path / 'bag', msgs, storage=storage)
+    bag = write_messages(tmp_path / 'bag', msgs, storage=storage)
     trace = read_tracking_error(bag)
     assert_trace_equals(trace, msgs)
     assert trace.mode == 'conventional' and trace.missing_steps == 0
@@ -68,14 +68,14 @@ def test_reads_back_exactly(tmp_path, storage):
 
 
 def test_metadata_is_version_9_mcap(tmp_path):
-    bag = write_bag(tmp_path / 'bag', [tracking_error(0)])
+    bag = write_messages(tmp_path / 'bag', [tracking_error(0)])
     text = (bag / 'metadata.yaml').read_text()
     assert 'version: 9' in text and 'storage_identifier: mcap' in text
 
 
 def test_bare_mcap_file_and_folder_without_metadata(tmp_path):
     msgs = [tracking_error(k) for k in range(50)]
-    bag = write_bag(tmp_path / 'bag', msgs)
+    bag = write_messages(tmp_path / 'bag', msgs)
     assert_trace_equals(read_tracking_error(bag / 'bag.mcap'), msgs)
     assert_trace_equals(read_tracking_error(bag / 'metadata.yaml'), msgs)
     (bag / 'metadata.yaml').unlink()                   # a recording whose metadata was never written
@@ -84,7 +84,7 @@ def test_bare_mcap_file_and_folder_without_metadata(tmp_path):
 
 def test_mixed_modes_and_other_topic_name(tmp_path):
     msgs = [tracking_error(k, 'conventional' if k < 10 else 'proposed') for k in range(20)]
-    bag = write_bag(tmp_path / 'bag', msgs, topic='/run2/tracking_error')
+    bag = write_messages(tmp_path / 'bag', msgs, topic='/run2/tracking_error')
     trace = read_tracking_error(bag, topic='/run2/tracking_error')
     assert trace.mode == 'mixed'
     proposed = trace.with_mode('proposed')
@@ -93,7 +93,7 @@ def test_mixed_modes_and_other_topic_name(tmp_path):
 
 def test_gaps_are_reported_not_hidden(tmp_path):
     steps = [0, 1, 2, 5, 6]
-    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in steps])
+    bag = write_messages(tmp_path / 'bag', [tracking_error(k) for k in steps])
     trace = read_tracking_error(bag)
     assert trace.step.tolist() == steps and trace.missing_steps == 2
 
@@ -102,7 +102,7 @@ def test_bag_without_embedded_definitions_uses_the_qg_typestore(tmp_path):
     """Older rosbag2 SQLite3 bags carry no message definitions."""
     import sqlite3
     msgs = [tracking_error(k) for k in range(30)]
-    bag = write_bag(tmp_path / 'bag', msgs, storage=StoragePlugin.SQLITE3)
+    bag = write_messages(tmp_path / 'bag', msgs, storage=StoragePlugin.SQLITE3)
     db = bag / 'bag.db3'
     with sqlite3.connect(db) as con:
         con.execute('DELETE FROM message_definitions')
@@ -138,7 +138,7 @@ def test_mcap_reader_decodes_a_rosbags_bag(tmp_path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     msgs = [tracking_error(k) for k in range(200)]
-    bag = write_bag(tmp_path / 'bag', msgs, extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
+    bag = write_messages(tmp_path / 'bag', msgs, extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
     with open(bag / 'bag.mcap', 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         decoded = [(channel.topic, schema.name, schema.encoding, msg)
@@ -151,7 +151,7 @@ def test_mcap_reader_decodes_a_rosbags_bag(tmp_path):
 
 
 def test_bag_topics(tmp_path):
-    bag = write_bag(tmp_path / 'bag', [tracking_error(0)], extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
+    bag = write_messages(tmp_path / 'bag', [tracking_error(0)], extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
     assert bag_topics(bag) == {'/tracking_error': (TRACKING_ERROR_TYPE, 1),
                                '/encoder': (ENCODER_SAMPLE_TYPE, 0)}
 
@@ -189,7 +189,7 @@ def test_folder_without_metadata_or_storage(tmp_path):
 
 @pytest.mark.parametrize('bare', [False, True])
 def test_truncated_mcap(tmp_path, bare):
-    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20000)])   # several chunks
+    bag = write_messages(tmp_path / 'bag', [tracking_error(k) for k in range(20000)])   # several chunks
     mcap = bag / 'bag.mcap'
     data = mcap.read_bytes()
     mcap.write_bytes(data[:len(data) // 2])
@@ -199,7 +199,7 @@ def test_truncated_mcap(tmp_path, bare):
 
 
 def test_corrupt_metadata(tmp_path):
-    bag = write_bag(tmp_path / 'bag', [tracking_error(0)])
+    bag = write_messages(tmp_path / 'bag', [tracking_error(0)])
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: {version: 9\n  - [oops')
     with pytest.raises(BagError) as info:
         read_tracking_error(bag)
@@ -212,14 +212,14 @@ def test_no_tracking_error_topic_lists_the_topics(tmp_path):
         header=ts.types['std_msgs/msg/Header'](
             stamp=ts.types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
         step=0, position_counts=0, position_m=0.0, resolution_m=1e-9)
-    bag = write_bag(tmp_path / 'bag', [encoder], topic='/encoder', msgtype=ENCODER_SAMPLE_TYPE)
+    bag = write_messages(tmp_path / 'bag', [encoder], topic='/encoder', msgtype=ENCODER_SAMPLE_TYPE)
     with pytest.raises(BagError) as info:
         read_tracking_error(bag)
     assert_one_line(info.value, 'no topic /tracking_error', '/encoder', ENCODER_SAMPLE_TYPE)
 
 
 def test_no_messages(tmp_path):
-    bag = write_bag(tmp_path / 'bag', [])
+    bag = write_messages(tmp_path / 'bag', [])
     with pytest.raises(BagError) as info:
         read_tracking_error(bag)
     assert_one_line(info.value, '/tracking_error has no messages')
@@ -228,7 +228,7 @@ def test_no_messages(tmp_path):
 def test_non_finite_samples(tmp_path):
     msgs = [tracking_error(k, error_m=(math.nan if k in (7, 9) else math.inf if k == 12 else None))
             for k in range(20)]
-    bag = write_bag(tmp_path / 'bag', msgs)
+    bag = write_messages(tmp_path / 'bag', msgs)
     with pytest.raises(BagError) as info:
         read_tracking_error(bag)
     assert_one_line(info.value, '3 samples', 'NaN or infinite', 'step 7', 'error_m')
@@ -238,7 +238,7 @@ def test_wrong_message_type(tmp_path):
     ts = qg_typestore()
     clock = ts.types['rosgraph_msgs/msg/Clock'](
         clock=ts.types['builtin_interfaces/msg/Time'](sec=1, nanosec=0))
-    bag = write_bag(tmp_path / 'bag', [clock], msgtype='rosgraph_msgs/msg/Clock')
+    bag = write_messages(tmp_path / 'bag', [clock], msgtype='rosgraph_msgs/msg/Clock')
     with pytest.raises(BagError) as info:
         read_tracking_error(bag)
     assert_one_line(info.value, 'rosgraph_msgs/msg/Clock', 'not qg_msgs/msg/TrackingError')

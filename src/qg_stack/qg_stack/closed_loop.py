@@ -12,7 +12,6 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from qg_common.scenario import Scenario
-
 from qg_controller.friction_table import FrictionTable
 from qg_controller.law import Controller
 from qg_controller.step_injection import StepInjectionSet
@@ -73,7 +72,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     if n < 0:
         raise ValueError(f'steps must be >= 0, got {steps!r}')
 
-    names = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
+    names = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
+             'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
              'tau', 'friction_nm')
     columns = {name: np.empty(n) for name in names}
     limited = np.zeros(n, dtype=bool)
@@ -85,7 +85,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
 
     # Local names: this loop is the whole cost of an offline run.
     r_, xt_, xe_, e_ = columns['r'], columns['x_true'], columns['x_encoder'], columns['e']
-    uff_, ufb_, ufr_, ust_, u_ = (columns['current_feedforward_a'], columns['current_feedback_a'], columns['current_friction_compensation_a'],
+    uff_, ufb_, ufr_, ust_, u_ = (columns['current_feedforward_a'], columns['current_feedback_a'],
+                                  columns['current_friction_compensation_a'],
                                   columns['current_step_injection_a'], columns['current_total_a'])
     tau_, fr_ = columns['tau'], columns['friction_nm']
     update = controller.update

@@ -1,9 +1,9 @@
 """Start the graph's nodes as separate processes (no launch), and end every one of them.
 
-Used by ``run_stack.py`` and by the integration tests. Every process of a group
-runs with the group's ``ROS_DOMAIN_ID`` and, unless the caller's environment chose
-another range, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; ``stop_all`` ends them
-(SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
+Used by ``qg_stack.graph`` (run_stack, the bench) and by the integration tests. Every
+process of a group runs with the group's ``ROS_DOMAIN_ID`` and, unless the caller's
+environment chose another range, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; ``stop_all``
+ends them (SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 _domains = itertools.count()
 
@@ -39,7 +39,8 @@ def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Di
     return env
 
 
-def ros_params(**params) -> List[str]:
+def ros_params(**params: object) -> List[str]:
+    """``--ros-args -p name:=value ...`` (booleans as true / false)."""
     args = ['--ros-args']
     for name, value in params.items():
         if isinstance(value, bool):
@@ -65,6 +66,11 @@ class NodeProcess:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    @property
+    def returncode(self) -> Optional[int]:
+        """The exit code once it has exited (negative: killed by that signal), else None."""
+        return self.proc.poll()
 
     def log(self) -> str:
         if not self._log.closed:
@@ -108,7 +114,8 @@ class ProcessGroup:
             process.stop()
 
 
-def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
+def wait_until(predicate: Callable[[], object], timeout: float, interval: float = 0.05) -> bool:
+    """Poll ``predicate`` every ``interval`` [s] until it is true or ``timeout`` [s] passed."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():

@@ -1,0 +1,79 @@
+"""run_stack's own node: progress from /clock, the controller's parameters, the held step.
+
+It owns no signal handling (run_stack stops every node itself on SIGINT / SIGTERM), and it
+is the graph's observer: it subscribes /clock, so the plant waits for it there.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Dict, Iterable, List
+
+from qg_common.topics import CLOCK_TOPIC, STEP_INJECTION_TOPIC
+from qg_controller.step_injection import TunedStepInjection
+
+from .graph import GraphError
+from .processes import get_node_parameters
+
+__all__ = ['Monitor', 'OBSERVED']
+
+OBSERVED = {CLOCK_TOPIC: 1}       # what the monitor subscribes, per topic
+
+
+class Monitor:
+    """One rclpy node on a Context of its own, spun by the caller between checks."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from rosgraph_msgs.msg import Clock
+
+        self.rclpy = rclpy
+        self.context = rclpy.context.Context()
+        # run_stack handles SIGINT/SIGTERM itself (stop every node); rclpy must not take them.
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('run_stack', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time_s = 0.0        # the last /clock [s]
+        self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
+        self.injection_pub = None
+
+    def _on_clock(self, msg) -> None:
+        self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def spin(self, seconds: float) -> None:
+        """Take and handle what arrives for ``seconds`` [s]."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, deadline - time.monotonic())))
+
+    def idle(self) -> None:
+        self.spin(0.05)
+
+    def count(self, topic: str, publishers: bool) -> int:
+        return (self.node.count_publishers(topic) if publishers
+                else self.node.count_subscribers(topic))
+
+    def controller_parameters(self, names: List[str], timeout_s: float = 10.0) -> Dict[str, object]:
+        """The controller's values of ``names``; GraphError when it does not answer."""
+        values = get_node_parameters(self.node, self.executor, names, timeout_s=timeout_s)
+        if values is None:
+            raise GraphError('the controller does not answer /controller/get_parameters')
+        return values
+
+    def hold_step_injection(self, steps: Iterable[TunedStepInjection], source: str) -> None:
+        """Keep ``steps`` on /step_injection (transient local) while the stack runs, so a
+        controller started later (or restarted) gets them too."""
+        from qg_common.qos import latched_qos
+        from qg_controller.messages import step_injection_set_msg
+        from qg_msgs.msg import StepInjectionSet
+        self.injection_pub = self.node.create_publisher(StepInjectionSet, STEP_INJECTION_TOPIC,
+                                                        latched_qos())
+        self.injection_pub.publish(step_injection_set_msg(
+            steps, source, stamp=self.node.get_clock().now().to_msg()))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,73 @@
+"""What run_stack reports: each case read back from its bag, the table, the JSON summary.
+
+Metrics per case and reversal (glitch and inverse response as magnitudes, RMS) come from
+``qg_tuner.evaluation`` on the recorded /tracking_error, the substep friction for the figures
+from /plant/diagnostics; the summary is the ``--json`` output of run_stack.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Dict, List, Mapping, Tuple
+
+from qg_common.scenario import Scenario
+from qg_tuner.evaluation import ReversalMetrics, metrics_table
+from qg_tuner.figures import CaseTrace
+
+__all__ = ['read_cases', 'metrics_text', 'summary', 'tuned_step_text']
+
+
+def read_cases(bags: Mapping[str, Path], sample_period_s: float
+               ) -> Tuple[Dict[str, CaseTrace], Dict[str, List[ReversalMetrics]]]:
+    """Each case's trace (for the figures) and metrics per reversal, from its bag."""
+    from qg_tuner.bag import read_plant_diagnostics, read_tracking_error
+    from qg_tuner.evaluation import reversal_metrics
+
+    traces, metrics = {}, {}
+    for case, bag in bags.items():
+        trace = read_tracking_error(bag)
+        diag = read_plant_diagnostics(bag)
+        traces[case] = CaseTrace(
+            t_s=trace.t_s, reference_m=trace.reference_m, error_m=trace.error_m,
+            current_friction_compensation_a=trace.current_friction_compensation_a,
+            current_step_injection_a=trace.current_step_injection_a,
+            substep_t_s=diag.substep_t_s if diag is not None else None,
+            substep_friction_a=diag.substep_friction_a if diag is not None else None)
+        metrics[case] = reversal_metrics(trace.t_s, trace.error_m, trace.time_since_reversal_s,
+                                         trace.reversal_direction, sample_period_s)
+    return traces, metrics
+
+
+def metrics_text(metrics: Mapping[str, List[ReversalMetrics]]) -> str:
+    """The table per case and reversal, with its heading."""
+    return ('\nPer reversal (glitch and inverse response as magnitudes; tau after the reversal):\n'
+            + metrics_table(metrics))
+
+
+def summary(scenario: Scenario, metrics: Mapping[str, List[ReversalMetrics]], tuning: List[dict],
+            bags: Mapping[str, Path], figures: List[Path],
+            recorder_reports: Mapping[str, List[str]], steps: int) -> dict:
+    """The ``--json`` summary: metrics [um, s], the tuning, where the results are."""
+    return {
+        'scenario': scenario.name,
+        'cases': {case: {'reversals': [m.as_json() for m in rows]} for case, rows in metrics.items()},
+        'tuning': [{'direction': row['direction'], 'tau_s': row['tau_s'], 'g_s_a': row['g_s_a'],
+                    'relaxed': row['relaxed'], 'relaxation': row['relaxation'],
+                    'tau_q_s': row['tau_q_s'], 'e_q_um': row['e_q_m'] * 1e6,
+                    'tau_i_s': row['tau_i_s'], 'method': row['method']} for row in tuning],
+        'bags': {case: str(path) for case, path in bags.items()},
+        'figures': [str(p) for p in figures],
+        'recorder': dict(recorder_reports),
+        'steps_per_case': steps,
+    }
+
+
+def tuned_step_text(tuning: List[dict]) -> str:
+    """The tuned (tau_s [ms], g_s [A]) per reversal direction, beside the paper's."""
+    lines = ['\nTuned step per reversal direction (the paper: 0.1379 A at 9 ms in simulation, '
+             'Section V-A; 1.73 A at 5 ms on the real stage, Section V-B):']
+    for row in tuning:
+        lines.append(f'  {"+ to -" if row["direction"] < 0 else "- to +"}: tau_s = '
+                     f'{row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A, relaxed: '
+                     f'{row["relaxation"] if row["relaxed"] else "no"}')
+    return '\n'.join(lines)

@@ -1,0 +1,269 @@
+"""Robustness of the proposed compensation to a plant that differs from the design model.
+
+For each mismatch (one parameter at a time, the rest as in the default scenario; the controller
+and the tuner keep the nominal model P_n and the friction table of ``friction_model``):
+
+  J / J_n, D / D_n, Tc / Tc_n, the pre-rolling shape exponent n, a direction-dependent Tc
+  (Tc_pos / Tc_neg at the nominal mean), the two-inertia stage's anti-resonance frequency
+  (100 kg table, damping ratio 0.05, 30 % of the friction on the motor side, as in
+  scenarios/experiment.yaml), the current-loop lag tau_i, and the encoder noise sigma,
+
+``run_case`` runs in process (qg_stack.closed_loop.simulate, the cores of the node graph):
+  1. the conventional compensation;
+  2. the tuning (qg_tuner.tuning.tune_trace, relaxation 'cutoff', noise floor = encoder
+     resolution) and the proposed compensation with that step;
+     (where no cut-off gives a solution, the 'inverse' relaxation, named in the table);
+  3. where the one-shot tuning leaves more than ``retune_above`` percent of the inverse
+     response, the re-tuning loop of qg_tuner.retune (the measured e_p as the new e_c, the
+     sizes added at the same tau_s, else the total re-tuned; until it no longer improves).
+     Its rounds use the 'inverse' relaxation by default: the one-shot residual is mostly what
+     (4) itself predicts for the 'cutoff' step (the glitch bound (11) caps g_s), so re-tuning
+     with 'cutoff' again would give the same step;
+and evaluates the reversal at 1.5 s (direction -1, after the first cycle, so the injected
+square wave is at full height). The table, figure and JSON are ``qg_stack.sweep_report``'s.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+
+from qg_common.scenario import Scenario, scenario_from_mapping
+from qg_controller.design import design_from_scenario, discrete_feedback_tf
+from qg_controller.step_injection import StepInjectionSet
+from qg_plant_sim.factory import variant_stage_model
+from qg_plant_sim.plant_variants import linear_plant
+from qg_tuner.evaluation import reversal_metrics
+from qg_tuner.retune import retune_loop
+from qg_tuner.tuning import TuningError, tune_trace
+
+from .closed_loop import simulate
+
+__all__ = ['Case', 'Row', 'cases', 'run_case', 'run_sweep', 'EVALUATED_REVERSAL_S']
+
+EVALUATED_REVERSAL_S = 1.5
+WINDOW_SAMPLES = 200          # the metrics' window, qg_tuner.evaluation.DEFAULT_WINDOW_S / Ts
+R = 1.91e-3
+# Two-inertia sweep: the structure of scenarios/experiment.yaml, only the stiffness varies.
+TABLE_MASS_KG = 100.0
+TWO_INERTIA_DAMPING_RATIO = 0.05
+MOTOR_SIDE_FRICTION_FRACTION = 0.3
+
+
+def two_inertia_section(anti_resonance_hz: float, total_inertia_kgm2: float = 0.015) -> dict:
+    """plant: two_inertia for a 100 kg table (J_t = M R^2) at anti-resonance f_ar [Hz]."""
+    j_t = TABLE_MASS_KG * R * R
+    j_m = total_inertia_kgm2 - j_t
+    k = j_t * (2.0 * math.pi * anti_resonance_hz) ** 2
+    j_reduced = j_m * j_t / (j_m + j_t)
+    return {'motor_inertia_kgm2': j_m, 'table_inertia_kgm2': j_t, 'stiffness_nm_per_rad': k,
+            'damping_nms_per_rad': 2.0 * TWO_INERTIA_DAMPING_RATIO * math.sqrt(k * j_reduced),
+            'motor_side_friction_fraction': MOTOR_SIDE_FRICTION_FRACTION}
+
+
+@dataclass
+class Case:
+    parameter: str
+    label: str
+    value: float            # the x of the figure
+    plant: dict             # changes to the plant section
+    nominal: bool = False
+
+
+def cases(base: dict, quick: bool) -> List[Case]:
+    j_n = base['nominal_model']['inertia_kgm2']
+    d_n = base['nominal_model']['viscosity_nms_per_rad']
+    tc_n = base['friction_model']['coulomb_torque_nm']
+    pick = (lambda values: values[::2]) if quick else (lambda values: values)
+    out: List[Case] = [Case('nominal', 'P_n', 1.0, {}, nominal=True)]
+    for ratio in pick([0.8, 0.9, 1.1, 1.2, 1.5]):
+        out.append(Case('J/J_n', f'{ratio:g}', ratio, {'inertia_kgm2': ratio * j_n}))
+    for ratio in pick([0.5, 0.8, 1.25, 2.0]):
+        out.append(Case('D/D_n', f'{ratio:g}', ratio, {'viscosity_nms_per_rad': ratio * d_n}))
+    for ratio in pick([0.8, 0.9, 1.1, 1.2]):
+        out.append(Case('Tc/Tc_n', f'{ratio:g}', ratio,
+                        {'friction': {'coulomb_torque_nm': ratio * tc_n}}))
+    for n in pick([1.0, 1.5, 2.5, 3.0, 4.0]):
+        out.append(Case('shape n', f'{n:g}', n, {'friction': {'shape_exponent': n}}))
+    for split in pick([0.1, 0.3]):
+        out.append(Case('Tc_pos/Tc_neg', f'{(1 + split) / (1 - split):.3g}',
+                        (1 + split) / (1 - split),
+                        {'friction': {'coulomb_torque_positive_nm': tc_n * (1 + split),
+                                      'coulomb_torque_negative_nm': tc_n * (1 - split)}}))
+    for f_ar in pick([150.0, 200.0, 300.0, 450.0, 700.0, 1000.0]):
+        out.append(Case('f_ar [Hz]', f'{f_ar:g}', f_ar, {'two_inertia': two_inertia_section(f_ar)}))
+    for tau_ms in pick([0.05, 0.1, 0.2, 0.5, 1.0]):
+        out.append(Case('tau_i [ms]', f'{tau_ms:g}', tau_ms,
+                        {'current_loop_time_constant_s': tau_ms * 1e-3}))
+    for sigma_nm in pick([1.0, 3.0, 10.0]):
+        out.append(Case('noise [nm]', f'{sigma_nm:g}', sigma_nm,
+                        {'encoder_noise_std_m': sigma_nm * 1e-9, 'encoder_noise_seed': 1}))
+    return out
+
+
+def scenario_for(base: dict, case: Case) -> Scenario:
+    data = copy.deepcopy(base)
+    plant = data.setdefault('plant', {})
+    for key, value in case.plant.items():
+        if isinstance(value, dict):
+            plant.setdefault(key, {}).update(value)
+        else:
+            plant[key] = value
+    data['name'] = f'sweep {case.parameter} {case.label}'
+    return scenario_from_mapping(data)
+
+
+def frictionless(scenario: Scenario) -> Scenario:
+    plant = scenario.plant
+    friction = dataclasses.replace(plant.friction, coulomb_torque_nm=0.0,
+                                   coulomb_torque_positive_nm=None,
+                                   coulomb_torque_negative_nm=None)
+    return dataclasses.replace(scenario, plant=dataclasses.replace(
+        plant, friction=friction, encoder_noise_std_m=0.0))
+
+
+def loop_spectral_radius(scenario: Scenario) -> float:
+    """Largest |pole| of the sampled loop: Tustin PID with the ZOH plant (linear part and
+    current lag, no friction), current -> encoder position. >= 1: unstable."""
+    import control
+
+    design = design_from_scenario(scenario)
+    plant = linear_plant(variant_stage_model(scenario.plant),
+                         scenario.plant.current_loop_time_constant_s)
+    c = np.zeros((1, plant.order))
+    c[0, plant.table_position] = 1.0
+    sampled = control.c2d(control.ss(plant.A, plant.B[:, :1], c, np.zeros((1, 1))),
+                          scenario.sample_period_s, 'zoh')
+    loop = control.feedback(sampled * control.ss(discrete_feedback_tf(design)), 1)
+    return float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+
+
+@dataclass
+class Row:
+    case: Case
+    radius: float
+    conv_glitch: float = math.nan
+    conv_inverse: float = math.nan
+    tau_s: float = math.nan
+    g_s: float = math.nan
+    relaxation: str = ''
+    predicted_inverse: float = math.nan
+    superposition_error: float = math.nan
+    linear_error: float = math.nan
+    prop_glitch: float = math.nan
+    prop_inverse: float = math.nan
+    rounds: Optional[int] = None
+    final_tau_s: float = math.nan
+    final_g_s: float = math.nan
+    final_glitch: float = math.nan
+    final_inverse: float = math.nan
+    note: str = ''
+    seconds: float = 0.0
+
+    @staticmethod
+    def _reduction(before: float, after: float) -> float:
+        # Below two encoder counts there is no inverse response to reduce.
+        return (1.0 - after / before) * 100.0 if before > 2e-9 else math.nan
+
+    @property
+    def reduction(self) -> float:
+        return self._reduction(self.conv_inverse, self.prop_inverse)
+
+    @property
+    def glitch_change(self) -> float:
+        return (self.prop_glitch / self.conv_glitch - 1.0) * 100.0
+
+    @property
+    def final_reduction(self) -> float:
+        return self._reduction(self.conv_inverse, self.final_inverse)
+
+    @property
+    def final_glitch_change(self) -> float:
+        return (self.final_glitch / self.conv_glitch - 1.0) * 100.0
+
+
+def at_reversal(scenario: Scenario, trace: Dict[str, np.ndarray], t_s: float):
+    for m in reversal_metrics(trace['t'], trace['e'], trace['tau'], trace['direction'],
+                              scenario.sample_period_s):
+        if abs(m.t_s - t_s) < 0.5 * scenario.sample_period_s:
+            return m
+    raise RuntimeError(f'no reversal at {t_s} s')
+
+
+def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str) -> Row:
+    start = time.perf_counter()
+    scenario = scenario_for(base, case)
+    row = Row(case, loop_spectral_radius(scenario))
+    ts = scenario.sample_period_s
+    floor = scenario.plant.encoder_resolution_m
+    design = design_from_scenario(scenario)
+    conventional = simulate(scenario, 'conventional')
+    conv = at_reversal(scenario, conventional, EVALUATED_REVERSAL_S)
+    row.conv_glitch, row.conv_inverse = conv.glitch_m, conv.inverse_peak_m
+    # The part of e no friction compensation can act on: the same plant without friction and
+    # without compensation (the feedforward's model mismatch; 0 for P_n).
+    k0 = int(round(EVALUATED_REVERSAL_S / ts))
+    linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
+    row.linear_error = float(np.max(np.abs(linear['e'][k0:k0 + WINDOW_SAMPLES])))
+    tuned = None
+    failures = []
+    # The paper's relaxation first; where no cut-off gives a solution, the 'inverse' one
+    # (least inverse response subject to (11)), named in the table.
+    for relaxation in ('cutoff', 'inverse'):
+        try:
+            tuned = tune_trace(conventional['tau'], conventional['e'],
+                               conventional['direction'], design, scenario.nominal_model, ts,
+                               t=conventional['t'], relaxation=relaxation, noise_floor_m=floor)
+            break
+        except TuningError as exc:
+            failures.append(f'{relaxation}: {exc}')
+    if tuned is None:
+        row.note = 'no tuning (' + '; '.join(failures) + ')'
+        row.seconds = time.perf_counter() - start
+        return row
+    result = tuned[-1]   # the evaluated reversal's direction
+    row.tau_s, row.g_s = result.tau_s, result.g_s_a
+    row.relaxation = result.relaxation if result.relaxed else 'none'
+    row.predicted_inverse = max(result.e_p_max_m, 0.0)
+
+    def run(injections: StepInjectionSet) -> Dict[str, np.ndarray]:
+        return simulate(scenario, 'proposed', step_injections=injections)
+
+    injections = StepInjectionSet(tuned[1].step_injection() if 1 in tuned else None,
+                                  tuned[-1].step_injection())
+    proposed = run(injections)
+    prop = at_reversal(scenario, proposed, EVALUATED_REVERSAL_S)
+    row.prop_glitch, row.prop_inverse = prop.glitch_m, prop.inverse_peak_m
+    measured = proposed['e'][k0:k0 + result.e_p_m.size]
+    row.superposition_error = float(np.max(np.abs(measured - result.e_p_m)))
+    if row.conv_inverse > 2.0 * floor \
+            and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:
+        loop = retune_loop(run, conventional, tuned, design, scenario.nominal_model, ts,
+                           relaxation=retune_relaxation, noise_floor_m=floor)
+        best = loop.best
+        row.rounds = loop.rounds_used
+        step = best.steps[-1].injection
+        row.final_tau_s, row.final_g_s = step.tau_s, step.g_s_a
+        final = next(m for m in best.metrics if abs(m.t_s - EVALUATED_REVERSAL_S) < 0.5 * ts)
+        row.final_glitch, row.final_inverse = final.glitch_m, final.inverse_peak_m
+        row.note = loop.stop_reason
+    row.seconds = time.perf_counter() - start
+    return row
+
+
+def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
+              retune_relaxation: str = 'inverse',
+              progress: Callable[[Case, Row], object] = lambda case, row: None) -> List[Row]:
+    """Every case of ``cases(base, quick)``, ``progress(case, row)`` after each."""
+    rows = []
+    for case in cases(base, quick):
+        row = run_case(base, case, retune_above, retune_relaxation)
+        progress(case, row)
+        rows.append(row)
+    return rows

@@ -1,0 +1,58 @@
+"""Robustness of the proposed compensation to a plant that differs from the design model.
+
+    python scripts/sweep.py [--out DIR] [--retune-above PCT] [--retune-relaxation R] [--quick]
+
+Every mismatch of ``qg_stack.sweep`` run in process (no ROS), the table of
+``qg_stack.sweep_report`` printed, sweep.png and sweep.json saved in --out. About 20 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+import yaml
+
+from qg_common.scenario import default_scenario_path
+
+from .sweep import run_sweep
+from .sweep_report import figure, summary, table
+
+__all__ = ['parse_args', 'main']
+
+
+def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='sweep', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--out', type=Path, default=default_out)
+    parser.add_argument('--retune-above', type=float, default=20.0, metavar='PCT',
+                        help='re-tune where the one-shot tuning leaves more than PCT %% of the '
+                             'conventional inverse response (default 20)')
+    parser.add_argument('--retune-relaxation', default='inverse',
+                        choices=('cutoff', 'inverse', 'glitch'),
+                        help="relaxation of the re-tuning rounds (default 'inverse': with "
+                             "'cutoff' a round reproduces the one-shot step, see qg_stack.sweep)")
+    parser.add_argument('--quick', action='store_true', help='every other value only')
+    return parser.parse_args(argv)
+
+
+def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
+    """The sweep; results in --out, else ``runs_dir`` (default ./runs) / sweep."""
+    args = parse_args(argv, (runs_dir or Path.cwd() / 'runs') / 'sweep')
+    base = yaml.safe_load(default_scenario_path().read_text())
+    start = time.perf_counter()
+    rows = run_sweep(base, args.quick, args.retune_above, args.retune_relaxation,
+                     progress=lambda case, row: print(
+                         f'  {case.parameter} = {case.label}: {row.seconds:.1f} s',
+                         file=sys.stderr, flush=True))
+    print(table(rows))
+    args.out.mkdir(parents=True, exist_ok=True)
+    figure(rows, args.out / 'sweep.png')
+    (args.out / 'sweep.json').write_text(json.dumps(summary(rows), indent=1, default=float,
+                                                    allow_nan=True) + '\n')
+    print(f'\n{len(rows)} cases in {time.perf_counter() - start:.0f} s; figure '
+          f'{args.out / "sweep.png"}, data {args.out / "sweep.json"}')
+    return 0
