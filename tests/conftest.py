@@ -1,13 +1,7 @@
 """Shared fixtures. The packages are imported from the colcon workspace that
 ``scripts/run_tests.py`` builds and sources (one import mechanism for tests and nodes)."""
 
-import sys
-from pathlib import Path
-
 import pytest
-
-# The tests' own helper modules (bag_helpers, integration/graph_probe).
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 @pytest.fixture

@@ -1,19 +1,30 @@
-"""An in-test rclpy node on its own Context that collects what the node graph publishes."""
+"""An in-test rclpy node on its own Context that collects what the node graph publishes.
+
+It is the observer of a ``qg_stack.graph`` run (``graph()``): the graph's publishers wait
+until its subscriptions are matched, and it is spun between the graph's checks.
+"""
 
 from __future__ import annotations
 
 from typing import Dict
 
 import rclpy
-from qg_msgs.msg import StepInjectionSet, TrackingError
 from rclpy.executors import SingleThreadedExecutor
 
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
-from qg_stack.processes import get_node_parameters, wait_until
+from qg_controller.messages import step_injection_set_msg
+from qg_controller.step_injection import StepInjection, TunedStepInjection
+from qg_msgs.msg import StepInjectionSet, TrackingError
+from qg_stack.graph import Graph, GraphConfig
+from qg_stack.processes import ProcessGroup, get_node_parameters, wait_until
+
+DIRECTIONS = {'to_positive': 1, 'to_negative': -1}
 
 
 class GraphProbe:
+    observed = {TRACKING_ERROR_TOPIC: 1}      # this node's subscriptions on the graph's topics
+
     def __init__(self, domain_id: int, subscribe_step_injection: bool = False) -> None:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -33,9 +44,20 @@ class GraphProbe:
     def _on_error(self, msg: TrackingError) -> None:
         self.errors[msg.step] = msg
 
+    def idle(self) -> None:
+        self.executor.spin_once(timeout_sec=0.01)
+
+    def count(self, topic: str, publishers: bool) -> int:
+        return (self.node.count_publishers(topic) if publishers
+                else self.node.count_subscribers(topic))
+
+    def graph(self, group: ProcessGroup, **config) -> Graph:
+        """A graph run of ``group``'s processes with this probe as its observer."""
+        return Graph(GraphConfig(observers=self.observed, **config), group, self, idle=self.idle)
+
     def spin_until(self, predicate, timeout: float) -> bool:
         def spun() -> bool:
-            self.executor.spin_once(timeout_sec=0.01)
+            self.idle()
             return predicate()
         return wait_until(spun, timeout, interval=0.0)
 
@@ -45,6 +67,16 @@ class GraphProbe:
     def controller_parameters(self, names, timeout: float = 10.0) -> dict:
         """The controller's current values of ``names`` (as ``ros2 param get`` would)."""
         return get_node_parameters(self.node, self.executor, names, timeout_s=timeout) or {}
+
+    def injection_message(self, source: str, **by_direction) -> StepInjectionSet:
+        """/step_injection with (tau_s, g_s) per direction name, stamped now."""
+        steps = [TunedStepInjection(DIRECTIONS[name], StepInjection(tau, g))
+                 for name, (tau, g) in by_direction.items()]
+        return step_injection_set_msg(steps, source, stamp=self.node.get_clock().now().to_msg())
+
+    def publish_injection(self, source: str, **by_direction) -> None:
+        """(tau_s, g_s) per direction name; kept by this node's latched publisher."""
+        self.injection_pub.publish(self.injection_message(source, **by_direction))
 
     def close(self) -> None:
         self.node.destroy_node()

@@ -13,10 +13,10 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_common.scenario import load_scenario  # noqa: E402
 from graph_probe import GraphProbe  # noqa: E402
-from qg_stack.processes import ros_params  # noqa: E402
+
+from qg_common.scenario import load_scenario  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 
 STEPS = 700            # through the reversal at 0.5 s and 200 ms past it
 REVERSAL_S = 0.5
@@ -25,15 +25,11 @@ REVERSAL_S = 0.5
 def run_graph(ros_processes, mode: str) -> dict:
     probe = GraphProbe(ros_processes.domain_id)
     try:
-        controller = ros_processes.start('qg_controller.node', *ros_params(
-            mode=mode, stop_after_steps=STEPS - 1), name=f'controller_{mode}')
-        assert probe.wait_for_controller(), controller.log()
-        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
-            stop_after_steps=STEPS), name=f'plant_{mode}')
-        assert probe.spin_until(lambda: len(probe.errors) >= STEPS, timeout=120.0), \
-            plant.log() + controller.log()
-        assert plant.wait(timeout=30) == 0, plant.log()
-        assert controller.wait(timeout=30) == 0, controller.log()
+        # GraphError (naming the log) unless the plant and the controller end with code 0.
+        probe.graph(ros_processes, steps=STEPS, mode=mode, name_suffix=f'_{mode}').run(
+            timeout_s=120.0, check=('plant', 'controller'))
+        assert probe.spin_until(lambda: len(probe.errors) >= STEPS, timeout=30.0), \
+            sorted(set(range(STEPS)) - set(probe.errors))[:10]
         msgs = [probe.errors[k] for k in range(STEPS)]
     finally:
         probe.close()
@@ -77,4 +73,5 @@ def test_graph_equals_in_process_run_and_reproduces_fig6(ros_processes, mode):
         assert 0.05 < glitch_um < 1.0
         assert inverse_um > 0.05
         assert tau[q] < tau[q + int(np.argmax(e[q:]))]
-        assert np.abs(graph['current_friction_compensation_a']).max() > 4.0   # the table reached about Tc/K_T = 4.76 A
+        # The table reached about Tc/K_T = 4.76 A.
+        assert np.abs(graph['current_friction_compensation_a']).max() > 4.0

@@ -21,32 +21,30 @@ import os
 import re
 import signal
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 rclpy = pytest.importorskip('rclpy')
 
-from qg_msgs.msg import (CurrentCommand, EncoderSample, StepInjection,  # noqa: E402
-                         StepInjectionSet)
+from graph_probe import GraphProbe  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from graph_probe import GraphProbe  # noqa: E402
-from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_common.qos import loop_qos  # noqa: E402
+from qg_common.scenario import load_scenario  # noqa: E402
+from qg_common.stamps import step_stamp  # noqa: E402
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, TRACKING_ERROR_TOPIC  # noqa: E402
 from qg_controller.design import design_from_scenario  # noqa: E402
 from qg_controller.feedback import pid_filter  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
+from qg_msgs.msg import CurrentCommand, EncoderSample  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_common.qos import loop_qos  # noqa: E402
-from qg_common.stamps import step_stamp  # noqa: E402
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC  # noqa: E402
-from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
+from qg_stack.run_scenario import write_run_scenario  # noqa: E402
 from qg_tuner.bag import read_tracking_error  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -58,10 +56,7 @@ LONG_STEPS = 1000 * LONG_CYCLES
 
 def long_scenario(tmp_path):
     """The default scenario with LONG_CYCLES of the reference, and its file for the nodes."""
-    data = yaml.safe_load(Path(default_scenario_path()).read_text())
-    data['reference']['cycles'] = LONG_CYCLES
-    path = tmp_path / 'long.yaml'
-    path.write_text(yaml.safe_dump(data))
+    path = write_run_scenario(tmp_path / 'long.yaml', cycles=LONG_CYCLES)
     return load_scenario(path), path
 TS = 1e-3
 PAPER_INJECTION = (0.009, 0.1379)   # to-negative (tau_s, g_s) of the paper's simulation
@@ -79,6 +74,8 @@ def scenario():
 
 class FaultProbe(GraphProbe):
     """The graph probe, plus /encoder and /current_command seen, and the parameter services."""
+
+    observed = {TRACKING_ERROR_TOPIC: 1, ENCODER_TOPIC: 1, CURRENT_COMMAND_TOPIC: 1}
 
     def __init__(self, domain_id: int) -> None:
         super().__init__(domain_id)
@@ -107,14 +104,6 @@ class FaultProbe(GraphProbe):
             return f'{len(keys)} steps {min(keys)}..{max(keys)}' if keys else 'none'
         return (f'\nprobe: /tracking_error {span(self.errors)}, /current_command '
                 f'{span(self.commands)}, /encoder {span(self.encoder_steps)}')
-
-    def publish_injection(self, source: str, **by_direction) -> None:
-        """(tau_s, g_s) per direction name; kept by this node's latched publisher."""
-        msg = StepInjectionSet(source=source)
-        msg.injections = [StepInjection(reversal_direction={'to_positive': 1, 'to_negative': -1}[name],
-                                        tau_s=tau, g_s_a=g, method='manual')
-                          for name, (tau, g) in by_direction.items()]
-        self.injection_pub.publish(msg)
 
     def _call(self, srv_type, service: str, request, timeout: float = 10.0):
         client = self.node.create_client(srv_type, service)
@@ -167,16 +156,6 @@ def restarted_run(scenario, mode, injections, restart_step, steps):
         plant.step(out.current_total_a)
         outs.append(out)
     return outs
-
-
-def write_scenario(tmp_path: Path, name: str, **sections) -> Path:
-    data = yaml.safe_load(default_scenario_path().read_text())
-    for section, values in sections.items():
-        data[section] = {**(data.get(section) or {}), **values}
-    data['name'] = name
-    path = tmp_path / f'{name}.yaml'
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 # -- 1. the controller killed mid-run -----------------------------------------------------------
@@ -302,26 +281,23 @@ def test_recorder_signalled_mid_run_leaves_a_complete_bag(ros_processes, scenari
     bag = tmp_path / 'bag'
     probe = GraphProbe(ros_processes.domain_id)
     try:
-        recorder = ros_processes.start('qg_tuner.recorder', *ros_params(output=str(bag)),
-                                       name='recorder')
-        controller = ros_processes.start('qg_controller.node', *ros_params(
-            mode='conventional', stop_after_steps=STEPS - 1, min_command_subscribers=2,
-            min_error_subscribers=2))
-        assert probe.spin_until(lambda: probe.error_sub.get_publisher_count() > 0
-                                and '/tracking_error: matched 1 publisher' in log_of(recorder),
-                                60), log_of(recorder) + log_of(controller)
-        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
-            stop_after_steps=STEPS, min_encoder_subscribers=2, min_clock_subscribers=1,
-            min_diagnostics_subscribers=1))
+        # No idle timeout: the recorder ends by the signal only.
+        graph = probe.graph(ros_processes, steps=STEPS, bag=bag, recorder_idle_timeout_s=None)
+
+        def recorder_matched() -> None:
+            assert probe.spin_until(lambda: '/tracking_error: matched 1 publisher'
+                                    in log_of(graph.recorder), 60), log_of(graph.recorder)
+        graph.start(before_plant=recorder_matched)
+        recorder, plant = graph.recorder, graph.plant
         assert probe.spin_until(lambda: len(probe.errors) >= 800, 120), log_of(plant)
         recorder.proc.send_signal(sig)
         seen_at_signal = len(probe.errors)
         assert recorder.wait(timeout=30) == 0, log_of(recorder)
         # The graph does not depend on the recorder: the run goes on to the end, unchanged.
+        graph.wait_plant(timeout_s=120)
+        graph.finish().check('plant', 'controller')
         assert probe.spin_until(lambda: len(probe.errors) >= STEPS and all(
-            k in probe.errors for k in range(STEPS)), 120), log_of(plant)
-        assert plant.wait(timeout=30) == 0, log_of(plant)
-        assert controller.wait(timeout=30) == 0, log_of(controller)
+            k in probe.errors for k in range(STEPS)), 30), log_of(plant)
     finally:
         probe.close()
     log = log_of(recorder)
@@ -582,8 +558,10 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
                                          step_injection__to_negative__tau_s=0.02,
                                          step_injection__to_negative__g_s_a=2 * limit)
         assert not result.successful and result.reason
-        # A bad tuner result on the topic is refused as well.
-        probe.publish_injection('bad tuner', to_negative=(math.nan, 0.1))
+        # A bad tuner result on the topic is refused as well (no core value holds a NaN).
+        bad = probe.injection_message('bad tuner', to_negative=(0.0, 0.1))
+        bad.injections[0].tau_s = math.nan
+        probe.injection_pub.publish(bad)
         assert probe.spin_until(lambda: 'rejected the step injection from bad tuner' in
                                 log_of(controller), 20), log_of(controller)
         after = probe.controller_parameters(list(before))
@@ -631,16 +609,12 @@ def test_current_stays_within_the_limit_at_the_maximum_injection(ros_processes, 
         # (the full g_s, not half of it): with the feedforward and the friction compensation the
         # total asks for more than the limit.
         probe.publish_injection('maximum', to_negative=(0.0, limit), to_positive=(0.0, limit))
-        controller = ros_processes.start('qg_controller.node', *ros_params(
-            mode='proposed', step_waveform='step', wait_for_step_injection=True,
-            stop_after_steps=STEPS - 1, min_command_subscribers=2, min_error_subscribers=1))
-        assert probe.wait_for_controller(), log_of(controller)
-        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
-            stop_after_steps=STEPS, min_encoder_subscribers=2))
-        assert probe.spin_until(lambda: probe.has_steps(STEPS), 120), \
-            log_of(plant) + log_of(controller)
-        assert plant.wait(timeout=30) == 0, log_of(plant)
-        assert controller.wait(timeout=30) == 0, log_of(controller)
+        graph = probe.graph(ros_processes, steps=STEPS, mode='proposed', controller_params={
+            'step_waveform': 'step', 'wait_for_step_injection': True})
+        graph.run(timeout_s=120, check=('plant', 'controller'))
+        assert probe.spin_until(lambda: probe.has_steps(STEPS), 30), \
+            log_of(graph.plant) + log_of(graph.controller) + probe.describe()
+        controller = graph.controller
     finally:
         probe.close()
     currents = np.array([probe.commands[k] for k in range(STEPS)])
@@ -663,21 +637,22 @@ def test_following_error_stops_a_jammed_axis(ros_processes, tmp_path):
     """A jammed axis: plant friction 34 N m, ten times the controller's table and more than the
     20 A limit can drive (14.3 N m). The stage cannot follow; at |e| > 1 mm (the default limit)
     the controller stops the motion: 0 A from then on, latched, and exit code 4 at the end."""
-    path = write_scenario(tmp_path, 'jammed_axis', plant={'friction': {'coulomb_torque_nm': 34.0}})
+    path = write_run_scenario(tmp_path / 'jammed_axis.yaml', name='jammed_axis',
+                              sections={'plant': {'friction': {'coulomb_torque_nm': 34.0}}})
     jammed = load_scenario(path)
     steps = 400
     probe = FaultProbe(ros_processes.domain_id)
     try:
-        controller = ros_processes.start('qg_controller.node', *ros_params(
-            scenario_file=str(path), mode='conventional', stop_after_steps=steps - 1,
-            min_command_subscribers=2, min_error_subscribers=1))
-        assert probe.wait_for_controller(), log_of(controller)
-        plant = ros_processes.start('qg_plant_sim.node', *ros_params(
-            scenario_file=str(path), stop_after_steps=steps, min_encoder_subscribers=2))
-        assert probe.spin_until(lambda: probe.has_steps(steps), 120), \
-            log_of(plant) + log_of(controller) + probe.describe()
-        assert plant.wait(timeout=30) == 0, log_of(plant)         # it ran on, drive off
-        assert controller.wait(timeout=30) == 4, log_of(controller)
+        graph = probe.graph(ros_processes, steps=steps, scenario_file=path)
+        graph.start()
+        graph.wait_plant(timeout_s=120, others_may_fail=True)   # the controller ends with 4
+        result = graph.finish()
+        controller = graph.controller
+        # The plant ran on, drive off; the controller reports the alarm by its exit code.
+        assert result.exit_codes == {'plant': 0, 'controller': 4}, \
+            log_of(graph.plant) + log_of(controller)
+        assert probe.spin_until(lambda: probe.has_steps(steps), 30), \
+            log_of(graph.plant) + log_of(controller) + probe.describe()
     finally:
         probe.close()
     expected = Controller(jammed, 'conventional', following_error_limit_m=1e-3)

@@ -16,17 +16,18 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 import yaml  # noqa: E402
-from qg_msgs.msg import (EncoderSample, StepInjection, StepInjectionSet,  # noqa: E402
-                         TrackingError)
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from qg_common.qos import latched_qos, loop_qos
-from qg_common.stamps import step_stamp
-from qg_tuner.bag import read_tracking_error  # noqa: E402
+from qg_common.qos import latched_qos, loop_qos  # noqa: E402
+from qg_common.stamps import step_stamp  # noqa: E402
+from qg_controller.messages import step_injection_set_msg  # noqa: E402
+from qg_controller.step_injection import StepInjection, TunedStepInjection  # noqa: E402
+from qg_msgs.msg import EncoderSample, StepInjectionSet, TrackingError  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
+from qg_tuner.bag import read_tracking_error  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -56,10 +57,9 @@ class Source:
         self.loop_pubs = [self.error_pub, self.encoder_pub, self.clock_pub]
 
     def publish_injection(self) -> None:
-        msg = StepInjectionSet()
-        msg.source = 'manual'
-        msg.injections = [StepInjection(reversal_direction=-1, tau_s=0.004, g_s_a=0.3, method='manual')]
-        self.injection_pub.publish(msg)
+        steps = [TunedStepInjection(-1, StepInjection(0.004, 0.3))]
+        self.injection_pub.publish(step_injection_set_msg(
+            steps, 'manual', stamp=self.node.get_clock().now().to_msg()))
 
     def wait_for_recorder(self, recorder, timeout: float = 30.0) -> bool:
         """Both ends matched: this node's writers see the recorder, and the recorder logged that

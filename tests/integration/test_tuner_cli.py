@@ -13,9 +13,10 @@ import yaml
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_controller.design import design_from_scenario  # noqa: E402
+
 from qg_common.scenario import load_scenario  # noqa: E402
+from qg_controller.design import design_from_scenario  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params  # noqa: E402
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
 from qg_tuner.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402

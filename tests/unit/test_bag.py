@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin
 
-from qg_tuner.bag_writing import write_messages
 from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
-from qg_tuner.bag_types import (ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir,
-                                qg_typestore)
+from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
+from qg_tuner.bag_writing import write_messages
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -151,7 +150,8 @@ def test_mcap_reader_decodes_a_rosbags_bag(tmp_path):
 
 
 def test_bag_topics(tmp_path):
-    bag = write_messages(tmp_path / 'bag', [tracking_error(0)], extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
+    bag = write_messages(tmp_path / 'bag', [tracking_error(0)],
+                         extra_topics=[('/encoder', ENCODER_SAMPLE_TYPE)])
     assert bag_topics(bag) == {'/tracking_error': (TRACKING_ERROR_TYPE, 1),
                                '/encoder': (ENCODER_SAMPLE_TYPE, 0)}
 

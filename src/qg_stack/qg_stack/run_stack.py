@@ -43,7 +43,7 @@ EXIT_INTERRUPTED = 130
 
 
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog='run_stack', description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--cycles', type=int, default=None,
                    help='cycles of the reference (default: the scenario\'s)')
     p.add_argument('--scenario', type=Path, default=None, help='scenario file')

@@ -26,7 +26,7 @@ __all__ = ['parse_args', 'main']
 
 
 def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog='sweep', description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', type=Path, default=default_out)
     parser.add_argument('--retune-above', type=float, default=20.0, metavar='PCT',
                         help='re-tune where the one-shot tuning leaves more than PCT %% of the '

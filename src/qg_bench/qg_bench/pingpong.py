@@ -1,7 +1,7 @@
 """The bare two-process round trip of scripts/bench.py: the ceiling of a lockstep loop.
 
-    python -m bench_pingpong pong --count N [--depth D] [--spin once|future]
-    python -m bench_pingpong ping --count N [--depth D] [--spin once|future] [--warmup W]
+    python -m qg_bench.pingpong pong --count N [--depth D] [--spin once|future]
+    python -m qg_bench.pingpong ping --count N [--depth D] [--spin once|future] [--warmup W]
 
 ``ping`` publishes an EncoderSample on /bench_ping; ``pong`` answers each with a
 CurrentCommand on /bench_pong, from its callback; ``ping`` sends the next sample from the
@@ -34,9 +34,9 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.task import Future
 
-    from qg_msgs.msg import CurrentCommand, EncoderSample
     from qg_common.node_runner import make_executor
     from qg_common.qos import loop_qos
+    from qg_msgs.msg import CurrentCommand, EncoderSample
 
     rclpy.init()
     node = rclpy.create_node(f'bench_{args.role}')

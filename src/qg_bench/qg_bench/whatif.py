@@ -1,6 +1,7 @@
 """Run a qg node with one proposed change applied at run time, to measure its gain (bench only).
 
-    python -m bench_whatif [--loop future|as-is] [--nice N] MODULE [node arguments ...]
+    python -m qg_bench.whatif [--loop future|as-is] [--nice N] [--recorder-drain MS]
+                              MODULE [node arguments ...]
 
 --loop future: ``qg_common.node_runner.spin_until_done`` (the loop of every lockstep
 node: ``spin_once(timeout_sec=0.05)`` and ``rclpy.ok()`` once per event) replaced by one

@@ -1,0 +1,175 @@
+"""Benchmark of the qg node graph: lockstep and real-time loops, the cores, the tuner, the recorder.
+
+    python scripts/bench.py [--seconds S] [--rt-seconds S] [--recorder-seconds S]
+                            [--skip-realtime] [--json PATH] [--out DIR] [--keep-bags]
+                            [--what-if] [--profile]
+
+Prints, with the machine's core count and load at start and end:
+  1. the lockstep node graph (plant + controller [+ recorder] as separate processes over DDS,
+     default scenario, --seconds simulated, default 10): simulated s per wall s, the median /
+     p99 wall time of one control step (interval between consecutive /clock publications),
+     each process's CPU per step, and as the ceiling the bare two-process round trip of the
+     same two messages with the same QoS and executor (qg_bench.pingpong);
+  2. the same closed loop in one process through the cores (closed_loop.simulate, no ROS),
+     and what one step's messages cost to build, serialize and publish in this process;
+  3. real-time mode (plant mode:=realtime, --rt-seconds at 1 kHz, default 60, with the
+     controller): achieved rate, period jitter, missed deadlines, drift;
+  4. the tuner on bags of 1 s, 10 s and 60 s (closed_loop.simulate written with rosbags'
+     Writer): the CLI as a subprocess, and in-process the bag reading vs the tuning;
+  5. the recorder at 1 kHz for --recorder-seconds (default 60; real time, lockstep with
+     --skip-realtime): published vs recorded per topic, its peak memory, memory over time;
+  6. every process's peak resident memory (VmHWM of /proc/PID/status, sampled until it exits).
+Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
+--what-if adds lockstep runs with proposed changes applied at run time (qg_bench.whatif);
+--profile adds a lockstep run with py-spy on the plant and the controller (py-spy must be
+installed in the venv: .venv/bin/pip install py-spy).
+
+Per-step times come from a probe in this process: a raw, reliable subscriber to /clock that
+reads the DDS source time stamp of each message (the wall time at which the plant wrote it),
+taking messages in batches without an executor. It is one more subscriber the plant publishes
+to, so the graph is also run without it, its rate then read from the plant's log time stamps.
+Published counts come from the publication sequence number of each topic's last message
+(a depth-1 reader per topic). Every process gets a ROS_DOMAIN_ID of its own, on which no other
+node was seen, and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; every process started is ended
+(on Ctrl-C and SIGTERM too). Logs (and with --keep-bags the bags) stay in --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+from qg_stack.graph import GraphError
+
+from . import graph_sections, inprocess
+from .report_lockstep import print_core, print_costs, print_lockstep
+from .report_realtime import print_realtime, print_recorder
+from .report_tuner import print_memory, print_tuner
+from .runner import BenchError, BenchRunner
+from .text import describe_load, load_line, progress, say
+from .tuner_section import tuner
+
+__all__ = ['parse_args', 'run_sections', 'main']
+
+RECORDER_SECONDS = 60
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+
+
+def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--seconds', type=float, default=10.0,
+                   help='simulated seconds of the lockstep runs and the core loop (default 10)')
+    p.add_argument('--rt-seconds', type=float, default=60.0,
+                   help='wall seconds of the real-time run (default 60)')
+    p.add_argument('--recorder-seconds', type=float, default=float(RECORDER_SECONDS),
+                   help='seconds at 1 kHz of the recorder run (default 60)')
+    p.add_argument('--skip-realtime', action='store_true',
+                   help='no real-time run; the recorder run in lockstep')
+    p.add_argument('--profile', action='store_true',
+                   help='also a lockstep run with py-spy record on the plant and the controller '
+                        '(py-spy must be installed in the venv)')
+    p.add_argument('--what-if', action='store_true',
+                   help='also lockstep runs with proposed changes applied at run time '
+                        '(qg_bench.whatif: spin_until_future_complete loop; no diagnostics) and '
+                        'the bare round trip with those variants')
+    p.add_argument('--json', type=Path, default=None, help='write every figure as JSON here')
+    p.add_argument('--out', type=Path, default=None,
+                   help='folder for logs, bags and profiles (default: runs/bench-<timestamp>)')
+    p.add_argument('--keep-bags', action='store_true', help='keep the bags (deleted by default)')
+    args = p.parse_args(argv)
+    if not (args.seconds > 0 and args.rt_seconds > 0 and args.recorder_seconds > 0):
+        p.error('--seconds, --rt-seconds and --recorder-seconds must be > 0')
+    return args
+
+
+def run_sections(runner: BenchRunner, args: argparse.Namespace,
+                 results: Dict[str, object]) -> List[str]:
+    """Every section, each printed once measured, into ``results``; the verdicts."""
+    verdicts: List[str] = []
+    progress('core loop')
+    results['core'] = inprocess.core(runner.scenario(args.seconds), args.seconds)
+    progress('per-message costs')
+    results['message_costs'] = inprocess.message_costs(runner.new_group('message_costs').domain_id)
+    results['lockstep'] = graph_sections.lockstep(runner, args)
+    verdicts += print_lockstep(results['lockstep'])
+    verdicts += print_core(results['core'])
+    print_costs(results['message_costs'])
+    if not args.skip_realtime:
+        results['realtime'] = graph_sections.realtime(runner, args)
+        verdicts += print_realtime(results['realtime'], args.rt_seconds)
+    else:
+        say('\n3. Real time: skipped (--skip-realtime)')
+    results['tuner'] = tuner(runner)
+    verdicts += print_tuner(results['tuner'])
+    results['recorder'] = graph_sections.recorder(runner, args)
+    verdicts += print_recorder(results['recorder'])
+    print_memory(results)
+    return verdicts
+
+
+def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
+    """The bench; logs in --out, else ``runs_dir`` (default ./runs) / bench-<timestamp>."""
+    args = parse_args(argv)
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / f'bench-{stamp}').resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+    def terminate(signum, frame):
+        raise KeyboardInterrupt   # SIGTERM ends the bench like Ctrl-C: every process is stopped
+
+    signal.signal(signal.SIGTERM, terminate)
+    # Ctrl-C raises KeyboardInterrupt even when started from a shell that ignores SIGINT in
+    # background jobs, so that every process started is ended.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    load_start = load_line()
+    wall0 = time.monotonic()
+    say(f'qg bench, {datetime.datetime.now().isoformat(timespec="seconds")}: Python '
+        f'{platform.python_version()}, {platform.machine()}, RMW '
+        f'{os.environ.get("RMW_IMPLEMENTATION", "?")}, logs in {out_dir}')
+    say(f'at start: {describe_load(load_start)}')
+    runner = BenchRunner(out_dir)
+    results: Dict[str, object] = {'load_start': load_start, 'args': {
+        k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}}
+    verdicts: List[str] = []
+    code = 0
+    try:
+        verdicts = run_sections(runner, args, results)
+    except KeyboardInterrupt:
+        say('\ninterrupted: stopping every process')
+        code = EXIT_INTERRUPTED
+    except (BenchError, GraphError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        code = EXIT_FAILED
+    finally:
+        runner.close()
+    finish(results, verdicts, wall0, out_dir, args)
+    return code
+
+
+def finish(results: Dict[str, object], verdicts: List[str], wall0: float, out_dir: Path,
+           args: argparse.Namespace) -> None:
+    """The verdicts, the load at the end, the bags removed (unless --keep-bags), the JSON."""
+    load_end = load_line()
+    results['load_end'] = load_end
+    results['wall_time_s'] = time.monotonic() - wall0
+    if verdicts:
+        say('\nTargets (goals, not assertions):')
+        for line in verdicts:
+            say(f'  - {line}')
+    say(f'\nat end: {describe_load(load_end)}; bench wall time {results["wall_time_s"]:.0f} s')
+    if not args.keep_bags and (out_dir / 'bags').exists():
+        shutil.rmtree(out_dir / 'bags', ignore_errors=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2, default=str) + '\n')
+        say(f'JSON: {args.json}')
