@@ -80,3 +80,22 @@ def test_closed_loop_bag_reads_back_bit_exact(tmp_path, scenario):
         np.testing.assert_array_equal(getattr(trace, name), run[column][:500], err_msg=name)
     np.testing.assert_array_equal(trace.reversal_direction, run['direction'][:500])
     assert set(trace.modes) == {'conventional'}
+
+
+def test_domain_ids_are_claimed_machine_wide_until_released():
+    import fcntl
+    import os
+
+    from qg_stack.processes import domain_lock_path, fresh_domain_id, release_domain_id
+    ids = [fresh_domain_id() for _ in range(3)]
+    assert len(set(ids)) == 3 and all(1 <= d <= 100 for d in ids)
+    fd = os.open(domain_lock_path(ids[0]), os.O_RDWR)
+    try:
+        with pytest.raises(OSError):            # another process could not take it now ...
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        release_domain_id(ids[0])
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # ... and can once it is given back
+    finally:
+        os.close(fd)
+        for domain in ids[1:]:
+            release_domain_id(domain)

@@ -8,21 +8,53 @@ ends them (SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
 _domains = itertools.count()
+_held: Dict[int, int] = {}         # domain id -> the open, locked file that claims it
+DOMAIN_IDS = 100                   # 1..100, below Linux's ephemeral ports like the bench's
+
+
+def domain_lock_path(domain_id: int) -> str:
+    """The file whose flock claims ``domain_id`` on this machine."""
+    return os.path.join(tempfile.gettempdir(), f'qg-ros-domain-{domain_id}.lock')
 
 
 def fresh_domain_id() -> int:
-    """A domain id not used by another test of this run (nor, likely, by another run)."""
-    return 1 + (os.getpid() * 7 + next(_domains)) % 100
+    """A domain id not used by another test of this run, nor claimed by another process on
+    this machine that took its id here (other test runs share the machine: two graphs on one
+    domain would exchange messages). The claim is an flock held until ``release_domain_id``
+    or the end of this process; with every id claimed, one is shared."""
+    start = (os.getpid() * 7 + next(_domains)) % DOMAIN_IDS
+    for offset in range(DOMAIN_IDS):
+        domain = 1 + (start + offset) % DOMAIN_IDS
+        if domain in _held:
+            continue
+        fd = os.open(domain_lock_path(domain), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _held[domain] = fd
+        return domain
+    return 1 + start
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give back a claim of ``fresh_domain_id`` (nothing if this process holds none)."""
+    fd = _held.pop(domain_id, None)
+    if fd is not None:
+        os.close(fd)        # closing the file releases its flock
 
 
 def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Dict[str, str]:
@@ -99,6 +131,7 @@ class ProcessGroup:
 
     def __init__(self, log_dir: Path, domain_id: Optional[int] = None,
                  force_localhost: bool = True) -> None:
+        self._own_domain = domain_id is None       # claimed here: given back by stop_all
         self.domain_id = fresh_domain_id() if domain_id is None else domain_id
         self.env = ros_env(self.domain_id, force_localhost)
         self.log_dir = Path(log_dir)
@@ -112,6 +145,8 @@ class ProcessGroup:
     def stop_all(self) -> None:
         for process in reversed(self.processes):
             process.stop()
+        if self._own_domain:
+            release_domain_id(self.domain_id)
 
 
 def wait_until(predicate: Callable[[], object], timeout: float, interval: float = 0.05) -> bool:
