@@ -20,9 +20,157 @@ import json
 import statistics
 import sys
 import time
+from typing import Optional, Sequence
+
+__all__ = ['Ping', 'Pong', 'main']
 
 
-def main(argv=None) -> int:
+class _Role:
+    """One side of the loop: a node on an EventsExecutor, done once ``total`` messages went."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        import rclpy
+        from rclpy.task import Future
+
+        from qg_common.node_runner import make_executor
+        from qg_common.qos import loop_qos
+        self.args = args
+        self.node = rclpy.create_node(f'bench_{args.role}')
+        self.qos = loop_qos() if args.depth is None else loop_qos(args.depth)
+        self.executor = make_executor('events')
+        self.executor.add_node(self.node)
+        self.done = Future()
+        self.total = args.warmup + args.count
+        self.n = 0
+        self.cpu0: Optional[float] = None
+        self.wall0: Optional[float] = None
+
+    def spin_until(self, predicate, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def run(self) -> None:
+        """Until done: the nodes' loop (--spin once) or one spin_until_future_complete."""
+        import rclpy
+        if self.args.spin == 'future':
+            self.executor.spin_until_future_complete(self.done, timeout_sec=300.0)
+        else:
+            while rclpy.ok() and not self.done.done():
+                self.executor.spin_once(timeout_sec=0.05)
+
+
+class Pong(_Role):
+    """Answers each EncoderSample with a CurrentCommand, from its callback."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from qg_msgs.msg import CurrentCommand, EncoderSample
+        super().__init__(args)
+        self.command_type = CurrentCommand
+        self.pub = self.node.create_publisher(CurrentCommand, '/bench_pong', self.qos)
+        self.callback_ns = self.publish_ns = self.publish_cpu_ns = 0
+        self.thread0 = 0.0
+        self.node.create_subscription(EncoderSample, '/bench_ping', self.on_ping, self.qos)
+
+    def on_ping(self, msg) -> None:
+        t0 = time.perf_counter_ns()
+        out = self.command_type()
+        out.header.stamp = msg.header.stamp
+        out.step = msg.step
+        out.current_a = 1.0
+        t1 = time.perf_counter_ns()
+        c1 = time.thread_time_ns()
+        self.pub.publish(out)
+        c2 = time.thread_time_ns()
+        t2 = time.perf_counter_ns()
+        if self.n >= self.args.warmup:
+            self.callback_ns += t2 - t0
+            self.publish_ns += t2 - t1
+            self.publish_cpu_ns += c2 - c1
+        self.n += 1
+        if self.n == self.args.warmup:
+            self.cpu0, self.wall0 = time.process_time(), time.perf_counter()
+            self.thread0 = time.thread_time()
+        if self.n >= self.total:
+            self.done.set_result(True)
+
+    def report(self) -> dict:
+        """CPU per message [us] after the warm-up: the process, the callback, the publish."""
+        count = self.args.count
+        cpu = time.process_time() - self.cpu0
+        return {'pong_cpu_us_per_message': cpu / count * 1e6,
+                'pong_callback_us': self.callback_ns / count * 1e-3,
+                'pong_publish_us': self.publish_ns / count * 1e-3,
+                'pong_publish_cpu_us': self.publish_cpu_ns / count * 1e-3,
+                'pong_main_thread_cpu_us': (time.thread_time() - self.thread0) / count * 1e6}
+
+    def finish(self) -> None:
+        # Let the last answer be acknowledged before this process goes.
+        from rclpy.duration import Duration
+        self.pub.wait_for_all_acked(Duration(seconds=5.0))
+
+
+class Ping(_Role):
+    """Sends sample k + 1 from the callback of the answer to sample k; times each round trip."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from qg_msgs.msg import CurrentCommand, EncoderSample
+        super().__init__(args)
+        self.sample_type = EncoderSample
+        self.pub = self.node.create_publisher(EncoderSample, '/bench_ping', self.qos)
+        self.sub = self.node.create_subscription(CurrentCommand, '/bench_pong', self.on_pong,
+                                                 self.qos)
+        self.t_send = 0
+        self.rtt_ns = []
+
+    def start(self) -> bool:
+        """Once both directions are matched, the first sample; False if pong never came."""
+        if not self.spin_until(lambda: self.pub.get_subscription_count() >= 1
+                               and self.sub.get_publisher_count() >= 1, 60.0):
+            return False
+        self.spin_until(lambda: False, 0.5)          # both directions matched, not just this one
+        self.send(0)
+        return True
+
+    def send(self, k: int) -> None:
+        msg = self.sample_type()
+        msg.header.frame_id = 'x_axis'
+        msg.step = k
+        msg.position_m = k * 1e-9
+        self.t_send = time.perf_counter_ns()
+        self.pub.publish(msg)
+
+    def on_pong(self, msg) -> None:
+        now = time.perf_counter_ns()
+        k = msg.step
+        if k != self.n:
+            return
+        if k >= self.args.warmup:
+            self.rtt_ns.append(now - self.t_send)
+        elif k == self.args.warmup - 1:
+            self.cpu0, self.wall0 = time.process_time(), time.perf_counter()
+        self.n += 1
+        if self.n >= self.total:
+            self.done.set_result(True)
+            return
+        self.send(self.n)
+
+    def report(self) -> dict:
+        """Round trip p50 / p99 / max [ms], steps/s, CPU per round trip [us]."""
+        rtt = sorted(x * 1e-6 for x in self.rtt_ns)
+        wall = time.perf_counter() - self.wall0
+        cpu = time.process_time() - self.cpu0
+        return {'spin': self.args.spin, 'depth': self.qos.depth, 'round_trips': len(rtt),
+                'median_ms': statistics.median(rtt), 'p99_ms': rtt[int(0.99 * (len(rtt) - 1))],
+                'max_ms': rtt[-1], 'steps_per_s': len(rtt) / wall,
+                'ping_cpu_us_per_round_trip': cpu / len(rtt) * 1e6}
+
+    def finish(self) -> None:
+        pass
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument('role', choices=('ping', 'pong'))
     p.add_argument('--count', type=int, default=5000)
@@ -32,116 +180,15 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     import rclpy
-    from rclpy.task import Future
-
-    from qg_common.node_runner import make_executor
-    from qg_common.qos import loop_qos
-    from qg_msgs.msg import CurrentCommand, EncoderSample
-
     rclpy.init()
-    node = rclpy.create_node(f'bench_{args.role}')
-    qos = loop_qos() if args.depth is None else loop_qos(args.depth)
-    executor = make_executor('events')
-    executor.add_node(node)
-    done = Future()
-    total = args.warmup + args.count
-    state = {'n': 0, 't_send': 0, 'rtt_ns': [], 'cpu0': None, 'wall0': None}
-
-    def spin_until(predicate, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not predicate() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    if args.role == 'pong':
-        pub = node.create_publisher(CurrentCommand, '/bench_pong', qos)
-
-        state['callback_ns'] = state['publish_ns'] = state['publish_cpu_ns'] = 0
-
-        def on_ping(msg: EncoderSample) -> None:
-            t0 = time.perf_counter_ns()
-            out = CurrentCommand()
-            out.header.stamp = msg.header.stamp
-            out.step = msg.step
-            out.current_a = 1.0
-            t1 = time.perf_counter_ns()
-            c1 = time.thread_time_ns()
-            pub.publish(out)
-            c2 = time.thread_time_ns()
-            t2 = time.perf_counter_ns()
-            if state['n'] >= args.warmup:
-                state['callback_ns'] += t2 - t0
-                state['publish_ns'] += t2 - t1
-                state['publish_cpu_ns'] += c2 - c1
-            state['n'] += 1
-            if state['n'] == args.warmup:
-                state['cpu0'], state['wall0'] = time.process_time(), time.perf_counter()
-                state['thread0'] = time.thread_time()
-            if state['n'] >= total:
-                done.set_result(True)
-
-        node.create_subscription(EncoderSample, '/bench_ping', on_ping, qos)
-    else:
-        pub = node.create_publisher(EncoderSample, '/bench_ping', qos)
-
-        def send(k: int) -> None:
-            msg = EncoderSample()
-            msg.header.frame_id = 'x_axis'
-            msg.step = k
-            msg.position_m = k * 1e-9
-            state['t_send'] = time.perf_counter_ns()
-            pub.publish(msg)
-
-        def on_pong(msg: CurrentCommand) -> None:
-            now = time.perf_counter_ns()
-            k = msg.step
-            if k != state['n']:
-                return
-            if k >= args.warmup:
-                state['rtt_ns'].append(now - state['t_send'])
-            elif k == args.warmup - 1:
-                state['cpu0'], state['wall0'] = time.process_time(), time.perf_counter()
-            state['n'] += 1
-            if state['n'] >= total:
-                done.set_result(True)
-                return
-            send(state['n'])
-
-        sub = node.create_subscription(CurrentCommand, '/bench_pong', on_pong, qos)
-        if not spin_until(lambda: pub.get_subscription_count() >= 1
-                          and sub.get_publisher_count() >= 1, 60.0):
-            print(json.dumps({'error': 'pong not matched'}))
-            return 1
-        spin_until(lambda: False, 0.5)          # both directions matched, not just this one
-        send(0)
-
-    if args.spin == 'future':
-        executor.spin_until_future_complete(done, timeout_sec=300.0)
-    else:
-        while rclpy.ok() and not done.done():
-            executor.spin_once(timeout_sec=0.05)
-
-    if args.role == 'ping':
-        rtt = sorted(x * 1e-6 for x in state['rtt_ns'])
-        wall = time.perf_counter() - state['wall0']
-        cpu = time.process_time() - state['cpu0']
-        print(json.dumps({
-            'spin': args.spin, 'depth': qos.depth, 'round_trips': len(rtt),
-            'median_ms': statistics.median(rtt), 'p99_ms': rtt[int(0.99 * (len(rtt) - 1))],
-            'max_ms': rtt[-1], 'steps_per_s': len(rtt) / wall,
-            'ping_cpu_us_per_round_trip': cpu / len(rtt) * 1e6}), flush=True)
-    else:
-        cpu = time.process_time() - state['cpu0']
-        print(json.dumps({'pong_cpu_us_per_message': cpu / args.count * 1e6,
-                          'pong_callback_us': state['callback_ns'] / args.count * 1e-3,
-                          'pong_publish_us': state['publish_ns'] / args.count * 1e-3,
-                          'pong_publish_cpu_us': state['publish_cpu_ns'] / args.count * 1e-3,
-                          'pong_main_thread_cpu_us': (time.thread_time() - state['thread0'])
-                          / args.count * 1e6}), flush=True)
-        # Let the last answer be acknowledged before this process goes.
-        from rclpy.duration import Duration
-        pub.wait_for_all_acked(Duration(seconds=5.0))
-    node.destroy_node()
+    role = Ping(args) if args.role == 'ping' else Pong(args)
+    if isinstance(role, Ping) and not role.start():
+        print(json.dumps({'error': 'pong not matched'}))
+        return 1
+    role.run()
+    print(json.dumps(role.report()), flush=True)
+    role.finish()
+    role.node.destroy_node()
     rclpy.try_shutdown()
     return 0
 

@@ -39,6 +39,7 @@ class BenchRunner:
 
     def __init__(self, out_dir: Path) -> None:
         self.out_dir = out_dir
+        out_dir.mkdir(parents=True, exist_ok=True)
         self.watcher = ProcessWatcher(interval_s=0.2)
         self.groups: List[ProcessGroup] = []
         self.probes: List[TopicProbe] = []
