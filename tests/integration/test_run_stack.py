@@ -63,3 +63,18 @@ def test_run_stack_end_to_end(tmp_path):
     for r in cases['none']['reversals']:
         assert r['glitch_um'] > 10.0
     assert 'recorded' in result.stdout and ' 0 missing' in result.stdout
+
+
+def test_console_script_takes_the_same_options():
+    """``ros2 run qg_stack run_stack`` runs the installed console script: the same main."""
+    from ament_index_python.packages import get_package_prefix
+
+    def options(cmd):
+        out = subprocess.run(cmd + ['--help'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             universal_newlines=True, timeout=120)
+        assert out.returncode == 0, out.stdout
+        return sorted(w for w in out.stdout.split() if w.startswith('--'))
+
+    installed = Path(get_package_prefix('qg_stack')) / 'lib' / 'qg_stack' / 'run_stack'
+    assert options([str(installed)]) == options([sys.executable,
+                                                 str(REPO / 'scripts' / 'run_stack.py')])
