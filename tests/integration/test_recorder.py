@@ -57,9 +57,10 @@ class Source:
         self.loop_pubs = [self.error_pub, self.encoder_pub, self.clock_pub]
 
     def publish_injection(self) -> None:
+        # Published before step 0, stamped on the simulated time axis as the steps are.
         steps = [TunedStepInjection(-1, StepInjection(0.004, 0.3))]
-        self.injection_pub.publish(step_injection_set_msg(
-            steps, 'manual', stamp=self.node.get_clock().now().to_msg()))
+        self.injection_pub.publish(step_injection_set_msg(steps, 'manual',
+                                                          stamp=step_stamp(0, 1e-3)))
 
     def wait_for_recorder(self, recorder, timeout: float = 30.0) -> bool:
         """Both ends matched: this node's writers see the recorder, and the recorder logged that
