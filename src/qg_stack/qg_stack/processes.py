@@ -1,28 +1,60 @@
 """Start the graph's nodes as separate processes (no launch), and end every one of them.
 
-Used by ``run_stack.py`` and by the integration tests. Every process of a group
-runs with the group's ``ROS_DOMAIN_ID`` and, unless the caller's environment chose
-another range, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; ``stop_all`` ends them
-(SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
+Used by ``qg_stack.graph`` (run_stack, the bench) and by the integration tests. Every
+process of a group runs with the group's ``ROS_DOMAIN_ID`` and, unless the caller's
+environment chose another range, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; ``stop_all``
+ends them (SIGINT, then SIGTERM, then SIGKILL), whatever happened before.
 """
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 _domains = itertools.count()
+_held: Dict[int, int] = {}         # domain id -> the open, locked file that claims it
+DOMAIN_IDS = 100                   # 1..100, below Linux's ephemeral ports like the bench's
+
+
+def domain_lock_path(domain_id: int) -> str:
+    """The file whose flock claims ``domain_id`` on this machine."""
+    return os.path.join(tempfile.gettempdir(), f'qg-ros-domain-{domain_id}.lock')
 
 
 def fresh_domain_id() -> int:
-    """A domain id not used by another test of this run (nor, likely, by another run)."""
-    return 1 + (os.getpid() * 7 + next(_domains)) % 100
+    """A domain id not used by another test of this run, nor claimed by another process on
+    this machine that took its id here (other test runs share the machine: two graphs on one
+    domain would exchange messages). The claim is an flock held until ``release_domain_id``
+    or the end of this process; with every id claimed, one is shared."""
+    start = (os.getpid() * 7 + next(_domains)) % DOMAIN_IDS
+    for offset in range(DOMAIN_IDS):
+        domain = 1 + (start + offset) % DOMAIN_IDS
+        if domain in _held:
+            continue
+        fd = os.open(domain_lock_path(domain), os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _held[domain] = fd
+        return domain
+    return 1 + start
+
+
+def release_domain_id(domain_id: int) -> None:
+    """Give back a claim of ``fresh_domain_id`` (nothing if this process holds none)."""
+    fd = _held.pop(domain_id, None)
+    if fd is not None:
+        os.close(fd)        # closing the file releases its flock
 
 
 def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Dict[str, str]:
@@ -39,7 +71,8 @@ def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Di
     return env
 
 
-def ros_params(**params) -> List[str]:
+def ros_params(**params: object) -> List[str]:
+    """``--ros-args -p name:=value ...`` (booleans as true / false)."""
     args = ['--ros-args']
     for name, value in params.items():
         if isinstance(value, bool):
@@ -65,6 +98,11 @@ class NodeProcess:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    @property
+    def returncode(self) -> Optional[int]:
+        """The exit code once it has exited (negative: killed by that signal), else None."""
+        return self.proc.poll()
 
     def log(self) -> str:
         if not self._log.closed:
@@ -93,6 +131,7 @@ class ProcessGroup:
 
     def __init__(self, log_dir: Path, domain_id: Optional[int] = None,
                  force_localhost: bool = True) -> None:
+        self._own_domain = domain_id is None       # claimed here: given back by stop_all
         self.domain_id = fresh_domain_id() if domain_id is None else domain_id
         self.env = ros_env(self.domain_id, force_localhost)
         self.log_dir = Path(log_dir)
@@ -106,9 +145,12 @@ class ProcessGroup:
     def stop_all(self) -> None:
         for process in reversed(self.processes):
             process.stop()
+        if self._own_domain:
+            release_domain_id(self.domain_id)
 
 
-def wait_until(predicate, timeout: float, interval: float = 0.05) -> bool:
+def wait_until(predicate: Callable[[], object], timeout: float, interval: float = 0.05) -> bool:
+    """Poll ``predicate`` every ``interval`` [s] until it is true or ``timeout`` [s] passed."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
