@@ -41,8 +41,7 @@ TIME_TYPE = 'builtin_interfaces/msg/Time'
 def _share_dirs_from_ament() -> List[Path]:
     dirs: List[Path] = []
     try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             dirs.append(Path(get_package_share_directory(PACKAGE)) / 'msg')
         except (PackageNotFoundError, OSError, ValueError):

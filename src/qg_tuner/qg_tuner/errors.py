@@ -5,7 +5,7 @@ from __future__ import annotations
 from qg_common.errors import QgError
 
 __all__ = ['BagError', 'BagTypesError', 'RecordingError', 'RetuneError', 'StepResponseError',
-           'TuningError']
+           'TraceError', 'TuningError']
 
 
 class BagError(QgError, ValueError):
@@ -30,3 +30,7 @@ class StepResponseError(QgError, ValueError):
 
 class TuningError(QgError, ValueError):
     """No usable tuning (no glitch, no zero-cross, no solution, bad input)."""
+
+
+class TraceError(QgError, ValueError):
+    """A recording cannot be used as a trace of one axis (the message says why)."""

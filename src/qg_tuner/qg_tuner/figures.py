@@ -11,14 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional
 
-import numpy as np
-
 import matplotlib
+import numpy as np
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ['CaseTrace', 'STYLES', 'error_figure', 'friction_figure', 'overview_figure']
+__all__ = ['CaseTrace', 'STYLES', 'error_figure', 'friction_figure', 'overview_figure',
+           'tuning_figure']
 
 STYLES = {
     'none': dict(color='black', linestyle='-', label='without compensation'),
@@ -142,4 +142,63 @@ def overview_figure(cases: Dict[str, CaseTrace], reversals_s: List[float], path:
     ax_e.set_ylabel('tracking error e [µm]')
     ax_e.set_xlabel('time t [s]')
     ax_e.legend(loc='best')
+    return _save(fig, path)
+
+
+def tuning_figure(results: Dict[int, object], path: Path, title: str = '',
+                  after_s: Optional[float] = None) -> Path:
+    """Fig. 7 / Fig. 9(c) of one tuning: e_c, the injected step's error g_s e_us(tau - tau_s)
+    and the predicted e_p = e_c + g_s e_us(tau - tau_s) of eq. (4), in the paper's frame (the
+    glitch negative; the '- to +' reversal mirrored), one panel per distinct result.
+
+    results: {direction: TuningResult}; directions tuned together (the same e_c) share a panel.
+    """
+    panels: List[tuple] = []
+    for direction in sorted(results):
+        r = results[direction]
+        same = [p for p in panels if p[1].tau_s == r.tau_s and p[1].g_s_a == r.g_s_a
+                and np.array_equal(p[1].e_c_mirrored_m, r.e_c_mirrored_m)]
+        if same:
+            same[0][0].append(direction)
+        else:
+            panels.append(([direction], r))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 4.2 * len(panels)), squeeze=False)
+    for ax, (directions, r) in zip(axes[:, 0], panels):
+        tau_ms = r.tau_grid_s * 1e3
+        end_s = after_s
+        if end_s is None:
+            lobe = r.lobe_end_s if np.isfinite(r.lobe_end_s) else 4.0 * r.tau_i_s
+            end_s = min(float(r.tau_grid_s[-1]), max(1.5 * lobe, 5.0 * r.tau_i_s))
+        sel = r.tau_grid_s <= end_s + 1e-12
+        ax.plot(tau_ms[sel], r.e_c_mirrored_m[sel] * 1e6, drawstyle='steps-post',
+                **dict(STYLES['conventional'], label='e_c: conventional compensation (measured)'))
+        model = 'eq. (9)' if r.step_model == 'continuous' else 'the sampled loop'
+        ax.plot(tau_ms[sel], r.step_error_m[sel] * 1e6, color='tab:green', linestyle='--',
+                drawstyle='steps-post', label=f'g_s e_us(τ - τ_s): {r.g_s_a:.4f} A at '
+                f'{r.tau_s * 1e3:.4g} ms, e_us of {model}')
+        ax.plot(tau_ms[sel], r.e_p_mirrored_m[sel] * 1e6, drawstyle='steps-post',
+                **dict(STYLES['proposed'], label='e_p = e_c + g_s e_us(τ - τ_s): predicted, eq. (4)'))
+        ax.axhline(0.0, color='0.6', linewidth=0.8)
+        ax.axhline(-r.e_q_m * 1e6, color='0.6', linewidth=0.8, linestyle=':')
+        ax.annotate('-e_q', (tau_ms[sel][-1], -r.e_q_m * 1e6), fontsize=8, color='0.4',
+                    ha='right', va='bottom')
+        top = ax.get_ylim()[1]
+        marks = (('τ_q', r.tau_q_s, ':', 'right'), ('τ_i', r.tau_i_s, '--', 'left'),
+                 ('τ_s', r.tau_s, '-', 'left'))
+        for name, value, style, side in marks:
+            ax.axvline(value * 1e3, color='0.45', linewidth=0.8, linestyle=style)
+            ax.annotate(f' {name} ', (value * 1e3, top), fontsize=8, color='0.3',
+                        ha=side, va='top')
+        if np.isfinite(r.lobe_end_s):
+            ax.axvspan(r.tau_i_s * 1e3, r.lobe_end_s * 1e3, color='tab:orange', alpha=0.08,
+                       label=f'inverse lobe: eq. (10) over τ_i..{r.lobe_end_s * 1e3:.4g} ms')
+        names = ' and '.join('+ to -' if d < 0 else '- to + (mirrored)' for d in sorted(directions))
+        ax.set_title(title or f'Tuned step, reversal {names} ({r.n_reversals} window(s) averaged)\n'
+                     f'τ_q = {r.tau_q_s * 1e3:.4g} ms, e_q = {r.e_q_m * 1e6:.4g} µm, '
+                     f'τ_i = {r.tau_i_s * 1e3:.4g} ms, τ_s = {r.tau_s * 1e3:.4g} ms, '
+                     f'g_s = {r.g_s_a:.4f} A ({r.eq10} form of eq. (10))', fontsize=10)
+        ax.set_ylabel('tracking error, paper frame [µm]')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='center right', fontsize=8)
+    axes[-1, 0].set_xlabel('time after the reversal of the reference τ [ms]')
     return _save(fig, path)

@@ -30,10 +30,19 @@ from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys.store import Typestore
 
-from .bag_types import (CLOCK_TYPE, CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, HEADER_TYPE,
-                        PLANT_DIAGNOSTICS_TYPE, STEP_INJECTION_SET_TYPE, TIME_TYPE,
-                        TRACKING_ERROR_TYPE, BagTypesError, first_fields, qg_typestore)
-
+from .bag_types import (
+    CLOCK_TYPE,
+    CURRENT_COMMAND_TYPE,
+    ENCODER_SAMPLE_TYPE,
+    HEADER_TYPE,
+    PLANT_DIAGNOSTICS_TYPE,
+    STEP_INJECTION_SET_TYPE,
+    TIME_TYPE,
+    TRACKING_ERROR_TYPE,
+    BagTypesError,
+    first_fields,
+    qg_typestore,
+)
 from .errors import RecordingError
 
 BAG_VERSION = 9

@@ -27,9 +27,8 @@ import numpy as np
 if TYPE_CHECKING:  # python-control is imported where its transfer functions are built
     import control
 
-from qg_controller.design import (PidDesign, discrete_feedback_tf, nominal_plant_tf,
-                                  sensitivity_times_plant_tf)
 from qg_common.scenario import NominalModel
+from qg_controller.design import PidDesign, discrete_feedback_tf, nominal_plant_tf, sensitivity_times_plant_tf
 
 from .errors import StepResponseError
 

@@ -21,10 +21,22 @@ at d = +1, so the paper's formulas hold unchanged for both directions. The g_s r
 paper's positive size in that frame; the controller applies -d g_s from tau_s on
 (qg_controller.step_injection), which is the right sign for both.
 
-Beyond the paper, an optional noise floor: an error at or below noise_floor_m [m] (e.g. the
-encoder resolution) counts as no inverse response, i.e. (10) asks e_p <= noise_floor_m. With
-the default 0 it is eq. (10) exactly; on a quantized trace the tail of e_c then dominates (10)
-where e_us has decayed, and the procedure usually needs the 'cutoff' relaxation.
+Eq. (10) is evaluated as the paper writes it, g_s = max e_c / (-e_us), with no offset on e_c,
+over one of EQ10_FORMS:
+
+* 'lobe' (default): over the inverse lobe of e_c, from tau_i to where the lobe returns below
+  the noise floor (the first sample after the lobe's peak with e_m < floor; with floor 0, where
+  e_c crosses zero again). After the lobe, e_c and e_us are both a few counts or less, and the
+  ratio of two such numbers says nothing about the inverse response;
+* 'window': the literal max over every tau >= tau_i of the window (up to the next reversal).
+
+Inside the range, samples below the noise floor noise_floor_m [m] are ignored (not shifted):
+an error below the floor is no inverse response. With rounding_m > 0 [m] (half an encoder
+count, for a trace whose positions lie on the encoder's grid) each term of (10) is taken at
+the lower edge e_m - rounding_m of the sample's rounding interval: the smallest g_s that the
+recorded samples cannot tell from a full suppression. Without it, the max of (10) picks the
+sample whose rounding happened to go up most, which on a 1 nm encoder moves g_s by 20-40 %
+(the tail of the lobe is a few counts where e_us is small).
 """
 
 from __future__ import annotations
@@ -35,19 +47,19 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
+from qg_common.scenario import NominalModel
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection
-from qg_common.scenario import NominalModel
-
-from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
 from .errors import TuningError
+from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
-__all__ = ['TuningError', 'RELAXATIONS', 'ReversalFeatures', 'reversal_features',
-           'predict_error', 'TuningResult', 'tune_direction', 'TraceWindows',
-           'split_reversals', 'tune_trace', 'FilledTrace', 'fill_short_gaps']
+__all__ = ['TuningError', 'RELAXATIONS', 'EQ10_FORMS', 'ReversalFeatures', 'reversal_features',
+           'lobe_end_index', 'predict_error', 'TuningResult', 'tune_direction', 'tune_mirrored',
+           'TraceWindows', 'split_reversals', 'tune_trace', 'FilledTrace', 'fill_short_gaps']
 
 RELAXATIONS = ('cutoff', 'inverse', 'glitch', 'none')
+EQ10_FORMS = ('lobe', 'window')
 
 # e_us(tau - tau_s) counts as zero (sample skipped in (10)) below this fraction of its peak.
 _E_US_ZERO_FRACTION = 1e-9
@@ -94,6 +106,19 @@ def reversal_features(tau_s_array: np.ndarray, e_mirrored: np.ndarray) -> Revers
     return ReversalFeatures(float(tau[k_q]), e_q, float(tau[k_i]))
 
 
+def lobe_end_index(e_mirrored: np.ndarray, k_i: int, noise_floor_m: float = 0.0) -> Optional[int]:
+    """The end (exclusive) of the inverse lobe that starts at k_i: the first sample after the
+    lobe's peak with e_m < noise_floor_m (e_m < 0 with floor 0), or None when the window
+    ends before the lobe returns below the floor."""
+    e_m = np.asarray(e_mirrored, dtype=float)
+    if k_i >= e_m.size:
+        return None
+    peak = k_i + int(np.argmax(e_m[k_i:]))
+    below = np.flatnonzero(e_m[peak:] < noise_floor_m) if noise_floor_m > 0.0 else \
+        np.flatnonzero(e_m[peak:] < 0.0)
+    return peak + int(below[0]) if below.size else None
+
+
 def predict_error(e_c: np.ndarray, e_us: np.ndarray, shift_samples: int, g_s: float) -> np.ndarray:
     """Eq. (4) on the sample grid: e_p[k] = e_c[k] + g_s e_us[k - shift] (0 for k < shift).
 
@@ -126,7 +151,9 @@ class TuningResult:
     e_p_min_m, e_p_max_m [m]: in the mirrored frame, where (5) reads -e_q <= e_p <= 0, the
     minimum of the predicted error over the window and its maximum over tau >= tau_i (the
     inverse response left). tau_grid_s, e_c_m, e_p_m: the window, with e_c and the prediction
-    e_p in the ORIGINAL sign (e = r - x). n_reversals: windows averaged into e_c.
+    e_p in the ORIGINAL sign (e = r - x). n_reversals: windows averaged into e_c. eq10: the
+    form of (10) used; lobe_end_s [s]: end of the inverse lobe (NaN: window form);
+    noise_floor_m, rounding_m [m]: as in the module docstring; e_us_m_per_a: e_us on the grid.
     """
 
     direction: int
@@ -144,6 +171,31 @@ class TuningResult:
     e_c_m: np.ndarray
     e_p_m: np.ndarray
     n_reversals: int
+    eq10: str = 'lobe'
+    lobe_end_s: float = float('nan')
+    noise_floor_m: float = 0.0
+    rounding_m: float = 0.0
+    step_model: str = 'continuous'
+    e_us_m_per_a: Optional[np.ndarray] = None
+
+    @property
+    def e_p_mirrored_m(self) -> np.ndarray:
+        """e_p in the paper's frame (glitch negative, inverse response positive)."""
+        return -self.direction * self.e_p_m
+
+    @property
+    def e_c_mirrored_m(self) -> np.ndarray:
+        """e_c in the paper's frame (glitch negative, inverse response positive)."""
+        return -self.direction * self.e_c_m
+
+    @property
+    def step_error_m(self) -> np.ndarray:
+        """g_s e_us(tau - tau_s) in the paper's frame [m] (eq. 4's second term)."""
+        if self.e_us_m_per_a is None:
+            return np.full(self.e_c_m.shape, np.nan)
+        shift = int(round(self.tau_s / (self.tau_grid_s[1] - self.tau_grid_s[0]))) \
+            if self.tau_grid_s.size > 1 else 0
+        return predict_error(np.zeros(self.e_c_m.size), self.e_us_m_per_a, shift, self.g_s_a)
 
     def step_injection(self) -> StepInjection:
         """(tau_s, g_s) as the controller's StepInjection."""
@@ -168,20 +220,26 @@ class _Candidates:
     shifts: np.ndarray      # (m,) k_s
     shifted: np.ndarray     # (m, n) e_us(tau - tau_s) [m/A]
     ratio: np.ndarray       # (m, n) terms of (10) [A]; -inf where skipped
-    valid: np.ndarray       # (m, n) samples used by (10): tau >= tau_i and e_us not ~0
+    valid: np.ndarray       # (m, n) samples used by (10)
     g10: np.ndarray         # (m,) eq. (10), clipped at 0; NaN when no sample is usable
 
 
-def _candidates(e_m: np.ndarray, e_us: np.ndarray, k_q: int, k_i: int,
-                noise_floor_m: float) -> _Candidates:
+def _candidates(e_m: np.ndarray, e_us: np.ndarray, k_q: int, k_i: int, stop: int,
+                noise_floor_m: float, rounding_m: float) -> _Candidates:
+    """Terms of (10) over k_i <= k < stop, samples below the floor ignored, each at the lower
+    edge e_m - rounding_m of its rounding interval."""
     n = e_m.size
     shifts = np.arange(k_q, k_i + 1)
     lag = np.arange(n)[None, :] - shifts[:, None]
     shifted = np.where(lag >= 0, e_us[np.clip(lag, 0, None)], 0.0)
     peak = float(np.max(np.abs(e_us[:n]))) if n else 0.0
-    valid = (-shifted > _E_US_ZERO_FRACTION * peak) & (np.arange(n)[None, :] >= k_i)
+    index = np.arange(n)[None, :]
+    in_range = (index >= k_i) & (index < stop)
+    if noise_floor_m > 0.0:
+        in_range = in_range & (e_m >= noise_floor_m)[None, :]
+    valid = (-shifted > _E_US_ZERO_FRACTION * peak) & in_range
     with np.errstate(divide='ignore', invalid='ignore'):
-        ratio = np.where(valid, (e_m - noise_floor_m)[None, :] / np.where(valid, -shifted, 1.0),
+        ratio = np.where(valid, (e_m - rounding_m)[None, :] / np.where(valid, -shifted, 1.0),
                          -np.inf)
     raw = ratio.max(axis=1)
     # No inverse response above the floor: nothing to cancel, g_s = 0.
@@ -203,19 +261,20 @@ def _g_bounds(e_m: np.ndarray, shifted: np.ndarray,
 
 
 def _inverse_left(e_m: np.ndarray, c: _Candidates, g: np.ndarray,
-                  noise_floor_m: float) -> np.ndarray:
-    """Per timing, the largest e_p - floor over the samples (10) uses, at the sizes g (>= 0)."""
-    e_p = e_m[None, :] + g[:, None] * c.shifted - noise_floor_m
+                  rounding_m: float) -> np.ndarray:
+    """Per timing, the largest e_p (lower edge) over the samples (10) uses, at the sizes g."""
+    e_p = e_m[None, :] - rounding_m + g[:, None] * c.shifted
     return np.where(c.valid, e_p, -np.inf).max(axis=1)
 
 
-def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, relaxation: str,
-           glitch_tolerance: float, noise_floor_m: float,
+def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, stop: int,
+           relaxation: str, glitch_tolerance: float, noise_floor_m: float, rounding_m: float,
            sample_period_s: float) -> Tuple[int, float, bool, str]:
     """(k_s, g_s, relaxed, relaxation label) for a mirrored window."""
-    c = _candidates(e_m, e_us, k_q, k_i, noise_floor_m)
+    c = _candidates(e_m, e_us, k_q, k_i, stop, noise_floor_m, rounding_m)
     if not np.any(np.isfinite(c.g10)):
-        raise TuningError('no sample after tau_i where e_us is nonzero: window too short')
+        # No sample of the lobe above the floor: no inverse response to cancel.
+        return k_q, 0.0, False, 'none (no inverse response above the noise floor)'
     tol = _ROUNDING_FRACTION * e_q
     lo, hi = _g_bounds(e_m, c.shifted, e_q + tol)
     usable = np.isfinite(c.g10)
@@ -227,7 +286,7 @@ def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, re
         return int(c.shifts[j]), float(c.g10[j]), False, 'none'
 
     if relaxation == 'none':
-        window = f'[{k_q * sample_period_s:.3f}, {k_i * sample_period_s:.3f}] s'
+        window = f'[{k_q * sample_period_s:.4g}, {k_i * sample_period_s:.4g}] s'
         raise TuningError(f'no tau_s in {window} meets (11) with g_s of (10); '
                           'choose a relaxation')
 
@@ -242,7 +301,7 @@ def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, re
         cut = int(cuts[-1])
         j = int(np.flatnonzero(ok[:, cut])[0])
         return (int(c.shifts[j]), float(g_cut[j, cut]), True,
-                f'cutoff {cut * sample_period_s:.3f} s')
+                f'cutoff {cut * sample_period_s:.4g} s')
 
     # 'inverse' / 'glitch': minimise the inverse response left subject to the glitch bound.
     # Over the samples (10) uses, e_p falls as g grows (e_us < 0 there), so for each timing the
@@ -251,15 +310,15 @@ def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, re
     bound = e_q if relaxation == 'inverse' else (1.0 + glitch_tolerance) * e_q
     _, hi_b = _g_bounds(e_m, c.shifted, bound + tol)   # lo <= 0 <= g: only hi can bind
     g_cap = np.where(usable, np.minimum(np.nan_to_num(c.g10), hi_b), 0.0)
-    level = np.where(usable, np.maximum(_inverse_left(e_m, c, g_cap, noise_floor_m), 0.0), np.inf)
+    level = np.where(usable, np.maximum(_inverse_left(e_m, c, g_cap, rounding_m), 0.0), np.inf)
     with np.errstate(divide='ignore', invalid='ignore'):
-        needed = np.where(c.valid, (e_m[None, :] - noise_floor_m - level[:, None] - tol)
+        needed = np.where(c.valid, (e_m[None, :] - rounding_m - level[:, None] - tol)
                           / np.where(c.valid, -c.shifted, 1.0), -np.inf)
     g = np.clip(needed.max(axis=1), 0.0, g_cap)
     j = int(np.flatnonzero(level <= level.min() + tol)[0])
     k_s, g_s = int(c.shifts[j]), float(g[j])
     e_p = predict_error(e_m, e_us, k_s, g_s)
-    inverse_nm = max(float(e_p[k_i:].max()), 0.0) * 1e9
+    inverse_nm = max(float(e_p[k_i:stop].max()), 0.0) * 1e9
     if relaxation == 'inverse':
         return k_s, g_s, True, f'inverse {inverse_nm:.3g} nm'
     growth = (-float(e_p.min()) / e_q - 1.0) * 100.0
@@ -270,15 +329,19 @@ def _solve(e_m: np.ndarray, e_us: np.ndarray, k_q: int, e_q: float, k_i: int, re
 
 
 def _check_options(step_model: str, relaxation: str, glitch_tolerance: float,
-                   noise_floor_m: float) -> None:
+                   noise_floor_m: float, eq10: str = 'lobe', rounding_m: float = 0.0) -> None:
     if step_model not in STEP_MODELS:
         raise TuningError(f'step_model must be one of {", ".join(STEP_MODELS)}, got {step_model!r}')
     if relaxation not in RELAXATIONS:
         raise TuningError(f'relaxation must be one of {", ".join(RELAXATIONS)}, got {relaxation!r}')
+    if eq10 not in EQ10_FORMS:
+        raise TuningError(f'eq10 must be one of {", ".join(EQ10_FORMS)}, got {eq10!r}')
     if not (math.isfinite(glitch_tolerance) and glitch_tolerance >= 0.0):
         raise TuningError(f'glitch_tolerance must be finite and >= 0, got {glitch_tolerance!r}')
     if not (math.isfinite(noise_floor_m) and noise_floor_m >= 0.0):
         raise TuningError(f'noise_floor_m must be finite and >= 0, got {noise_floor_m!r}')
+    if not (math.isfinite(rounding_m) and rounding_m >= 0.0):
+        raise TuningError(f'rounding_m must be finite and >= 0, got {rounding_m!r}')
 
 
 def _unit_step(design: PidDesign, nominal_model: NominalModel, sample_period_s: float,
@@ -289,29 +352,65 @@ def _unit_step(design: PidDesign, nominal_model: NominalModel, sample_period_s: 
         raise TuningError(str(exc)) from None
 
 
-def _method(step_model: str, noise_floor_m: float) -> str:
+def _method(step_model: str, eq10: str, noise_floor_m: float, rounding_m: float) -> str:
     model = 'eq. (9)' if step_model == 'continuous' else 'ZOH plant + Tustin PID'
-    floor = f', noise floor {noise_floor_m * 1e9:g} nm' if noise_floor_m > 0.0 else ''
-    return f'Fig. 8, eqs. (10)-(12); e_us {step_model} ({model}){floor}'
+    form = 'over the inverse lobe' if eq10 == 'lobe' else 'over the whole window'
+    extra = ''
+    if noise_floor_m > 0.0:
+        extra += f', samples below {noise_floor_m * 1e9:g} nm ignored'
+    if rounding_m > 0.0:
+        extra += f', rounding +-{rounding_m * 1e9:g} nm'
+    return f'Fig. 8, eqs. (10)-(12), (10) {form}; e_us {step_model} ({model}){extra}'
 
 
-def _tune_window(tau: np.ndarray, e_c: np.ndarray, direction: int, e_us: np.ndarray,
-                 sample_period_s: float, step_model: str, relaxation: str,
-                 glitch_tolerance: float, noise_floor_m: float, n_reversals: int) -> TuningResult:
-    e_m = -direction * e_c
+def tune_mirrored(e_m: np.ndarray, e_us: np.ndarray, direction: int, sample_period_s: float, *,
+                  step_model: str = 'continuous', relaxation: str = 'cutoff',
+                  glitch_tolerance: float = 0.05, noise_floor_m: float = 0.0,
+                  rounding_m: float = 0.0, eq10: str = 'lobe',
+                  n_reversals: int = 1, require_lobe_end: bool = False) -> TuningResult:
+    """Fig. 8 on one mirrored window e_m = -direction e_c [m] (tau = k Ts from the reversal),
+    with e_us [m/A] on the same grid (at least as long). The result's arrays are in the
+    original sign of ``direction``. Raises TuningError (no glitch, no zero-cross, no solution;
+    with require_lobe_end, a lobe that has not returned below the floor by the window's end).
+    The lobe's end is reported as NaN when it runs to the window's end."""
+    e_m = np.asarray(e_m, dtype=float)
+    n = e_m.size
     k_q, e_q, k_i = _feature_indices(e_m)
-    k_s, g_s, relaxed, label = _solve(e_m, e_us, k_q, e_q, k_i, relaxation, glitch_tolerance,
-                                      noise_floor_m, sample_period_s)
+    lobe_end = lobe_end_index(e_m, k_i, noise_floor_m)
+    if eq10 == 'lobe' and lobe_end is None and require_lobe_end:
+        raise TuningError(f'the inverse lobe after tau_i = {k_i * sample_period_s:.4g} s has '
+                          f'not returned below the noise floor {noise_floor_m * 1e9:g} nm by '
+                          f'the end of the window ({n * sample_period_s:.4g} s)')
+    # A lobe that never returns below the floor (a noiseless tail) runs to the window's end.
+    stop = lobe_end if (eq10 == 'lobe' and lobe_end is not None) else n
+    k_s, g_s, relaxed, label = _solve(e_m, e_us, k_q, e_q, k_i, stop, relaxation,
+                                      glitch_tolerance, noise_floor_m, rounding_m,
+                                      sample_period_s)
     e_p_m = predict_error(e_m, e_us, k_s, g_s)
-    arrays = [tau.copy(), e_c.copy(), -direction * e_p_m]
+    tau = np.arange(n) * sample_period_s
+    arrays = [tau, (-direction * e_m).copy(), -direction * e_p_m, np.array(e_us[:n], dtype=float)]
     for array in arrays:
         array.setflags(write=False)
     return TuningResult(
         direction=direction, tau_q_s=float(tau[k_q]), e_q_m=e_q, tau_i_s=float(tau[k_i]),
         tau_s=k_s * sample_period_s, g_s_a=g_s, relaxed=relaxed, relaxation=label,
-        method=_method(step_model, noise_floor_m), e_p_min_m=float(e_p_m.min()),
-        e_p_max_m=float(e_p_m[k_i:].max()), tau_grid_s=arrays[0], e_c_m=arrays[1],
-        e_p_m=arrays[2], n_reversals=n_reversals)
+        method=_method(step_model, eq10, noise_floor_m, rounding_m),
+        e_p_min_m=float(e_p_m.min()),
+        e_p_max_m=float(e_p_m[k_i:stop].max()) if stop > k_i else float(e_p_m[k_i:].max()),
+        tau_grid_s=arrays[0], e_c_m=arrays[1], e_p_m=arrays[2], n_reversals=n_reversals,
+        eq10=eq10, lobe_end_s=float('nan') if lobe_end is None else lobe_end * sample_period_s,
+        noise_floor_m=noise_floor_m, rounding_m=rounding_m, step_model=step_model,
+        e_us_m_per_a=arrays[3])
+
+
+def _tune_window(tau: np.ndarray, e_c: np.ndarray, direction: int, e_us: np.ndarray,
+                 sample_period_s: float, step_model: str, relaxation: str,
+                 glitch_tolerance: float, noise_floor_m: float, n_reversals: int,
+                 eq10: str = 'lobe', rounding_m: float = 0.0) -> TuningResult:
+    return tune_mirrored(-direction * np.asarray(e_c, dtype=float), e_us, direction,
+                         sample_period_s, step_model=step_model, relaxation=relaxation,
+                         glitch_tolerance=glitch_tolerance, noise_floor_m=noise_floor_m,
+                         rounding_m=rounding_m, eq10=eq10, n_reversals=n_reversals)
 
 
 def _check_direction(direction: int) -> int:
@@ -324,7 +423,8 @@ def tune_direction(tau: np.ndarray, e_c: np.ndarray, direction: int, design: Pid
                    nominal_model: NominalModel, sample_period_s: float,
                    step_model: str = 'continuous', relaxation: str = 'cutoff', *,
                    glitch_tolerance: float = 0.05, noise_floor_m: float = 0.0,
-                   n_reversals: int = 1) -> TuningResult:
+                   n_reversals: int = 1, eq10: str = 'lobe',
+                   rounding_m: float = 0.0) -> TuningResult:
     """Tune (tau_s, g_s) for one reversal window by Fig. 8, relaxing (5) when needed.
 
     tau [s]: time since the reversal, on the grid k Ts from 0 (one window, up to the next
@@ -339,11 +439,12 @@ def tune_direction(tau: np.ndarray, e_c: np.ndarray, direction: int, design: Pid
     * 'glitch': the same subject to min e_p >= -(1 + glitch_tolerance) e_q;
     * 'none': raise TuningError.
 
-    noise_floor_m [m] >= 0: an error at or below it counts as no inverse response (module
-    docstring). n_reversals: how many windows were averaged into e_c (reported only).
+    eq10: 'lobe' or 'window' (module docstring); noise_floor_m [m] >= 0: samples below it are
+    ignored by (10) and end the lobe; rounding_m [m] >= 0: half an encoder count when the
+    positions are quantized. n_reversals: how many windows were averaged into e_c (reported).
     """
     direction = _check_direction(direction)
-    _check_options(step_model, relaxation, glitch_tolerance, noise_floor_m)
+    _check_options(step_model, relaxation, glitch_tolerance, noise_floor_m, eq10, rounding_m)
     tau = np.asarray(tau, dtype=float).reshape(-1)
     e_c = np.asarray(e_c, dtype=float).reshape(-1)
     if tau.size != e_c.size:
@@ -357,7 +458,7 @@ def tune_direction(tau: np.ndarray, e_c: np.ndarray, direction: int, design: Pid
         raise TuningError('tau must be the grid k Ts from the reversal (k = 0, 1, ...)')
     e_us = _unit_step(design, nominal_model, sample_period_s, max(tau.size, 1), step_model)
     return _tune_window(grid, e_c, direction, e_us, sample_period_s, step_model, relaxation,
-                        glitch_tolerance, noise_floor_m, n_reversals)
+                        glitch_tolerance, noise_floor_m, n_reversals, eq10, rounding_m)
 
 
 # -- whole traces ----------------------------------------------------------------------------
@@ -454,7 +555,8 @@ def tune_trace(tau: np.ndarray, e: np.ndarray, direction: np.ndarray, design: Pi
                t: Optional[np.ndarray] = None, is_start: Optional[np.ndarray] = None,
                window_s: Optional[float] = None, step_model: str = 'continuous',
                relaxation: str = 'cutoff', glitch_tolerance: float = 0.05,
-               noise_floor_m: float = 0.0) -> Dict[int, TuningResult]:
+               noise_floor_m: float = 0.0, eq10: str = 'lobe',
+               rounding_m: float = 0.0) -> Dict[int, TuningResult]:
     """Tune each reversal direction once from a whole recorded trace of the conventional mode.
 
     tau [s], e [m] (original sign, e = r - x) and direction (+1 / -1 / 0) per sample, as on
@@ -462,8 +564,11 @@ def tune_trace(tau: np.ndarray, e: np.ndarray, direction: np.ndarray, design: Pi
     of each direction are aligned on the Ts grid and averaged into one e_c, then tuned by
     tune_direction (other options as there). Returns {direction: TuningResult} for the
     directions that have a complete window; raises TuningError when none has.
+
+    This is the bookkeeping-based entry (the controller's tau and direction per sample); a
+    recording of any axis is tuned from its reference by qg_tuner.tune_recording.
     """
-    _check_options(step_model, relaxation, glitch_tolerance, noise_floor_m)
+    _check_options(step_model, relaxation, glitch_tolerance, noise_floor_m, eq10, rounding_m)
     e = np.asarray(e, dtype=float).reshape(-1)
     tau = np.asarray(tau, dtype=float).reshape(-1)
     if e.size != tau.size:
@@ -487,7 +592,8 @@ def tune_trace(tau: np.ndarray, e: np.ndarray, direction: np.ndarray, design: Pi
         try:
             results[d] = _tune_window(grid, stacked[rows].mean(axis=0), d, e_us,
                                       sample_period_s, step_model, relaxation,
-                                      glitch_tolerance, noise_floor_m, int(rows.sum()))
+                                      glitch_tolerance, noise_floor_m, int(rows.sum()),
+                                      eq10, rounding_m)
         except TuningError as exc:
             raise TuningError(f'direction {d:+d}: {exc}') from None
     return results

@@ -1,0 +1,320 @@
+"""A drive's CSV trace as an AxisTrace (no rclpy).
+
+Drive tools (servo-drive scopes and traces, CNC oscilloscopes, a logger's export) write one
+row per sample with columns such as time, position setpoint (the reference), actual position
+and following error, often with a header row, units in the header ("Position [mm]"), a few
+lines of preamble before it, ';' or tab separators and sometimes a decimal comma. This reader
+takes all of these:
+
+* the separator is sniffed (',' ';' tab or spaces) unless ``delimiter`` is given; with ';' or
+  tab a decimal comma ("1,25") is read as a decimal point unless ``decimal`` says otherwise;
+* preamble lines (text, comments starting with '#') before the first row of numbers are
+  skipped; the last of them with as many cells as the data is the header row;
+* columns are found by name in the header (case-insensitive, units in [..] or (..) ignored:
+  time / t / timestamp; reference / r / setpoint / command / target; position / x / actual /
+  feedback; error / e / following error / tracking error), or given as a header name or a
+  0-based index (``time_column`` ...), which a file without a header needs;
+* units in the header ("[mm]", "(um)", "[ms]", "[counts]" is not a unit) set the scale unless a
+  scale is given; otherwise metres and seconds.
+
+Sign convention: e = r - x. A trace with both the position and the error keeps the error as
+recorded (error_sign -1 for a drive whose following error is x - r) and reports how it compares
+with r - x. Every problem is a one-line TraceError naming the file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .errors import TraceError
+from .trace import AxisTrace
+
+__all__ = ['CsvColumns', 'read_csv_trace', 'looks_like_csv', 'UNIT_SCALES', 'parse_scale']
+
+UNIT_SCALES = {
+    'm': 1.0, 'mm': 1e-3, 'um': 1e-6, 'µm': 1e-6, 'μm': 1e-6, 'nm': 1e-9, 'pm': 1e-12,
+    'in': 0.0254, 'inch': 0.0254,
+    's': 1.0, 'sec': 1.0, 'ms': 1e-3, 'us': 1e-6, 'µs': 1e-6, 'μs': 1e-6, 'ns': 1e-9,
+}
+_TIME_UNITS = {'s', 'sec', 'ms', 'us', 'µs', 'μs', 'ns'}
+_SYNONYMS = {
+    'time': ('time', 't', 'timestamp', 'time_s', 'zeit', 'sample_time'),
+    'reference': ('reference', 'r', 'ref', 'reference_m', 'setpoint', 'set_point',
+                  'position_setpoint', 'setpoint_position', 'position_reference', 'command',
+                  'position_command', 'commanded_position', 'target', 'target_position',
+                  'demand', 'sollwert', 'nominal_position'),
+    'position': ('position', 'x', 'position_m', 'actual', 'actual_position', 'position_actual',
+                 'feedback', 'position_feedback', 'measured', 'measured_position', 'encoder',
+                 'istwert', 'pos'),
+    'error': ('error', 'e', 'error_m', 'following_error', 'tracking_error', 'position_error',
+              'lag', 'contouring_error', 'schleppfehler', 'deviation'),
+}
+_UNIT_IN_NAME = re.compile(r'^(.*?)[\s_]*[\[(]\s*([^\])]*?)\s*[\])]\s*$')
+
+
+def parse_scale(text: Union[str, float, None], what: str = 'scale') -> Optional[float]:
+    """A scale option: a number (metres or seconds per unit) or a unit name ('mm', 'ms')."""
+    if text is None:
+        return None
+    if isinstance(text, (int, float)):
+        value = float(text)
+    else:
+        key = str(text).strip()
+        if key.lower() in UNIT_SCALES or key in UNIT_SCALES:
+            return UNIT_SCALES.get(key, UNIT_SCALES.get(key.lower()))
+        try:
+            value = float(key)
+        except ValueError:
+            raise TraceError(f'{what} "{text}" is neither a number nor a unit '
+                             f'({", ".join(sorted(UNIT_SCALES))})') from None
+    if not (np.isfinite(value) and value > 0.0):
+        raise TraceError(f'{what} must be a finite number > 0, got {text!r}')
+    return value
+
+
+@dataclass(frozen=True)
+class CsvColumns:
+    """Which columns to read (header name or 0-based index; None: found by name) and how.
+
+    Scales: metres (seconds for time) per unit of the column; None: from the header's unit,
+    else 1. error_sign: -1 when the file's error is x - r.
+    """
+
+    time: Optional[str] = None
+    reference: Optional[str] = None
+    position: Optional[str] = None
+    error: Optional[str] = None
+    delimiter: Optional[str] = None
+    decimal: Optional[str] = None
+    skip_rows: int = 0
+    time_scale: Optional[float] = None
+    reference_scale: Optional[float] = None
+    position_scale: Optional[float] = None
+    error_scale: Optional[float] = None
+    error_sign: float = 1.0
+
+
+def looks_like_csv(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in ('.csv', '.tsv', '.txt', '.dat')
+
+
+def _split_unit(name: str) -> Tuple[str, Optional[str]]:
+    match = _UNIT_IN_NAME.match(name.strip())
+    if match:
+        return match.group(1).strip(), match.group(2).strip()
+    return name.strip(), None
+
+
+def _normal(name: str) -> str:
+    base, _ = _split_unit(name)
+    return re.sub(r'[\s\-.]+', '_', base.strip().lower()).strip('_')
+
+
+def _sniff_delimiter(lines: Sequence[str]) -> str:
+    sample = [line for line in lines if line.strip() and not line.lstrip().startswith('#')][-20:]
+    for candidate in (';', '\t', ','):
+        counts = {line.count(candidate) for line in sample}
+        if len(counts) == 1 and counts.pop() > 0:
+            return candidate
+    return ' '
+
+
+def _number(cell: str, decimal: str) -> float:
+    text = cell.strip().strip('"')
+    if decimal == ',':
+        text = text.replace('.', '').replace(',', '.') if text.count(',') == 1 and \
+            text.count('.') >= 1 else text.replace(',', '.')
+    return float(text)
+
+
+def _rows(text: str, delimiter: str) -> List[List[str]]:
+    if delimiter == ' ':
+        return [line.split() for line in text.splitlines()]
+    return list(csv.reader(io.StringIO(text), delimiter=delimiter))
+
+
+def _is_numeric_row(row: List[str], decimal: str) -> bool:
+    cells = [c for c in row if c.strip()]
+    if not cells:
+        return False
+    try:
+        for cell in cells:
+            _number(cell, decimal)
+    except ValueError:
+        return False
+    return True
+
+
+def _pick(header: Optional[List[str]], given: Optional[str], role: str, n_columns: int,
+          where: str) -> Optional[int]:
+    """Column index of a role: the given name or index, else a synonym in the header."""
+    if given is not None:
+        text = str(given).strip()
+        if text.lstrip('-').isdigit():
+            index = int(text)
+            if not 0 <= index < n_columns:
+                raise TraceError(f'{where}: column {index} for the {role} does not exist '
+                                 f'({n_columns} columns)')
+            return index
+        if header is None:
+            raise TraceError(f'{where}: no header row, so the {role} column must be a 0-based '
+                             f'index, not "{text}"')
+        names = [_normal(h) for h in header]
+        wanted = _normal(text)
+        exact = [i for i, h in enumerate(header) if h.strip() == text]
+        if exact:
+            return exact[0]
+        if wanted in names:
+            return names.index(wanted)
+        raise TraceError(f'{where}: no column "{text}" for the {role} (columns: '
+                         f'{", ".join(h.strip() for h in header)})')
+    if header is None:
+        return None
+    names = [_normal(h) for h in header]
+    for synonym in _SYNONYMS[role]:
+        if synonym in names:
+            return names.index(synonym)
+    return None
+
+
+def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None) -> AxisTrace:
+    """The samples of a CSV trace as an AxisTrace (module docstring). Raises TraceError."""
+    path = Path(path)
+    columns = columns or CsvColumns()
+    where = str(path)
+    try:
+        raw = path.read_bytes()
+    except PermissionError:
+        raise TraceError(f'{where}: cannot read it (permission denied)') from None
+    except OSError as exc:
+        raise TraceError(f'{where}: cannot read it ({" ".join(str(exc).split())})') from None
+    for encoding in ('utf-8-sig', 'latin-1'):
+        try:
+            text = raw.decode(encoding)
+            break
+        except UnicodeDecodeError:
+            continue
+    if '\x00' in text[:4096]:
+        raise TraceError(f'{where}: not a text (CSV) file')
+    lines = text.splitlines()[columns.skip_rows:]
+    if not any(line.strip() for line in lines):
+        raise TraceError(f'{where}: empty CSV file')
+    delimiter = columns.delimiter
+    if delimiter is not None:
+        delimiter = {'tab': '\t', '\\t': '\t', 'space': ' ', 'semicolon': ';',
+                     'comma': ','}.get(delimiter, delimiter)
+    else:
+        delimiter = _sniff_delimiter(lines)
+    decimal = columns.decimal or (',' if delimiter in (';', '\t', ' ') and
+                                  re.search(r'\d,\d', text) and not re.search(r'\d\.\d', text)
+                                  else '.')
+    rows = _rows('\n'.join(lines), delimiter)
+    # The first numeric row starts the data; the row before it with enough cells is the header.
+    first_data = next((i for i, row in enumerate(rows) if _is_numeric_row(row, decimal)), None)
+    if first_data is None:
+        raise TraceError(f'{where}: no row of numbers (separator {delimiter!r}, decimal '
+                         f'{decimal!r}; see --csv-delimiter, --csv-decimal)')
+    data_rows = [row for row in rows[first_data:] if any(c.strip() for c in row)]
+    n_columns = len(data_rows[0])
+    header = None
+    for row in reversed(rows[:first_data]):
+        if len([c for c in row if c.strip()]) >= min(n_columns, 2) and \
+                not (row and row[0].lstrip().startswith('#') and len(row) < n_columns):
+            header = [c.strip().lstrip('#').strip() for c in row]
+            if len(header) < n_columns:
+                header += [''] * (n_columns - len(header))
+            break
+    try:
+        table = np.array([[_number(c, decimal) if c.strip() else np.nan for c in row[:n_columns]]
+                          + [np.nan] * (n_columns - len(row)) for row in data_rows], dtype=float)
+    except ValueError as exc:
+        bad = next(i for i, row in enumerate(data_rows) if not _is_numeric_row(row, decimal))
+        raise TraceError(f'{where}: row {first_data + bad + 1 + columns.skip_rows} is not numbers '
+                         f'({" ".join(str(exc).split())})') from None
+    no_time = columns.time is not None and str(columns.time).strip().lower() == 'none'
+    picks: Dict[str, Optional[int]] = {
+        role: None if (role == 'time' and no_time) else
+        _pick(header, getattr(columns, role), role, n_columns, where)
+        for role in ('time', 'reference', 'position', 'error')}
+    notes: List[str] = []
+    if picks['reference'] is None:
+        raise TraceError(f'{where}: no reference column (columns: '
+                         f'{", ".join(h for h in header) if header else "no header"}): '
+                         'give --csv-reference-column')
+    if picks['error'] is None and picks['position'] is None:
+        raise TraceError(f'{where}: neither an error nor a position column: give '
+                         '--csv-error-column or --csv-position-column')
+    if picks['time'] is None and not no_time:
+        raise TraceError(f'{where}: no time column: give --csv-time-column (or --csv-time-column '
+                         'none with --sample-period-s)')
+
+    def scale(role: str, given: Optional[float]) -> float:
+        if given is not None:
+            return given
+        if header is None or picks[role] is None:
+            return 1.0
+        _, unit = _split_unit(header[picks[role]])
+        if unit is None:
+            return 1.0
+        key = unit.strip()
+        value = UNIT_SCALES.get(key, UNIT_SCALES.get(key.lower()))
+        if value is None:
+            notes.append(f'column "{header[picks[role]]}": unit "{unit}" not known, taken as '
+                         f'{"seconds" if role == "time" else "metres"} (give a scale option)')
+            return 1.0
+        if (role == 'time') != (key.lower() in _TIME_UNITS):
+            raise TraceError(f'{where}: column "{header[picks[role]]}" for the {role} has the '
+                             f'unit "{unit}"')
+        return value
+
+    def column(role: str) -> Optional[np.ndarray]:
+        index = picks[role]
+        return None if index is None else table[:, index]
+
+    t = (np.arange(table.shape[0], dtype=float) if no_time
+         else column('time') * scale('time', columns.time_scale))
+    reference = column('reference') * scale('reference', columns.reference_scale)
+    position = column('position')
+    if position is not None:
+        position = position * scale('position', columns.position_scale)
+    error = column('error')
+    if error is not None:
+        error = error * scale('error', columns.error_scale) * columns.error_sign
+    used = [i for i in picks.values() if i is not None]
+    bad = np.zeros(table.shape[0], dtype=bool)
+    for i in used:
+        bad |= ~np.isfinite(table[:, i])
+    if bad.any():
+        first = int(np.argmax(bad))
+        raise TraceError(f'{where}: {int(bad.sum())} row(s) with an empty or non-finite cell in '
+                         f'the columns read (first: data row {first + 1})')
+    if error is None:
+        error = reference - position
+        notes.append('error formed as e = r - x from the reference and the position columns')
+    elif position is not None:
+        formed = reference - position
+        scale_e = max(float(np.max(np.abs(error))), 1e-300)
+        if np.max(np.abs(error - formed)) > 1e-3 * scale_e:
+            if np.max(np.abs(error + formed)) <= 1e-3 * scale_e:
+                notes.append('warning: the error column is x - r, not r - x: give --error-sign -1')
+            else:
+                notes.append('warning: the error column differs from reference - position by up '
+                             f'to {np.max(np.abs(error - formed)) * 1e9:.3g} nm (the error column '
+                             'is used)')
+    named = ', '.join(f'{role} = "{header[i]}"' if header else f'{role} = column {i}'
+                      for role, i in picks.items() if i is not None)
+    notes.insert(0, f'CSV columns: {named}')
+    t0 = float(t[0]) if t.size else 0.0
+    return AxisTrace(t_s=t - t0, reference_m=reference, error_m=error, position_m=position,
+                     time_origin_s=t0,
+                     time_source=('row number' if no_time else
+                                  f'csv column "{header[picks["time"]]}"' if header
+                                  else f'csv column {picks["time"]}'), source=where, topic='',
+                     notes=tuple(notes))

@@ -1,0 +1,553 @@
+"""Tune (tau_s, g_s) from any recording of an axis (no rclpy): the tuner's whole procedure.
+
+    trace (AxisTrace: t, r, e, maybe x and the controller's bookkeeping)
+      -> samples on a grid (trace.on_grid: the sample period from the times, short gaps filled)
+      -> reversals of the reference (reversals.find_reversals), cross-checked against the
+         controller's bookkeeping when the trace has it (a difference is a warning line)
+      -> one window per reversal, up to the next one, mirrored e_m = -d e (design.md)
+      -> windows averaged where the data say they agree: all of them (both directions) when
+         they agree within the noise, else per direction
+      -> Fig. 8 with eq. (10) (tuning.tune_mirrored), e_us of the loop at the data's period
+      -> what averaging, encoder rounding and the other form of (10) do to g_s (reported).
+
+The closed loop of eq. (9) comes from a LoopModel: the scenario's nominal model, bandwidth
+and sample period, each overridable (the CLI's --inertia, --bandwidth-hz, ...). A recording
+sampled at another period than the scenario's is tuned with the PID designed at the data's
+period (the loop that made the recording runs at it); a loop period given explicitly that
+differs from the data's is refused with both periods named.
+
+Defaults on a trace whose positions lie on the encoder's grid (quantized): noise floor one
+count (or three times the noise estimated from the trace, if larger), rounding +-half a count
+(tuning module docstring). On an unquantized trace: floor three times the estimated noise
+(0 on a noiseless simulation) and no rounding interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from qg_common.scenario import NominalModel, Scenario
+from qg_controller.design import DesignError, PidDesign, _solve_diophantine, design_pid
+
+from .errors import TraceError, TuningError
+from .reversals import ReversalScan, cross_check, find_reversals
+from .step_response import STEP_MODELS, StepResponseError, unit_step_error
+from .trace import AxisTrace, GridTrace, describe_period, is_close_period, on_grid
+from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult, _feature_indices, lobe_end_index, tune_mirrored
+
+__all__ = ['TraceError', 'LoopModel', 'loop_from_scenario', 'TuneOptions', 'WindowInfo', 'TuningReport',
+           'tune_recording', 'POOLING']
+
+POOLING = ('auto', 'per-direction', 'all')
+_QUANTIZED_FRACTION = 0.99     # this share of positions on the grid: the trace is quantized
+_ON_GRID_COUNTS = 1e-3         # a position within this many counts of the grid is on it
+_ROUNDING_NOISE_COUNTS = 0.317  # what _noise_estimate gives for rounding alone [counts]
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The closed loop eq. (9) needs: P_n (R, K_T, J_n, D_n), the quadruple pole at
+    -2 pi bandwidth_hz, the controller's sample period, and the encoder resolution.
+    overrides: which values differ from the scenario (for the report)."""
+
+    nominal_model: NominalModel
+    bandwidth_hz: float
+    sample_period_s: float
+    encoder_resolution_m: float
+    scenario_name: str = ''
+    overrides: Tuple[str, ...] = ()
+
+    def design(self, sample_period_s: Optional[float] = None,
+               discrete: bool = True) -> PidDesign:
+        """The controller's pole-placement PID (qg_controller.design). discrete=False skips
+        the Tustin part (scipy.signal costs the tuner's start-up about 1-2 s), which eq. (9)
+        does not use: the continuous gains come from the same Diophantine solution."""
+        period = sample_period_s or self.sample_period_s
+        wc = 2.0 * math.pi * self.bandwidth_hz
+        try:
+            if discrete:
+                return design_pid(self.nominal_model, wc, period)
+            a1, b0, b1, b2 = _solve_diophantine(self.nominal_model, wc)
+        except DesignError as exc:
+            raise TuningError(f'the closed loop of eq. (9): {exc}') from None
+        if a1 <= 0.0:
+            raise TuningError(f'the closed loop of eq. (9): pole placement gives a1={a1:.6g} <= 0 '
+                              '(bandwidth too low for D/J)')
+        ki = b0 / a1
+        kp = (b1 - ki) / a1
+        return PidDesign(kp=kp, ki=ki, kd=(b2 - kp) / a1, T_f_s=1.0 / a1, a1=a1, b0=b0, b1=b1,
+                         b2=b2, wc_rad_s=wc, sample_period_s=period, discrete_num=(),
+                         discrete_den=())
+
+    def describe(self) -> str:
+        m = self.nominal_model
+        text = (f'R = {m.lead_m_per_rad * 1e3:.6g} mm/rad, K_T = {m.torque_constant_nm_per_a:.6g} '
+                f'Nm/A, J_n = {m.inertia_kgm2:.6g} kgm^2, D_n = {m.viscosity_nms_per_rad:.6g} '
+                f'Nms/rad, 4 poles at -2 pi {self.bandwidth_hz:.6g} Hz')
+        if self.overrides:
+            text += f' (scenario "{self.scenario_name}" with {", ".join(self.overrides)})'
+        else:
+            text += f' (scenario "{self.scenario_name}")'
+        return text
+
+
+def loop_from_scenario(scenario: Scenario, *, lead_m_per_rad: Optional[float] = None,
+                       torque_constant_nm_per_a: Optional[float] = None,
+                       inertia_kgm2: Optional[float] = None,
+                       viscosity_nms_per_rad: Optional[float] = None,
+                       bandwidth_hz: Optional[float] = None,
+                       sample_period_s: Optional[float] = None,
+                       encoder_resolution_m: Optional[float] = None) -> LoopModel:
+    """The scenario's loop, with any value replaced (None: the scenario's)."""
+    given = {'lead': lead_m_per_rad, 'torque constant': torque_constant_nm_per_a,
+             'inertia': inertia_kgm2, 'viscosity': viscosity_nms_per_rad,
+             'bandwidth': bandwidth_hz, 'loop period': sample_period_s,
+             'encoder resolution': encoder_resolution_m}
+    for name, value in given.items():
+        if value is not None and not (math.isfinite(value) and value >= 0.0):
+            raise TuningError(f'the {name} must be a finite number >= 0, got {value!r}')
+        if value is not None and value == 0.0 and name not in ('viscosity', 'encoder resolution'):
+            raise TuningError(f'the {name} must be > 0')
+    m = scenario.nominal_model
+    model = NominalModel(
+        lead_m_per_rad=m.lead_m_per_rad if lead_m_per_rad is None else lead_m_per_rad,
+        torque_constant_nm_per_a=(m.torque_constant_nm_per_a if torque_constant_nm_per_a is None
+                                  else torque_constant_nm_per_a),
+        inertia_kgm2=m.inertia_kgm2 if inertia_kgm2 is None else inertia_kgm2,
+        viscosity_nms_per_rad=(m.viscosity_nms_per_rad if viscosity_nms_per_rad is None
+                               else viscosity_nms_per_rad))
+    overrides = tuple(f'{name} {value:g}' for name, value in given.items() if value is not None)
+    return LoopModel(
+        nominal_model=model,
+        bandwidth_hz=(scenario.controller.closed_loop_bandwidth_hz if bandwidth_hz is None
+                      else bandwidth_hz),
+        sample_period_s=scenario.sample_period_s if sample_period_s is None else sample_period_s,
+        encoder_resolution_m=(scenario.plant.encoder_resolution_m if encoder_resolution_m is None
+                              else encoder_resolution_m),
+        scenario_name=scenario.name, overrides=overrides)
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    """How to tune (the CLI's options). None: the default described in the module docstring.
+
+    loop_period_s: the period the loop ran at, when it is known to differ from the scenario's
+    (the data must then be sampled at it). sample_period_s: take the samples as consecutive at
+    this period (the times only order them). pooling: 'auto' (windows averaged where they
+    agree), 'per-direction' or 'all'. rounding: 'auto' (the rounding interval on a quantized
+    trace) or 'off'. require_conventional: refuse a trace whose controller says another mode.
+    """
+
+    step_model: str = 'continuous'
+    relaxation: str = 'cutoff'
+    glitch_tolerance: float = 0.05
+    eq10: str = 'lobe'
+    noise_floor_m: Optional[float] = None
+    rounding: str = 'auto'
+    window_s: Optional[float] = None
+    max_gap_samples: int = 3
+    sample_period_s: Optional[float] = None
+    loop_period_s: Optional[float] = None
+    hysteresis_m: Optional[float] = None
+    pooling: str = 'auto'
+    require_conventional: bool = True
+
+    def check(self) -> None:
+        if self.step_model not in STEP_MODELS:
+            raise TuningError(f'step model must be one of {", ".join(STEP_MODELS)}')
+        if self.relaxation not in RELAXATIONS:
+            raise TuningError(f'relaxation must be one of {", ".join(RELAXATIONS)}')
+        if self.eq10 not in EQ10_FORMS:
+            raise TuningError(f'the form of eq. (10) must be one of {", ".join(EQ10_FORMS)}')
+        if self.pooling not in POOLING:
+            raise TuningError(f'pooling must be one of {", ".join(POOLING)}')
+        if self.rounding not in ('auto', 'off'):
+            raise TuningError('rounding must be auto or off')
+        for name in ('glitch_tolerance', 'noise_floor_m', 'window_s', 'sample_period_s',
+                     'loop_period_s', 'hysteresis_m'):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0.0):
+                raise TuningError(f'{name} must be a finite number >= 0, got {value!r}')
+        for name in ('window_s', 'sample_period_s', 'loop_period_s'):
+            if getattr(self, name) == 0.0:
+                raise TuningError(f'{name} must be > 0')
+
+
+@dataclass(frozen=True)
+class WindowInfo:
+    """One reversal of the recording: where, which way, how long, and whether it was used."""
+
+    index: int               # grid sample of the reversal (tau = 0)
+    t_s: float               # its time from the first sample [s]
+    direction: int
+    length: int              # samples up to the next reversal (or the end of valid data)
+    closed: bool             # ended by the next reversal (not by the end of the recording)
+    used: bool
+    reason: str = ''         # why not used
+    g_s_alone_a: float = float('nan')   # the tuning of this window alone
+
+
+@dataclass(frozen=True, eq=False)
+class TuningReport:
+    """Results per direction (+1 / -1) and everything the tuner says about the recording."""
+
+    results: Dict[int, TuningResult]
+    sample_period_s: float
+    loop: LoopModel
+    windows: Tuple[WindowInfo, ...]
+    pooled_directions: bool
+    spread_m: Dict[str, float]
+    agreement_tolerance_m: float
+    quantized: bool
+    resolution_m: float
+    noise_floor_m: float
+    noise_estimate_m: float
+    rounding_m: float
+    g_s_as_recorded_a: Dict[int, float]
+    other_form: Dict[int, str]
+    lines: Tuple[str, ...]
+    warnings: Tuple[str, ...]
+    time_origin_s: float
+    start_of_motion_s: Optional[float]
+    grid: Optional[GridTrace] = field(default=None, repr=False)
+
+    def reversal_times_s(self, direction: Optional[int] = None) -> List[float]:
+        return [w.t_s for w in self.windows
+                if w.used and (direction is None or w.direction == direction)]
+
+
+# -- pieces ----------------------------------------------------------------------------------
+
+def _mode_filter(trace: AxisTrace, require: bool) -> Tuple[AxisTrace, List[str]]:
+    if trace.modes is None:
+        return trace, []
+    modes = set(trace.modes) - {''}
+    if not modes or modes == {'conventional'}:
+        return trace, []
+    where = trace.source or 'trace'
+    if not require:
+        return trace, [f'warning: the controller says mode(s) {", ".join(sorted(modes))}; tuned '
+                       'anyway (--any-mode)']
+    keep = np.array([m == 'conventional' for m in trace.modes], dtype=bool)
+    if not keep.any():
+        raise TuningError(f'{where}: the tuner needs e_c of the conventional compensation; the '
+                          f'controller says mode(s) {", ".join(sorted(modes))} (--any-mode tunes '
+                          'anyway)')
+    return trace.select(keep), [
+        f'warning: {int((~keep).sum())} sample(s) of the controller in mode(s) '
+        f'{", ".join(sorted(modes - {"conventional"}))} left out (only conventional kept)']
+
+
+def _grid_positions(trace: AxisTrace, grid: GridTrace) -> np.ndarray:
+    """x on the grid (NaN where filled or missing): the recorded position, else r - e."""
+    x_source = (trace.position_m if trace.position_m is not None
+                else trace.reference_m - trace.error_m)
+    out = np.full(len(grid), np.nan)
+    have = grid.source_index >= 0
+    out[have] = x_source[grid.source_index[have]]
+    return out
+
+
+def _is_quantized(x: np.ndarray, resolution_m: float) -> bool:
+    finite = x[np.isfinite(x)]
+    if resolution_m <= 0.0 or finite.size == 0:
+        return False
+    counts = finite / resolution_m
+    off = np.abs(counts - np.rint(counts))
+    return float(np.mean(off <= _ON_GRID_COUNTS)) >= _QUANTIZED_FRACTION
+
+
+def _noise_estimate(e: np.ndarray, valid: np.ndarray) -> float:
+    """Standard deviation of the error's noise: a robust (MAD) spread of its second difference,
+    divided by sqrt(6) (white noise), over the valid samples."""
+    ok = valid[2:] & valid[1:-1] & valid[:-2]
+    d2 = (e[2:] - 2.0 * e[1:-1] + e[:-2])[ok]
+    if d2.size < 10:
+        return 0.0
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return 1.4826 * mad / math.sqrt(6.0)
+
+
+def _unit_step(loop: LoopModel, period: float, n: int, step_model: str) -> np.ndarray:
+    try:
+        return unit_step_error(loop.design(period, discrete=step_model == 'sampled'),
+                               loop.nominal_model, period, n, step_model)
+    except StepResponseError as exc:
+        raise TuningError(str(exc)) from None
+
+
+def _at(grid_t0: float, period: float):
+    def describe(index: int) -> str:
+        return f't = {grid_t0 + index * period:.6g} s'
+    return describe
+
+
+def _frame(result: TuningResult, direction: int) -> TuningResult:
+    """The same tuning seen from a reversal of the other direction (arrays' signs flipped)."""
+    if result.direction == direction:
+        return result
+    flipped = []
+    for array in (result.e_c_m, result.e_p_m):
+        copy = -array
+        copy.setflags(write=False)
+        flipped.append(copy)
+    return replace(result, direction=direction, e_c_m=flipped[0], e_p_m=flipped[1])
+
+
+def _spread(rows: np.ndarray) -> float:
+    return float(np.max(rows.max(axis=0) - rows.min(axis=0))) if rows.shape[0] > 1 else 0.0
+
+
+# -- the procedure ---------------------------------------------------------------------------
+
+def tune_recording(trace: AxisTrace, loop: LoopModel,
+                   options: Optional[TuneOptions] = None) -> TuningReport:
+    """Tune every reversal direction of a recording (module docstring). Raises TraceError or
+    TuningError with one line."""
+    options = options or TuneOptions()
+    options.check()
+    where = trace.source or 'trace'
+    lines: List[str] = list(trace.notes)
+    warnings: List[str] = [line for line in lines if line.startswith('warning:')]
+    lines = [line for line in lines if not line.startswith('warning:')]
+    trace, mode_lines = _mode_filter(trace, options.require_conventional)
+    warnings += mode_lines
+
+    consecutive = trace.time_source == 'bag receive time'
+    grid = on_grid(trace, expected_period_s=options.loop_period_s or loop.sample_period_s,
+                   sample_period_s=options.sample_period_s, max_gap_samples=options.max_gap_samples,
+                   consecutive=consecutive and options.sample_period_s is None)
+    period = grid.sample_period_s
+    lines += list(grid.notes)
+    lines.append(f'{len(grid)} samples at {describe_period(period)}, period from the '
+                 f'{grid.period_source}' + (f'; time 0 = {trace.time_origin_s:.9g} s'
+                                            if trace.time_origin_s else ''))
+    if grid.n_filled:
+        shown = ', '.join(f'{t:.6g}' for t in grid.filled_at_s[:3])
+        lines.append(f'{grid.n_filled} missing sample(s) filled by interpolation (t = {shown}'
+                     f'{" ..." if grid.n_filled > 3 else ""} s)')
+    if grid.n_long_gaps:
+        warnings.append(f'warning: {grid.n_long_gaps} gap(s) of more than '
+                        f'{options.max_gap_samples} samples ({grid.missing_in_long_gaps} missing): '
+                        'a reversal window with a gap is not used')
+
+    # The loop period: the scenario's, unless the data say otherwise.
+    if options.loop_period_s is not None and not is_close_period(options.loop_period_s, period):
+        raise TuningError(f'{where}: the samples are {describe_period(period)} apart but the loop '
+                          f'period is {describe_period(options.loop_period_s)} (--loop-period-s): '
+                          'tau_s and e_us need the data at the loop period; resample the data')
+    if not is_close_period(period, loop.sample_period_s):
+        lines.append(f'the samples are {describe_period(period)} apart, the scenario\'s loop '
+                     f'{describe_period(loop.sample_period_s)}: the PID and e_us are taken at '
+                     f'{period * 1e3:.6g} ms, the period of the loop that made this recording '
+                     '(--loop-period-s refuses data at another period)')
+
+    # Encoder grid, noise, floor.
+    x = _grid_positions(trace, grid)
+    resolution = loop.encoder_resolution_m
+    quantized = _is_quantized(x, resolution)
+    noise = _noise_estimate(np.asarray(grid.error_m), np.asarray(grid.valid))
+    if options.noise_floor_m is not None:
+        floor = options.noise_floor_m
+        floor_why = 'given'
+    elif quantized:
+        # The estimate of pure rounding is 0.317 counts (MAD of the second difference of
+        # uniform rounding errors); only the noise beyond it raises the floor.
+        beyond = math.sqrt(max(noise ** 2 - (_ROUNDING_NOISE_COUNTS * resolution) ** 2, 0.0))
+        floor = max(resolution, 3.0 * beyond)
+        floor_why = ('one encoder count' if floor == resolution
+                     else f'3 x the noise {beyond * 1e9:.3g} nm beyond the rounding')
+    else:
+        floor = 3.0 * noise
+        floor_why = f'3 x the noise {noise * 1e9:.3g} nm estimated from the trace'
+    rounding = 0.5 * resolution if (quantized and options.rounding == 'auto') else 0.0
+    lines.append(
+        (f'positions on the {resolution * 1e9:g} nm encoder grid: rounding +-{rounding * 1e9:g} nm '
+         'taken into (10)' if rounding else
+         f'positions on the {resolution * 1e9:g} nm encoder grid (rounding interval off)' if quantized
+         else 'positions not on an encoder grid (no rounding interval)')
+        + f'; noise floor {floor * 1e9:.3g} nm ({floor_why}); noise estimated {noise * 1e9:.3g} nm')
+
+    # Reversals.
+    r = np.asarray(grid.reference_m)
+    scan: ReversalScan = find_reversals(r, grid.valid, options.hysteresis_m, resolution)
+    describe = _at(0.0, period)
+    if scan.first_direction == 0:
+        raise TuningError(f'{where}: no reversal: the reference does not move (range '
+                          f'{np.nanmax(r) - np.nanmin(r):.3g} m)')
+    if not scan.reversals:
+        raise TuningError(f'{where}: no reversal: the reference moves one way only '
+                          f'({"+" if scan.first_direction > 0 else "-"}, from '
+                          f'{describe(scan.start_index or 0)} to the end)')
+    start_s = None if scan.start_index is None else scan.start_index * period
+    lines.append(f'{len(scan.reversals)} reversal(s) of the reference'
+                 + (f'; it starts moving at {describe(scan.start_index)} (not a reversal)'
+                    if scan.start_index is not None and scan.start_index > 0 else
+                    '; the start of motion is not a reversal'))
+    if trace.has_bookkeeping:
+        tau_grid = np.full(len(grid), np.nan)
+        dir_grid = np.zeros(len(grid), dtype=np.int8)
+        have = grid.source_index >= 0
+        tau_grid[have] = trace.time_since_reversal_s[grid.source_index[have]]
+        dir_grid[have] = trace.reversal_direction[grid.source_index[have]]
+        warnings += cross_check(scan, tau_grid, dir_grid, period, describe)
+
+    # Windows.
+    e = np.asarray(grid.error_m)
+    valid = np.asarray(grid.valid)
+    starts = [rev.index for rev in scan.reversals]
+    infos: List[dict] = []
+    for i, rev in enumerate(scan.reversals):
+        nxt = starts[i + 1] if i + 1 < len(starts) else len(grid)
+        bad = np.flatnonzero(~valid[rev.index:nxt])
+        end = rev.index + int(bad[0]) if bad.size else nxt
+        info = dict(index=rev.index, t_s=rev.index * period, direction=rev.direction,
+                    length=end - rev.index, closed=(end == nxt and i + 1 < len(starts)),
+                    used=False, reason='')
+        e_m = -rev.direction * e[rev.index:end]
+        try:
+            k_q, _, k_i = _feature_indices(e_m)
+            if lobe_end_index(e_m, k_i, floor) is None and (floor > 0.0 or not info['closed']):
+                info['reason'] = ('too close to the end of the recording' if end == len(grid)
+                                  else 'a gap in the recording') + \
+                    f' ({(end - rev.index) * period * 1e3:.4g} ms of data after it; the inverse ' \
+                    f'lobe has not returned below the noise floor {floor * 1e9:.3g} nm)'
+            else:
+                info['used'] = True
+        except TuningError as exc:
+            info['reason'] = str(exc)
+            if end < len(grid) and bad.size:
+                info['reason'] = f'a gap in the recording {(end - rev.index) * period * 1e3:.4g} ms after it'
+            elif end == len(grid) and not info['closed']:
+                info['reason'] = (f'too close to the end of the recording '
+                                  f'({(end - rev.index) * period * 1e3:.4g} ms of data after it: '
+                                  f'{exc})')
+        infos.append(info)
+    used = [w for w in infos if w['used']]
+    if not used:
+        reasons = '; '.join(f'{describe(w["index"])}: {w["reason"]}' for w in infos[:3])
+        raise TuningError(f'{where}: no usable reversal window ({reasons})')
+
+    # Common length; the literal window form keeps whole windows only.
+    closed_lengths = [w['length'] for w in used if w['closed']]
+    if options.eq10 == 'window' and closed_lengths:
+        shortest_closed = min(closed_lengths)
+        for w in used:
+            if not w['closed'] and w['length'] < shortest_closed:
+                w['used'] = False
+                w['reason'] = (f'shorter than the other windows ({w["length"] * period * 1e3:.4g} '
+                               f'ms, the whole-window form needs {shortest_closed * period * 1e3:.4g})')
+        used = [w for w in infos if w['used']]
+    n = min(w['length'] for w in used)
+    if options.window_s is not None:
+        n = min(n, max(int(round(options.window_s / period)), 2))
+    left_out = [w for w in infos if not w['used']]
+    for w in left_out:
+        lines.append(f'reversal at {describe(w["index"])} ({w["direction"]:+d}) left out: '
+                     f'{w["reason"]}')
+
+    e_us = _unit_step(loop, period, n, options.step_model)
+    rows = {id(w): -w['direction'] * e[w['index']:w['index'] + n] for w in used}
+    all_rows = np.array([rows[id(w)] for w in used])
+    by_direction = {d: np.array([rows[id(w)] for w in used if w['direction'] == d])
+                    for d in (-1, 1) if any(w['direction'] == d for w in used)}
+    e_q_guess = float(-all_rows.mean(axis=0).min())
+    tolerance = max(2.0 * resolution if quantized else 0.0, 6.0 * noise) + 2e-3 * max(e_q_guess, 0.0)
+    spread = {'all': _spread(all_rows)}
+    spread.update({('+ to -' if d < 0 else '- to +'): _spread(v) for d, v in by_direction.items()})
+    pool_all = (options.pooling == 'all' or (options.pooling == 'auto' and len(by_direction) == 2
+                                             and spread['all'] <= tolerance))
+    groups: Dict[Tuple[int, ...], np.ndarray] = {}
+    if pool_all and len(by_direction) == 2:
+        groups[(-1, 1)] = all_rows
+        lines.append(f'both directions agree within {spread["all"] * 1e9:.3g} nm (tolerance '
+                     f'{tolerance * 1e9:.3g} nm): {len(used)} windows averaged into one e_c'
+                     if spread['all'] <= tolerance else
+                     f'both directions averaged as asked (--pool all), although they differ by '
+                     f'{spread["all"] * 1e9:.3g} nm (tolerance {tolerance * 1e9:.3g} nm)')
+    else:
+        if len(by_direction) == 2:
+            lines.append(f'the directions differ by up to {spread["all"] * 1e9:.3g} nm (more than '
+                         f'the noise tolerance {tolerance * 1e9:.3g} nm): tuned per direction'
+                         if options.pooling == 'auto' else 'tuned per direction (--pool per-direction)')
+        for d, block in by_direction.items():
+            groups[(d,)] = block
+            name = '+ to -' if d < 0 else '- to +'
+            if block.shape[0] > 1 and spread[name] > tolerance:
+                warnings.append(f'warning: the {block.shape[0]} windows {name} differ by up to '
+                                f'{spread[name] * 1e9:.3g} nm (noise tolerance '
+                                f'{tolerance * 1e9:.3g} nm): tuned on their mean')
+
+    def tune(e_m: np.ndarray, direction: int, count: int, **changes) -> TuningResult:
+        kwargs = dict(step_model=options.step_model, relaxation=options.relaxation,
+                      glitch_tolerance=options.glitch_tolerance, noise_floor_m=floor,
+                      rounding_m=rounding, eq10=options.eq10, n_reversals=count)
+        kwargs.update(changes)
+        return tune_mirrored(e_m, e_us, direction, period, **kwargs)
+
+    results: Dict[int, TuningResult] = {}
+    as_recorded: Dict[int, float] = {}
+    other_form: Dict[int, str] = {}
+    alone: Dict[int, float] = {}
+    for directions, block in groups.items():
+        mean = block.mean(axis=0)
+        label = ' and '.join('+ to -' if d < 0 else '- to +' for d in directions)
+        try:
+            result = tune(mean, directions[0], block.shape[0])
+        except TuningError as exc:
+            raise TuningError(f'{where}: {label}: {exc}') from None
+        for d in directions:
+            results[d] = _frame(result, d)
+        # What averaging, rounding and the other form of (10) do to g_s.
+        members = [w for w in used if w['direction'] in directions]
+        for w in members:
+            try:
+                alone[id(w)] = tune(rows[id(w)], w['direction'], 1).g_s_a
+            except TuningError:
+                alone[id(w)] = float('nan')
+        if rounding:
+            try:
+                g_raw = tune(mean, directions[0], block.shape[0], rounding_m=0.0).g_s_a
+            except TuningError:
+                g_raw = float('nan')
+            for d in directions:
+                as_recorded[d] = g_raw
+        other = 'window' if options.eq10 == 'lobe' else 'lobe'
+        try:
+            alt = tune(mean, directions[0], block.shape[0], eq10=other)
+            text = (f'eq. (10) over the {"whole window" if other == "window" else "inverse lobe"}: '
+                    f'tau_s = {alt.tau_s * 1e3:.4g} ms, g_s = {alt.g_s_a:.4f} A, relaxed: '
+                    f'{alt.relaxation if alt.relaxed else "no"}')
+        except TuningError as exc:
+            text = f'eq. (10) over the {"whole window" if other == "window" else "inverse lobe"}: {exc}'
+        for d in directions:
+            other_form[d] = text
+        g_alone = [alone[id(w)] for w in members if np.isfinite(alone[id(w)])]
+        if len(members) > 1 and g_alone:
+            move = (result.g_s_a / np.mean(g_alone) - 1.0) * 100.0 if np.mean(g_alone) else 0.0
+            lines.append(f'{label}: g_s of the {len(members)} windows alone '
+                         f'{min(g_alone):.4f}..{max(g_alone):.4f} A; averaged {result.g_s_a:.4f} A '
+                         f'(averaging moves g_s by {move:+.1f} % from their mean)')
+        if rounding and np.isfinite(as_recorded[directions[0]]) and result.g_s_a:
+            g_raw = as_recorded[directions[0]]
+            lines.append(f'{label}: encoder rounding: g_s {g_raw:.4f} A on the samples as recorded,'
+                         f' {result.g_s_a:.4f} A with the rounding interval +-{rounding * 1e9:g} nm '
+                         f'({(g_raw / result.g_s_a - 1.0) * 100.0:+.1f} %)')
+        lines.append(f'{label}: {text}')
+
+    windows = tuple(WindowInfo(index=w['index'], t_s=w['t_s'], direction=w['direction'],
+                               length=w['length'], closed=w['closed'], used=w['used'],
+                               reason=w['reason'], g_s_alone_a=alone.get(id(w), float('nan')))
+                    for w in infos)
+    return TuningReport(
+        results=results, sample_period_s=period, loop=loop, windows=windows,
+        pooled_directions=pool_all and len(by_direction) == 2, spread_m=spread,
+        agreement_tolerance_m=tolerance, quantized=quantized, resolution_m=resolution,
+        noise_floor_m=floor, noise_estimate_m=noise, rounding_m=rounding,
+        g_s_as_recorded_a=as_recorded, other_form=other_form, lines=tuple(lines),
+        warnings=tuple(warnings), time_origin_s=trace.time_origin_s, start_of_motion_s=start_s,
+        grid=grid)
