@@ -107,18 +107,69 @@ def test_recorder_writes_a_complete_bag(tmp_path):
         bag.write('/tracking_error', b'')
 
 
-def test_recorder_stamps_messages_without_header_at_the_latest_stamp(tmp_path):
+def _bag_stamps(path):
     from rosbags.highlevel import AnyReader
+    with AnyReader([path]) as reader:
+        return [(c.topic, t) for c, t, _ in reader.messages()]
+
+
+def test_recorder_stamps_messages_without_header_on_the_bag_clock(tmp_path):
+    """One clock per bag: an unstamped message before the first stamp is written at the bag's
+    start, one after at the latest stamp; the receive time (777) never enters the bag."""
     bag = BagRecorder(tmp_path / 'bag', parse_topics(['/tracking_error', '/chatter:std_msgs/msg/String']),
                       clock_ns=lambda: 777)
     chatter = bytes(TS.serialize_cdr(TS.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
-    bag.write('/chatter', chatter)                                   # before any stamp: the clock
+    bag.write('/chatter', chatter)                                   # before any stamp: held
     bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(2500), TRACKING_ERROR_TYPE)))
     bag.write('/chatter', chatter)                                   # after: the latest stamp
+    bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(2501), TRACKING_ERROR_TYPE)))
     bag.close()
-    with AnyReader([tmp_path / 'bag']) as reader:
-        stamps = [(c.topic, t) for c, t, _ in reader.messages()]
-    assert stamps == [('/chatter', 777), ('/tracking_error', 2_500_000_000), ('/chatter', 2_500_000_000)]
+    assert _bag_stamps(tmp_path / 'bag') == [
+        ('/chatter', 2_500_000_000), ('/tracking_error', 2_500_000_000),
+        ('/chatter', 2_500_000_000), ('/tracking_error', 2_501_000_000)]
+
+
+def test_latched_message_on_another_clock_is_written_at_the_bags_start(tmp_path):
+    """The tuner's /step_injection is stamped with the wall clock (1.797e9 s); the graph runs on
+    simulated time from 0: the latched message published before the run is written at the bag's
+    start, one that arrives during the run at the bag's current time, and the summary says so."""
+    bag = BagRecorder(tmp_path / 'bag', DEFAULT_TOPICS, clock_ns=lambda: 1_797_000_000_000_000_000)
+    wall = header(1_797_000_000, 5, '')
+    injection = bytes(TS.serialize_cdr(TS.types[STEP_INJECTION_SET_TYPE](
+        header=wall, injections=[], source='tuner'), STEP_INJECTION_SET_TYPE))
+    bag.write('/step_injection', injection)                          # latched, before the run
+    for k in range(0, 50):
+        bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(k), TRACKING_ERROR_TYPE)))
+    bag.write('/step_injection', injection)                          # again, during the run
+    bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(50), TRACKING_ERROR_TYPE)))
+    summary = bag.close()
+    stamps = _bag_stamps(tmp_path / 'bag')
+    assert max(t for _, t in stamps) == 50_000_000 and min(t for _, t in stamps) == 0
+    injections = [t for topic, t in stamps if topic == '/step_injection']
+    assert injections == [0, 49_000_000]
+    line = next(line for line in summary.lines() if line.startswith('/step_injection'))
+    assert '2 stamped on another clock' in line and '1.797e+09 s' in line
+
+
+def test_a_bag_without_stamps_uses_the_receive_time_for_everything(tmp_path):
+    times = iter(range(1000, 10**6, 1000))
+    bag = BagRecorder(tmp_path / 'bag', parse_topics(['/chatter:std_msgs/msg/String']),
+                      clock_ns=lambda: next(times))
+    chatter = bytes(TS.serialize_cdr(TS.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
+    for _ in range(3):
+        bag.write('/chatter', chatter)
+    bag.close()
+    assert [t for _, t in _bag_stamps(tmp_path / 'bag')] == [1000, 2000, 3000]
+
+
+def test_a_stamped_streamed_topic_on_another_clock_is_not_mixed_in(tmp_path):
+    bag = BagRecorder(tmp_path / 'bag', parse_topics(['/tracking_error', '/encoder']))
+    bag.write('/tracking_error', bytes(TS.serialize_cdr(tracking_error(10), TRACKING_ERROR_TYPE)))
+    wall = TS.types[ENCODER_SAMPLE_TYPE](header=header(1_797_000_000, 0, ''), step=3,
+                                          position_counts=0, position_m=0.0, resolution_m=1e-9)
+    bag.write('/encoder', bytes(TS.serialize_cdr(wall, ENCODER_SAMPLE_TYPE)))
+    bag.close()
+    assert _bag_stamps(tmp_path / 'bag') == [('/tracking_error', 10_000_000), ('/encoder', 10_000_000)]
 
 
 def test_output_must_not_exist(tmp_path):

@@ -30,20 +30,26 @@ def infeasible_e_c(e_us_model):
     return planted_e_c(e_us_model) + tail
 
 
-def fig8_reference(e_m, e_us_model, cut=None, bound=None, floor=0.0):
+def fig8_reference(e_m, e_us_model, cut=None, bound=None, floor=0.0, form='window', rounding=0.0):
     """Fig. 8 written plainly with loops (for comparison): (k_s, g_s) or None. cut: last
-    sample (10) uses; bound: of (11), default e_q; floor: (10) asks e_p <= floor."""
+    sample (10) uses; bound: of (11), default e_q; floor: samples below it are ignored by (10)
+    (and end the lobe); form: 'window' (every tau >= tau_i) or 'lobe' (tau_i up to where the
+    lobe returns below the floor); rounding: each term taken at e_m - rounding."""
     n = len(e_m)
     k_q = int(np.argmin(e_m))
     e_q = -e_m[k_q]
     k_i = k_q + 1 + int(np.flatnonzero(e_m[k_q + 1:] >= 0.0)[0])
     bound = e_q if bound is None else bound
     last = n - 1 if cut is None else cut
+    if form == 'lobe':
+        peak = k_i + int(np.argmax(e_m[k_i:]))
+        end = next((k for k in range(peak, n) if (e_m[k] < floor if floor > 0 else e_m[k] < 0)), n)
+        last = min(last, end - 1)
     peak = np.max(np.abs(e_us_model[:n]))
     for k_s in range(k_q, k_i + 1):
         shifted = np.concatenate([np.zeros(k_s), e_us_model[:n - k_s]])
-        terms = [(e_m[k] - floor) / -shifted[k] for k in range(k_i, last + 1)
-                 if -shifted[k] > 1e-9 * peak]
+        terms = [(e_m[k] - rounding) / -shifted[k] for k in range(k_i, last + 1)
+                 if -shifted[k] > 1e-9 * peak and (floor == 0 or e_m[k] >= floor)]
         if not terms:
             continue
         g = max(max(terms), 0.0)
@@ -278,22 +284,54 @@ def _window(trace, direction, start_s):
     return -direction * trace['e'][k0:k0 + 500]
 
 
-def test_vectorised_procedure_matches_the_loop_reference(design, model, conventional):
+@pytest.mark.parametrize('form', ['lobe', 'window'])
+def test_vectorised_procedure_matches_the_loop_reference(design, model, conventional, form):
     e_us_s = unit_step_error(design, model, TS, 500, 'sampled')
     for direction, start in ((1, 1.0), (-1, 1.5)):
         e_m = _window(conventional, direction, start)
         e_c = -direction * e_m
-        strict = tune_direction(tau_grid(500), e_c, direction, design, model, TS, 'sampled',
-                                relaxation='none', noise_floor_m=1e-9)
-        k_s, g = fig8_reference(e_m, e_us_s, floor=1e-9)
-        assert round(strict.tau_s / TS) == k_s and strict.g_s_a == pytest.approx(g, rel=1e-12)
-        # Without the floor the quantized tail needs the cut-off; the largest one is found.
-        assert fig8_reference(e_m, e_us_s) is None
-        cutoff = tune_direction(tau_grid(500), e_c, direction, design, model, TS, 'sampled')
-        cut = int(round(float(cutoff.relaxation.split()[1]) / TS))
-        k_s, g = fig8_reference(e_m, e_us_s, cut=cut)
-        assert round(cutoff.tau_s / TS) == k_s and cutoff.g_s_a == pytest.approx(g, rel=1e-12)
-        assert fig8_reference(e_m, e_us_s, cut=cut + 1) is None
+        for floor, rounding in ((1e-9, 0.0), (1e-9, 0.5e-9), (0.0, 0.0)):
+            try:
+                strict = tune_direction(tau_grid(500), e_c, direction, design, model, TS, 'sampled',
+                                        relaxation='none', noise_floor_m=floor, eq10=form,
+                                        rounding_m=rounding)
+            except TuningError:
+                strict = None
+            reference = fig8_reference(e_m, e_us_s, floor=floor, form=form, rounding=rounding)
+            if reference is None:
+                assert strict is None
+                # Then the cut-off relaxation finds the largest cut with a solution.
+                cutoff = tune_direction(tau_grid(500), e_c, direction, design, model, TS,
+                                        'sampled', noise_floor_m=floor, eq10=form,
+                                        rounding_m=rounding)
+                cut = int(round(float(cutoff.relaxation.split()[1]) / TS))
+                k_s, g = fig8_reference(e_m, e_us_s, cut=cut, floor=floor, form=form,
+                                        rounding=rounding)
+                assert round(cutoff.tau_s / TS) == k_s and cutoff.g_s_a == pytest.approx(g, rel=1e-12)
+                assert fig8_reference(e_m, e_us_s, cut=cut + 1, floor=floor, form=form,
+                                      rounding=rounding) is None
+                continue
+            k_s, g = reference
+            assert round(strict.tau_s / TS) == k_s and strict.g_s_a == pytest.approx(g, rel=1e-12)
+    # The literal window form without a floor on a quantized trace: (10) is decided by the
+    # counts far in the tail and has no solution (the reason for the lobe form).
+    e_m = _window(conventional, -1, 1.5)
+    assert fig8_reference(e_m, e_us_s, form='window') is None
+
+
+def test_samples_below_the_floor_are_ignored_not_shifted(design, model, e_us):
+    """The lobe's tail below the floor does not enter (10), and the samples above it are used as
+    they are: a planted lobe whose tail is cut by the floor still gives the planted g_s."""
+    e_m = planted_e_c(e_us['continuous'])
+    floor = 2e-9
+    result = tune_direction(tau_grid(), e_m, -1, design, model, TS, relaxation='none',
+                            noise_floor_m=floor)
+    assert result.g_s_a == pytest.approx(G_S0, rel=1e-9) and round(result.tau_s / TS) == K_S0
+    lobe_end = int(round(result.lobe_end_s / TS))
+    assert e_m[lobe_end] < floor <= e_m[lobe_end - 1]
+    # the old shifted form would have asked e_p <= -floor: a smaller g_s
+    shifted = fig8_reference(e_m - floor, e_us['continuous'], form='lobe')
+    assert shifted[1] < (1.0 - 1e-3) * G_S0
 
 
 @pytest.mark.parametrize('step_model', ['continuous', 'sampled'])

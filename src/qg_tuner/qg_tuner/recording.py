@@ -4,11 +4,22 @@
 bytes of each message as received, time-stamps it, writes it unchanged, and keeps
 per-topic counts. The ``recorder`` node only feeds it.
 
-Time stamps: a message whose type starts with a ``std_msgs/Header`` or a
-``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``) is written at that stamp, read
-straight from the CDR bytes (the graph runs on simulated time, so the bag's time axis
-is the simulated one and does not depend on delivery jitter). Other messages are
-written at the latest stamp seen so far, or at the receive time before any stamp.
+Time stamps: one clock per bag. The bag's clock is that of the first stamped message of a
+streamed (not latched) topic: a type starting with a ``std_msgs/Header`` or a
+``builtin_interfaces/Time`` (``rosgraph_msgs/Clock``), its stamp read straight from the CDR
+bytes (the graph runs on simulated time, so the bag's time axis is the simulated one and does
+not depend on delivery jitter). Then every message is written on that clock:
+
+* a stamped message at its stamp, when the stamp is on the bag's clock (within an hour of
+  it); a stamp on another clock (the tuner's /step_injection stamped with the wall clock,
+  1.8e9 s, in a bag of simulated time from 0) is not used: the message is written at the
+  bag's current time (the latest streamed stamp) and the summary counts it;
+* a message without a stamp at the bag's current time;
+* what arrives before the first streamed stamp (latched messages published before the run,
+  unstamped ones) is held and written at the bag's start, the first streamed stamp.
+
+A bag whose streamed topics carry no stamp at all (or that holds more than 10000 messages
+before one) uses the receive time ``clock_ns()`` for every message instead.
 
 Gaps: for types that start with ``Header header`` then ``uint64 step`` (TrackingError,
 EncoderSample, CurrentCommand, PlantDiagnostics) the step of each message is read too;
@@ -46,6 +57,8 @@ from .bag_types import (
 from .errors import RecordingError
 
 BAG_VERSION = 9
+OTHER_CLOCK_NS = 3600 * 1_000_000_000   # a stamp this far from the bag's time is another clock
+PENDING_LIMIT = 10000                    # messages held at most before the bag's clock is known
 
 
 @dataclass(frozen=True)
@@ -158,6 +171,13 @@ class TopicStats:
     last_step: Optional[int] = None
     repeated: int = 0            # messages whose step was not above the last one
     unreadable_steps: int = 0
+    other_clock: int = 0         # stamped on another clock than the bag's: written at its time
+    first_other_stamp_ns: Optional[int] = None
+
+    def add_other_clock(self, stamp_ns: int) -> None:
+        self.other_clock += 1
+        if self.first_other_stamp_ns is None:
+            self.first_other_stamp_ns = stamp_ns
 
     def add(self, step: Optional[int]) -> None:
         self.count += 1
@@ -188,6 +208,13 @@ class TopicStats:
         return max(0, published - (self.count - self.repeated - self.unreadable_steps))
 
     def summary(self) -> str:
+        text = self._counts()
+        if self.other_clock:
+            text += (f'; {self.other_clock} stamped on another clock (first '
+                     f'{self.first_other_stamp_ns / 1e9:.6g} s) written at the bag\'s time')
+        return text
+
+    def _counts(self) -> str:
         if self.has_step and self.published is not None:
             text = (f'{self.topic}: recorded {self.count} of {self.published} published '
                     f'(steps {self.first_step}..{self.last_step}, {self.missing} missing')
@@ -257,7 +284,9 @@ class BagRecorder:
             raise RecordingError(str(exc)) from None
         self._offered_qos = offered_qos or (lambda topic: ())
         self._clock_ns = clock_ns or (lambda: 0)
-        self._last_stamp_ns: Optional[int] = None
+        self._clock_mode: Optional[str] = None       # None (not yet), 'stamps' or 'receive'
+        self._now_ns: Optional[int] = None           # the bag's current time
+        self._pending: List[Tuple[_Topic, bytes, Optional[int], int]] = []
         self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         try:
             self._writer.open()
@@ -292,19 +321,55 @@ class BagRecorder:
         return topic.connection
 
     def write(self, topic_name: str, raw: bytes) -> None:
-        """Write one serialized (CDR) message of ``topic_name`` as it came."""
+        """Write one serialized (CDR) message of ``topic_name`` as it came (at the time the
+        module docstring says)."""
         if not self._open:
             raise RecordingError(f'bag {self.path} is closed')
         topic = self._topics[topic_name]
         layout = topic.layout
         stamp = cdr_stamp_ns(raw) if layout.stamped else None
-        if stamp is None:
-            stamp = self._last_stamp_ns if self._last_stamp_ns is not None else self._clock_ns()
-        else:
-            self._last_stamp_ns = stamp
-        connection = topic.connection or self._connect(topic)
-        self._writer.write(connection, stamp, raw)
         topic.stats.add(cdr_header_step(raw) if layout.has_step else None)
+        streamed = not topic.spec.transient_local
+        if self._clock_mode is None:
+            if streamed and stamp is not None:
+                self._clock_mode, self._now_ns = 'stamps', stamp
+                self._flush_pending(stamp)
+            else:
+                self._pending.append((topic, raw, stamp, self._clock_ns()))
+                if len(self._pending) > PENDING_LIMIT:
+                    self._clock_mode = 'receive'
+                    self._flush_pending(None)
+                return
+        self._put(topic, raw, stamp, streamed)
+
+    def _put(self, topic: _Topic, raw: bytes, stamp: Optional[int], streamed: bool) -> None:
+        if self._clock_mode == 'receive':
+            at = max(self._clock_ns(), self._now_ns or 0)
+            self._now_ns = at
+        elif stamp is not None and abs(stamp - self._now_ns) <= OTHER_CLOCK_NS:
+            at = stamp
+            if streamed and stamp > self._now_ns:
+                self._now_ns = stamp
+        else:
+            at = self._now_ns
+            if stamp is not None:
+                topic.stats.add_other_clock(stamp)
+        connection = topic.connection or self._connect(topic)
+        self._writer.write(connection, at, raw)
+
+    def _flush_pending(self, start_ns: Optional[int]) -> None:
+        """Write what came before the bag's clock was known: at the bag's start (start_ns), or
+        at each message's receive time (start_ns None: the receive-time clock)."""
+        pending, self._pending = self._pending, []
+        for topic, raw, stamp, received in pending:
+            at = received if start_ns is None else start_ns
+            if start_ns is not None and stamp is not None and stamp != start_ns \
+                    and abs(stamp - start_ns) > OTHER_CLOCK_NS:
+                topic.stats.add_other_clock(stamp)
+            if start_ns is None:
+                self._now_ns = max(self._now_ns or 0, received)
+            connection = topic.connection or self._connect(topic)
+            self._writer.write(connection, at, raw)
 
     def close(self) -> BagSummary:
         """Finish the MCAP file and write metadata.yaml; idempotent."""
@@ -312,6 +377,9 @@ class BagRecorder:
             return self._summary
         self._open = False
         try:
+            if self._pending:                      # no streamed stamp ever: receive times
+                self._clock_mode = 'receive'
+                self._flush_pending(None)
             for topic in self._topics.values():
                 if topic.connection is None:       # listed in the bag with 0 messages
                     self._connect(topic)

@@ -204,9 +204,9 @@ class TuningResult:
     def describe(self) -> str:
         """One line for the log."""
         inverse = max(self.e_p_max_m, 0.0)
-        return (f'd={self.direction:+d}: tau_s={self.tau_s * 1e3:.0f} ms, g_s={self.g_s_a:.6g} A '
-                f'(glitch {self.e_q_m * 1e9:.1f} nm at {self.tau_q_s * 1e3:.0f} ms, zero-cross '
-                f'{self.tau_i_s * 1e3:.0f} ms; predicted glitch {-self.e_p_min_m * 1e9:.1f} nm, '
+        return (f'd={self.direction:+d}: tau_s={self.tau_s * 1e3:.4g} ms, g_s={self.g_s_a:.6g} A '
+                f'(glitch {self.e_q_m * 1e9:.1f} nm at {self.tau_q_s * 1e3:.4g} ms, zero-cross '
+                f'{self.tau_i_s * 1e3:.4g} ms; predicted glitch {-self.e_p_min_m * 1e9:.1f} nm, '
                 f'inverse {inverse * 1e9:.2f} nm; relaxation {self.relaxation}; '
                 f'{self.n_reversals} reversal(s))')
 

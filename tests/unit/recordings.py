@@ -1,0 +1,98 @@
+"""Recordings for the tuner tests: simulated runs and planted cases as traces, bags and CSV files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from planted import planted_e_c
+from qg_tuner.bag_types import TRACKING_ERROR_TYPE, qg_typestore
+from qg_tuner.trace import AxisTrace
+
+RESOLUTION = 1e-9
+
+
+def trace_of_run(run: dict, *, t_offset_s: float = 0.0, bookkeeping: bool = False,
+                 drop: Optional[np.ndarray] = None, error_key: str = 'e') -> AxisTrace:
+    """An AxisTrace of an in-process run (qg_stack.closed_loop.simulate): t, r, e, x."""
+    keep = np.ones(run['t'].size, dtype=bool)
+    if drop is not None:
+        keep[drop] = False
+    kwargs = {}
+    if bookkeeping:
+        kwargs = dict(time_since_reversal_s=run['tau'][keep],
+                      reversal_direction=run['direction'][keep],
+                      step=np.arange(run['t'].size)[keep])
+    return AxisTrace(t_s=run['t'][keep] + t_offset_s, reference_m=run['r'][keep],
+                     error_m=run[error_key][keep], position_m=(run['r'] - run[error_key])[keep],
+                     source='run', **kwargs)
+
+
+def planted_run(e_us: np.ndarray, ts: float = 1e-3, cycles: int = 2,
+                rounding_m: float = 0.0) -> dict:
+    """The paper's reference r = A (1 - cos 2 pi t) with the planted e_c (planted.py) after
+    every reversal (mirrored), and x = r - e; with rounding_m, x rounded to that grid (an
+    encoder) and e = r - x again."""
+    n = int(round(cycles / ts))
+    t = np.arange(n) * ts
+    r = 5e-3 * (1.0 - np.cos(2.0 * np.pi * t))
+    e = np.zeros(n)
+    window = planted_e_c(e_us)
+    half = int(round(0.5 / ts))
+    for m in range(1, 2 * cycles):
+        d = -1 if m % 2 else 1
+        k = m * half
+        length = min(window.size, n - k, half)
+        e[k:k + length] = -d * window[:length]
+    x = r - e
+    if rounding_m:
+        x = np.round(x / rounding_m) * rounding_m
+        e = r - x
+    return {'t': t, 'r': r, 'e': e, 'x_encoder': x}
+
+
+def write_axis_bag(path: Path, run: dict, *, bookkeeping: bool = True, mode: str = 'conventional',
+                   t0_ns: int = 0, period_ns: int = 1_000_000, keep: Optional[np.ndarray] = None,
+                   msgtype: str = TRACKING_ERROR_TYPE, typestore=None) -> Path:
+    """A bag of /tracking_error written by rosbags' Writer; without bookkeeping only r, x, e and
+    the header stamp are filled in (a foreign writer)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    ts = typestore or qg_typestore()
+    Header, Time = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
+    TrackingError = ts.types[msgtype]
+    fields = {name for name in TrackingError.__dataclass_fields__}
+    n = run['t'].size
+    indices = np.arange(n) if keep is None else np.flatnonzero(keep)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/tracking_error', msgtype, typestore=ts)
+        for k in indices:
+            ns = t0_ns + int(k) * period_ns
+            values = dict(header=Header(stamp=Time(sec=ns // 1_000_000_000,
+                                                   nanosec=ns % 1_000_000_000), frame_id='x_axis'),
+                          step=int(k) if bookkeeping else 0,
+                          reference_m=float(run['r'][k]), position_m=float(run['x_encoder'][k]),
+                          error_m=float(run['e'][k]))
+            for name in ('current_feedforward_a', 'current_feedback_a',
+                         'current_friction_compensation_a', 'current_step_injection_a',
+                         'current_total_a'):
+                values[name] = float(run[name][k]) if bookkeeping and name in run else 0.0
+            values['current_limited'] = False
+            values['time_since_reversal_s'] = float(run['tau'][k]) if bookkeeping else 0.0
+            values['reversal_direction'] = int(run['direction'][k]) if bookkeeping else 0
+            values['mode'] = mode if bookkeeping else ''
+            msg = TrackingError(**{name: value for name, value in values.items() if name in fields})
+            writer.write(connection, ns, ts.serialize_cdr(msg, msgtype))
+    return path
+
+
+def write_csv(path: Path, run: dict, *, t0_s: float = 0.0, decimal_comma: bool = True) -> Path:
+    """A drive-tool style CSV: a preamble, a header with units, ';' and decimal commas."""
+    lines = ['# Trace export, axis X', '# sample rate 1000 Hz', '',
+             'Time [ms];Position setpoint [mm];Actual position [mm]']
+    for t, r, x in zip(run['t'], run['r'], run['x_encoder']):
+        row = f'{(t0_s + t) * 1e3:.6f};{r * 1e3:.12f};{x * 1e3:.12f}'
+        lines.append(row.replace('.', ',') if decimal_comma else row)
+    path.write_text('\n'.join(lines) + '\n')
+    return path
