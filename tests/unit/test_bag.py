@@ -263,3 +263,163 @@ def test_typestore_hash_matches_rosidl():
 def test_msg_dir_source_tree_fallback():
     assert find_msg_dir(REPO / 'src' / 'qg_msgs' / 'msg').name == 'msg'
     assert (find_msg_dir() / 'TrackingError.msg').is_file()
+
+
+# -- recordings the tuner used to refuse or misreport (issue 12) -------------------------------
+def test_unreadable_folder_is_one_line(tmp_path, monkeypatch):
+    import os
+
+    import qg_tuner.bag as bag_module
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20)])
+    real_access = os.access
+    monkeypatch.setattr(bag_module.os, 'access',
+                        lambda p, mode: False if Path(p) == bag else real_access(p, mode))
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'permission denied')
+
+
+@pytest.mark.skipif(not hasattr(__import__('os'), 'geteuid') or __import__('os').geteuid() == 0,
+                    reason='root reads any folder')
+def test_unreadable_folder_for_real(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20)])
+    bag.chmod(0)
+    try:
+        with pytest.raises(BagError) as info:
+            read_tracking_error(bag)
+        assert_one_line(info.value, 'permission denied')
+    finally:
+        bag.chmod(0o755)
+
+
+def test_a_listed_storage_file_that_is_missing(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20)])
+    (bag / 'bag.mcap').unlink()
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'metadata.yaml lists bag.mcap, which is missing')
+    assert 'SQLite' not in str(info.value)
+
+
+@pytest.fixture
+def holder():
+    """Another process holding a file open, as a recorder does while it writes."""
+    import subprocess
+    import sys
+    started = []
+
+    def hold(path):
+        proc = subprocess.Popen([sys.executable, '-c', 'import sys, time\n'
+                                 'f = open(sys.argv[1], "ab"); print("open", flush=True); '
+                                 'time.sleep(60)', str(path)], stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == 'open'
+        started.append(proc)
+        return proc
+    yield hold
+    for proc in started:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize('bare', [False, True])
+def test_a_bag_still_being_written(tmp_path, holder, bare):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(3000)])
+    mcap = bag / 'bag.mcap'
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:int(len(data) * 0.6)])            # no footer and summary yet
+    (bag / 'metadata.yaml').unlink()                          # written at the end
+    proc = holder(mcap)
+    with pytest.raises(BagError) as info:
+        read_tracking_error(mcap if bare else bag)
+    assert_one_line(info.value, 'the bag is not closed', 'stop the recorder first', str(proc.pid))
+
+
+def test_a_folder_without_metadata_whose_writer_is_alive(tmp_path, holder):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(50)],
+                    storage=StoragePlugin.SQLITE3)
+    (bag / 'metadata.yaml').unlink()
+    holder(bag / 'bag.db3')
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'the bag is not closed')
+
+
+def test_an_mcap_without_footer_and_no_writer_is_truncated(tmp_path):
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(3000)])
+    mcap = bag / 'bag.mcap'
+    mcap.write_bytes(mcap.read_bytes()[:-100])
+    with pytest.raises(BagError) as info:
+        read_tracking_error(bag)
+    assert_one_line(info.value, 'truncated or corrupt MCAP file')
+
+
+OLD_TRACKING_ERROR = """std_msgs/Header header
+uint64 step
+float64 reference_m
+float64 position_m
+float64 error_m
+float64 current_feedforward_a
+float64 current_feedback_a
+float64 current_friction_compensation_a
+float64 current_step_injection_a
+float64 current_total_a
+float64 time_since_reversal_s
+int8 reversal_direction
+"""
+
+
+def test_an_older_tracking_error_without_current_limited_and_mode(tmp_path):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from qg_tuner.bag import read_axis_trace
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(OLD_TRACKING_ERROR, TRACKING_ERROR_TYPE))
+    Old = store.types[TRACKING_ERROR_TYPE]
+    Header, Time = store.types['std_msgs/msg/Header'], store.types['builtin_interfaces/msg/Time']
+    with Writer(tmp_path / 'old', version=9) as writer:
+        conn = writer.add_connection('/tracking_error', TRACKING_ERROR_TYPE, typestore=store)
+        for k in range(30):
+            msg = Old(header=Header(stamp=Time(sec=0, nanosec=k * 1_000_000), frame_id=''), step=k,
+                      reference_m=1e-6 * k, position_m=1e-6 * k - 1e-9, error_m=1e-9,
+                      current_feedforward_a=0.0, current_feedback_a=0.0,
+                      current_friction_compensation_a=0.0, current_step_injection_a=0.0,
+                      current_total_a=0.0, time_since_reversal_s=0.0, reversal_direction=0)
+            writer.write(conn, k * 1_000_000, store.serialize_cdr(msg, TRACKING_ERROR_TYPE))
+    trace = read_tracking_error(tmp_path / 'old')
+    assert trace.step.tolist() == list(range(30)) and set(trace.modes) == {''}
+    assert not trace.current_limited.any()
+    axis = read_axis_trace(tmp_path / 'old')
+    assert axis.modes is None and not axis.has_bookkeeping
+    assert axis.error_m.tolist() == [1e-9] * 30
+    assert any('older TrackingError without current_limited, mode' in n for n in axis.notes)
+
+
+def test_generic_fields_of_the_wrong_type_or_missing(tmp_path):
+    from qg_tuner.bag import TopicFields, read_axis_trace
+    bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(30)])
+    with pytest.raises(BagError) as info:
+        read_axis_trace(bag, TopicFields(reference='nope_m', error='error_m'))
+    assert_one_line(info.value, 'has no field "nope_m"', 'reference_m')
+    with pytest.raises(BagError) as info:
+        read_axis_trace(bag, TopicFields(reference='header', error='error_m'))
+    assert_one_line(info.value, 'not a number')
+    ts = qg_typestore()
+    encoder = ts.types[ENCODER_SAMPLE_TYPE](
+        header=ts.types['std_msgs/msg/Header'](
+            stamp=ts.types['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
+        step=0, position_counts=0, position_m=0.0, resolution_m=1e-9)
+    other = write_bag(tmp_path / 'enc', [encoder], topic='/encoder', msgtype=ENCODER_SAMPLE_TYPE)
+    with pytest.raises(BagError) as info:
+        read_axis_trace(other, TopicFields(topic='/encoder'))
+    assert_one_line(info.value, 'carries qg_msgs/msg/EncoderSample', '--reference-field')
+
+
+def test_header_stamps_not_filled_in_fall_back_to_receive_times(tmp_path):
+    from qg_tuner.bag import read_axis_trace
+    msgs = [tracking_error(k) for k in range(40)]
+    for msg in msgs:
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0, 0
+    trace = read_axis_trace(write_bag(tmp_path / 'bag', msgs))
+    assert trace.time_source == 'bag receive time'
+    assert trace.t_s.tolist() == pytest.approx([k * 1e-3 for k in range(40)])

@@ -149,9 +149,10 @@ def _writers_of(path: Path) -> List[int]:
         return []
 
 
-def _not_closed(path: Path, what: str) -> BagError:
-    pids = _writers_of(path)
-    who = f' (process {pids[0]} still has {path.name} open)' if pids else ''
+def _not_closed(path: Path, what: str, storage: Optional[Path] = None) -> BagError:
+    storage = storage or path
+    pids = _writers_of(storage)
+    who = f' (process {pids[0]} still has {storage.name} open)' if pids else ''
     return BagError(f'{path}: the bag is not closed{who}: stop the recorder first ({what})')
 
 
@@ -241,7 +242,7 @@ def resolve_bag_path(path: PathLike) -> Path:
         storage = sorted(p for p in entries if p.suffix in STORAGE_SUFFIXES and p.is_file())
         if len(storage) == 1:
             if _writers_of(storage[0]):
-                raise _not_closed(path, 'no metadata.yaml yet')
+                raise _not_closed(path, 'no metadata.yaml yet', storage[0])
             return _resolve_file(storage[0])
         if not storage:
             raise BagError(f'{path}: not a rosbag2 bag (no metadata.yaml, no .mcap or .db3 file)')

@@ -219,7 +219,7 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
     # The first numeric row starts the data; the row before it with enough cells is the header.
     first_data = next((i for i, row in enumerate(rows) if _is_numeric_row(row, decimal)), None)
     if first_data is None:
-        raise TraceError(f'{where}: no row of numbers (separator {delimiter!r}, decimal '
+        raise TraceError(f'{where}: not a CSV trace: no row of numbers (separator {delimiter!r}, decimal '
                          f'{decimal!r}; see --csv-delimiter, --csv-decimal)')
     data_rows = [row for row in rows[first_data:] if any(c.strip() for c in row)]
     n_columns = len(data_rows[0])

@@ -409,28 +409,38 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
                     length=end - rev.index, closed=(end == nxt and i + 1 < len(starts)),
                     used=False, reason='')
         e_m = -rev.direction * e[rev.index:end]
+        after_ms = (end - rev.index) * period * 1e3
+        cut_by = ('the end of the recording' if end == len(grid) and not info['closed']
+                  else 'a gap in the recording' if bad.size else '')
         try:
             k_q, _, k_i = _feature_indices(e_m)
-            if lobe_end_index(e_m, k_i, floor) is None and (floor > 0.0 or not info['closed']):
-                info['reason'] = ('too close to the end of the recording' if end == len(grid)
-                                  else 'a gap in the recording') + \
-                    f' ({(end - rev.index) * period * 1e3:.4g} ms of data after it; the inverse ' \
-                    f'lobe has not returned below the noise floor {floor * 1e9:.3g} nm)'
+            lobe_open = lobe_end_index(e_m, k_i, floor) is None
+            if lobe_open and cut_by:
+                info['reason'] = (f'too close to {cut_by} ({after_ms:.4g} ms of data after it; '
+                                  f'the inverse lobe has not returned below the noise floor '
+                                  f'{floor * 1e9:.3g} nm)')
+            elif lobe_open and floor > 0.0:
+                info['reason'] = (f'the inverse lobe has not returned below the noise floor '
+                                  f'{floor * 1e9:.3g} nm before the next reversal')
             else:
                 info['used'] = True
         except TuningError as exc:
-            info['reason'] = str(exc)
-            if end < len(grid) and bad.size:
-                info['reason'] = f'a gap in the recording {(end - rev.index) * period * 1e3:.4g} ms after it'
-            elif end == len(grid) and not info['closed']:
-                info['reason'] = (f'too close to the end of the recording '
-                                  f'({(end - rev.index) * period * 1e3:.4g} ms of data after it: '
-                                  f'{exc})')
+            if cut_by:
+                what = 'no glitch yet' if 'glitch' in str(exc) and 'zero-cross' not in str(exc) \
+                    else 'e_c has not crossed zero after the glitch yet'
+                info['reason'] = f'too close to {cut_by} ({after_ms:.4g} ms of data after it: {what})'
+            else:
+                info['reason'] = str(exc)
         infos.append(info)
     used = [w for w in infos if w['used']]
     if not used:
+        if len(infos) == 1:
+            w = infos[0]
+            raise TuningError(f'{where}: the only reversal, at {describe(w["index"])} '
+                              f'({w["direction"]:+d}), is not usable: {w["reason"]}')
         reasons = '; '.join(f'{describe(w["index"])}: {w["reason"]}' for w in infos[:3])
-        raise TuningError(f'{where}: no usable reversal window ({reasons})')
+        raise TuningError(f'{where}: no usable reversal window ({reasons}'
+                          f'{"; ..." if len(infos) > 3 else ""})')
 
     # Common length; the literal window form keeps whole windows only.
     closed_lengths = [w['length'] for w in used if w['closed']]
