@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-
 from planted import planted_e_c
+
 from qg_tuner.bag_types import TRACKING_ERROR_TYPE, qg_typestore
 from qg_tuner.trace import AxisTrace
 

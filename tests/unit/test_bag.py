@@ -8,12 +8,11 @@ from typing import Optional
 
 import numpy as np
 import pytest
+from bag_helpers import write_bag
 from rosbags.rosbag2 import StoragePlugin
 
-from bag_helpers import write_bag
 from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
-from qg_tuner.bag_types import (ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir,
-                                qg_typestore)
+from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
 
 REPO = Path(__file__).resolve().parents[2]
 

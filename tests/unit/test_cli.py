@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from bag_helpers import write_bag
+from recordings import write_axis_bag, write_csv
+
 from qg_stack.closed_loop import simulate
 from qg_tuner import cli
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
 from qg_tuner.parameter_file import read_parameter_file
-from recordings import write_axis_bag, write_csv
 
 
 @pytest.fixture(scope='module')
@@ -65,7 +65,7 @@ def test_dry_run_writes_nothing_unless_named(tmp_path, good_bag, capsys, monkeyp
     params = read_parameter_file(tmp_path / 'p.yaml')
     assert params.node == '/**' and params.mode == 'proposed'
     assert params.steps[-1] == (rows[1]['tau_s'], rows[1]['g_s_a'])
-    assert list(yaml.safe_load((tmp_path / 'p.yaml').read_text())) == ['/**']
+    assert list(yaml.safe_load((tmp_path / 'p.yaml').read_text())) == ['/**', 'controller']
 
 
 def test_the_table_reads_in_the_papers_frame(good_bag, capsys, tmp_path):

@@ -17,7 +17,8 @@ def test_written_under_the_wildcard_and_read_back(tmp_path):
     path = tmp_path / 'p.yaml'
     path.write_text(parameter_file_text(RESULTS, 'bag', comments=['closed loop: ...']))
     data = yaml.safe_load(path.read_text())
-    assert list(data) == ['/**']
+    assert list(data) == ['/**', 'controller']
+    assert data['controller'] == data['/**']          # the older layout reads the same
     params = data['/**']['ros__parameters']
     assert params['mode'] == 'proposed'
     assert params['step_injection']['to_positive'] == {'tau_s': 0.012, 'g_s_a': 0.149}
@@ -40,6 +41,12 @@ def test_any_key_reads(tmp_path, text, node):
     path.write_text(text)
     read = read_parameter_file(path)
     assert read.node == node and read.steps == {-1: (0.01, 0.2)} and read.mode is None
+
+
+def test_only_the_wildcard(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(parameter_file_text(RESULTS, 'bag', node='/**'))
+    assert list(yaml.safe_load(path.read_text())) == ['/**']
 
 
 def test_a_named_node_and_bad_files(tmp_path):

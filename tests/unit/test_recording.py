@@ -3,14 +3,29 @@
 from __future__ import annotations
 
 import pytest
+from test_bag import tracking_error
 
 from qg_tuner.bag import read_tracking_error
-from qg_tuner.bag_types import (CLOCK_TYPE, CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE,
-                                PLANT_DIAGNOSTICS_TYPE, STEP_INJECTION_SET_TYPE, TRACKING_ERROR_TYPE,
-                                qg_typestore)
-from qg_tuner.recording import (DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, TopicStats,
-                                cdr_header_step, cdr_layout, cdr_stamp_ns, parse_topics)
-from test_bag import tracking_error
+from qg_tuner.bag_types import (
+    CLOCK_TYPE,
+    CURRENT_COMMAND_TYPE,
+    ENCODER_SAMPLE_TYPE,
+    PLANT_DIAGNOSTICS_TYPE,
+    STEP_INJECTION_SET_TYPE,
+    TRACKING_ERROR_TYPE,
+    qg_typestore,
+)
+from qg_tuner.recording import (
+    DEFAULT_TOPICS,
+    BagRecorder,
+    RecordingError,
+    TopicSpec,
+    TopicStats,
+    cdr_header_step,
+    cdr_layout,
+    cdr_stamp_ns,
+    parse_topics,
+)
 
 TS = qg_typestore()
 

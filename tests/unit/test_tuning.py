@@ -4,14 +4,20 @@ traces, and the result on the real closed loop."""
 
 import numpy as np
 import pytest
-
-from qg_stack.closed_loop import simulate
-from qg_controller.step_injection import StepInjectionSet
-from qg_tuner.step_response import unit_step_error
-from qg_tuner.tuning import (RELAXATIONS, TuningError, predict_error, reversal_features,
-                             split_reversals, tune_direction, tune_trace)
-
 from planted import G_S0, GLITCH_M, K_Q, K_S0, K_Z, planted_e_c, planted_e_p
+
+from qg_controller.step_injection import StepInjectionSet
+from qg_stack.closed_loop import simulate
+from qg_tuner.step_response import unit_step_error
+from qg_tuner.tuning import (
+    RELAXATIONS,
+    TuningError,
+    predict_error,
+    reversal_features,
+    split_reversals,
+    tune_direction,
+    tune_trace,
+)
 
 TS = 1e-3
 N = 300                  # samples per synthetic window
@@ -158,7 +164,7 @@ def test_relaxation_cutoff_finds_the_largest_cut(design, model, e_us, infeasible
     assert result.g_s_a == pytest.approx(reference[1], rel=1e-12)
     assert fig8_reference(infeasible, e_us['continuous'], cut=cut + 1) is None
     # (11) over the whole window; (5) up to the cut.
-    e_p = -(-1) * result.e_p_m
+    e_p = result.e_p_m                  # direction -1: the original sign is the mirrored one
     assert e_p.min() >= -result.e_q_m * (1 + 1e-9)
     k_i = int(round(result.tau_i_s / TS))
     assert e_p[k_i:cut + 1].max() <= 1e-9 * result.e_q_m

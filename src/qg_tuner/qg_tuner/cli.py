@@ -38,7 +38,7 @@ from qg_common.scenario import Scenario, load_scenario
 
 from .bag import RECEIVE_TIME, TopicFields, read_axis_trace
 from .csv_trace import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
-from .parameter_file import DEFAULT_NODE_KEY, DIRECTION_NAMES, parameter_file_text
+from .parameter_file import DIRECTION_NAMES, parameter_file_text
 from .step_response import STEP_MODELS
 from .tune_recording import POOLING, TuneOptions, TuningReport, loop_from_scenario, tune_recording
 from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult
@@ -347,8 +347,9 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument('--output', type=Path, default=None,
                    help=f'ROS parameter file to write for the controller (default '
                    f'{DEFAULT_OUTPUT}; with --dry-run: none unless named)')
-    g.add_argument('--node', default=DEFAULT_NODE_KEY,
-                   help='node key of the parameter file (default /**: any controller name)')
+    g.add_argument('--node', default=None,
+                   help='node key of the parameter file (default: /** for any controller name, '
+                   'repeated under controller: for readers of the older layout)')
     g.add_argument('--json', type=Path, help='also write the result as JSON')
     g.add_argument('--figure', type=Path, help='also save a figure like Fig. 7/9 (PNG)')
     g.add_argument('--dry-run', action='store_true',

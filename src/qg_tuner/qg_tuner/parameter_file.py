@@ -5,6 +5,10 @@ namespace loads it (``--ros-args --params-file FILE``); ``node`` names one node 
 (``controller``, ``/axis_x/controller``). Pass the file to the controller only: under ``/**``
 every node given it would be offered ``mode: proposed``.
 
+By default the same block is repeated under ``controller:`` (COMPAT_NODE_KEY) for readers of
+the old layout (``yaml['controller']['ros__parameters']``); for the node /controller both
+blocks set the same values. A given ``node`` writes that one block only.
+
 ``read_parameter_file`` reads what a file says for the step injection whatever its key (the
 wildcard, a node name, a namespaced name, nested namespaces, or flat dotted parameter names),
 so a script holding the tuned step (run_stack) does not depend on how the file is keyed.
@@ -20,10 +24,11 @@ import yaml
 
 from .errors import TuningError
 
-__all__ = ['DEFAULT_NODE_KEY', 'DIRECTION_NAMES', 'ParameterFile', 'parameter_file_text',
+__all__ = ['DEFAULT_NODE_KEY', 'COMPAT_NODE_KEY', 'DIRECTION_NAMES', 'ParameterFile', 'parameter_file_text',
            'read_parameter_file', 'ParameterFileError']
 
 DEFAULT_NODE_KEY = '/**'
+COMPAT_NODE_KEY = 'controller'
 DIRECTION_NAMES = {1: 'to_positive', -1: 'to_negative'}
 
 
@@ -53,23 +58,26 @@ def _yaml_key(node: str) -> str:
     return text
 
 
-def parameter_file_text(results: Mapping[int, object], source: str, node: str = DEFAULT_NODE_KEY,
-                        comments: Iterable[str] = ()) -> str:
+def parameter_file_text(results: Mapping[int, object], source: str,
+                        node: Optional[str] = None, comments: Iterable[str] = ()) -> str:
     """A ROS 2 parameter file: mode proposed and the tuned step of each direction in results
-    ({direction: TuningResult-like with tau_s, g_s_a, method, relaxation})."""
-    key = _yaml_key(node)
-    quoted = yaml.safe_dump({key: None}).split(':')[0] if key.startswith(('/', '*')) else key
+    ({direction: TuningResult-like with tau_s, g_s_a, method, relaxation}). node None: the
+    wildcard block and the compatibility block (module docstring); else that node only."""
+    keys = [DEFAULT_NODE_KEY, COMPAT_NODE_KEY] if node is None else [_yaml_key(node)]
     lines = [f'# Step injection tuned by qg_tuner from {source}',
              '# load into the controller with: --ros-args --params-file THIS_FILE'
-             + (' (any node name: the /** key)' if key == DEFAULT_NODE_KEY else '')]
+             + (' (any node name: the /** key)' if DEFAULT_NODE_KEY in keys else '')]
     lines += [f'# {line}' for line in comments]
-    lines += [f'{quoted}:', '  ros__parameters:', '    mode: proposed', '    step_injection:']
-    for direction, name in DIRECTION_NAMES.items():
-        if direction not in results:
-            continue
-        r = results[direction]
-        lines += [f'      {name}:  # {r.method}; relaxation: {r.relaxation}',
-                  f'        tau_s: {float(r.tau_s)!r}', f'        g_s_a: {float(r.g_s_a)!r}']
+    if node is None:
+        lines.append(f'# the {COMPAT_NODE_KEY}: block repeats /** for readers of the older layout')
+    for key in keys:
+        lines += [f'{key}:', '  ros__parameters:', '    mode: proposed', '    step_injection:']
+        for direction, name in DIRECTION_NAMES.items():
+            if direction not in results:
+                continue
+            r = results[direction]
+            lines += [f'      {name}:  # {r.method}; relaxation: {r.relaxation}',
+                      f'        tau_s: {float(r.tau_s)!r}', f'        g_s_a: {float(r.g_s_a)!r}']
     return '\n'.join(lines) + '\n'
 
 
