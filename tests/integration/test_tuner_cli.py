@@ -1,4 +1,5 @@
-"""The tuner command on bags from another writer, on bad bags, and live to a running controller."""
+"""The tuner command on bags from another writer, on bad bags, and live to a running controller;
+its parameter file loaded by a renamed, namespaced controller."""
 
 from __future__ import annotations
 
@@ -14,12 +15,14 @@ pytest.importorskip('rclpy')
 
 from bag_helpers import tracking_error_messages, write_bag  # noqa: E402
 from graph_probe import GraphProbe  # noqa: E402
-from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_controller.design import design_from_scenario  # noqa: E402
+
 from qg_common.scenario import load_scenario  # noqa: E402
-from qg_stack.processes import ros_params  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_stack.processes import get_node_parameters, ros_params  # noqa: E402
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
-from qg_tuner.tuning import tune_trace  # noqa: E402
+from qg_tuner.parameter_file import read_parameter_file  # noqa: E402
+from qg_tuner.trace import AxisTrace  # noqa: E402
+from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -50,15 +53,16 @@ def test_tunes_a_bag_from_another_writer(tmp_path, good_bag, scenario, conventio
     result = tune([good_bag, '--output', out, '--dry-run'], tmp_path=tmp_path)
     assert result.returncode == 0, result.stderr
     assert 'dry run: nothing published' in result.stdout
-    params = yaml.safe_load(out.read_text())['controller']['ros__parameters']
-    expected = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
-                          design_from_scenario(scenario), scenario.nominal_model,
-                          scenario.sample_period_s, t=conventional['t'],
-                          noise_floor_m=scenario.plant.encoder_resolution_m)
-    assert params['mode'] == 'proposed'
-    for direction, name in ((1, 'to_positive'), (-1, 'to_negative')):
-        assert params['step_injection'][name]['tau_s'] == expected[direction].tau_s
-        assert params['step_injection'][name]['g_s_a'] == expected[direction].g_s_a
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['conventional', 'step.yaml']
+    params = read_parameter_file(out)
+    assert params.mode == 'proposed' and params.node == '/**'
+    expected = tune_recording(AxisTrace(t_s=conventional['t'], reference_m=conventional['r'],
+                                        error_m=conventional['e']), loop_from_scenario(scenario))
+    for direction in (1, -1):
+        assert params.steps[direction] == (expected.results[direction].tau_s,
+                                           expected.results[direction].g_s_a)
+    # the older layout is still there for its readers
+    assert yaml.safe_load(out.read_text())['controller']['ros__parameters']['mode'] == 'proposed'
 
 
 def bad_bags(tmp_path: Path, good_bag: Path, scenario, conventional) -> dict:
@@ -110,12 +114,35 @@ def test_publishes_to_a_running_controller(tmp_path, good_bag, ros_processes):
                        '--wait-s', '20'], env=ros_processes.env, tmp_path=tmp_path)
         assert result.returncode == 0, result.stdout + result.stderr
         assert 'published on /step_injection' in result.stdout
-        params = yaml.safe_load((tmp_path / 'step.yaml').read_text())['controller'][
-            'ros__parameters']['step_injection']
+        params = read_parameter_file(tmp_path / 'step.yaml').step_injection()
         names = {f'step_injection.{d}.{f}': params[d][f]
                  for d in ('to_positive', 'to_negative') for f in ('tau_s', 'g_s_a')}
         assert probe.spin_until(lambda: probe.controller_parameters(list(names)) == names,
                                 timeout=20.0), probe.controller_parameters(list(names))
+    finally:
+        probe.close()
+    assert controller.alive()
+
+
+def test_a_renamed_namespaced_controller_loads_the_parameter_file(tmp_path, good_bag,
+                                                                 ros_processes):
+    """The /** key: a controller named /axis_x/x_controller gets the tuned step from the file."""
+    out = tmp_path / 'step.yaml'
+    result = tune([good_bag, '--output', out, '--dry-run', '--node', '/**'], tmp_path=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert list(yaml.safe_load(out.read_text())) == ['/**']
+    steps = read_parameter_file(out).step_injection()
+    controller = ros_processes.start('qg_controller.node', '--ros-args', '-r', '__ns:=/axis_x',
+                                     '-r', '__node:=x_controller', '--params-file', str(out))
+    probe = GraphProbe(ros_processes.domain_id)
+    try:
+        assert probe.wait_for_controller(), controller.log()
+        names = {f'step_injection.{d}.{f}': steps[d][f]
+                 for d in ('to_positive', 'to_negative') for f in ('tau_s', 'g_s_a')}
+        names['mode'] = 'proposed'
+        got = get_node_parameters(probe.node, probe.executor, list(names),
+                                  target='/axis_x/x_controller', timeout_s=20.0)
+        assert got == names, (got, controller.log())
     finally:
         probe.close()
     assert controller.alive()

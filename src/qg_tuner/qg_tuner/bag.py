@@ -31,7 +31,7 @@ import os
 import sqlite3
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable, Dict, Iterator, List, Optional, Tuple, Union
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -43,6 +43,7 @@ from rosbags.typesys.store import Typestore
 
 from .bag_types import TRACKING_ERROR_TYPE, BagTypesError, qg_typestore
 from .errors import BagError
+from .fast_read import gather_fields, raw_messages
 from .trace import AxisTrace
 
 TRACKING_ERROR_TOPIC = '/tracking_error'
@@ -188,8 +189,9 @@ def _listed_storage(folder: Path) -> List[Path]:
     """The storage files metadata.yaml lists (BagError when it cannot be read)."""
     import yaml
     meta = folder / 'metadata.yaml'
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
     try:
-        data = yaml.safe_load(meta.read_text())
+        data = yaml.load(meta.read_text(), Loader=loader)  # noqa: S506 - a safe loader
     except PermissionError:
         raise BagError(f'{meta}: cannot read it (permission denied)') from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -288,6 +290,9 @@ _READ_ERRORS = (AnyReaderError, ReaderError, SerdeError, TypesysError, sqlite3.E
                 KeyError, ValueError, TypeError, AssertionError, IndexError, EOFError)
 
 
+_LAZY = object()     # _OpenBag's default typestore: built only when the bag has no definitions
+
+
 class _OpenBag:
     """AnyReader, with every error of rosbags turned into a one-line BagError."""
 
@@ -298,9 +303,17 @@ class _OpenBag:
         self.reader: Optional[AnyReader] = None
 
     def __enter__(self) -> AnyReader:
+        # The qg_msgs typestore (about 1 s to build) only for bags without definitions.
+        store = None if self.default_typestore is _LAZY else self.default_typestore
         try:
-            reader = AnyReader([self.target], default_typestore=self.default_typestore)
-            reader.open()
+            try:
+                reader = AnyReader([self.target], default_typestore=store)
+                reader.open()
+            except AnyReaderError as exc:
+                if store is not None or 'no type definitions' not in str(exc):
+                    raise
+                reader = AnyReader([self.target], default_typestore=_default_typestore())
+                reader.open()
         except BagError:
             raise
         except _READ_ERRORS as exc:
@@ -571,10 +584,33 @@ def _store_for(reader: AnyReader, connections: List[Connection], msgtype: str,
                    'embeds message definitions, as ros2 bag record and qg\'s recorder do)')
 
 
+def _storage_files(path: Path) -> List[Path]:
+    """The storage files of a bag (after resolve_bag_path's checks)."""
+    target = resolve_bag_path(path)
+    return _listed_storage(target) if target.is_dir() else [target]
+
+
+def _fast_columns(storage_files: Sequence[Path], topic: str, connections: List[Connection],
+                  store: Typestore, msgtype: str, specs: Dict[str, str],
+                  time_path: Optional[str]) -> Optional[Tuple[Dict[str, np.ndarray], list]]:
+    """The columns gathered with numpy (qg_tuner.fast_read), or None to decode one by one."""
+    raw = raw_messages(storage_files, topic)
+    if raw is None or len(raw) != sum(int(c.msgcount) for c in connections) or not len(raw):
+        return None
+    paths = list(dict.fromkeys(list(specs.values()) + ([time_path] if time_path else [])))
+    got = gather_fields(store, msgtype, raw, paths)
+    if got is None:
+        return None
+    return {name: got[text] for name, text in specs.items()}, [got[time_path] if time_path
+                                                               else None, raw.receive_ns]
+
+
 def _read_columns(reader: AnyReader, path: Path, topic: str, specs: Dict[str, str],
-                  time_field: Optional[str]) -> Tuple[Dict[str, np.ndarray], str, str]:
+                  time_field: Optional[str], storage_files: Sequence[Path] = ()
+                  ) -> Tuple[Dict[str, np.ndarray], str, str]:
     """Columns of one topic: {name: values} for the field paths in specs, plus '_t_ns' (int)
-    and '_receive_ns'. Returns (columns, msgtype, time source)."""
+    and '_receive_ns'. Returns (columns, msgtype, time source). Fast (vectorized) when the
+    storage files are given and the layout allows it, else message by message."""
     connections, msgtype = _topic_connections(reader, topic, path)
     store = _store_for(reader, connections, msgtype, path)
     kinds = {name: _check_path(store, msgtype, text, topic, path) for name, text in specs.items()}
@@ -590,9 +626,26 @@ def _read_columns(reader: AnyReader, path: Path, topic: str, specs: Dict[str, st
         if time_kind != 'builtin_interfaces/msg/Time' and time_kind not in _NUMERIC:
             raise BagError(f'{path}: {topic} ({msgtype}): the time field "{time_field}" is a '
                            f'{time_kind}, not a builtin_interfaces/Time or a number')
+    stamp_is_time = time_kind == 'builtin_interfaces/msg/Time'
+    fast = _fast_columns(storage_files, topic, connections, store, msgtype, specs,
+                         time_field if time_kind is not None else None) if storage_files else None
+    if fast is not None:
+        values_fast, (times_fast, receive_fast) = fast
+        columns = {name: (np.asarray(values_fast[name], dtype=object) if kind == 'string'
+                          else np.asarray(values_fast[name], dtype=np.float64))
+                   for name, kind in kinds.items()}
+        columns['_receive_ns'] = np.asarray(receive_fast, dtype=np.int64)
+        if time_kind is None:
+            columns['_t_ns'] = columns['_receive_ns']
+            return columns, msgtype, 'bag receive time'
+        if stamp_is_time:
+            columns['_t_ns'] = np.asarray(times_fast, dtype=np.int64)
+            return columns, msgtype, ('header stamp' if time_field == 'header.stamp'
+                                      else f'field {time_field}')
+        columns['_t_s'] = np.asarray(times_fast, dtype=np.float64)
+        return columns, msgtype, f'field {time_field}'
     getters = {name: _getter(text) for name, text in specs.items()}
     get_time = _getter(time_field) if time_kind is not None else None
-    stamp_is_time = time_kind == 'builtin_interfaces/msg/Time'
     values: Dict[str, list] = {name: [] for name in specs}
     times: list = []
     received: list = []
@@ -684,7 +737,8 @@ def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> Axi
     path = Path(path)
     fields = fields or TopicFields()
     notes: List[str] = []
-    with _OpenBag(path, _default_typestore()) as reader:
+    storage = _storage_files(path)
+    with _OpenBag(path, _LAZY) as reader:
         _, main_type = _topic_connections(reader, fields.topic, path)
         specs: Dict[str, Tuple[str, Optional[str]]] = {}
         if fields.is_default:
@@ -720,7 +774,8 @@ def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> Axi
                              f'{", ".join(missing)} (not needed: reversals come from the '
                              'reference)')
         columns, _, time_source = _read_columns(reader, path, fields.topic,
-                                                {**main_specs, **bookkeeping}, fields.time)
+                                                {**main_specs, **bookkeeping}, fields.time,
+                                                storage)
         n = columns['_receive_ns'].size
         if n == 0:
             raise BagError(f'{path}: {fields.topic} has no messages')
@@ -737,7 +792,7 @@ def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> Axi
                 continue
             other, _, other_source = _read_columns(reader, path, topic, {name: field_path},
                                                    fields.time if fields.time == RECEIVE_TIME
-                                                   else None)
+                                                   else None, storage)
             if other['_receive_ns'].size == 0:
                 raise BagError(f'{path}: {topic} has no messages')
             other_rel, other_t0 = _relative_seconds(other, fields.time_scale)

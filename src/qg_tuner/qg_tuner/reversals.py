@@ -139,20 +139,12 @@ def find_reversals(reference_m: np.ndarray, valid: Optional[np.ndarray] = None,
 def _bookkeeping_reversals(tau: np.ndarray, direction: np.ndarray, period: float
                            ) -> List[Reversal]:
     """Where the controller's tau falls back or its direction changes (grid arrays; NaN tau
-    and direction 0 where missing)."""
-    out: List[Reversal] = []
-    half = 0.5 * period
-    prev_tau, prev_dir = None, None
-    for k in range(tau.size):
-        t, d = tau[k], int(direction[k])
-        if not np.isfinite(t) or d == 0:
-            prev_tau, prev_dir = None, None
-            continue
-        if prev_tau is not None and (t < prev_tau - half or d != prev_dir):
-            # the controller's reversal is where its tau is 0: k - round(tau / Ts)
-            out.append(Reversal(k - int(round(t / period)), d))
-        prev_tau, prev_dir = t, d
-    return out
+    and direction 0 where missing); the reversal is where its tau is 0: k - round(tau / Ts)."""
+    ok = np.isfinite(tau) & (direction != 0)
+    both = ok[1:] & ok[:-1]
+    change = both & ((tau[1:] < tau[:-1] - 0.5 * period) | (direction[1:] != direction[:-1]))
+    ks = np.flatnonzero(change) + 1
+    return [Reversal(int(k - round(tau[k] / period)), int(direction[k])) for k in ks]
 
 
 def cross_check(scan: ReversalScan, tau_grid: np.ndarray, direction_grid: np.ndarray,
