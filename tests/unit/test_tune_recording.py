@@ -323,3 +323,12 @@ def test_injection_sign_convention(loop, conventional):
         assert r.e_c_mirrored_m.min() == pytest.approx(-r.e_q_m)
         assert r.e_p_min_m < 0 < r.e_q_m
     assert isinstance(report.results[1].step_injection(), StepInjection)
+
+
+def test_metrics_from_the_reference_equal_those_from_the_bookkeeping(conventional):
+    from qg_tuner.evaluation import reversal_metrics, reversal_metrics_from_reference
+    booked = reversal_metrics(conventional['t'], conventional['e'], conventional['tau'],
+                              conventional['direction'], TS)
+    found = reversal_metrics_from_reference(conventional['t'], conventional['r'],
+                                            conventional['e'], TS)
+    assert booked == found and len(found) == 3

@@ -9,7 +9,9 @@ e_m = -d e, so the glitch is negative and the inverse response positive for both
 * RMS of e over the window.
 
 Magnitudes are >= 0 and in metres here; callers convert. The start of motion is not a
-reversal and is left out (qg_tuner.tuning.split_reversals).
+reversal and is left out (qg_tuner.tuning.split_reversals). A recording without the
+controller's bookkeeping is measured by reversal_metrics_from_reference (reversals found from
+the reference, qg_tuner.reversals).
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import numpy as np
 
 from .tuning import split_reversals
 
-__all__ = ['ReversalMetrics', 'reversal_metrics', 'metrics_table', 'DEFAULT_WINDOW_S']
+__all__ = ['ReversalMetrics', 'reversal_metrics', 'reversal_metrics_from_reference',
+           'metrics_table', 'DEFAULT_WINDOW_S']
 
 DEFAULT_WINDOW_S = 0.2
 
@@ -96,3 +99,39 @@ def metrics_table(cases: dict) -> str:
                          f'{inverse_at:>7}{m.rms_m * 1e6:>9.4f}')
     return '\n'.join(lines)
 
+
+
+def reversal_metrics_from_reference(t_s: np.ndarray, reference_m: np.ndarray,
+                                    error_m: np.ndarray, sample_period_s: float,
+                                    window_s: Optional[float] = DEFAULT_WINDOW_S,
+                                    resolution_m: float = 0.0) -> List[ReversalMetrics]:
+    """reversal_metrics for a recording without the controller's bookkeeping: the reversals
+    from the reference itself (qg_tuner.reversals), samples t = t_s[0] + k Ts consecutive.
+
+    t_s, reference_m, error_m per sample [s, m, m]; window_s as in reversal_metrics (None: up
+    to the next reversal). The last window is measured when it is at least window_s long.
+    """
+    from .reversals import find_reversals
+    t_s = np.asarray(t_s, dtype=float)
+    error_m = np.asarray(error_m, dtype=float)
+    scan = find_reversals(np.asarray(reference_m, dtype=float), resolution_m=resolution_m)
+    starts = [rev.index for rev in scan.reversals]
+    ends = starts[1:] + [error_m.size]
+    lengths = [end - start for start, end in zip(starts, ends)]
+    if window_s is not None:
+        n = int(round(window_s / sample_period_s))
+    elif len(lengths) > 1:
+        n = min(lengths[:-1])
+    else:
+        n = lengths[0] if lengths else 0
+    metrics = []
+    for rev, length in zip(scan.reversals, lengths):
+        if length < n or n < 2:
+            continue
+        e_window = error_m[rev.index:rev.index + n]
+        glitch, tau_q, inverse, tau_p = _window_metrics(e_window, rev.direction, sample_period_s)
+        metrics.append(ReversalMetrics(
+            t_s=float(t_s[rev.index]), direction=rev.direction, glitch_m=glitch,
+            glitch_after_s=tau_q, inverse_peak_m=inverse, inverse_after_s=tau_p,
+            rms_m=float(np.sqrt(np.mean(e_window ** 2)))))
+    return metrics
