@@ -1,14 +1,18 @@
 """e_us, the error caused by a unit current step: eq. (9) and the sampled loop."""
 
+import control
 import numpy as np
 import pytest
-import control
 from scipy.linalg import expm
 
 from qg_controller.design import sensitivity_times_plant_tf
 from qg_controller.feedback import pid_filter
-from qg_tuner.step_response import (StepResponseError, continuous_model_tf,
-                                    continuous_unit_step_error, unit_step_error)
+from qg_tuner.step_response import (
+    StepResponseError,
+    continuous_model_tf,
+    continuous_unit_step_error,
+    unit_step_error,
+)
 
 N = 400
 

@@ -102,7 +102,7 @@ class CsvColumns:
 
 
 def looks_like_csv(path: Path) -> bool:
-    return path.is_file() and path.suffix.lower() in ('.csv', '.tsv', '.txt', '.dat')
+    return path.suffix.lower() in ('.csv', '.tsv', '.txt', '.dat') and not path.is_dir()
 
 
 def _split_unit(name: str) -> Tuple[str, Optional[str]]:
@@ -189,6 +189,8 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
     path = Path(path)
     columns = columns or CsvColumns()
     where = str(path)
+    if not path.exists():
+        raise TraceError(f'{where}: no such file')
     try:
         raw = path.read_bytes()
     except PermissionError:
