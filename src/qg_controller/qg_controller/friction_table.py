@@ -11,8 +11,9 @@ Sign convention: the friction opposes motion, J theta'' + D theta' = K_T i - T_r
 compensation current is +T_rf_hat / K_T.
 
 The file format (CSV or YAML, with provenance comments) is ``qg_common.friction_table_file``;
-the tools that write tables are elsewhere (``qg_plant_sim``'s ``write_friction_table`` from a
-plant model; an identification from a recording): the controller only reads a file.
+the tools that write tables are elsewhere (the simulator's ``write_friction_table`` from a
+plant model; ``qg_tuner.identify_cli`` from a recording of an axis): the controller only
+reads a file.
 
 The displacement must start at >= 0 and increase strictly; every value must be finite; at
 least two points. Any problem raises FrictionTableError with a one-line message.
@@ -135,6 +136,6 @@ def from_scenario(scenario: Scenario) -> FrictionTable:
     if not path:
         raise FrictionTableError(
             f'{scenario.source_path or "the scenario"}: controller.friction_table_file is empty; '
-            'the controller needs a friction table file (write one from a plant model with '
-            '"ros2 run qg_plant_sim write_friction_table", or identify one from a recording)')
+            'the controller needs a friction table file (identify one from a recording with '
+            '"python -m qg_tuner.identify_cli", or write one from a simulator\'s model)')
     return load_table(path)
