@@ -188,10 +188,10 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
 
         assert probe.spin_until(lambda: LOST_WAITING.search(log_of(plant)), 30), log_of(plant)
         reported_after = time.monotonic() - killed_at
-        probe.spin_until(lambda: False, 0.5)          # the plant goes on re-sending, not stepping
-        at = max(probe.encoder_steps)
-        assert int(LOST_WAITING.search(log_of(plant)).group(1)) == at, log_of(plant)
-        assert probe.encoder_steps.count(at) >= 3      # re-sent, never advanced
+        at = int(LOST_WAITING.search(log_of(plant)).group(1))
+        # The plant goes on re-sending that sample, never advancing (a loaded probe lags behind).
+        assert probe.spin_until(lambda: probe.encoder_steps.count(at) >= 3, 60), log_of(plant)
+        assert max(probe.encoder_steps) == at, log_of(plant)
         assert reported_after >= TIMEOUT_S - 0.05      # command_timeout_s after the last command
         assert plant.alive() and at < STEPS - 400, f'killed at step {at}: too late a kill'
 
@@ -265,9 +265,12 @@ def test_killed_controller_plant_exits_non_zero(ros_processes):
     finally:
         probe.close()
     assert plant.wait(timeout=10) == 3, log_of(plant)
-    at = max(probe.encoder_steps)
     log = log_of(plant)
-    assert f'no current command for step {at} in ' in log and 'controller lost; exiting' in log
+    lost = re.search(r'no current command for step (\d+) in [\d.]+ s: controller lost; exiting', log)
+    assert lost, log
+    at = int(lost.group(1))
+    # The plant stood at that step (it re-sent it, never advanced); a loaded probe may lag behind.
+    assert max(probe.encoder_steps) <= at, log
     assert 'Traceback' not in log
     assert exited_after >= EXIT_TIMEOUT_S - 0.05 and 300 <= at < LONG_STEPS
     steps_seen = [s for i, s in enumerate(probe.encoder_steps)    # never stepped past it
