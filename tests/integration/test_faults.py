@@ -187,10 +187,13 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
 
         assert probe.spin_until(lambda: LOST_WAITING.search(log_of(plant)), 30), log_of(plant)
         reported_after = time.monotonic() - killed_at
-        probe.spin_until(lambda: False, 0.5)          # the plant goes on re-sending, not stepping
+        reported = int(LOST_WAITING.search(log_of(plant)).group(1))
+        # The plant goes on re-sending that sample, not stepping; the probe, which lags the loop
+        # on a loaded machine, catches up with it.
+        assert probe.spin_until(lambda: probe.encoder_steps.count(reported) >= 3, 60), \
+            log_of(plant) + probe.describe()
         at = max(probe.encoder_steps)
-        assert int(LOST_WAITING.search(log_of(plant)).group(1)) == at, log_of(plant)
-        assert probe.encoder_steps.count(at) >= 3      # re-sent, never advanced
+        assert at == reported, log_of(plant) + probe.describe()       # re-sent, never advanced
         assert reported_after >= TIMEOUT_S - 0.05      # command_timeout_s after the last command
         assert plant.alive() and at < STEPS - 400, f'killed at step {at}: too late a kill'
 
