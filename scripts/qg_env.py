@@ -105,7 +105,8 @@ def _run_logged(cmd, log_path, env=None, cwd=None):
         with open(log_path) as log:
             tail = log.read().splitlines()[-25:]
         sys.stderr.write('\n'.join(tail) + '\n')
-        raise SetupError('%s failed (exit %d); full log: %s' % (cmd[0] if len(cmd) < 3 else ' '.join(cmd[:3]), result, log_path))
+        what = cmd[0] if len(cmd) < 3 else ' '.join(cmd[:3])
+        raise SetupError('%s failed (exit %d); full log: %s' % (what, result, log_path))
 
 
 def _ensure_venv():

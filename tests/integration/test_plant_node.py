@@ -12,7 +12,7 @@ from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics  # noqa:
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_common.qos import loop_qos
+from qg_common.qos import loop_qos  # noqa: E402
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 

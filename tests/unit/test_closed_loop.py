@@ -138,7 +138,8 @@ def test_runs_are_deterministic_and_limited(scenario, runs):
         assert np.all(np.abs(res['current_total_a']) <= limit)
     # equivalent input disturbance of Fig. 6(e): friction minus compensation
     conv = runs['conventional']
-    np.testing.assert_allclose(conv['disturbance_a'], conv['friction_a'] - conv['current_friction_compensation_a'])
+    np.testing.assert_allclose(conv['disturbance_a'],
+                               conv['friction_a'] - conv['current_friction_compensation_a'])
 
 
 def test_limit_holds_with_an_absurd_table(scenario):

@@ -65,7 +65,8 @@ def test_current_follows_the_continuous_inverse(scenario, ff):
     peak = 0.0
     for k in range(20, 1980):
         t = (k + 0.5) * 1e-3
-        ideal = (m.inertia_kgm2 * ref.acceleration_mps2(t) + m.viscosity_nms_per_rad * ref.velocity_mps(t)) / RK
+        ideal = (m.inertia_kgm2 * ref.acceleration_mps2(t)
+                 + m.viscosity_nms_per_rad * ref.velocity_mps(t)) / RK
         worst = max(worst, abs(ff.current_a(k) - ideal))
         peak = max(peak, abs(ideal))
     assert worst < 0.01 * peak

@@ -171,7 +171,8 @@ def test_commanded_current_never_exceeds_the_limit(scenario):
                 if out.stopped:
                     assert out.current_total_a == 0.0 and out.limited
                 else:
-                    parts = (out.current_feedforward_a + out.current_feedback_a + out.current_friction_compensation_a
+                    parts = (out.current_feedforward_a + out.current_feedback_a
+                             + out.current_friction_compensation_a
                              + out.current_step_injection_a)
                     assert out.limited == (abs(parts) > limit or parts != parts)
                     if not out.limited:

@@ -36,7 +36,7 @@ def test_default_table_grid_and_values(scenario, table):
     assert d[-1] == 10e-6
     np.testing.assert_allclose(table.values_nm, branch(d), rtol=0, atol=1e-12)
     assert table.values_nm[0] == pytest.approx(-Tc) and table.values_nm[-1] == pytest.approx(Tc)
-    for k, dk in enumerate(d):
+    for dk in d:
         assert table.torque_nm(float(dk), +1) == pytest.approx(float(branch(dk)), abs=1e-12)
 
 

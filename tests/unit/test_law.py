@@ -156,7 +156,8 @@ def test_current_limit_always_holds(scenario):
             x = float(rng.normal(0.0, 10.0 ** rng.uniform(-9, 3)))
             out = c.update(k, x)
             assert -limit <= out.current_total_a <= limit
-            unclipped = (out.current_feedforward_a + out.current_feedback_a + out.current_friction_compensation_a
+            unclipped = (out.current_feedforward_a + out.current_feedback_a
+                         + out.current_friction_compensation_a
                          + out.current_step_injection_a)
             assert out.limited == (abs(unclipped) > limit or unclipped != unclipped)
 
@@ -178,7 +179,8 @@ def test_output_is_a_namedtuple(scenario):
     out = Controller(scenario, 'none').update(0, 0.0)
     assert isinstance(out, ControlOutput)
     assert set(out._asdict()) >= {'reference_m', 'position_m', 'error_m', 'current_feedforward_a',
-                                  'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a',
+                                  'current_feedback_a', 'current_friction_compensation_a',
+                                  'current_step_injection_a',
                                   'current_total_a', 'limited', 'time_since_reversal_s',
                                   'reversal_direction'}
 

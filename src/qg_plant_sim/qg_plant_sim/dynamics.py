@@ -29,9 +29,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import TYPE_CHECKING, Tuple
 
 import numpy as np
+
+if TYPE_CHECKING:  # python-control is imported where a transfer function is built
+    import control
 from scipy.signal import cont2discrete
 
 __all__ = ['RigidStageModel', 'TwoInertiaStageModel']
