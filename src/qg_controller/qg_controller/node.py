@@ -73,7 +73,7 @@ from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 
 from .errors import StepInjectionError
 from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M
-from .law import MODES, Controller, ControllerError, ControlOutput
+from .law import MAX_FRICTION_TABLE_TIME_OFFSET_S, MODES, Controller, ControllerError, ControlOutput
 from .messages import current_command_msg, tracking_error_msg, tuned_step_injections_from_msg
 from .sample_sequencing import SampleAction, SampleSequencer
 from .step_injection import WAVEFORMS, StepInjection, validate_step_injection
@@ -108,6 +108,9 @@ PARAMETERS = (
     ParameterSpec('mode', 'conventional', 'none: no friction compensation; conventional: '
                   'friction table; proposed: friction table + injected step', choices=MODES),
     *(spec for name in DIRECTIONS for spec in _injection_specs(name)),
+    ParameterSpec('friction_table_time_offset_s', 0.0, 'read the friction table at the reference '
+                  'of t + offset [s] (0: the paper\'s conventional compensation)',
+                  float_range=(0.0, MAX_FRICTION_TABLE_TIME_OFFSET_S)),
     ParameterSpec('step_waveform', 'square', 'square: each tau_s switches the injected level to '
                   '-d g_s/2 (no release step at the next reversal); step: Fig. 7 literally, '
                   'released at the next reversal', read_only=True, choices=WAVEFORMS),
@@ -148,7 +151,8 @@ class ControllerNode(Node):
         self.wait_for_step_injection = params['wait_for_step_injection']
         self.controller = Controller(self.scenario, params['mode'],
                                      step_waveform=params['step_waveform'],
-                                     following_error_limit_m=params['following_error_limit_m'])
+                                     following_error_limit_m=params['following_error_limit_m'],
+                                     friction_table_time_offset_s=params['friction_table_time_offset_s'])
         self._apply_injections_from_parameters()
         self.get_logger().info(self.controller.design.describe())
         self.add_pre_set_parameters_callback(self.parameters.coerce)
@@ -214,6 +218,9 @@ class ControllerNode(Node):
             self._apply_injections_from_parameters(overrides)
             self.get_logger().info('step injection: ' + ', '.join(
                 f'{k} = {v:.6g}' for k, v in sorted(overrides.items())))
+        for p in params:   # range-checked by its descriptor; the law checks it again
+            if p.name == 'friction_table_time_offset_s':
+                self.controller.set_friction_table_time_offset(float(p.value))
         modes = [p.value for p in params if p.name == 'mode']
         if modes and modes[-1] != self.controller.mode:
             self.controller.set_mode(modes[-1])

@@ -27,7 +27,7 @@ from .monitor import OBSERVED, Monitor
 from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
 
-__all__ = ['StackError', 'Stack', 'say', 'tuned_steps']
+__all__ = ['StackError', 'Stack', 'say', 'tuned_steps', 'bag_trace']
 
 KEEP_RUNNING_CYCLES = 10 ** 6
 
@@ -38,6 +38,14 @@ class StackError(QgError, RuntimeError):
 
 def say(text: str) -> None:
     print(text, flush=True)
+
+
+def bag_trace(bag: Path) -> Dict[str, object]:
+    """A recorded run's per-sample arrays as qg_tuner.time_offset reads them."""
+    from qg_tuner.bag import read_tracking_error
+    trace = read_tracking_error(bag)
+    return {'t': trace.t_s, 'e': trace.error_m, 'tau': trace.time_since_reversal_s,
+            'direction': trace.reversal_direction}
 
 
 def direction_name(direction: int) -> str:
@@ -96,33 +104,47 @@ class Stack:
                                                          'ROS_AUTOMATIC_DISCOVERY_RANGE')})
         self.monitor = Monitor()
         self.bags: Dict[str, Path] = {}
+        self.extra_bags: Dict[str, Path] = {}      # identification, offset trials
+        self.friction_table: Optional[dict] = None
+        self.time_offset: Optional[dict] = None
         self.recorder_reports: Dict[str, List[str]] = {}
 
     def run_case(self, case: str, mode: str,
-                 before_plant: Optional[Callable[[], object]] = None) -> Path:
+                 before_plant: Optional[Callable[[], object]] = None, *,
+                 scenario_path: Optional[Path] = None,
+                 controller_params: Optional[Dict[str, object]] = None,
+                 reported: bool = True) -> Path:
         """One case recorded to ``bags/<case>``; ``before_plant()`` once the controller and the
-        recorder are up. GraphError if a node fails."""
+        recorder are up. ``scenario_path``: another scenario than the cases' (the
+        identification motion); ``controller_params``: extra controller parameters (the
+        friction-table time offset); ``reported``: the case is one of the report's (its bag
+        in ``bags``), else in ``extra_bags``. GraphError if a node fails."""
         bag = self.out_dir / 'bags' / case
+        scenario_path = scenario_path or self.scenario_path
+        scenario = load_scenario(scenario_path)
         graph = Graph(GraphConfig(
-            steps=self.steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
+            steps=default_steps(scenario), mode=mode, scenario_file=scenario_path, bag=bag,
             plant_mode='realtime' if self.realtime else 'lockstep', observers=OBSERVED,
+            controller_params=dict(controller_params or {}),
             name_suffix=f'_{case}'), self.group, self.monitor, idle=self.monitor.idle)
-        progress = Progress(case, self.monitor, self.scenario.reference.duration_s)
+        progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = graph.run(before_plant=before_plant, idle=progress)
         progress.done()
         self.recorder_reports[case] = result.recorder_report
         for line in result.recorder_report:
             say(f'    recorder: {line}')
-        self.bags[case] = bag
+        (self.bags if reported else self.extra_bags)[case] = bag
         return bag
 
-    def tune(self, publish: bool) -> List[dict]:
-        """The tuner command on the bag of (b); its ``--json`` rows. ``publish``: hand the
-        result to the running controller (and the recorder) on /step_injection."""
-        cmd = [sys.executable, '-m', 'qg_tuner.cli', str(self.bags['conventional']),
+    def tune(self, publish: bool, case: str = 'conventional', stem: str = '') -> List[dict]:
+        """The tuner command on the bag of ``case`` (default (b)); its ``--json`` rows, also
+        in ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``.
+        ``publish``: hand the result to the running controller (and the recorder) on
+        /step_injection."""
+        cmd = [sys.executable, '-m', 'qg_tuner.cli', str(self._bag(case)),
                '--scenario', str(self.scenario_path),
-               '--output', str(self.out_dir / 'step_injection.yaml'),
-               '--json', str(self.out_dir / 'tuning.json')]
+               '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
+               '--json', str(self.out_dir / f'{stem}tuning.json')]
         # Live: the controller and the recorder both subscribe to /step_injection.
         cmd += (['--require-subscriber', '--min-subscribers', '2', '--wait-s', '20'] if publish
                 else ['--dry-run'])
@@ -132,13 +154,17 @@ class Stack:
             say(f'    tuner: {line}')
         if result.returncode != 0:
             raise StackError(f'the tuner failed (exit {result.returncode})')
-        return json.loads((self.out_dir / 'tuning.json').read_text())
+        return json.loads((self.out_dir / f'{stem}tuning.json').read_text())
 
-    def apply_tuned_step_live(self) -> None:
-        """Case (c): hand the tuned step to the running controller and check it took it; then
-        keep it on /step_injection for a controller started later."""
+    def _bag(self, case: str) -> Path:
+        return self.bags.get(case) or self.extra_bags[case]
+
+    def apply_tuned_step_live(self, case: str = 'conventional', stem: str = '') -> List[dict]:
+        """Case (c) (and the offset + step case): tune on the bag of ``case``, hand the step to
+        the running controller and check it took it; then keep it on /step_injection for a
+        controller started later. Returns the tuning."""
         from qg_controller.node import injection_parameter
-        tuning = self.tune(publish=True)
+        tuning = self.tune(publish=True, case=case, stem=stem)
         wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
                   for row in tuning for field in ('tau_s', 'g_s_a')}
         names = list(wanted)
@@ -152,7 +178,90 @@ class Stack:
             self.monitor.spin(0.1)
         say('    controller: tuned step applied live (' + ', '.join(
             f'{n} = {got[n]:.6g}' for n in names) + ')')
-        self.monitor.hold_step_injection(tuned_steps(tuning), str(self.bags['conventional']))
+        self.release_step_injection()
+        self.monitor.hold_step_injection(tuned_steps(tuning), str(self._bag(case)))
+        return tuning
+
+    def release_step_injection(self) -> None:
+        """Stop holding a step on /step_injection (before a controller that must get another)."""
+        if self.monitor.injection_pub is not None:
+            self.monitor.node.destroy_publisher(self.monitor.injection_pub)
+            self.monitor.injection_pub = None
+
+    # -- the friction table: identified from a recording (issue 13) ------------------------
+    def identify_friction_table(self, source: str) -> None:
+        """``source`` 'identified': the identification run (mode none, the identification
+        motion of the scenario, recorded), identify_cli on its bag, and the cases' scenario
+        then names that table; 'model' / a file: that table. Sets ``friction_table``."""
+        from .friction_fidelity import table_error_fraction_of_tc
+        if source == 'identified':
+            from qg_tuner.friction_identification import identification_motion
+            motion = identification_motion(self.scenario)
+            say(f'\n(identification) mode none, {motion.describe()}')
+            ident = write_run_scenario(self.out_dir / 'scenario_identification.yaml',
+                                       self.scenario_path, sections={
+                                           'reference': motion.as_reference()},
+                                       comment='identification motion')
+            bag = self.run_case('identification', 'none', scenario_path=ident, reported=False)
+            table = self.out_dir / 'friction_table_identified.csv'
+            cmd = [sys.executable, '-m', 'qg_tuner.identify_cli', str(bag), '--out', str(table),
+                   '--scenario', str(ident), '--json',
+                   str(self.out_dir / 'identification.json')]
+            result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, universal_newlines=True)
+            for line in result.stdout.splitlines():
+                say(f'    identify: {line}')
+            if result.returncode != 0:
+                raise StackError(f'the friction identification failed (exit {result.returncode})')
+        elif source == 'model':
+            table = Path(self.scenario.controller.friction_table_file)
+        else:
+            table = Path(source).resolve()
+        if source != 'model':
+            self.scenario_path = write_run_scenario(
+                self.out_dir / 'scenario_cases.yaml', self.scenario_path,
+                sections={'controller': {'friction_table_file': str(table)}},
+                comment=f'the cases\' scenario, friction table: {table}')
+            self.scenario = load_scenario(self.scenario_path)
+        self.friction_table = {
+            'source': source if source in ('identified', 'model') else 'file',
+            'path': str(table),
+            'max_error_fraction_of_tc': table_error_fraction_of_tc(self.scenario, table)}
+        say(f'    friction table ({self.friction_table["source"]}): {table}; largest deviation '
+            'from the plant\'s branch over the pre-rolling region: '
+            f'{self.friction_table["max_error_fraction_of_tc"]:.2%} of Tc')
+
+    # -- the friction-table time offset (issue 17) -----------------------------------------
+    def tune_time_offset(self, max_runs: int = 3) -> float:
+        """The offset from recorded conventional runs at trial offsets (the bag of (b) is the
+        offset-0 run; qg_tuner.time_offset's secant); the chosen trial's bag is the case
+        ``time_offset``. Sets ``time_offset``; returns the offset [s]."""
+        from qg_tuner.time_offset import tune_time_offset
+        trial_bags: Dict[float, Path] = {}
+
+        def run(offset_s: float):
+            case = f'time_offset_trial_{offset_s * 1e6:.0f}us'
+            say(f'  trial: conventional, friction_table_time_offset_s = {offset_s:.6g} s')
+            trial_bags[offset_s] = self.run_case(
+                case, 'conventional', controller_params={'friction_table_time_offset_s':
+                                                         float(offset_s)}, reported=False)
+            return bag_trace(trial_bags[offset_s])
+
+        ts = self.scenario.sample_period_s
+        tuning = tune_time_offset(run, ts, conventional=bag_trace(self.bags['conventional']),
+                                  max_runs=max_runs)
+        offset = tuning.offset_s
+        if offset == 0.0:
+            trial_bags[0.0] = self.bags['conventional']
+        self.bags['time_offset'] = trial_bags[offset]
+        self.time_offset = {'offset_s': offset, 'trials': [
+            {'offset_s': t.offset_s, 'signed_lobe_measure_um': t.measure_m * 1e6,
+             'glitch_um': t.glitch_m * 1e6, 'inverse_um': t.inverse_m * 1e6}
+            for t in tuning.trials]}
+        say(f'    time offset: {offset * 1e3:.4g} ms (trials: ' + ', '.join(
+            f'{t.offset_s * 1e3:.4g} ms -> inverse {t.inverse_m * 1e6:.4g} um, glitch '
+            f'{t.glitch_m * 1e6:.4g} um' for t in tuning.trials) + ')')
+        return offset
 
     def keep_running(self) -> None:
         """After the evaluation: the graph on the proposed parameters until Ctrl-C."""

@@ -54,14 +54,22 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument('--keep-running', action='store_true',
                    help='afterwards keep the graph running on the proposed parameters')
     p.add_argument('--json', type=Path, default=None, help='write a JSON summary here')
+    p.add_argument('--friction-table', default='identified', metavar='identified|model|FILE',
+                   help='the cases\' friction table: identified from a recorded identification '
+                        'run (default), the scenario\'s model table, or a table file')
     args = p.parse_args(argv)
     if args.cycles is not None and args.cycles < 1:
         p.error('--cycles must be >= 1')
+    if args.friction_table not in ('identified', 'model') and not Path(args.friction_table).is_file():
+        p.error(f'--friction-table: no table file {args.friction_table}')
     return args
 
 
-def run_cases(stack: Stack) -> List[dict]:
-    """(a) none, (b) conventional, the tuner on (b), (c) proposed applied live; the tuning."""
+def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
+    """The friction table (identified by default), (a) none, (b) conventional, the tuner on
+    (b), (c) proposed applied live; the time offset tuned from recorded trials, (d) the chosen
+    offset's run, (e) a step tuned on (d) applied live with the offset; the tuning of (c)."""
+    stack.identify_friction_table(friction_table)
     say('\n(a) without compensation')
     stack.run_case('none', 'none')
     say('\n(b) conventional compensation')
@@ -70,6 +78,13 @@ def run_cases(stack: Stack) -> List[dict]:
     tuning = stack.tune(publish=False)
     say('\n(c) proposed: the tuned step applied live to the running controller')
     stack.run_case('proposed', 'proposed', before_plant=stack.apply_tuned_step_live)
+    say('\n(d) time offset: friction_table_time_offset_s tuned from recorded conventional runs')
+    offset = stack.tune_time_offset()
+    say('\n(e) time offset and step: a step tuned on the run of (d), applied live with the offset')
+    stack.release_step_injection()
+    stack.run_case('time_offset_and_step', 'proposed',
+                   before_plant=lambda: stack.apply_tuned_step_live('time_offset', 'time_offset_'),
+                   controller_params={'friction_table_time_offset_s': offset})
     return tuning
 
 
@@ -80,6 +95,13 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     figures = draw_figures(traces, metrics, stack.scenario, stack.out_dir / 'figures')
     result = summary(stack.scenario, metrics, tuning, stack.bags, figures,
                      stack.recorder_reports, stack.steps)
+    result['friction_table'] = stack.friction_table
+    result['time_offset_s'] = stack.time_offset['offset_s'] if stack.time_offset else None
+    if stack.time_offset:
+        result['time_offset_trials'] = stack.time_offset['trials']
+    offset_tuning = stack.out_dir / 'time_offset_tuning.json'
+    if offset_tuning.exists():
+        result['time_offset_and_step_tuning'] = json.loads(offset_tuning.read_text())
     result['wall_time_s'] = time.monotonic() - started
     say(tuned_step_text(tuning))
     say(f'\nbags:    {stack.out_dir / "bags"}')
@@ -117,7 +139,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}, '
         f'ROS_DOMAIN_ID={stack.group.domain_id}; results in {out_dir}')
     try:
-        report(stack, run_cases(stack), started, args.json)
+        report(stack, run_cases(stack, args.friction_table), started, args.json)
         if args.keep_running:
             stack.keep_running()
         return 0

@@ -15,14 +15,14 @@ from qg_tuner.figures import CaseTrace
 
 __all__ = ['draw_figures', 'MAX_FIGURES']
 
-MAX_FIGURES = 5
+MAX_FIGURES = 7
 FRICTION_CASES = ('none', 'conventional', 'proposed')
 
 
 def draw_figures(traces: Dict[str, CaseTrace], metrics: Mapping[str, List[ReversalMetrics]],
                  scenario: Scenario, fig_dir: Path) -> List[Path]:
     """PNG files in ``fig_dir`` (created); the reversals are those of the conventional case."""
-    from qg_tuner.figures import error_figure, friction_figure, overview_figure
+    from qg_tuner.figures import compensation_figure, error_figure, friction_figure, overview_figure
 
     fig_dir.mkdir(exist_ok=True)
     reversals = [m.t_s for m in metrics['conventional']]
@@ -32,7 +32,8 @@ def draw_figures(traces: Dict[str, CaseTrace], metrics: Mapping[str, List[Revers
             continue
         stem = f'reversal_{m.t_s:.3f}s'.replace('.', 'p')
         figures.append(error_figure(traces, m.t_s, m.direction, fig_dir / f'error_{stem}.png'))
-        friction = friction_figure({c: traces[c] for c in FRICTION_CASES}, m.t_s,
+        figures.append(compensation_figure(traces, m.t_s, fig_dir / f'compensation_{stem}.png'))
+        friction = friction_figure({c: traces[c] for c in FRICTION_CASES if c in traces}, m.t_s,
                                    fig_dir / f'friction_{stem}.png')
         if friction is not None:
             figures.append(friction)

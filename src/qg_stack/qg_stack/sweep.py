@@ -19,6 +19,9 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
      Its rounds use the 'inverse' relaxation by default: the one-shot residual is mostly what
      (4) itself predicts for the 'cutoff' step (the glitch bound (11) caps g_s), so re-tuning
      with 'cutoff' again would give the same step;
+  4. (issue 17) the friction-table time offset tuned from runs at trial offsets
+     (qg_tuner.time_offset), and the paper's step tuned on the chosen offset's e_c and
+     applied with it (``time_offset_cases``);
 and evaluates the reversal at 1.5 s (direction -1, after the first cycle, so the injected
 square wave is at full height). The table, figure and JSON are ``qg_stack.sweep_report``'s.
 """
@@ -41,6 +44,7 @@ from qg_plant_sim.factory import variant_stage_model
 from qg_plant_sim.plant_variants import linear_plant
 from qg_tuner.evaluation import reversal_metrics
 from qg_tuner.retune import retune_loop
+from qg_tuner.time_offset import tune_time_offset
 from qg_tuner.tuning import TuningError, tune_trace
 
 from .closed_loop import simulate
@@ -165,6 +169,13 @@ class Row:
     final_inverse: float = math.nan
     note: str = ''
     seconds: float = 0.0
+    offset_s: float = math.nan            # the friction-table time offset tuned (issue 17)
+    offset_glitch: float = math.nan
+    offset_inverse: float = math.nan
+    offset_step_tau_s: float = math.nan   # the step tuned on the offset's run
+    offset_step_g_s: float = math.nan
+    offset_step_glitch: float = math.nan
+    offset_step_inverse: float = math.nan
 
     @staticmethod
     def _reduction(before: float, after: float) -> float:
@@ -196,7 +207,44 @@ def at_reversal(scenario: Scenario, trace: Dict[str, np.ndarray], t_s: float):
     raise RuntimeError(f'no reversal at {t_s} s')
 
 
-def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str) -> Row:
+def time_offset_cases(scenario: Scenario, conventional: Dict[str, np.ndarray], row: Row) -> None:
+    """Issue 17 in process: the offset tuned from runs at trial offsets (the conventional run
+    is the offset-0 one), then the paper's step tuned on the chosen offset's e_c and applied
+    with the offset; their glitch and inverse response at the evaluated reversal in ``row``."""
+    ts = scenario.sample_period_s
+    runs: Dict[float, Dict[str, np.ndarray]] = {0.0: conventional}
+
+    def run(offset_s: float) -> Dict[str, np.ndarray]:
+        runs[offset_s] = simulate(scenario, 'conventional', friction_table_time_offset_s=offset_s)
+        return runs[offset_s]
+
+    row.offset_s = tune_time_offset(run, ts, conventional=conventional).offset_s
+    offset_run = runs[row.offset_s]
+    m = at_reversal(scenario, offset_run, EVALUATED_REVERSAL_S)
+    row.offset_glitch, row.offset_inverse = m.glitch_m, m.inverse_peak_m
+    tuned = None
+    for relaxation in ('cutoff', 'inverse'):
+        try:
+            tuned = tune_trace(offset_run['tau'], offset_run['e'], offset_run['direction'],
+                               design_from_scenario(scenario), scenario.nominal_model, ts,
+                               t=offset_run['t'], relaxation=relaxation,
+                               noise_floor_m=scenario.plant.encoder_resolution_m)
+            break
+        except TuningError:
+            continue
+    if tuned is None:
+        return
+    row.offset_step_tau_s, row.offset_step_g_s = tuned[-1].tau_s, tuned[-1].g_s_a
+    injections = StepInjectionSet(tuned[1].step_injection() if 1 in tuned else None,
+                                  tuned[-1].step_injection())
+    both = simulate(scenario, 'proposed', step_injections=injections,
+                    friction_table_time_offset_s=row.offset_s)
+    m = at_reversal(scenario, both, EVALUATED_REVERSAL_S)
+    row.offset_step_glitch, row.offset_step_inverse = m.glitch_m, m.inverse_peak_m
+
+
+def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str,
+             time_offset: bool = True) -> Row:
     start = time.perf_counter()
     scenario = scenario_for(base, case)
     row = Row(case, loop_spectral_radius(scenario))
@@ -238,6 +286,8 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
     injections = StepInjectionSet(tuned[1].step_injection() if 1 in tuned else None,
                                   tuned[-1].step_injection())
     proposed = run(injections)
+    if time_offset:
+        time_offset_cases(scenario, conventional, row)
     prop = at_reversal(scenario, proposed, EVALUATED_REVERSAL_S)
     row.prop_glitch, row.prop_inverse = prop.glitch_m, prop.inverse_peak_m
     measured = proposed['e'][k0:k0 + result.e_p_m.size]
@@ -259,11 +309,13 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
 
 def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
               retune_relaxation: str = 'inverse',
-              progress: Callable[[Case, Row], object] = lambda case, row: None) -> List[Row]:
-    """Every case of ``cases(base, quick)``, ``progress(case, row)`` after each."""
+              progress: Callable[[Case, Row], object] = lambda case, row: None,
+              time_offset: bool = True) -> List[Row]:
+    """Every case of ``cases(base, quick)``, ``progress(case, row)`` after each;
+    ``time_offset``: the time-offset cases too (issue 17)."""
     rows = []
     for case in cases(base, quick):
-        row = run_case(base, case, retune_above, retune_relaxation)
+        row = run_case(base, case, retune_above, retune_relaxation, time_offset)
         progress(case, row)
         rows.append(row)
     return rows

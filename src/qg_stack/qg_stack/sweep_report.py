@@ -132,4 +132,23 @@ def summary(rows: List[Row]) -> List[dict]:
             'inverse_reduction_pct': r.final_reduction,
             'glitch_change_pct': r.final_glitch_change, 'stop': r.note},
         'note': r.note if r.rounds is None else '',
+        'time_offset': {'offset_s': r.offset_s, 'glitch_um': r.offset_glitch * 1e6,
+                        'inverse_um': r.offset_inverse * 1e6},
+        'time_offset_and_step': {'tau_s': r.offset_step_tau_s, 'g_s_a': r.offset_step_g_s,
+                                 'glitch_um': r.offset_step_glitch * 1e6,
+                                 'inverse_um': r.offset_step_inverse * 1e6},
     } for r in rows]
+
+
+def offset_table(rows: List[Row]) -> str:
+    """Issue 17: glitch / inverse response [um] of conventional, step, offset, offset + step."""
+    lines = [f'{"parameter":<14}{"value":>6}{"conv gl/inv":>15}{"step gl/inv":>15}'
+             f'{"offset [ms]":>12}{"offset gl/inv":>15}{"off+step gl/inv":>17}']
+    for r in rows:
+        def pair(g: float, i: float) -> str:
+            return f'{_f(g * 1e6, ".3f", 7)}/{_f(i * 1e6, ".3f", 6).strip():<6}'
+        lines.append(f'{r.case.parameter:<14}{r.case.label:>6}{pair(r.conv_glitch, r.conv_inverse):>15}'
+                     f'{pair(r.prop_glitch, r.prop_inverse):>15}{_f(r.offset_s * 1e3, ".3f", 12)}'
+                     f'{pair(r.offset_glitch, r.offset_inverse):>15}'
+                     f'{pair(r.offset_step_glitch, r.offset_step_inverse):>17}')
+    return '\n'.join(lines)

@@ -18,12 +18,15 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 __all__ = ['CaseTrace', 'STYLES', 'error_figure', 'friction_figure', 'overview_figure',
-           'tuning_figure']
+           'tuning_figure', 'compensation_figure']
 
 STYLES = {
     'none': dict(color='black', linestyle='-', label='without compensation'),
     'conventional': dict(color='magenta', linestyle='-.', label='conventional compensation'),
     'proposed': dict(color='tab:blue', linestyle=':', linewidth=2.0, label='proposed (injected step)'),
+    'time_offset': dict(color='tab:green', linestyle='--', label='friction-table time offset'),
+    'time_offset_and_step': dict(color='tab:red', linestyle=(0, (1, 2)), linewidth=2.0,
+                                 label='time offset + injected step'),
 }
 
 
@@ -80,6 +83,32 @@ def error_figure(cases: Dict[str, CaseTrace], reversal_s: float, direction: int,
     ax_zoom.set_title('zoom on the compensated cases: quadrant glitch, then inverse response')
     ax_zoom.set_xlabel('time after the reversal of the reference τ [ms]')
     ax_full.legend(loc='best')
+    return _save(fig, path)
+
+
+def compensation_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
+                        before_s: float = 0.02, after_s: float = 0.15) -> Path:
+    """Fig. 9(c) / 10(c): the compensation input of each case (friction compensation plus the
+    injected step [A], held over each sample), around one reversal, and the injected step alone."""
+    fig, (ax_c, ax_s) = plt.subplots(2, 1, figsize=(9, 7.5), sharex=True)
+    for name, case in cases.items():
+        sel = _window(case.t_s, reversal_s - before_s, reversal_s + after_s)
+        tau_ms = (case.t_s[sel] - reversal_s) * 1e3
+        style = STYLES.get(name, dict(label=name))
+        total = case.current_friction_compensation_a[sel] + case.current_step_injection_a[sel]
+        ax_c.plot(tau_ms, total, drawstyle='steps-post', **style)
+        ax_s.plot(tau_ms, case.current_step_injection_a[sel], drawstyle='steps-post', **style)
+    for ax in (ax_c, ax_s):
+        ax.axhline(0.0, color='0.6', linewidth=0.8)
+        ax.axvline(0.0, color='0.6', linewidth=0.8, linestyle='--')
+        ax.grid(True, alpha=0.3)
+    ax_c.set_ylabel('compensation input [A]')
+    ax_c.set_title(f'Compensation input (friction compensation + injected step) around the '
+                   f'reversal at t = {reversal_s:.3f} s (Fig. 9(c))')
+    ax_s.set_ylabel('injected step [A]')
+    ax_s.set_title('the injected step alone')
+    ax_s.set_xlabel('time after the reversal of the reference τ [ms]')
+    ax_c.legend(loc='best', fontsize=8)
     return _save(fig, path)
 
 

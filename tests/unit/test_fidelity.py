@@ -1,0 +1,99 @@
+"""Issue 13 / 17 pieces of run_stack: the table's deviation, the node's time-offset parameter,
+panel (c), the sweep's offset cases."""
+
+import math
+
+import pytest
+
+from qg_common.scenario import load_scenario
+
+
+def test_the_models_own_table_deviates_from_the_plant_by_its_interpolation_only():
+    from qg_stack.friction_fidelity import table_error_fraction_of_tc
+    scenario = load_scenario()
+    err = table_error_fraction_of_tc(scenario, scenario.controller.friction_table_file)
+    # 0.1 um linear interpolation of the n = 2 branch: |T''| h^2 / 8 = 2 Tc n (n-1) / d_pr^2 h^2/8
+    assert 0.0 <= err < 2.0 * 2 * 1 * (0.1 / 10.0) ** 2 / 8 + 1e-9
+
+
+def test_a_wrong_table_is_measured_as_such(tmp_path):
+    from qg_common.friction_table_file import write_table_csv
+    from qg_stack.friction_fidelity import table_error_fraction_of_tc
+    scenario = load_scenario()
+    path = tmp_path / 'flat.csv'
+    write_table_csv(path, [0.0, 10e-6], [-3.4, 3.4])      # a straight line from -Tc to +Tc
+    err = table_error_fraction_of_tc(scenario, path)
+    # the n = 2 branch lies above the chord by Tc/2 at d_pr/2: 0.5 Tc
+    assert err == pytest.approx(0.5, rel=1e-3)
+
+
+def test_the_controller_declares_the_time_offset_settable_live_within_0_to_10_ms():
+    pytest.importorskip('rclpy')
+    from qg_controller.node import PARAMETERS
+    spec = next(s for s in PARAMETERS if s.name == 'friction_table_time_offset_s')
+    assert spec.default == 0.0 and not spec.read_only
+    assert spec.float_range == (0.0, 0.01)
+
+
+def test_compensation_figure_is_drawn(tmp_path):
+    import numpy as np
+    from qg_tuner.figures import CaseTrace, compensation_figure
+    t = np.arange(1000) * 1e-3
+    case = CaseTrace(t_s=t, reference_m=0 * t, error_m=0 * t,
+                     current_friction_compensation_a=np.sign(t - 0.5),
+                     current_step_injection_a=0.1 * (t > 0.509))
+    path = compensation_figure({'conventional': case, 'time_offset_and_step': case}, 0.5,
+                               tmp_path / 'c.png')
+    assert path.stat().st_size > 1000
+
+
+def test_sweep_time_offset_cases_on_the_default_scenario_reduce_the_inverse_response():
+    """Measured in process (the nominal case of the sweep): the offset and the offset + step
+    both leave less inverse response than the conventional compensation, glitch not larger."""
+    from qg_stack.closed_loop import simulate
+    from qg_stack.sweep import EVALUATED_REVERSAL_S, Case, Row, at_reversal, time_offset_cases
+    scenario = load_scenario()
+    conventional = simulate(scenario, 'conventional')
+    conv = at_reversal(scenario, conventional, EVALUATED_REVERSAL_S)
+    row = Row(Case('nominal', '', 1.0, {}), math.nan)
+    time_offset_cases(scenario, conventional, row)
+    assert 0.0 < row.offset_s <= scenario.sample_period_s
+    assert row.offset_inverse < 0.2 * conv.inverse_peak_m
+    assert row.offset_glitch <= conv.glitch_m * (1 + 1e-9)
+    assert row.offset_step_inverse <= row.offset_inverse + 1e-9
+    assert row.offset_step_glitch <= conv.glitch_m * 1.05
+
+
+def _calibrated():
+    from qg_common.scenario import scenario_directory
+    return load_scenario(scenario_directory() / 'paper_calibrated.yaml')
+
+
+def test_committed_calibrated_table_is_the_tools_output(tmp_path):
+    from qg_plant_sim.friction_table_writer import main
+    scenario = _calibrated()
+    out = tmp_path / 'table.csv'
+    assert main(['--out', str(out), '--scenario', scenario.source_path]) == 0
+    with open(scenario.controller.friction_table_file, 'rb') as a, open(out, 'rb') as b:
+        assert a.read() == b.read()
+
+
+def test_calibrated_curve_reproduces_the_papers_tuned_step():
+    """Section V-A: 0.1379 A at 0.509 s (9 ms after the 0.5 s reversal). The tuner's defaults
+    on the in-process conventional run of the calibrated scenario (one cycle: the 0.5 s
+    reversal; Tc 3.4 N m, the paper's 10 um pre-rolling region)."""
+    from qg_tuner.trace import AxisTrace
+    from qg_tuner.tune_recording import loop_from_scenario, tune_recording
+    from qg_stack.closed_loop import simulate
+    scenario = _calibrated()
+    assert scenario.friction_model.coulomb_torque_nm == 3.4
+    assert scenario.friction_model.pre_rolling_displacement_m == 10e-6
+    scenario = scenario.with_reference(cycles=1)
+    trace = simulate(scenario, 'conventional')
+    report = tune_recording(AxisTrace(t_s=trace['t'], reference_m=trace['r'], error_m=trace['e'],
+                                      position_m=trace['x_encoder']), loop_from_scenario(scenario))
+    result = report.results[-1]
+    assert report.reversal_times_s(-1) == pytest.approx([0.5])
+    assert abs(result.tau_s - 0.009) <= 0.001 + 1e-9
+    assert result.g_s_a == pytest.approx(0.1379, rel=0.03)
+    assert not result.relaxed
