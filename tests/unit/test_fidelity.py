@@ -37,6 +37,7 @@ def test_the_controller_declares_the_time_offset_settable_live_within_0_to_10_ms
 
 def test_compensation_figure_is_drawn(tmp_path):
     import numpy as np
+
     from qg_tuner.figures import CaseTrace, compensation_figure
     t = np.arange(1000) * 1e-3
     case = CaseTrace(t_s=t, reference_m=0 * t, error_m=0 * t,
@@ -82,9 +83,9 @@ def test_calibrated_curve_reproduces_the_papers_tuned_step():
     """Section V-A: 0.1379 A at 0.509 s (9 ms after the 0.5 s reversal). The tuner's defaults
     on the in-process conventional run of the calibrated scenario (one cycle: the 0.5 s
     reversal; Tc 3.4 N m, the paper's 10 um pre-rolling region)."""
+    from qg_stack.closed_loop import simulate
     from qg_tuner.trace import AxisTrace
     from qg_tuner.tune_recording import loop_from_scenario, tune_recording
-    from qg_stack.closed_loop import simulate
     scenario = _calibrated()
     assert scenario.friction_model.coulomb_torque_nm == 3.4
     assert scenario.friction_model.pre_rolling_displacement_m == 10e-6
