@@ -45,8 +45,15 @@ def test_run_stack_end_to_end(tmp_path):
     assert not processes_mentioning(str(out)), 'run_stack left processes behind'
 
     summary = json.loads(summary_path.read_text())
-    for case in ('none', 'conventional', 'proposed'):
-        assert (out / 'bags' / case / 'metadata.yaml').is_file()
+    five = ('none', 'conventional', 'proposed', 'time_offset', 'time_offset_and_step')
+    assert set(summary['cases']) == set(five)
+    for case in five:
+        assert Path(summary['bags'][case], 'metadata.yaml').is_file()
+    assert (out / 'bags' / 'identification' / 'metadata.yaml').is_file()
+    table = summary['friction_table']
+    assert table['source'] == 'identified' and Path(table['path']).is_file()
+    assert 0.0 <= table['max_error_fraction_of_tc'] < 0.05, table   # identified within 5 % of Tc
+    assert 0.0 <= summary['time_offset_s'] <= 0.01
     assert summary['figures'] and all(Path(f).is_file() for f in summary['figures'])
     assert {row['direction'] for row in summary['tuning']} == {1, -1}
 
@@ -62,6 +69,16 @@ def test_run_stack_end_to_end(tmp_path):
         assert p['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, p)
     for r in cases['none']['reversals']:
         assert r['glitch_um'] > 10.0
+    # The tuned offset's direction of effect on the default scenario (measured in process:
+    # 0.5 ms, inverse 0.3413 -> 0.0074 um, glitch 0.7615 -> 0.0230 um): both smaller.
+    offset = {r['t_s']: r for r in cases['time_offset']['reversals']}
+    both = {r['t_s']: r for r in cases['time_offset_and_step']['reversals']}
+    for t in later:
+        c, o, b = conventional[t], offset[t], both[t]
+        assert o['inverse_peak_um'] < 0.2 * c['inverse_peak_um'], (t, c, o)
+        assert o['glitch_um'] < c['glitch_um'], (t, c, o)
+        assert b['inverse_peak_um'] <= 0.2 * c['inverse_peak_um'], (t, c, b)
+        assert b['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, b)
     assert 'recorded' in result.stdout and ' 0 missing' in result.stdout
 
 
