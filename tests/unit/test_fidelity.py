@@ -98,3 +98,15 @@ def test_calibrated_curve_reproduces_the_papers_tuned_step():
     assert abs(result.tau_s - 0.009) <= 0.001 + 1e-9
     assert result.g_s_a == pytest.approx(0.1379, rel=0.03)
     assert not result.relaxed
+
+
+def test_run_stack_friction_table_option(tmp_path):
+    pytest.importorskip('rclpy')
+    from qg_stack.run_stack import parse_args
+    assert parse_args([]).friction_table == 'identified'
+    assert parse_args(['--friction-table', 'model']).friction_table == 'model'
+    table = tmp_path / 't.csv'
+    table.write_text('x')
+    assert parse_args(['--friction-table', str(table)]).friction_table == str(table)
+    with pytest.raises(SystemExit):
+        parse_args(['--friction-table', str(tmp_path / 'missing.csv')])
