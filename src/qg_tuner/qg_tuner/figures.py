@@ -103,8 +103,8 @@ def compensation_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Pa
         ax.axvline(0.0, color='0.6', linewidth=0.8, linestyle='--')
         ax.grid(True, alpha=0.3)
     ax_c.set_ylabel('compensation input [A]')
-    ax_c.set_title(f'Compensation input (friction compensation + injected step) around the '
-                   f'reversal at t = {reversal_s:.3f} s (Fig. 9(c))')
+    ax_c.set_title(f'Compensation input (friction + injected step), reversal at '
+                   f't = {reversal_s:.3f} s (Fig. 9(c))')
     ax_s.set_ylabel('injected step [A]')
     ax_s.set_title('the injected step alone')
     ax_s.set_xlabel('time after the reversal of the reference τ [ms]')
