@@ -40,7 +40,7 @@ def test_run_stack_end_to_end(tmp_path):
         [sys.executable, str(REPO / 'scripts' / 'run_stack.py'), '--cycles', '2', '--out', str(out),
          '--json', str(summary_path)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True,
-        timeout=1500)   # identification + 5 cases + offset trials: 22 s simulated, 411 s measured on a loaded 2-core machine
+        timeout=1500)   # 22 s simulated in all; 411 s measured on a loaded 2-core machine
     assert result.returncode == 0, result.stdout[-4000:]
     assert not processes_mentioning(str(out)), 'run_stack left processes behind'
 
