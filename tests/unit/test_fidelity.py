@@ -63,6 +63,9 @@ def test_sweep_time_offset_cases_on_the_default_scenario_reduce_the_inverse_resp
     assert row.offset_glitch <= conv.glitch_m * (1 + 1e-9)
     assert row.offset_step_inverse <= row.offset_inverse + 1e-9
     assert row.offset_step_glitch <= conv.glitch_m * 1.05
+    from qg_stack.sweep_report import offset_table, summary
+    assert 'nominal' in offset_table([row]).splitlines()[1]
+    assert summary([row])[0]['time_offset']['offset_s'] == row.offset_s
 
 
 def _calibrated():

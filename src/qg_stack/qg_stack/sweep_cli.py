@@ -20,7 +20,7 @@ import yaml
 from qg_common.scenario import default_scenario_path
 
 from .sweep import run_sweep
-from .sweep_report import figure, summary, table
+from .sweep_report import figure, offset_table, summary, table
 
 __all__ = ['parse_args', 'main']
 
@@ -49,6 +49,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
                          f'  {case.parameter} = {case.label}: {row.seconds:.1f} s',
                          file=sys.stderr, flush=True))
     print(table(rows))
+    print('\nGlitch / inverse response [um]: conventional, step, time offset, offset + step '
+          '(issue 17):\n' + offset_table(rows))
     args.out.mkdir(parents=True, exist_ok=True)
     figure(rows, args.out / 'sweep.png')
     (args.out / 'sweep.json').write_text(json.dumps(summary(rows), indent=1, default=float,
