@@ -520,8 +520,11 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
         good = probe.set_parameters(step_injection__to_negative__tau_s=0.009,
                                     step_injection__to_negative__g_s_a=0.1379)
         assert [r.successful for r in good] == [True, True], good
+        (offset,) = probe.set_parameters(friction_table_time_offset_s=0.0005)   # settable live
+        assert offset.successful, offset.reason
         before = probe.controller_parameters(INJECTION_PARAMETERS + ['mode', 'step_waveform',
-                                                                     'following_error_limit_m'])
+                                                                     'following_error_limit_m',
+                                                                     'friction_table_time_offset_s'])
         refused = {
             'NaN g_s': ({'step_injection__to_negative__g_s_a': math.nan}, 'g_s_a'),
             'inf g_s': ({'step_injection__to_positive__g_s_a': -math.inf}, 'g_s_a'),
@@ -534,6 +537,8 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
             'read-only waveform': ({'step_waveform': 'step'}, 'read-only'),
             'read-only following-error limit': ({'following_error_limit_m': 0.0}, 'read-only'),
             'read-only scenario': ({'scenario_file': '/tmp/x.yaml'}, 'read-only'),
+            'time offset above 10 ms': ({'friction_table_time_offset_s': 0.011}, 'Max: 0.01'),
+            'negative time offset': ({'friction_table_time_offset_s': -0.001}, 'Min: 0.0'),
         }
         for what, (values, why) in refused.items():
             (result,) = probe.set_parameters(**values)
@@ -558,6 +563,7 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
     assert before['step_injection.to_negative.tau_s'] == 0.009
     assert before['step_injection.to_negative.g_s_a'] == 0.1379
     assert before['mode'] == 'proposed' and before['following_error_limit_m'] == 1e-3
+    assert before['friction_table_time_offset_s'] == 0.0005
 
 
 @pytest.mark.parametrize('module, params, what', [
