@@ -24,7 +24,7 @@ from qg_controller.step_injection import StepInjection, TunedStepInjection
 from .closed_loop import default_steps
 from .graph import Graph, GraphConfig
 from .monitor import OBSERVED, Monitor
-from .processes import ProcessGroup, ros_params
+from .processes import ProcessGroup, die_with_parent, ros_params
 from .run_scenario import write_run_scenario
 
 __all__ = ['StackError', 'Stack', 'say', 'tuned_steps']
@@ -74,16 +74,27 @@ class Progress:
                 f'({rate:.2f}x real time)')
             self.last_print = now
 
-    def done(self) -> None:
-        if self.sim0 is not None:
-            rate = (self.duration_s - self.sim0) / max(time.monotonic() - self.wall0, 1e-9)
-            say(f'  [{self.case}] done: {self.duration_s:.3f} s simulated at {rate:.2f}x real time')
+    def done(self, period_s: float = 0.001) -> bool:
+        """The line of what really ran (the last /clock seen); False when the plant stopped
+        more than two samples short of the reference's end."""
+        sim = self.monitor.sim_time_s
+        complete = sim >= self.duration_s - 2.0 * period_s
+        rate = ((sim - self.sim0) / max(time.monotonic() - self.wall0, 1e-9)
+                if self.sim0 is not None else 0.0)
+        if complete:
+            say(f'  [{self.case}] done: {sim:.3f} s simulated at {rate:.2f}x real time')
+        else:
+            say(f'  [{self.case}] stopped early: {sim:.3f} s of {self.duration_s:.3f} s '
+                'simulated')
+        return complete
 
 
 class Stack:
     """The graph of one run_stack call: its processes, its monitor node, its bags."""
 
-    def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False) -> None:
+    def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False,
+                 namespace: Optional[str] = None) -> None:
+        self.namespace = namespace
         self.out_dir = out_dir
         self.scenario_path = scenario_path
         self.realtime = realtime
@@ -91,10 +102,11 @@ class Stack:
         self.steps = default_steps(self.scenario)
         domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
         (out_dir / 'logs').mkdir(parents=True, exist_ok=True)
-        self.group = ProcessGroup(out_dir / 'logs', domain_id=int(domain), force_localhost=False)
+        self.group = ProcessGroup(out_dir / 'logs', domain_id=int(domain), force_localhost=False,
+                                  namespace=namespace)
         os.environ.update({k: self.group.env[k] for k in ('ROS_DOMAIN_ID',
                                                          'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-        self.monitor = Monitor()
+        self.monitor = Monitor(namespace)
         self.bags: Dict[str, Path] = {}
         self.recorder_reports: Dict[str, List[str]] = {}
 
@@ -109,7 +121,10 @@ class Stack:
             name_suffix=f'_{case}'), self.group, self.monitor, idle=self.monitor.idle)
         progress = Progress(case, self.monitor, self.scenario.reference.duration_s)
         result = graph.run(before_plant=before_plant, idle=progress)
-        progress.done()
+        if not progress.done(self.scenario.sample_period_s):
+            raise StackError(f'the {case} case stopped at {self.monitor.sim_time_s:.3f} s of '
+                             f'{self.scenario.reference.duration_s:.3f} s simulated (the plant '
+                             f'ended early); logs in {self.out_dir / "logs"}')
         self.recorder_reports[case] = result.recorder_report
         for line in result.recorder_report:
             say(f'    recorder: {line}')
@@ -123,11 +138,13 @@ class Stack:
                '--scenario', str(self.scenario_path),
                '--output', str(self.out_dir / 'step_injection.yaml'),
                '--json', str(self.out_dir / 'tuning.json')]
+        cmd += ['--namespace', self.namespace] if self.namespace else []
         # Live: the controller and the recorder both subscribe to /step_injection.
         cmd += (['--require-subscriber', '--min-subscribers', '2', '--wait-s', '20'] if publish
                 else ['--dry-run'])
         result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, universal_newlines=True)
+                                stderr=subprocess.STDOUT, universal_newlines=True,
+                                preexec_fn=die_with_parent())
         for line in result.stdout.splitlines():
             say(f'    tuner: {line}')
         if result.returncode != 0:

@@ -137,20 +137,39 @@ class GraphResult:
         """GraphError for the first of ``roles`` that ran and did not exit with code 0."""
         for role in roles:
             if role in self.exit_codes and self.exit_codes[role] != 0:
-                raise GraphError(f'the {role} exited with code {self.exit_codes[role]}; '
-                                 f'log: {self.logs[role]}')
+                raise _exited(f'the {role}', self.exit_codes[role], self.logs[role])
 
 
 def _sleep() -> None:
     time.sleep(0.05)
 
 
+def log_error_line(log_path: Path) -> Optional[str]:
+    """The last error a node logged (``[ERROR] ... : text`` or ``error: text``), or None."""
+    try:
+        lines = Path(log_path).read_text(errors='replace').splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        if '[ERROR]' in line:
+            return line.split(']: ', 1)[-1].strip()
+        if line.startswith('error: '):
+            return line[len('error: '):].strip()
+    return None
+
+
+def _exited(name: str, code: Optional[int], log_path: Path) -> GraphError:
+    why = log_error_line(log_path)
+    return GraphError(f'{name} exited with code {code}' + (f': {why}' if why else '')
+                      + f'; log: {log_path}')
+
+
 def exit_error(process: GraphProcess) -> Optional[GraphError]:
-    """The error of a process that has exited with a code other than 0, else None."""
+    """The error of a process that has exited with a code other than 0 (with the last error
+    line of its log), else None."""
     if process.alive() or process.returncode == 0:
         return None
-    return GraphError(f'{process.name} exited with code {process.returncode}; '
-                      f'log: {process.log_path}')
+    return _exited(process.name, process.returncode, process.log_path)
 
 
 class Graph:
@@ -245,7 +264,7 @@ class Graph:
         self.start(before_plant)
         code = self.wait_plant(timeout_s, idle)
         if 'plant' in check and code != 0:
-            raise GraphError(f'the plant exited with code {code}; log: {self.plant.log_path}')
+            raise _exited('the plant', code, self.plant.log_path)
         result = self.finish()
         result.check(*check)
         return result

@@ -7,7 +7,7 @@ is the graph's observer: it subscribes /clock, so the plant waits for it there.
 from __future__ import annotations
 
 import time
-from typing import Dict, Iterable, List
+from typing import Dict, Iterable, List, Optional
 
 from qg_common.topics import CLOCK_TOPIC, STEP_INJECTION_TOPIC
 from qg_controller.step_injection import TunedStepInjection
@@ -23,16 +23,20 @@ OBSERVED = {CLOCK_TOPIC: 1}       # what the monitor subscribes, per topic
 class Monitor:
     """One rclpy node on a Context of its own, spun by the caller between checks."""
 
-    def __init__(self) -> None:
+    def __init__(self, namespace: Optional[str] = None) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
+        from qg_common.topics import namespace_remaps
+
         self.rclpy = rclpy
         self.context = rclpy.context.Context()
         # run_stack handles SIGINT/SIGTERM itself (stop every node); rclpy must not take them.
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        remaps = namespace_remaps(namespace)      # run_stack --namespace: the graph's, /clock too
+        rclpy.init(args=['run_stack', '--ros-args', *remaps] if remaps else None,
+                   context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('run_stack', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
+PR_SET_PDEATHSIG = 1               # linux/prctl.h
+
 _domains = itertools.count()
 _held: Dict[int, int] = {}         # domain id -> the open, locked file that claims it
 DOMAIN_IDS = 100                   # 1..100, below Linux's ephemeral ports like the bench's
@@ -81,6 +83,40 @@ def ros_params(**params: object) -> List[str]:
     return args
 
 
+def die_with_parent(parent_pid: Optional[int] = None) -> Callable[[], None]:
+    """A ``preexec_fn``: the child gets SIGTERM when its parent dies, however it dies
+    (SIGKILL included): ``prctl(PR_SET_PDEATHSIG, SIGTERM)`` in the child before exec. If the
+    parent died already between fork and prctl, the child ends at once.
+
+    (The kernel sends it when the parent's *thread* that forked ends: start children from
+    the main thread, as run_stack does.)"""
+    parent = os.getpid() if parent_pid is None else parent_pid
+
+    def preexec() -> None:
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except Exception:  # noqa: BLE001 - not Linux: nothing more can be done here
+            return
+        if os.getppid() != parent:
+            os._exit(1)
+    return preexec
+
+
+def with_namespace(args: Sequence[str], namespace: Optional[str]) -> List[str]:
+    """``args`` with the remap rules of ``namespace`` after ``--ros-args`` (added if none)."""
+    from qg_common.topics import namespace_remaps
+    remaps = namespace_remaps(namespace)
+    args = list(args)
+    if not remaps:
+        return args
+    if '--ros-args' in args:
+        at = args.index('--ros-args') + 1
+        return args[:at] + remaps + args[at:]
+    return args + ['--ros-args', *remaps]
+
+
 class NodeProcess:
     """A node started as ``python -m MODULE --ros-args ...``, its output kept in a log file."""
 
@@ -91,7 +127,7 @@ class NodeProcess:
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen([sys.executable, '-m', module, *args], env=env,
                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, preexec_fn=die_with_parent())
 
     def wait(self, timeout: float) -> int:
         return self.proc.wait(timeout=timeout)
@@ -127,10 +163,13 @@ class NodeProcess:
 
 
 class ProcessGroup:
-    """The processes of one test; ``stop_all`` ends every one of them."""
+    """The processes of one test or run; ``stop_all`` ends every one of them. Each dies with
+    the process that started it (``die_with_parent``). ``namespace``: every node is put
+    under it (``qg_common.topics.namespace_remaps``, /clock included)."""
 
     def __init__(self, log_dir: Path, domain_id: Optional[int] = None,
-                 force_localhost: bool = True) -> None:
+                 force_localhost: bool = True, namespace: Optional[str] = None) -> None:
+        self.namespace = namespace
         self._own_domain = domain_id is None       # claimed here: given back by stop_all
         self.domain_id = fresh_domain_id() if domain_id is None else domain_id
         self.env = ros_env(self.domain_id, force_localhost)
@@ -138,7 +177,8 @@ class ProcessGroup:
         self.processes: List[NodeProcess] = []
 
     def start(self, module: str, *args: str, name: Optional[str] = None) -> NodeProcess:
-        process = NodeProcess(module, args, self.env, self.log_dir, name)
+        process = NodeProcess(module, with_namespace(args, self.namespace), self.env,
+                              self.log_dir, name)
         self.processes.append(process)
         return process
 
@@ -159,10 +199,11 @@ def wait_until(predicate: Callable[[], object], timeout: float, interval: float 
     return predicate()
 
 
-def get_node_parameters(node, executor, names, target: str = '/controller',
+def get_node_parameters(node, executor, names, target: str = 'controller',
                         timeout_s: float = 10.0) -> Optional[dict]:
     """``names`` of the node ``target`` as Python values (as ``ros2 param get`` reads them),
-    asked through its GetParameters service from ``node``; None when it does not answer."""
+    asked through its GetParameters service from ``node``; None when it does not answer.
+    A relative ``target`` is in ``node``'s namespace (run_stack --namespace)."""
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
     client = node.create_client(GetParameters, f'{target}/get_parameters')

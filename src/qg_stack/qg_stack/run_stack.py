@@ -1,7 +1,7 @@
 """The paper's evaluation of Section V, end to end, as a ROS 2 node graph.
 
     python scripts/run_stack.py [--cycles N] [--scenario FILE] [--out DIR] [--realtime]
-                                [--keep-running] [--json PATH]
+                                [--keep-running] [--json PATH] [--namespace NAME] [--yes]
     ros2 run qg_stack run_stack ...                          (where ros2 exists)
 
 Starts the plant, the controller and the recorder as separate processes (no launch) and runs,
@@ -13,7 +13,13 @@ Every case is recorded (rosbag2, MCAP). At the end: a table per case and reversa
 (tau_s, g_s), figures like Fig. 6 and Fig. 9, and with --json a machine-readable summary.
 The nodes use the caller's ROS_DOMAIN_ID; discovery stays on this host unless the caller's
 environment sets ROS_AUTOMATIC_DISCOVERY_RANGE. Every process it started is ended, on
-Ctrl-C too.
+Ctrl-C too, and dies with it however it dies (SIGKILL included).
+
+Before any node starts (``qg_stack.preflight``), each mistake is one ``error:`` line and
+exit 2: --json and --out, the ROS environment, the scenario, a run longer than
+``WALL_LIMIT_S`` without --yes, and a graph of this project already on the domain (in the
+same namespace): --namespace NAME puts this whole graph under /NAME, so two graphs share a
+domain without cross-talk.
 """
 
 from __future__ import annotations
@@ -31,6 +37,15 @@ from qg_common.errors import ScenarioError
 
 from .cases import Stack, StackError, say
 from .graph import GraphError
+from .preflight import (
+    PreflightError,
+    check_domain_free,
+    check_json,
+    check_namespace,
+    check_out,
+    check_ros_env,
+    check_wall_time,
+)
 from .run_scenario import write_run_scenario
 from .stack_figures import draw_figures
 from .stack_report import metrics_text, read_cases, summary, tuned_step_text
@@ -54,6 +69,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument('--keep-running', action='store_true',
                    help='afterwards keep the graph running on the proposed parameters')
     p.add_argument('--json', type=Path, default=None, help='write a JSON summary here')
+    p.add_argument('--namespace', default=None, metavar='NAME',
+                   help='put the whole graph under /NAME (two graphs on one ROS_DOMAIN_ID)')
+    p.add_argument('--yes', action='store_true',
+                   help='run even when the estimated wall time is over the limit')
     args = p.parse_args(argv)
     if args.cycles is not None and args.cycles < 1:
         p.error('--cycles must be >= 1')
@@ -91,20 +110,101 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     say(f'wall time {result["wall_time_s"]:.1f} s')
 
 
+def _load_scenario(args: argparse.Namespace, scratch: Path):
+    """The run's scenario as it will be written (``--cycles`` applied), checked; nothing is
+    left behind."""
+    from qg_common.scenario import load_scenario
+    path = scratch / 'scenario.yaml'
+    try:
+        write_run_scenario(path, args.scenario, cycles=args.cycles)
+        return load_scenario(path)
+    except OSError:            # no room for the scratch copy: the source, its cycles scaled
+        scenario = load_scenario(args.scenario)
+        if args.cycles is not None:
+            return _Scaled(scenario, args.cycles)
+        return scenario
+    finally:
+        _remove(path)
+        _remove_dir(scratch)
+
+
+class _Scaled:
+    """A scenario's duration and steps for ``cycles`` of its reference (preflight only)."""
+
+    def __init__(self, scenario, cycles: int) -> None:
+        ref = scenario.reference
+        self.sample_period_s = scenario.sample_period_s
+        self.reference = argparse.Namespace(
+            duration_s=ref.duration_s * cycles / max(ref.cycles, 1), cycles=cycles)
+
+
+def _remove(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+def _remove_dir(path: Path) -> None:
+    try:
+        path.rmdir()
+    except OSError:
+        pass
+
+
+def preflight(args: argparse.Namespace, out_dir: Path) -> None:
+    """Every check before a node starts (PreflightError or ScenarioError, one line)."""
+    check_json(args.json)
+    check_out(out_dir)
+    domain = check_ros_env()
+    args.namespace = check_namespace(args.namespace)
+    import tempfile
+    scenario = _load_scenario(args, Path(tempfile.mkdtemp(prefix='qg-preflight-')))
+    estimate = check_wall_time(scenario.reference.duration_s, args.realtime, args.yes)
+    args.estimate_s = estimate
+    args.steps = int(round(scenario.reference.duration_s / scenario.sample_period_s))
+    check_domain_free(domain, args.namespace)
+
+
+def _made_dirs(path: Path) -> List[Path]:
+    """The folders ``path.mkdir(parents=True)`` would create, deepest first."""
+    made = []
+    while not path.exists():
+        made.append(path)
+        path = path.parent
+    return made
+
+
+def _error(text: str) -> None:
+    print(f'error: {" ".join(text.split())}', file=sys.stderr)
+
+
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
     """run_stack; results in --out, else ``runs_dir`` (default ./runs) / <timestamp>."""
     args = parse_args(argv)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
-    out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / stamp).resolve()
-    if out_dir.exists() and any(out_dir.iterdir()):
-        print(f'error: {out_dir} exists and is not empty', file=sys.stderr)
-        return EXIT_BAD_INPUT
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / stamp).absolute()
     try:
-        scenario_path = write_run_scenario(out_dir / 'scenario.yaml', args.scenario,
-                                           cycles=args.cycles)
+        preflight(args, out_dir)
+    except (PreflightError, ScenarioError) as exc:
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        _error(f'{exc.filename or out_dir}: {exc.strerror or exc}')
+        return EXIT_BAD_INPUT
+    made = _made_dirs(out_dir)
+    scenario_file = out_dir / 'scenario.yaml'
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        scenario_path = write_run_scenario(scenario_file, args.scenario, cycles=args.cycles)
     except (ScenarioError, OSError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
+        _remove(scenario_file)                 # nothing left that would refuse a rerun
+        for folder in made:
+            _remove_dir(folder)
+        if isinstance(exc, OSError):
+            _error(f'cannot write {exc.filename or scenario_file}: {exc.strerror or exc}')
+        else:
+            _error(str(exc))
         return EXIT_BAD_INPUT
 
     def terminate(signum, frame):
@@ -112,10 +212,12 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
 
     signal.signal(signal.SIGTERM, terminate)
     started = time.monotonic()
-    stack = Stack(out_dir, scenario_path, realtime=args.realtime)
+    stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
         f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}, '
-        f'ROS_DOMAIN_ID={stack.group.domain_id}; results in {out_dir}')
+        f'ROS_DOMAIN_ID={stack.group.domain_id}'
+        + (f', namespace /{args.namespace}' if args.namespace else '')
+        + f'; about {args.estimate_s:.0f} s of wall time; results in {out_dir}')
     try:
         report(stack, run_cases(stack), started, args.json)
         if args.keep_running:
@@ -125,7 +227,10 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         say('\ninterrupted: stopping every node')
         return EXIT_INTERRUPTED
     except (StackError, GraphError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
+        _error(str(exc))
+        return EXIT_FAILED
+    except OSError as exc:                       # e.g. the disk filled while writing results
+        _error(f'cannot write {exc.filename or out_dir}: {exc.strerror or exc}')
         return EXIT_FAILED
     finally:
         stack.close()

@@ -35,6 +35,8 @@ from typing import Dict, List, Optional, Sequence
 
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
+from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
+from qg_common.topics import absolute_topic, namespace_prefix
 
 from .bag import RECEIVE_TIME, TopicFields, read_axis_trace
 from .csv_trace import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
@@ -81,7 +83,8 @@ def read_recording(path: Path, args: Optional[argparse.Namespace] = None):
             error_scale=scales['error'], error_sign=args.error_sign)
         return read_csv_trace(path, columns)
     fields = TopicFields(
-        topic=args.topic, reference=args.reference_field, error=args.error_field,
+        topic=args.topic or absolute_topic(TRACKING_ERROR, getattr(args, 'namespace', None)),
+        reference=args.reference_field, error=args.error_field,
         position=args.position_field, time=args.time_field,
         reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
         error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
@@ -177,7 +180,8 @@ def result_table(results: Dict[int, TuningResult]) -> str:
 
 
 def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
-            require_subscriber: bool, min_subscribers: int = 1) -> int:
+            require_subscriber: bool, min_subscribers: int = 1,
+            namespace: Optional[str] = None) -> int:
     """Publish on /step_injection (transient local) and wait until it is acknowledged."""
     import rclpy
 
@@ -186,7 +190,7 @@ def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
     from qg_msgs.msg import StepInjection, StepInjectionSet
 
     rclpy.init()
-    node = rclpy.create_node('tuner')
+    node = rclpy.create_node('tuner', namespace=namespace_prefix(namespace) or None)
     try:
         pub = node.create_publisher(StepInjectionSet, STEP_INJECTION_TOPIC, latched_qos())
         msg = StepInjectionSet()
@@ -205,9 +209,9 @@ def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
         pub.publish(msg)
         if subscribers >= min_subscribers:
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=max(wait_s, 1.0)))
-            print(f'published on {STEP_INJECTION_TOPIC} to {subscribers} subscriber(s)')
+            print(f'published on {pub.topic_name} to {subscribers} subscriber(s)')
             return 0
-        print(f'{subscribers} of {min_subscribers} subscriber(s) on {STEP_INJECTION_TOPIC} within '
+        print(f'{subscribers} of {min_subscribers} subscriber(s) on {pub.topic_name} within '
               f'{wait_s:g} s: perhaps nothing applied live (load the parameter file instead)',
               file=sys.stderr)
         return EXIT_NO_SUBSCRIBER if require_subscriber else 0
@@ -255,8 +259,12 @@ def _parser() -> argparse.ArgumentParser:
                    help='rosbag2 folder, .mcap or .db3 file, or a CSV trace (.csv .tsv .txt)')
 
     g = p.add_argument_group('what to read from a bag')
-    g.add_argument('--topic', default='/tracking_error',
-                   help='topic of the samples (default /tracking_error, qg_msgs/TrackingError)')
+    g.add_argument('--topic', default=None,
+                   help='topic of the samples (default /tracking_error, qg_msgs/TrackingError; '
+                   'with --namespace NAME: /NAME/tracking_error)')
+    g.add_argument('--namespace', default=None, metavar='NAME',
+                   help='the graph\'s namespace (run_stack --namespace): the default --topic '
+                   'and the /step_injection published are under it')
     g.add_argument('--reference-field', metavar='PATH',
                    help='field of the position reference r, e.g. reference_m, setpoint.data, '
                    'position[0]; /other_topic:PATH for a field of another topic (matched by time)')
@@ -474,7 +482,7 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
         print('dry run: nothing published')
         sys.exit(0)
     sys.exit(publish(results, source, args.wait_s, args.require_subscriber,
-                     max(1, args.min_subscribers)))
+                     max(1, args.min_subscribers), args.namespace))
 
 
 if __name__ == '__main__':

@@ -39,7 +39,9 @@ import numpy as np
 from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
 from qg_common.scenario import Scenario, load_scenario
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC
+from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT
+from qg_common.topics import ENCODER_TOPIC as _ENCODER
+from qg_common.topics import absolute_topic
 
 from .bag import BagError, resolve_bag_path
 from .bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, BagTypesError, qg_typestore
@@ -53,6 +55,9 @@ from .friction_identification import (
     identify_friction,
     recording_from_samples,
 )
+
+ENCODER_TOPIC = absolute_topic(_ENCODER)             # as the recorder names it in a bag
+CURRENT_COMMAND_TOPIC = absolute_topic(_CURRENT)
 
 __all__ = ['read_identification_bag', 'read_identification_csv', 'identify_recording',
            'identification_figure', 'main', 'CSV_COLUMN_NAMES']

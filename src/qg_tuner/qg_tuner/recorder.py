@@ -57,17 +57,20 @@ from qg_common.errors import NodeConfigError
 from qg_common.node_runner import run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
-from .recording import DEFAULT_TOPICS, BagRecorder, RecordingError, TopicSpec, parse_topics
+from .recording import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
 
 RECORD_DEPTH = 10000
 DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long
 BATCH_LIMIT = 2000       # messages taken per callback at most, so the executor still runs
+EXIT_FOREIGN = 3         # another graph's publisher on a recorded topic: the bag is mixed
+PUBLISHER_CHECK_S = 1.0
 
 # Every parameter of the recorder; all read-only (set on the command line).
 PARAMETERS = (
     ParameterSpec('output', '', 'bag folder to create (must not exist yet)', read_only=True),
-    ParameterSpec('topics', tuple(spec.name for spec in DEFAULT_TOPICS), 'topics to record: '
-                  '/name, or /name:pkg/msg/Type for a topic outside the graph', read_only=True),
+    ParameterSpec('topics', DEFAULT_TOPIC_NAMES, 'topics to record: /name or name '
+                  '(relative: under the node\'s namespace), or /name:pkg/msg/Type for a topic '
+                  'outside the graph', read_only=True),
     ParameterSpec('stop_after_messages', 0, 'stop after this many messages in all (0: never)',
                   read_only=True, integer_range=(0, 2**62)),
     ParameterSpec('duration_s', 0.0, 'stop after this long, wall clock [s] (0: never)',
@@ -135,7 +138,7 @@ class RecorderNode(Node):
         if not output:
             raise NodeConfigError('parameter output (the bag folder to create) is required')
         try:
-            specs = parse_topics(list(topics))
+            specs = parse_topics(list(topics), resolve=self.resolve_topic_name)
         except RecordingError as exc:
             raise NodeConfigError(f'parameter topics: {exc}') from None
         classes = {spec.name: message_class(spec.msgtype) for spec in specs}
@@ -146,6 +149,7 @@ class RecorderNode(Node):
             raise NodeConfigError(str(exc)) from None
 
         self._subscriptions_by_topic = {}
+        self._most_publishers = {}          # topic -> the most publishers matched at once
         try:
             for spec in specs:
                 self._subscriptions_by_topic[spec.name] = self.create_subscription(
@@ -165,6 +169,7 @@ class RecorderNode(Node):
         self._last_message_wall: Optional[float] = None
         self._latched_topics = {spec.name for spec in specs if spec.transient_local}
         self._closed = False
+        self._next_publisher_check = time.monotonic() + PUBLISHER_CHECK_S
         self.get_logger().info(
             f'recording {len(specs)} topics into {self.bag.path} (MCAP, metadata v9): '
             + ', '.join(spec.name for spec in specs))
@@ -185,7 +190,9 @@ class RecorderNode(Node):
             self.bag.write(topic, raw)
             return True
         except (RecordingError, OSError, ValueError) as exc:   # e.g. disk full: stop, keep the bag
-            self.get_logger().error(f'cannot write to {self.bag.path}: {exc}; stopping')
+            cause = (f'{exc.strerror}: {exc.filename or self.bag.path}'
+                     if isinstance(exc, OSError) and exc.strerror else str(exc))
+            self.get_logger().error(f'cannot write to {self.bag.path}: {cause}; stopping')
             self._failed = True
             self.exit_code = 1
             return False
@@ -196,16 +203,44 @@ class RecorderNode(Node):
             # discovery; a script may wait for this line before starting the loop.
             self.get_logger().info(f'{topic}: matched {status.current_count} publisher'
                                    f'{"" if status.current_count == 1 else "s"}')
+            self._most_publishers[topic] = max(self._most_publishers.get(topic, 0),
+                                               status.current_count)
         return on_matched
 
     def _offered_qos(self, topic: str) -> List[Qos]:
         return [to_bag_qos(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
 
     # -- stopping ----------------------------------------------------------------------
+    def _foreign_publishers(self) -> Optional[str]:
+        """One line when a streamed topic has more than one publisher (two graphs on one
+        domain and namespace: the bag would mix them), else None; at most once a second."""
+        now = time.monotonic()
+        if now < self._next_publisher_check:
+            return None
+        self._next_publisher_check = now + PUBLISHER_CHECK_S
+        for name, sub in self._subscriptions_by_topic.items():
+            if name in self._latched_topics or sub.get_publisher_count() <= 1:
+                continue
+            try:
+                who = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                        for i in self.get_publishers_info_by_topic(name)}))
+            except Exception:  # noqa: BLE001 - the names are a courtesy
+                who = 'unknown'
+            return (f'{sub.get_publisher_count()} publishers on {name} ({who}): another graph '
+                    'on this ROS_DOMAIN_ID and namespace; the bag would mix them: stopping '
+                    '(use another ROS_DOMAIN_ID or run_stack --namespace)')
+        return None
+
     @property
     def done(self) -> bool:
         """True once asked to stop (signal), or when a stop parameter is reached."""
         if self.stop_requested or self._failed:
+            return True
+        foreign = self._foreign_publishers()
+        if foreign is not None:
+            self.get_logger().error(foreign)
+            self._failed = True
+            self.exit_code = EXIT_FOREIGN
             return True
         if self.stop_after_messages and self.bag.message_count >= self.stop_after_messages:
             return True
@@ -277,6 +312,14 @@ class RecorderNode(Node):
             logger.info(f'{drained} messages taken from the queues at the end')
         for line in summary.lines():
             logger.info(line)
+        repeated = [t.topic for t in summary.topics
+                    if t.repeated and self._most_publishers.get(t.topic, 0) > 1]
+        if repeated and self.exit_code == 0:
+            # Repeats while two publishers were matched at once: a second graph's publisher
+            # (a restarted node, one at a time, repeats steps legitimately).
+            logger.error(f'repeated steps on {", ".join(repeated)}: a second publisher (another '
+                         'graph on this ROS_DOMAIN_ID?); this bag mixes two runs')
+            self.exit_code = EXIT_FOREIGN
 
 
 def _stop_on_signals(node: RecorderNode) -> RecorderNode:

@@ -31,8 +31,10 @@ repeated.
 
 from __future__ import annotations
 
+import os
 import re
 import struct
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -59,6 +61,9 @@ from .errors import RecordingError
 BAG_VERSION = 9
 OTHER_CLOCK_NS = 3600 * 1_000_000_000   # a stamp this far from the bag's time is another clock
 PENDING_LIMIT = 10000                    # messages held at most before the bag's clock is known
+CHUNK_EVERY_S = 1.0                      # a chunk is closed (and flushed) about this often [s]
+CHUNK_BYTES = 512 * 1024                 # ... or once it holds this much
+RESERVE_BYTES = 256 * 1024               # kept free on the bag's disk to close it readable
 
 
 @dataclass(frozen=True)
@@ -78,29 +83,40 @@ DEFAULT_TOPICS: Tuple[TopicSpec, ...] = (
     TopicSpec('/step_injection', STEP_INJECTION_SET_TYPE, transient_local=True),
     TopicSpec('/clock', CLOCK_TYPE),
 )
+# The recorder's default ``topics``: the graph's names, relative (they follow the node's
+# namespace, run_stack --namespace) but /clock, which a namespaced graph remaps.
+DEFAULT_TOPIC_NAMES: Tuple[str, ...] = ('tracking_error', 'encoder', 'current_command',
+                                        'plant/diagnostics', 'step_injection', '/clock')
 _KNOWN = {spec.name: spec for spec in DEFAULT_TOPICS}
-_TOPIC_NAME = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+_TOPIC_NAME = re.compile(r'^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 
-def parse_topics(entries: Sequence[str]) -> List[TopicSpec]:
-    """Topic specs from ``'/name'`` (one of the graph's topics) or ``'/name:pkg/msg/Type'``."""
+def parse_topics(entries: Sequence[str],
+                 resolve: Optional[Callable[[str], str]] = None) -> List[TopicSpec]:
+    """Topic specs from ``'/name'`` or ``'name'`` (one of the graph's topics) or
+    ``'/name:pkg/msg/Type'``. ``resolve(name)`` gives the fully qualified name of each (the
+    node's namespace and remappings; default: a relative name under ``/``); a graph topic is
+    known by the name as written, made absolute (``encoder`` -> ``/encoder``)."""
     specs: List[TopicSpec] = []
     for entry in entries:
         entry = entry.strip()
-        name, _, msgtype = entry.partition(':')
-        if not _TOPIC_NAME.match(name):
-            raise RecordingError(f'topic "{entry}" must be an absolute ROS name like /tracking_error')
+        written, _, msgtype = entry.partition(':')
+        if not _TOPIC_NAME.match(written):
+            raise RecordingError(f'topic "{entry}" must be a ROS name like /tracking_error')
+        key = '/' + written.lstrip('/')
+        name = resolve(written) if resolve is not None else key
+        known_key = _KNOWN.get(key)
         if msgtype:
             if msgtype.count('/') == 1:                      # pkg/Type -> pkg/msg/Type
                 msgtype = msgtype.replace('/', '/msg/')
             if msgtype.count('/') != 2:
                 raise RecordingError(f'topic "{entry}": type must be pkg/msg/Type')
-            known = _KNOWN.get(name)
+            known = known_key
             specs.append(TopicSpec(name, msgtype,
                                    known is not None and known.msgtype == msgtype
                                    and known.transient_local))
-        elif name in _KNOWN:
-            specs.append(_KNOWN[name])
+        elif known_key is not None:
+            specs.append(TopicSpec(name, known_key.msgtype, known_key.transient_local))
         else:
             raise RecordingError(
                 f'topic "{name}" is not one of the graph\'s topics ('
@@ -173,6 +189,27 @@ class TopicStats:
     unreadable_steps: int = 0
     other_clock: int = 0         # stamped on another clock than the bag's: written at its time
     first_other_stamp_ns: Optional[int] = None
+    # /clock (no step): its ticks counted from the stamps, one tick every ``period_ns`` (the
+    # smallest step between two ticks), over its own span and up to ``span_end_ns`` (the
+    # bag's last stamp: a /clock that stopped before the other topics lost its tail).
+    ticks: bool = False
+    first_ns: Optional[int] = None
+    last_ns: Optional[int] = None
+    period_ns: Optional[int] = None
+    span_end_ns: Optional[int] = None
+
+    def add_tick(self, stamp_ns: Optional[int]) -> None:
+        """One /clock message of time ``stamp_ns`` (after ``add``)."""
+        if stamp_ns is None:
+            self.unreadable_steps += 1
+        elif self.last_ns is None:
+            self.first_ns = self.last_ns = stamp_ns
+        elif stamp_ns > self.last_ns:
+            step = stamp_ns - self.last_ns
+            self.period_ns = step if self.period_ns is None else min(self.period_ns, step)
+            self.last_ns = stamp_ns
+        else:
+            self.repeated += 1
 
     def add_other_clock(self, stamp_ns: int) -> None:
         self.other_clock += 1
@@ -194,7 +231,15 @@ class TopicStats:
 
     @property
     def published(self) -> Optional[int]:
-        """Messages the publisher sent, as told by the steps (``last - first + 1``)."""
+        """Messages the publisher sent, as told by the steps (``last - first + 1``), or for
+        /clock by its ticks."""
+        if self.ticks:
+            if self.first_ns is None or self.period_ns is None:
+                return None
+            end = self.last_ns
+            if self.span_end_ns is not None and self.span_end_ns > end + self.period_ns * 3 // 2:
+                end = self.span_end_ns
+            return int(round((end - self.first_ns) / self.period_ns)) + 1
         if self.first_step is None or self.last_step is None:
             return None
         return self.last_step - self.first_step + 1
@@ -215,6 +260,13 @@ class TopicStats:
         return text
 
     def _counts(self) -> str:
+        if self.ticks and self.published is not None:
+            text = (f'{self.topic}: recorded {self.count} of {self.published} published '
+                    f'(t {self.first_ns / 1e9:.6g}..{self.last_ns / 1e9:.6g} s, every '
+                    f'{self.period_ns / 1e6:.6g} ms, {self.missing} missing')
+            if self.repeated:
+                text += f', {self.repeated} repeated'
+            return text + ')'
         if self.has_step and self.published is not None:
             text = (f'{self.topic}: recorded {self.count} of {self.published} published '
                     f'(steps {self.first_step}..{self.last_step}, {self.missing} missing')
@@ -253,10 +305,14 @@ class BagSummary:
     def missing(self) -> int:
         return sum(t.missing for t in self.topics)
 
+    @property
+    def repeated(self) -> int:
+        return sum(t.repeated for t in self.topics)
+
     def lines(self) -> List[str]:
         return [t.summary() for t in self.topics] + [
             f'bag {self.path}: {self.message_count} messages on {len(self.topics)} topics, '
-            f'{self.missing} missing']
+            f'{self.missing} missing' + (f', {self.repeated} repeated' if self.repeated else '')]
 
 
 class BagRecorder:
@@ -279,7 +335,8 @@ class BagRecorder:
             self._topics: Dict[str, _Topic] = {}
             for spec in topics:
                 layout = cdr_layout(self.typestore, spec.msgtype)
-                self._topics[spec.name] = _Topic(spec, layout, TopicStats(spec.name, layout.has_step))
+                self._topics[spec.name] = _Topic(spec, layout, TopicStats(
+                    spec.name, layout.has_step, ticks=spec.msgtype == CLOCK_TYPE))
         except BagTypesError as exc:
             raise RecordingError(str(exc)) from None
         self._offered_qos = offered_qos or (lambda topic: ())
@@ -291,9 +348,81 @@ class BagRecorder:
         try:
             self._writer.open()
         except (WriterError, OSError) as exc:
-            raise RecordingError(f'cannot create {self.path}: {exc}') from None
+            raise RecordingError(f'cannot create {self.path}: {_cause(exc)}') from None
         self._open = True
         self._summary: Optional[BagSummary] = None
+        self._last_chunk = time.monotonic()
+        self._largest_chunk = 0
+        # Space kept on the disk for closing the bag (last chunk, summary, metadata.yaml)
+        # when another writer fills it; given back at close or at the first write error.
+        self._reserve = self.path / '.qg_reserve'
+        try:
+            with open(self._reserve, 'wb') as f:
+                f.write(b'\0' * RESERVE_BYTES)
+        except OSError as exc:
+            self._drop_reserve()
+            self._writer.storage.abort()
+            self._remove_empty()
+            raise RecordingError(f'cannot write in {self.path}: {_cause(exc)}') from None
+
+    def _drop_reserve(self) -> None:
+        try:
+            self._reserve.unlink()
+        except OSError:
+            pass
+
+    def _remove_empty(self) -> None:
+        """Take away a bag folder that holds nothing (so a rerun is not refused)."""
+        try:
+            for child in self.path.iterdir():
+                child.unlink()
+            self.path.rmdir()
+        except OSError:
+            pass
+
+    def flush_chunk(self) -> None:
+        """Close the chunk being filled and push it to the file, so that a recorder killed
+        now loses at most what came after (``qg_tuner.reindex`` recovers the rest). Uses the
+        internals of rosbags' MCAP writer (``storage.chunk``, ``close_chunk``, ``bio``);
+        guarded: another rosbags only writes its 1 MiB chunks."""
+        storage = getattr(self._writer, 'storage', None)
+        chunk = getattr(storage, 'chunk', None)
+        bio = getattr(chunk, 'bio', None)
+        if storage is None or bio is None or not hasattr(storage, 'close_chunk'):
+            return
+        size = bio.tell()
+        if size:
+            storage.close_chunk()
+            self._largest_chunk = max(self._largest_chunk, size)
+        file = getattr(storage, 'bio', None)
+        if file is not None and hasattr(file, 'flush'):
+            file.flush()
+
+    def _chunk_size(self) -> int:
+        try:
+            return self._writer.storage.chunk.bio.tell()
+        except AttributeError:
+            return 0
+
+    def free_bytes(self) -> Optional[int]:
+        try:
+            st = os.statvfs(self.path)
+        except OSError:
+            return None
+        return st.f_bavail * st.f_frsize
+
+    def _every_second(self) -> None:
+        """A chunk closed about every second; a disk about to fill stops the bag in time,
+        while it can still be closed readable."""
+        now = time.monotonic()
+        if now - self._last_chunk < CHUNK_EVERY_S and self._chunk_size() < CHUNK_BYTES:
+            return
+        self._last_chunk = now
+        self.flush_chunk()
+        free = self.free_bytes()
+        if free is not None and free < 2 * self._largest_chunk + 64 * 1024:
+            raise RecordingError(f'the disk of {self.path} is full ({free // 1024} KiB left): '
+                                 'stopped recording; the bag keeps what came before')
 
     @property
     def is_open(self) -> bool:
@@ -329,6 +458,8 @@ class BagRecorder:
         layout = topic.layout
         stamp = cdr_stamp_ns(raw) if layout.stamped else None
         topic.stats.add(cdr_header_step(raw) if layout.has_step else None)
+        if topic.stats.ticks:
+            topic.stats.add_tick(stamp)
         streamed = not topic.spec.transient_local
         if self._clock_mode is None:
             if streamed and stamp is not None:
@@ -356,6 +487,7 @@ class BagRecorder:
                 topic.stats.add_other_clock(stamp)
         connection = topic.connection or self._connect(topic)
         self._writer.write(connection, at, raw)
+        self._every_second()
 
     def _flush_pending(self, start_ns: Optional[int]) -> None:
         """Write what came before the bag's clock was known: at the bag's start (start_ns), or
@@ -372,10 +504,16 @@ class BagRecorder:
             self._writer.write(connection, at, raw)
 
     def close(self) -> BagSummary:
-        """Finish the MCAP file and write metadata.yaml; idempotent."""
+        """Finish the MCAP file and write metadata.yaml; idempotent. The space kept free at
+        the start is given back first, so a full disk still gets a readable bag."""
         if self._summary is not None:
             return self._summary
         self._open = False
+        self._drop_reserve()
+        end = self._now_ns
+        for topic in self._topics.values():
+            if topic.stats.ticks:
+                topic.stats.span_end_ns = end
         try:
             if self._pending:                      # no streamed stamp ever: receive times
                 self._clock_mode = 'receive'
@@ -385,7 +523,15 @@ class BagRecorder:
                     self._connect(topic)
             self._writer.close()
         except (WriterError, OSError) as exc:
-            raise RecordingError(f'cannot finish bag {self.path}: {exc}') from None
+            raise RecordingError(f'cannot finish bag {self.path}: {_cause(exc)} (python -m '
+                                 f'qg_tuner.reindex {self.path} recovers what was written)') from None
         finally:
             self._summary = BagSummary(self.path, [t.stats for t in self._topics.values()])
         return self._summary
+
+
+def _cause(exc: BaseException) -> str:
+    """An OSError as its cause and file (``No space left on device: /x/bag.mcap``)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror + (f': {exc.filename}' if exc.filename else '')
+    return ' '.join(str(exc).split())
