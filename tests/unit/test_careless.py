@@ -191,7 +191,11 @@ def test_a_chunk_every_second_lets_reindex_recover_a_killed_recorder(tmp_path):
         bag = BagRecorder(Path(sys.argv[1]), [TopicSpec('/clock', CLOCK_TYPE)])
         start = time.monotonic()
         k = 0
+        mark = None
         while time.monotonic() - start < 2.5:
+            if mark is None and time.monotonic() - start >= 1.4:
+                mark = k
+                print(k, flush=True)
             t = k * 10**6
             bag.write('/clock', bytes(ts.serialize_cdr(
                 Clock(clock=Time(sec=t // 10**9, nanosec=t % 10**9)), CLOCK_TYPE)))
@@ -200,11 +204,14 @@ def test_a_chunk_every_second_lets_reindex_recover_a_killed_recorder(tmp_path):
         os.kill(os.getpid(), 9)
     ''')
     path = tmp_path / 'bag'
-    subprocess.run([sys.executable, '-c', writer, str(path)], env=dict(os.environ))
+    done = subprocess.run([sys.executable, '-c', writer, str(path)], env=dict(os.environ),
+                          stdout=subprocess.PIPE, text=True)
+    written_by_1_4_s = int(done.stdout.split()[0])
     assert not (path / 'metadata.yaml').exists()
     from qg_tuner.reindex import reindex_bag
     report = reindex_bag(path)
-    assert report.messages['/clock'] > 1000       # about 2 s of ~2.5 s at up to 1 kHz
+    # everything written more than about a second before the kill is recovered
+    assert report.messages['/clock'] >= written_by_1_4_s > 0
 
 
 def test_a_nearly_full_disk_stops_the_bag_while_it_can_close(tmp_path, monkeypatch):

@@ -14,9 +14,12 @@ from typing import Iterable, Iterator, Mapping, Optional, Sequence, Tuple
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from qg_common.topics import AXIS_FRAME_ID, TRACKING_ERROR_TOPIC
+from qg_common.topics import AXIS_FRAME_ID, absolute_topic
+from qg_common.topics import TRACKING_ERROR_TOPIC as _TRACKING_ERROR
 
 from .bag_types import HEADER_TYPE, TIME_TYPE, TRACKING_ERROR_TYPE, qg_typestore
+
+TRACKING_ERROR_TOPIC = absolute_topic(_TRACKING_ERROR)     # as a bag names it
 
 __all__ = ['write_messages', 'tracking_error_messages', 'write_tracking_error_bag']
 
