@@ -118,6 +118,10 @@ def _load_scenario(args: argparse.Namespace, scratch: Path):
     try:
         write_run_scenario(path, args.scenario, cycles=args.cycles)
         return load_scenario(path)
+    except ScenarioError as exc:           # name what the user gave, not the scratch copy
+        given = f'{args.scenario or "the default scenario"}' + (
+            f' with --cycles {args.cycles}' if args.cycles is not None else '')
+        raise ScenarioError(str(exc).replace(str(path), given)) from None
     except OSError:            # no room for the scratch copy: the source, its cycles scaled
         scenario = load_scenario(args.scenario)
         if args.cycles is not None:
