@@ -120,13 +120,14 @@ def test_bad_options_one_line_exit_2_no_node(tmp_path, mounted):
 def test_disk_full_at_start_leaves_nothing(mounted):
     disk = mounted('512k')
     filler = disk / 'filler'
-    with open(filler, 'wb') as f:
-        try:
-            while True:
-                f.write(b'\0' * 4096)
-                f.flush()
-        except OSError:
-            pass
+    fd = os.open(filler, os.O_CREAT | os.O_WRONLY)
+    try:
+        while True:
+            os.write(fd, b'\0' * 4096)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
     out = disk / 'run'
     result = run_stack(['--cycles', '1', '--out', out], ros_env(fresh_domain_id()), timeout=120)
     assert result.returncode == 2, result.stdout + result.stderr

@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-from qg_common.errors import ScenarioError
+from qg_common.errors import QgError, ScenarioError
 
 from .cases import Stack, StackError, say
 from .graph import GraphError
@@ -94,7 +94,8 @@ def run_cases(stack: Stack) -> List[dict]:
 
 def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional[Path]) -> None:
     """The table, the figures, the tuned step, where everything is; the JSON summary."""
-    traces, metrics = read_cases(stack.bags, stack.scenario.sample_period_s)
+    traces, metrics = read_cases(stack.bags, stack.scenario.sample_period_s,
+                                 getattr(stack, 'namespace', None))
     say(metrics_text(metrics))
     figures = draw_figures(traces, metrics, stack.scenario, stack.out_dir / 'figures')
     result = summary(stack.scenario, metrics, tuning, stack.bags, figures,
@@ -230,7 +231,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     except KeyboardInterrupt:
         say('\ninterrupted: stopping every node')
         return EXIT_INTERRUPTED
-    except (StackError, GraphError) as exc:
+    except (StackError, GraphError, QgError) as exc:     # QgError: e.g. a bag the report cannot read
         _error(str(exc))
         return EXIT_FAILED
     except OSError as exc:                       # e.g. the disk filled while writing results

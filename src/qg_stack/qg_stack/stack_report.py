@@ -8,7 +8,7 @@ from /plant/diagnostics; the summary is the ``--json`` output of run_stack.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Dict, List, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 from qg_common.scenario import Scenario
 from qg_tuner.evaluation import ReversalMetrics, metrics_table
@@ -17,16 +17,18 @@ from qg_tuner.figures import CaseTrace
 __all__ = ['read_cases', 'metrics_text', 'summary', 'tuned_step_text']
 
 
-def read_cases(bags: Mapping[str, Path], sample_period_s: float
+def read_cases(bags: Mapping[str, Path], sample_period_s: float, namespace: Optional[str] = None
                ) -> Tuple[Dict[str, CaseTrace], Dict[str, List[ReversalMetrics]]]:
-    """Each case's trace (for the figures) and metrics per reversal, from its bag."""
+    """Each case's trace (for the figures) and metrics per reversal, from its bag (the
+    graph's topics under ``namespace``, run_stack --namespace)."""
+    from qg_common.topics import PLANT_DIAGNOSTICS_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
     from qg_tuner.bag import read_plant_diagnostics, read_tracking_error
     from qg_tuner.evaluation import reversal_metrics
 
     traces, metrics = {}, {}
     for case, bag in bags.items():
-        trace = read_tracking_error(bag)
-        diag = read_plant_diagnostics(bag)
+        trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
+        diag = read_plant_diagnostics(bag, absolute_topic(PLANT_DIAGNOSTICS_TOPIC, namespace))
         traces[case] = CaseTrace(
             t_s=trace.t_s, reference_m=trace.reference_m, error_m=trace.error_m,
             current_friction_compensation_a=trace.current_friction_compensation_a,
