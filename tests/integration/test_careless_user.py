@@ -193,8 +193,11 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
         if first.poll() is None:
             first.send_signal(signal.SIGTERM)
             first.wait(timeout=60)
-    lone = run_stack(['--cycles', '1', '--out', tmp_path / 'lone', '--json',
-                      tmp_path / 'lone.json'], ros_env(fresh_domain_id()), timeout=300)
+    for attempt in range(3):       # another user's graph on a fresh domain is refused too
+        lone = run_stack(['--cycles', '1', '--out', tmp_path / f'lone{attempt}', '--json',
+                          tmp_path / 'lone.json'], ros_env(fresh_domain_id()), timeout=300)
+        if 'already running' not in lone.stderr:
+            break
     assert lone.returncode == 0, lone.stdout + lone.stderr
     assert _cases(tmp_path / 'a.json') == _cases(tmp_path / 'lone.json')
     assert _cases(tmp_path / 'c.json') == _cases(tmp_path / 'lone.json')
