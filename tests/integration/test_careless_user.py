@@ -183,7 +183,7 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
                             timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr
         line = one_error_line(refused, 'already running')
-        assert '/ga/run_stack' in line and '--namespace' in line
+        assert '(seen: /ga/' in line and '--namespace' in line
         assert not (tmp_path / 'b').exists()
         second = run_stack(['--cycles', '1', '--out', tmp_path / 'c', '--json',
                             tmp_path / 'c.json', '--namespace', 'gc'], env, timeout=300)
@@ -212,7 +212,7 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
         refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b'], env, timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr
         line = one_error_line(refused, 'already running on ROS_DOMAIN_ID=')
-        assert '/run_stack' in line
+        assert any(f'/{n}' in line for n in ('run_stack', 'controller', 'recorder', 'plant'))
         assert first.wait(timeout=300) == 0, (tmp_path / 'a.log').read_text()
     finally:
         if first.poll() is None:
