@@ -34,8 +34,11 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 from qg_common.qos import loop_qos  # noqa: E402
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_common.stamps import step_stamp  # noqa: E402
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC  # noqa: E402
-from qg_common.topics import TRACKING_ERROR_TOPIC  # noqa: E402
+from qg_common.topics import (  # noqa: E402
+    CURRENT_COMMAND_TOPIC,
+    ENCODER_TOPIC,
+    TRACKING_ERROR_TOPIC,  # noqa: E402
+)
 from qg_controller.design import design_from_scenario  # noqa: E402
 from qg_controller.feedback import pid_filter  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402

@@ -8,12 +8,12 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
-from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
 from qg_common.qos import loop_qos  # noqa: E402
 from qg_common.scenario import load_scenario  # noqa: E402
+from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics  # noqa: E402
+from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 
 STEPS = 600

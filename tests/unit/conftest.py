@@ -2,8 +2,8 @@
 
 import pytest
 
-from qg_controller.design import design_from_scenario
 from qg_common.scenario import load_scenario
+from qg_controller.design import design_from_scenario
 
 
 @pytest.fixture(scope='module')

@@ -8,12 +8,12 @@ from typing import Optional
 
 import numpy as np
 import pytest
-from qg_tuner.bag_writing import write_messages as write_bag
 from rosbags.rosbag2 import StoragePlugin
 
 from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
 from qg_tuner.bag_writing import write_messages
+from qg_tuner.bag_writing import write_messages as write_bag
 
 REPO = Path(__file__).resolve().parents[2]
 

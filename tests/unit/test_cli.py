@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from qg_tuner.bag_writing import write_messages as write_bag
 from recordings import write_axis_bag, write_csv
 
 from qg_stack.closed_loop import simulate
 from qg_tuner import cli
 from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
+from qg_tuner.bag_writing import write_messages as write_bag
 from qg_tuner.parameter_file import read_parameter_file
 
 

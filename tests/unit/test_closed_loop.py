@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from qg_stack.closed_loop import simulate
 from qg_controller.friction_table import FrictionTable
 from qg_controller.step_injection import StepInjection, StepInjectionSet
+from qg_stack.closed_loop import simulate
 
 
 class ExactZohPlant:

@@ -8,9 +8,15 @@ import pytest
 from scipy.signal import lfilter
 
 from qg_common.scenario import NominalModel
-from qg_controller.design import (DesignError, closed_loop_characteristic_polynomial,
-                                  design_pid, discrete_feedback_tf,
-                                  feedback_tf, nominal_plant_tf, sensitivity_times_plant_tf)
+from qg_controller.design import (
+    DesignError,
+    closed_loop_characteristic_polynomial,
+    design_pid,
+    discrete_feedback_tf,
+    feedback_tf,
+    nominal_plant_tf,
+    sensitivity_times_plant_tf,
+)
 from qg_controller.feedback import DiscreteFilter, FilterError, pid_filter
 
 

@@ -7,14 +7,17 @@ import numpy as np
 import pytest
 import yaml
 
-from qg_stack.closed_loop import simulate
-from qg_controller.following_error import (DEFAULT_FOLLOWING_ERROR_LIMIT_M, FollowingErrorAlarm,
-                                           validate_following_error_limit)
+from qg_common.scenario import default_scenario_path, load_scenario, scenario_from_mapping
+from qg_controller.following_error import (
+    DEFAULT_FOLLOWING_ERROR_LIMIT_M,
+    FollowingErrorAlarm,
+    validate_following_error_limit,
+)
 from qg_controller.friction_table import FrictionTable
 from qg_controller.law import MODES, Controller, ControllerError
 from qg_controller.step_injection import StepInjection, StepInjectionError, StepInjectionSet
 from qg_plant_sim.factory import simulator_from_scenario
-from qg_common.scenario import default_scenario_path, load_scenario, scenario_from_mapping
+from qg_stack.closed_loop import simulate
 
 TS = 1e-3
 

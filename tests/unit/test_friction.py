@@ -5,7 +5,11 @@ import pytest
 from scipy.integrate import quad
 
 from qg_plant_sim.friction import (
-    RollingFriction, reversal_branch_torque_nm, shape_function, virgin_curve_torque_nm)
+    RollingFriction,
+    reversal_branch_torque_nm,
+    shape_function,
+    virgin_curve_torque_nm,
+)
 
 TC = 3.4          # N m
 D_PR = 10e-6      # m

@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 
 from qg_common.scenario import load_scenario
-from qg_controller.friction_table import (FrictionTable, FrictionTableError, from_scenario,
-                                          load_table, save_csv)
-
+from qg_controller.friction_table import (
+    FrictionTable,
+    FrictionTableError,
+    from_scenario,
+    load_table,
+    save_csv,
+)
 
 FRICTION = load_scenario().friction_model
 

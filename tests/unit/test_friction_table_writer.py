@@ -4,8 +4,7 @@ import pytest
 
 from qg_common.friction_table_file import read_table_file
 from qg_common.scenario import load_scenario
-from qg_plant_sim.friction_table_writer import (FrictionTableWriterError, main,
-                                                model_friction_table)
+from qg_plant_sim.friction_table_writer import FrictionTableWriterError, main, model_friction_table
 
 
 def test_model_table_resolution(scenario):

@@ -9,8 +9,12 @@ from qg_controller.design import design_from_scenario
 from qg_controller.feedback import pid_filter
 from qg_controller.friction_table import FrictionTable
 from qg_controller.law import MODES, Controller, ControllerError, ControlOutput
-from qg_controller.step_injection import (StepInjection, StepInjectionError, StepInjectionSet,
-                                          validate_step_injection)
+from qg_controller.step_injection import (
+    StepInjection,
+    StepInjectionError,
+    StepInjectionSet,
+    validate_step_injection,
+)
 
 TS = 1e-3
 

@@ -10,14 +10,22 @@ import pytest
 import yaml
 from scipy.optimize import minimize_scalar
 
+from qg_common.scenario import (
+    ScenarioError,
+    default_scenario_path,
+    load_scenario,
+    scenario_directory,
+    scenario_from_mapping,
+)
 from qg_plant_sim.dynamics import RigidStageModel, TwoInertiaStageModel
 from qg_plant_sim.factory import simulator_from_scenario, variant_stage_model
-from qg_plant_sim.friction import (DirectionalRollingFriction, RollingFriction,
-                                   directional_branch_torque_nm, reversal_branch_torque_nm)
-from qg_plant_sim.plant_variants import (EncoderNoise, VariantStageSimulator, linear_plant,
-                                         INPUT_CURRENT)
-from qg_common.scenario import (ScenarioError, default_scenario_path, load_scenario,
-                                   scenario_directory, scenario_from_mapping)
+from qg_plant_sim.friction import (
+    DirectionalRollingFriction,
+    RollingFriction,
+    directional_branch_torque_nm,
+    reversal_branch_torque_nm,
+)
+from qg_plant_sim.plant_variants import INPUT_CURRENT, EncoderNoise, VariantStageSimulator, linear_plant
 from qg_plant_sim.simulator import BallScrewSimulator
 
 R, KT, J, D = 1.91e-3, 0.715, 0.015, 0.1
@@ -587,8 +595,8 @@ def test_two_inertia_explicit_viscosities_and_null_section():
 
 @pytest.fixture(scope='module')
 def experiment():
-    from qg_stack.closed_loop import simulate
     from qg_controller.design import design_from_scenario
+    from qg_stack.closed_loop import simulate
     scenario = load_scenario(scenario_directory() / 'experiment.yaml')
     conventional = simulate(scenario, 'conventional')
     return scenario, design_from_scenario(scenario), conventional
@@ -632,8 +640,8 @@ def test_experiment_scenario_relaxed_tuning_halves_the_inverse_response(experime
     """Threshold of the brief: at the reversals after the first cycle (1.0 s and 1.5 s) the
     inverse-response peak falls by at least 50 % and the glitch grows by at most 10 %.
     Measured: 6.67 um -> 0.09 um (-99 %), glitch 1.516 um unchanged."""
-    from qg_stack.closed_loop import simulate
     from qg_controller.step_injection import StepInjectionSet
+    from qg_stack.closed_loop import simulate
     from qg_tuner.tuning import tune_trace
     scenario, design, conventional = experiment
     tuned = tune_trace(conventional['tau'], conventional['e'], conventional['direction'], design,

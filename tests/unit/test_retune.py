@@ -3,15 +3,14 @@ loop on a plant where superposition with the model's e_us is off by a known fact
 
 import numpy as np
 import pytest
+from planted import G_S0, K_S0, planted_e_c
 
+from qg_common.scenario import load_scenario
 from qg_controller.design import design_from_scenario
 from qg_controller.step_injection import StepInjection, StepInjectionSet
-from qg_common.scenario import load_scenario
-from qg_tuner.retune import (RetuneError, direction_windows, retune_direction, retune_loop)
+from qg_tuner.retune import RetuneError, direction_windows, retune_direction, retune_loop
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tuning import predict_error, tune_direction, tune_trace
-
-from planted import G_S0, K_S0, planted_e_c
 
 TS = 1e-3
 N = 500                       # samples per reversal window (0.5 s, the default reference)

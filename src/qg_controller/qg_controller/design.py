@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # python-control is imported where its transfer functions are
     import control
 
 from qg_common.scenario import NominalModel, Scenario
+
 from .errors import DesignError
 
 __all__ = [

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING, Sequence, Tuple
+
 from .errors import FilterError
 
 if TYPE_CHECKING:  # design imports python-control; the hot path does not need it

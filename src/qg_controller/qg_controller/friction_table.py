@@ -26,8 +26,7 @@ from bisect import bisect_right
 from pathlib import Path
 from typing import List, Sequence, Union
 
-from qg_common.friction_table_file import (CSV_HEADER, FrictionTableFileError, read_table_file,
-                                          write_table_csv)
+from qg_common.friction_table_file import CSV_HEADER, FrictionTableFileError, read_table_file, write_table_csv
 from qg_common.scenario import Scenario
 
 from .errors import FrictionTableError

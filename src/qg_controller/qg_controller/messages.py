@@ -10,10 +10,11 @@ import math
 from typing import Iterable, List, Optional
 
 from builtin_interfaces.msg import Time
-from qg_msgs.msg import CurrentCommand, StepInjection as StepInjectionMsg
-from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg, TrackingError
 
 from qg_common.topics import AXIS_FRAME_ID
+from qg_msgs.msg import CurrentCommand, TrackingError
+from qg_msgs.msg import StepInjection as StepInjectionMsg
+from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 
 from .law import ControlOutput
 from .step_injection import StepInjection, StepInjectionError, TunedStepInjection

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from typing import Union
 
+from qg_common.scenario import PlantParams, Scenario
+
 from .dynamics import RigidStageModel, TwoInertiaStageModel
 from .plant_variants import VariantStageSimulator
-from qg_common.scenario import PlantParams, Scenario
 from .simulator import BallScrewSimulator
 
 __all__ = ['stage_model', 'variant_stage_model', 'simulator_from_scenario']

@@ -48,15 +48,14 @@ from typing import Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
+from qg_common.scenario import NominalModel
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection, StepInjectionSet
-from qg_common.scenario import NominalModel
 
+from .errors import RetuneError
 from .evaluation import DEFAULT_WINDOW_S, ReversalMetrics, reversal_metrics
 from .step_response import StepResponseError, unit_step_error
 from .tuning import TuningError, TuningResult, predict_error, split_reversals, tune_direction
-
-from .errors import RetuneError
 
 __all__ = ['RetuneError', 'RetuneStep', 'RetuneRound', 'RetuneResult', 'direction_windows',
            'retune_direction', 'evaluate_trace', 'retune_loop']
