@@ -19,6 +19,7 @@ from typing import Callable, Dict, List, Optional
 
 from qg_common.errors import QgError
 from qg_common.scenario import load_scenario
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
 
 from .closed_loop import default_steps
@@ -223,7 +224,9 @@ class Stack:
             table = self.out_dir / 'friction_table_identified.csv'
             cmd = [sys.executable, '-m', 'qg_tuner.identify_cli', str(bag), '--out', str(table),
                    '--scenario', str(ident), '--json',
-                   str(self.out_dir / 'identification.json')]
+                   str(self.out_dir / 'identification.json'),
+                   '--encoder-topic', absolute_topic(ENCODER_TOPIC, self.namespace),
+                   '--current-topic', absolute_topic(CURRENT_COMMAND_TOPIC, self.namespace)]
             result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, universal_newlines=True)
             for line in result.stdout.splitlines():
