@@ -184,11 +184,8 @@ def _pick(header: Optional[List[str]], given: Optional[str], role: str, n_column
     return None
 
 
-def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None) -> AxisTrace:
-    """The samples of a CSV trace as an AxisTrace (module docstring). Raises TraceError."""
-    path = Path(path)
-    columns = columns or CsvColumns()
-    where = str(path)
+def _read_text(path: Path, where: str) -> str:
+    """The file's text (UTF-8, else Latin-1). Raises TraceError if missing, unreadable or binary."""
     if not path.exists():
         raise TraceError(f'{where}: no such file')
     try:
@@ -205,9 +202,11 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
             continue
     if '\x00' in text[:4096]:
         raise TraceError(f'{where}: not a text (CSV) file')
-    lines = text.splitlines()[columns.skip_rows:]
-    if not any(line.strip() for line in lines):
-        raise TraceError(f'{where}: empty CSV file')
+    return text
+
+
+def _separators(text: str, lines: Sequence[str], columns: CsvColumns) -> Tuple[str, str]:
+    """(delimiter, decimal): as given (names such as 'tab' allowed), else sniffed from the text."""
     delimiter = columns.delimiter
     if delimiter is not None:
         delimiter = {'tab': '\t', '\\t': '\t', 'space': ' ', 'semicolon': ';',
@@ -217,35 +216,41 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
     decimal = columns.decimal or (',' if delimiter in (';', '\t', ' ') and
                                   re.search(r'\d,\d', text) and not re.search(r'\d\.\d', text)
                                   else '.')
-    rows = _rows('\n'.join(lines), delimiter)
-    # The first numeric row starts the data; the row before it with enough cells is the header.
-    first_data = next((i for i, row in enumerate(rows) if _is_numeric_row(row, decimal)), None)
-    if first_data is None:
-        raise TraceError(f'{where}: not a CSV trace: no row of numbers (separator {delimiter!r}, decimal '
-                         f'{decimal!r}; see --csv-delimiter, --csv-decimal)')
-    data_rows = [row for row in rows[first_data:] if any(c.strip() for c in row)]
-    n_columns = len(data_rows[0])
-    header = None
-    for row in reversed(rows[:first_data]):
+    return delimiter, decimal
+
+
+def _header(preamble: Sequence[List[str]], n_columns: int) -> Optional[List[str]]:
+    """The header: the last preamble row with enough cells (padded to n_columns), or None."""
+    for row in reversed(preamble):
         if len([c for c in row if c.strip()]) >= min(n_columns, 2) and \
                 not (row and row[0].lstrip().startswith('#') and len(row) < n_columns):
             header = [c.strip().lstrip('#').strip() for c in row]
             if len(header) < n_columns:
                 header += [''] * (n_columns - len(header))
-            break
+            return header
+    return None
+
+
+def _table(data_rows: List[List[str]], n_columns: int, decimal: str, where: str,
+           first_row_number: int) -> np.ndarray:
+    """The data rows as floats (rows x n_columns, NaN for empty or missing cells).
+    first_row_number: the file's 1-based row number of data_rows[0] (for the message)."""
     try:
-        table = np.array([[_number(c, decimal) if c.strip() else np.nan for c in row[:n_columns]]
-                          + [np.nan] * (n_columns - len(row)) for row in data_rows], dtype=float)
+        return np.array([[_number(c, decimal) if c.strip() else np.nan for c in row[:n_columns]]
+                         + [np.nan] * (n_columns - len(row)) for row in data_rows], dtype=float)
     except ValueError as exc:
         bad = next(i for i, row in enumerate(data_rows) if not _is_numeric_row(row, decimal))
-        raise TraceError(f'{where}: row {first_data + bad + 1 + columns.skip_rows} is not numbers '
+        raise TraceError(f'{where}: row {first_row_number + bad} is not numbers '
                          f'({" ".join(str(exc).split())})') from None
-    no_time = columns.time is not None and str(columns.time).strip().lower() == 'none'
+
+
+def _pick_columns(header: Optional[List[str]], columns: CsvColumns, n_columns: int, where: str,
+                  no_time: bool) -> Dict[str, Optional[int]]:
+    """Column index per role (time, reference, position, error); refuses a trace lacking one."""
     picks: Dict[str, Optional[int]] = {
         role: None if (role == 'time' and no_time) else
         _pick(header, getattr(columns, role), role, n_columns, where)
         for role in ('time', 'reference', 'position', 'error')}
-    notes: List[str] = []
     if picks['reference'] is None:
         raise TraceError(f'{where}: no reference column (columns: '
                          f'{", ".join(h for h in header) if header else "no header"}): '
@@ -256,25 +261,39 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
     if picks['time'] is None and not no_time:
         raise TraceError(f'{where}: no time column: give --csv-time-column (or --csv-time-column '
                          'none with --sample-period-s)')
+    return picks
 
+
+def _column_scale(header: Optional[List[str]], index: Optional[int], role: str,
+                  given: Optional[float], notes: List[str], where: str) -> float:
+    """Metres (seconds for time) per unit of a column: given, else the header's unit, else 1.
+    An unknown unit appends a note; a time unit on a length (or the reverse) raises."""
+    if given is not None:
+        return given
+    if header is None or index is None:
+        return 1.0
+    _, unit = _split_unit(header[index])
+    if unit is None:
+        return 1.0
+    key = unit.strip()
+    value = UNIT_SCALES.get(key, UNIT_SCALES.get(key.lower()))
+    if value is None:
+        notes.append(f'column "{header[index]}": unit "{unit}" not known, taken as '
+                     f'{"seconds" if role == "time" else "metres"} (give a scale option)')
+        return 1.0
+    if (role == 'time') != (key.lower() in _TIME_UNITS):
+        raise TraceError(f'{where}: column "{header[index]}" for the {role} has the '
+                         f'unit "{unit}"')
+    return value
+
+
+def _scaled_columns(table: np.ndarray, header: Optional[List[str]], picks: Dict[str, Optional[int]],
+                    columns: CsvColumns, no_time: bool, notes: List[str], where: str
+                    ) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]:
+    """(t [s], r [m], x [m] or None, e [m] or None) from the table, scaled; error_sign applied.
+    Raises TraceError on an empty or non-finite cell in a column read."""
     def scale(role: str, given: Optional[float]) -> float:
-        if given is not None:
-            return given
-        if header is None or picks[role] is None:
-            return 1.0
-        _, unit = _split_unit(header[picks[role]])
-        if unit is None:
-            return 1.0
-        key = unit.strip()
-        value = UNIT_SCALES.get(key, UNIT_SCALES.get(key.lower()))
-        if value is None:
-            notes.append(f'column "{header[picks[role]]}": unit "{unit}" not known, taken as '
-                         f'{"seconds" if role == "time" else "metres"} (give a scale option)')
-            return 1.0
-        if (role == 'time') != (key.lower() in _TIME_UNITS):
-            raise TraceError(f'{where}: column "{header[picks[role]]}" for the {role} has the '
-                             f'unit "{unit}"')
-        return value
+        return _column_scale(header, picks[role], role, given, notes, where)
 
     def column(role: str) -> Optional[np.ndarray]:
         index = picks[role]
@@ -289,18 +308,23 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
     error = column('error')
     if error is not None:
         error = error * scale('error', columns.error_scale) * columns.error_sign
-    used = [i for i in picks.values() if i is not None]
     bad = np.zeros(table.shape[0], dtype=bool)
-    for i in used:
+    for i in [i for i in picks.values() if i is not None]:
         bad |= ~np.isfinite(table[:, i])
     if bad.any():
         first = int(np.argmax(bad))
         raise TraceError(f'{where}: {int(bad.sum())} row(s) with an empty or non-finite cell in '
                          f'the columns read (first: data row {first + 1})')
+    return t, reference, position, error
+
+
+def _checked_error(reference: np.ndarray, position: Optional[np.ndarray],
+                   error: Optional[np.ndarray], notes: List[str]) -> np.ndarray:
+    """e [m]: the error column, else r - x; a note when the column disagrees with r - x."""
     if error is None:
-        error = reference - position
         notes.append('error formed as e = r - x from the reference and the position columns')
-    elif position is not None:
+        return reference - position
+    if position is not None:
         formed = reference - position
         scale_e = max(float(np.max(np.abs(error))), 1e-300)
         if np.max(np.abs(error - formed)) > 1e-3 * scale_e:
@@ -310,6 +334,34 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
                 notes.append('warning: the error column differs from reference - position by up '
                              f'to {np.max(np.abs(error - formed)) * 1e9:.3g} nm (the error column '
                              'is used)')
+    return error
+
+
+def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None) -> AxisTrace:
+    """The samples of a CSV trace as an AxisTrace (module docstring). Raises TraceError."""
+    path = Path(path)
+    columns = columns or CsvColumns()
+    where = str(path)
+    text = _read_text(path, where)
+    lines = text.splitlines()[columns.skip_rows:]
+    if not any(line.strip() for line in lines):
+        raise TraceError(f'{where}: empty CSV file')
+    delimiter, decimal = _separators(text, lines, columns)
+    rows = _rows('\n'.join(lines), delimiter)
+    # The first numeric row starts the data; the row before it with enough cells is the header.
+    first_data = next((i for i, row in enumerate(rows) if _is_numeric_row(row, decimal)), None)
+    if first_data is None:
+        raise TraceError(f'{where}: not a CSV trace: no row of numbers (separator {delimiter!r}, decimal '
+                         f'{decimal!r}; see --csv-delimiter, --csv-decimal)')
+    data_rows = [row for row in rows[first_data:] if any(c.strip() for c in row)]
+    n_columns = len(data_rows[0])
+    header = _header(rows[:first_data], n_columns)
+    table = _table(data_rows, n_columns, decimal, where, first_data + 1 + columns.skip_rows)
+    no_time = columns.time is not None and str(columns.time).strip().lower() == 'none'
+    picks = _pick_columns(header, columns, n_columns, where, no_time)
+    notes: List[str] = []
+    t, reference, position, error = _scaled_columns(table, header, picks, columns, no_time, notes, where)
+    error = _checked_error(reference, position, error, notes)
     named = ', '.join(f'{role} = "{header[i]}"' if header else f'{role} = column {i}'
                       for role, i in picks.items() if i is not None)
     notes.insert(0, f'CSV columns: {named}')
