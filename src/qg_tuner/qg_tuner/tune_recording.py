@@ -302,21 +302,28 @@ def _spread(rows: np.ndarray) -> float:
     return float(np.max(rows.max(axis=0) - rows.min(axis=0))) if rows.shape[0] > 1 else 0.0
 
 
-# -- the procedure ---------------------------------------------------------------------------
+# -- the procedure, step by step -------------------------------------------------------------
 
-def tune_recording(trace: AxisTrace, loop: LoopModel,
-                   options: Optional[TuneOptions] = None) -> TuningReport:
-    """Tune every reversal direction of a recording (module docstring). Raises TraceError or
-    TuningError with one line."""
-    options = options or TuneOptions()
-    options.check()
-    where = trace.source or 'trace'
-    lines: List[str] = list(trace.notes)
-    warnings: List[str] = [line for line in lines if line.startswith('warning:')]
-    lines = [line for line in lines if not line.startswith('warning:')]
-    trace, mode_lines = _mode_filter(trace, options.require_conventional)
-    warnings += mode_lines
+@dataclass(frozen=True)
+class _EncoderNoise:
+    """What the positions say about the encoder and the noise [m]."""
 
+    quantized: bool
+    resolution_m: float
+    noise_m: float
+    floor_m: float
+    rounding_m: float
+
+
+def _split_notes(notes: Tuple[str, ...]) -> Tuple[List[str], List[str]]:
+    """The trace's notes as (lines, warnings): the 'warning:' ones apart."""
+    return ([line for line in notes if not line.startswith('warning:')],
+            [line for line in notes if line.startswith('warning:')])
+
+
+def _sample_grid(trace: AxisTrace, loop: LoopModel, options: TuneOptions, lines: List[str],
+                 warnings: List[str]) -> GridTrace:
+    """The samples on a grid (period from the times, short gaps filled); says so in lines."""
     consecutive = trace.time_source == 'bag receive time'
     grid = on_grid(trace, expected_period_s=options.loop_period_s or loop.sample_period_s,
                    sample_period_s=options.sample_period_s, max_gap_samples=options.max_gap_samples,
@@ -334,8 +341,13 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         warnings.append(f'warning: {grid.n_long_gaps} gap(s) of more than '
                         f'{options.max_gap_samples} samples ({grid.missing_in_long_gaps} missing): '
                         'a reversal window with a gap is not used')
+    return grid
 
-    # The loop period: the scenario's, unless the data say otherwise.
+
+def _check_loop_period(where: str, period: float, loop: LoopModel, options: TuneOptions,
+                       lines: List[str]) -> None:
+    """The loop period [s]: the scenario's unless the data say otherwise; a --loop-period-s
+    other than the data's is refused."""
     if options.loop_period_s is not None and not is_close_period(options.loop_period_s, period):
         raise TuningError(f'{where}: the samples are {describe_period(period)} apart but the loop '
                           f'period is {describe_period(options.loop_period_s)} (--loop-period-s): '
@@ -346,7 +358,10 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
                      f'{period * 1e3:.6g} ms, the period of the loop that made this recording '
                      '(--loop-period-s refuses data at another period)')
 
-    # Encoder grid, noise, floor.
+
+def _encoder_noise(trace: AxisTrace, grid: GridTrace, loop: LoopModel, options: TuneOptions,
+                   lines: List[str]) -> _EncoderNoise:
+    """Encoder grid, noise estimate, noise floor and rounding interval (module docstring)."""
     x = _grid_positions(trace, grid)
     resolution = loop.encoder_resolution_m
     quantized = _is_quantized(x, resolution)
@@ -371,10 +386,17 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
          f'positions on the {resolution * 1e9:g} nm encoder grid (rounding interval off)' if quantized
          else 'positions not on an encoder grid (no rounding interval)')
         + f'; noise floor {floor * 1e9:.3g} nm ({floor_why}); noise estimated {noise * 1e9:.3g} nm')
+    return _EncoderNoise(quantized=quantized, resolution_m=resolution, noise_m=noise,
+                         floor_m=floor, rounding_m=rounding)
 
-    # Reversals.
+
+def _reversals(where: str, trace: AxisTrace, grid: GridTrace, resolution_m: float,
+               options: TuneOptions, lines: List[str], warnings: List[str]) -> ReversalScan:
+    """The reversals of the reference, cross-checked against the controller's bookkeeping when
+    the trace has it. Raises TuningError when there is none."""
+    period = grid.sample_period_s
     r = np.asarray(grid.reference_m)
-    scan: ReversalScan = find_reversals(r, grid.valid, options.hysteresis_m, resolution)
+    scan: ReversalScan = find_reversals(r, grid.valid, options.hysteresis_m, resolution_m)
     describe = _at(0.0, period)
     if scan.first_direction == 0:
         raise TuningError(f'{where}: no reversal: the reference does not move (range '
@@ -383,7 +405,6 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         raise TuningError(f'{where}: no reversal: the reference moves one way only '
                           f'({"+" if scan.first_direction > 0 else "-"}, from '
                           f'{describe(scan.start_index or 0)} to the end)')
-    start_s = None if scan.start_index is None else scan.start_index * period
     lines.append(f'{len(scan.reversals)} reversal(s) of the reference'
                  + (f'; it starts moving at {describe(scan.start_index)} (not a reversal)'
                     if scan.start_index is not None and scan.start_index > 0 else
@@ -395,8 +416,35 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         tau_grid[have] = trace.time_since_reversal_s[grid.source_index[have]]
         dir_grid[have] = trace.reversal_direction[grid.source_index[have]]
         warnings += cross_check(scan, tau_grid, dir_grid, period, describe)
+    return scan
 
-    # Windows.
+
+def _unusable_reason(e_m: np.ndarray, floor_m: float, cut_by: str, after_ms: float) -> Optional[str]:
+    """Why a mirrored window e_m [m] cannot be tuned (None if it can). cut_by: what ended it
+    early ('' for the next reversal); after_ms: its length [ms]."""
+    try:
+        k_q, _, k_i = _feature_indices(e_m)
+        lobe_open = lobe_end_index(e_m, k_i, floor_m) is None
+    except TuningError as exc:
+        if cut_by:
+            what = 'no glitch yet' if 'glitch' in str(exc) and 'zero-cross' not in str(exc) \
+                else 'e_c has not crossed zero after the glitch yet'
+            return f'too close to {cut_by} ({after_ms:.4g} ms of data after it: {what})'
+        return str(exc)
+    if lobe_open and cut_by:
+        return (f'too close to {cut_by} ({after_ms:.4g} ms of data after it; '
+                f'the inverse lobe has not returned below the noise floor '
+                f'{floor_m * 1e9:.3g} nm)')
+    if lobe_open and floor_m > 0.0:
+        return (f'the inverse lobe has not returned below the noise floor '
+                f'{floor_m * 1e9:.3g} nm before the next reversal')
+    return None
+
+
+def _windows(grid: GridTrace, scan: ReversalScan, floor_m: float) -> List[dict]:
+    """One window per reversal, up to the next one or a gap: where, which way, how long, and
+    whether it can be tuned (used, reason)."""
+    period = grid.sample_period_s
     e = np.asarray(grid.error_m)
     valid = np.asarray(grid.valid)
     starts = [rev.index for rev in scan.reversals]
@@ -405,33 +453,19 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         nxt = starts[i + 1] if i + 1 < len(starts) else len(grid)
         bad = np.flatnonzero(~valid[rev.index:nxt])
         end = rev.index + int(bad[0]) if bad.size else nxt
-        info = dict(index=rev.index, t_s=rev.index * period, direction=rev.direction,
-                    length=end - rev.index, closed=(end == nxt and i + 1 < len(starts)),
-                    used=False, reason='')
-        e_m = -rev.direction * e[rev.index:end]
-        after_ms = (end - rev.index) * period * 1e3
-        cut_by = ('the end of the recording' if end == len(grid) and not info['closed']
+        closed = end == nxt and i + 1 < len(starts)
+        cut_by = ('the end of the recording' if end == len(grid) and not closed
                   else 'a gap in the recording' if bad.size else '')
-        try:
-            k_q, _, k_i = _feature_indices(e_m)
-            lobe_open = lobe_end_index(e_m, k_i, floor) is None
-            if lobe_open and cut_by:
-                info['reason'] = (f'too close to {cut_by} ({after_ms:.4g} ms of data after it; '
-                                  f'the inverse lobe has not returned below the noise floor '
-                                  f'{floor * 1e9:.3g} nm)')
-            elif lobe_open and floor > 0.0:
-                info['reason'] = (f'the inverse lobe has not returned below the noise floor '
-                                  f'{floor * 1e9:.3g} nm before the next reversal')
-            else:
-                info['used'] = True
-        except TuningError as exc:
-            if cut_by:
-                what = 'no glitch yet' if 'glitch' in str(exc) and 'zero-cross' not in str(exc) \
-                    else 'e_c has not crossed zero after the glitch yet'
-                info['reason'] = f'too close to {cut_by} ({after_ms:.4g} ms of data after it: {what})'
-            else:
-                info['reason'] = str(exc)
-        infos.append(info)
+        reason = _unusable_reason(-rev.direction * e[rev.index:end], floor_m, cut_by,
+                                  (end - rev.index) * period * 1e3)
+        infos.append(dict(index=rev.index, t_s=rev.index * period, direction=rev.direction,
+                          length=end - rev.index, closed=closed, used=reason is None,
+                          reason=reason or ''))
+    return infos
+
+
+def _usable(where: str, infos: List[dict], describe) -> List[dict]:
+    """The usable windows; raises TuningError (with the reasons) when there is none."""
     used = [w for w in infos if w['used']]
     if not used:
         if len(infos) == 1:
@@ -441,8 +475,13 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         reasons = '; '.join(f'{describe(w["index"])}: {w["reason"]}' for w in infos[:3])
         raise TuningError(f'{where}: no usable reversal window ({reasons}'
                           f'{"; ..." if len(infos) > 3 else ""})')
+    return used
 
-    # Common length; the literal window form keeps whole windows only.
+
+def _common_length(infos: List[dict], used: List[dict], options: TuneOptions, period: float,
+                   lines: List[str], describe) -> Tuple[List[dict], int]:
+    """(used windows, common length n [samples]); the literal window form keeps whole windows
+    only. Says which reversals were left out."""
     closed_lengths = [w['length'] for w in used if w['closed']]
     if options.eq10 == 'window' and closed_lengths:
         shortest_closed = min(closed_lengths)
@@ -455,20 +494,28 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
     n = min(w['length'] for w in used)
     if options.window_s is not None:
         n = min(n, max(int(round(options.window_s / period)), 2))
-    left_out = [w for w in infos if not w['used']]
-    for w in left_out:
+    for w in [w for w in infos if not w['used']]:
         lines.append(f'reversal at {describe(w["index"])} ({w["direction"]:+d}) left out: '
                      f'{w["reason"]}')
+    return used, n
 
-    e_us = _unit_step(loop, period, n, options.step_model)
-    rows = {id(w): -w['direction'] * e[w['index']:w['index'] + n] for w in used}
+
+def _direction_name(direction: int) -> str:
+    return '+ to -' if direction < 0 else '- to +'
+
+
+def _pool_windows(used: List[dict], rows: Dict[int, np.ndarray], enc: _EncoderNoise,
+                  options: TuneOptions, lines: List[str], warnings: List[str]):
+    """The mirrored windows averaged where they agree: (groups {directions: rows}, spread [m]
+    per name, agreement tolerance [m], whether both directions were pooled)."""
     all_rows = np.array([rows[id(w)] for w in used])
     by_direction = {d: np.array([rows[id(w)] for w in used if w['direction'] == d])
                     for d in (-1, 1) if any(w['direction'] == d for w in used)}
     e_q_guess = float(-all_rows.mean(axis=0).min())
-    tolerance = max(2.0 * resolution if quantized else 0.0, 6.0 * noise) + 2e-3 * max(e_q_guess, 0.0)
+    tolerance = (max(2.0 * enc.resolution_m if enc.quantized else 0.0, 6.0 * enc.noise_m)
+                 + 2e-3 * max(e_q_guess, 0.0))
     spread = {'all': _spread(all_rows)}
-    spread.update({('+ to -' if d < 0 else '- to +'): _spread(v) for d, v in by_direction.items()})
+    spread.update({_direction_name(d): _spread(v) for d, v in by_direction.items()})
     pool_all = (options.pooling == 'all' or (options.pooling == 'auto' and len(by_direction) == 2
                                              and spread['all'] <= tolerance))
     groups: Dict[Tuple[int, ...], np.ndarray] = {}
@@ -479,85 +526,134 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
                      if spread['all'] <= tolerance else
                      f'both directions averaged as asked (--pool all), although they differ by '
                      f'{spread["all"] * 1e9:.3g} nm (tolerance {tolerance * 1e9:.3g} nm)')
-    else:
-        if len(by_direction) == 2:
-            lines.append(f'the directions differ by up to {spread["all"] * 1e9:.3g} nm (more than '
-                         f'the noise tolerance {tolerance * 1e9:.3g} nm): tuned per direction'
-                         if options.pooling == 'auto' else 'tuned per direction (--pool per-direction)')
-        for d, block in by_direction.items():
-            groups[(d,)] = block
-            name = '+ to -' if d < 0 else '- to +'
-            if block.shape[0] > 1 and spread[name] > tolerance:
-                warnings.append(f'warning: the {block.shape[0]} windows {name} differ by up to '
-                                f'{spread[name] * 1e9:.3g} nm (noise tolerance '
-                                f'{tolerance * 1e9:.3g} nm): tuned on their mean')
+        return groups, spread, tolerance, True
+    if len(by_direction) == 2:
+        lines.append(f'the directions differ by up to {spread["all"] * 1e9:.3g} nm (more than '
+                     f'the noise tolerance {tolerance * 1e9:.3g} nm): tuned per direction'
+                     if options.pooling == 'auto' else 'tuned per direction (--pool per-direction)')
+    for d, block in by_direction.items():
+        groups[(d,)] = block
+        name = _direction_name(d)
+        if block.shape[0] > 1 and spread[name] > tolerance:
+            warnings.append(f'warning: the {block.shape[0]} windows {name} differ by up to '
+                            f'{spread[name] * 1e9:.3g} nm (noise tolerance '
+                            f'{tolerance * 1e9:.3g} nm): tuned on their mean')
+    return groups, spread, tolerance, False
 
+
+def _tuner(options: TuneOptions, e_us: np.ndarray, period: float, enc: _EncoderNoise):
+    """tune(e_m, direction, count, **changes): eq. (10) on a mirrored e_m [m] with the options."""
     def tune(e_m: np.ndarray, direction: int, count: int, **changes) -> TuningResult:
         kwargs = dict(step_model=options.step_model, relaxation=options.relaxation,
-                      glitch_tolerance=options.glitch_tolerance, noise_floor_m=floor,
-                      rounding_m=rounding, eq10=options.eq10, n_reversals=count)
+                      glitch_tolerance=options.glitch_tolerance, noise_floor_m=enc.floor_m,
+                      rounding_m=enc.rounding_m, eq10=options.eq10, n_reversals=count)
         kwargs.update(changes)
         return tune_mirrored(e_m, e_us, direction, period, **kwargs)
+    return tune
 
+
+def _g_s_or_nan(tune, e_m: np.ndarray, direction: int, count: int, **changes) -> float:
+    """g_s [A] of a tuning, NaN where it fails."""
+    try:
+        return tune(e_m, direction, count, **changes).g_s_a
+    except TuningError:
+        return float('nan')
+
+
+def _other_form_text(tune, mean: np.ndarray, direction: int, count: int, eq10: str) -> str:
+    """The line on what the other form of eq. (10) gives."""
+    other = 'window' if eq10 == 'lobe' else 'lobe'
+    over = 'whole window' if other == 'window' else 'inverse lobe'
+    try:
+        alt = tune(mean, direction, count, eq10=other)
+    except TuningError as exc:
+        return f'eq. (10) over the {over}: {exc}'
+    return (f'eq. (10) over the {over}: '
+            f'tau_s = {alt.tau_s * 1e3:.4g} ms, g_s = {alt.g_s_a:.4f} A, relaxed: '
+            f'{alt.relaxation if alt.relaxed else "no"}')
+
+
+def _group_lines(label: str, result: TuningResult, g_alone: List[float], n_members: int,
+                 g_raw: Optional[float], rounding_m: float, other_text: str) -> List[str]:
+    """What averaging, encoder rounding and the other form of (10) do to g_s of a group."""
+    out = []
+    if n_members > 1 and g_alone:
+        move = (result.g_s_a / np.mean(g_alone) - 1.0) * 100.0 if np.mean(g_alone) else 0.0
+        out.append(f'{label}: g_s of the {n_members} windows alone '
+                   f'{min(g_alone):.4f}..{max(g_alone):.4f} A; averaged {result.g_s_a:.4f} A '
+                   f'(averaging moves g_s by {move:+.1f} % from their mean)')
+    if rounding_m and np.isfinite(g_raw) and result.g_s_a:
+        out.append(f'{label}: encoder rounding: g_s {g_raw:.4f} A on the samples as recorded,'
+                   f' {result.g_s_a:.4f} A with the rounding interval +-{rounding_m * 1e9:g} nm '
+                   f'({(g_raw / result.g_s_a - 1.0) * 100.0:+.1f} %)')
+    out.append(f'{label}: {other_text}')
+    return out
+
+
+def _tune_groups(where: str, groups: Dict[Tuple[int, ...], np.ndarray], used: List[dict],
+                 rows: Dict[int, np.ndarray], tune, options: TuneOptions, rounding_m: float,
+                 lines: List[str]):
+    """Eq. (10) on each group's mean: (results, g_s as recorded, other form's line, per
+    direction; g_s [A] of each window alone by id)."""
     results: Dict[int, TuningResult] = {}
     as_recorded: Dict[int, float] = {}
     other_form: Dict[int, str] = {}
     alone: Dict[int, float] = {}
     for directions, block in groups.items():
-        mean = block.mean(axis=0)
-        label = ' and '.join('+ to -' if d < 0 else '- to +' for d in directions)
+        mean, count = block.mean(axis=0), block.shape[0]
+        label = ' and '.join(_direction_name(d) for d in directions)
         try:
-            result = tune(mean, directions[0], block.shape[0])
+            result = tune(mean, directions[0], count)
         except TuningError as exc:
             raise TuningError(f'{where}: {label}: {exc}') from None
-        for d in directions:
-            results[d] = _frame(result, d)
-        # What averaging, rounding and the other form of (10) do to g_s.
         members = [w for w in used if w['direction'] in directions]
         for w in members:
-            try:
-                alone[id(w)] = tune(rows[id(w)], w['direction'], 1).g_s_a
-            except TuningError:
-                alone[id(w)] = float('nan')
-        if rounding:
-            try:
-                g_raw = tune(mean, directions[0], block.shape[0], rounding_m=0.0).g_s_a
-            except TuningError:
-                g_raw = float('nan')
-            for d in directions:
-                as_recorded[d] = g_raw
-        other = 'window' if options.eq10 == 'lobe' else 'lobe'
-        try:
-            alt = tune(mean, directions[0], block.shape[0], eq10=other)
-            text = (f'eq. (10) over the {"whole window" if other == "window" else "inverse lobe"}: '
-                    f'tau_s = {alt.tau_s * 1e3:.4g} ms, g_s = {alt.g_s_a:.4f} A, relaxed: '
-                    f'{alt.relaxation if alt.relaxed else "no"}')
-        except TuningError as exc:
-            text = f'eq. (10) over the {"whole window" if other == "window" else "inverse lobe"}: {exc}'
+            alone[id(w)] = _g_s_or_nan(tune, rows[id(w)], w['direction'], 1)
+        g_raw = _g_s_or_nan(tune, mean, directions[0], count, rounding_m=0.0) if rounding_m else None
+        text = _other_form_text(tune, mean, directions[0], count, options.eq10)
         for d in directions:
+            results[d] = _frame(result, d)
             other_form[d] = text
+            if rounding_m:
+                as_recorded[d] = g_raw
         g_alone = [alone[id(w)] for w in members if np.isfinite(alone[id(w)])]
-        if len(members) > 1 and g_alone:
-            move = (result.g_s_a / np.mean(g_alone) - 1.0) * 100.0 if np.mean(g_alone) else 0.0
-            lines.append(f'{label}: g_s of the {len(members)} windows alone '
-                         f'{min(g_alone):.4f}..{max(g_alone):.4f} A; averaged {result.g_s_a:.4f} A '
-                         f'(averaging moves g_s by {move:+.1f} % from their mean)')
-        if rounding and np.isfinite(as_recorded[directions[0]]) and result.g_s_a:
-            g_raw = as_recorded[directions[0]]
-            lines.append(f'{label}: encoder rounding: g_s {g_raw:.4f} A on the samples as recorded,'
-                         f' {result.g_s_a:.4f} A with the rounding interval +-{rounding * 1e9:g} nm '
-                         f'({(g_raw / result.g_s_a - 1.0) * 100.0:+.1f} %)')
-        lines.append(f'{label}: {text}')
+        lines += _group_lines(label, result, g_alone, len(members), g_raw, rounding_m, text)
+    return results, as_recorded, other_form, alone
 
+
+def tune_recording(trace: AxisTrace, loop: LoopModel,
+                   options: Optional[TuneOptions] = None) -> TuningReport:
+    """Tune every reversal direction of a recording (module docstring). Raises TraceError or
+    TuningError with one line."""
+    options = options or TuneOptions()
+    options.check()
+    where = trace.source or 'trace'
+    lines, warnings = _split_notes(trace.notes)
+    trace, mode_lines = _mode_filter(trace, options.require_conventional)
+    warnings += mode_lines
+    grid = _sample_grid(trace, loop, options, lines, warnings)
+    period = grid.sample_period_s
+    _check_loop_period(where, period, loop, options, lines)
+    enc = _encoder_noise(trace, grid, loop, options, lines)
+    scan = _reversals(where, trace, grid, enc.resolution_m, options, lines, warnings)
+    start_s = None if scan.start_index is None else scan.start_index * period
+    describe = _at(0.0, period)
+    infos = _windows(grid, scan, enc.floor_m)
+    used, n = _common_length(infos, _usable(where, infos, describe), options, period, lines, describe)
+    tune = _tuner(options, _unit_step(loop, period, n, options.step_model), period, enc)
+    e = np.asarray(grid.error_m)
+    rows = {id(w): -w['direction'] * e[w['index']:w['index'] + n] for w in used}
+    groups, spread, tolerance, pooled = _pool_windows(used, rows, enc, options, lines, warnings)
+    results, as_recorded, other_form, alone = _tune_groups(where, groups, used, rows, tune, options,
+                                                           enc.rounding_m, lines)
     windows = tuple(WindowInfo(index=w['index'], t_s=w['t_s'], direction=w['direction'],
                                length=w['length'], closed=w['closed'], used=w['used'],
                                reason=w['reason'], g_s_alone_a=alone.get(id(w), float('nan')))
                     for w in infos)
     return TuningReport(
         results=results, sample_period_s=period, loop=loop, windows=windows,
-        pooled_directions=pool_all and len(by_direction) == 2, spread_m=spread,
-        agreement_tolerance_m=tolerance, quantized=quantized, resolution_m=resolution,
-        noise_floor_m=floor, noise_estimate_m=noise, rounding_m=rounding,
-        g_s_as_recorded_a=as_recorded, other_form=other_form, lines=tuple(lines),
-        warnings=tuple(warnings), time_origin_s=trace.time_origin_s, start_of_motion_s=start_s,
-        grid=grid)
+        pooled_directions=pooled, spread_m=spread, agreement_tolerance_m=tolerance,
+        quantized=enc.quantized, resolution_m=enc.resolution_m, noise_floor_m=enc.floor_m,
+        noise_estimate_m=enc.noise_m, rounding_m=enc.rounding_m, g_s_as_recorded_a=as_recorded,
+        other_form=other_form, lines=tuple(lines), warnings=tuple(warnings),
+        time_origin_s=trace.time_origin_s, start_of_motion_s=start_s, grid=grid)
