@@ -544,15 +544,23 @@ def local_quadratic(x: np.ndarray, y: np.ndarray, grid: np.ndarray, min_samples:
 
 
 # -- the identification ----------------------------------------------------------------------
-def identify_friction(recording: MotionRecording, model: IdentificationModel,
-                      options: Optional[IdentificationOptions] = None) -> IdentificationResult:
-    """Identify the friction table from a recording of the identification motion in mode none.
+@dataclass(frozen=True, eq=False)
+class _PeriodTorque:
+    """Per control period k = [t_k, t_k+1] (n - 1 of them): mid-point position [m], the J_n and
+    D_n torques removed [N m] and the friction estimate T_rf [N m] (period means); valid where
+    both the estimate and the position are finite."""
 
-    Raises IdentificationError (one line) when the recording cannot give a table: too short,
-    sample period not the model's, no reversal, too few repeats, no plateau.
-    """
-    options = options or IdentificationOptions()
-    source = recording.source or 'the recording'
+    x_mid_m: np.ndarray
+    inertia_nm: np.ndarray
+    viscous_nm: np.ndarray
+    torque_nm: np.ndarray
+    valid: np.ndarray
+
+
+def _smoother(recording: MotionRecording, model: IdentificationModel,
+              options: IdentificationOptions, source: str) -> Tuple[int, int]:
+    """(window, order) of the smoother [samples], after checking the recording against them
+    and the model's sample period."""
     ts = model.sample_period_s
     if not math.isclose(recording.sample_period_s, ts, rel_tol=1e-6):
         raise IdentificationError(f'{source}: recorded every {recording.sample_period_s:g} s, the '
@@ -560,22 +568,21 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     window, order = int(options.smoother_window), int(options.smoother_order)
     if window % 2 == 0 or window <= order + 1:
         raise IdentificationError(f'smoother window must be odd and > order + 1, got {window}')
-    n = len(recording)
     minimum = 4 * window
     recorded = int(np.count_nonzero(np.isfinite(recording.position_m)
                                     & np.isfinite(recording.current_a)))
     if recorded < minimum:
         raise IdentificationError(f'{source}: too short: {recorded} samples with both position and '
                                   f'current, need at least {minimum}')
-    notes: List[str] = []
-    if recording.missing_samples:
-        notes.append(f'{recording.missing_samples} sample(s) missing (position or current): the '
-                     'periods around them are not used')
+    return window, order
 
-    x = recording.position_m
-    xs, vs = _smooth(x, window, order, ts)
+
+def _period_torque(recording: MotionRecording, model: IdentificationModel, xs: np.ndarray,
+                   vs: np.ndarray) -> _PeriodTorque:
+    """Eq. (1) per period from the smoothed position xs [m] and velocity vs [m/s]: the current
+    i_k held over the period; exact period means of theta'' and theta'."""
+    ts = model.sample_period_s
     r_lead = model.lead_m_per_rad
-    # Period k = [t_k, t_k+1]: current i_k held; exact period means of theta'' and theta'.
     acc_mid = (vs[1:] - vs[:-1]) / ts
     vel_mid = 0.5 * (vs[1:] + vs[:-1])
     x_mid = 0.5 * (xs[1:] + xs[:-1])
@@ -583,8 +590,15 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     viscous = model.viscosity_nms_per_rad * vel_mid / r_lead
     torque = model.torque_constant_nm_per_a * recording.current_a[:-1] - inertia - viscous
     valid = np.isfinite(torque) & np.isfinite(x_mid)
+    return _PeriodTorque(x_mid_m=x_mid, inertia_nm=inertia, viscous_nm=viscous, torque_nm=torque,
+                         valid=valid)
 
-    # Reversals of the measured motion.
+
+def _reversals(recording: MotionRecording, xs: np.ndarray, ts: float,
+               options: IdentificationOptions, source: str):
+    """The reversals of the measured motion xs [m], each used or not (too little travel before
+    or after it): (reversals, used ranges (index, sub-sample index, the next one's, direction,
+    position [m]), typical stroke [m], minimum travel [m]). ts: the sample period [s]."""
     turning = _turning_points(xs, options.reversal_hysteresis_m)
     if not turning:
         raise IdentificationError(
@@ -598,9 +612,7 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     travels = np.abs(np.diff(values))
     typical = float(np.median(travels[1:-1])) if len(turning) >= 2 else float(np.max(travels))
     min_travel = options.min_travel_fraction * typical
-
     reversals: List[Reversal] = []
-    # (turning point, its sub-sample index, the next one's, direction, position)
     used_ranges: List[Tuple[int, float, float, int, float]] = []
     for j in range(len(turning)):
         k_sub, x_rev = refined[j]
@@ -612,17 +624,18 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
                       '(not from the rolling region)')
         elif after < min_travel:
             reason = f'travel after it {after * 1e6:.3g} um < {min_travel * 1e6:.3g} um'
-        if j == len(turning) - 1 or reason:
-            next_sub = float(positions[j + 2])
-        else:
-            next_sub = refined[j + 1][0]
-        t_rev = recording.t0_s + k_sub * ts
-        reversals.append(Reversal(time_s=t_rev, position_m=x_rev, direction=direction,
-                                  travel_before_m=before, travel_after_m=after,
-                                  used=not reason, reason=reason))
+        next_sub = float(positions[j + 2]) if j == len(turning) - 1 or reason else refined[j + 1][0]
+        reversals.append(Reversal(time_s=recording.t0_s + k_sub * ts,
+                                  position_m=x_rev, direction=direction, travel_before_m=before,
+                                  travel_after_m=after, used=not reason, reason=reason))
         if not reason:
             used_ranges.append((j, k_sub, next_sub, direction, x_rev))
+    return reversals, used_ranges, typical, min_travel
 
+
+def _check_repeats(reversals: List[Reversal], used_ranges: list, min_travel: float,
+                   options: IdentificationOptions, source: str) -> None:
+    """Refuses a recording without options.min_repeats usable reversals in each direction."""
     counts = {1: 0, -1: 0}
     for r in reversals:
         if r.used:
@@ -636,6 +649,12 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
                 f'{source}: too few repeats: {counts[direction]} usable reversal(s) '
                 f'{DIRECTION_NAMES[direction]}, need {options.min_repeats} (run more cycles)')
 
+
+def _analysed_displacement(reversals: List[Reversal], used_ranges: list, typical: float,
+                           model: IdentificationModel, options: IdentificationOptions,
+                           source: str) -> float:
+    """The displacement analysed after each reversal, d_max [m]: given, else 0.9 of the
+    shortest travel after a used reversal (at most analysis_widths nominal widths)."""
     travel_used = min(min(reversals[j].travel_after_m for j, *_ in used_ranges), typical)
     if options.max_displacement_m is not None:
         d_max = float(options.max_displacement_m)
@@ -646,47 +665,58 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     if not d_max > 20 * model.table_resolution_m:
         raise IdentificationError(f'{source}: the motion is too short after its reversals '
                                   f'({d_max * 1e6:.3g} um analysed)')
+    return d_max
 
-    # Branch samples: periods that start at or after the reversal and end before the next.
+
+def _branch_samples(used_ranges: list, periods: _PeriodTorque, d_max: float, n: int) -> BranchSamples:
+    """Branch samples: periods that start at or after the reversal and end before the next,
+    up to d_max [m] from it, mirrored to a reversal to +x. n: samples in the recording."""
     k_period = np.arange(n - 1, dtype=float)
     parts: Dict[str, List[np.ndarray]] = {name: [] for name in (
         'd', 'T', 'dir', 'branch', 'period', 'inertia', 'viscous')}
     for j, k_sub, next_sub, direction, x_rev in used_ranges:
-        sel = (k_period >= k_sub) & (k_period + 1.0 <= next_sub) & valid
-        d = direction * (x_mid - x_rev)
+        sel = (k_period >= k_sub) & (k_period + 1.0 <= next_sub) & periods.valid
+        d = direction * (periods.x_mid_m - x_rev)
         sel &= d <= d_max
         idx = np.flatnonzero(sel)
         parts['d'].append(np.maximum(d[idx], 0.0))
-        parts['T'].append(direction * torque[idx])
+        parts['T'].append(direction * periods.torque_nm[idx])
         parts['dir'].append(np.full(idx.size, direction, dtype=np.int8))
         parts['branch'].append(np.full(idx.size, j, dtype=np.int64))
         parts['period'].append(idx.astype(np.int64))
-        parts['inertia'].append(direction * inertia[idx])
-        parts['viscous'].append(direction * viscous[idx])
+        parts['inertia'].append(direction * periods.inertia_nm[idx])
+        parts['viscous'].append(direction * periods.viscous_nm[idx])
     cat = {name: np.concatenate(values_) for name, values_ in parts.items()}
-    samples = BranchSamples(displacement_m=cat['d'], torque_nm=cat['T'], direction=cat['dir'],
-                            branch=cat['branch'], period=cat['period'], inertia_torque_nm=cat['inertia'],
-                            viscous_torque_nm=cat['viscous'])
+    return BranchSamples(displacement_m=cat['d'], torque_nm=cat['T'], direction=cat['dir'],
+                         branch=cat['branch'], period=cat['period'], inertia_torque_nm=cat['inertia'],
+                         viscous_torque_nm=cat['viscous'])
 
-    # Curves on the analysis grid, per direction, by local quadratic regression.
-    res = model.table_resolution_m
-    grid = np.arange(0.0, d_max + 0.5 * res, res)
+
+def _direction_curves(samples: BranchSamples, grid: np.ndarray, options: IdentificationOptions,
+                      resolution_m: float, source: str
+                      ) -> Tuple[Dict[int, np.ndarray], Dict[int, np.ndarray]]:
+    """The repeats averaged on the grid [m], per direction, by local quadratic regression:
+    (curves, their standard errors) [N m]."""
     curves: Dict[int, np.ndarray] = {}
     errors: Dict[int, np.ndarray] = {}
     for direction in (1, -1):
         mask = samples.direction == direction
         curves[direction], errors[direction] = local_quadratic(
             samples.displacement_m[mask], samples.torque_nm[mask], grid,
-            options.min_samples_per_fit, res)
+            options.min_samples_per_fit, resolution_m)
         if not np.isfinite(curves[direction]).all():
             bad = grid[~np.isfinite(curves[direction])]
             raise IdentificationError(
                 f'{source}: too few samples {DIRECTION_NAMES[direction]} near d = '
                 f'{bad[0] * 1e6:.3g} um to estimate the friction there')
-    curve = 0.5 * (curves[1] + curves[-1])
-    curve_err = 0.5 * np.hypot(errors[1], errors[-1])
+    return curves, errors
 
-    # Plateau: the tail's level; the width is where the curve stays within tolerance of it.
+
+def _plateau(grid: np.ndarray, curve: np.ndarray, curve_err: np.ndarray, d_max: float,
+             options: IdentificationOptions, source: str, notes: List[str]
+             ) -> Tuple[float, np.ndarray, int]:
+    """The plateau: (its level Tc [N m] from the tail, the tail's mask, the index on the grid
+    of the pre-rolling width: where the curve stays within tolerance of the level)."""
     tail = grid >= 0.5 * d_max
     t_sat = float(np.mean(curve[tail]))
     if not t_sat > 0.0:
@@ -717,22 +747,41 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
     if abs(rise) > 0.05 * t_sat:
         notes.append(f'the plateau is not flat: it changes by {rise:+.3g} N m over '
                      f'{grid[tail][0] * 1e6:.3g}..{grid[tail][-1] * 1e6:.3g} um (viscosity D_n?)')
+    return t_sat, tail, width_index
+
+
+def _table(grid: np.ndarray, curve: np.ndarray, width_index: int,
+           t_sat: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The table (displacement [m], torque [N m]): the curve over the pre-rolling width, its
+    last point the plateau Tc."""
     table_d = grid[:width_index + 1].copy()
     table_t = curve[:width_index + 1].copy()
     table_t[-1] = t_sat
+    return table_d, table_t
 
-    # Residuals, direction difference, the model terms removed.
+
+def _fit_figures(samples: BranchSamples, table_d: np.ndarray, table_t: np.ndarray,
+                 grid: np.ndarray, curves: Dict[int, np.ndarray], tail: np.ndarray,
+                 width_index: int) -> Dict[str, float]:
+    """Residuals [N m] about the table and per direction, the direction difference [N m]."""
     fitted = np.interp(samples.displacement_m, table_d, table_t)
-    residual = float(np.sqrt(np.mean((samples.torque_nm - fitted) ** 2)))
     per_dir = np.empty_like(fitted)
     for direction in (1, -1):
         mask = samples.direction == direction
         per_dir[mask] = np.interp(samples.displacement_m[mask], grid, curves[direction])
-    residual_dir = float(np.sqrt(np.mean((samples.torque_nm - per_dir) ** 2)))
     difference = curves[1] - curves[-1]
-    offset = float(np.mean(difference[tail]))
-    diff_max = float(np.max(np.abs(difference[:width_index + 1])))
-    pre = samples.displacement_m <= table_d[-1]
+    return dict(
+        residual_rms_nm=float(np.sqrt(np.mean((samples.torque_nm - fitted) ** 2))),
+        residual_rms_per_direction_nm=float(np.sqrt(np.mean((samples.torque_nm - per_dir) ** 2))),
+        direction_offset_nm=float(np.mean(difference[tail])),
+        direction_difference_max_nm=float(np.max(np.abs(difference[:width_index + 1]))))
+
+
+def _model_terms(samples: BranchSamples, width_m: float, t_sat: float,
+                 notes: List[str]) -> Tuple[float, float]:
+    """The largest inertia and viscous torques removed [N m] over the pre-rolling width
+    width_m [m]; a note when one exceeds 10 % of Tc."""
+    pre = samples.displacement_m <= width_m
     max_inertia = float(np.max(np.abs(samples.inertia_torque_nm[pre]), initial=0.0))
     max_viscous = float(np.max(np.abs(samples.viscous_torque_nm[pre]), initial=0.0))
     for name, value in (('inertia J_n theta\'\'', max_inertia),
@@ -740,13 +789,43 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
         if value > 0.1 * t_sat:
             notes.append(f'the {name} torque removed reaches {value / t_sat:.0%} of Tc: the table '
                          'depends on the nominal model (use a slower motion)')
+    return max_inertia, max_viscous
 
+
+def identify_friction(recording: MotionRecording, model: IdentificationModel,
+                      options: Optional[IdentificationOptions] = None) -> IdentificationResult:
+    """Identify the friction table from a recording of the identification motion in mode none.
+
+    Raises IdentificationError (one line) when the recording cannot give a table: too short,
+    sample period not the model's, no reversal, too few repeats, no plateau.
+    """
+    options = options or IdentificationOptions()
+    source = recording.source or 'the recording'
+    window, order = _smoother(recording, model, options, source)
+    notes: List[str] = []
+    if recording.missing_samples:
+        notes.append(f'{recording.missing_samples} sample(s) missing (position or current): the '
+                     'periods around them are not used')
+    xs, vs = _smooth(recording.position_m, window, order, model.sample_period_s)
+    periods = _period_torque(recording, model, xs, vs)
+    reversals, used_ranges, typical, min_travel = _reversals(recording, xs, model.sample_period_s,
+                                                             options, source)
+    _check_repeats(reversals, used_ranges, min_travel, options, source)
+    d_max = _analysed_displacement(reversals, used_ranges, typical, model, options, source)
+    samples = _branch_samples(used_ranges, periods, d_max, len(recording))
+    res = model.table_resolution_m
+    grid = np.arange(0.0, d_max + 0.5 * res, res)
+    curves, errors = _direction_curves(samples, grid, options, res, source)
+    curve = 0.5 * (curves[1] + curves[-1])
+    t_sat, tail, width_index = _plateau(grid, curve, 0.5 * np.hypot(errors[1], errors[-1]), d_max,
+                                        options, source, notes)
+    table_d, table_t = _table(grid, curve, width_index, t_sat)
+    figures = _fit_figures(samples, table_d, table_t, grid, curves, tail, width_index)
+    max_inertia, max_viscous = _model_terms(samples, float(table_d[-1]), t_sat, notes)
     return IdentificationResult(
         displacement_m=table_d, torque_nm=table_t, coulomb_torque_nm=t_sat,
         pre_rolling_width_m=float(table_d[-1]), grid_m=grid, curves_nm=curves, curve_nm=curve,
-        samples=samples, reversals=tuple(reversals), residual_rms_nm=residual,
-        residual_rms_per_direction_nm=residual_dir, direction_offset_nm=offset,
-        direction_difference_max_nm=diff_max, max_inertia_torque_nm=max_inertia,
+        samples=samples, reversals=tuple(reversals), **figures, max_inertia_torque_nm=max_inertia,
         max_viscous_torque_nm=max_viscous, missing_samples=recording.missing_samples,
         source=source, stroke_m=typical,
         reversal_interval_s=(float(np.median(np.diff([r.time_s for r in reversals])))
