@@ -42,11 +42,12 @@ def commands(scenario: Path, tmp_path: Path):
     return {
         'plant': ['-m', 'qg_plant_sim.node', *ros],
         'controller': ['-m', 'qg_controller.node', *ros],
+        'recorder': ['-m', 'qg_tuner.recorder', *ros, '-p', f'output:={tmp_path / "bag"}'],
         'tuner': ['-m', 'qg_tuner.cli', str(tmp_path), '--scenario', str(scenario), '--dry-run'],
     }
 
 
-@pytest.mark.parametrize('program', ['plant', 'controller', 'tuner'])
+@pytest.mark.parametrize('program', ['plant', 'controller', 'recorder', 'tuner'])
 @pytest.mark.parametrize('case', sorted(BAD_SCENARIOS))
 def test_bad_scenario_is_one_line_and_exit_2(tmp_path, program, case):
     change, words = BAD_SCENARIOS[case]

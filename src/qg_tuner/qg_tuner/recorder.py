@@ -6,6 +6,7 @@ The bag embeds the message definitions, so another machine decodes it without qg
 ``ros2 bag info``, rosbags' AnyReader and the mcap readers open it.
 
 Parameters (all read-only; declared from ``PARAMETERS``):
+  scenario_file        the graph's scenario, checked at start like every node's (empty: default).
   output               bag folder to create; must not exist yet.
   topics               string array: ``/name`` (one of the graph's topics) or
                        ``/name:pkg/msg/Type``; default: every topic of the graph.
@@ -54,7 +55,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from qg_common.errors import NodeConfigError
-from qg_common.node_runner import run_node
+from qg_common.node_runner import declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
 from .recording import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
@@ -130,6 +131,8 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder')
+        # The graph's scenario, checked like every node's: a bad one ends the run before it starts.
+        declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)
         output, topics = params['output'], params['topics']
         self.stop_after_messages = params['stop_after_messages']
