@@ -30,6 +30,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import List, Sequence, Tuple, Union
 
+from .csv_rows import data_rows
 from .errors import QgError
 
 __all__ = ['CSV_HEADER', 'FrictionTableFileError', 'read_table_file', 'write_table_csv']
@@ -43,30 +44,14 @@ class FrictionTableFileError(QgError, ValueError):
 
 
 def _read_csv(path: Path, text: str) -> Tuple[List[float], List[float]]:
-    header_seen = False
     d: List[float] = []
     t: List[float] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith('#'):
-            continue
-        cells = [c.strip() for c in line.split(',')]
-        if not header_seen:
-            if cells != CSV_HEADER.split(','):
-                raise FrictionTableFileError(f'{path}: line {number}: header must be '
-                                             f'"{CSV_HEADER}", got "{line}"')
-            header_seen = True
-            continue
-        if len(cells) != 2:
-            raise FrictionTableFileError(f'{path}: line {number}: expected 2 columns, '
-                                         f'got {len(cells)}')
+    for number, cells, line in data_rows(path, text, CSV_HEADER, FrictionTableFileError):
         try:
             d.append(float(cells[0]))
             t.append(float(cells[1]))
         except ValueError:
             raise FrictionTableFileError(f'{path}: line {number}: not a number: "{line}"') from None
-    if not header_seen:
-        raise FrictionTableFileError(f'{path}: no header "{CSV_HEADER}"')
     return d, t
 
 

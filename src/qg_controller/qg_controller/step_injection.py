@@ -48,6 +48,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
+from qg_common.csv_rows import data_rows
+
 from .errors import StepInjectionError
 
 __all__ = ['StepInjectionError', 'StepInjection', 'StepInjectionSet', 'validate_step_injection',
@@ -255,21 +257,8 @@ def load_step_injection_table(path: PathLike) -> StepInjectionTable:
                                  f'{exc.strerror or exc}') from None
     except UnicodeDecodeError:
         raise StepInjectionError(f'{path}: not a UTF-8 text file') from None
-    header_seen = False
     points: Dict[int, List[TablePoint]] = {1: [], -1: []}
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith('#'):
-            continue
-        cells = [c.strip() for c in line.split(',')]
-        if not header_seen:
-            if cells != TABLE_CSV_HEADER.split(','):
-                raise StepInjectionError(f'{path}: line {number}: header must be '
-                                         f'"{TABLE_CSV_HEADER}", got "{line}"')
-            header_seen = True
-            continue
-        if len(cells) != 4:
-            raise StepInjectionError(f'{path}: line {number}: expected 4 columns, got {len(cells)}')
+    for number, cells, line in data_rows(path, text, TABLE_CSV_HEADER, StepInjectionError):
         try:
             direction = int(cells[0])
             a, tau_s, g_s = (float(c) for c in cells[1:])
@@ -279,8 +268,6 @@ def load_step_injection_table(path: PathLike) -> StepInjectionTable:
             raise StepInjectionError(f'{path}: line {number}: direction must be +1 or -1, '
                                      f'got {cells[0]}')
         points[direction].append((a, tau_s, g_s))
-    if not header_seen:
-        raise StepInjectionError(f'{path}: no header "{TABLE_CSV_HEADER}"')
     try:
         return StepInjectionTable(points[1], points[-1])
     except StepInjectionError as exc:
