@@ -138,7 +138,7 @@ def test_a_renamed_namespaced_controller_loads_the_parameter_file(tmp_path, good
                                      '-r', '__node:=x_controller', '--params-file', str(out))
     probe = GraphProbe(ros_processes.domain_id)
     try:
-        assert probe.wait_for_controller(), controller.log()
+        # Its topics are under /axis_x: ask its parameter service (waited for) directly.
         names = {f'step_injection.{d}.{f}': steps[d][f]
                  for d in ('to_positive', 'to_negative') for f in ('tau_s', 'g_s_a')}
         names['mode'] = 'proposed'

@@ -19,7 +19,7 @@ __all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'graph_nodes_seen', 'taken_messa
 
 # The names of this project's nodes (qg_plant_sim, qg_controller, qg_tuner, qg_stack).
 PROJECT_NODES = ('plant', 'controller', 'recorder', 'run_stack', 'tuner')
-DISCOVERY_WAIT_S = 1.5          # long enough for local (LOCALHOST / shared memory) discovery
+DISCOVERY_WAIT_S = 3.0     # discovery of a running graph on localhost, with margin for a loaded machine
 
 
 def normalized_namespace(namespace: Optional[str]) -> str:

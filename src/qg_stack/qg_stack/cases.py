@@ -41,10 +41,12 @@ def say(text: str) -> None:
     print(text, flush=True)
 
 
-def bag_trace(bag: Path) -> Dict[str, object]:
-    """A recorded run's per-sample arrays as qg_tuner.time_offset reads them."""
+def bag_trace(bag: Path, namespace: Optional[str] = None) -> Dict[str, object]:
+    """A recorded run's per-sample arrays as qg_tuner.time_offset reads them (the graph's
+    /tracking_error, under ``namespace`` when the graph ran under one)."""
+    from qg_common.topics import TRACKING_ERROR_TOPIC
     from qg_tuner.bag import read_tracking_error
-    trace = read_tracking_error(bag)
+    trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
     return {'t': trace.t_s, 'e': trace.error_m, 'tau': trace.time_since_reversal_s,
             'direction': trace.reversal_direction}
 
@@ -265,10 +267,10 @@ class Stack:
             trial_bags[offset_s] = self.run_case(
                 case, 'conventional', controller_params={'friction_table_time_offset_s':
                                                          float(offset_s)}, reported=False)
-            return bag_trace(trial_bags[offset_s])
+            return bag_trace(trial_bags[offset_s], self.namespace)
 
         ts = self.scenario.sample_period_s
-        tuning = tune_time_offset(run, ts, conventional=bag_trace(self.bags['conventional']),
+        tuning = tune_time_offset(run, ts, conventional=bag_trace(self.bags['conventional'], self.namespace),
                                   max_runs=max_runs)
         offset = tuning.offset_s
         if offset == 0.0:
