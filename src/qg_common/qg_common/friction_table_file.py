@@ -32,6 +32,7 @@ from typing import List, Sequence, Tuple, Union
 
 from .csv_rows import data_rows
 from .errors import QgError
+from .text_file import read_text
 
 __all__ = ['CSV_HEADER', 'FrictionTableFileError', 'read_table_file', 'write_table_csv']
 
@@ -81,13 +82,7 @@ def read_table_file(path: PathLike) -> Tuple[List[float], List[float]]:
     if suffix not in ('.csv', '.txt', '.yaml', '.yml'):
         raise FrictionTableFileError(f'{resolved}: unknown friction table format "{suffix}" '
                                      '(use .csv or .yaml)')
-    try:
-        text = resolved.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise FrictionTableFileError(f'cannot read friction table {resolved}: '
-                                     f'{exc.strerror or exc}') from None
-    except UnicodeDecodeError:
-        raise FrictionTableFileError(f'{resolved}: not a UTF-8 text file') from None
+    text = read_text(resolved, 'friction table', FrictionTableFileError)
     if suffix in ('.yaml', '.yml'):
         return _read_yaml(resolved, text)
     return _read_csv(resolved, text)

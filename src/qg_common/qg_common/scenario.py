@@ -41,6 +41,7 @@ from typing import Any, Mapping, Optional, Tuple, Union
 import yaml
 
 from .errors import ScenarioError
+from .text_file import read_text
 
 __all__ = [
     'ScenarioError', 'NominalModel', 'FrictionParams', 'TwoInertiaParams', 'PlantParams',
@@ -677,12 +678,7 @@ def load_scenario(path: Union[str, Path, None] = None, *,
     Raises ScenarioError with a one-line message on any problem.
     """
     resolved = Path(path) if path else default_scenario_path()
-    try:
-        text = resolved.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ScenarioError(f'cannot read scenario file {resolved}: {exc.strerror or exc}') from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f'{resolved}: not a UTF-8 text file') from None
+    text = read_text(resolved, 'scenario file', ScenarioError)
     try:
         data = read_scenario_yaml(text)
     except yaml.YAMLError as exc:

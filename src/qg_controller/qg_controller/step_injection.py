@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 from qg_common.csv_rows import data_rows
+from qg_common.text_file import read_text
 
 from .errors import StepInjectionError
 
@@ -250,13 +251,7 @@ PathLike = Union[str, Path]
 def load_step_injection_table(path: PathLike) -> StepInjectionTable:
     """Read a table file (CSV, module docstring); StepInjectionError with the file and line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise StepInjectionError(f'cannot read step-injection table {path}: '
-                                 f'{exc.strerror or exc}') from None
-    except UnicodeDecodeError:
-        raise StepInjectionError(f'{path}: not a UTF-8 text file') from None
+    text = read_text(path, 'step-injection table', StepInjectionError)
     points: Dict[int, List[TablePoint]] = {1: [], -1: []}
     for number, cells, line in data_rows(path, text, TABLE_CSV_HEADER, StepInjectionError):
         try:

@@ -39,6 +39,7 @@ import numpy as np
 from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
 from qg_common.scenario import Scenario, load_scenario
+from qg_common.text_file import read_text
 from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT
 from qg_common.topics import ENCODER_TOPIC as _ENCODER
 from qg_common.topics import absolute_topic
@@ -178,12 +179,7 @@ def read_identification_csv(path, sample_period_s: float,
     with ``#`` and blank lines are skipped."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as exc:
-        raise IdentificationError(f'cannot read trace {path}: {exc.strerror or exc}') from None
-    except UnicodeDecodeError:
-        raise IdentificationError(f'{path}: not a UTF-8 text file') from None
+    text = read_text(path, 'trace', IdentificationError)
     lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith('#')]
     if not lines:
