@@ -338,7 +338,11 @@ def test_recorder_signalled_mid_run_leaves_a_complete_bag(ros_processes, scenari
             assert messages, (topic, log)
             if topic != '/clock':
                 got = [reader.deserialize(raw, c.msgtype).step for c, _, raw in messages]
-                assert got == list(range(got[0], got[0] + len(got))), (topic, log)
+                # A plant that hears no command in time re-sends its sample (lockstep), and the
+                # recorder keeps what was published: a repeat of the step before is real traffic
+                # (the log counts it), a gap or a step back is not.
+                distinct = [k for i, k in enumerate(got) if i == 0 or k != got[i - 1]]
+                assert distinct == list(range(got[0], got[0] + len(distinct))), (topic, log)
 
 
 # -- 3. bad messages ----------------------------------------------------------------------------
