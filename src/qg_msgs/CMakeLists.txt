@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StepInjection.msg"
   "msg/StepInjectionSet.msg"
   "msg/PlantDiagnostics.msg"
+  "msg/PlantStatus.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -171,7 +171,7 @@ def test_non_finite_position_is_rejected_without_touching_the_pid(scenario):
         assert c.pid_state == state
     assert math.isfinite(c.update(1, 2e-7).current_total_a)
     c.reset()
-    assert c.pid_state == (0.0, 0.0)
+    assert c.pid_state == (0.0, 0.0, 0.0)
 
 
 def test_output_is_a_namedtuple(scenario):

@@ -4,6 +4,12 @@ Every node of every package runs through :func:`run_node`, so that a user's mist
 scenario file, a wrong parameter, any :class:`qg_common.errors.QgError`) is one line with a
 non-zero exit instead of a traceback, and Ctrl-C or SIGTERM end it without one.
 
+Signals: rclpy's own SIGINT handler shuts the context down under a running callback (seen:
+``RCLError: Failed to publish: publisher's context is invalid``, ``RuntimeError: Unable to
+convert call argument '0'``). So rclpy is initialised without its handlers, and SIGINT and
+SIGTERM only set a flag (:func:`stop_requested`); the node's loop sees it between two
+callbacks and ends normally: its summary line, its ``close()``, then the shutdown.
+
 Exit codes of ``run_node`` (every node): 0 done or stopped by SIGINT/SIGTERM; 2 a user's
 mistake at start (``error: ...`` on stderr, one line: bad scenario file, a parameter of the
 wrong type or out of its range on the command line); any other code is the node's own
@@ -12,13 +18,15 @@ wrong type or out of its range on the command line); any other code is the node'
 
 from __future__ import annotations
 
+import signal
 import sys
-from typing import Callable, Optional, Sequence
+from typing import Callable, List, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .drop_reporter import DropReporter
 from .errors import EXIT_USER_ERROR, QgError, one_line
@@ -26,7 +34,27 @@ from .parameters import SCENARIO_FILE, declare_parameter
 from .scenario import Scenario, load_scenario
 
 __all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'spin_until_done',
-           'wait_until_delivered']
+           'stop_requested', 'request_stop', 'wait_until_delivered']
+
+_stop_signal: List[Optional[int]] = [None]
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM arrived (or :func:`request_stop` was called)."""
+    return _stop_signal[0] is not None
+
+
+def request_stop(signum: int = signal.SIGTERM, frame=None) -> None:
+    """The signal handler of every node: only a flag, the loop stops between callbacks."""
+    _stop_signal[0] = signum
+
+
+def install_stop_handlers() -> None:
+    """SIGINT and SIGTERM set the stop flag (also when the shell started us with SIGINT
+    ignored)."""
+    _stop_signal[0] = None
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, request_stop)
 
 
 def declare_scenario(node: Node) -> Scenario:
@@ -38,8 +66,9 @@ def declare_scenario(node: Node) -> Scenario:
 
 
 def spin_until_done(node: Node, executor, is_done: Callable[[], bool]) -> None:
-    """Spin in short slices (the EventsExecutor needs a timeout) until the node says it is done."""
-    while rclpy.ok() and not is_done():
+    """Spin in short slices (the EventsExecutor needs a timeout) until the node says it is done
+    or a stop was requested (SIGINT/SIGTERM)."""
+    while rclpy.ok() and not is_done() and not stop_requested():
         executor.spin_once(timeout_sec=0.05)
 
 
@@ -80,7 +109,8 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
     any code when the node sets ``deliver_before_exit`` (its subscribers are still there),
     the node waits until its reliable subscribers acknowledged what it published.
     """
-    rclpy.init(args=args)
+    install_stop_handlers()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
@@ -92,6 +122,8 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
         else:
             spin_until_done(node, executor, lambda: getattr(node, 'done', False))
             code = getattr(node, 'exit_code', 0)
+        if stop_requested():
+            code = int(getattr(node, 'exit_code', 0) or 0)
     except (QgError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         # A bad scenario or table, a design that fails, a -p name:=value of the wrong type or
         # outside its range: the user's mistake, in one line.

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING, Sequence, Tuple
+
 from .errors import FilterError
 
 if TYPE_CHECKING:  # design imports python-control; the hot path does not need it
     from .design import PidDesign
 
-__all__ = ['FilterError', 'DiscreteFilter', 'pid_filter']
+__all__ = ['FilterError', 'DiscreteFilter', 'ParallelPid', 'parallel_pid', 'pid_filter']
 
 
 class DiscreteFilter:
@@ -100,3 +101,86 @@ class DiscreteFilter:
 def pid_filter(design: 'PidDesign') -> DiscreteFilter:
     """The Tustin PID of a ``qg_controller.design.PidDesign`` as a DiscreteFilter."""
     return DiscreteFilter(design.discrete_num, design.discrete_den)
+
+
+class ParallelPid:
+    """The same Tustin PID as :func:`pid_filter`, in parallel form, with anti-windup.
+
+    C(z) = kp + ki T/2 (z + 1)/(z - 1) + 2 kd (z - 1)/((T + 2 T_f) z + (T - 2 T_f)): each part
+    of kp + ki/s + kd s/(1 + T_f s) discretized by Tustin on its own; Tustin is a substitution,
+    so their sum is the transfer function of ``pid_filter`` (equal to rounding, tested). The
+    integrator is a state of its own, so it can stop integrating while the current limit clips
+    (conditional integration, :meth:`hold_integrator`): without it, the integral of a long
+    clip winds up and overshoots when the clip ends.
+    """
+
+    __slots__ = ('_kp', '_ki_half_t', '_d_gain', '_d_pole', '_integral', '_derivative',
+                 '_last_e', '_last_increment')
+
+    def __init__(self, kp: float, ki: float, kd: float, T_f_s: float, sample_period_s: float) -> None:
+        T = float(sample_period_s)
+        values = (kp, ki, kd, T_f_s, T)
+        if not all(math.isfinite(v) for v in values) or T <= 0.0 or T_f_s < 0.0:
+            raise FilterError(f'PID gains must be finite, T > 0, T_f >= 0: {values}')
+        self._kp = float(kp)
+        self._ki_half_t = float(ki) * T / 2.0
+        self._d_gain = 2.0 * float(kd) / (T + 2.0 * T_f_s)
+        self._d_pole = (2.0 * T_f_s - T) / (T + 2.0 * T_f_s)
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest, as before the first sample."""
+        self._integral = 0.0
+        self._derivative = 0.0
+        self._last_e = 0.0
+        self._last_increment = 0.0
+
+    @property
+    def state(self) -> Tuple[float, ...]:
+        """(integral [A], filtered derivative [A], last error [m])."""
+        return (self._integral, self._derivative, self._last_e)
+
+    def set_state(self, state: Sequence[float]) -> None:
+        if len(state) != 3:
+            raise FilterError(f'state must have 3 values, got {len(state)}')
+        self._integral, self._derivative, self._last_e = (float(v) for v in state)
+        self._last_increment = 0.0
+
+    def copy(self) -> 'ParallelPid':
+        twin = ParallelPid.__new__(ParallelPid)
+        for name in self.__slots__:
+            setattr(twin, name, getattr(self, name))
+        return twin
+
+    __copy__ = copy
+
+    @property
+    def integral(self) -> float:
+        """The integrator's output [A]."""
+        return self._integral
+
+    def step(self, e: float) -> float:
+        """Feed the error of one sample [m], return the current of the same sample [A]."""
+        last = self._last_e
+        increment = self._ki_half_t * (e + last)
+        self._integral += increment
+        self._last_increment = increment
+        self._derivative = self._d_pole * self._derivative + self._d_gain * (e - last)
+        self._last_e = e
+        return self._kp * e + self._integral + self._derivative
+
+    def hold_integrator(self, clipped_sign: float) -> bool:
+        """Conditional integration: the current limit clipped this sample's command on the side
+        ``clipped_sign`` (+1 above +limit, -1 below -limit); undo this sample's integration if
+        it pushed further into that side. True when it was undone."""
+        increment = self._last_increment
+        if increment * clipped_sign > 0.0:
+            self._integral -= increment
+            self._last_increment = 0.0
+            return True
+        return False
+
+
+def parallel_pid(design: 'PidDesign') -> ParallelPid:
+    """The Tustin PID of a ``qg_controller.design.PidDesign`` in parallel form (anti-windup)."""
+    return ParallelPid(design.kp, design.ki, design.kd, design.T_f_s, design.sample_period_s)

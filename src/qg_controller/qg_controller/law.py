@@ -46,7 +46,7 @@ from qg_common.scenario import Scenario
 from . import friction_table as friction_table_module
 from .design import PidDesign, design_from_scenario
 from .errors import ControllerError
-from .feedback import DiscreteFilter, pid_filter
+from .feedback import ParallelPid, parallel_pid
 from .feedforward import MultirateFeedforward
 from .following_error import FollowingErrorAlarm, validate_following_error_limit
 from .friction_table import FrictionTable
@@ -115,7 +115,8 @@ class Controller:
                  inject_at_start: bool = True, step_waveform: str = 'square',
                  following_error_limit_m: float = 0.0,
                  friction_table_time_offset_s: float = 0.0,
-                 step_injection_table: Optional[StepInjectionTable] = None) -> None:
+                 step_injection_table: Optional[StepInjectionTable] = None,
+                 anti_windup: bool = True) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the file named by the scenario (controller.friction_table_file).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
@@ -125,7 +126,10 @@ class Controller:
         friction_table_time_offset_s: read the table at the reference of t_k + offset [s]
         (0: the paper's conventional compensation; see ``set_friction_table_time_offset``).
         step_injection_table: (tau_s, g_s) over the reversal's acceleration, used in mode
-        'proposed' instead of step_injections (see ``set_step_injection_table``)."""
+        'proposed' instead of step_injections (see ``set_step_injection_table``).
+        anti_windup: the PID's integrator stops while the current limit clips in the
+        direction it integrates (conditional integration; False: the plain PID, for
+        comparison)."""
         if mode not in MODES:
             raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         reason = validate_following_error_limit(following_error_limit_m)
@@ -151,7 +155,10 @@ class Controller:
                                                 self.reference)
         self.friction_table: FrictionTable = (friction_table if friction_table is not None
                                               else friction_table_module.from_scenario(scenario))
-        self._pid: DiscreteFilter = pid_filter(self.design)
+        # The parallel form of the Tustin PID (the same transfer function as pid_filter's
+        # DF-II-T, to rounding), so that its integrator can stop while the limit clips.
+        self._pid: ParallelPid = parallel_pid(self.design)
+        self._anti_windup = bool(anti_windup)
         self._inv_torque_constant = 1.0 / scenario.nominal_model.torque_constant_nm_per_a
         self._compensate = mode != 'none'
         self._inject = mode == 'proposed'
@@ -317,8 +324,12 @@ class Controller:
         limited = False
         if total > limit:
             total, limited = limit, True
+            if self._anti_windup:
+                self._pid.hold_integrator(1.0)
         elif total < -limit:
             total, limited = -limit, True
+            if self._anti_windup:
+                self._pid.hold_integrator(-1.0)
         elif total != total:  # NaN from an overflowing state: command nothing rather than NaN
             total, limited = 0.0, True
         return ControlOutput(r, measured_position_m, e, u_ff, u_fb, u_fric, u_step, total,

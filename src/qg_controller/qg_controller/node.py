@@ -165,6 +165,7 @@ class ControllerNode(Node):
         self._waiting_reported = False
         self.clip_count = 0
         self.drops = DropReporter(self.get_logger())
+        self.notices = DropReporter(self.get_logger())   # rate-limited warnings, not drops
         self.done = False
         self.exit_code = 0
         # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
@@ -260,8 +261,8 @@ class ControllerNode(Node):
         ready = self.sequencer.started or self._ready_to_start()
         decision = self.sequencer.decide(msg.step, msg.position_m, ready)
         if decision.runs_the_law:          # first: the path of (nearly) every sample
-            if decision.text is not None:
-                self.get_logger().warning(decision.text)   # joining, or resumed after a gap
+            if decision.text is not None:   # joining, or resumed after a gap: rate-limited
+                self.notices.drop(decision.action.value, decision.text)
             self._answer(msg)
         elif decision.action is SampleAction.REPEAT:
             self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
@@ -281,7 +282,9 @@ class ControllerNode(Node):
         self.sequencer.answered(step, msg.position_m)
         self.last_command = command
         self._report_limits(step, out)
-        self.error_pub.publish(tracking_error_msg(step, msg.header.stamp, out, self.controller.mode))
+        # Once the alarm latched the drive is off: the topic says so, not the last mode.
+        mode = 'stopped' if out.stopped else self.controller.mode
+        self.error_pub.publish(tracking_error_msg(step, msg.header.stamp, out, mode))
         if self.stop_after_steps and step >= self.stop_after_steps:
             self.done = True
             if self.controller.stopped:

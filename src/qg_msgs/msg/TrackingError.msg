@@ -13,4 +13,4 @@ float64 current_total_a              # commanded total, after the limit [A]
 bool current_limited                 # true when the current limit clipped the total
 float64 time_since_reversal_s        # tau: time since the last reversal of the reference [s]
 int8 reversal_direction              # velocity sign after that reversal: +1, -1 (0: none yet)
-string mode                          # none | conventional | proposed
+string mode                          # none | conventional | proposed; stopped once the following-error alarm latched (0 A)

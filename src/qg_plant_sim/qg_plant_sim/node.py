@@ -2,17 +2,33 @@
 
 Lockstep (default): the node owns simulated time. It publishes ``/clock`` and the
 encoder sample of step k, and advances to k + 1 only when the current command for
-step k has arrived, so a run gives the same numbers whatever the load.
+step k has arrived, so a run gives the same numbers whatever the load. With
+``real_time_factor`` > 0 (paced lockstep, Gazebo's real-time factor) it also sleeps to
+absolute wall-clock deadlines (time.monotonic), so simulated time runs at most that many
+times the wall clock: 1.0 is a live graph that never misses a deadline; 0 (default) is as
+fast as possible.
 Real time: the node is paced by the wall clock at 1/Ts, holds the last command
-(ZOH) when the one for this step is late, and counts those missed deadlines.
+(ZOH) when the one for this step is late, and counts those missed deadlines. After
+``command_timeout_s`` without any command it takes the current to 0 A (logged, counted as a
+fault, ``commands resumed`` when they come back), as a drive does when its master is gone.
+
+Start handshake (every mode): the plant publishes sample 0 once its required subscribers are
+matched and re-sends it every 0.2 s; the clock (real time, paced) starts only when the command
+of step 0 arrived, i.e. when the controller has matched its topics and answered: the
+reference does not move before the loop is closed.
+
+Status: /plant/status (qg_msgs/PlantStatus) once a second of wall time: step, simulated time,
+the real-time factor achieved (last second and whole run), missed deadlines, command timeouts,
+dropped commands. The watchdog and the status run on the wall clock (``use_sim_time`` changes
+neither). SIGINT/SIGTERM end the node between two steps with its summary line.
 
 The rules (which command is applied, when to re-send, when the controller is lost) are in
 ``qg_plant_sim.lockstep``, the messages in ``qg_plant_sim.messages``, the parameters in
 ``PARAMETERS`` (all read-only); this node moves messages to and from them and the simulator.
 
 Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock),
-/plant/diagnostics (qg_msgs/PlantDiagnostics); subscribes /current_command
-(qg_msgs/CurrentCommand).
+/plant/diagnostics (qg_msgs/PlantDiagnostics), /plant/status (qg_msgs/PlantStatus, 1 Hz);
+subscribes /current_command (qg_msgs/CurrentCommand).
 
 Faults (every dropped message is counted; the first 10 of each kind are logged, then every
 1000th, and the total is in the line at the end of the run):
@@ -40,20 +56,27 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import List
+from typing import List, Optional
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from qg_common.node_runner import DropReporter, declare_scenario, run_node, spin_until_done
+from qg_common.node_runner import DropReporter, declare_scenario, run_node, stop_requested
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.stamps import step_stamp
-from qg_common.topics import CLOCK_TOPIC, CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC
-from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics
+from qg_common.topics import (
+    AXIS_FRAME_ID,
+    CLOCK_TOPIC,
+    CURRENT_COMMAND_TOPIC,
+    ENCODER_TOPIC,
+    PLANT_DIAGNOSTICS_TOPIC,
+)
+from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantStatus
 
 from .factory import simulator_from_scenario
 from .lockstep import (
+    EXIT_CONTROLLER_LOST,
     MODES,
     ON_CONTROLLER_LOSS,
     WATCHDOG_PERIOD_S,
@@ -65,7 +88,11 @@ from .lockstep import (
 )
 from .messages import clock_msg, encoder_sample_msg, plant_diagnostics_msg
 
-__all__ = ['PARAMETERS', 'PlantNode', 'main']
+__all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
+
+PLANT_STATUS_TOPIC = '/plant/status'
+STATUS_PERIOD_S = 1.0        # wall time between two /plant/status [s]
+MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
 
 # (parameter name part, topic, default): a recorder must be matched before step 0, or it
 # would miss the first samples.
@@ -78,8 +105,12 @@ PARAMETERS = (
                   'the wall clock, hold the last command', read_only=True, choices=MODES),
     ParameterSpec('stop_after_steps', 0, 'exit after this many control steps (0: run until '
                   'stopped)', read_only=True, integer_range=(0, 2**62)),
-    ParameterSpec('command_timeout_s', 5.0, 'lockstep: wall time without a command before the '
-                  'plant reports a lost controller [s]', read_only=True, float_range=(0.1, 3600.0)),
+    ParameterSpec('real_time_factor', 0.0, 'lockstep: simulated time per wall time at most '
+                  '(0: as fast as possible; 1.0: paced to the wall clock)', read_only=True,
+                  float_range=(0.0, 100.0)),
+    ParameterSpec('command_timeout_s', 5.0, 'wall time without a command before the plant '
+                  'reports a lost controller (real time: and takes the current to 0 A) [s]',
+                  read_only=True, float_range=(0.1, 3600.0)),
     ParameterSpec('on_controller_loss', 'wait', 'after command_timeout_s: wait for a new '
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
     ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
@@ -98,6 +129,8 @@ class PlantNode(Node):
         self.mode = params['mode']
         self.stop_after_steps = params['stop_after_steps']
         self.publish_diagnostics = params['publish_diagnostics']
+        self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
+        self.command_timeout_s = params['command_timeout_s']
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
 
@@ -110,26 +143,33 @@ class PlantNode(Node):
         self.done = False
         self.exit_code = 0
         self.missed_deadlines = 0
+        self.command_timeouts = 0
+        self.commanding = True         # real time: false while 0 A is held after a timeout
         self.drops = DropReporter(self.get_logger())
         self.commands = CommandGate(realtime=self.mode == 'realtime')
-        self.watchdog = Watchdog(params['command_timeout_s'], params['on_controller_loss'],
-                                 time.monotonic())
+        now = time.monotonic()
+        self.watchdog = Watchdog(params['command_timeout_s'], params['on_controller_loss'], now)
         self.started = False
-        self._try_start(time.monotonic())
-        if self.mode == 'lockstep':
-            # Wall-clock watchdog: re-sends the sample (a controller may have joined late) and
-            # reports a lost controller. The plant's own clock is the wall clock; it *is* /clock.
-            self.create_timer(WATCHDOG_PERIOD_S, self._watchdog)
+        self.loop_closed = False       # the command of the first step arrived
+        self._advance_on_command = False   # lockstep at full speed: step inside the callback
+        self._next_watchdog_s = now
+        self._next_status_s = now + STATUS_PERIOD_S
+        self._status_mark = (now, 0)   # (wall time, step) of the last status
+        self._run_mark: Optional[tuple] = None   # (wall time, step) when the loop closed
+        self._last_command_s = now
         self.get_logger().info(
             f'{self.mode} plant ready: Ts = {self.sample_period_s * 1e3:g} ms, '
             f'{self.scenario.plant.substeps_per_sample} substeps, encoder '
-            f'{self.scenario.plant.encoder_resolution_m * 1e9:g} nm')
+            f'{self.scenario.plant.encoder_resolution_m * 1e9:g} nm'
+            + (f', real-time factor {self.target_rtf:g}' if self.mode == 'lockstep' else ''))
+        self._try_start(now)
 
     def _create_topics(self) -> None:
         qos = loop_qos()
         self.encoder_pub = self.create_publisher(EncoderSample, ENCODER_TOPIC, qos)
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
+        self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
         self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command, loop_qos(10))
         self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
                                      PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
@@ -182,41 +222,152 @@ class PlantNode(Node):
         decision = self.commands.offer(msg.step, msg.current_a, at_step)
         if not decision.accepted:
             self.drops.drop(decision.kind, decision.text, level=decision.level)
-        elif self.mode == 'lockstep':
-            resumed = self.watchdog.progress(time.monotonic(), at_step)
-            if resumed is not None:
-                self.get_logger().info(resumed)
-            self._advance(msg.current_a)
-
-    def _watchdog(self) -> None:
-        if self.done:
             return
         now = time.monotonic()
+        self._last_command_s = now
+        if self.mode == 'lockstep' or not self.commanding:
+            resumed = self.watchdog.progress(now, at_step)
+            if resumed is not None:
+                self.get_logger().info(resumed)
+            if not self.commanding:
+                self.commanding = True
+        if self._advance_on_command:
+            self._advance(msg.current_a)
+
+    # -- wall-clock housekeeping (called from the loops; use_sim_time changes nothing) ---
+    def _housekeeping(self, now: float) -> None:
+        if now >= self._next_status_s:
+            self._publish_status(now)
+        if now < self._next_watchdog_s:
+            return
+        self._next_watchdog_s = now + WATCHDOG_PERIOD_S
+        if self.mode == 'realtime' and self.loop_closed:
+            self._realtime_timeout(now)
+            return
         started = self._try_start(now)
         action = self.watchdog.check(now, self.sim.step_index, started,
                                      () if started else self._subscriber_counts())
         if action.error is not None:
             self.get_logger().error(action.error)
+            if started:
+                self.command_timeouts += 1
         if action.exit_code is not None:
             self.exit_code = action.exit_code
             self.done = True
         elif action.resend:
             self._publish_sample()   # a controller may have missed it while discovering
 
-    # -- loops -------------------------------------------------------------------
-    def run(self, executor) -> int:
-        if self.mode == 'lockstep':
-            spin_until_done(self, executor, lambda: self.done)
-            return self.exit_code
-        return self._run_realtime(executor)
+    def _realtime_timeout(self, now: float) -> None:
+        """Real time: no command for command_timeout_s: 0 A from now on (a drive's safe state)."""
+        waited = now - self._last_command_s
+        if self.commanding and waited >= self.command_timeout_s:
+            self.commanding = False
+            self.command_timeouts += 1
+            self.watchdog.timeout_reported = True
+            self.watchdog.last_progress_s = self._last_command_s
+            self.get_logger().error(
+                f'no current command for {waited:.1f} s at step {self.sim.step_index}: '
+                'controller lost; current taken to 0 A until commands resume')
+            if self.watchdog.exit_on_loss:
+                self.exit_code = EXIT_CONTROLLER_LOST
+                self.done = True
 
-    def _run_realtime(self, executor) -> int:
-        """Sleep to absolute deadlines (no drift); between them, take in commands."""
-        while not self._try_start(time.monotonic()):
+    def _rtf(self, mark: Optional[tuple], now: float) -> float:
+        if mark is None or now <= mark[0]:
+            return 0.0
+        return (self.sim.step_index - mark[1]) * self.sample_period_s / (now - mark[0])
+
+    def _publish_status(self, now: float) -> None:
+        msg = PlantStatus()
+        msg.header.stamp = step_stamp(self.sim.step_index, self.sample_period_s)
+        msg.header.frame_id = AXIS_FRAME_ID
+        msg.mode = self.mode
+        msg.step = self.sim.step_index
+        msg.sim_time_s = self.sim.step_index * self.sample_period_s
+        msg.target_real_time_factor = float(self.target_rtf)
+        msg.real_time_factor = self._rtf(self._status_mark, now) if self.loop_closed else 0.0
+        msg.real_time_factor_run = self._rtf(self._run_mark, now)
+        msg.missed_deadlines = self.missed_deadlines
+        msg.command_timeouts = self.command_timeouts
+        msg.dropped_commands = self.dropped_commands
+        msg.commanding = self.commanding
+        self.status_pub.publish(msg)
+        self._status_mark = (now, self.sim.step_index)
+        self._next_status_s = now + STATUS_PERIOD_S
+
+    # -- loops -------------------------------------------------------------------
+    def _stopping(self) -> bool:
+        return self.done or stop_requested()
+
+    def run(self, executor) -> int:
+        """The handshake, then the mode's loop; the summary line however it ended."""
+        self._close_the_loop(executor)
+        if not self._stopping():
+            if self.mode == 'realtime':
+                self._run_realtime(executor)
+            elif self.target_rtf > 0.0:
+                self._run_paced(executor)
+            else:
+                self._run_lockstep(executor)
+        self.get_logger().info(self.summary())
+        return self.exit_code
+
+    def summary(self) -> str:
+        """The last line: ``real time: N steps, M missed deadlines, ...`` (or ``lockstep: ...``)."""
+        what = 'real time' if self.mode == 'realtime' else 'lockstep'
+        why = 'stopped by a signal' if stop_requested() and not self.done else 'done'
+        return (f'{what}: {self.sim.step_index} steps, {self.missed_deadlines} missed deadlines, '
+                f'{self.dropped_commands} dropped commands, {self.command_timeouts} command '
+                f'timeouts, real-time factor {self._rtf(self._run_mark, time.monotonic()):.3f} '
+                f'(target {self.target_rtf:g}); {why}')
+
+    def _close_the_loop(self, executor) -> None:
+        """Sample 0 out (re-sent), until the command of the first step arrived."""
+        first = self.sim.step_index
+        while not self._stopping():
+            self._housekeeping(time.monotonic())
+            if self.started and self.commands.has_command_for(first):
+                break
+            executor.spin_once(timeout_sec=0.02)
+        self.loop_closed = True
+        now = time.monotonic()
+        self._run_mark = self._status_mark = (now, first)
+        self._last_command_s = now
+        if not self._stopping():
+            self.get_logger().info(f'loop closed: the command of step {first} arrived; '
+                                   'the clock runs')
+
+    def _run_lockstep(self, executor) -> None:
+        """As fast as possible: the command's callback runs the period."""
+        self._advance(self.commands.held_current_a)   # the first step, its command is in
+        self._advance_on_command = True
+        while not self._stopping():
             executor.spin_once(timeout_sec=0.05)
+            self._housekeeping(time.monotonic())
+        self._advance_on_command = False
+
+    def _run_paced(self, executor) -> None:
+        """Lockstep, each step no earlier than its wall-clock deadline (never a missed one)."""
+        period = self.sample_period_s / self.target_rtf
+        deadline = time.monotonic() + period
+        while not self._stopping():
+            if self.commands.has_command_for(self.sim.step_index):
+                now = time.monotonic()
+                if deadline > now:
+                    time.sleep(deadline - now)
+                elif now - deadline > MAX_LAG_S:
+                    deadline = now               # fell behind (a stall): no burst to catch up
+                self._advance(self.commands.held_current_a)
+                deadline += period
+            else:
+                executor.spin_once(timeout_sec=0.05)
+            self._housekeeping(time.monotonic())
+
+    def _run_realtime(self, executor) -> None:
+        """Sleep to absolute deadlines (no drift); between them, take in commands."""
         period = self.sample_period_s
         next_deadline = time.monotonic() + period
-        while not self.done:
+        while not self._stopping():
             while True:
                 remaining = next_deadline - time.monotonic()
                 if remaining <= 0.0:
@@ -227,12 +378,9 @@ class PlantNode(Node):
                 executor.spin_once(timeout_sec=remaining)
             if not self.commands.has_command_for(self.sim.step_index):
                 self.missed_deadlines += 1  # hold the last good command (ZOH)
-            self._advance(self.commands.held_current_a)
+            self._advance(self.commands.held_current_a if self.commanding else 0.0)
             next_deadline += period
-        self.get_logger().info(f'real time: {self.sim.step_index} steps, '
-                               f'{self.missed_deadlines} missed deadlines, '
-                               f'{self.dropped_commands} dropped commands')
-        return 0
+            self._housekeeping(time.monotonic())
 
 
 def main(args=None) -> None:

@@ -29,7 +29,8 @@ from .run_scenario import write_run_scenario
 
 __all__ = ['StackError', 'Stack', 'say', 'tuned_steps']
 
-KEEP_RUNNING_CYCLES = 10 ** 6
+KEEP_RUNNING_CYCLES = 100000   # the scenario schema's cap: about 28 h at 1 Hz
+KEEP_RUNNING_STATUS_S = 5.0     # wall time between two status lines of a kept graph
 
 
 class StackError(QgError, RuntimeError):
@@ -52,6 +53,17 @@ def tuned_steps(rows: List[dict]) -> List[TunedStepInjection]:
         relaxed=bool(row['relaxed']), method=f'{row["method"]}; relaxation: {row["relaxation"]}',
         predicted_error_min_m=row['predicted_error_min_m'],
         predicted_error_max_m=row['predicted_error_max_m']) for row in rows]
+
+
+def status_line(status) -> str:
+    """One console line from a /plant/status message (None: none arrived yet)."""
+    if status is None:
+        return '[plant] no /plant/status yet'
+    line = (f'[plant] t = {status.sim_time_s:9.3f} s simulated, real-time factor '
+            f'{status.real_time_factor:.3f} (run {status.real_time_factor_run:.3f}, target '
+            f'{status.target_real_time_factor:g}), missed deadlines {status.missed_deadlines}, '
+            f'command timeouts {status.command_timeouts}')
+    return line if status.commanding else line + ', NO COMMANDS: 0 A held'
 
 
 class Progress:
@@ -154,21 +166,56 @@ class Stack:
             f'{n} = {got[n]:.6g}' for n in names) + ')')
         self.monitor.hold_step_injection(tuned_steps(tuning), str(self.bags['conventional']))
 
-    def keep_running(self) -> None:
-        """After the evaluation: the graph on the proposed parameters until Ctrl-C."""
+    def keep_running(self, max_wall_s: Optional[float] = None) -> int:
+        """After the evaluation: the graph on the proposed parameters until Ctrl-C.
+
+        Paced lockstep (real-time factor 1: deterministic, never a missed deadline) unless the
+        stack runs in real time (then the deadline-paced plant, for timing studies). Every
+        few seconds one line from the plant's 1 Hz /plant/status; a node that exits is reported
+        at once with the last lines of its log. Returns 1 when a node exited, else runs until
+        interrupted (or ``max_wall_s``, for tests).
+        """
         long_run = write_run_scenario(self.out_dir / 'scenario_keep_running.yaml',
                                       self.scenario_path, cycles=KEEP_RUNNING_CYCLES)
-        self.group.start('qg_controller.node', '--ros-args', '--params-file',
-                         str(self.out_dir / 'step_injection.yaml'), '-p',
-                         f'scenario_file:={long_run}', name='controller_keep_running')
-        self.group.start('qg_plant_sim.node', *ros_params(scenario_file=str(long_run),
-                                                          mode='realtime'),
-                         name='plant_keep_running')
-        say('\nThe graph keeps running in real time on the proposed parameters (Ctrl-C ends it):')
-        say('  ros2 topic echo /tracking_error        (where ROS 2 is installed)')
+        self.monitor.watch_plant_status()
+        plant_params = (dict(mode='realtime') if self.realtime
+                        else dict(mode='lockstep', real_time_factor=1.0))
+        nodes = [
+            self.group.start('qg_controller.node', '--ros-args', '--params-file',
+                             str(self.out_dir / 'step_injection.yaml'), '-p',
+                             f'scenario_file:={long_run}', name='controller_keep_running'),
+            self.group.start('qg_plant_sim.node', *ros_params(scenario_file=str(long_run),
+                                                              **plant_params),
+                             name='plant_keep_running')]
+        how = ('in real time (deadline-paced, 1 kHz of the wall clock)' if self.realtime
+               else 'paced lockstep at real-time factor 1 (never a missed deadline)')
+        say(f'\nThe graph keeps running {how} on the proposed parameters (Ctrl-C ends it).')
+        say(f'ROS_DOMAIN_ID={self.group.domain_id}; logs in {self.group.log_dir}')
+        say('  ros2 topic echo /tracking_error --once')
+        say('  ros2 topic echo /plant/status')
         say('  ros2 param set /controller mode conventional')
-        while True:
-            self.monitor.spin(1.0)
+        started = time.monotonic()
+        next_line = started + KEEP_RUNNING_STATUS_S
+        seen = {node.name: 0 for node in nodes}
+        while max_wall_s is None or time.monotonic() - started < max_wall_s:
+            self.monitor.spin(0.5)
+            for node in nodes:
+                # Its errors and warnings (the alarm, a lost controller) on the console at once.
+                lines = node.log().splitlines()
+                for line in lines[seen[node.name]:]:
+                    if '[ERROR]' in line or '[WARN]' in line:
+                        say(f'  {node.name}: {line}')
+                seen[node.name] = len(lines)
+            for node in nodes:
+                if not node.alive():
+                    say(f'\n{node.name} exited with code {node.returncode}; its last lines:')
+                    for line in node.log().splitlines()[-10:]:
+                        say(f'    {line}')
+                    return 1
+            if time.monotonic() >= next_line:
+                next_line += KEEP_RUNNING_STATUS_S
+                say('  ' + status_line(self.monitor.plant_status))
+        return 0
 
     def close(self) -> None:
         """Every node stopped, the monitor shut down; a second Ctrl-C does not interrupt it

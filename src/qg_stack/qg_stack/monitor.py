@@ -39,6 +39,17 @@ class Monitor:
         self.sim_time_s = 0.0        # the last /clock [s]
         self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
         self.injection_pub = None
+        self.plant_status = None     # the last /plant/status (1 Hz), once watched
+        self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched
+
+    def watch_plant_status(self) -> None:
+        """Subscribe the plant's 1 Hz /plant/status (not the 1 kHz /clock)."""
+        from qg_msgs.msg import PlantStatus
+        from qg_plant_sim.node import PLANT_STATUS_TOPIC
+
+        def on_status(msg) -> None:
+            self.plant_status = msg
+        self.node.create_subscription(PlantStatus, PLANT_STATUS_TOPIC, on_status, 10)
 
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9

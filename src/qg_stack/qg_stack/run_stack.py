@@ -119,7 +119,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     try:
         report(stack, run_cases(stack), started, args.json)
         if args.keep_running:
-            stack.keep_running()
+            return stack.keep_running()
         return 0
     except KeyboardInterrupt:
         say('\ninterrupted: stopping every node')

@@ -1,0 +1,180 @@
+"""A live graph (issue 11): paced lockstep, the start handshake, clean stops, the real ros2 CLI.
+
+1. Start handshake: a real-time and a paced-lockstep graph started N times: no alarm, no
+   0 A command before the reference moves (the command of step 0 closes the loop first), no
+   missed deadline at the start.
+2. Paced lockstep at real-time factor 1: simulated time follows the wall clock, never a missed
+   deadline; /plant/status reports the achieved factor.
+3. Clean stops: SIGINT and SIGTERM to each node in each mode end it within 2 s with exit code
+   0, its summary line, no traceback; the plant 20 times in a loop.
+4. The real ros2 command line against a paced graph (skips where ../shared/vendor is absent).
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from graph_probe import GraphProbe  # noqa: E402
+
+from qg_msgs.msg import PlantStatus  # noqa: E402
+from qg_plant_sim.node import PLANT_STATUS_TOPIC  # noqa: E402
+from qg_stack.processes import ros_params, wait_until  # noqa: E402
+from qg_stack.run_scenario import write_run_scenario  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+STOP_S = 2.0
+STARTS = 3                   # starts per mode in the handshake test
+PLANT_STOPS = 20             # the loop test of the plant's clean stop
+MODES = {'realtime': dict(mode='realtime'),
+         'paced': dict(mode='lockstep', real_time_factor=1.0),
+         'lockstep': dict(mode='lockstep')}
+
+
+class LiveProbe(GraphProbe):
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id)
+        self.status = []
+        self.node.create_subscription(PlantStatus, PLANT_STATUS_TOPIC, self.status.append, 10)
+
+
+@pytest.fixture
+def long_run(tmp_path):
+    return write_run_scenario(tmp_path / 'long.yaml', cycles=1000)
+
+
+def start_graph(group, scenario_file, plant_mode, **controller_args):
+    """Controller (waiting for the probe on /tracking_error, so step 0 is seen) and plant."""
+    controller_args.setdefault('min_error_subscribers', 1)
+    controller = group.start('qg_controller.node', *ros_params(
+        scenario_file=str(scenario_file), mode='proposed', **controller_args), name='controller')
+    plant = group.start('qg_plant_sim.node', *ros_params(scenario_file=str(scenario_file),
+                                                         **MODES[plant_mode]), name='plant')
+    return controller, plant
+
+
+def assert_clean_stop(process, sig, what):
+    started = time.monotonic()
+    process.proc.send_signal(sig)
+    try:
+        code = process.proc.wait(timeout=STOP_S + 3)
+    except Exception:  # noqa: BLE001
+        code = None
+    took = time.monotonic() - started
+    log = process.log()
+    assert code == 0, f'{what}: exit {code}\n{log[-3000:]}'
+    assert took <= STOP_S, f'{what}: took {took:.2f} s'
+    assert 'Traceback' not in log and 'RCLError' not in log, f'{what}\n{log[-3000:]}'
+    return took, log
+
+
+@pytest.mark.parametrize('plant_mode', ['realtime', 'paced'])
+def test_start_handshake_no_alarm_no_zero_commands(ros_processes, long_run, plant_mode):
+    for attempt in range(STARTS):
+        probe = LiveProbe(ros_processes.domain_id)
+        try:
+            controller, plant = start_graph(ros_processes, long_run, plant_mode)
+            assert probe.spin_until(lambda p=probe: len(p.errors) >= 1500, 40.0), plant.log()[-2000:]
+            errors = [probe.errors[k] for k in sorted(probe.errors)]
+            assert errors[0].step == 0, f'attempt {attempt}: first step {errors[0].step}'
+            stopped = [m.step for m in errors if m.mode == 'stopped' or m.current_limited]
+            assert not stopped, f'attempt {attempt}: alarm/limit at steps {stopped[:5]}'
+            worst = max(abs(m.error_m) for m in errors)
+            assert worst < 20e-6, f'attempt {attempt}: |e| up to {worst * 1e6:.2f} um'
+            assert 'following error' not in controller.log()
+            for p in (plant, controller):
+                assert_clean_stop(p, signal.SIGINT, f'{plant_mode} attempt {attempt} {p.name}')
+            if plant_mode == 'paced':
+                assert ', 0 missed deadlines' in plant.log()
+        finally:
+            probe.close()
+            for p in list(ros_processes.processes):
+                p.stop()
+            ros_processes.processes.clear()
+
+
+def test_paced_lockstep_holds_the_wall_clock(ros_processes, long_run):
+    probe = LiveProbe(ros_processes.domain_id)
+    try:
+        controller, plant = start_graph(ros_processes, long_run, 'paced')
+        assert probe.spin_until(lambda: len(probe.status) >= 6, 30.0), plant.log()[-2000:]
+        running = [s for s in probe.status[2:] if s.step > 0]
+        assert running, [s.step for s in probe.status]
+        for s in running:
+            assert 0.97 <= s.real_time_factor <= 1.01, s
+            assert s.missed_deadlines == 0 and s.target_real_time_factor == 1.0
+        took, log = assert_clean_stop(plant, signal.SIGTERM, 'paced plant')
+        m = re.search(r'lockstep: (\d+) steps, 0 missed deadlines.*real-time factor ([\d.]+)', log)
+        assert m and 0.97 <= float(m.group(2)) <= 1.01, log[-1000:]
+        assert_clean_stop(controller, signal.SIGTERM, 'controller')
+    finally:
+        probe.close()
+
+
+@pytest.mark.parametrize('plant_mode', ['realtime', 'paced', 'lockstep'])
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_each_node_stops_cleanly(ros_processes, long_run, plant_mode, sig):
+    probe = LiveProbe(ros_processes.domain_id)
+    try:
+        controller, plant = start_graph(ros_processes, long_run, plant_mode)
+        assert probe.spin_until(lambda: len(probe.errors) >= 200, 30.0), plant.log()[-2000:]
+        # The controller first: the plant must then report the loss, not die.
+        first, second = (controller, plant) if sig == signal.SIGINT else (plant, controller)
+        assert_clean_stop(first, sig, f'{plant_mode} {first.name}')
+        _, log = assert_clean_stop(second, sig, f'{plant_mode} {second.name}')
+        if second is plant:
+            assert re.search(r'(real time|lockstep): \d+ steps, \d+ missed deadlines', log), log
+    finally:
+        probe.close()
+
+
+def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
+    """The intermittent race: start, first samples answered, SIGINT, exit 0 within 2 s, 20 times
+    (alternately real time and paced lockstep; a fresh controller each time, at step 0)."""
+    probe = LiveProbe(ros_processes.domain_id)
+    times = []
+    try:
+        for i in range(PLANT_STOPS):
+            mode = 'realtime' if i % 2 else 'paced'
+            controller, plant = start_graph(ros_processes, long_run, mode)
+            probe.errors.clear()
+            assert probe.spin_until(lambda p=probe: len(p.errors) >= 20, 30.0), plant.log()[-2000:]
+            took, _ = assert_clean_stop(plant, signal.SIGINT, f'plant stop {i} ({mode})')
+            times.append(took)
+            controller.stop(signal.SIGTERM)
+        print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s')
+    finally:
+        probe.close()
+
+
+def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
+    from ros2cli import ros2, ros2_executable
+    ros2_executable()
+    env = ros_processes.env
+    controller, plant = start_graph(ros_processes, long_run, 'paced')
+    try:
+        out = ros2(env, 'topic', 'echo', '/tracking_error', '--once', timeout=60, check=True)
+        assert 'error_m' in out.stdout and 'mode: proposed' in out.stdout, out.stdout
+        hz = ros2(env, 'topic', 'hz', '/tracking_error', '--window', '500', timeout=20)
+        rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz.stdout)]
+        assert rates and all(900 <= r <= 1100 for r in rates[1:] or rates), hz.stdout
+        nodes = ros2(env, 'node', 'list', '--no-daemon', '--spin-time', '5', check=True)
+        assert sorted(nodes.stdout.split()) == ['/controller', '/plant'], nodes.stdout
+        ok = ros2(env, 'param', 'set', '/controller', 'mode', 'conventional', check=True)
+        assert 'Set parameter successful' in ok.stdout, ok.stdout
+        bad = ros2(env, 'param', 'set', '/controller', 'step_injection.to_negative.tau_s', '-1')
+        assert 'Set parameter failed' in bad.stdout + bad.stderr, bad.stdout + bad.stderr
+        assert 'range' in (bad.stdout + bad.stderr).lower() or 'tau_s' in bad.stdout, bad.stdout
+        bad = ros2(env, 'param', 'set', '/controller', 'mode', 'fast')
+        assert 'Set parameter failed' in bad.stdout + bad.stderr, bad.stdout
+        got = ros2(env, 'param', 'get', '/controller', 'mode', check=True)
+        assert 'conventional' in got.stdout, got.stdout
+        assert wait_until(lambda: True, 0.1)
+    finally:
+        ros2(env, 'daemon', 'stop', timeout=30)
