@@ -25,7 +25,7 @@ def test_parallel_form_equals_the_transfer_function_to_rounding():
     assert worst <= 1e-9 * scale, (worst, scale)
 
 
-def _jam_then_release(anti_windup: bool):
+def _jam_then_release(anti_windup: bool, jam: bool = True):
     """A run whose command clips for 0.3 s (the axis held by a large disturbance), then free."""
     scenario = load_scenario()
     controller = Controller(scenario, 'none', anti_windup=anti_windup)
@@ -36,7 +36,7 @@ def _jam_then_release(anti_windup: bool):
     for k in range(1200):
         out = controller.update(k, sim.encoder_position_m)
         clipped += out.limited
-        disturbance = jam_a if 100 <= k < 400 else 0.0
+        disturbance = jam_a if jam and 100 <= k < 400 else 0.0
         sim.step(out.current_total_a + disturbance)
         errors.append(out.error_m)
     return errors, clipped
@@ -51,6 +51,12 @@ def test_conditional_integration_removes_the_windup_overshoot():
     over = max(abs(e) for e in without[after])
     # After the clip: the wound-up integrator overshoots much more than the held one.
     assert over_aw < 0.5 * over, (over_aw, over)
-    # And it settles: the last 200 ms within a few um.
-    assert max(abs(e) for e in with_aw[1000:]) < 5e-6, max(abs(e) for e in with_aw[1000:])
+    # And it settles back onto the undisturbed run sooner.
+    base, base_clipped = _jam_then_release(True, jam=False)
+    assert base_clipped == 0
+    late_aw = max(abs(a - b) for a, b in zip(with_aw[600:], base[600:]))
+    late = max(abs(a - b) for a, b in zip(without[600:], base[600:]))
+    assert late_aw < 0.5 * late, (late_aw, late)
+    print(f'after the clip: overshoot {over_aw * 1e6:.1f} um with, {over * 1e6:.1f} um without '
+          f'anti-windup; from 0.6 s {late_aw * 1e6:.2f} um vs {late * 1e6:.2f} um off the free run')
     assert all(math.isfinite(e) for e in with_aw)

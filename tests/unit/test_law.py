@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from qg_controller.design import design_from_scenario
-from qg_controller.feedback import pid_filter
+from qg_controller.feedback import parallel_pid, pid_filter
 from qg_controller.friction_table import FrictionTable
 from qg_controller.law import MODES, Controller, ControllerError, ControlOutput
 from qg_controller.step_injection import (StepInjection, StepInjectionError, StepInjectionSet,
@@ -110,13 +110,15 @@ def test_components_at_tracking(scenario):
 
 def test_feedback_is_the_tustin_pid(scenario):
     c = Controller(scenario, 'none')
-    pid = pid_filter(design_from_scenario(scenario))
+    pid = pid_filter(design_from_scenario(scenario))         # the DF-II-T transfer function
+    parallel = parallel_pid(design_from_scenario(scenario))  # what the law runs (anti-windup)
     rng = np.random.default_rng(3)
     for k in range(200):
         x = float(rng.normal(0.0, 1e-6))
         out = c.update(k, x)
         assert out.error_m == out.reference_m - x
-        assert out.current_feedback_a == pid.step(out.error_m)
+        assert out.current_feedback_a == parallel.step(out.error_m)
+        assert out.current_feedback_a == pytest.approx(pid.step(out.error_m), rel=1e-9, abs=1e-9)
         assert out.current_feedforward_a == c.feedforward.current_a(k)
 
 
