@@ -109,7 +109,7 @@ def test_components_at_tracking(scenario):
 
 
 def test_feedback_is_the_tustin_pid(scenario):
-    c = Controller(scenario, 'none')
+    c = Controller(scenario, 'none', anti_windup=False)   # the clip below must not hold it
     pid = pid_filter(design_from_scenario(scenario))         # the DF-II-T transfer function
     parallel = parallel_pid(design_from_scenario(scenario))  # what the law runs (anti-windup)
     rng = np.random.default_rng(3)
