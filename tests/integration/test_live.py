@@ -60,7 +60,7 @@ def start_graph(group, scenario_file, plant_mode, **controller_args):
     return controller, plant
 
 
-def assert_clean_stop(process, sig, what):
+def assert_clean_stop(process, sig, what, codes=(0,)):
     started = time.monotonic()
     process.proc.send_signal(sig)
     try:
@@ -69,7 +69,7 @@ def assert_clean_stop(process, sig, what):
         code = None
     took = time.monotonic() - started
     log = process.log()
-    assert code == 0, f'{what}: exit {code}\n{log[-3000:]}'
+    assert code in codes, f'{what}: exit {code}\n{log[-3000:]}'
     assert took <= STOP_S, f'{what}: took {took:.2f} s'
     assert 'Traceback' not in log and 'RCLError' not in log, f'{what}\n{log[-3000:]}'
     return took, log
@@ -130,8 +130,11 @@ def test_each_node_stops_cleanly(ros_processes, long_run, plant_mode, sig):
         assert probe.spin_until(lambda: len(probe.errors) >= 200, 30.0), plant.log()[-2000:]
         # The controller first: the plant must then report the loss, not die.
         first, second = (controller, plant) if sig == signal.SIGINT else (plant, controller)
-        assert_clean_stop(first, sig, f'{plant_mode} {first.name}')
-        _, log = assert_clean_stop(second, sig, f'{plant_mode} {second.name}')
+        # In real time on a loaded machine the controller's alarm may latch (late samples, held
+        # commands): then its documented exit code is 4; the stop must be clean either way.
+        codes = {'controller': (0, 4) if plant_mode == 'realtime' else (0,), 'plant': (0,)}
+        assert_clean_stop(first, sig, f'{plant_mode} {first.name}', codes[first.name])
+        _, log = assert_clean_stop(second, sig, f'{plant_mode} {second.name}', codes[second.name])
         if second is plant:
             assert re.search(r'(real time|lockstep): \d+ steps, \d+ missed deadlines', log), log
     finally:

@@ -18,6 +18,7 @@ wrong type or out of its range on the command line); any other code is the node'
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Callable, List, Optional, Sequence
@@ -37,6 +38,7 @@ __all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'spi
            'stop_requested', 'request_stop', 'wait_until_delivered']
 
 _stop_signal: List[Optional[int]] = [None]
+STOP_DELIVERY_S = 0.5    # after a signal: the longest wait for subscribers' acknowledgements [s]
 
 
 def stop_requested() -> bool:
@@ -132,13 +134,21 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
     except (KeyboardInterrupt, ExternalShutdownException):
         code = int(getattr(node, 'exit_code', 0) or 0) if node is not None else 0
     finally:
+        stopped = stop_requested()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
             if code == 0 or getattr(node, 'deliver_before_exit', False):
-                wait_until_delivered(node)
+                # Stopped by a signal, the stop must stay within about 2 s: a bounded wait.
+                wait_until_delivered(node, timeout_s=STOP_DELIVERY_S if stopped else 10.0)
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
+        if stopped:
+            # Everything is closed, delivered and shut down; the interpreter's own teardown of
+            # the DDS library's objects took 1-1.5 s more here. A stop by a signal skips it.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
     return code
