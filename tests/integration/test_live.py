@@ -150,6 +150,9 @@ def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
         for i in range(PLANT_STOPS):
             mode = 'realtime' if i % 2 else 'paced'
             controller, plant = start_graph(ros_processes, long_run, mode)
+            # Not the last controller's messages still queued here: this plant's loop first.
+            assert wait_until(lambda p=plant: 'loop closed' in p.log(), 60.0), plant.log()
+            probe.spin_until(lambda: False, 0.2)
             probe.errors.clear()
             assert probe.spin_until(lambda p=probe: len(p.errors) >= 20, 30.0), plant.log()[-2000:]
             took, _ = assert_clean_stop(plant, signal.SIGINT, f'plant stop {i} ({mode})')

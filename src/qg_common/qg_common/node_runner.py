@@ -51,10 +51,12 @@ def request_stop(signum: int = signal.SIGTERM, frame=None) -> None:
     _stop_signal[0] = signum
 
 
-def install_stop_handlers() -> None:
+def install_stop_handlers(reset: bool = True) -> None:
     """SIGINT and SIGTERM set the stop flag (also when the shell started us with SIGINT
-    ignored)."""
-    _stop_signal[0] = None
+    ignored). Installed again once rclpy, the node and the executor exist: one of them put
+    the default handlers back (seen: a node killed by SIGTERM, -15, well after its start)."""
+    if reset:
+        _stop_signal[0] = None
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, request_stop)
 
@@ -116,9 +118,12 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
     node = None
     code = 0
     try:
+        install_stop_handlers(reset=False)   # rclpy.init with NO may have put the defaults back
         node = make_node()
         executor = make_executor(executor_kind)
         executor.add_node(node)
+        if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+            install_stop_handlers(reset=False)   # reset to the default (a node's own stays)
         if hasattr(node, 'run'):
             code = node.run(executor)
         else:

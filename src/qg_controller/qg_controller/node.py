@@ -56,6 +56,14 @@ start; 4 the following-error alarm latched during the run.
 
 from __future__ import annotations
 
+if __name__ == '__main__':
+    # A stop during the imports (seconds on a loaded machine, before run_node owns the
+    # signals): exit 0 at once, no KeyboardInterrupt traceback, nothing to clean up yet.
+    import os as _os
+    import signal as _signal
+    for _signum in (_signal.SIGINT, _signal.SIGTERM):
+        _signal.signal(_signum, lambda signum, frame: _os._exit(0))
+
 import sys
 from dataclasses import replace
 from typing import Dict, Iterator, List, Optional, Tuple
