@@ -203,8 +203,10 @@ def test_a_cosine_refuses_circle_keys_and_a_changed_feed_is_checked():
 # -- the default cosine, bit for bit ------------------------------------------------------------
 
 # sha256 of the default scenario's conventional run (simulate(load_scenario(), 'conventional')),
-# taken before the reference was generalized (commit cab8da7); the arrays must not move.
-DEFAULT_CONVENTIONAL_SHA256 = '06c760972914e7ffaf1c381d04c400e2811ef2cc41728f1e32956679af9972e1'
+# taken before the reference was generalized (commit cab8da7) and re-taken once when the PID moved
+# from the DF-II-T filter to the parallel form with conditional integration (branch 'live': the
+# currents moved by ~1e-11 relative, test_law); the arrays must not move otherwise.
+DEFAULT_CONVENTIONAL_SHA256 = '471a4d1de8bc149a6bd4ab1294e48b09151cdd6728cbbc101453fe7ce79d688f'
 DIGEST_KEYS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
                'current_friction_compensation_a', 'current_total_a', 'tau', 'direction',
                'friction_nm')
