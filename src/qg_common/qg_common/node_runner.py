@@ -103,12 +103,20 @@ def wait_until_delivered(node: Node, timeout_s: float = 10.0) -> None:
             return
 
 
+def _members(node) -> List[Node]:
+    """The rclpy nodes of what ``run_node``'s ``make_node`` made: itself, or a composition's."""
+    return list(getattr(node, 'nodes', (node,)))
+
+
 def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None,
              executor_kind: str = 'events') -> int:
     """rclpy.init, build the node, run it, and turn user mistakes into one line + exit code.
 
     The node may define ``run(executor) -> int`` (its own loop) or ``done`` (a bool
-    attribute) and ``exit_code`` (an int attribute). On SIGINT/SIGTERM the exit code is the
+    attribute) and ``exit_code`` (an int attribute). ``make_node`` may also make a composition
+    of nodes in one process (``qg_stack.composed``): an object with ``nodes`` (the rclpy nodes
+    to add to the executor and to end; ``run`` may add more) and ``run``. On SIGINT/SIGTERM the
+    exit code is the
     node's ``exit_code`` (0 unless the node latched a fault). Before exiting with 0, or with
     any code when the node sets ``deliver_before_exit`` (its subscribers are still there),
     the node waits until its reliable subscribers acknowledged what it published.
@@ -121,7 +129,8 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
         install_stop_handlers(reset=False)   # rclpy.init with NO may have put the defaults back
         node = make_node()
         executor = make_executor(executor_kind)
-        executor.add_node(node)
+        for member in _members(node):
+            executor.add_node(member)
         if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
             install_stop_handlers(reset=False)   # reset to the default (a node's own stays)
         if hasattr(node, 'run'):
@@ -144,10 +153,11 @@ def run_node(make_node: Callable[[], Node], args: Optional[Sequence[str]] = None
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
-            if code == 0 or getattr(node, 'deliver_before_exit', False):
-                # Stopped by a signal, the stop must stay within about 2 s: a bounded wait.
-                wait_until_delivered(node, timeout_s=STOP_DELIVERY_S if stopped else 10.0)
-            node.destroy_node()
+            for member in _members(node):
+                if code == 0 or getattr(node, 'deliver_before_exit', False):
+                    # Stopped by a signal, the stop must stay within about 2 s: a bounded wait.
+                    wait_until_delivered(member, timeout_s=STOP_DELIVERY_S if stopped else 10.0)
+                member.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
         if stopped:

@@ -148,8 +148,10 @@ def parameter_table(current_limit_a: float) -> ParameterTable:
 
 
 class ControllerNode(Node):
-    def __init__(self) -> None:
-        super().__init__('controller')
+    def __init__(self, **node_options) -> None:
+        # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
+        # node of its one process its own parameters (qg_stack.composed).
+        super().__init__('controller', **node_options)
         self.scenario = declare_scenario(self)
         self.parameters = parameter_table(self.scenario.controller.current_limit_a)
         params = self.parameters.declare(self)
@@ -321,7 +323,14 @@ class ControllerNode(Node):
                     f'step {step} ({self.clip_count} samples so far)')
 
     def _ready_to_start(self) -> bool:
-        if (self.command_pub.get_subscription_count() < self.min_command_subscribers
+        return (self.command_pub.get_subscription_count() >= self.min_command_subscribers
+                and self.ready_but_for_the_plant())
+
+    def ready_but_for_the_plant(self) -> bool:
+        """Ready to answer the first sample but for the plant's own subscription to the
+        commands: the other subscribers (a recorder, observers) matched, the step injection
+        applied when waited for. A composed graph creates its plant then (qg_stack.composed)."""
+        if (self.command_pub.get_subscription_count() < self.min_command_subscribers - 1
                 or self.error_pub.get_subscription_count() < self.min_error_subscribers):
             return False
         if self.wait_for_step_injection and not self.step_injection_applied:

@@ -130,8 +130,10 @@ PARAMETERS = (
 
 
 class PlantNode(Node):
-    def __init__(self) -> None:
-        super().__init__('plant')
+    def __init__(self, **node_options) -> None:
+        # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
+        # node of its one process its own parameters (qg_stack.composed).
+        super().__init__('plant', **node_options)
         self.scenario = declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)
         self.mode = params['mode']

@@ -116,8 +116,9 @@ class Stack:
     """The graph of one run_stack call: its processes, its monitor node, its bags."""
 
     def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False,
-                 namespace: Optional[str] = None) -> None:
+                 namespace: Optional[str] = None, composed: bool = False) -> None:
         self.namespace = namespace
+        self.composed = composed          # each case's nodes in one process (qg_stack.composed)
         self.out_dir = out_dir
         self.scenario_path = scenario_path
         self.realtime = realtime
@@ -153,7 +154,8 @@ class Stack:
             steps=default_steps(scenario), mode=mode, scenario_file=scenario_path, bag=bag,
             plant_mode='realtime' if self.realtime else 'lockstep', observers=OBSERVED,
             controller_params=dict(controller_params or {}),
-            name_suffix=f'_{case}'), self.group, self.monitor, idle=self.monitor.idle)
+            name_suffix=f'_{case}', composed=self.composed), self.group, self.monitor,
+            idle=self.monitor.idle)
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = graph.run(before_plant=before_plant, idle=progress)
         if not progress.done(self.scenario.sample_period_s):
@@ -311,13 +313,18 @@ class Stack:
         self.monitor.watch_plant_status()
         plant_params = (dict(mode='realtime') if self.realtime
                         else dict(mode='lockstep', real_time_factor=1.0))
-        nodes = [
-            self.group.start('qg_controller.node', '--ros-args', '--params-file',
-                             str(self.out_dir / 'step_injection.yaml'), '-p',
-                             f'scenario_file:={long_run}', name='controller_keep_running'),
-            self.group.start('qg_plant_sim.node', *ros_params(scenario_file=str(long_run),
-                                                              **plant_params),
-                             name='plant_keep_running')]
+        controller_args = ['--ros-args', '--params-file', str(self.out_dir / 'step_injection.yaml'),
+                           '-p', f'scenario_file:={long_run}']
+        plant_args = ros_params(scenario_file=str(long_run), **plant_params)
+        if self.composed:
+            nodes = [self.group.start('qg_stack.composed', '--ros-args', '--', '--node',
+                                      'controller', *controller_args, '--node', 'plant',
+                                      *plant_args, name='graph_keep_running')]
+        else:
+            nodes = [self.group.start('qg_controller.node', *controller_args,
+                                      name='controller_keep_running'),
+                     self.group.start('qg_plant_sim.node', *plant_args,
+                                      name='plant_keep_running')]
         how = ('in real time (deadline-paced, 1 kHz of the wall clock)' if self.realtime
                else 'paced lockstep at real-time factor 1 (never a missed deadline)')
         say(f'\nThe graph keeps running {how} on the proposed parameters (Ctrl-C ends it).')

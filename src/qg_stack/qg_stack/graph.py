@@ -14,6 +14,8 @@ integration tests; the processes come from the caller's launcher (a
 
 from __future__ import annotations
 
+import os
+import re
 import signal
 import time
 from dataclasses import dataclass, field
@@ -34,6 +36,11 @@ from .processes import ros_params
 __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 'Launcher',
            'Observer', 'RECORDER_IDLE_S']
 
+# The composed graph's process (qg_stack.composed): the option that holds its plant until
+# START_SIGNAL, and its last line, each node's exit code.
+PLANT_ON_SIGNAL = '--plant-on-signal'
+START_SIGNAL = signal.SIGUSR1
+EXIT_CODES_LINE = 'composed graph: exit codes'
 RECORDER_IDLE_S = 1.5          # the recorder ends this long [s] after the last message
 EARLY_EXIT_GRACE_S = 10.0      # a lockstep plant without a controller waits for ever
 CONTROLLER_TIMEOUT_S = 30.0
@@ -49,6 +56,7 @@ class GraphProcess(Protocol):
 
     name: str
     log_path: Path
+    pid: int
 
     @property
     def returncode(self) -> Optional[int]: ...
@@ -60,6 +68,57 @@ class GraphProcess(Protocol):
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int: ...
 
     def log(self) -> str: ...
+
+
+_LOGGER = re.compile(r'\[[A-Z]+\] \[[\d.]+\] \[([\w.]+)\]: ')   # an rclpy log line's logger
+
+
+class RoleView:
+    """One node of a composed graph's process as a ``GraphProcess`` of its own: the process's
+    life, signals and log file, and the node's exit code from the process's last line
+    (``EXIT_CODES_LINE``; the process's own code when that line is missing: an error at start,
+    a kill)."""
+
+    def __init__(self, process: GraphProcess, role: str) -> None:
+        self.process = process
+        self.role = role
+        self.name = f'{role} (in {process.name})'
+        self.log_path = process.log_path
+
+    def __getattr__(self, attribute: str):
+        return getattr(self.process, attribute)     # e.g. the bench's pid, samples, cpu
+
+    @property
+    def returncode(self) -> Optional[int]:
+        code = self.process.returncode
+        if code is None:
+            return None
+        for line in reversed(self.process.log().splitlines()):
+            if line.startswith(EXIT_CODES_LINE):
+                codes = dict(item.split('=') for item in line[len(EXIT_CODES_LINE):].split())
+                return int(codes[self.role]) if self.role in codes else code
+        return code
+
+    def alive(self) -> bool:
+        return self.process.alive()
+
+    def wait(self, timeout: float) -> int:
+        self.process.wait(timeout)
+        return self.returncode
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        self.process.stop(sig, timeout)
+        return self.returncode
+
+    def log(self) -> str:
+        """The lines of this node's logger (``[plant]``, ``[ns.plant]``) and those of none
+        (``error: ...``, the exit codes line), as its own process's log would hold them."""
+        kept = []
+        for line in self.process.log().splitlines(keepends=True):
+            logger = _LOGGER.match(line)
+            if logger is None or logger.group(1).rsplit('.', 1)[-1] == self.role:
+                kept.append(line)
+        return ''.join(kept)
 
 
 class Launcher(Protocol):
@@ -91,6 +150,7 @@ class GraphConfig:
     controller_params: Mapping[str, object] = field(default_factory=dict)
     plant_params: Mapping[str, object] = field(default_factory=dict)
     name_suffix: str = ''
+    composed: bool = False         # the nodes in one process on one executor (qg_stack.composed)
 
     def __post_init__(self) -> None:
         if self.steps < 1:
@@ -122,6 +182,16 @@ class GraphConfig:
         idle = ({} if self.recorder_idle_timeout_s is None
                 else {'idle_timeout_s': float(self.recorder_idle_timeout_s)})
         return ros_params(output=str(self.bag), **idle)
+
+    def composed_args(self, plant_on_signal: bool = False) -> List[str]:
+        """``python -m qg_stack.composed`` arguments: each node's own section; the empty
+        ``--ros-args --`` first is every node's (where a namespace's remaps go)."""
+        args = [PLANT_ON_SIGNAL] if plant_on_signal else []
+        args += ['--ros-args', '--']
+        if self.bag is not None:
+            args += ['--node', 'recorder', *self.recorder_args()]
+        return args + ['--node', 'controller', *self.controller_args(),
+                       '--node', 'plant', *self.plant_args()]
 
 
 @dataclass
@@ -192,14 +262,23 @@ class Graph:
     # -- phases ---------------------------------------------------------------------------
     def start(self, before_plant: Optional[Callable[[], object]] = None,
               timeout_s: float = 60.0) -> None:
-        """Recorder and controller, matching, ``before_plant()``, then the plant."""
+        """Recorder and controller, matching, ``before_plant()``, then the plant (composed:
+        one process, whose plant waits for START_SIGNAL when there is a ``before_plant``)."""
         c = self.config
         if c.bag is not None:
             Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
-            self.recorder = self.launcher.start('qg_tuner.recorder', *c.recorder_args(),
-                                                name=f'recorder{c.name_suffix}')
-        self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
-                                              name=f'controller{c.name_suffix}')
+        if c.composed:
+            process = self.launcher.start('qg_stack.composed',
+                                          *c.composed_args(plant_on_signal=before_plant is not None),
+                                          name=f'graph{c.name_suffix}')
+            self.controller = RoleView(process, 'controller')
+            self.recorder = RoleView(process, 'recorder') if c.bag is not None else None
+        else:
+            if c.bag is not None:
+                self.recorder = self.launcher.start('qg_tuner.recorder', *c.recorder_args(),
+                                                    name=f'recorder{c.name_suffix}')
+            self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
+                                                  name=f'controller{c.name_suffix}')
         wanted = c.min_subscribers(TRACKING_ERROR_TOPIC)
         self.wait_for('the controller' + (' and the recorder' if self.recorder else ''),
                       lambda: self.observer.count(TRACKING_ERROR_TOPIC, publishers=True) >= 1
@@ -207,8 +286,13 @@ class Graph:
                       timeout_s, self.recorder, self.controller)
         if before_plant is not None:
             before_plant()
-        self.plant = self.launcher.start('qg_plant_sim.node', *c.plant_args(),
-                                         name=f'plant{c.name_suffix}')
+        if c.composed:
+            if before_plant is not None:
+                os.kill(process.pid, START_SIGNAL)
+            self.plant = RoleView(process, 'plant')
+        else:
+            self.plant = self.launcher.start('qg_plant_sim.node', *c.plant_args(),
+                                             name=f'plant{c.name_suffix}')
 
     def wait_plant(self, timeout_s: Optional[float] = None,
                    idle: Optional[Callable[[], object]] = None,

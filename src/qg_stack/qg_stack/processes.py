@@ -129,6 +129,10 @@ class NodeProcess:
                                      stdout=self._log, stderr=subprocess.STDOUT,
                                      start_new_session=True, preexec_fn=die_with_parent())
 
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
     def wait(self, timeout: float) -> int:
         return self.proc.wait(timeout=timeout)
 

@@ -1,7 +1,8 @@
 """The paper's evaluation of Section V, end to end, as a ROS 2 node graph.
 
     python scripts/run_stack.py [--cycles N] [--scenario FILE] [--out DIR] [--realtime]
-                                [--keep-running] [--json PATH] [--namespace NAME] [--yes]
+                                [--composed] [--keep-running] [--json PATH] [--namespace NAME]
+                                [--yes]
     ros2 run qg_stack run_stack ...                          (where ros2 exists)
 
 Starts the plant, the controller and the recorder as separate processes (no launch) and runs,
@@ -9,6 +10,9 @@ on simulated time (lockstep; --realtime: the plant paced by the wall clock at 1 
   (a) without compensation, (b) the conventional compensation, recorded to a bag; then the
   tuner on that bag; (c) the proposed compensation: the tuned step published to the running
   controller (transient local) and applied live, recorded to a bag.
+--composed: the three nodes of each case in one process on one executor (ROS 2 composition,
+``qg_stack.composed``): the same topics, bags and numbers, without the transport between
+processes.
 Every case is recorded (rosbag2, MCAP). At the end: a table per case and reversal, the tuned
 (tau_s, g_s), figures like Fig. 6 and Fig. 9, and with --json a machine-readable summary.
 The nodes use the caller's ROS_DOMAIN_ID; discovery stays on this host unless the caller's
@@ -66,6 +70,9 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='output folder (default: runs/<timestamp>)')
     p.add_argument('--realtime', action='store_true',
                    help='plant paced by the wall clock at 1 kHz instead of lockstep')
+    p.add_argument('--composed', action='store_true',
+                   help='plant, controller and recorder of each case in one process on one '
+                        'executor (the same topics, bags and numbers)')
     p.add_argument('--keep-running', action='store_true',
                    help='afterwards keep the graph running on the proposed parameters')
     p.add_argument('--json', type=Path, default=None, help='write a JSON summary here')
@@ -239,9 +246,11 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
 
     signal.signal(signal.SIGTERM, terminate)
     started = time.monotonic()
-    stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace)
+    stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace,
+                  composed=args.composed)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
-        f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}, '
+        f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}'
+        f'{", composed in one process" if args.composed else ""}, '
         f'ROS_DOMAIN_ID={stack.group.domain_id}'
         + (f', namespace /{args.namespace}' if args.namespace else '')
         + f'; about {args.estimate_s:.0f} s of wall time; results in {out_dir}')

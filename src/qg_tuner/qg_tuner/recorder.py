@@ -129,8 +129,10 @@ def to_bag_qos(profile: QoSProfile) -> Qos:
 class RecorderNode(Node):
     """Subscribes raw, writes every message into the bag, closes it on ``close()``."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, **node_options) -> None:
+        # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
+        # node of its one process its own parameters (qg_stack.composed).
+        super().__init__('recorder', **node_options)
         # The graph's scenario, checked like every node's: a bad one ends the run before it starts.
         declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)
