@@ -11,15 +11,16 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import qg_env  # noqa: E402
 
-qg_env.ensure()
+if __name__ == '__main__':     # not when a worker process (a Dask LocalCluster's) imports it
+    qg_env.ensure()
 
-import pytest  # noqa: E402  (only inside the environment)
+    import pytest  # only inside the environment
 
-# ruff.toml at the top of the repository: the whole tree, before any test.
-lint = subprocess.run([sys.executable, '-m', 'ruff', 'check', '--quiet', qg_env.REPO])
-if lint.returncode != 0:
-    sys.stderr.write('ruff check found the problems above; fix them first (ruff check --fix)\n')
-    sys.exit(lint.returncode)
+    # ruff.toml at the top of the repository: the whole tree, before any test.
+    lint = subprocess.run([sys.executable, '-m', 'ruff', 'check', '--quiet', qg_env.REPO])
+    if lint.returncode != 0:
+        sys.stderr.write('ruff check found the problems above; fix them first (ruff check --fix)\n')
+        sys.exit(lint.returncode)
 
-args = sys.argv[1:] or [os.path.join(qg_env.REPO, 'tests')]
-sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra'] + args))
+    args = sys.argv[1:] or [os.path.join(qg_env.REPO, 'tests')]
+    sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra'] + args))

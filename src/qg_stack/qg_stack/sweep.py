@@ -30,10 +30,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -310,12 +311,26 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
 def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
               retune_relaxation: str = 'inverse',
               progress: Callable[[Case, Row], object] = lambda case, row: None,
-              time_offset: bool = True) -> List[Row]:
-    """Every case of ``cases(base, quick)``, ``progress(case, row)`` after each;
-    ``time_offset``: the time-offset cases too (issue 17)."""
+              time_offset: bool = True, parallel: bool = False, workers: Optional[int] = None,
+              scheduler: Optional[str] = None,
+              selected: Optional[Sequence[Case]] = None) -> List[Row]:
+    """Every case of ``cases(base, quick)`` (or ``selected``), ``progress(case, row)`` after
+    each; ``time_offset``: the time-offset cases too (issue 17).
+
+    ``parallel``: on a Dask cluster (``qg_stack.cluster``: a LocalCluster of ``workers``
+    processes, default one per core, or the running one at ``scheduler``); else one after the
+    other in this process. Each case depends on nothing but its inputs (the encoder noise has
+    its seed), so the rows are those of the serial run, in the same order (tested).
+    """
+    todo = list(cases(base, quick) if selected is None else selected)
+    one = functools.partial(run_case, base, retune_above=retune_above,
+                            retune_relaxation=retune_relaxation, time_offset=time_offset)
+    if parallel or scheduler is not None:
+        from .cluster import map_on_cluster
+        return map_on_cluster(one, todo, workers=workers, scheduler=scheduler, done=progress)
     rows = []
-    for case in cases(base, quick):
-        row = run_case(base, case, retune_above, retune_relaxation, time_offset)
+    for case in todo:
+        row = one(case)
         progress(case, row)
         rows.append(row)
     return rows

@@ -1,9 +1,14 @@
 """Robustness of the proposed compensation to a plant that differs from the design model.
 
     python scripts/sweep.py [--out DIR] [--retune-above PCT] [--retune-relaxation R] [--quick]
+                            [--workers N | --serial] [--scheduler ADDRESS]
 
-Every mismatch of ``qg_stack.sweep`` run in process (no ROS), the table of
-``qg_stack.sweep_report`` printed, sweep.png and sweep.json saved in --out. About 20 s.
+Every mismatch of ``qg_stack.sweep`` (no ROS), the table of ``qg_stack.sweep_report`` printed,
+sweep.png and sweep.json saved in --out. The cases run in parallel on a Dask LocalCluster of
+--workers processes (default: one per core); --scheduler ADDRESS runs them on that running
+Dask cluster instead (``dask scheduler`` and ``dask worker ADDRESS``, in the qg environment on
+every machine); --serial one after the other in this process. The rows are the same however
+they ran.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import yaml
 
 from qg_common.scenario import default_scenario_path
 
+from .cluster import default_workers
 from .sweep import run_sweep
 from .sweep_report import figure, offset_table, summary, table
 
@@ -36,7 +42,17 @@ def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Nam
                         help="relaxation of the re-tuning rounds (default 'inverse': with "
                              "'cutoff' a round reproduces the one-shot step, see qg_stack.sweep)")
     parser.add_argument('--quick', action='store_true', help='every other value only')
-    return parser.parse_args(argv)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument('--workers', type=int, default=None, metavar='N',
+                       help='processes of the local Dask cluster (default: one per core)')
+    where.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                       help='a running Dask scheduler, e.g. tcp://host:8786')
+    where.add_argument('--serial', action='store_true',
+                       help='one case after the other in this process')
+    args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        parser.error('--workers must be >= 1')
+    return args
 
 
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
@@ -47,7 +63,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     rows = run_sweep(base, args.quick, args.retune_above, args.retune_relaxation,
                      progress=lambda case, row: print(
                          f'  {case.parameter} = {case.label}: {row.seconds:.1f} s',
-                         file=sys.stderr, flush=True))
+                         file=sys.stderr, flush=True),
+                     parallel=not args.serial, workers=args.workers, scheduler=args.scheduler)
     print(table(rows))
     print('\nGlitch / inverse response [um]: conventional, step, time offset, offset + step '
           '(issue 17):\n' + offset_table(rows))
@@ -55,6 +72,9 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     figure(rows, args.out / 'sweep.png')
     (args.out / 'sweep.json').write_text(json.dumps(summary(rows), indent=1, default=float,
                                                     allow_nan=True) + '\n')
-    print(f'\n{len(rows)} cases in {time.perf_counter() - start:.0f} s; figure '
+    where = ('serially' if args.serial else f'on {args.scheduler}' if args.scheduler
+             else f'on {args.workers or default_workers()} local workers')
+    print(f'\n{len(rows)} cases {where} in {time.perf_counter() - start:.0f} s '
+          f'({sum(r.seconds for r in rows):.0f} s of case time); figure '
           f'{args.out / "sweep.png"}, data {args.out / "sweep.json"}')
     return 0
