@@ -1,8 +1,8 @@
 """Benchmark of the qg node graph: lockstep and real-time loops, the cores, the tuner, the recorder.
 
     python scripts/bench.py [--seconds S] [--rt-seconds S] [--recorder-seconds S]
-                            [--skip-realtime] [--json PATH] [--out DIR] [--keep-bags]
-                            [--what-if] [--profile]
+                            [--skip-realtime] [--skip-main-job] [--skip-sweep] [--json PATH]
+                            [--out DIR] [--keep-bags] [--what-if] [--profile]
 
 Prints, with the machine's core count and load at start and end:
   1. the lockstep node graph (plant + controller [+ recorder] as separate processes over DDS,
@@ -18,8 +18,15 @@ Prints, with the machine's core count and load at start and end:
      Writer): the CLI as a subprocess, and in-process the bag reading vs the tuning;
   5. the recorder at 1 kHz for --recorder-seconds (default 60; real time, lockstep with
      --skip-realtime): published vs recorded per topic, its peak memory, memory over time;
-  6. every process's peak resident memory (VmHWM of /proc/PID/status, sampled until it exits).
+  6. every process's peak resident memory (VmHWM of /proc/PID/status, sampled until it exits);
+  the main job, ``scripts/run_stack.py`` and ``--composed``, each as a whole process from a
+     warm set-up, with the simulated seconds it ran and its phases (qg_bench.main_job);
+  7. the quick sweep serially and on a Dask LocalCluster of 1 and 2 workers (qg_bench.sweep_section);
+  and the headline figures of issue 14, from this run (qg_bench.headline; the JSON's top level).
 Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
+The lockstep section runs the graph as separate processes and composed in one process
+(qg_stack.composed), each beside its ceiling: the bare round trip between two processes, and
+within one process on one executor.
 --what-if adds lockstep runs with proposed changes applied at run time (qg_bench.whatif);
 --profile adds a lockstep run with py-spy on the plant and the controller (py-spy must be
 installed in the venv: .venv/bin/pip install py-spy).
@@ -51,10 +58,14 @@ from typing import Dict, List, Optional, Sequence
 from qg_stack.graph import GraphError
 
 from . import graph_sections, inprocess
+from .headline import headline, print_headline
+from .main_job import main_job
 from .report_lockstep import print_core, print_costs, print_lockstep
+from .report_main import print_main_job, print_sweep
 from .report_realtime import print_realtime, print_recorder
 from .report_tuner import print_memory, print_tuner
 from .runner import BenchError, BenchRunner
+from .sweep_section import sweep
 from .text import describe_load, load_line, progress, say
 from .tuner_section import tuner
 
@@ -75,6 +86,9 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='seconds at 1 kHz of the recorder run (default 60)')
     p.add_argument('--skip-realtime', action='store_true',
                    help='no real-time run; the recorder run in lockstep')
+    p.add_argument('--skip-main-job', action='store_true',
+                   help='no run of scripts/run_stack.py (section 6)')
+    p.add_argument('--skip-sweep', action='store_true', help='no sweep runs (section 7)')
     p.add_argument('--profile', action='store_true',
                    help='also a lockstep run with py-spy record on the plant and the controller '
                         '(py-spy must be installed in the venv)')
@@ -114,6 +128,16 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     results['recorder'] = graph_sections.recorder(runner, args)
     verdicts += print_recorder(results['recorder'])
     print_memory(results)
+    if not args.skip_main_job:
+        for key, composed in (('main_job', False), ('main_job_composed', True)):
+            results[key] = main_job(runner, composed=composed)
+            print_main_job(results[key])
+    if not args.skip_sweep:
+        results['sweep'] = sweep()
+        print_sweep(results['sweep'])
+    figures = headline(results, runner.ts)
+    results.update(figures)
+    verdicts += print_headline(figures, results['load_start'])
     return verdicts
 
 

@@ -45,7 +45,12 @@ class GraphRun:
     profile_rate_hz: Optional[int] = None
 
     def watched(self) -> List[Watched]:
-        return [w for w in (self.plant, self.controller, self.recorder) if w is not None]
+        """The run's processes, each once (a composed graph's three roles are one)."""
+        found: Dict[int, Watched] = {}
+        for w in (self.plant, self.controller, self.recorder):
+            if w is not None:
+                found.setdefault(w.pid, getattr(w, 'process', w))
+        return list(found.values())
 
 
 def memory(w: Watched) -> dict:

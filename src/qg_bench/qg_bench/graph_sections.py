@@ -1,7 +1,8 @@
 """Sections 1, 3 and 5 of the bench: the node graph in lockstep, in real time, recorded.
 
 1. lockstep: plant + controller [+ recorder], default scenario, with and without the probe,
-   and the bare two-process round trip as the ceiling (with --what-if and --profile: the
+   as separate processes and composed in one (qg_stack.composed), and the bare round trip
+   between two processes and within one as their ceilings (with --what-if and --profile: the
    graph with proposed changes applied at run time, and under py-spy);
 3. real time: plant mode:=realtime at 1 kHz with the controller;
 5. the recorder at 1 kHz: published (probe) vs recorded (its summary) per topic.
@@ -37,7 +38,8 @@ def lockstep(runner: BenchRunner, args: argparse.Namespace) -> dict:
     steps = int(round(args.seconds / runner.ts))
     scenario = runner.scenario(args.seconds)
     runs = {}
-    ceiling = {'once': runner.pingpong('once')}
+    ceiling = {'once': runner.pingpong('once'),
+               'composed': runner.pingpong('once', composed=True)}
     if args.what_if:
         ceiling['future'] = runner.pingpong('future')
         ceiling['once_depth1'] = runner.pingpong('once', depth=1)
@@ -46,6 +48,9 @@ def lockstep(runner: BenchRunner, args: argparse.Namespace) -> dict:
                                        ('lockstep_recorder_noprobe', True, ()),
                                        ('lockstep_noprobe', False, ())):
         runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder, timed=timed)
+    for name, with_recorder in (('composed_recorder', True), ('composed', False)):
+        runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder,
+                                      timed=('/clock',), composed=True)
     if args.what_if:
         for name, with_recorder, whatif, rec_whatif, params in WHATIF_RUNS:
             runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder,

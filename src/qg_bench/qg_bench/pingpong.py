@@ -1,7 +1,9 @@
-"""The bare two-process round trip of scripts/bench.py: the ceiling of a lockstep loop.
+"""The bare round trip of scripts/bench.py: the ceiling of a lockstep loop.
 
     python -m qg_bench.pingpong pong --count N [--depth D] [--spin once|future]
     python -m qg_bench.pingpong ping --count N [--depth D] [--spin once|future] [--warmup W]
+    python -m qg_bench.pingpong both --count N ...      (both nodes in one process, one executor:
+                                                        the ceiling of the composed graph)
 
 ``ping`` publishes an EncoderSample on /bench_ping; ``pong`` answers each with a
 CurrentCommand on /bench_pong, from its callback; ``ping`` sends the next sample from the
@@ -28,16 +30,16 @@ __all__ = ['Ping', 'Pong', 'main']
 class _Role:
     """One side of the loop: a node on an EventsExecutor, done once ``total`` messages went."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, executor=None, name: str = '') -> None:
         import rclpy
         from rclpy.task import Future
 
         from qg_common.node_runner import make_executor
         from qg_common.qos import loop_qos
         self.args = args
-        self.node = rclpy.create_node(f'bench_{args.role}')
+        self.node = rclpy.create_node(f'bench_{name or args.role}')
         self.qos = loop_qos() if args.depth is None else loop_qos(args.depth)
-        self.executor = make_executor('events')
+        self.executor = make_executor('events') if executor is None else executor
         self.executor.add_node(self.node)
         self.done = Future()
         self.total = args.warmup + args.count
@@ -64,9 +66,9 @@ class _Role:
 class Pong(_Role):
     """Answers each EncoderSample with a CurrentCommand, from its callback."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, executor=None) -> None:
         from qg_msgs.msg import CurrentCommand, EncoderSample
-        super().__init__(args)
+        super().__init__(args, executor, 'pong')
         self.command_type = CurrentCommand
         self.pub = self.node.create_publisher(CurrentCommand, '/bench_pong', self.qos)
         self.callback_ns = self.publish_ns = self.publish_cpu_ns = 0
@@ -114,9 +116,9 @@ class Pong(_Role):
 class Ping(_Role):
     """Sends sample k + 1 from the callback of the answer to sample k; times each round trip."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, executor=None) -> None:
         from qg_msgs.msg import CurrentCommand, EncoderSample
-        super().__init__(args)
+        super().__init__(args, executor, 'ping')
         self.sample_type = EncoderSample
         self.pub = self.node.create_publisher(EncoderSample, '/bench_ping', self.qos)
         self.sub = self.node.create_subscription(CurrentCommand, '/bench_pong', self.on_pong,
@@ -172,7 +174,7 @@ class Ping(_Role):
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser()
-    p.add_argument('role', choices=('ping', 'pong'))
+    p.add_argument('role', choices=('ping', 'pong', 'both'))
     p.add_argument('--count', type=int, default=5000)
     p.add_argument('--warmup', type=int, default=300)
     p.add_argument('--depth', type=int, default=None, help='QoS depth (default: loop_qos)')
@@ -181,14 +183,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     import rclpy
     rclpy.init()
-    role = Ping(args) if args.role == 'ping' else Pong(args)
-    if isinstance(role, Ping) and not role.start():
+    if args.role == 'both':        # one executor runs both callbacks: the composed graph's loop
+        pong = Pong(args)
+        roles = [Ping(args, pong.executor), pong]
+    else:
+        roles = [Ping(args) if args.role == 'ping' else Pong(args)]
+    if isinstance(roles[0], Ping) and not roles[0].start():
         print(json.dumps({'error': 'pong not matched'}))
         return 1
-    role.run()
-    print(json.dumps(role.report()), flush=True)
-    role.finish()
-    role.node.destroy_node()
+    roles[0].run()
+    report = {}
+    for role in roles:
+        report.update(role.report())
+    print(json.dumps(report), flush=True)
+    for role in roles:
+        role.finish()
+        role.node.destroy_node()
     rclpy.try_shutdown()
     return 0
 

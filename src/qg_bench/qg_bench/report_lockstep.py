@@ -17,6 +17,8 @@ LABELS = {'lockstep_recorder': 'with recorder, probe on /clock',
           'lockstep_recorder_noprobe': 'with recorder, no probe (rate: plant log)',
           'lockstep_noprobe': 'without recorder, no probe (plant log)',
           'lockstep_recorder_profiled': 'with recorder, py-spy on plant + ctrl',
+          'composed_recorder': 'COMPOSED in one process, recorder, probe',
+          'composed': 'COMPOSED in one process, no recorder',
           'whatif_future_recorder': 'WHAT-IF future loop, recorder',
           'whatif_nice_recorder': 'WHAT-IF recorder at nice 19',
           'whatif_future_nice_recorder': 'WHAT-IF future loop + nice recorder',
@@ -24,7 +26,8 @@ LABELS = {'lockstep_recorder': 'with recorder, probe on /clock',
           'whatif_nodiag': 'WHAT-IF no diagnostics, no recorder',
           'whatif_future_nodiag': 'WHAT-IF future + no diag, no recorder'}
 CEILINGS = {'once': 'spin_once(0.05) loop as the nodes', 'future': 'one spin_until_future_complete',
-            'once_depth1': 'spin_once loop, QoS depth 1'}
+            'once_depth1': 'spin_once loop, QoS depth 1',
+            'composed': 'both nodes in one process on one executor'}
 
 
 def _run_row(name: str, r: dict) -> None:
@@ -34,10 +37,11 @@ def _run_row(name: str, r: dict) -> None:
 
     def us(proc):
         return fmt(cpu[proc]['us_per_step'], '.0f') if proc in cpu else ''
+    every = fmt(sum(c['us_per_step'] for c in cpu.values()), '.0f') if cpu else ''
     say(f'   {LABELS.get(name, name):<40}{fmt(rate, ".2f") + "x":>13}'
         f'{fmt(st.get("median_ms"), ".3f", ""):>10}{fmt(st.get("p99_ms"), ".3f", ""):>8}'
         f'{fmt(st.get("max_ms"), ".1f", ""):>7}'
-        f'{"":>16}{us("plant"):>5}{us("controller"):>6}{us("recorder"):>6}')
+        f'{"":>16}{us("plant"):>5}{us("controller"):>6}{us("recorder"):>6}{every:>6}')
 
 
 def _profile_lines(r: dict) -> None:
@@ -58,11 +62,13 @@ def _profile_lines(r: dict) -> None:
 
 
 def _ceiling_line(name: str, c: dict) -> None:
-    say(f'   ceiling, bare two-process round trip EncoderSample -> CurrentCommand '
+    say(f'   ceiling, bare round trip EncoderSample -> CurrentCommand '
         f'({CEILINGS.get(name, name)}): '
         f'{c["steps_per_s"] / 1000.0:.2f}x, p50 {c["median_ms"]:.3f} ms, p99 {c["p99_ms"]:.3f} ms, '
-        f'CPU per step: ping {c["ping_cpu_us_per_round_trip"]:.0f} us, pong '
-        f'{c.get("pong_cpu_us_per_message", float("nan")):.0f} us')
+        + (f'CPU per step of the process {c["ping_cpu_us_per_round_trip"]:.0f} us'
+           if name == 'composed' else
+           f'CPU per step: ping {c["ping_cpu_us_per_round_trip"]:.0f} us, pong '
+           f'{c.get("pong_cpu_us_per_message", float("nan")):.0f} us'))
 
 
 def _notes(name: str, r: dict) -> None:
@@ -99,7 +105,7 @@ def print_lockstep(res: dict) -> List[str]:
     say('   a 4th subscriber in the bench process); CPU = each process\'s CPU time per step while '
         'stepping (/proc)')
     say(f'   {"run":<40}{"sim s/wall s":>13}{"step p50":>10}{"p99":>8}{"max":>7}'
-        f'   CPU us/step: plant  ctrl   rec')
+        f'   CPU us/step: plant  ctrl   rec   all')
     for name, r in runs.items():
         _run_row(name, r)
     if any(name.startswith('whatif') for name in runs):

@@ -89,9 +89,11 @@ class BenchRunner:
                   recorder: bool = False, timed: Sequence[str] = ('/clock',),
                   counted: Sequence[str] = (), profile: bool = False,
                   whatif: Sequence[str] = (), recorder_whatif: Optional[Sequence[str]] = None,
-                  plant_params: Optional[Mapping[str, object]] = None) -> dict:
-        """Plant + controller (+ recorder) as processes (``qg_stack.graph``); ``steps`` control
-        steps of the conventional compensation.
+                  plant_params: Optional[Mapping[str, object]] = None,
+                  composed: bool = False) -> dict:
+        """Plant + controller (+ recorder) as processes (``qg_stack.graph``; ``composed``: in
+        one process, ``qg_stack.composed``); ``steps`` control steps of the conventional
+        compensation.
 
         timed: topics whose every message's DDS stamps the probe keeps; counted: topics of
         which it reads only the publication sequence number of the last message. A controller
@@ -99,7 +101,8 @@ class BenchRunner:
         reported, not a failure of the bench.
         """
         probe_topics = (*timed, *counted)
-        progress(f'{run}: {steps} steps, {mode}, recorder {"on" if recorder else "off"}, '
+        progress(f'{run}: {steps} steps, {mode}{", composed" if composed else ""}, '
+                 f'recorder {"on" if recorder else "off"}, '
                  f'probe {"on " + ", ".join(probe_topics) if probe_topics else "off"}')
         group = self.new_group(run)
         probe = self.new_probe(group, timed, counted)
@@ -110,7 +113,7 @@ class BenchRunner:
         graph = Graph(GraphConfig(
             steps=steps, scenario_file=scenario_path, plant_mode=mode,
             bag=bag if recorder else None, observers={t: 1 for t in probe_topics},
-            plant_params=plant_params or {}), launcher, probe)
+            plant_params=plant_params or {}, composed=composed), launcher, probe)
         graph.start()
         result = GraphRun(run, mode, steps, group.domain_id, graph.plant, graph.controller,
                           graph.recorder, probe, bag)
@@ -164,23 +167,29 @@ class BenchRunner:
         return procs
 
     # -- the ceiling: a bare two-process round trip ---------------------------------------------
-    def pingpong(self, spin: str = 'once', depth: Optional[int] = None, count: int = 5000) -> dict:
-        """``qg_bench.pingpong`` between two processes: round trip, steps/s, CPU per step."""
-        run = f'pingpong_{spin}' + (f'_depth{depth}' if depth else '')
+    def pingpong(self, spin: str = 'once', depth: Optional[int] = None, count: int = 5000,
+                 composed: bool = False) -> dict:
+        """``qg_bench.pingpong`` between two processes (``composed``: two nodes in one process
+        on one executor): round trip, steps/s, CPU per step."""
+        run = (f'pingpong_{spin}' + (f'_depth{depth}' if depth else '')
+               + ('_composed' if composed else ''))
         progress(f'{run}: {count} round trips')
         launcher = WatchedLauncher(self.new_group(run), self.watcher, run)
         extra = ['--count', str(count), '--spin', spin] + (['--depth', str(depth)] if depth else [])
-        pong = launcher.start('qg_bench.pingpong', 'pong', *extra, name='pong')
-        ping = launcher.start('qg_bench.pingpong', 'ping', *extra, name='ping')
-        for w in (ping, pong):
+        if composed:
+            roles = [launcher.start('qg_bench.pingpong', 'both', *extra, name='ping_pong')]
+        else:
+            roles = [launcher.start('qg_bench.pingpong', 'pong', *extra, name='pong'),
+                     launcher.start('qg_bench.pingpong', 'ping', *extra, name='ping')]
+        for w in roles:
             if not self.watcher.wait(w, 120.0) or w.returncode != 0:
                 raise BenchError(f'{run}: {w.name} failed; log: {w.log_path}')
         out: Dict[str, object] = {}
-        for w in (ping, pong):
+        for w in roles:
             for line in w.log().splitlines():
                 if line.startswith('{'):
                     out.update(json.loads(line))
-        out['processes'] = {w.name: memory(w) for w in (ping, pong)}
+        out['processes'] = {w.name: memory(w) for w in roles}
         return out
 
     def start_watched(self, group: ProcessGroup, run: str, module: str, *args: str,

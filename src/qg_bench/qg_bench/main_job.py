@@ -1,0 +1,90 @@
+"""Section 6 of the bench: the main job, ``python scripts/run_stack.py``, as one whole process.
+
+Run as a user runs it, from a warm set-up (the venv and the workspace exist: ``qg_env``'s check
+only), on a ROS domain of its own; every line it prints is stamped as it arrives, so the wall
+time splits into its phases: the set-up and preflight before its first line, then each of its
+cases (identification, (a) .. (e), the tuning runs between them) from the line that announces it
+to the next, the report (table, figures) after the last case, and the exit after its last line.
+The simulated seconds it ran are the plants' own counts (``stopping after N steps`` in every
+plant's log of the run).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import List, Tuple
+
+from .runner import BenchError, BenchRunner
+from .text import progress
+
+__all__ = ['main_job', 'phases']
+
+REPO = Path(__file__).resolve().parents[3]
+RUN_STACK = REPO / 'scripts' / 'run_stack.py'
+TIMEOUT_S = 1800.0
+_STOPPED = re.compile(r'stopping after (\d+) steps')
+
+
+def phases(lines: List[Tuple[float, str]], end_s: float) -> List[Tuple[str, float]]:
+    """(phase, wall seconds) from run_stack's stamped lines (seconds since its start)."""
+    marks: List[Tuple[str, float]] = [('set-up and preflight (before the first line)', 0.0)]
+    for t, line in lines:
+        if line.startswith('qg: scenario'):
+            marks.append(('start: monitor node, first line', t))
+        elif line.startswith('(') or line.startswith('tuning (tau_s'):
+            marks.append((line.split(':')[0].strip(), t))
+        elif line.startswith('Per reversal'):
+            marks.append(('report: table, figures, tuned step', t))
+        elif line.startswith('wall time'):
+            marks.append(('exit: every node ended, the monitor shut down', t))
+    return [(name, (marks[i + 1][1] if i + 1 < len(marks) else end_s) - t)
+            for i, (name, t) in enumerate(marks)]
+
+
+def simulated_seconds(log_dir: Path, ts: float) -> float:
+    """Simulated seconds of every plant of the run [s] (plant_*.log, graph_*.log)."""
+    steps = 0
+    for log in list(log_dir.glob('plant_*.log')) + list(log_dir.glob('graph_*.log')):
+        for line in log.read_text(errors='replace').splitlines():
+            m = _STOPPED.search(line)
+            if m:
+                steps += int(m.group(1))
+    return steps * ts
+
+
+def main_job(runner: BenchRunner, composed: bool = False) -> dict:
+    """run_stack (``--composed``) as a process: wall time, phases, simulated seconds."""
+    name = 'main_job' + ('_composed' if composed else '')
+    group = runner.new_group(name)
+    out = runner.out_dir / name
+    cmd = [sys.executable, str(RUN_STACK), '--out', str(out), '--json', str(out) + '.json']
+    cmd += ['--composed'] if composed else []
+    progress(f'{name}: {" ".join(cmd[1:])}')
+    env = dict(group.env)
+    t0 = time.monotonic()
+    lines: List[Tuple[float, str]] = []
+    with open(group.log_dir / f'{name}.log', 'w') as log:
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                universal_newlines=True, start_new_session=True)
+        try:
+            for line in proc.stdout:
+                lines.append((time.monotonic() - t0, line.rstrip('\n')))
+                log.write(f'{lines[-1][0]:8.3f} {line}')
+            code = proc.wait(timeout=TIMEOUT_S)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, 9)
+                proc.wait()
+    wall = time.monotonic() - t0
+    if code != 0:
+        raise BenchError(f'{name}: run_stack exited with code {code}; log: '
+                         f'{group.log_dir / f"{name}.log"}')
+    return {'command': ' '.join(['python', 'scripts/run_stack.py'] + cmd[2:]),
+            'composed': composed, 'wall_s': wall,
+            'simulated_s': simulated_seconds(out / 'logs', runner.ts),
+            'phases': phases(lines, wall)}
