@@ -34,8 +34,8 @@ from .errors import EXIT_USER_ERROR, QgError, one_line
 from .parameters import SCENARIO_FILE, declare_parameter
 from .scenario import Scenario, load_scenario
 
-__all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'spin_until_done',
-           'stop_requested', 'request_stop', 'wait_until_delivered']
+__all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'SpinSlices',
+           'spin_until_done', 'stop_requested', 'request_stop', 'wait_until_delivered']
 
 _stop_signal: List[Optional[int]] = [None]
 STOP_DELIVERY_S = 0.5    # after a signal: the longest wait for subscribers' acknowledgements [s]
@@ -69,11 +69,43 @@ def declare_scenario(node: Node) -> Scenario:
     return scenario
 
 
+SPIN_SLICE_S = 0.05      # the longest an executor call runs callbacks before a stop is seen [s]
+
+
+class SpinSlices:
+    """Executor calls of ``SPIN_SLICE_S`` each, however fast the callbacks keep coming.
+
+    One call per slice, not one per message: the wait and the dispatch stay in the executor
+    (C++ for the EventsExecutor), where a ``spin_once`` per message came back to Python and to
+    the loop's checks for every message (py-spy, issue 14). A timer of ``node`` ends each slice:
+    an executor busy with a lockstep loop never reaches the timeout of
+    ``spin_until_future_complete`` (seen: SIGINT unanswered), but runs the timer's callback
+    between two messages; the timeout is the end of a slice with no message at all.
+    """
+
+    def __init__(self, node: Node, period_s: float = SPIN_SLICE_S) -> None:
+        from rclpy.task import Future
+        self._future_type = Future
+        self._current = None
+        self.period_s = period_s
+        self.timer = node.create_timer(period_s, self._end)
+
+    def _end(self) -> None:
+        if self._current is not None and not self._current.done():
+            self._current.set_result(True)
+
+    def spin(self, executor) -> None:
+        """Run every callback that becomes ready during one slice."""
+        self._current = self._future_type()
+        executor.spin_until_future_complete(self._current, timeout_sec=self.period_s)
+
+
 def spin_until_done(node: Node, executor, is_done: Callable[[], bool]) -> None:
-    """Spin in short slices (the EventsExecutor needs a timeout) until the node says it is done
-    or a stop was requested (SIGINT/SIGTERM)."""
+    """Spin in slices until the node says it is done or a stop was requested (SIGINT/SIGTERM)."""
+    slices = SpinSlices(node)
     while rclpy.ok() and not is_done() and not stop_requested():
-        executor.spin_once(timeout_sec=0.05)
+        slices.spin(executor)
+    node.destroy_timer(slices.timer)
 
 
 def make_executor(kind: str = 'events'):

@@ -82,7 +82,7 @@ from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 from .errors import StepInjectionError
 from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M
 from .law import MAX_FRICTION_TABLE_TIME_OFFSET_S, MODES, Controller, ControllerError, ControlOutput
-from .messages import current_command_msg, tracking_error_msg, tuned_step_injections_from_msg
+from .messages import ControllerCdr, sample_from_cdr, tuned_step_injections_from_msg
 from .sample_sequencing import SampleAction, SampleSequencer
 from .step_injection import WAVEFORMS, StepInjection, validate_step_injection
 
@@ -170,11 +170,14 @@ class ControllerNode(Node):
 
         self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos())
         self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
-        self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10))
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
+        self.cdr = ControllerCdr()
+        self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10),
+                                 raw=True)
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())
         self.sequencer = SampleSequencer(self.scenario.sample_period_s)
-        self.last_command: Optional[CurrentCommand] = None   # the command of the last answered
+        self.last_command: Optional[bytes] = None   # the command of the last answered (CDR)
         self.step_injection_applied = False
         self._waiting_reported = False
         self.clip_count = 0
@@ -271,37 +274,38 @@ class ControllerNode(Node):
                                 f'{reason}; keeping the last good values')
 
     # -- loop --------------------------------------------------------------------
-    def _on_sample(self, msg: EncoderSample) -> None:
+    def _on_sample(self, raw: bytes) -> None:
         if self.done:
             return
+        sample = sample_from_cdr(raw)        # (sec, nanosec, step, position [m])
         # The readiness check is only needed (and only made) before the first answer.
         ready = self.sequencer.started or self._ready_to_start()
-        decision = self.sequencer.decide(msg.step, msg.position_m, ready)
+        decision = self.sequencer.decide(sample[2], sample[3], ready)
         if decision.runs_the_law:          # first: the path of (nearly) every sample
             if decision.text is not None:   # joining, or resumed after a gap: rate-limited
                 self.notices.drop(decision.action.value, decision.text)
-            self._answer(msg)
+            self._answer(*sample)
         elif decision.action is SampleAction.REPEAT:
             self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
         elif decision.action is SampleAction.DROP:
             self.drops.drop(decision.kind, decision.text)
 
-    def _answer(self, msg: EncoderSample) -> None:
-        """Run the law on the sample, publish its command and its tracking error."""
-        step = msg.step
+    def _answer(self, sec: int, nanosec: int, step: int, position_m: float) -> None:
+        """Run the law on the sample (stamped (sec, nanosec)), publish its command and its
+        tracking error, stamped like the sample."""
         try:
-            out = self.controller.update(step, msg.position_m)
+            out = self.controller.update(step, position_m)
         except ControllerError as exc:
             self.drops.drop('invalid', f'dropped encoder sample {step}: {exc}')
             return
-        command = current_command_msg(step, msg.header.stamp, out.current_total_a)
+        command = self.cdr.command(step, sec, nanosec, out.current_total_a)
         self.command_pub.publish(command)
-        self.sequencer.answered(step, msg.position_m)
+        self.sequencer.answered(step, position_m)
         self.last_command = command
         self._report_limits(step, out)
         # Once the alarm latched the drive is off: the topic says so, not the last mode.
         mode = 'stopped' if out.stopped else self.controller.mode
-        self.error_pub.publish(tracking_error_msg(step, msg.header.stamp, out, mode))
+        self.error_pub.publish(self.cdr.tracking_error(step, sec, nanosec, out, mode))
         if self.stop_after_steps and step >= self.stop_after_steps:
             self.done = True
             if self.controller.stopped:

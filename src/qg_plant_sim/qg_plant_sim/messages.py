@@ -2,20 +2,25 @@
 
 The simulator (``simulator``, ``plant_variants``) knows nothing of ROS; the plant node converts
 its state through these functions. Every stamp is that of a control step, t = k Ts, exact in
-integer nanoseconds (``qg_common.stamps``).
+integer nanoseconds (``qg_common.stamps``). On the 1 kHz path the node publishes the same
+messages as CDR bytes (``PlantCdr``, layouts built once: ``qg_common.cdr``) and reads the
+commands from their bytes (``command_from_cdr``); the ``*_msg`` functions are the same messages
+as objects (the reference of the tests, and for whoever wants objects).
 """
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from typing import Dict, Protocol, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 
+from qg_common.cdr import ENCAPSULATION, CdrError, Layout, StampedReader, stamped_layout, string_items
 from qg_common.topics import AXIS_FRAME_ID
-from qg_msgs.msg import EncoderSample, PlantDiagnostics
+from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics
 
-__all__ = ['SimulatorState', 'encoder_sample_msg', 'clock_msg', 'plant_diagnostics_msg']
+__all__ = ['SimulatorState', 'encoder_sample_msg', 'clock_msg', 'plant_diagnostics_msg',
+           'PlantCdr', 'command_from_cdr']
 
 
 class SimulatorState(Protocol):
@@ -78,3 +83,57 @@ def plant_diagnostics_msg(sim: SimulatorState, period_step: int, stamp: Time,
     msg.torque_constant_nm_per_a = torque_constant_nm_per_a
     msg.missed_deadlines = missed_deadlines
     return msg
+
+
+class PlantCdr:
+    """The plant's three messages of a step as CDR bytes: the messages ``encoder_sample_msg``,
+    ``clock_msg`` and ``plant_diagnostics_msg`` serialized (tested)."""
+
+    def __init__(self, sample_period_s: float, substep_period_s: float,
+                 torque_constant_nm_per_a: float) -> None:
+        self._period_ns = int(round(sample_period_s * 1e9))   # as qg_common.stamps.step_stamp
+        self._frame = string_items(AXIS_FRAME_ID)
+        self._encoder = stamped_layout(AXIS_FRAME_ID).add('Qqdd').struct()
+        self._clock = Layout().add('iI').struct()
+        self._diagnostics: Dict[int, object] = {}   # by the number of substeps
+        self._substep_period_s = substep_period_s
+        self._torque_constant = torque_constant_nm_per_a
+
+    def stamp(self, step: int) -> Tuple[int, int]:
+        """(sec, nanosec) of control step ``step``: t = k Ts in integer nanoseconds."""
+        return divmod(step * self._period_ns, 1_000_000_000)
+
+    def encoder_sample(self, sim: SimulatorState) -> bytes:
+        step = sim.step_index
+        return ENCAPSULATION + self._encoder.pack(
+            *self.stamp(step), *self._frame, step, sim.encoder_counts, sim.encoder_position_m,
+            sim.encoder_resolution_m)
+
+    def clock(self, step: int) -> bytes:
+        return ENCAPSULATION + self._clock.pack(*self.stamp(step))
+
+    def diagnostics(self, sim: SimulatorState, period_step: int, current_a: float,
+                    missed_deadlines: int) -> bytes:
+        friction = sim.last_period_friction_nm
+        layout = self._diagnostics.get(len(friction))
+        if layout is None:
+            layout = self._diagnostics[len(friction)] = stamped_layout(AXIS_FRAME_ID).add(
+                'Qdd').array('d', len(friction)).add('dddQ').struct()
+        return ENCAPSULATION + layout.pack(
+            *self.stamp(period_step), *self._frame, period_step, self._substep_period_s,
+            current_a, len(friction), *friction, sim.position_m, sim.velocity_mps,
+            self._torque_constant, missed_deadlines)
+
+
+_COMMAND = StampedReader('Qd')
+
+
+def command_from_cdr(raw: bytes) -> Tuple[int, float]:
+    """(step, current [A]) of a /current_command message's bytes (any frame id; another
+    encoding decoded the ordinary way)."""
+    try:
+        return _COMMAND.read(raw)[2:]
+    except CdrError:
+        from rclpy.serialization import deserialize_message
+        msg = deserialize_message(raw, CurrentCommand)
+        return msg.step, msg.current_a

@@ -69,7 +69,7 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from qg_common.node_runner import DropReporter, declare_scenario, run_node, stop_requested
+from qg_common.node_runner import DropReporter, SpinSlices, declare_scenario, run_node, stop_requested
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.stamps import step_stamp
@@ -94,7 +94,7 @@ from .lockstep import (
     start_line,
     subscribers_ready,
 )
-from .messages import clock_msg, encoder_sample_msg, plant_diagnostics_msg
+from .messages import PlantCdr, command_from_cdr
 
 __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
 
@@ -148,6 +148,8 @@ class PlantNode(Node):
         self.sample_period_s = self.scenario.sample_period_s
         self.torque_constant = self.scenario.plant.torque_constant_nm_per_a
         self.substep_period_s = self.sample_period_s / self.scenario.plant.substeps_per_sample
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
+        self.cdr = PlantCdr(self.sample_period_s, self.substep_period_s, self.torque_constant)
         self._create_topics()
 
         self.done = False
@@ -180,7 +182,8 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
-        self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command, loop_qos(10))
+        self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command,
+                                 loop_qos(10), raw=True)
         self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
                                      PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
 
@@ -205,9 +208,8 @@ class PlantNode(Node):
 
     # -- messages ----------------------------------------------------------------
     def _publish_sample(self) -> None:
-        stamp = step_stamp(self.sim.step_index, self.sample_period_s)
-        self.encoder_pub.publish(encoder_sample_msg(self.sim, stamp))
-        self.clock_pub.publish(clock_msg(stamp))
+        self.encoder_pub.publish(self.cdr.encoder_sample(self.sim))
+        self.clock_pub.publish(self.cdr.clock(self.sim.step_index))
 
     def _advance(self, current_a: float) -> None:
         """One control period with ``current_a`` held, then the next sample."""
@@ -216,20 +218,20 @@ class PlantNode(Node):
         # The sample first: the controller computes while this process publishes the rest.
         self._publish_sample()
         if self.publish_diagnostics:
-            self.diag_pub.publish(plant_diagnostics_msg(
-                self.sim, step, step_stamp(step, self.sample_period_s), self.substep_period_s,
-                current_a, self.torque_constant, self.missed_deadlines))
+            self.diag_pub.publish(self.cdr.diagnostics(self.sim, step, current_a,
+                                                       self.missed_deadlines))
         if self.stop_after_steps and self.sim.step_index >= self.stop_after_steps:
             self.get_logger().info(f'stopping after {self.sim.step_index} steps '
                                    f'(missed deadlines: {self.missed_deadlines}, '
                                    f'dropped commands: {self.dropped_commands})')
             self.done = True
 
-    def _on_command(self, msg: CurrentCommand) -> None:
+    def _on_command(self, raw: bytes) -> None:
         if self.done:
             return
+        step, current_a = command_from_cdr(raw)
         at_step = self.sim.step_index
-        decision = self.commands.offer(msg.step, msg.current_a, at_step)
+        decision = self.commands.offer(step, current_a, at_step)
         if not decision.accepted:
             self.drops.drop(decision.kind, decision.text, level=decision.level)
             return
@@ -242,7 +244,7 @@ class PlantNode(Node):
             if not self.commanding:
                 self.commanding = True
         if self._advance_on_command:
-            self._advance(msg.current_a)
+            self._advance(current_a)
 
     # -- wall-clock housekeeping (called from the loops; use_sim_time changes nothing) ---
     def _housekeeping(self, now: float) -> None:
@@ -348,13 +350,16 @@ class PlantNode(Node):
                                    'the clock runs')
 
     def _run_lockstep(self, executor) -> None:
-        """As fast as possible: the command's callback runs the period."""
+        """As fast as possible: the command's callback runs the period; the loop only wakes
+        every slice for the watchdog, the status and a stop (qg_common.node_runner.SpinSlices)."""
+        slices = SpinSlices(self)
         self._advance(self.commands.held_current_a)   # the first step, its command is in
         self._advance_on_command = True
         while not self._stopping():
-            executor.spin_once(timeout_sec=0.05)
+            slices.spin(executor)
             self._housekeeping(time.monotonic())
         self._advance_on_command = False
+        self.destroy_timer(slices.timer)
 
     def _run_paced(self, executor) -> None:
         """Lockstep, each step no earlier than its wall-clock deadline (never a missed one)."""

@@ -185,7 +185,7 @@ class RecorderNode(Node):
             if self._closed or self._failed:
                 return
             self._write(topic, raw)
-            self._take_waiting(BATCH_LIMIT)
+            self._take_waiting(BATCH_LIMIT, topic)
         return on_message
 
     def _write(self, topic: str, raw: bytes) -> bool:
@@ -266,22 +266,27 @@ class RecorderNode(Node):
     def request_stop(self) -> None:
         self.stop_requested = True
 
-    def _take_waiting(self, limit: int) -> int:
-        """Take and write what DDS already holds, at most ``limit`` messages.
+    def _take_waiting(self, limit: int, topic: Optional[str] = None) -> int:
+        """Take and write what DDS already holds (of ``topic`` only, if given), at most
+        ``limit`` messages.
 
-        Called from each callback, this takes a burst in one go instead of one executor
-        event per message (the events of messages taken here find nothing later).
+        Called from each callback with its topic, this takes a burst in one go instead of one
+        executor event per message (the events of messages taken here find nothing later);
+        only its own topic, because the others' messages have events of their own: trying
+        every topic at every message cost more than the writing (py-spy, issue 14).
         """
         taken = 0
-        for topic, handle, msg_type in self._takers:
+        for name, handle, msg_type in self._takers:
+            if topic is not None and name != topic:
+                continue
             while taken < limit and not self._failed:
                 try:
                     with handle:
                         result = handle.take_message(msg_type, True)
                 except Exception as exc:  # noqa: BLE001 - context or handle gone: nothing to take
-                    self.get_logger().debug(f'{topic}: cannot take ({exc})')
+                    self.get_logger().debug(f'{name}: cannot take ({exc})')
                     break
-                if result is None or not self._write(topic, result[0]):
+                if result is None or not self._write(name, result[0]):
                     break
                 taken += 1
         return taken
