@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Dict
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
@@ -29,7 +29,9 @@ class GraphProbe:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node('graph_probe', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The nodes' executor: a SingleThreadedExecutor (a wait set per spin) fell more than
+        # the plant's 10 s of delivery behind a graph running at several kHz.
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.errors: Dict[int, TrackingError] = {}
         self.error_sub = self.node.create_subscription(

@@ -94,11 +94,12 @@ def test_composed_equals_separate_processes_and_the_core(ros_processes, tmp_path
         np.testing.assert_array_equal([graph[k].current_total_a for k in range(STEPS)],
                                       core['current_total_a'])
     # The same bag: the same topics, every message the same bytes in the same order (but the
-    # step injection's, stamped with the wall clock when this test published it).
+    # step injection, stamped with the wall clock when this test published it, and latched:
+    # a recorder re-matched during discovery may get it twice).
     assert set(composed_bag) == set(separate_bag)
     for topic, messages in separate_bag.items():
         if topic == '/step_injection':
-            assert len(composed_bag[topic]) == len(messages) == 1
+            assert composed_bag[topic] and messages
         else:
             assert composed_bag[topic] == messages, topic
     assert len(composed_bag['/tracking_error']) == STEPS
