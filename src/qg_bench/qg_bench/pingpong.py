@@ -7,9 +7,11 @@
 
 ``ping`` publishes an EncoderSample on /bench_ping; ``pong`` answers each with a
 CurrentCommand on /bench_pong, from its callback; ``ping`` sends the next sample from the
-callback of the answer. The messages, the QoS (``loop_qos``) and the executor
-(``make_executor``) are those of the plant and the controller, so this is the loop of the
-graph with nothing else in it: one take and one publish per process per step.
+callback of the answer. The messages (as CDR bytes through raw subscriptions and publishers,
+``--messages cdr``, the default, as the nodes send them: ``qg_common.cdr``; ``objects``: rclpy
+message objects), the QoS (``loop_qos``) and the executor (``make_executor``) are those of
+the plant and the controller, so this is the loop of the graph with nothing else in it: one
+take and one publish per process per step.
 ``--spin once``: the nodes' loop (spin_once with a 50 ms timeout, rclpy.ok() per event);
 ``--spin future``: one spin_until_future_complete for the whole run (the loop stays in C++).
 ``ping`` prints one JSON line: round trip p50 / p99 [ms], steps/s, CPU [us] per round trip.
@@ -67,20 +69,27 @@ class Pong(_Role):
     """Answers each EncoderSample with a CurrentCommand, from its callback."""
 
     def __init__(self, args: argparse.Namespace, executor=None) -> None:
+        from qg_controller.messages import ControllerCdr, sample_from_cdr
         from qg_msgs.msg import CurrentCommand, EncoderSample
         super().__init__(args, executor, 'pong')
         self.command_type = CurrentCommand
+        self.cdr, self.read_sample = ControllerCdr(), sample_from_cdr
         self.pub = self.node.create_publisher(CurrentCommand, '/bench_pong', self.qos)
         self.callback_ns = self.publish_ns = self.publish_cpu_ns = 0
         self.thread0 = 0.0
-        self.node.create_subscription(EncoderSample, '/bench_ping', self.on_ping, self.qos)
+        self.node.create_subscription(EncoderSample, '/bench_ping', self.on_ping, self.qos,
+                                      raw=args.messages == 'cdr')
 
     def on_ping(self, msg) -> None:
         t0 = time.perf_counter_ns()
-        out = self.command_type()
-        out.header.stamp = msg.header.stamp
-        out.step = msg.step
-        out.current_a = 1.0
+        if self.args.messages == 'cdr':
+            sec, nanosec, step, _position = self.read_sample(msg)
+            out = self.cdr.command(step, sec, nanosec, 1.0)
+        else:
+            out = self.command_type()
+            out.header.stamp = msg.header.stamp
+            out.step = msg.step
+            out.current_a = 1.0
         t1 = time.perf_counter_ns()
         c1 = time.thread_time_ns()
         self.pub.publish(out)
@@ -117,12 +126,17 @@ class Ping(_Role):
     """Sends sample k + 1 from the callback of the answer to sample k; times each round trip."""
 
     def __init__(self, args: argparse.Namespace, executor=None) -> None:
+        from qg_common.cdr import ENCAPSULATION, stamped_layout, string_items
         from qg_msgs.msg import CurrentCommand, EncoderSample
+        from qg_plant_sim.messages import command_from_cdr
         super().__init__(args, executor, 'ping')
         self.sample_type = EncoderSample
+        layout, frame = stamped_layout('x_axis').add('Qqdd').struct(), string_items('x_axis')
+        self.sample_cdr = lambda k: ENCAPSULATION + layout.pack(0, 0, *frame, k, k, k * 1e-9, 1e-9)
+        self.read_command = command_from_cdr
         self.pub = self.node.create_publisher(EncoderSample, '/bench_ping', self.qos)
         self.sub = self.node.create_subscription(CurrentCommand, '/bench_pong', self.on_pong,
-                                                 self.qos)
+                                                 self.qos, raw=args.messages == 'cdr')
         self.t_send = 0
         self.rtt_ns = []
 
@@ -136,16 +150,19 @@ class Ping(_Role):
         return True
 
     def send(self, k: int) -> None:
-        msg = self.sample_type()
-        msg.header.frame_id = 'x_axis'
-        msg.step = k
-        msg.position_m = k * 1e-9
+        if self.args.messages == 'cdr':
+            msg = self.sample_cdr(k)
+        else:
+            msg = self.sample_type()
+            msg.header.frame_id = 'x_axis'
+            msg.step = k
+            msg.position_m = k * 1e-9
         self.t_send = time.perf_counter_ns()
         self.pub.publish(msg)
 
     def on_pong(self, msg) -> None:
         now = time.perf_counter_ns()
-        k = msg.step
+        k = self.read_command(msg)[0] if self.args.messages == 'cdr' else msg.step
         if k != self.n:
             return
         if k >= self.args.warmup:
@@ -163,7 +180,8 @@ class Ping(_Role):
         rtt = sorted(x * 1e-6 for x in self.rtt_ns)
         wall = time.perf_counter() - self.wall0
         cpu = time.process_time() - self.cpu0
-        return {'spin': self.args.spin, 'depth': self.qos.depth, 'round_trips': len(rtt),
+        return {'spin': self.args.spin, 'messages': self.args.messages, 'depth': self.qos.depth,
+                'round_trips': len(rtt),
                 'median_ms': statistics.median(rtt), 'p99_ms': rtt[int(0.99 * (len(rtt) - 1))],
                 'max_ms': rtt[-1], 'steps_per_s': len(rtt) / wall,
                 'ping_cpu_us_per_round_trip': cpu / len(rtt) * 1e6}
@@ -179,6 +197,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--warmup', type=int, default=300)
     p.add_argument('--depth', type=int, default=None, help='QoS depth (default: loop_qos)')
     p.add_argument('--spin', choices=('once', 'future'), default='once')
+    p.add_argument('--messages', choices=('cdr', 'objects'), default='cdr',
+                   help='CDR bytes as the nodes send them (default), or message objects')
     args = p.parse_args(argv)
 
     import rclpy
