@@ -25,4 +25,4 @@ if __name__ == '__main__':
 
     from qg_bench.cli import main
 
-    sys.exit(main(runs_dir=Path(qg_env.REPO) / 'runs'))
+    sys.exit(main(runs_dir=Path(qg_env.REPO) / 'runs', repo=Path(qg_env.REPO)))

@@ -130,7 +130,7 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     print_memory(results)
     if not args.skip_main_job:
         for key, composed in (('main_job', False), ('main_job_composed', True)):
-            results[key] = main_job(runner, composed=composed)
+            results[key] = main_job(runner, args.repo, composed=composed)
             print_main_job(results[key])
     if not args.skip_sweep:
         results['sweep'] = sweep()
@@ -141,9 +141,12 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     return verdicts
 
 
-def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
-    """The bench; logs in --out, else ``runs_dir`` (default ./runs) / bench-<timestamp>."""
+def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None,
+         repo: Optional[Path] = None) -> int:
+    """The bench; logs in --out, else ``runs_dir`` (default ./runs) / bench-<timestamp>.
+    ``repo``: the checkout (its scripts/run_stack.py is the main job)."""
     args = parse_args(argv)
+    args.repo = repo
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / f'bench-{stamp}').resolve()
     out_dir.mkdir(parents=True, exist_ok=True)

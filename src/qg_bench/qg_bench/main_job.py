@@ -17,15 +17,13 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 from .runner import BenchError, BenchRunner
 from .text import progress
 
 __all__ = ['main_job', 'phases']
 
-REPO = Path(__file__).resolve().parents[3]
-RUN_STACK = REPO / 'scripts' / 'run_stack.py'
 TIMEOUT_S = 1800.0
 _STOPPED = re.compile(r'stopping after (\d+) steps')
 
@@ -37,7 +35,7 @@ def phases(lines: List[Tuple[float, str]], end_s: float) -> List[Tuple[str, floa
         if line.startswith('qg: scenario'):
             marks.append(('start: monitor node, first line', t))
         elif line.startswith('(') or line.startswith('tuning (tau_s'):
-            marks.append((line.split(':')[0].strip(), t))
+            marks.append((line.split(':')[0].split(',')[0].strip(), t))
         elif line.startswith('Per reversal'):
             marks.append(('report: table, figures, tuned step', t))
         elif line.startswith('wall time'):
@@ -57,12 +55,15 @@ def simulated_seconds(log_dir: Path, ts: float) -> float:
     return steps * ts
 
 
-def main_job(runner: BenchRunner, composed: bool = False) -> dict:
-    """run_stack (``--composed``) as a process: wall time, phases, simulated seconds."""
+def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) -> dict:
+    """run_stack (``--composed``) as a process: wall time, phases, simulated seconds.
+    ``repo``: the checkout whose ``scripts/run_stack.py`` a user runs (None: the installed
+    ``qg_stack.run_stack``, without the set-up check)."""
     name = 'main_job' + ('_composed' if composed else '')
     group = runner.new_group(name)
     out = runner.out_dir / name
-    cmd = [sys.executable, str(RUN_STACK), '--out', str(out), '--json', str(out) + '.json']
+    program = [str(repo / 'scripts' / 'run_stack.py')] if repo else ['-m', 'qg_stack.run_stack']
+    cmd = [sys.executable, *program, '--out', str(out), '--json', str(out) + '.json']
     cmd += ['--composed'] if composed else []
     progress(f'{name}: {" ".join(cmd[1:])}')
     env = dict(group.env)
@@ -84,7 +85,8 @@ def main_job(runner: BenchRunner, composed: bool = False) -> dict:
     if code != 0:
         raise BenchError(f'{name}: run_stack exited with code {code}; log: '
                          f'{group.log_dir / f"{name}.log"}')
-    return {'command': ' '.join(['python', 'scripts/run_stack.py'] + cmd[2:]),
+    return {'command': ' '.join(['python', 'scripts/run_stack.py' if repo else '-m qg_stack.run_stack']
+                                + cmd[1 + len(program):]),
             'composed': composed, 'wall_s': wall,
             'simulated_s': simulated_seconds(out / 'logs', runner.ts),
             'phases': phases(lines, wall)}
