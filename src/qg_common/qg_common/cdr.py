@@ -20,10 +20,10 @@ decodes it the ordinary way (``rclpy.serialization.deserialize_message``).
 from __future__ import annotations
 
 import struct
-from typing import Dict, Iterable, Tuple
+from typing import Dict, Tuple
 
-__all__ = ['CdrError', 'ENCAPSULATION', 'Layout', 'stamped_layout', 'read_header',
-           'StampedReader']
+__all__ = ['CdrError', 'ENCAPSULATION', 'Layout', 'stamped_layout', 'string_items',
+           'read_header', 'StampedReader', 'Strings']
 
 ENCAPSULATION = b'\x00\x01\x00\x00'     # CDR_LE, no options
 _HEADER = struct.Struct('<iII')          # sec, nanosec, frame_id length (with its NUL)
@@ -121,8 +121,3 @@ class Strings:
         if found is None:
             found = self._cache[text] = (self._build(text).struct(), *string_items(text))
         return found
-
-
-def pack(layout: struct.Struct, items: Iterable) -> bytes:
-    """The message's bytes: the encapsulation, then ``items`` packed by ``layout``."""
-    return ENCAPSULATION + layout.pack(*items)
