@@ -13,7 +13,9 @@ Prints, with the machine's core count and load at start and end:
   2. the same closed loop in one process through the cores (closed_loop.simulate, no ROS),
      and what one step's messages cost to build, serialize and publish in this process;
   3. real-time mode (plant mode:=realtime, --rt-seconds at 1 kHz, default 60, with the
-     controller): achieved rate, period jitter, missed deadlines, drift;
+     controller): achieved rate, period jitter, missed deadlines, drift; then 3b, the same for
+     --rt-tricks-seconds (default 20) with each real-time trick (qg_bench.whatif: SCHED_FIFO,
+     CPU affinity, the garbage collector off, mlockall; each refused one is said);
   4. the tuner on bags of 1 s, 10 s and 60 s (closed_loop.simulate written with rosbags'
      Writer): the CLI as a subprocess, and in-process the bag reading vs the tuning;
   5. the recorder at 1 kHz for --recorder-seconds (default 60; real time, lockstep with
@@ -62,7 +64,7 @@ from .headline import headline, print_headline
 from .main_job import main_job
 from .report_lockstep import print_core, print_costs, print_lockstep
 from .report_main import print_main_job, print_sweep
-from .report_realtime import print_realtime, print_recorder
+from .report_realtime import print_realtime, print_realtime_tricks, print_recorder
 from .report_tuner import print_memory, print_tuner
 from .runner import BenchError, BenchRunner
 from .sweep_section import sweep
@@ -82,6 +84,9 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='simulated seconds of the lockstep runs and the core loop (default 10)')
     p.add_argument('--rt-seconds', type=float, default=60.0,
                    help='wall seconds of the real-time run (default 60)')
+    p.add_argument('--rt-tricks-seconds', type=float, default=20.0,
+                   help='wall seconds of each real-time run with a trick (SCHED_FIFO, CPU '
+                        'affinity, gc off, mlockall; default 20)')
     p.add_argument('--recorder-seconds', type=float, default=float(RECORDER_SECONDS),
                    help='seconds at 1 kHz of the recorder run (default 60)')
     p.add_argument('--skip-realtime', action='store_true',
@@ -121,6 +126,8 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     if not args.skip_realtime:
         results['realtime'] = graph_sections.realtime(runner, args)
         verdicts += print_realtime(results['realtime'], args.rt_seconds)
+        results['realtime_tricks'] = graph_sections.realtime_tricks(runner, args)
+        print_realtime_tricks(results['realtime_tricks'], args.rt_tricks_seconds)
     else:
         say('\n3. Real time: skipped (--skip-realtime)')
     results['tuner'] = tuner(runner)

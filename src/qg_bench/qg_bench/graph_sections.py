@@ -15,7 +15,7 @@ from typing import Dict
 
 from .runner import BenchRunner
 
-__all__ = ['lockstep', 'realtime', 'recorder', 'RECORDED_TOPICS']
+__all__ = ['lockstep', 'realtime', 'realtime_tricks', 'recorder', 'RECORDED_TOPICS', 'RT_TRICKS']
 
 FUTURE = ('--loop', 'future')
 # (name, recorder, node what-if, recorder what-if (None: the nodes'), plant parameters)
@@ -60,6 +60,40 @@ def lockstep(runner: BenchRunner, args: argparse.Namespace) -> dict:
         runs['lockstep_recorder_profiled'] = runner.run_graph(
             'lockstep_recorder_profiled', scenario, steps, recorder=True, timed=(), profile=True)
     return {'steps': steps, 'seconds': args.seconds, 'runs': runs, 'ceiling': ceiling}
+
+
+# (name, qg_bench.whatif options of the plant and the controller, their parameters): the
+# real-time tricks. The nodes' default is SCHED_FIFO 80 and a CPU each (qg_common.realtime).
+RT_TRICKS = (
+    ('no real-time scheduling', (), {'realtime_priority': 0}),
+    ('SCHED_FIFO 80, a CPU each (default)', (), {}),
+    ('default + gc frozen and off', ('--gc-off', '1'), {}),
+    ('default + mlockall', ('--mlockall', '1'), {}),
+)
+
+
+def realtime_tricks(runner: BenchRunner, args: argparse.Namespace) -> Dict[str, dict]:
+    """Section 3b: the real-time graph with each trick of RT_TRICKS, ``args.rt_tricks_seconds``
+    each: missed deadlines, period p99 and max (probe), what was refused."""
+    steps = int(round(args.rt_tricks_seconds / runner.ts))
+    scenario = runner.scenario(args.rt_tricks_seconds)
+    out = {}
+    for name, options, params in RT_TRICKS:
+        run = 'rt_' + ''.join(c if c.isalnum() else '_' for c in name)
+        r = runner.run_graph(run, scenario, steps, mode='realtime', timed=('/clock',),
+                             whatif=('--loop', 'as-is', *options) if options else (),
+                             plant_params=params, controller_params=params)
+        period = r.get('step_interval_ms', {})
+        refused = sorted({f'{log.stem}: {line.split(marker, 1)[1]}'
+                          for log in (runner.out_dir / 'logs' / run).glob('*.log')
+                          for line in log.read_text(errors='replace').splitlines()
+                          for marker in ('whatif: ', 'real-time scheduling not applied: ')
+                          if marker in line})
+        out[name] = {'missed_fraction': (r['missed_deadlines_log'] / r['plant_steps']
+                                         if r.get('plant_steps') else None),
+                     'period_p99_ms': period.get('p99_ms'), 'period_max_ms': period.get('max_ms'),
+                     'refused': refused, 'exit_codes': r.get('exit_codes')}
+    return out
 
 
 def realtime(runner: BenchRunner, args: argparse.Namespace) -> dict:

@@ -8,7 +8,8 @@ from typing import List, Tuple
 from .stats import linear_slope
 from .text import exit_note, fmt, foreign_note, mark, say
 
-__all__ = ['print_realtime', 'print_recorder', 'TARGET_MISSED_FRACTION', 'TARGET_DRIFT_MS']
+__all__ = ['print_realtime', 'print_realtime_tricks', 'print_recorder', 'TARGET_MISSED_FRACTION',
+           'TARGET_DRIFT_MS']
 
 TARGET_MISSED_FRACTION = 0.001
 TARGET_DRIFT_MS = 1.0
@@ -141,3 +142,15 @@ def print_recorder(res: dict) -> List[str]:
     res['recorder_memory'] = {'second_half_growth_mb': growth, 'slope_mb_per_min': slope}
     return [f'recorder: {lost_total} messages lost{mark(ok_lost)}, memory '
             f'{fmt(growth, "+.2f")} MB over the second half{mark(flat)}']
+
+
+def print_realtime_tricks(res: dict, seconds: float) -> None:
+    """Section 3b: missed deadlines, period p99 and max per trick."""
+    say(f'\n3b. Real-time tricks (qg_bench.whatif on the plant and the controller), {seconds:g} s '
+        'at 1 kHz each')
+    say(f'   {"trick":<38}{"missed":>10}{"period p99":>12}{"max":>9}   refused')
+    for name, r in res.items():
+        missed = r['missed_fraction']
+        say(f'   {name:<38}{fmt(None if missed is None else missed * 100, ".3f") + " %":>10}'
+            f'{fmt(r["period_p99_ms"], ".3f") + " ms":>12}{fmt(r["period_max_ms"], ".1f") + " ms":>9}'
+            f'   {"; ".join(r["refused"]) or "-"}')

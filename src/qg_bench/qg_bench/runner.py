@@ -90,6 +90,7 @@ class BenchRunner:
                   counted: Sequence[str] = (), profile: bool = False,
                   whatif: Sequence[str] = (), recorder_whatif: Optional[Sequence[str]] = None,
                   plant_params: Optional[Mapping[str, object]] = None,
+                  controller_params: Optional[Mapping[str, object]] = None,
                   composed: bool = False) -> dict:
         """Plant + controller (+ recorder) as processes (``qg_stack.graph``; ``composed``: in
         one process, ``qg_stack.composed``); ``steps`` control steps of the conventional
@@ -113,7 +114,8 @@ class BenchRunner:
         graph = Graph(GraphConfig(
             steps=steps, scenario_file=scenario_path, plant_mode=mode,
             bag=bag if recorder else None, observers={t: 1 for t in probe_topics},
-            plant_params=plant_params or {}, composed=composed), launcher, probe)
+            plant_params=plant_params or {}, controller_params=controller_params or {},
+            composed=composed), launcher, probe)
         graph.start()
         result = GraphRun(run, mode, steps, group.domain_id, graph.plant, graph.controller,
                           graph.recorder, probe, bag)

@@ -34,8 +34,9 @@ from .errors import EXIT_USER_ERROR, QgError, one_line
 from .parameters import SCENARIO_FILE, declare_parameter
 from .scenario import Scenario, load_scenario
 
-__all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'run_node', 'SpinSlices',
-           'spin_until_done', 'stop_requested', 'request_stop', 'wait_until_delivered']
+__all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'report_realtime_scheduling',
+           'run_node', 'SpinSlices', 'spin_until_done', 'stop_requested', 'request_stop',
+           'wait_until_delivered']
 
 _stop_signal: List[Optional[int]] = [None]
 STOP_DELIVERY_S = 0.5    # after a signal: the longest wait for subscribers' acknowledgements [s]
@@ -106,6 +107,17 @@ def spin_until_done(node: Node, executor, is_done: Callable[[], bool]) -> None:
     while rclpy.ok() and not is_done() and not stop_requested():
         slices.spin(executor)
     node.destroy_timer(slices.timer)
+
+
+def report_realtime_scheduling(node: Node, priority: int, cpu: int) -> None:
+    """``qg_common.realtime.use_realtime_scheduling`` for ``node``'s process, with one line
+    of what it got (or, where the system refused, why not: the node runs on as before)."""
+    if priority <= 0:
+        return
+    from .realtime import use_realtime_scheduling
+    refused = use_realtime_scheduling(priority, cpu)
+    node.get_logger().info(f'real-time scheduling: SCHED_FIFO {priority} on CPU {cpu}' if not refused
+                           else 'real-time scheduling not applied: ' + '; '.join(refused))
 
 
 def make_executor(kind: str = 'events'):

@@ -72,9 +72,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from qg_common.node_runner import DropReporter, declare_scenario, run_node
+from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import latched_qos, loop_qos
+from qg_common.realtime import CONTROLLER_CPU, MAX_PRIORITY
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
@@ -137,6 +138,9 @@ PARAMETERS = (
     ParameterSpec('wait_for_step_injection', False, 'do not answer the first sample before a '
                   'step injection from /step_injection was applied (the plant re-sends it)',
                   read_only=True),
+    ParameterSpec('realtime_priority', 0, 'for a real-time plant: SCHED_FIFO priority of every '
+                  f'thread of the process, on CPU {CONTROLLER_CPU} (0: none; refused by the '
+                  'system: none, said once)', read_only=True, integer_range=(0, MAX_PRIORITY)),
 )
 
 
@@ -187,6 +191,7 @@ class ControllerNode(Node):
         self.exit_code = 0
         # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
         self.deliver_before_exit = True
+        report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
         limit_m = params['following_error_limit_m']
         self.get_logger().info(
             f'mode {params["mode"]}, current limit {self.controller.current_limit_a:g} A, '

@@ -69,9 +69,17 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from qg_common.node_runner import DropReporter, SpinSlices, declare_scenario, run_node, stop_requested
+from qg_common.node_runner import (
+    DropReporter,
+    SpinSlices,
+    declare_scenario,
+    report_realtime_scheduling,
+    run_node,
+    stop_requested,
+)
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
+from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
 from qg_common.stamps import step_stamp
 from qg_common.topics import (
     AXIS_FRAME_ID,
@@ -123,6 +131,9 @@ PARAMETERS = (
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
     ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
                   read_only=True),
+    ParameterSpec('realtime_priority', REALTIME_PRIORITY, 'real time: SCHED_FIFO priority of '
+                  f'every thread of the process, on CPU {PLANT_CPU} (0: none; refused by the '
+                  'system: none, said once)', read_only=True, integer_range=(0, MAX_PRIORITY)),
     *(ParameterSpec(f'min_{name}_subscribers', default, f'do not start before {topic} has this '
                     'many matched subscribers', read_only=True, integer_range=(0, 100))
       for name, topic, default in _MIN_SUBSCRIBERS),
@@ -141,6 +152,7 @@ class PlantNode(Node):
         self.publish_diagnostics = params['publish_diagnostics']
         self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
         self.command_timeout_s = params['command_timeout_s']
+        self.realtime_priority = params['realtime_priority']
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
 
@@ -316,6 +328,7 @@ class PlantNode(Node):
         self._close_the_loop(executor)
         if not self._stopping():
             if self.mode == 'realtime':
+                report_realtime_scheduling(self, self.realtime_priority, PLANT_CPU)
                 self._run_realtime(executor)
             elif self.target_rtf > 0.0:
                 self._run_paced(executor)
