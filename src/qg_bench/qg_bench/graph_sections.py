@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 from typing import Dict
 
+from qg_common.realtime import REALTIME_PRIORITY
+
 from .runner import BenchRunner
 
 __all__ = ['lockstep', 'realtime', 'realtime_tricks', 'recorder', 'RECORDED_TOPICS', 'RT_TRICKS']
@@ -63,12 +65,13 @@ def lockstep(runner: BenchRunner, args: argparse.Namespace) -> dict:
 
 
 # (name, qg_bench.whatif options of the plant and the controller, their parameters): the
-# real-time tricks. The nodes' default is SCHED_FIFO 80 and a CPU each (qg_common.realtime).
+# real-time tricks (qg_common.realtime).
+FIFO = {'realtime_priority': REALTIME_PRIORITY}
 RT_TRICKS = (
-    ('no real-time scheduling', (), {'realtime_priority': 0}),
-    ('SCHED_FIFO 80, a CPU each (default)', (), {}),
-    ('default + gc frozen and off', ('--gc-off', '1'), {}),
-    ('default + mlockall', ('--mlockall', '1'), {}),
+    ('as is (the default)', (), {}),
+    (f'realtime_priority {REALTIME_PRIORITY}: FIFO, a CPU each', (), FIFO),
+    ('the same + gc frozen and off', ('--gc-off', '1'), FIFO),
+    ('the same + mlockall', ('--mlockall', '1'), FIFO),
 )
 
 

@@ -3,11 +3,14 @@
 Measured (``scripts/bench.py`` section 3b, this 2-core machine shared with other work, 20 s at
 1 kHz each): the deadline-paced plant and its controller missed 18-24 % of their deadlines as
 they were, 2.3 % under SCHED_FIFO 80 (set before the imports), 1.6 % with the plant on CPU 0 and
-the controller on CPU 1 as well, 2.2 % as the nodes now do it; on top of that, freezing and
-disabling the garbage collector or mlockall changed it by less than the run-to-run spread.
-So the plant and the controller of a real-time graph ask for SCHED_FIFO (every thread of the
-process, the DDS library's included: they deliver the messages) and a CPU each. Where the
-system refuses (no CAP_SYS_NICE, a single CPU) the node runs as before and says so once.
+the controller on CPU 1 as well, 2.2 % as the nodes do it (``realtime_priority`` 80); on top
+of that, freezing and disabling the garbage collector or mlockall changed it by less than the
+run-to-run spread. But it is not the default: with a recorder in the graph (not real-time) and
+the machine loaded, a plant so scheduled stalled for good after 39 s (its DDS threads, FIFO at
+the same priority on the same CPU, never yield to one another) and the recorder lost 11,000
+samples. So a node asks for it only when told (``realtime_priority`` > 0): every thread of the
+process (the DDS library's deliver the messages) and a CPU each. Where the system refuses (no
+CAP_SYS_NICE, a single CPU) the node runs as before and says so once.
 """
 
 from __future__ import annotations

@@ -131,9 +131,10 @@ PARAMETERS = (
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
     ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
                   read_only=True),
-    ParameterSpec('realtime_priority', REALTIME_PRIORITY, 'real time: SCHED_FIFO priority of '
-                  f'every thread of the process, on CPU {PLANT_CPU} (0: none; refused by the '
-                  'system: none, said once)', read_only=True, integer_range=(0, MAX_PRIORITY)),
+    ParameterSpec('realtime_priority', 0, 'real time: SCHED_FIFO priority of every thread '
+                  f'of the process, on CPU {PLANT_CPU} (0: none, the default; refused by the '
+                  f'system: none, said once; {REALTIME_PRIORITY} measured, qg_common.realtime)',
+                  read_only=True, integer_range=(0, MAX_PRIORITY)),
     *(ParameterSpec(f'min_{name}_subscribers', default, f'do not start before {topic} has this '
                     'many matched subscribers', read_only=True, integer_range=(0, 100))
       for name, topic, default in _MIN_SUBSCRIBERS),

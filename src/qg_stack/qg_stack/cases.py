@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Callable, Dict, List, Optional
 
 from qg_common.errors import QgError
-from qg_common.realtime import REALTIME_PRIORITY
 from qg_common.scenario import load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
@@ -316,8 +315,6 @@ class Stack:
                         else dict(mode='lockstep', real_time_factor=1.0))
         controller_args = ['--ros-args', '--params-file', str(self.out_dir / 'step_injection.yaml'),
                            '-p', f'scenario_file:={long_run}']
-        if self.realtime:     # the real-time plant's controller under SCHED_FIFO too
-            controller_args += ['-p', f'realtime_priority:={REALTIME_PRIORITY}']
         plant_args = ros_params(scenario_file=str(long_run), **plant_params)
         if self.composed:
             nodes = [self.group.start('qg_stack.composed', '--ros-args', '--', '--node',

@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional, Protocol, Sequence
 
 from qg_common.errors import QgError
-from qg_common.realtime import REALTIME_PRIORITY
 from qg_common.topics import (
     CLOCK_TOPIC,
     CURRENT_COMMAND_TOPIC,
@@ -166,13 +165,10 @@ class GraphConfig:
         return {} if self.scenario_file is None else {'scenario_file': str(self.scenario_file)}
 
     def controller_args(self) -> List[str]:
-        # A real-time plant's controller under SCHED_FIFO too (qg_common.realtime: measured).
-        extra = {'realtime_priority': REALTIME_PRIORITY} if self.plant_mode == 'realtime' else {}
-        extra.update(self.controller_params)
         return ros_params(**self._scenario(), mode=self.mode, stop_after_steps=self.steps - 1,
                           min_command_subscribers=self.min_subscribers(CURRENT_COMMAND_TOPIC),
                           min_error_subscribers=self.min_subscribers(TRACKING_ERROR_TOPIC),
-                          **extra)
+                          **self.controller_params)
 
     def plant_args(self) -> List[str]:
         return ros_params(**self._scenario(), stop_after_steps=self.steps, mode=self.plant_mode,
