@@ -222,6 +222,31 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
             first.wait(timeout=60)
 
 
+NODE_NAMES = {'qg_plant_sim.node': '/plant', 'qg_controller.node': '/controller',
+              'qg_tuner.recorder': '/recorder'}
+
+
+@pytest.mark.parametrize('module', sorted(NODE_NAMES))
+def test_a_node_started_alone_beside_one_of_its_name_is_refused(ros_processes, tmp_path, module):
+    """By hand (no run_stack to look first): a second plant, controller or recorder on the
+    domain looks for one of its name before it makes a topic, and refuses in one line."""
+    from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
+    from qg_stack.processes import ros_params, wait_until
+    args = ros_params(output=str(tmp_path / 'bag')) if 'recorder' in module else ()
+    first = ros_processes.start(module, *args, name='first')
+    assert wait_until(lambda: '[INFO]' in first.log() or not first.alive(), 60.0), first.log()
+    env = dict(ros_processes.env)
+    del env[CLAIMED_DOMAIN_ENV]                 # what a user's shell has: nobody claimed it
+    args = ros_params(output=str(tmp_path / 'bag2')) if 'recorder' in module else ()
+    second = subprocess.run([sys.executable, '-m', module, *args], env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2, second.stdout + second.stderr
+    line = one_error_line(second, f'already running on ROS_DOMAIN_ID={ros_processes.domain_id}')
+    assert f'(seen: {NODE_NAMES[module]})' in line, line
+    assert first.alive(), first.log()
+    assert not (tmp_path / 'bag2').exists()
+
+
 PHASES = {
     'checks': 'qg:',                       # printed once the checks passed, before any node
     'case a': '[none] simulated',

@@ -7,31 +7,22 @@ import os
 import re
 import signal
 import subprocess
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip('rclpy')
 
+from readme import REPO, readme_blocks  # noqa: E402
+
 from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-REPO = Path(__file__).resolve().parents[2]
 SECTION = '## Recording and re-tuning from a bag by hand'
 
 
-def readme_block(section: str) -> str:
-    """The first ```bash block after the heading ``section`` in README.md."""
-    text = (REPO / 'README.md').read_text()
-    start = text.index(section)
-    block = re.search(r'```bash\n(.*?)```', text[start:], re.S)
-    assert block, f'no bash block under {section!r}'
-    return block.group(1)
-
-
 def test_the_readme_recipe_records_tunes_and_applies_the_step_live(tmp_path):
-    script = readme_block(SECTION)
+    script = readme_blocks(SECTION)[0]
     (tmp_path / 'ros2_ws').symlink_to(REPO / 'ros2_ws')      # the recipe runs "in the repository"
     env = ros_env(fresh_domain_id())
     env.pop('QG_ENV_READY', None)

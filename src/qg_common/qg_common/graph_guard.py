@@ -4,7 +4,9 @@ Two graphs on one domain and namespace exchange messages (two plants on ``encode
 controllers on ``current_command``): every number of both runs is wrong and nothing says so.
 Before starting, run_stack looks at the domain (``graph_nodes_seen``); a node started alone can
 do the same in its constructor (``refuse_if_taken``) and a node that expects one publisher on
-a topic can ask ``publishers_beyond``.
+a topic can ask ``publishers_beyond``. A launcher that has claimed the domain for one graph
+(qg_stack.processes: run_stack after its own look, a test on a domain of its own) says so in
+its children's environment (``CLAIMED_DOMAIN_ENV``), and they skip the wait.
 """
 
 from __future__ import annotations
@@ -14,12 +16,13 @@ from typing import Callable, List, Optional, Sequence
 
 from .errors import NodeConfigError
 
-__all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'graph_nodes_seen', 'taken_message',
+__all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'CLAIMED_DOMAIN_ENV', 'graph_nodes_seen', 'taken_message',
            'refuse_if_taken', 'publishers_beyond', 'normalized_namespace']
 
 # The names of this project's nodes (qg_plant_sim, qg_controller, qg_tuner, qg_stack).
 PROJECT_NODES = ('plant', 'controller', 'recorder', 'run_stack', 'tuner')
 DISCOVERY_WAIT_S = 3.0     # discovery of a running graph on localhost, with margin for a loaded machine
+CLAIMED_DOMAIN_ENV = 'QG_CLAIMED_DOMAIN_ID'   # the domain id its launcher claimed for one graph
 
 
 def normalized_namespace(namespace: Optional[str]) -> str:
@@ -59,12 +62,15 @@ def taken_message(found: Sequence[str], domain_id: object, namespace: str) -> st
 
 def refuse_if_taken(node, wait_s: float = DISCOVERY_WAIT_S) -> None:
     """In a node's constructor: NodeConfigError when another node of the same name runs in
-    the same namespace on this domain (a second plant, controller or recorder)."""
+    the same namespace on this domain (a second plant, controller or recorder). Skipped when
+    the launcher claimed this domain (``CLAIMED_DOMAIN_ENV``)."""
     import os
+    domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
+    if os.environ.get(CLAIMED_DOMAIN_ENV) == domain:
+        return
     found = graph_nodes_seen(node, wait_s=wait_s, names=(node.get_name(),))
     if found:
-        raise NodeConfigError(taken_message(found, os.environ.get('ROS_DOMAIN_ID', '0'),
-                                            node.get_namespace()))
+        raise NodeConfigError(taken_message(found, domain, node.get_namespace()))
 
 
 def publishers_beyond(node, topic: str, expected: int = 1) -> Optional[str]:

@@ -72,6 +72,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import DropReporter, declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import latched_qos, loop_qos
@@ -150,6 +151,7 @@ def parameter_table(current_limit_a: float) -> ParameterTable:
 class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__('controller')
+        refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
         self.parameters = parameter_table(self.scenario.controller.current_limit_a)
         params = self.parameters.declare(self)

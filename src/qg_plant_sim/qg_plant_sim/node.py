@@ -69,6 +69,7 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import DropReporter, declare_scenario, run_node, stop_requested
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
@@ -132,6 +133,7 @@ PARAMETERS = (
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant')
+        refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)
         self.mode = params['mode']

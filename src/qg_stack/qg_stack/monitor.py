@@ -41,19 +41,23 @@ class Monitor:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0        # the last /clock [s]
-        self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
+        self.clock_sub = self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
         self.injection_pub = None
         self.plant_status = None     # the last /plant/status (1 Hz), once watched
         self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched
 
     def watch_plant_status(self) -> None:
-        """Subscribe the plant's 1 Hz /plant/status (not the 1 kHz /clock)."""
+        """Subscribe the plant's 1 Hz /plant/status instead of the 1 kHz /clock (a /clock
+        subscription costs this process ~20 % of a core on a graph kept running for hours)."""
         from qg_msgs.msg import PlantStatus
         from qg_plant_sim.node import PLANT_STATUS_TOPIC
 
         def on_status(msg) -> None:
             self.plant_status = msg
         self.node.create_subscription(PlantStatus, PLANT_STATUS_TOPIC, on_status, 10)
+        if self.clock_sub is not None:
+            self.node.destroy_subscription(self.clock_sub)
+            self.clock_sub = None
 
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
+from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
+
 PR_SET_PDEATHSIG = 1               # linux/prctl.h
 
 _domains = itertools.count()
@@ -173,6 +175,9 @@ class ProcessGroup:
         self._own_domain = domain_id is None       # claimed here: given back by stop_all
         self.domain_id = fresh_domain_id() if domain_id is None else domain_id
         self.env = ros_env(self.domain_id, force_localhost)
+        # Its nodes need not look for a second graph: this domain is this group's (its flock,
+        # or run_stack's own look at the domain before it starts anything).
+        self.env[CLAIMED_DOMAIN_ENV] = str(self.domain_id)
         self.log_dir = Path(log_dir)
         self.processes: List[NodeProcess] = []
 

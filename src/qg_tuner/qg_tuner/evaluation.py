@@ -24,7 +24,7 @@ import numpy as np
 from .tuning import split_reversals
 
 __all__ = ['ReversalMetrics', 'reversal_metrics', 'reversal_metrics_from_reference',
-           'metrics_table', 'DEFAULT_WINDOW_S']
+           'metrics_table', 'window_metrics', 'DEFAULT_WINDOW_S']
 
 DEFAULT_WINDOW_S = 0.2
 
@@ -50,7 +50,9 @@ class ReversalMetrics:
         }
 
 
-def _window_metrics(e_window: np.ndarray, direction: int, sample_period_s: float):
+def window_metrics(e_window: np.ndarray, direction: int, sample_period_s: float):
+    """(glitch [m], tau_q [s], inverse-response peak [m], its time [s] or NaN) of the error
+    ``e_window`` [m] from a reversal of ``direction`` on, as the module's head defines them."""
     e_m = -direction * e_window
     k_q = int(np.argmin(e_m))
     glitch = max(-float(e_m[k_q]), 0.0)
@@ -78,7 +80,7 @@ def reversal_metrics(t_s: np.ndarray, error_m: np.ndarray, time_since_reversal_s
     metrics = []
     for start, direction in zip(windows.starts, windows.directions):
         e_window = error_m[start:start + n]
-        glitch, tau_q, inverse, tau_p = _window_metrics(e_window, int(direction), sample_period_s)
+        glitch, tau_q, inverse, tau_p = window_metrics(e_window, int(direction), sample_period_s)
         metrics.append(ReversalMetrics(
             t_s=float(t_s[start] - time_since_reversal_s[start]), direction=int(direction),
             glitch_m=glitch, glitch_after_s=tau_q, inverse_peak_m=inverse, inverse_after_s=tau_p,
@@ -129,7 +131,7 @@ def reversal_metrics_from_reference(t_s: np.ndarray, reference_m: np.ndarray,
         if length < n or n < 2:
             continue
         e_window = error_m[rev.index:rev.index + n]
-        glitch, tau_q, inverse, tau_p = _window_metrics(e_window, rev.direction, sample_period_s)
+        glitch, tau_q, inverse, tau_p = window_metrics(e_window, rev.direction, sample_period_s)
         metrics.append(ReversalMetrics(
             t_s=float(t_s[rev.index]), direction=rev.direction, glitch_m=glitch,
             glitch_after_s=tau_q, inverse_peak_m=inverse, inverse_after_s=tau_p,

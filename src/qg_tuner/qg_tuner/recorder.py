@@ -55,6 +55,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from qg_common.errors import NodeConfigError
+from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
@@ -131,6 +132,7 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__('recorder')
+        refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         # The graph's scenario, checked like every node's: a bad one ends the run before it starts.
         declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)

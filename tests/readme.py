@@ -1,0 +1,32 @@
+"""The README's shell blocks, for tests that run them exactly as printed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def readme_blocks(section: str) -> List[str]:
+    """The ```bash blocks under the heading ``section`` of README.md, up to the next heading
+    of its level or above (a ``#`` line inside a block is a shell comment, not a heading)."""
+    level = len(section) - len(section.lstrip('#'))
+    lines = (REPO / 'README.md').read_text().splitlines()
+    starts = [i for i, line in enumerate(lines) if line.startswith(section)]
+    assert starts, f'no heading {section!r} in README.md'
+    blocks: List[str] = []
+    current = None
+    for line in lines[starts[0] + 1:]:
+        if current is None and line.startswith('#'):
+            if len(line) - len(line.lstrip('#')) <= level:
+                break
+        elif current is None and line.strip() == '```bash':
+            current = []
+        elif current is not None and line.strip() == '```':
+            blocks.append('\n'.join(current) + '\n')
+            current = None
+        elif current is not None:
+            current.append(line)
+    assert blocks, f'no bash block under {section!r}'
+    return blocks
