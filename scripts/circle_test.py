@@ -11,7 +11,9 @@ stage, friction and controller) run a circle with the cases none, conventional,
 proposed_fixed (the paper's step, tuned at the middle feed) and proposed_table (the step read
 at each reversal from a table over the reversal acceleration v^2 / R, which the tuner fills
 from the conventional runs of every --feeds feed; the --check-feeds feeds are not tuned, the
-table interpolates there). Prints a table (circular deviation G about the least-squares centre,
+table interpolates there), time_offset (the conventional compensation with its table read at
+the reference of t + delta, delta tuned per axis at the tuning feed) and time_offset_and_step
+(that offset with a step table tuned on top of its error). Prints a table (circular deviation G about the least-squares centre,
 largest glitch, inverse response of each axis), writes the tuned tables (CSV, the controller's
 format) and per feed a polar plot of the radial deviation and the error around the reversals
 in --out (default runs/circle/<time>), and with --json a summary. Core:
@@ -102,6 +104,8 @@ def main(argv=None) -> int:
         print(f'  {row["axis"]} d={row["direction"]:+d} a={row["acceleration_m_s2"]:.4f} m/s^2: '
               f'tau_s = {row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A '
               f'(glitch {row["glitch_um"]:.3f} um, relaxation {row["relaxation"]})')
+    print('Time offset (friction_table_time_offset_s) per axis: ' + ', '.join(
+        f'{axis} {offset * 1e3:.4g} ms' for axis, offset in summary['time_offset_s'].items()))
     for axis, path in summary['table_files'].items():
         print(f'table {axis}: {path}')
     for path in summary['figures']:

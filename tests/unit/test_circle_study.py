@@ -79,7 +79,8 @@ def test_the_summary_has_the_documented_shape(summary):
     for feed in summary['feeds']:
         assert feed['direction'] in ('ccw', 'cw')
         assert feed['acceleration_m_s2'] == pytest.approx((feed['feed_mm_min'] / 6e4) ** 2 / 0.025)
-        assert set(feed['cases']) == {'none', 'conventional', 'proposed_fixed', 'proposed_table'}
+        assert set(feed['cases']) == {'none', 'conventional', 'proposed_fixed', 'proposed_table',
+                                      'time_offset', 'time_offset_and_step'}
         for case in feed['cases'].values():
             assert {'circular_deviation_um', 'max_glitch_um', 'max_inverse_um'} <= set(case)
             for axis in ('x', 'y'):
@@ -138,3 +139,23 @@ def test_away_from_the_tuning_feed_the_table_beats_the_fixed_step(summary):
             # Both leave the inverse response at the encoder's count and G is the glitch: equal
             # within the radius' resolution (two 1 nm-quantized axes).
             assert table_g <= fixed_g + 2 * ENCODER_M * 1e6
+
+
+def test_the_time_offset_cases_on_the_circle(summary):
+    """Measured (README): the tuned offset (0.5 ms on both axes, the ZOH's half period) leaves
+    under a tenth of the conventional inverse response and glitch on every axis and feed; a step
+    table tuned on top of its error leaves no more inverse response than the offset alone."""
+    assert set(summary['time_offset_s']) == {'x', 'y'}
+    for axis, offset in summary['time_offset_s'].items():
+        assert 0.0 < offset <= 1e-3, (axis, offset)
+        trials = summary['time_offset_trials'][axis]
+        assert trials[0]['offset_s'] == 0.0 and len(trials) >= 2
+    conv_inv = axis_values(summary, 'conventional', 'max_inverse_um')
+    conv_glitch = axis_values(summary, 'conventional', 'max_glitch_um')
+    offset_inv = axis_values(summary, 'time_offset', 'max_inverse_um')
+    offset_glitch = axis_values(summary, 'time_offset', 'max_glitch_um')
+    both_inv = axis_values(summary, 'time_offset_and_step', 'max_inverse_um')
+    for key in conv_inv:
+        assert offset_inv[key] < 0.1 * conv_inv[key], key
+        assert offset_glitch[key] < 0.1 * conv_glitch[key], key
+        assert both_inv[key] <= offset_inv[key] + ENCODER_M * 1e6, key

@@ -152,17 +152,22 @@ class _AxisRecorder:
 def simulate_circle(scenarios: CircleScenarios, mode: str, *,
                     step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
                     step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
-                    settle_s: float = 0.0, step_waveform: str = 'square') -> CircleRun:
+                    settle_s: float = 0.0, step_waveform: str = 'square',
+                    friction_table_time_offsets_s: Optional[Mapping[str, float]] = None
+                    ) -> CircleRun:
     """Run the circle with both axes in mode 'none' / 'conventional' / 'proposed'.
 
     step_injections / step_injection_tables: per axis ('x', 'y'), the fixed step or the table
-    over acceleration (a table wins where both are given). settle_s: samples run after the end
-    of the motion [s]. Raises ControllerError / StepInjectionError for bad settings.
+    over acceleration (a table wins where both are given). friction_table_time_offsets_s: per
+    axis, the friction table read at the reference of t_k + offset [s] (default 0). settle_s:
+    samples run after the end of the motion [s]. Raises ControllerError / StepInjectionError
+    for bad settings.
     """
     scenarios.check()
     step_injections = dict(step_injections or {})
     step_injection_tables = dict(step_injection_tables or {})
-    for given in (step_injections, step_injection_tables):
+    offsets_s = dict(friction_table_time_offsets_s or {})
+    for given in (step_injections, step_injection_tables, offsets_s):
         unknown = set(given) - set(AXES)
         if unknown:
             raise ValueError(f'axes are x and y, got {", ".join(sorted(unknown))}')
@@ -174,7 +179,8 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
         controllers.append(Controller(
             scenario, mode, step_injections=step_injections.get(axis),
             friction_table=scenario_friction_table(scenario), step_waveform=step_waveform,
-            step_injection_table=step_injection_tables.get(axis)))
+            step_injection_table=step_injection_tables.get(axis),
+            friction_table_time_offset_s=offsets_s.get(axis, 0.0)))
         plants.append(default_simulator(scenario))
     ts = scenarios.x.sample_period_s
     path = controllers[0].reference.path

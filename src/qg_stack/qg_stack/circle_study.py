@@ -10,7 +10,12 @@ direction (ccw, cw), both axes (``qg_stack.circle``) run the cases
 * ``proposed_table``: the step read at each reversal from a table over the reversal
   acceleration (``qg_controller.step_injection.StepInjectionTable``), whose points the tuner
   finds at every tuned feed (``qg_tuner.acceleration_table``: the paper's Fig. 8 on each axis'
-  conventional error, ccw and cw runs together).
+  conventional error, ccw and cw runs together);
+* ``time_offset``: the conventional compensation with the table read at the reference of
+  t_k + delta (``friction_table_time_offset_s``), delta tuned per axis at the tuning feed from
+  recorded runs at trial offsets (``qg_tuner.time_offset``, as run_stack's time_offset case);
+* ``time_offset_and_step``: that offset and, on top, a step table over acceleration tuned as
+  for ``proposed_table`` but from the time_offset runs' error.
 
 Feeds listed as check feeds are run but not tuned: the table interpolates there. The ramps of
 the angular speed are given as an arc (``lead_arc_deg``, the same at every feed), so the peak
@@ -48,13 +53,17 @@ from qg_tuner.circular_test import (
     reversal_error_figure,
 )
 from qg_tuner.evaluation import DEFAULT_WINDOW_S
+from qg_tuner.time_offset import tune_time_offset
 
 from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, simulate_circle
 
 __all__ = ['CASES', 'DIRECTIONS', 'CircleStudyError', 'StudyOptions', 'circle_at', 'case_metrics',
            'run_study', 'format_table']
 
-CASES = ('none', 'conventional', 'proposed_fixed', 'proposed_table')
+CASES = ('none', 'conventional', 'proposed_fixed', 'proposed_table', 'time_offset',
+         'time_offset_and_step')
+_MODES = {'none': 'none', 'conventional': 'conventional', 'time_offset': 'conventional'}
+_TUNED_FROM = ('conventional', 'time_offset')       # the cases whose error the tuner reads
 DIRECTIONS = ('ccw', 'cw')
 DEFAULT_RADIUS_M = 25e-3
 DEFAULT_FEEDS_M_PER_MIN = (2.0, 3.0, 4.0)          # a = 0.044, 0.1, 0.178 m/s^2 at R = 25 mm
@@ -220,7 +229,8 @@ def _figures(out: Path, feed: float, acceleration: float, radius_m: float,
                        {c: reduced[(direction, c)].polar for c in ('none', 'conventional')}))
         panels.append((f'{direction}: conventional and the proposed steps (zoom)', direction,
                        {c: reduced[(direction, c)].polar
-                        for c in ('conventional', 'proposed_fixed', 'proposed_table')}))
+                        for c in ('conventional', 'proposed_fixed', 'proposed_table',
+                                  'time_offset', 'time_offset_and_step')}))
     polar = polar_figure(panels, out / f'{stem}_polar.png',
                          suptitle=f'Radial deviation, magnified (ballbar plot): {title}')
     first = directions[0]
@@ -257,12 +267,12 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     reduced: Dict[Tuple[float, str, str], _Reduced] = {}
 
     def run(feed: float, direction: str, case: str, **kw) -> None:
-        mode = {'none': 'none', 'conventional': 'conventional'}.get(case, 'proposed')
+        mode = _MODES.get(case, 'proposed')
         t0 = time.monotonic()
         result = simulate_circle(circles[(feed, direction)], mode,
                                  settle_s=options.tuning_window_s, **kw)
         reduced[(feed, direction, case)] = _reduce(
-            result, options.window_s, case == 'conventional',
+            result, options.window_s, case in _TUNED_FROM,
             f'{feed * 1000:.0f} mm/min {direction}')
         log(f'  {feed * 1000:6.0f} mm/min {direction:3s} {case:15s} '
             f'{result.t[-1]:6.2f} s simulated in {time.monotonic() - t0:5.2f} s')
@@ -284,16 +294,20 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
                         'feed, raise the radius or lengthen the ramps (lead_arc_deg)')
 
     # The tuner on each axis' conventional error, every tuned feed, both directions together.
-    tables: Dict[str, StepInjectionTable] = {}
-    points: Dict[str, List[TablePoint]] = {}
-    for axis in AXES:
-        scenario = base.axis(axis)
-        traces = [reduced[(f, d, 'conventional')].traces[axis]
-                  for f in options.feeds_m_per_min for d in options.directions]
-        tables[axis], points[axis] = tune_acceleration_table(
-            traces, design_from_scenario(scenario), scenario.nominal_model,
-            scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
-            window_s=options.tuning_window_s, current_limit_a=scenario.controller.current_limit_a)
+    def tune_tables(case: str):
+        tables: Dict[str, StepInjectionTable] = {}
+        points: Dict[str, List[TablePoint]] = {}
+        for axis in AXES:
+            scenario = base.axis(axis)
+            traces = [reduced[(f, d, case)].traces[axis]
+                      for f in options.feeds_m_per_min for d in options.directions]
+            tables[axis], points[axis] = tune_acceleration_table(
+                traces, design_from_scenario(scenario), scenario.nominal_model,
+                scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
+                window_s=options.tuning_window_s,
+                current_limit_a=scenario.controller.current_limit_a)
+        return tables, points
+    tables, points = tune_tables('conventional')
     tuning_acc = circles[(options.tuning_feed_m_per_min, options.directions[0])] \
         .circle.reversal_acceleration_m_s2
     fixed = {axis: _fixed_from(points[axis], tuning_acc) for axis in AXES}
@@ -311,6 +325,19 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
         for direction in options.directions:
             run(feed, direction, 'proposed_fixed', step_injections=fixed)
             run(feed, direction, 'proposed_table', step_injection_tables=tables)
+
+    # The time offset per axis from trial runs at the tuning feed, then every feed with it.
+    offsets = _tune_offsets(circles[(options.tuning_feed_m_per_min, options.directions[0])],
+                            options.tuning_window_s, log)
+    chosen = {axis: tuning.offset_s for axis, tuning in offsets.items()}
+    for feed in feeds:
+        for direction in options.directions:
+            run(feed, direction, 'time_offset', friction_table_time_offsets_s=chosen)
+    offset_tables, _ = tune_tables('time_offset')
+    for feed in feeds:
+        for direction in options.directions:
+            run(feed, direction, 'time_offset_and_step', step_injection_tables=offset_tables,
+                friction_table_time_offsets_s=chosen)
 
     figures: List[str] = []
     entries = []
@@ -344,14 +371,34 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
         'tuning_feed_mm_min': options.tuning_feed_m_per_min * 1000.0,
         'lead_arc_deg': options.lead_arc_deg, 'turns': options.turns,
         'feeds': entries, 'tuning_table': tuning_rows, 'table_files': table_files,
+        'time_offset_s': chosen,
+        'time_offset_trials': {axis: [{'offset_s': t.offset_s, 'glitch_um': t.glitch_m * 1e6,
+                                       'inverse_um': t.inverse_m * 1e6} for t in tuning.trials]
+                               for axis, tuning in offsets.items()},
         'figures': figures, 'wall_time_s': time.monotonic() - started,
     }
+
+
+def _tune_offsets(circle: CircleScenarios, settle_s: float,
+                  log: Callable[[str], None]) -> dict:
+    """{axis: OffsetTuning}: qg_tuner.time_offset on each axis' error of conventional runs of
+    ``circle`` at trial offsets of that axis (the other axis at 0)."""
+    tunings = {}
+    for axis in AXES:
+        def run(offset_s: float, axis: str = axis):
+            result = simulate_circle(circle, 'conventional', settle_s=settle_s,
+                                     friction_table_time_offsets_s={axis: offset_s})
+            return result.axes[axis]
+        tunings[axis] = tune_time_offset(run, circle.x.sample_period_s)
+        log(f'  {axis} axis: {tunings[axis].describe()}')
+    return tunings
 
 
 def format_table(summary: dict) -> str:
     """The feeds x cases table: G, and the largest glitch and inverse response of X / Y."""
     short = {'none': 'none', 'conventional': 'conv', 'proposed_fixed': 'fixed',
-             'proposed_table': 'table'}
+             'proposed_table': 'table', 'time_offset': 'offset',
+             'time_offset_and_step': 'offset + table'}
     head1 = f'{"feed":>6} {"a":>7} {"dir":>4}  ' + ''.join(
         f'| {short[c]:^26}' for c in CASES)
     head2 = f'{"mm/min":>6} {"m/s^2":>7} {"":>4}  ' + ''.join(

@@ -64,6 +64,7 @@ from .recording import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSp
 RECORD_DEPTH = 10000
 DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long
 BATCH_LIMIT = 2000       # messages taken per callback at most, so the executor still runs
+TAKE_ROUND = 64          # messages one topic takes before the next topic's turn
 EXIT_FOREIGN = 3         # another graph's publisher on a recorded topic: the bag is mixed
 PUBLISHER_CHECK_S = 1.0
 
@@ -270,31 +271,78 @@ class RecorderNode(Node):
         """Take and write what DDS already holds, at most ``limit`` messages.
 
         Called from each callback, this takes a burst in one go instead of one executor
-        event per message (the events of messages taken here find nothing later).
+        event per message (the events of messages taken here find nothing later). Topics take
+        turns, ``TAKE_ROUND`` messages each: one busy topic must not starve the others (a
+        starved reader falls hundreds of steps behind on a loaded machine).
         """
         taken = 0
-        for topic, handle, msg_type in self._takers:
-            while taken < limit and not self._failed:
-                try:
-                    with handle:
-                        result = handle.take_message(msg_type, True)
-                except Exception as exc:  # noqa: BLE001 - context or handle gone: nothing to take
-                    self.get_logger().debug(f'{topic}: cannot take ({exc})')
+        active = list(self._takers)
+        while active and taken < limit and not self._failed:
+            for entry in list(active):
+                topic, handle, msg_type = entry
+                for _ in range(min(TAKE_ROUND, limit - taken)):
+                    try:
+                        with handle:
+                            result = handle.take_message(msg_type, True)
+                    except Exception as exc:  # noqa: BLE001 - context or handle gone
+                        self.get_logger().debug(f'{topic}: cannot take ({exc})')
+                        result = None
+                    if result is None or not self._write(topic, result[0]):
+                        active.remove(entry)
+                        break
+                    taken += 1
+                if taken >= limit or self._failed:
                     break
-                if result is None or not self._write(topic, result[0]):
-                    break
-                taken += 1
         return taken
 
+    def _behind(self, target: dict) -> bool:
+        """Some streamed topic whose publisher is still there has its last step (or /clock its
+        last tick) below ``target`` (a topic whose publishers left has sent all it will)."""
+        for name, (step, stamp_ns) in target.items():
+            try:
+                if self._subscriptions_by_topic[name].get_publisher_count() == 0:
+                    continue
+            except Exception:  # noqa: BLE001 - the context is gone: nothing more will come
+                return False
+            stats = self.bag.stats(name)
+            if step is not None and (stats.last_step is None or stats.last_step < step):
+                return True
+            if stamp_ns is not None and (stats.last_ns is None or stats.last_ns < stamp_ns):
+                return True
+        return False
+
+    def _catch_up_target(self) -> dict:
+        """Per streamed topic that has messages: the highest step any streamed topic reached
+        (for /clock, the tick of that step: step k at k times its tick period); what the graph
+        had published when the stop came."""
+        stats = {t.name: self.bag.stats(t.name) for t in self.bag.topics
+                 if t.name not in self._latched_topics}
+        steps = [s.last_step for s in stats.values() if s.has_step and s.last_step is not None]
+        top_step = max(steps) if steps else None
+        target = {}
+        for name, s in stats.items():
+            if not s.count:
+                continue
+            if s.has_step:
+                target[name] = (top_step, None)
+            elif s.ticks and s.period_ns and top_step is not None:
+                target[name] = (None, max(s.last_ns, top_step * s.period_ns))
+        return target
+
     def _drain(self) -> int:
-        """At the end: take what DDS holds for every topic (nothing received is lost)."""
+        """At the end: take what DDS holds for every topic (nothing received is lost), and wait
+        (at most DRAIN_LIMIT_S in all) for a topic that lags the others: its reliable writer
+        re-sends what the reader missed, which can take a heartbeat period or more."""
         deadline = time.monotonic() + DRAIN_LIMIT_S
+        target = self._catch_up_target()
         taken = 0
         while time.monotonic() < deadline:
             burst = self._take_waiting(BATCH_LIMIT)
             taken += burst
-            if burst < BATCH_LIMIT:
-                break
+            if burst == 0:
+                if not self._behind(target):
+                    break
+                time.sleep(0.01)
         return taken
 
     def close(self) -> None:
