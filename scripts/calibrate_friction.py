@@ -1,36 +1,43 @@
+#!/usr/bin/env python3
 """Search the pre-rolling curve (d_pr, n) so that the paper's procedure reproduces Section V-A.
 
     python scripts/calibrate_friction.py [--d-pr-um 6,8,10,12] [--n 1.5,2,3,4]
 
 For each (d_pr, n): the default scenario with that branch T = -Tc + 2 Tc (1 - (1 - d/d_pr)^n)
 as plant and table (no modelling error), one cycle in process (qg_stack.closed_loop.simulate,
-mode conventional), then the tuner's defaults (qg_tuner.tune_recording: eq. (10) over the inverse lobe,
-relaxation cutoff, noise floor one encoder count, the rounding interval) on e_c of the 0.5 s reversal. Prints
-tau_s - 0.5 s [ms] and g_s [A] beside the paper's 9 ms and 0.1379 A.
+mode conventional), then the tuner's defaults (qg_tuner.tune_recording: eq. (10) over the inverse
+lobe, relaxation cutoff, noise floor one encoder count, the rounding interval) on e_c of the
+0.5 s reversal. Prints tau_s - 0.5 s [ms] and g_s [A] beside the paper's 9 ms and 0.1379 A.
+The default scenario's curve (d_pr = 10 um, n = 7.5) was chosen from this grid.
 """
 
-from __future__ import annotations
-
-import argparse
-import copy
+import os
 import sys
 
-import yaml
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import qg_env  # noqa: E402
 
-from qg_common.scenario import default_scenario_path, scenario_from_mapping
-from qg_stack.closed_loop import simulate
-from qg_tuner.trace import AxisTrace
-from qg_tuner.tune_recording import loop_from_scenario, tune_recording
+if __name__ == '__main__':
+    qg_env.ensure()
 
-PAPER_TAU_S = 0.009
-PAPER_G_S_A = 0.1379
+import argparse  # noqa: E402
+import copy  # noqa: E402
+
+import yaml  # noqa: E402
+
+from qg_common.scenario import default_scenario_path, scenario_from_mapping  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_tuner.trace import AxisTrace  # noqa: E402
+from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 
 
 def scenario_with_curve(base: dict, d_pr_m: float, n: float, cycles: int = 1):
+    """The scenario ``base`` with the branch (d_pr [m], n) as plant and table, ``cycles`` of
+    the reference (one: the 0.5 s reversal only)."""
     data = copy.deepcopy(base)
     data['friction_model'].update(pre_rolling_displacement_m=d_pr_m, shape_exponent=n)
     data['plant'].pop('friction', None)
-    data['controller'].pop('friction_table_file', None)
+    data['controller'].pop('friction_table_file', None)   # the table made from friction_model
     data['reference']['cycles'] = cycles
     return scenario_from_mapping(data)
 

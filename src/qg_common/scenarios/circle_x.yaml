@@ -1,11 +1,13 @@
-# X axis of the circular test (issue 15): the paper's stage, no modelling error.
+# X axis of the circular test (issue 15): the paper's stage, no modelling error, with the n = 2
+# pre-rolling curve of paper_n2.yaml and its table (the curve family of circle_y.yaml; the
+# default scenario's n = 7.5 is calibrated to the paper's one reversal of Section V-A).
 # The Y axis is circle_y.yaml; scripts/circle_test.py runs both together.
 # Every node and the tuner read this one file; no constant is typed twice.
 # Units are in the key names: _m metres, _s seconds, _a amperes, _nm newton-metres.
 name: circle_x
 description: >-
   X axis of a circular test: the paper's stage (eq. (1), nominal values, friction of
-  Fig. 3(c)) on one axis of a circle; no modelling error.
+  Fig. 3(c) with the pre-rolling curve n = 2) on one axis of a circle; no modelling error.
 
 sample_period_s: 1.0e-3            # Ts, control and encoder period
 
@@ -30,8 +32,8 @@ controller:
   closed_loop_bandwidth_hz: 25.0   # quadruple closed-loop pole at -wc, wc = 2 pi 25 rad/s
   current_limit_a: 20.0            # limit on the total commanded current (a peak drive current)
   friction_table_resolution_m: 1.0e-7   # 0.1 um over 0..10 um (Fig. 5)
-  friction_table_file: friction_tables/paper_n2.csv   # the table of friction_model (no modelling
-                                   # error), written by: ros2 run qg_plant_sim write_friction_table
+  friction_table_file: friction_tables/paper_n2.csv   # paper_n2's table, = friction_model (no
+                                   # modelling error)
 
 reference:                         # one axis of an ISO 230-4 circular test (qg_controller.reference)
   shape: circle

@@ -1,11 +1,12 @@
 # A stand-in for the paper's experiment (Section V-B): the controller, the tuner and the
-# friction table are those of the simulation (nominal_model, friction_model: the design model
-# identified on the stage), but the simulated stage differs from them the way a real one does.
+# friction table are those of the simulation with the n = 2 curve (paper_n2.yaml's
+# nominal_model, friction_model and table: the design model identified on the stage), but the
+# simulated stage differs from them the way a real one does.
 # Section V-B: the step tuned on the real stage is 1.73 A at 5 ms (0.1379 A at 9 ms in the
 # simulation), and the procedure of Fig. 8 had to be relaxed (e_c after 40 ms ignored) to find
 # a solution at all. Chosen so that here, too:
 #   * the conventional compensation shows a clear inverse response (about 6.7 um, 20 times the
-#     0.34 um of the default scenario);
+#     0.34 um of paper_n2.yaml, the plant equal to its model);
 #   * eqs. (10)-(12) without relaxation find no solution (qg_tuner.tuning, relaxation 'none');
 #   * the paper's relaxation (ignore e_c after a cut-off, 'cutoff') finds one, a step of about
 #     2.1 A at 8 ms, which removes most of the inverse response without a larger glitch.
@@ -17,7 +18,7 @@ description: >-
   Two-inertia ball-screw stage with the friction split between table and motor side, a rolling
   friction 18 % below the controller's table with a steeper pre-rolling curve and a direction-
   dependent part, a first-order current loop and a noisy linear encoder; the controller and the
-  tuner keep the rigid model of eq. (1) and the friction table of the default scenario.
+  tuner keep the rigid model of eq. (1) and the friction table of paper_n2 (n = 2).
 
 sample_period_s: 1.0e-3
 
@@ -27,7 +28,7 @@ nominal_model:                     # P_n of eq. (1): unchanged, the controller's
   inertia_kgm2: 0.015
   viscosity_nms_per_rad: 0.1
 
-friction_model:                    # the controller's friction table (identified earlier)
+friction_model:                    # the controller's friction table (identified earlier): paper_n2's
   coulomb_torque_nm: 3.4
   pre_rolling_displacement_m: 10.0e-6
   shape_exponent: 2.0
@@ -78,11 +79,11 @@ plant:
   initial_position_m: 0.0
   initial_friction_direction: -1
 
-controller:                        # as in the default scenario
+controller:                        # as in paper_n2.yaml
   closed_loop_bandwidth_hz: 25.0
   current_limit_a: 20.0
   friction_table_resolution_m: 1.0e-7
-  friction_table_file: friction_tables/paper_n2.csv   # the default scenario's table (friction_model)
+  friction_table_file: friction_tables/paper_n2.csv   # paper_n2's table (friction_model)
 
 reference:
   amplitude_m: 5.0e-3

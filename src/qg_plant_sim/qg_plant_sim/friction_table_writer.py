@@ -5,8 +5,8 @@ from the simulator's friction model, as a stand-in for a table measured on a mac
 paper's ref. [6] table is data-based). ``--friction nominal`` (default) samples the scenario's
 ``friction_model`` (what the controller is told; for the default scenario the plant itself);
 ``--friction plant`` the simulated plant's own friction (its Tc and shape; for a
-direction-dependent Tc, their mean). The default scenario's file ``friction_tables/
-paper_n2.csv`` was written by this tool; a test checks that it still writes the same bytes.
+direction-dependent Tc, their mean). Every table in ``scenarios/friction_tables/`` was written
+by this tool; a test checks that it still writes the same bytes.
 
     ros2 run qg_plant_sim write_friction_table --out table.csv [--scenario FILE]
         [--friction nominal|plant] [--resolution-m 1e-7]
