@@ -10,7 +10,12 @@ import pytest
 from circle_support import circle_mapping, frictionless_circle
 
 from qg_common.errors import ScenarioError
-from qg_common.scenario import CircleReferenceParams, load_scenario, scenario_from_mapping
+from qg_common.scenario import (
+    CircleReferenceParams,
+    load_scenario,
+    scenario_directory,
+    scenario_from_mapping,
+)
 from qg_controller.feedforward import MultirateFeedforward
 from qg_controller.reference import (
     CirclePath,
@@ -200,20 +205,21 @@ def test_a_cosine_refuses_circle_keys_and_a_changed_feed_is_checked():
         type(pair)(pair.x, pair.x)
 
 
-# -- the default cosine, bit for bit ------------------------------------------------------------
+# -- the cosine, bit for bit -------------------------------------------------------------------
 
-# sha256 of the default scenario's conventional run (simulate(load_scenario(), 'conventional')),
-# taken before the reference was generalized (commit cab8da7) and re-taken once when the PID moved
-# from the DF-II-T filter to the parallel form with conditional integration (branch 'live': the
-# currents moved by ~1e-11 relative, test_law); the arrays must not move otherwise.
+# sha256 of the conventional run of paper_n2.yaml (the default scenario until its pre-rolling
+# curve was calibrated; a fixed scenario, so that only the code can move the digest), taken before
+# the reference was generalized (commit cab8da7) and re-taken once when the PID moved from the
+# DF-II-T filter to the parallel form with conditional integration (branch 'live': the currents
+# moved by ~1e-11 relative, test_law); the arrays must not move otherwise.
 DEFAULT_CONVENTIONAL_SHA256 = '471a4d1de8bc149a6bd4ab1294e48b09151cdd6728cbbc101453fe7ce79d688f'
 DIGEST_KEYS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
                'current_friction_compensation_a', 'current_total_a', 'tau', 'direction',
                'friction_nm')
 
 
-def test_the_default_cosine_run_is_bit_identical():
-    result = simulate(load_scenario(), 'conventional')
+def test_the_cosine_run_is_bit_identical():
+    result = simulate(load_scenario(scenario_directory() / 'paper_n2.yaml'), 'conventional')
     digest = hashlib.sha256()
     for key in DIGEST_KEYS:
         digest.update(np.ascontiguousarray(result[key]).tobytes())

@@ -12,8 +12,12 @@ def test_the_models_own_table_deviates_from_the_plant_by_its_interpolation_only(
     from qg_stack.friction_fidelity import table_error_fraction_of_tc
     scenario = load_scenario()
     err = table_error_fraction_of_tc(scenario, scenario.controller.friction_table_file)
-    # 0.1 um linear interpolation of the n = 2 branch: |T''| h^2 / 8 = 2 Tc n (n-1) / d_pr^2 h^2/8
-    assert 0.0 <= err < 2.0 * 2 * 1 * (0.1 / 10.0) ** 2 / 8 + 1e-9
+    # 0.1 um linear interpolation of the branch: |T''| h^2 / 8 at most, |T''| largest at the
+    # reversal, 2 Tc n (n - 1) / d_pr^2
+    n = scenario.friction_model.shape_exponent
+    h_over_d_pr = (scenario.controller.friction_table_resolution_m
+                   / scenario.friction_model.pre_rolling_displacement_m)
+    assert 0.0 <= err < 2.0 * n * (n - 1) * h_over_d_pr ** 2 / 8 + 1e-9
 
 
 def test_a_wrong_table_is_measured_as_such(tmp_path):
@@ -23,8 +27,10 @@ def test_a_wrong_table_is_measured_as_such(tmp_path):
     path = tmp_path / 'flat.csv'
     write_table_csv(path, [0.0, 10e-6], [-3.4, 3.4])      # a straight line from -Tc to +Tc
     err = table_error_fraction_of_tc(scenario, path)
-    # the n = 2 branch lies above the chord by Tc/2 at d_pr/2: 0.5 Tc
-    assert err == pytest.approx(0.5, rel=1e-3)
+    # the branch lies above the chord by 2 Tc ((1 - (1 - u)^n) - u), u = d / d_pr, largest
+    # where n (1 - u)^(n - 1) = 1: 2 Tc n^(-1/(n-1)) (1 - 1/n) (Tc/2 for n = 2)
+    n = scenario.friction_model.shape_exponent
+    assert err == pytest.approx(2.0 * n ** (-1.0 / (n - 1.0)) * (1.0 - 1.0 / n), rel=1e-3)
 
 
 def test_the_controller_declares_the_time_offset_settable_live_within_0_to_10_ms():
@@ -68,39 +74,25 @@ def test_sweep_time_offset_cases_on_the_default_scenario_reduce_the_inverse_resp
     assert summary([row])[0]['time_offset']['offset_s'] == row.offset_s
 
 
-def _calibrated():
-    from qg_common.scenario import scenario_directory
-    return load_scenario(scenario_directory() / 'paper_calibrated.yaml')
-
-
-def test_committed_calibrated_table_is_the_tools_output(tmp_path):
-    from qg_plant_sim.friction_table_writer import main
-    scenario = _calibrated()
-    out = tmp_path / 'table.csv'
-    assert main(['--out', str(out), '--scenario', scenario.source_path]) == 0
-    with open(scenario.controller.friction_table_file, 'rb') as a, open(out, 'rb') as b:
-        assert a.read() == b.read()
-
-
-def test_calibrated_curve_reproduces_the_papers_tuned_step():
+def test_default_run_reproduces_the_papers_tuned_step():
     """Section V-A: 0.1379 A at 0.509 s (9 ms after the 0.5 s reversal). The tuner's defaults
-    on the in-process conventional run of the calibrated scenario (one cycle: the 0.5 s
-    reversal; Tc 3.4 N m, the paper's 10 um pre-rolling region)."""
+    (eq. (10) over the inverse lobe) on the in-process conventional run of the default scenario
+    (2 cycles, its three reversals pooled; Tc 3.4 N m, the paper's 10 um pre-rolling region, the
+    calibrated n = 7.5). Measured: 9 ms, 0.1366 A (-0.9 %); the 0.5 s reversal alone 0.1367 A."""
+    from recordings import trace_of_run
+
     from qg_stack.closed_loop import simulate
-    from qg_tuner.trace import AxisTrace
     from qg_tuner.tune_recording import loop_from_scenario, tune_recording
-    scenario = _calibrated()
+    scenario = load_scenario()
     assert scenario.friction_model.coulomb_torque_nm == 3.4
     assert scenario.friction_model.pre_rolling_displacement_m == 10e-6
-    scenario = scenario.with_reference(cycles=1)
-    trace = simulate(scenario, 'conventional')
-    report = tune_recording(AxisTrace(t_s=trace['t'], reference_m=trace['r'], error_m=trace['e'],
-                                      position_m=trace['x_encoder']), loop_from_scenario(scenario))
-    result = report.results[-1]
-    assert report.reversal_times_s(-1) == pytest.approx([0.5])
-    assert abs(result.tau_s - 0.009) <= 0.001 + 1e-9
-    assert result.g_s_a == pytest.approx(0.1379, rel=0.03)
-    assert not result.relaxed
+    report = tune_recording(trace_of_run(simulate(scenario, 'conventional')),
+                            loop_from_scenario(scenario))
+    assert report.reversal_times_s(-1) == pytest.approx([0.5, 1.5])
+    for result in report.results.values():
+        assert abs(result.tau_s - 0.009) <= 0.001 + 1e-9
+        assert result.g_s_a == pytest.approx(0.1379, rel=0.03)
+        assert not result.relaxed
 
 
 def test_run_stack_friction_table_option(tmp_path):

@@ -141,7 +141,13 @@ def test_default_scenario_within_2_percent_of_tc_both_directions(default_result,
     assert per_direction[1] < 0.02 and per_direction[-1] < 0.02, per_direction
     assert table < 0.02
     assert default_result.coulomb_torque_nm == pytest.approx(3.4, rel=0.005)
-    assert 9.0e-6 <= default_result.pre_rolling_width_m <= 10.2e-6
+    # The width found is where the branch is within plateau_tolerance x Tc of its plateau:
+    # 2 Tc (1 - d/d_pr)^n = tol Tc, d = d_pr (1 - (tol/2)^(1/n)): 5.9 um for the calibrated
+    # n = 7.5 (9.65 um for n = 2), on the table's 0.1 um grid.
+    f = default_scenario.plant.friction
+    tol = IdentificationOptions().plateau_tolerance
+    width = f.pre_rolling_displacement_m * (1.0 - (tol / 2.0) ** (1.0 / f.shape_exponent))
+    assert default_result.pre_rolling_width_m == pytest.approx(width, abs=0.3e-6)
     assert default_result.repeats() == {1: 3, -1: 4}
     assert default_result.residual_fraction < 0.01
     assert abs(default_result.direction_offset_nm) < 0.005
@@ -344,7 +350,7 @@ def test_model_table_file_is_what_the_tool_writes(tmp_path, default_result):
     assert '# source: identified from run' in text and '2026-01-01' in text
     assert 'residual RMS' in text and '# motion: test' in text
     # The bundled scenarios are untouched by all this.
-    assert (scenario_directory() / 'friction_tables' / 'paper_n2.csv').is_file()
+    assert (scenario_directory() / 'friction_tables' / 'paper_simulation.csv').is_file()
 
 
 # -- the experiment scenario: measured, no threshold of the brief -----------------------------

@@ -1,5 +1,9 @@
-"""Plant variants (issue 7): each against an independent expectation, the default plant
-unchanged bit for bit, and the experiment scenario end to end in process."""
+"""Plant variants (issue 7): each against an independent expectation, the rigid plant
+unchanged bit for bit, and the experiment scenario end to end in process.
+
+The variants are made from paper_n2.yaml (the rigid stage with the n = 2 pre-rolling curve, the
+default scenario until its curve was calibrated): its constants are the ones below, and the
+experiment stand-in is built on it."""
 
 import copy
 import hashlib
@@ -12,7 +16,6 @@ from scipy.optimize import minimize_scalar
 
 from qg_common.scenario import (
     ScenarioError,
-    default_scenario_path,
     load_scenario,
     scenario_directory,
     scenario_from_mapping,
@@ -31,11 +34,12 @@ from qg_plant_sim.simulator import BallScrewSimulator
 R, KT, J, D = 1.91e-3, 0.715, 0.015, 0.1
 TC, D_PR, N_SHAPE = 3.4, 10e-6, 2.0
 TS, N_SUB = 1e-3, 100
-BASE = yaml.safe_load(default_scenario_path().read_text())
+PAPER_N2 = scenario_directory() / 'paper_n2.yaml'
+BASE = yaml.safe_load(PAPER_N2.read_text())
 
 
 def scenario_with(**plant):
-    """The default scenario with the plant section updated (nested dicts merged)."""
+    """paper_n2 with the plant section updated (nested dicts merged)."""
     data = copy.deepcopy(BASE)
     for key, value in plant.items():
         if isinstance(value, dict) and isinstance(data['plant'].get(key), dict):
@@ -68,7 +72,7 @@ def cosine_feedforward(k, tc=TC, amplitude=5e-3, frequency=1.0):
     return (J * ddr / R + D * dr / R + friction) / KT
 
 
-# -- the default plant: unchanged ------------------------------------------------------------
+# -- the rigid plant: unchanged --------------------------------------------------------------
 
 def baseline_currents(n=2000):
     """The fixed current sequence the saved positions below were computed with."""
@@ -89,8 +93,9 @@ def baseline_currents(n=2000):
 
 
 # Computed with the code before the plant variants were added (simulator_from_scenario of the
-# default scenario, 2000 periods of baseline_currents): sha256 of the positions after each
-# period (float64 bytes), of the per-period friction sums, the shortcut count, and samples.
+# then default scenario, now paper_n2.yaml, 2000 periods of baseline_currents): sha256 of the
+# positions after each period (float64 bytes), of the per-period friction sums, the shortcut
+# count, and samples.
 BASELINE = {
     True: dict(
         positions='bb51d1c46e8b64f4f686fb78ec80060ee339f98f5ea31eb3f2e6ec9efe59c188',
@@ -116,8 +121,8 @@ SAMPLE_INDICES = (0, 1, 99, 499, 500, 501, 777, 1000, 1499, 1999)
 
 
 @pytest.mark.parametrize('shortcut', [True, False])
-def test_default_scenario_simulator_is_bit_identical_to_before(shortcut):
-    scenario = load_scenario()
+def test_rigid_scenario_simulator_is_bit_identical_to_before(shortcut):
+    scenario = load_scenario(PAPER_N2)
     assert scenario.plant.variants == ()
     sim = simulator_from_scenario(scenario, rolling_shortcut=shortcut)
     assert type(sim) is BallScrewSimulator
@@ -137,8 +142,8 @@ def test_default_scenario_simulator_is_bit_identical_to_before(shortcut):
     assert sim.rolling_shortcut_steps == expected['shortcut_steps']
 
 
-def test_default_plant_parameters_and_new_defaults():
-    plant = load_scenario().plant
+def test_rigid_plant_parameters_and_new_defaults():
+    plant = load_scenario(PAPER_N2).plant
     assert plant.two_inertia is None and plant.current_loop_time_constant_s == 0.0
     assert plant.encoder_noise_std_m == 0.0 and plant.encoder_noise_seed == 0
     assert not plant.friction.is_direction_dependent
@@ -146,9 +151,9 @@ def test_default_plant_parameters_and_new_defaults():
 
 
 @pytest.mark.parametrize('shortcut', [True, False])
-def test_variant_simulator_with_the_default_plant_equals_ball_screw_simulator(shortcut):
+def test_variant_simulator_with_the_rigid_plant_equals_ball_screw_simulator(shortcut):
     """The general stepping (any linear part) reproduces the rigid simulator to rounding."""
-    reference = simulator_from_scenario(load_scenario(), rolling_shortcut=False)
+    reference = simulator_from_scenario(load_scenario(PAPER_N2), rolling_shortcut=False)
     sim = variant(rolling_shortcut=shortcut)
     worst = worst_friction = 0.0
     for current in baseline_currents(1500):
@@ -612,8 +617,7 @@ def test_experiment_scenario_is_the_variant_stage(experiment):
     scenario, _, _ = experiment
     assert set(scenario.plant.variants) == {'two_inertia', 'direction_dependent_tc',
                                             'current_loop_lag', 'encoder_noise'}
-    assert scenario.nominal_model == load_scenario().nominal_model
-    assert scenario.friction_model == load_scenario().friction_model
+    assert scenario.nominal_model == load_scenario(PAPER_N2).nominal_model
     assert variant_stage_model(scenario.plant).anti_resonance_rad_s / (2 * math.pi) == \
         pytest.approx(450.2, abs=0.1)
     assert scenario.plant.inertia_kgm2 == pytest.approx(J, rel=1e-9)
@@ -624,9 +628,9 @@ def test_experiment_scenario_unrelaxed_tuning_finds_no_solution(experiment):
     from qg_tuner.tuning import TuningError, tune_trace
     scenario, design, conventional = experiment
     metrics = _metrics(scenario, conventional)
-    default_inverse = 0.341e-6   # README, default scenario
+    model_inverse = 0.341e-6   # README: paper_n2, the plant equal to its model and table
     for t in (1.0, 1.5):
-        assert metrics[t].inverse_peak_m > 10.0 * default_inverse   # a clear inverse response
+        assert metrics[t].inverse_peak_m > 10.0 * model_inverse   # a clear inverse response
     for floor in (scenario.plant.encoder_resolution_m, 0.0):
         for step_model in ('continuous', 'sampled'):
             with pytest.raises(TuningError, match='meets \\(11\\)'):

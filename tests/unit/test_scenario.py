@@ -22,7 +22,7 @@ def with_change(section, key, value):
 
 def test_default_scenario_loads_and_names_an_existing_table():
     scenario = load_scenario()
-    assert scenario.controller.friction_table_file.endswith('friction_tables/paper_n2.csv')
+    assert scenario.controller.friction_table_file.endswith('friction_tables/paper_simulation.csv')
 
 
 @pytest.mark.parametrize('section,typo,meant', [
