@@ -74,6 +74,21 @@ def test_sweep_time_offset_cases_on_the_default_scenario_reduce_the_inverse_resp
     assert summary([row])[0]['time_offset']['offset_s'] == row.offset_s
 
 
+def test_sweep_leaves_the_time_offset_out_where_there_is_no_inverse_response():
+    """D = 1.25 D_n on the default: the conventional run has no inverse lobe, so there is no
+    offset to tune (the sweep's row says '-', the sweep goes on)."""
+    import yaml
+
+    from qg_common.scenario import default_scenario_path
+    from qg_stack.closed_loop import simulate
+    from qg_stack.sweep import Case, Row, scenario_for, time_offset_cases
+    case = Case('D/D_n', '1.25', 1.25, {'viscosity_nms_per_rad': 0.125})
+    scenario = scenario_for(yaml.safe_load(default_scenario_path().read_text()), case)
+    row = Row(case, math.nan)
+    time_offset_cases(scenario, simulate(scenario, 'conventional'), row)
+    assert math.isnan(row.offset_s) and math.isnan(row.offset_step_g_s)
+
+
 def test_default_run_reproduces_the_papers_tuned_step():
     """Section V-A: 0.1379 A at 0.509 s (9 ms after the 0.5 s reversal). The tuner's defaults
     (eq. (10) over the inverse lobe) on the in-process conventional run of the default scenario

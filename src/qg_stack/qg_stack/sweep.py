@@ -3,7 +3,7 @@
 For each mismatch (one parameter at a time, the rest as in the default scenario; the controller
 and the tuner keep the nominal model P_n and the friction table of ``friction_model``):
 
-  J / J_n, D / D_n, Tc / Tc_n, the pre-rolling shape exponent n, a direction-dependent Tc
+  J / J_n, D / D_n, Tc / Tc_n, the pre-rolling shape exponent n / n_n, a direction-dependent Tc
   (Tc_pos / Tc_neg at the nominal mean), the two-inertia stage's anti-resonance frequency
   (100 kg table, damping ratio 0.05, 30 % of the friction on the motor side, as in
   scenarios/experiment.yaml), the current-loop lag tau_i, and the encoder noise sigma,
@@ -84,6 +84,7 @@ def cases(base: dict, quick: bool) -> List[Case]:
     j_n = base['nominal_model']['inertia_kgm2']
     d_n = base['nominal_model']['viscosity_nms_per_rad']
     tc_n = base['friction_model']['coulomb_torque_nm']
+    n_n = base['friction_model']['shape_exponent']
     pick = (lambda values: values[::2]) if quick else (lambda values: values)
     out: List[Case] = [Case('nominal', 'P_n', 1.0, {}, nominal=True)]
     for ratio in pick([0.8, 0.9, 1.1, 1.2, 1.5]):
@@ -93,8 +94,9 @@ def cases(base: dict, quick: bool) -> List[Case]:
     for ratio in pick([0.8, 0.9, 1.1, 1.2]):
         out.append(Case('Tc/Tc_n', f'{ratio:g}', ratio,
                         {'friction': {'coulomb_torque_nm': ratio * tc_n}}))
-    for n in pick([1.0, 1.5, 2.5, 3.0, 4.0]):
-        out.append(Case('shape n', f'{n:g}', n, {'friction': {'shape_exponent': n}}))
+    for ratio in pick([0.5, 0.75, 1.25, 1.5, 2.0]):   # n = 1 .. 4 on paper_n2
+        out.append(Case('n/n_n', f'{ratio:g}', ratio,
+                        {'friction': {'shape_exponent': ratio * n_n}}))
     for split in pick([0.1, 0.3]):
         out.append(Case('Tc_pos/Tc_neg', f'{(1 + split) / (1 - split):.3g}',
                         (1 + split) / (1 - split),
@@ -218,7 +220,10 @@ def time_offset_cases(scenario: Scenario, conventional: Dict[str, np.ndarray], r
         runs[offset_s] = simulate(scenario, 'conventional', friction_table_time_offset_s=offset_s)
         return runs[offset_s]
 
-    row.offset_s = tune_time_offset(run, ts, conventional=conventional).offset_s
+    try:
+        row.offset_s = tune_time_offset(run, ts, conventional=conventional).offset_s
+    except TuningError:
+        return   # no inverse response to tune an offset on (D/D_n = 1.25 on the default)
     offset_run = runs[row.offset_s]
     m = at_reversal(scenario, offset_run, EVALUATED_REVERSAL_S)
     row.offset_glitch, row.offset_inverse = m.glitch_m, m.inverse_peak_m

@@ -69,7 +69,7 @@ def figure(rows: List[Row], path: Path) -> None:
 
     parameters = [p for p in dict.fromkeys(r.case.parameter for r in rows) if p != 'nominal']
     nominal = next((r for r in rows if r.case.nominal), None)
-    nominal_x = {'J/J_n': 1.0, 'D/D_n': 1.0, 'Tc/Tc_n': 1.0, 'shape n': 2.0,
+    nominal_x = {'J/J_n': 1.0, 'D/D_n': 1.0, 'Tc/Tc_n': 1.0, 'n/n_n': 1.0,
                  'Tc_pos/Tc_neg': 1.0, 'tau_i [ms]': 0.0, 'noise [nm]': 0.0}
     cols = 3
     nrows = math.ceil(len(parameters) / cols)
