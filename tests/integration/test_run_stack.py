@@ -70,7 +70,7 @@ def test_run_stack_end_to_end(tmp_path):
     for r in cases['none']['reversals']:
         assert r['glitch_um'] > 10.0
     # The tuned offset's direction of effect on the default scenario (measured in process:
-    # 0.5 ms, inverse 0.3413 -> 0.0074 um, glitch 0.7615 -> 0.0230 um): both smaller.
+    # 0.5 ms, inverse 0.3010 -> 0.0136 um, glitch 0.7122 -> 0.0365 um): both smaller.
     offset = {r['t_s']: r for r in cases['time_offset']['reversals']}
     both = {r['t_s']: r for r in cases['time_offset_and_step']['reversals']}
     for t in later:

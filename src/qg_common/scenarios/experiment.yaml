@@ -46,7 +46,7 @@ plant:
     # above the 25 Hz loop that the rigid model fits the frequency response (as in the paper),
     # close enough that the screw's wind-up under the friction (lost motion 2 x 0.7 x Tc R / k
     # = 2.6 um) changes the shape of e_c. Softer screws (f_ar <= 300 Hz) defeat the cut-off
-    # relaxation altogether (scripts/sweep.py).
+    # relaxation altogether (scripts/sweep.py around paper_n2).
     stiffness_nm_per_rad: 2918.48            # 800e6 N/m x (1.91e-3 m/rad)^2
     damping_nms_per_rad: 0.1019              # damping ratio 0.05 of the relative mode: 2 zeta sqrt(k J_m J_t / (J_m + J_t))
     # Where the friction acts: the balls of the ball-screw nut and of the linear-guide blocks
