@@ -5,6 +5,7 @@
                                   [--radius-mm R] [--directions ccw cw] [--turns N]
                                   [--tuning-feed MM_MIN] [--out DIR] [--json PATH]
                                   [--no-figures] [--quick] [--x-scenario FILE] [--y-scenario FILE]
+                                  [--graph]
 
 Per feed and direction, the X and Y axes (scenarios circle_x.yaml, circle_y.yaml: each its own
 stage, friction and controller) run a circle with the cases none, conventional,
@@ -16,6 +17,11 @@ largest glitch, inverse response of each axis), writes the tuned tables (CSV, th
 format) and per feed a polar plot of the radial deviation and the error around the reversals
 in --out (default runs/circle/<time>), and with --json a summary. Core:
 qg_stack.circle_study (qg_stack.circle, qg_tuner.acceleration_table, qg_tuner.circular_test).
+
+With --graph every run goes through the XY node graph instead (qg_stack.xy_graph: /x/plant,
+/x/controller, /y/plant, /y/controller as processes on one /clock, lockstep, recorded to one
+bag per run in --out/graph/NNN_F<feed>_<direction>_<mode>/bag), on this shell's
+ROS_DOMAIN_ID; the numbers are those of the in-process run, bit for bit.
 """
 
 import os
@@ -65,6 +71,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--x-scenario', default=None, help='X axis scenario (default: circle_x.yaml)')
     p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
     p.add_argument('--quiet', action='store_true', help='no progress lines')
+    p.add_argument('--graph', action='store_true',
+                   help='run every case through the XY node graph (processes, one bag per run; '
+                        'several seconds per run): e.g. --graph --feeds 3000 --check-feeds '
+                        '--directions ccw')
     return p
 
 
@@ -78,14 +88,20 @@ def main(argv=None) -> int:
     out = args.out or Path(qg_env.REPO) / 'runs' / 'circle' / datetime.datetime.now().strftime(
         '%Y%m%d-%H%M%S')
     say = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
+    runner = None
     try:
+        if args.graph:
+            from qg_stack.xy_graph import CircleGraphRunner
+            runner = CircleGraphRunner(out / 'graph')
+            say(f'through the XY node graph on ROS_DOMAIN_ID={runner.group.domain_id}: bags '
+                f'and logs in {out / "graph"}')
         options = StudyOptions(
             radius_m=args.radius_mm * 1e-3, feeds_m_per_min=[f / 1000.0 for f in args.feeds],
             check_feeds_m_per_min=[f / 1000.0 for f in args.check_feeds or []],
             directions=args.directions, turns=args.turns, lead_arc_deg=args.lead_arc_deg,
             tuning_feed_m_per_min=None if args.tuning_feed is None else args.tuning_feed / 1000.0,
             out_dir=out, figures=not args.no_figures, x_scenario=args.x_scenario,
-            y_scenario=args.y_scenario)
+            y_scenario=args.y_scenario, runner=runner)
         say(f'qg circle test: R = {args.radius_mm:g} mm, feeds {args.feeds} mm/min '
             f'(check {args.check_feeds or []}), {" and ".join(args.directions)}, '
             f'{args.turns} turn(s); output in {out}')
@@ -93,6 +109,9 @@ def main(argv=None) -> int:
     except QgError as exc:
         sys.stderr.write(f'error: {one_line(exc)}\n')
         return EXIT_USER_ERROR
+    finally:
+        if runner is not None:
+            runner.close()
     print()
     print(format_table(summary))
     print()

@@ -7,6 +7,7 @@ import pytest
 
 from qg_plant_sim.lockstep import (
     EXIT_CONTROLLER_LOST,
+    AxisBarrier,
     CommandDecision,
     CommandGate,
     SubscriberCount,
@@ -179,3 +180,21 @@ def test_a_late_start_is_no_lost_controller():
 def test_an_unknown_loss_policy_is_refused():
     with pytest.raises(ValueError, match='on_controller_loss'):
         Watchdog(1.0, 'retry', now_s=0.0)
+
+
+# -- two axes of one machine ------------------------------------------------------------------
+
+def test_without_another_axis_the_barrier_allows_every_step():
+    barrier = AxisBarrier(enabled=False)
+    assert barrier.allows(0) and barrier.allows(10**9)
+
+
+def test_a_period_runs_only_once_the_other_axis_sampled_its_step():
+    barrier = AxisBarrier(enabled=True)
+    assert not barrier.allows(0)                      # the other plant has not started yet
+    barrier.offer(0)
+    assert barrier.allows(0) and not barrier.allows(1)
+    barrier.offer(2)                                  # samples in between may be overtaken
+    assert barrier.allows(2) and not barrier.allows(3)
+    barrier.offer(1)                                  # a re-sent, older sample: no step back
+    assert barrier.sampled == 2 and barrier.allows(2)

@@ -33,9 +33,13 @@ def absolute_topic(topic: str, namespace: Optional[str] = None) -> str:
     return namespace_prefix(namespace) + '/' + topic.lstrip('/')
 
 
-def namespace_remaps(namespace: Optional[str] = None) -> List[str]:
-    """The ``--ros-args`` remap rules that put a node under ``namespace`` (none without)."""
+def namespace_remaps(namespace: Optional[str] = None, own_clock: bool = True) -> List[str]:
+    """The ``--ros-args`` remap rules that put a node under ``namespace`` (none without).
+
+    own_clock False: /clock stays the graph's one clock (the axes of an XY stage, each under
+    its own namespace, on one simulated time)."""
     prefix = namespace_prefix(namespace)
     if not prefix:
         return []
-    return ['-r', f'__ns:={prefix}', '-r', f'{CLOCK_TOPIC}:={prefix}{CLOCK_TOPIC}']
+    clock = ['-r', f'{CLOCK_TOPIC}:={prefix}{CLOCK_TOPIC}'] if own_clock else []
+    return ['-r', f'__ns:={prefix}', *clock]

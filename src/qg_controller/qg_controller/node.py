@@ -10,6 +10,8 @@ moves messages and parameters (declared from ``PARAMETERS``) to and from them.
 Parameters (settable live with ``ros2 param set`` except those marked read-only):
   scenario_file (read-only), mode (none | conventional | proposed),
   step_injection.to_negative.tau_s / .g_s_a, step_injection.to_positive.tau_s / .g_s_a,
+  step_injection_table_file (a table of (tau_s, g_s) over the reversal's acceleration, the
+  CSV of ``qg_controller.step_injection``; empty: the fixed step above),
   step_waveform (read-only: square | step), stop_after_steps (read-only),
   following_error_limit_m (read-only, default 1 mm, 0 disables), wait_for_step_injection
   (read-only, default false: do not answer the first sample before a step injection arrived on
@@ -20,8 +22,10 @@ Every parameter is declared from one table (``PARAMETERS``, ``qg_common.paramete
 from outside (``ros2 param set``, the SetParameters services, /step_injection) is validated as
 a whole and refused with a reason, keeping every old value: a value of the wrong type, a
 read-only parameter, tau_s outside [0, 10] s, |g_s| above the current limit, NaN or inf, an
-unknown mode. A double parameter takes an integer as a person types it (``ros2 param set
-/controller step_injection.to_negative.tau_s 1`` sets 1.0; ``... -1`` is refused for its
+unknown mode, a step-injection table file that cannot be read or holds a bad point (the
+reason names the file and line) or a g_s above the current limit. A double parameter takes
+an integer as a person types it (``ros2 param set /controller
+step_injection.to_negative.tau_s 1`` sets 1.0; ``... -1`` is refused for its
 range, the reason names it). On the command line the same mistakes end the node with one line
 ``error: ...`` and exit code 2.
 
@@ -66,12 +70,13 @@ if __name__ == '__main__':
 
 import sys
 from dataclasses import replace
-from typing import Dict, Iterator, List, Optional, Tuple
+from typing import Dict, Iterator, List, Optional, Tuple, Union
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from qg_common.errors import NodeConfigError
 from qg_common.node_runner import DropReporter, declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import latched_qos, loop_qos
@@ -84,9 +89,16 @@ from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M
 from .law import MAX_FRICTION_TABLE_TIME_OFFSET_S, MODES, Controller, ControllerError, ControlOutput
 from .messages import current_command_msg, tracking_error_msg, tuned_step_injections_from_msg
 from .sample_sequencing import SampleAction, SampleSequencer
-from .step_injection import WAVEFORMS, StepInjection, validate_step_injection
+from .step_injection import (
+    WAVEFORMS,
+    StepInjection,
+    StepInjectionTable,
+    load_step_injection_table,
+    validate_step_injection,
+)
 
-__all__ = ['PARAMETERS', 'ControllerNode', 'parameter_table', 'injection_parameter', 'main']
+__all__ = ['PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerNode', 'parameter_table',
+           'injection_parameter', 'main']
 
 DIRECTIONS = {'to_positive': 1, 'to_negative': -1}
 DIRECTION_NAMES = {d: name for name, d in DIRECTIONS.items()}
@@ -110,12 +122,20 @@ def _injection_specs(name: str) -> Iterator[ParameterSpec]:
         f'applied is {"-" if DIRECTIONS[name] > 0 else "+"}g_s')
 
 
-# Every parameter of the controller (besides scenario_file); mode and the step injection are
-# settable live, the others only on the command line.
+STEP_INJECTION_TABLE_FILE = 'step_injection_table_file'
+
+# Every parameter of the controller (besides scenario_file); mode, the step injection, its
+# table and the friction-table time offset are settable live, the others only on the command line.
 PARAMETERS = (
     ParameterSpec('mode', 'conventional', 'none: no friction compensation; conventional: '
                   'friction table; proposed: friction table + injected step', choices=MODES),
     *(spec for name in DIRECTIONS for spec in _injection_specs(name)),
+    # Industrial quadrant compensations adapt the pulse to the acceleration at the quadrant;
+    # when set, this table wins over the fixed step above (mode proposed).
+    ParameterSpec(STEP_INJECTION_TABLE_FILE, '', 'CSV table of (tau_s [s], g_s [A]) per reversal '
+                  'direction over the reversal acceleration [m/s^2], read at each reversal from '
+                  'the reference\'s acceleration (linear in a, held at the ends); empty: the '
+                  'fixed step_injection.* values'),
     ParameterSpec('friction_table_time_offset_s', 0.0, 'read the friction table at the reference '
                   'of t + offset [s] (0: the paper\'s conventional compensation)',
                   float_range=(0.0, MAX_FRICTION_TABLE_TIME_OFFSET_S)),
@@ -162,6 +182,10 @@ class ControllerNode(Node):
                                      following_error_limit_m=params['following_error_limit_m'],
                                      friction_table_time_offset_s=params['friction_table_time_offset_s'])
         self._apply_injections_from_parameters()
+        table = self._step_injection_table(params[STEP_INJECTION_TABLE_FILE])
+        if isinstance(table, str):
+            raise NodeConfigError(f'parameter {table}')
+        self._apply_step_injection_table(table, params[STEP_INJECTION_TABLE_FILE])
         self.get_logger().info(self.controller.design.describe())
         self.add_pre_set_parameters_callback(self.parameters.coerce)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -210,6 +234,27 @@ class ControllerNode(Node):
                 return f'{name}: {reason}'
         return None
 
+    def _step_injection_table(self, path: str) -> Union[StepInjectionTable, None, str]:
+        """The table the file ``path`` holds (None for ''), or the one-line reason it is not
+        usable: unreadable, a bad point, a g_s above this controller's current limit."""
+        if not path:
+            return None
+        try:
+            table = load_step_injection_table(path)
+        except StepInjectionError as exc:
+            return f'{STEP_INJECTION_TABLE_FILE}: {exc}'
+        reason = table.check(self.controller.current_limit_a)
+        return None if reason is None else f'{STEP_INJECTION_TABLE_FILE}: {path}: {reason}'
+
+    def _apply_step_injection_table(self, table: Optional[StepInjectionTable], path: str) -> None:
+        self.controller.set_step_injection_table(table)   # checked by _step_injection_table
+        if table is None:
+            return
+        self.get_logger().info(f'step-injection table {path}: ' + '; '.join(
+            f'{DIRECTION_NAMES[d]} ' + ', '.join(f'{a:.4g} m/s^2 -> ({tau * 1e3:.4g} ms, '
+                                                 f'{g:.4g} A)' for a, tau, g in table.points(d))
+            for d in (-1, 1) if table.points(d)))
+
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
         """Validate every change first; apply all or nothing, so the last good values stay.
 
@@ -221,8 +266,18 @@ class ControllerNode(Node):
             overrides = {p.name: float(p.value) for p in params
                          if p.name.startswith('step_injection.')}
             reason = self._injections_reason(overrides)
+        table_files = [p.value for p in params if p.name == STEP_INJECTION_TABLE_FILE]
+        if reason is None and table_files:
+            table = self._step_injection_table(table_files[-1])   # read once, here
+            if isinstance(table, str):
+                reason = table
         if reason is not None:
             return SetParametersResult(successful=False, reason=reason)
+        if table_files:
+            self._apply_step_injection_table(table, table_files[-1])
+            if table is None:
+                self.get_logger().info('step-injection table off: the fixed step_injection.* '
+                                       'values apply')
         if overrides:
             self._apply_injections_from_parameters(overrides)
             self.get_logger().info('step injection: ' + ', '.join(

@@ -24,6 +24,12 @@ Watchdog (lockstep; ``waited``: wall time since the start or the last command ap
   before the start ``not every required subscriber matched (/encoder 0 of 1, ...) in T s: ...``;
   with ``wait`` it goes on re-sending the sample at every check;
 * the next command applied after that line: ``commands resumed at step N after T s``.
+
+Axes of one machine (lockstep): :class:`AxisBarrier` holds a plant at step N, its command in,
+until the plant of the other axis has sampled step N too (its encoder sample of step N seen),
+as a CNC's axes all advance on one interpolation cycle. Each plant is then at most one step
+ahead of the other, and every axis' numbers stay those of its own lockstep loop (the axes do
+not interact in the plants, only in time).
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from typing import Optional, Sequence
 
 __all__ = ['MODES', 'ON_CONTROLLER_LOSS', 'EXIT_CONTROLLER_LOST', 'RESEND_AFTER_S',
            'WATCHDOG_PERIOD_S', 'CommandDecision', 'CommandGate', 'SubscriberCount',
-           'subscribers_ready', 'start_line', 'WatchdogAction', 'Watchdog']
+           'subscribers_ready', 'start_line', 'WatchdogAction', 'Watchdog', 'AxisBarrier']
 
 MODES = ('lockstep', 'realtime')
 ON_CONTROLLER_LOSS = ('wait', 'exit')
@@ -174,3 +180,23 @@ class Watchdog:
         if self.exit_on_loss:
             return WatchdogAction(error=error, exit_code=EXIT_CONTROLLER_LOST)
         return WatchdogAction(resend=started, error=error)
+
+
+class AxisBarrier:
+    """The step the other axis' plant has sampled; a period k runs only once it reached k.
+
+    ``enabled`` False: no other axis, every step is allowed. ``offer`` takes the step of one
+    of its encoder samples; a re-sent or reordered sample never moves it back.
+    """
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.sampled = -1               # the highest step the other axis sampled (-1: none)
+
+    def offer(self, step: int) -> None:
+        if step > self.sampled:
+            self.sampled = step
+
+    def allows(self, step: int) -> bool:
+        """True when the other axis has sampled ``step`` (or there is none): its period may run."""
+        return not self.enabled or self.sampled >= step

@@ -17,18 +17,25 @@ matched and re-sends it every 0.2 s; the clock (real time, paced) starts only wh
 of step 0 arrived, i.e. when the controller has matched its topics and answered: the
 reference does not move before the loop is closed.
 
-Status: /plant/status (qg_msgs/PlantStatus) once a second of wall time: step, simulated time,
-the real-time factor achieved (last second and whole run), missed deadlines, command timeouts,
-dropped commands. The watchdog and the status run on the wall clock (``use_sim_time`` changes
-neither). SIGINT/SIGTERM end the node between two steps with its summary line.
+Two axes of one machine (``other_axis_encoder_topic``, lockstep and paced lockstep): the plant
+runs the period of step k only once the other axis' plant has sampled step k too (its /encoder
+of step k seen; ``qg_plant_sim.lockstep.AxisBarrier``), so both axes advance together on one
+simulated time; only one of them publishes /clock (``publish_clock``).
+
+Status: plant/status (qg_msgs/PlantStatus; relative, under the node's namespace) once a second
+of wall time: step, simulated time, the real-time factor achieved (last second and whole run),
+missed deadlines, command timeouts, dropped commands. The watchdog and the status run on the
+wall clock (``use_sim_time`` changes neither). SIGINT/SIGTERM end the node between two steps
+with its summary line.
 
 The rules (which command is applied, when to re-send, when the controller is lost) are in
 ``qg_plant_sim.lockstep``, the messages in ``qg_plant_sim.messages``, the parameters in
 ``PARAMETERS`` (all read-only); this node moves messages to and from them and the simulator.
 
-Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock),
-/plant/diagnostics (qg_msgs/PlantDiagnostics), /plant/status (qg_msgs/PlantStatus, 1 Hz);
-subscribes /current_command (qg_msgs/CurrentCommand).
+Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock, unless
+``publish_clock`` is false), /plant/diagnostics (qg_msgs/PlantDiagnostics), /plant/status
+(qg_msgs/PlantStatus, 1 Hz); subscribes /current_command (qg_msgs/CurrentCommand) and the
+``other_axis_encoder_topic`` (qg_msgs/EncoderSample).
 
 Faults (every dropped message is counted; the first 10 of each kind are logged, then every
 1000th, and the total is in the line at the end of the run):
@@ -69,6 +76,7 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from qg_common.errors import NodeConfigError
 from qg_common.node_runner import DropReporter, declare_scenario, run_node, stop_requested
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
@@ -88,6 +96,7 @@ from .lockstep import (
     MODES,
     ON_CONTROLLER_LOSS,
     WATCHDOG_PERIOD_S,
+    AxisBarrier,
     CommandGate,
     SubscriberCount,
     Watchdog,
@@ -98,7 +107,8 @@ from .messages import clock_msg, encoder_sample_msg, plant_diagnostics_msg
 
 __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
 
-PLANT_STATUS_TOPIC = '/plant/status'
+# Relative, as the graph's topics: a namespaced plant (an axis of an XY stage) has its own.
+PLANT_STATUS_TOPIC = 'plant/status'
 STATUS_PERIOD_S = 1.0        # wall time between two /plant/status [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
 
@@ -123,6 +133,11 @@ PARAMETERS = (
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
     ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
                   read_only=True),
+    ParameterSpec('publish_clock', True, 'publish /clock (false: another axis\' plant of the '
+                  'same machine publishes the one clock)', read_only=True),
+    ParameterSpec('other_axis_encoder_topic', '', 'lockstep: the encoder topic of the other '
+                  'axis\' plant of one machine; the period of step k runs only once it sampled '
+                  'step k (empty: no other axis)', read_only=True),
     *(ParameterSpec(f'min_{name}_subscribers', default, f'do not start before {topic} has this '
                     'many matched subscribers', read_only=True, integer_range=(0, 100))
       for name, topic, default in _MIN_SUBSCRIBERS),
@@ -137,6 +152,12 @@ class PlantNode(Node):
         self.mode = params['mode']
         self.stop_after_steps = params['stop_after_steps']
         self.publish_diagnostics = params['publish_diagnostics']
+        self.publish_clock = params['publish_clock']
+        other_axis = params['other_axis_encoder_topic']
+        if other_axis and params['mode'] != 'lockstep':
+            raise NodeConfigError('parameter other_axis_encoder_topic needs mode lockstep (in '
+                                  'real time the wall clock is the axes\' common time)')
+        self.barrier = AxisBarrier(bool(other_axis))
         self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
         self.command_timeout_s = params['command_timeout_s']
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
@@ -175,10 +196,15 @@ class PlantNode(Node):
     def _create_topics(self) -> None:
         qos = loop_qos()
         self.encoder_pub = self.create_publisher(EncoderSample, ENCODER_TOPIC, qos)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
+        # No publisher at all without the clock: one /clock per graph, one publisher on it.
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos) if self.publish_clock
+                          else None)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
         self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command, loop_qos(10))
+        if self.barrier.enabled:
+            self.create_subscription(EncoderSample, self.get_parameter(
+                'other_axis_encoder_topic').value, self._on_other_axis_sample, loop_qos(10))
         self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
                                      PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
 
@@ -188,7 +214,8 @@ class PlantNode(Node):
 
     def _subscriber_counts(self) -> List[SubscriberCount]:
         return [SubscriberCount(topic, self._publishers_by_topic[topic].get_subscription_count(),
-                                required) for topic, required in self.min_subscribers.items()]
+                                required) for topic, required in self.min_subscribers.items()
+                if self._publishers_by_topic[topic] is not None]
 
     def _try_start(self, now_s: float) -> bool:
         """Publish sample 0 once every required subscriber is matched."""
@@ -205,7 +232,8 @@ class PlantNode(Node):
     def _publish_sample(self) -> None:
         stamp = step_stamp(self.sim.step_index, self.sample_period_s)
         self.encoder_pub.publish(encoder_sample_msg(self.sim, stamp))
-        self.clock_pub.publish(clock_msg(stamp))
+        if self.clock_pub is not None:
+            self.clock_pub.publish(clock_msg(stamp))
 
     def _advance(self, current_a: float) -> None:
         """One control period with ``current_a`` held, then the next sample."""
@@ -239,8 +267,19 @@ class PlantNode(Node):
                 self.get_logger().info(resumed)
             if not self.commanding:
                 self.commanding = True
-        if self._advance_on_command:
+        if self._advance_on_command and self.barrier.allows(at_step):
             self._advance(msg.current_a)
+
+    def _on_other_axis_sample(self, msg: EncoderSample) -> None:
+        self.barrier.offer(msg.step)
+        # The other axis sampled this step last: it releases the period waiting here.
+        if self._advance_on_command and not self.done and self._may_advance():
+            self._advance(self.commands.held_current_a)
+
+    def _may_advance(self) -> bool:
+        """Lockstep: the command of this step is in and every other axis sampled it."""
+        step = self.sim.step_index
+        return self.commands.has_command_for(step) and self.barrier.allows(step)
 
     # -- wall-clock housekeeping (called from the loops; use_sim_time changes nothing) ---
     def _housekeeping(self, now: float) -> None:
@@ -346,8 +385,10 @@ class PlantNode(Node):
                                    'the clock runs')
 
     def _run_lockstep(self, executor) -> None:
-        """As fast as possible: the command's callback runs the period."""
-        self._advance(self.commands.held_current_a)   # the first step, its command is in
+        """As fast as possible: the command's callback runs the period (or, with other axes,
+        the callback of the last of them to sample the step)."""
+        if self._may_advance():
+            self._advance(self.commands.held_current_a)   # the first step, its command is in
         self._advance_on_command = True
         while not self._stopping():
             executor.spin_once(timeout_sec=0.05)
@@ -359,7 +400,7 @@ class PlantNode(Node):
         period = self.sample_period_s / self.target_rtf
         deadline = time.monotonic() + period
         while not self._stopping():
-            if self.commands.has_command_for(self.sim.step_index):
+            if self._may_advance():
                 now = time.monotonic()
                 if deadline > now:
                     time.sleep(deadline - now)

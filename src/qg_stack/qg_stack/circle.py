@@ -6,8 +6,8 @@ Each axis is a scenario file with ``reference: shape: circle`` (``scenarios/circ
 sample k both axes read their encoder, both controllers compute, then both plants step over
 [k Ts, (k+1) Ts] (the order is fixed, so a run is deterministic; the axes do not interact in
 the plants, so each axis' numbers equal ``qg_stack.closed_loop.simulate`` of its scenario alone,
-which the tests check). The two-axis node graph will do the same over ROS, one namespace per
-axis on one /clock.
+which the tests check). The two-axis node graph (``qg_stack.xy_graph``) does the same over ROS,
+one namespace per axis on one /clock, and gives the same CircleRun bit for bit.
 
 The result holds each axis' per-sample arrays (as ``simulate``), the reference angle, the
 radial deviation of the actual path (the plants' true positions, as a ballbar sees them, not
@@ -33,7 +33,8 @@ from qg_controller.step_injection import StepInjectionSet, StepInjectionTable
 from .closed_loop import default_simulator, scenario_friction_table
 
 __all__ = ['AXES', 'CircleScenarios', 'CircleRun', 'load_circle_scenarios', 'simulate_circle',
-           'default_circle_paths']
+           'default_circle_paths', 'circle_samples', 'circle_run', 'write_circle_scenarios',
+           'AXIS_COLUMNS', 'axis_arrays']
 
 AXES = ('x', 'y')
 _SAME_CIRCLE = ('radius_m', 'feed_m_per_min', 'direction', 'turns', 'lead_in_s', 'lead_out_s')
@@ -95,6 +96,24 @@ class CircleScenarios:
         return CircleScenarios(*(s.with_reference(**changes) for s in (self.x, self.y)))
 
 
+def write_circle_scenarios(scenarios: CircleScenarios, folder: PathLike) -> Dict[str, Path]:
+    """Both axes' scenarios as files for the nodes (``<folder>/circle_<axis>.yaml``): each
+    axis' source file with its circle as ``scenarios`` holds it (e.g. another feed); by axis."""
+    from .run_scenario import write_run_scenario
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for axis in AXES:
+        scenario = scenarios.axis(axis)
+        if not scenario.source_path:
+            raise ScenarioError(f'the {axis} scenario was not read from a file: the nodes need one')
+        circle = {key: getattr(scenario.reference, key) for key in _SAME_CIRCLE}
+        paths[axis] = write_run_scenario(folder / f'circle_{axis}.yaml', scenario.source_path,
+                                         sections={'reference': circle},
+                                         comment=f'{axis} axis of the circle')
+    return paths
+
+
 def load_circle_scenarios(x_path: Optional[PathLike] = None,
                           y_path: Optional[PathLike] = None) -> CircleScenarios:
     """Read both axes' scenario files (default: the bundled circle_x.yaml, circle_y.yaml)."""
@@ -128,25 +147,56 @@ class CircleRun:
         return self.scenarios.x.sample_period_s
 
 
-class _AxisRecorder:
-    """The columns of one axis, filled sample by sample (the names of ``simulate``)."""
+# The float columns of one axis, per sample (the names of ``simulate``).
+AXIS_COLUMNS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
+                'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
+                'tau')
 
-    NAMES = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
-             'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
-             'tau')
+
+class _AxisRecorder:
+    """The columns of one axis, filled sample by sample."""
 
     def __init__(self, n: int) -> None:
-        self.columns = {name: np.empty(n) for name in self.NAMES}
+        self.columns = {name: np.empty(n) for name in AXIS_COLUMNS}
         self.limited = np.zeros(n, dtype=bool)
         self.direction = np.zeros(n, dtype=np.int8)
 
-    def result(self, scenario: Scenario, n: int) -> Dict[str, np.ndarray]:
-        out = dict(self.columns)
-        out['t'] = np.arange(n) * scenario.sample_period_s
-        out['e_true'] = out['r'] - out['x_true']
-        out['limited'] = self.limited
-        out['direction'] = self.direction
-        return out
+    def result(self, scenario: Scenario) -> Dict[str, np.ndarray]:
+        return axis_arrays(self.columns, self.limited, self.direction, scenario.sample_period_s)
+
+
+def axis_arrays(columns: Mapping[str, np.ndarray], limited: np.ndarray, direction: np.ndarray,
+                sample_period_s: float) -> Dict[str, np.ndarray]:
+    """One axis' arrays as ``simulate`` names them, from the AXIS_COLUMNS,
+    the limit flags and the reversal directions: adds t [s] and e_true = r - x_true [m]."""
+    out = dict(columns)
+    out['t'] = np.arange(len(limited)) * sample_period_s
+    out['e_true'] = out['r'] - out['x_true']
+    out['limited'] = limited
+    out['direction'] = direction
+    return out
+
+
+def circle_samples(path: CirclePath, sample_period_s: float, settle_s: float = 0.0) -> int:
+    """Samples of a run: the motion and ``settle_s`` [s] after it, both ends included."""
+    return int(math.ceil((path.duration_s + settle_s) / sample_period_s - 1e-9)) + 1
+
+
+def circle_run(scenarios: CircleScenarios, mode: str,
+               axes: Dict[str, Dict[str, np.ndarray]]) -> CircleRun:
+    """The CircleRun of both axes' per-sample arrays (the names of ``simulate``; equal lengths):
+    the reference angle, the actual path about the nominal centre, its radial deviation."""
+    path = scenarios.path()
+    n = len(axes['x']['t'])
+    t = np.arange(n) * scenarios.x.sample_period_s
+    centre = path.centre_m
+    actual = np.column_stack([axes['x']['x_true'] - centre[0], axes['y']['x_true'] - centre[1]])
+    radial = np.hypot(actual[:, 0], actual[:, 1]) - path.radius_m
+    theta = np.array([path.theta(v) for v in t])
+    constant = (t >= path.constant_feed_start_s) & (t <= path.constant_feed_end_s)
+    return CircleRun(scenarios=scenarios, mode=mode, path=path, t=t, theta_rad=theta,
+                     actual_m=actual, radial_deviation_m=radial, constant_feed=constant,
+                     axes=axes)
 
 
 def simulate_circle(scenarios: CircleScenarios, mode: str, *,
@@ -176,9 +226,7 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
             friction_table=scenario_friction_table(scenario), step_waveform=step_waveform,
             step_injection_table=step_injection_tables.get(axis)))
         plants.append(default_simulator(scenario))
-    ts = scenarios.x.sample_period_s
-    path = controllers[0].reference.path
-    n = int(math.ceil((path.duration_s + settle_s) / ts - 1e-9)) + 1
+    n = circle_samples(controllers[0].reference.path, scenarios.x.sample_period_s, settle_s)
     recorders = [_AxisRecorder(n) for _ in AXES]
 
     (cx, cy), (px, py), (rx, ry) = controllers, plants, recorders
@@ -205,13 +253,5 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
             rec.limited[k] = out.limited
             rec.direction[k] = out.reversal_direction
 
-    axes = {axis: rec.result(scenarios.axis(axis), n) for axis, rec in zip(AXES, recorders)}
-    t = np.arange(n) * ts
-    centre = path.centre_m
-    actual = np.column_stack([axes['x']['x_true'] - centre[0], axes['y']['x_true'] - centre[1]])
-    radial = np.hypot(actual[:, 0], actual[:, 1]) - path.radius_m
-    theta = np.array([path.theta(v) for v in t])
-    constant = (t >= path.constant_feed_start_s) & (t <= path.constant_feed_end_s)
-    return CircleRun(scenarios=scenarios, mode=mode, path=path, t=t, theta_rad=theta,
-                     actual_m=actual, radial_deviation_m=radial, constant_feed=constant,
-                     axes=axes)
+    return circle_run(scenarios, mode, {axis: rec.result(scenarios.axis(axis))
+                                        for axis, rec in zip(AXES, recorders)})

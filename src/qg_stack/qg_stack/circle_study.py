@@ -73,7 +73,10 @@ class CircleStudyError(QgError, ValueError):
 @dataclass
 class StudyOptions:
     """What to run. feeds_m_per_min are tuned; check_feeds_m_per_min only evaluated.
-    tuning_feed_m_per_min: the feed of proposed_fixed (None: the middle tuned feed)."""
+    tuning_feed_m_per_min: the feed of proposed_fixed (None: the middle tuned feed).
+    runner: runs one circle with the arguments of ``simulate_circle`` and returns its CircleRun
+    (None: ``simulate_circle``, in process; ``qg_stack.xy_graph.CircleGraphRunner``: through
+    the XY node graph)."""
 
     radius_m: float = DEFAULT_RADIUS_M
     feeds_m_per_min: Sequence[float] = DEFAULT_FEEDS_M_PER_MIN
@@ -88,6 +91,7 @@ class StudyOptions:
     tuning_window_s: float = TUNING_WINDOW_S
     x_scenario: Optional[str] = None
     y_scenario: Optional[str] = None
+    runner: Optional[Callable[..., CircleRun]] = None
     tuned_feed_set: Tuple[float, ...] = field(init=False, default=())
 
     def __post_init__(self) -> None:
@@ -259,8 +263,8 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     def run(feed: float, direction: str, case: str, **kw) -> None:
         mode = {'none': 'none', 'conventional': 'conventional'}.get(case, 'proposed')
         t0 = time.monotonic()
-        result = simulate_circle(circles[(feed, direction)], mode,
-                                 settle_s=options.tuning_window_s, **kw)
+        result = (options.runner or simulate_circle)(circles[(feed, direction)], mode,
+                                                     settle_s=options.tuning_window_s, **kw)
         reduced[(feed, direction, case)] = _reduce(
             result, options.window_s, case == 'conventional',
             f'{feed * 1000:.0f} mm/min {direction}')

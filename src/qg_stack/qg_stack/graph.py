@@ -32,7 +32,7 @@ from qg_common.topics import (
 from .processes import ros_params
 
 __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 'Launcher',
-           'Observer', 'RECORDER_IDLE_S']
+           'Observer', 'RECORDER_IDLE_S', 'recorder_args', 'finish_recorder', 'exit_error']
 
 RECORDER_IDLE_S = 1.5          # the recorder ends this long [s] after the last message
 EARLY_EXIT_GRACE_S = 10.0      # a lockstep plant without a controller waits for ever
@@ -119,9 +119,25 @@ class GraphConfig:
                           **self.plant_params)
 
     def recorder_args(self) -> List[str]:
-        idle = ({} if self.recorder_idle_timeout_s is None
-                else {'idle_timeout_s': float(self.recorder_idle_timeout_s)})
-        return ros_params(output=str(self.bag), **idle)
+        return recorder_args(self.bag, self.recorder_idle_timeout_s)
+
+
+def recorder_args(bag: Path, idle_timeout_s: Optional[float] = RECORDER_IDLE_S,
+                  topics: Sequence[str] = ()) -> List[str]:
+    """The recorder's parameters: the bag, its idle stop (None: only on a signal), and the
+    topics (empty: the recorder's default, the graph's topics in its namespace)."""
+    idle = {} if idle_timeout_s is None else {'idle_timeout_s': float(idle_timeout_s)}
+    listed = {} if not topics else {'topics': '[' + ','.join(topics) + ']'}
+    return ros_params(output=str(bag), **idle, **listed)
+
+
+def finish_recorder(recorder: 'GraphProcess') -> List[str]:
+    """Wait for a recorder to end by itself (idle), SIGINT if it does not; its per-topic
+    report lines (``/tracking_error: recorded 700 of 700 published ...``)."""
+    if not Graph._wait_exit(recorder, RECORDER_TIMEOUT_S, _sleep):
+        recorder.stop(signal.SIGINT, timeout=30)
+    return [line.split(']: ', 1)[-1] for line in recorder.log().splitlines()
+            if 'recorded' in line or 'missing' in line]
 
 
 @dataclass
@@ -193,6 +209,14 @@ class Graph:
     def start(self, before_plant: Optional[Callable[[], object]] = None,
               timeout_s: float = 60.0) -> None:
         """Recorder and controller, matching, ``before_plant()``, then the plant."""
+        self.start_controller()
+        self.wait_controller(timeout_s)
+        if before_plant is not None:
+            before_plant()
+        self.start_plant()
+
+    def start_controller(self) -> None:
+        """The recorder (with a bag) and the controller processes, not waiting for them."""
         c = self.config
         if c.bag is not None:
             Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
@@ -200,15 +224,18 @@ class Graph:
                                                 name=f'recorder{c.name_suffix}')
         self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
                                               name=f'controller{c.name_suffix}')
-        wanted = c.min_subscribers(TRACKING_ERROR_TOPIC)
+
+    def wait_controller(self, timeout_s: float = 60.0) -> None:
+        """Until the controller's /tracking_error is matched with its subscribers."""
+        wanted = self.config.min_subscribers(TRACKING_ERROR_TOPIC)
         self.wait_for('the controller' + (' and the recorder' if self.recorder else ''),
                       lambda: self.observer.count(TRACKING_ERROR_TOPIC, publishers=True) >= 1
                       and self.observer.count(TRACKING_ERROR_TOPIC, publishers=False) >= wanted,
                       timeout_s, self.recorder, self.controller)
-        if before_plant is not None:
-            before_plant()
-        self.plant = self.launcher.start('qg_plant_sim.node', *c.plant_args(),
-                                         name=f'plant{c.name_suffix}')
+
+    def start_plant(self) -> None:
+        self.plant = self.launcher.start('qg_plant_sim.node', *self.config.plant_args(),
+                                         name=f'plant{self.config.name_suffix}')
 
     def wait_plant(self, timeout_s: Optional[float] = None,
                    idle: Optional[Callable[[], object]] = None,
@@ -244,12 +271,7 @@ class Graph:
         assert self.controller is not None, 'start() first'
         if not self._wait_exit(self.controller, CONTROLLER_TIMEOUT_S, idle or self.idle):
             raise GraphError(f'the controller did not finish; log: {self.controller.log_path}')
-        report: List[str] = []
-        if self.recorder is not None:
-            if not self._wait_exit(self.recorder, RECORDER_TIMEOUT_S, _sleep):
-                self.recorder.stop(signal.SIGINT, timeout=30)
-            report = [line.split(']: ', 1)[-1] for line in self.recorder.log().splitlines()
-                      if 'recorded' in line or 'missing' in line]
+        report = finish_recorder(self.recorder) if self.recorder is not None else []
         processes = self.processes()
         return GraphResult({role: p.returncode for role, p in processes.items()},
                            {role: p.log_path for role, p in processes.items()}, report,

@@ -23,7 +23,8 @@ OBSERVED = {CLOCK_TOPIC: 1}       # what the monitor subscribes, per topic
 class Monitor:
     """One rclpy node on a Context of its own, spun by the caller between checks."""
 
-    def __init__(self, namespace: Optional[str] = None) -> None:
+    def __init__(self, namespace: Optional[str] = None, domain_id: Optional[int] = None) -> None:
+        """namespace: the graph's (run_stack --namespace); domain_id: None, ROS_DOMAIN_ID."""
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -36,7 +37,8 @@ class Monitor:
         # run_stack handles SIGINT/SIGTERM itself (stop every node); rclpy must not take them.
         remaps = namespace_remaps(namespace)      # run_stack --namespace: the graph's, /clock too
         rclpy.init(args=['run_stack', '--ros-args', *remaps] if remaps else None,
-                   context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+                   context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('run_stack', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -104,10 +104,12 @@ def die_with_parent(parent_pid: Optional[int] = None) -> Callable[[], None]:
     return preexec
 
 
-def with_namespace(args: Sequence[str], namespace: Optional[str]) -> List[str]:
-    """``args`` with the remap rules of ``namespace`` after ``--ros-args`` (added if none)."""
+def with_namespace(args: Sequence[str], namespace: Optional[str],
+                   own_clock: bool = True) -> List[str]:
+    """``args`` with the remap rules of ``namespace`` after ``--ros-args`` (added if none);
+    own_clock False keeps /clock (``qg_common.topics.namespace_remaps``)."""
     from qg_common.topics import namespace_remaps
-    remaps = namespace_remaps(namespace)
+    remaps = namespace_remaps(namespace, own_clock)
     args = list(args)
     if not remaps:
         return args

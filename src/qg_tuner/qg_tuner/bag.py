@@ -850,8 +850,9 @@ PLANT_DIAGNOSTICS_TYPE = 'qg_msgs/msg/PlantDiagnostics'
 class PlantDiagnosticsTrace:
     """What only the simulator knows, per control period: the true friction between samples.
 
-    step, t_s [s] (start of each period), current_a [A]; substep_t_s [s] and
-    substep_friction_a [A] (= T_rf / K_T), flattened over all periods, one per 10 us substep.
+    step, t_s [s] (start of each period), current_a [A]; position_m [m]: the true (unquantized)
+    position at the end of each period; substep_t_s [s] and substep_friction_a [A] (= T_rf /
+    K_T), flattened over all periods, one per 10 us substep.
     """
 
     step: np.ndarray
@@ -859,6 +860,7 @@ class PlantDiagnosticsTrace:
     current_a: np.ndarray
     substep_t_s: np.ndarray
     substep_friction_a: np.ndarray
+    position_m: np.ndarray
 
 
 def read_plant_diagnostics(path: PathLike,
@@ -872,13 +874,14 @@ def read_plant_diagnostics(path: PathLike,
             return None
         store = (reader.typestore if PLANT_DIAGNOSTICS_TYPE in reader.typestore.fielddefs
                  else _default_typestore())
-        steps, starts, currents, sub_t, sub_f = [], [], [], [], []
+        steps, starts, currents, sub_t, sub_f, positions = [], [], [], [], [], []
         for msg in _decoded(reader, connections, path, store, PLANT_DIAGNOSTICS_TYPE, topic):
             t0 = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9
             friction = np.asarray(msg.friction_torque_nm, dtype=float)
             steps.append(int(msg.step))
             starts.append(t0)
             currents.append(float(msg.current_a))
+            positions.append(float(msg.position_m))
             sub_t.append(t0 + np.arange(friction.size) * msg.substep_period_s)
             sub_f.append(friction / msg.torque_constant_nm_per_a)
     if not steps:
@@ -886,4 +889,5 @@ def read_plant_diagnostics(path: PathLike,
     return PlantDiagnosticsTrace(
         step=_frozen(np.asarray(steps, dtype=np.int64)), t_s=_frozen(np.asarray(starts)),
         current_a=_frozen(np.asarray(currents)), substep_t_s=_frozen(np.concatenate(sub_t)),
-        substep_friction_a=_frozen(np.concatenate(sub_f)))
+        substep_friction_a=_frozen(np.concatenate(sub_f)),
+        position_m=_frozen(np.asarray(positions)))

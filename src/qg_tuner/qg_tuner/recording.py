@@ -91,12 +91,22 @@ _KNOWN = {spec.name: spec for spec in DEFAULT_TOPICS}
 _TOPIC_NAME = re.compile(r'^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 
+def _graph_topic(key: str) -> Optional[TopicSpec]:
+    """The graph topic ``key`` names (``/name``), or one under a namespace (``/ns/name``)."""
+    for at in [0] + [i for i, c in enumerate(key) if c == '/' and i > 0]:
+        known = _KNOWN.get(key[at:])
+        if known is not None:
+            return known
+    return None
+
+
 def parse_topics(entries: Sequence[str],
                  resolve: Optional[Callable[[str], str]] = None) -> List[TopicSpec]:
     """Topic specs from ``'/name'`` or ``'name'`` (one of the graph's topics) or
     ``'/name:pkg/msg/Type'``. ``resolve(name)`` gives the fully qualified name of each (the
     node's namespace and remappings; default: a relative name under ``/``); a graph topic is
-    known by the name as written, made absolute (``encoder`` -> ``/encoder``)."""
+    known by the name as written, made absolute (``encoder`` -> ``/encoder``), also under a
+    namespace (``/x/encoder``: the X axis of an XY stage, one recorder for both axes)."""
     specs: List[TopicSpec] = []
     for entry in entries:
         entry = entry.strip()
@@ -105,7 +115,7 @@ def parse_topics(entries: Sequence[str],
             raise RecordingError(f'topic "{entry}" must be a ROS name like /tracking_error')
         key = '/' + written.lstrip('/')
         name = resolve(written) if resolve is not None else key
-        known_key = _KNOWN.get(key)
+        known_key = _graph_topic(key)
         if msgtype:
             if msgtype.count('/') == 1:                      # pkg/Type -> pkg/msg/Type
                 msgtype = msgtype.replace('/', '/msg/')

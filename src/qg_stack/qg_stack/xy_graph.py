@@ -1,0 +1,319 @@
+"""The XY stage of the circular test as a node graph: two axes, one /clock, one bag.
+
+Each axis is the single-axis graph of ``qg_stack.graph`` (its controller and its plant, each
+of its own scenario: circle_x.yaml, circle_y.yaml) under its own namespace: ``/x/controller``,
+``/x/plant``, ``/x/encoder``, ``/x/current_command``, ``/x/tracking_error``,
+``/x/plant/diagnostics``, ``/x/plant/status``, ``/x/step_injection``, and the same under
+``/y``. Both run on one simulated time:
+
+* one /clock: the X plant publishes it, the Y plant does not (``publish_clock``); every node
+  keeps /clock un-namespaced (``namespace_remaps(own_clock=False)``);
+* lockstep together: each plant runs the period of step k only once its command of step k is
+  in *and* the other axis' plant has sampled step k (``other_axis_encoder_topic``, the
+  plant's AxisBarrier), so neither axis is ever more than one step ahead, as a CNC's axes
+  advance on one interpolation cycle. Each axis is still its own deterministic lockstep loop
+  (the axes do not interact in the plants), so the graph gives the numbers of
+  ``qg_stack.circle.simulate_circle`` bit for bit.
+
+One recorder (``/recorder``) records every topic of both axes and /clock into one bag. The
+start order is the single-axis graph's, for both axes at once: the recorder and both
+controllers, then (once each controller's tracking_error is matched with the recorder) both
+plants; every publisher waits until the recorder, the other plant and the caller's observers
+are matched, so the bag is complete from step 0.
+
+``CircleGraphRunner`` runs a circle through this graph with the arguments of
+``simulate_circle`` and returns the same ``CircleRun`` (read back from the bag), so the study of
+``qg_stack.circle_study`` runs on the graph unchanged (``scripts/circle_test.py --graph``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Mapping, Optional
+
+import numpy as np
+
+from qg_common.topics import (
+    CLOCK_TOPIC,
+    CURRENT_COMMAND_TOPIC,
+    ENCODER_TOPIC,
+    PLANT_DIAGNOSTICS_TOPIC,
+    TRACKING_ERROR_TOPIC,
+    absolute_topic,
+)
+from qg_controller.step_injection import (
+    StepInjectionSet,
+    StepInjectionTable,
+    save_step_injection_table,
+)
+
+from .circle import (
+    AXES,
+    CircleRun,
+    CircleScenarios,
+    axis_arrays,
+    circle_run,
+    circle_samples,
+    write_circle_scenarios,
+)
+from .closed_loop import default_simulator
+from .graph import (
+    Graph,
+    GraphConfig,
+    GraphError,
+    GraphProcess,
+    GraphResult,
+    exit_error,
+    finish_recorder,
+    recorder_args,
+)
+from .monitor import OBSERVED, Monitor
+from .processes import ProcessGroup, with_namespace
+
+__all__ = ['CLOCK_AXIS', 'XYGraphConfig', 'XYGraphResult', 'XYGraph', 'recorded_topics',
+           'read_circle_run', 'CircleGraphRunner']
+
+CLOCK_AXIS = 'x'            # its plant publishes the graph's one /clock
+# The recorder's subscriptions on each axis' topics (the other plant's on the encoder below).
+_RECORDED = (TRACKING_ERROR_TOPIC, ENCODER_TOPIC, CURRENT_COMMAND_TOPIC, PLANT_DIAGNOSTICS_TOPIC)
+
+
+def recorded_topics() -> List[str]:
+    """What the one recorder records: the graph's topics of both axes, and /clock."""
+    from qg_tuner.recording import DEFAULT_TOPIC_NAMES
+    return [absolute_topic(name, axis) for axis in AXES for name in DEFAULT_TOPIC_NAMES
+            if name != CLOCK_TOPIC] + [CLOCK_TOPIC]
+
+
+def _other(axis: str) -> str:
+    return AXES[1 - AXES.index(axis)]
+
+
+class _AxisLauncher:
+    """Starts the nodes of one axis under its namespace, /clock left shared."""
+
+    def __init__(self, group: ProcessGroup, axis: str) -> None:
+        self.group, self.axis = group, axis
+
+    def start(self, module: str, *args: str, name: Optional[str] = None) -> GraphProcess:
+        return self.group.start(module, *with_namespace(args, self.axis, own_clock=False),
+                                name=name)
+
+
+class _AxisObserver:
+    """The caller's node, counting one axis' topics (relative names under the axis)."""
+
+    def __init__(self, observer, axis: str) -> None:
+        self.observer, self.axis = observer, axis
+
+    def count(self, topic: str, publishers: bool) -> int:
+        name = topic if topic == CLOCK_TOPIC else absolute_topic(topic, self.axis)
+        return self.observer.count(name, publishers)
+
+
+@dataclass(frozen=True)
+class XYGraphConfig:
+    """One run of both axes. ``steps``: control samples each plant runs; scenario_files and
+    controller_params by axis ('x', 'y'); bag: the one recording; real_time_factor: the
+    plants' pacing (0: as fast as possible; 1.0: live, paced lockstep); observers: the
+    caller's subscriptions per absolute topic (``/x/tracking_error``), which the publishers
+    must also see matched."""
+
+    steps: int
+    scenario_files: Mapping[str, Path]
+    bag: Path
+    mode: str = 'conventional'
+    controller_params: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    real_time_factor: float = 0.0
+    observers: Mapping[str, int] = field(default_factory=dict)
+    name_suffix: str = ''
+
+    def axis_config(self, axis: str) -> GraphConfig:
+        """The single-axis graph of ``axis``, its publishers waiting for the recorder, the
+        other axis' plant (on the encoder) and the observers; no recorder of its own."""
+        observers = {topic: 1 + int(self.observers.get(absolute_topic(topic, axis), 0))
+                     for topic in _RECORDED}
+        observers[ENCODER_TOPIC] += 1                        # the other axis' plant
+        if axis == CLOCK_AXIS:
+            observers[CLOCK_TOPIC] = 1 + int(self.observers.get(CLOCK_TOPIC, 0))
+        return GraphConfig(
+            steps=self.steps, mode=self.mode, scenario_file=Path(self.scenario_files[axis]),
+            plant_mode='lockstep', bag=None, observers=observers,
+            controller_params=dict(self.controller_params.get(axis, {})),
+            plant_params={'publish_clock': axis == CLOCK_AXIS,
+                          'other_axis_encoder_topic': absolute_topic(ENCODER_TOPIC, _other(axis)),
+                          'real_time_factor': float(self.real_time_factor)},
+            name_suffix=f'{self.name_suffix}_{axis}')
+
+
+@dataclass
+class XYGraphResult:
+    """How each axis' nodes ended (``qg_stack.graph.GraphResult``) and the recorder's report."""
+
+    axes: Dict[str, GraphResult]
+    recorder_exit_code: Optional[int]
+    recorder_report: List[str]
+
+
+class XYGraph:
+    """Start, run and end both axes and the recorder with ``group``'s processes; ``observer``
+    (a ``qg_stack.monitor.Monitor`` or a test's node) counts the matches and is idled between
+    checks."""
+
+    def __init__(self, config: XYGraphConfig, group: ProcessGroup, observer,
+                 idle=None) -> None:
+        self.config = config
+        self.group = group
+        self.observer = observer
+        self._idle = idle or observer.idle
+        self.recorder: Optional[GraphProcess] = None
+        self.graphs = {axis: Graph(config.axis_config(axis), _AxisLauncher(group, axis),
+                                   _AxisObserver(observer, axis), idle=self._watched_idle)
+                       for axis in AXES}
+
+    def _processes(self) -> List[GraphProcess]:
+        found = [self.recorder] + [p for g in self.graphs.values()
+                                   for p in g.processes().values()]
+        return [p for p in found if p is not None]
+
+    def _watched_idle(self) -> None:
+        """Idle, and fail at once when any node of the graph failed: a lockstep axis whose
+        partner stopped would otherwise wait for ever."""
+        self._idle()
+        for process in self._processes():
+            error = exit_error(process)
+            if error is not None:
+                raise error
+
+    def run(self, timeout_s: Optional[float] = None) -> XYGraphResult:
+        """The whole run; GraphError unless every node exited with code 0."""
+        c = self.config
+        Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
+        self.recorder = self.group.start('qg_tuner.recorder', *recorder_args(
+            c.bag, topics=recorded_topics()), name=f'recorder{c.name_suffix}')
+        for graph in self.graphs.values():
+            graph.start_controller()
+        for graph in self.graphs.values():
+            graph.wait_controller()
+        for graph in self.graphs.values():
+            graph.start_plant()
+        for graph in self.graphs.values():
+            graph.wait_plant(timeout_s)
+        results = {axis: graph.finish() for axis, graph in self.graphs.items()}
+        for result in results.values():
+            result.check('plant', 'controller')
+        report = finish_recorder(self.recorder)
+        error = exit_error(self.recorder)
+        if error is not None:
+            raise error
+        return XYGraphResult(results, self.recorder.returncode, report)
+
+
+def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: int) -> CircleRun:
+    """The CircleRun of ``samples`` samples of both axes from the XY graph's bag: each axis'
+    tracking_error (reference, encoder, error, every current, tau, direction) and, for the
+    true path a ballbar sees, its plant/diagnostics (the true position at the end of each
+    period; at sample 0 the plant's initial position). GraphError when steps are missing."""
+    from qg_tuner.bag import read_plant_diagnostics, read_tracking_error
+    axes = {}
+    for axis in AXES:
+        trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, axis))
+        diag = read_plant_diagnostics(bag, absolute_topic(PLANT_DIAGNOSTICS_TOPIC, axis))
+        steps = np.arange(samples)
+        if diag is None or not (np.array_equal(trace.step[:samples], steps)
+                                and np.array_equal(diag.step[:samples - 1], steps[:-1])):
+            raise GraphError(f'{bag}: the {axis} axis\' tracking_error or plant/diagnostics '
+                             f'do not hold every step 0..{samples - 1} in order')
+        initial = default_simulator(scenarios.axis(axis)).position_m
+        columns = {
+            'r': trace.reference_m, 'x_encoder': trace.position_m, 'e': trace.error_m,
+            'x_true': np.concatenate([[initial], diag.position_m[:samples - 1]]),
+            'current_feedforward_a': trace.current_feedforward_a,
+            'current_feedback_a': trace.current_feedback_a,
+            'current_friction_compensation_a': trace.current_friction_compensation_a,
+            'current_step_injection_a': trace.current_step_injection_a,
+            'current_total_a': trace.current_total_a, 'tau': trace.time_since_reversal_s}
+        axes[axis] = axis_arrays({k: np.array(v[:samples]) for k, v in columns.items()},
+                                 np.array(trace.current_limited[:samples]),
+                                 np.array(trace.reversal_direction[:samples]),
+                                 scenarios.axis(axis).sample_period_s)
+    return circle_run(scenarios, mode, axes)
+
+
+def _step_parameters(injections: Optional[StepInjectionSet]) -> Dict[str, float]:
+    """The controller's step_injection.* parameters of a fixed step (g_s = 0: none)."""
+    from qg_controller.node import DIRECTIONS, injection_parameter
+    params: Dict[str, float] = {}
+    for name, direction in DIRECTIONS.items():
+        step = injections.for_direction(direction) if injections is not None else None
+        params[injection_parameter(name, 'tau_s')] = step.tau_s if step else 0.0
+        params[injection_parameter(name, 'g_s_a')] = step.g_s_a if step else 0.0
+    return params
+
+
+class CircleGraphRunner:
+    """``simulate_circle`` through the XY node graph: each call one graph run in a folder of
+    its own under ``out_dir`` (the axes' scenario files, the step tables, the bag, the
+    logs), returning the CircleRun read from the bag.
+
+    domain_id None: this process' ROS_DOMAIN_ID (a person may watch with ``ros2 topic echo
+    /x/tracking_error``); tests pass one of their own. ``close()`` ends every node.
+    """
+
+    def __init__(self, out_dir: Path, domain_id: Optional[int] = None,
+                 force_localhost: bool = False, timeout_s: Optional[float] = None) -> None:
+        self.out_dir = Path(out_dir)
+        (self.out_dir / 'logs').mkdir(parents=True, exist_ok=True)
+        if domain_id is None:
+            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or '0')
+        self.group = ProcessGroup(self.out_dir / 'logs', domain_id=domain_id,
+                                  force_localhost=force_localhost)
+        self.monitor = Monitor(domain_id=self.group.domain_id)
+        self.timeout_s = timeout_s
+        self._runs = itertools.count(1)
+        self.last_bag: Optional[Path] = None
+        self.last_result: Optional[XYGraphResult] = None
+
+    def __call__(self, scenarios: CircleScenarios, mode: str, *,
+                 step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
+                 step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
+                 settle_s: float = 0.0, steps: Optional[int] = None) -> CircleRun:
+        """As ``simulate_circle`` (a table wins over a fixed step where both are given);
+        ``steps``: fewer samples than the whole circle (a test's short run)."""
+        scenarios.check()
+        circle = scenarios.circle
+        label = (f'{next(self._runs):03d}_F{circle.feed_m_per_min * 1000:.0f}_'
+                 f'{circle.direction}_{mode}')
+        folder = self.out_dir / label
+        files = write_circle_scenarios(scenarios, folder)
+        params: Dict[str, Dict[str, object]] = {}
+        for axis in AXES:
+            params[axis] = _step_parameters((step_injections or {}).get(axis))
+            table = (step_injection_tables or {}).get(axis)
+            if table is not None:
+                path = save_step_injection_table(folder / f'step_injection_table_{axis}.csv',
+                                                 table)
+                params[axis]['step_injection_table_file'] = str(path)
+        samples = circle_samples(scenarios.path(), scenarios.x.sample_period_s, settle_s)
+        if steps is not None:
+            samples = min(samples, int(steps))
+        bag = folder / 'bag'
+        config = XYGraphConfig(steps=samples, scenario_files=files, bag=bag, mode=mode,
+                               controller_params=params, observers=OBSERVED,
+                               name_suffix=f'_{label}')
+        started = time.monotonic()
+        self.last_result = XYGraph(config, self.group, self.monitor).run(self.timeout_s)
+        self.last_bag = bag
+        self.last_wall_s = time.monotonic() - started
+        return read_circle_run(bag, scenarios, mode, samples)
+
+    def close(self) -> None:
+        """Every node stopped, the monitor shut down."""
+        try:
+            self.group.stop_all()
+        finally:
+            self.monitor.close()
