@@ -10,6 +10,7 @@ from typing import Dict
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
@@ -67,6 +68,28 @@ class GraphProbe:
     def controller_parameters(self, names, timeout: float = 10.0) -> dict:
         """The controller's current values of ``names`` (as ``ros2 param get`` would)."""
         return get_node_parameters(self.node, self.executor, names, timeout_s=timeout) or {}
+
+    def _call(self, srv_type, service: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, service)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f'no service {service}'
+            future = client.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            assert future.done(), f'{service} did not answer'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameters(self, atomically: bool = False, **values):
+        """As ``ros2 param set /controller name value``: the results (successful, reason)."""
+        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+        params = [Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
+                  for name, value in values.items()]
+        if atomically:
+            return [self._call(SetParametersAtomically, '/controller/set_parameters_atomically',
+                               SetParametersAtomically.Request(parameters=params)).result]
+        return self._call(SetParameters, '/controller/set_parameters',
+                          SetParameters.Request(parameters=params)).results
 
     def injection_message(self, source: str, **by_direction) -> StepInjectionSet:
         """/step_injection with (tau_s, g_s) per direction name, stamped now."""

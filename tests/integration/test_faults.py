@@ -28,7 +28,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from qg_common.qos import loop_qos  # noqa: E402
@@ -109,27 +108,6 @@ class FaultProbe(GraphProbe):
         return (f'\nprobe: /tracking_error {span(self.errors)}, /current_command '
                 f'{span(self.commands)}, /encoder {span(self.encoder_steps)}')
 
-    def _call(self, srv_type, service: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            assert client.wait_for_service(timeout_sec=timeout), f'no service {service}'
-            future = client.call_async(request)
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-            assert future.done(), f'{service} did not answer'
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def set_parameters(self, atomically: bool = False, **values):
-        """As ``ros2 param set /controller name value``: the results (successful, reason)."""
-        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
-        params = [Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
-                  for name, value in values.items()]
-        if atomically:
-            return [self._call(SetParametersAtomically, '/controller/set_parameters_atomically',
-                               SetParametersAtomically.Request(parameters=params)).result]
-        return self._call(SetParameters, '/controller/set_parameters',
-                          SetParameters.Request(parameters=params)).results
 
 
 INJECTION_PARAMETERS = ['step_injection.to_negative.tau_s', 'step_injection.to_negative.g_s_a',

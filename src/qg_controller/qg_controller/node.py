@@ -244,7 +244,7 @@ class ControllerNode(Node):
         except StepInjectionError as exc:
             return f'{STEP_INJECTION_TABLE_FILE}: {exc}'
         reason = table.check(self.controller.current_limit_a)
-        return None if reason is None else f'{STEP_INJECTION_TABLE_FILE}: {path}: {reason}'
+        return table if reason is None else f'{STEP_INJECTION_TABLE_FILE}: {path}: {reason}'
 
     def _apply_step_injection_table(self, table: Optional[StepInjectionTable], path: str) -> None:
         self.controller.set_step_injection_table(table)   # checked by _step_injection_table

@@ -260,23 +260,25 @@ class CircleGraphRunner:
     its own under ``out_dir`` (the axes' scenario files, the step tables, the bag, the
     logs), returning the CircleRun read from the bag.
 
-    domain_id None: this process' ROS_DOMAIN_ID (a person may watch with ``ros2 topic echo
-    /x/tracking_error``); tests pass one of their own. ``close()`` ends every node.
+    group None: the nodes run on this process' ROS_DOMAIN_ID (a person may watch with ``ros2
+    topic echo /x/tracking_error``), their logs in ``out_dir/logs``; tests pass a group on a
+    domain of their own. ``close()`` ends every node of the runs.
     """
 
-    def __init__(self, out_dir: Path, domain_id: Optional[int] = None,
-                 force_localhost: bool = False, timeout_s: Optional[float] = None) -> None:
+    def __init__(self, out_dir: Path, group: Optional[ProcessGroup] = None,
+                 timeout_s: Optional[float] = None) -> None:
         self.out_dir = Path(out_dir)
-        (self.out_dir / 'logs').mkdir(parents=True, exist_ok=True)
-        if domain_id is None:
-            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0') or '0')
-        self.group = ProcessGroup(self.out_dir / 'logs', domain_id=domain_id,
-                                  force_localhost=force_localhost)
+        if group is None:
+            (self.out_dir / 'logs').mkdir(parents=True, exist_ok=True)
+            group = ProcessGroup(self.out_dir / 'logs', force_localhost=False, domain_id=int(
+                os.environ.get('ROS_DOMAIN_ID', '0') or '0'))
+        self.group = group
         self.monitor = Monitor(domain_id=self.group.domain_id)
         self.timeout_s = timeout_s
         self._runs = itertools.count(1)
         self.last_bag: Optional[Path] = None
         self.last_result: Optional[XYGraphResult] = None
+        self.last_wall_s: Optional[float] = None      # wall time of the last run [s]
 
     def __call__(self, scenarios: CircleScenarios, mode: str, *,
                  step_injections: Optional[Mapping[str, StepInjectionSet]] = None,

@@ -1,0 +1,132 @@
+"""The XY stage as a node graph (issue 15): two axes, each its own plant and controller under
+/x and /y, one /clock, lockstep together, one recorder for one bag; and the controller's table of
+the injected step over the reversal acceleration, a parameter set live.
+
+The graph must give the numbers of the two axes run in one process (``simulate_circle``) bit
+for bit, a table set live must act on the run, and a bad table must be refused with its reason
+while the last good one stays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from graph_probe import GraphProbe  # noqa: E402
+
+from qg_common.topics import CLOCK_TOPIC  # noqa: E402
+from qg_controller.node import STEP_INJECTION_TABLE_FILE  # noqa: E402
+from qg_controller.step_injection import (  # noqa: E402
+    StepInjection,
+    StepInjectionSet,
+    StepInjectionTable,
+    save_step_injection_table,
+)
+from qg_stack.circle import AXIS_COLUMNS, load_circle_scenarios, simulate_circle  # noqa: E402
+from qg_stack.xy_graph import CircleGraphRunner, recorded_topics  # noqa: E402
+from qg_tuner.bag import bag_topics, read_tracking_error  # noqa: E402
+
+# Through X's reversal at 0 deg (t = 0.49 s) and Y's at 90 deg (1.28 s) of the bundled circle
+# (R = 25 mm, 3 m/min ccw from 315 deg), and 200 ms past it.
+STEPS = 1500
+# Steps near the ones the tuner finds at 0.1 m/s^2, over an acceleration span the circle's
+# 0.1 m/s^2 lies inside: the controller interpolates.
+TABLE = StepInjectionTable(to_negative=[(0.05, 0.016, 0.10), (0.2, 0.011, 0.17)],
+                           to_positive=[(0.05, 0.015, 0.09), (0.2, 0.012, 0.15)])
+FIXED = StepInjectionSet(StepInjection(0.014, 0.18), StepInjection(0.014, 0.19))
+
+
+def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_path):
+    circle = load_circle_scenarios()
+    runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0)
+    try:
+        graph = runner(circle, 'proposed', step_injection_tables={'x': TABLE},
+                       step_injections={'y': FIXED}, steps=STEPS)
+    finally:
+        runner.close()
+    alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE},
+                            step_injections={'y': FIXED})
+    for axis in ('x', 'y'):
+        for name in AXIS_COLUMNS + ('limited', 'direction'):
+            np.testing.assert_array_equal(graph.axes[axis][name], alone.axes[axis][name][:STEPS],
+                                          err_msg=f'{axis} {name}')
+        # the table (x) and the fixed step (y) did act, at both reversals of the run
+        assert np.abs(graph.axes[axis]['current_step_injection_a']).max() > 0.05
+    np.testing.assert_array_equal(graph.radial_deviation_m, alone.radial_deviation_m[:STEPS])
+
+    # One bag by one recorder: both namespaces and the one /clock, nothing missing.
+    bag = runner.last_bag
+    topics = bag_topics(bag)
+    assert sorted(topics) == sorted(recorded_topics())
+    assert topics[CLOCK_TOPIC][1] >= STEPS
+    assert all('0 missing' in line for line in runner.last_result.recorder_report
+               if 'recorded' in line and 'step_injection' not in line), \
+        runner.last_result.recorder_report
+    # One simulated time: the axes' samples carry the same stamps.
+    x, y = (read_tracking_error(bag, f'/{axis}/tracking_error') for axis in ('x', 'y'))
+    np.testing.assert_array_equal(x.t_s, y.t_s)
+    # Every node of each axis under its namespace, the clock published by the X plant only.
+    logs = {p.name: p.log() for p in ros_processes.processes}
+    assert any('[x.plant]' in text for name, text in logs.items() if name.startswith('plant')
+               and name.endswith('_x'))
+    assert any('[y.controller]' in text for name, text in logs.items()
+               if name.startswith('controller') and name.endswith('_y'))
+
+
+def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes, tmp_path):
+    """One axis (the X scenario) as the single-axis graph: before the plant starts, a bad table
+    and one above the current limit are refused with their reasons, the good one is set live
+    (``ros2 param set /controller step_injection_table_file ...``) and the run is that of the
+    in-process controller reading the table."""
+    circle = load_circle_scenarios()
+    scenario = circle.x
+    good = save_step_injection_table(tmp_path / 'good.csv', TABLE)
+    over = save_step_injection_table(tmp_path / 'over.csv', StepInjectionTable(
+        to_negative=[(0.1, 0.01, 1.5 * scenario.controller.current_limit_a)]))
+    broken = tmp_path / 'broken.csv'
+    broken.write_text('direction,acceleration_m_s2,tau_s,g_s_a\n-1,fast,0.01,0.1\n')
+    steps = 700                              # through X's reversal at 0.49 s
+    probe = GraphProbe(ros_processes.domain_id)
+    answers = {}
+
+    def set_tables() -> None:
+        for what, path in (('missing', tmp_path / 'none.csv'), ('broken', broken),
+                           ('over the limit', over), ('good', good)):
+            (answers[what],) = probe.set_parameters(**{STEP_INJECTION_TABLE_FILE: str(path)})
+        answers['value'] = probe.controller_parameters([STEP_INJECTION_TABLE_FILE])
+
+    try:
+        probe.graph(ros_processes, steps=steps, mode='proposed',
+                    scenario_file=scenario.source_path).run(
+            timeout_s=120.0, before_plant=set_tables, check=('plant', 'controller'))
+        assert probe.spin_until(lambda: len(probe.errors) >= steps, timeout=30.0)
+        e = np.array([probe.errors[k].error_m for k in range(steps)])
+        u = np.array([probe.errors[k].current_step_injection_a for k in range(steps)])
+    finally:
+        probe.close()
+    for what, words in (('missing', 'cannot read step-injection table'),
+                        ('broken', 'line 2: not a number'),
+                        ('over the limit', 'exceeds the current limit')):
+        result = answers[what]
+        assert not result.successful, what
+        assert STEP_INJECTION_TABLE_FILE in result.reason and words in result.reason, \
+            (what, result.reason)
+        assert '\n' not in result.reason
+    assert answers['good'].successful, answers['good'].reason
+    assert answers['value'] == {STEP_INJECTION_TABLE_FILE: str(good)}
+    alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE})
+    np.testing.assert_array_equal(e, alone.axes['x']['e'][:steps])
+    np.testing.assert_array_equal(u, alone.axes['x']['current_step_injection_a'][:steps])
+    assert np.abs(u).max() > 0.05
+
+
+def test_a_bad_table_on_the_command_line_is_one_line_error(ros_processes, tmp_path):
+    missing = tmp_path / 'none.csv'
+    process = ros_processes.start('qg_controller.node', '--ros-args', '-p',
+                                  f'{STEP_INJECTION_TABLE_FILE}:={missing}')
+    assert process.wait(timeout=60) == 2, process.log()
+    errors = [line for line in process.log().splitlines() if line.startswith('error:')]
+    assert len(errors) == 1 and STEP_INJECTION_TABLE_FILE in errors[0] and str(missing) in \
+        errors[0], process.log()
