@@ -564,7 +564,12 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
     ('qg_controller.node', {'mode': 'turbo'}, 'mode'),
     ('qg_plant_sim.node', {'command_timeout_s': 0.0}, 'command_timeout_s'),
     ('qg_plant_sim.node', {'stop_after_steps': 'many'}, 'stop_after_steps'),
-], ids=['negative-limit', 'string-limit', 'nan-g_s', 'unknown-mode', 'zero-timeout', 'string-steps'])
+    ('qg_controller.node', {'step_injection_table_file': '/nonexistent/table.csv'},
+     'step_injection_table_file: cannot read step-injection table /nonexistent/table.csv'),
+    ('qg_plant_sim.node', {'mode': 'realtime', 'other_axis_encoder_topic': '/y/encoder'},
+     'other_axis_encoder_topic needs mode lockstep'),
+], ids=['negative-limit', 'string-limit', 'nan-g_s', 'unknown-mode', 'zero-timeout', 'string-steps',
+        'missing-table', 'barrier-in-real-time'])
 def test_bad_command_line_parameter_is_one_line_error(ros_processes, module, params, what):
     process = ros_processes.start(module, *ros_params(**params))
     assert process.wait(timeout=30) == 2, log_of(process)

@@ -121,12 +121,3 @@ def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes
     np.testing.assert_array_equal(u, alone.axes['x']['current_step_injection_a'][:steps])
     assert np.abs(u).max() > 0.05
 
-
-def test_a_bad_table_on_the_command_line_is_one_line_error(ros_processes, tmp_path):
-    missing = tmp_path / 'none.csv'
-    process = ros_processes.start('qg_controller.node', '--ros-args', '-p',
-                                  f'{STEP_INJECTION_TABLE_FILE}:={missing}')
-    assert process.wait(timeout=60) == 2, process.log()
-    errors = [line for line in process.log().splitlines() if line.startswith('error:')]
-    assert len(errors) == 1 and STEP_INJECTION_TABLE_FILE in errors[0] and str(missing) in \
-        errors[0], process.log()
