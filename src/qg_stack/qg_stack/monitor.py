@@ -23,8 +23,10 @@ OBSERVED = {CLOCK_TOPIC: 1}       # what the monitor subscribes, per topic
 class Monitor:
     """One rclpy node on a Context of its own, spun by the caller between checks."""
 
-    def __init__(self, namespace: Optional[str] = None, domain_id: Optional[int] = None) -> None:
-        """namespace: the graph's (run_stack --namespace); domain_id: None, ROS_DOMAIN_ID."""
+    def __init__(self, namespace: Optional[str] = None, domain_id: Optional[int] = None,
+                 watch_clock: bool = True) -> None:
+        """namespace: the graph's (run_stack --namespace); domain_id: None, ROS_DOMAIN_ID;
+        watch_clock False: no /clock subscription (no progress; ~20 % of a core saved)."""
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -43,7 +45,8 @@ class Monitor:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0        # the last /clock [s]
-        self.clock_sub = self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
+        self.clock_sub = (self.node.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, 10)
+                          if watch_clock else None)
         self.injection_pub = None
         self.plant_status = None     # the last /plant/status (1 Hz), once watched
         self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched

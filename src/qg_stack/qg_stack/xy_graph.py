@@ -71,7 +71,7 @@ from .graph import (
     finish_recorder,
     recorder_args,
 )
-from .monitor import OBSERVED, Monitor
+from .monitor import Monitor
 from .processes import ProcessGroup, with_namespace
 
 __all__ = ['CLOCK_AXIS', 'XYGraphConfig', 'XYGraphResult', 'XYGraph', 'recorded_topics',
@@ -269,11 +269,17 @@ class CircleGraphRunner:
                  timeout_s: Optional[float] = None) -> None:
         self.out_dir = Path(out_dir)
         if group is None:
+            from .preflight import check_domain_free
+            domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or '0')
+            # PreflightError (one line) when a graph runs there: an XY graph, or one in / (its
+            # plant on the /clock of this one).
+            for namespace in (None, CLOCK_AXIS):
+                check_domain_free(domain, namespace)
             (self.out_dir / 'logs').mkdir(parents=True, exist_ok=True)
-            group = ProcessGroup(self.out_dir / 'logs', force_localhost=False, domain_id=int(
-                os.environ.get('ROS_DOMAIN_ID', '0') or '0'))
+            group = ProcessGroup(self.out_dir / 'logs', domain_id=domain, force_localhost=False)
         self.group = group
-        self.monitor = Monitor(domain_id=self.group.domain_id)
+        # Only counting matches: no /clock subscription, no CPU taken from the graph.
+        self.monitor = Monitor(domain_id=self.group.domain_id, watch_clock=False)
         self.timeout_s = timeout_s
         self._runs = itertools.count(1)
         self.last_bag: Optional[Path] = None
@@ -305,7 +311,7 @@ class CircleGraphRunner:
             samples = min(samples, int(steps))
         bag = folder / 'bag'
         config = XYGraphConfig(steps=samples, scenario_files=files, bag=bag, mode=mode,
-                               controller_params=params, observers=OBSERVED,
+                               controller_params=params,
                                name_suffix=f'_{label}')
         started = time.monotonic()
         self.last_result = XYGraph(config, self.group, self.monitor).run(self.timeout_s)
