@@ -16,8 +16,8 @@ table interpolates there), time_offset (the conventional compensation with its t
 the reference of t + delta, delta tuned per axis at the tuning feed) and time_offset_and_step
 (that offset with a step table tuned on top of its error). Prints a table (circular deviation
 G about the least-squares centre, largest glitch, inverse response of each axis), writes the
-tuned tables (CSV, the controller's format) and per feed a polar plot of the radial deviation and the error around the reversals
-in --out (default runs/circle/<time>), and with --json a summary. Core:
+tuned tables (CSV, the controller's format) and per feed a polar plot of the radial deviation
+and the error around the reversals in --out (default runs/circle/<time>), and with --json a summary. Core:
 qg_stack.circle_study (qg_stack.circle, qg_tuner.acceleration_table, qg_tuner.circular_test).
 
 With --graph every run goes through the XY node graph instead (qg_stack.xy_graph: /x/plant,

@@ -332,7 +332,7 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
 
     # The time offset per axis from trial runs at the tuning feed, then every feed with it.
     offsets = _tune_offsets(circles[(options.tuning_feed_m_per_min, options.directions[0])],
-                            options.tuning_window_s, log)
+                            options.tuning_window_s, options.runner or simulate_circle, log)
     chosen = {axis: tuning.offset_s for axis, tuning in offsets.items()}
     for feed in feeds:
         for direction in options.directions:
@@ -383,15 +383,16 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     }
 
 
-def _tune_offsets(circle: CircleScenarios, settle_s: float,
+def _tune_offsets(circle: CircleScenarios, settle_s: float, runner: Callable[..., CircleRun],
                   log: Callable[[str], None]) -> dict:
     """{axis: OffsetTuning}: qg_tuner.time_offset on each axis' error of conventional runs of
-    ``circle`` at trial offsets of that axis (the other axis at 0)."""
+    ``circle`` (by ``runner``, as simulate_circle) at trial offsets of that axis (the other
+    axis at 0)."""
     tunings = {}
     for axis in AXES:
         def run(offset_s: float, axis: str = axis):
-            result = simulate_circle(circle, 'conventional', settle_s=settle_s,
-                                     friction_table_time_offsets_s={axis: offset_s})
+            result = runner(circle, 'conventional', settle_s=settle_s,
+                            friction_table_time_offsets_s={axis: offset_s})
             return result.axes[axis]
         tunings[axis] = tune_time_offset(run, circle.x.sample_period_s)
         log(f'  {axis} axis: {tunings[axis].describe()}')

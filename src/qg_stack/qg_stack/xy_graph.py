@@ -289,7 +289,9 @@ class CircleGraphRunner:
     def __call__(self, scenarios: CircleScenarios, mode: str, *,
                  step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
                  step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
-                 settle_s: float = 0.0, steps: Optional[int] = None) -> CircleRun:
+                 settle_s: float = 0.0, steps: Optional[int] = None,
+                 friction_table_time_offsets_s: Optional[Mapping[str, float]] = None
+                 ) -> CircleRun:
         """As ``simulate_circle`` (a table wins over a fixed step where both are given);
         ``steps``: fewer samples than the whole circle (a test's short run)."""
         scenarios.check()
@@ -306,6 +308,9 @@ class CircleGraphRunner:
                 path = save_step_injection_table(folder / f'step_injection_table_{axis}.csv',
                                                  table)
                 params[axis]['step_injection_table_file'] = str(path)
+            offset_s = (friction_table_time_offsets_s or {}).get(axis)
+            if offset_s:
+                params[axis]['friction_table_time_offset_s'] = float(offset_s)
         samples = circle_samples(scenarios.path(), scenarios.x.sample_period_s, settle_s)
         if steps is not None:
             samples = min(samples, int(steps))
