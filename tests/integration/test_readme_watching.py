@@ -14,9 +14,12 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import shutil
 import signal
 import subprocess
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -34,7 +37,8 @@ from qg_tuner.evaluation import DEFAULT_WINDOW_S, window_metrics  # noqa: E402
 pytestmark = pytest.mark.integration
 
 SECTION = '## Watching it, and changing it live'
-STREAMS_S = 6.0               # how long a line that streams runs before its Ctrl-C
+STREAMS_S = 15.0              # how long a line that streams runs before its Ctrl-C (start-up and
+                              # discovery of the CLI take several seconds on a loaded machine)
 STOP_S = 2.0
 TS = 1e-3
 
@@ -57,25 +61,25 @@ def _shell(line: str, prefix: str, cwd, env, timeout_s: float) -> subprocess.Com
 
 
 def _reversal_inverse_m(probe: GraphProbe, first_step: int, mode: str):
-    """Inverse-response peaks [m] of the complete reversal windows from ``first_step`` on in
-    which every sample was received and computed in ``mode``."""
+    """(step, direction, inverse-response peak [m]) of the complete reversal windows from
+    ``first_step`` on in which every sample was received and computed in ``mode``."""
     window = int(round(DEFAULT_WINDOW_S / TS))
-    steps = sorted(k for k in probe.errors if k >= first_step)
+    errors = dict(probe.errors)            # a copy: the probe is spun in another thread
     found = []
-    for k in steps:
-        m = probe.errors[k]
+    for k in sorted(k for k in errors if k >= first_step):
+        m = errors[k]
         if m.time_since_reversal_s != 0.0 or m.reversal_direction == 0:
             continue
-        samples = [probe.errors.get(j) for j in range(k, k + window)]
+        samples = [errors.get(j) for j in range(k, k + window)]
         if any(s is None or s.mode != mode for s in samples):
             continue
         e = np.array([s.error_m for s in samples])
-        found.append(window_metrics(e, m.reversal_direction, TS)[2])
+        found.append((k, m.reversal_direction, window_metrics(e, m.reversal_direction, TS)[2]))
     return found
 
 
 def _first_step_in_mode(probe: GraphProbe, mode: str, after: int) -> int:
-    steps = [k for k, m in probe.errors.items() if k > after and m.mode == mode]
+    steps = [k for k, m in dict(probe.errors).items() if k > after and m.mode == mode]
     return min(steps) if steps else -1
 
 
@@ -84,14 +88,13 @@ def test_the_readme_watching_block_as_printed(tmp_path):
     run_block, watch_block = readme_blocks(SECTION)[:2]
     run_line = run_block.strip().splitlines()[0]
     assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
-    for name in ('ros2_ws', 'scripts'):            # "in the repository's folder"
-        (tmp_path / name).symlink_to(REPO / name)
     domain = fresh_domain_id()
     env = ros_env(domain)
     env.pop('QG_ENV_READY', None)
     log_path = tmp_path / 'shell1.log'
     with open(log_path, 'w') as sink:
-        shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=tmp_path, env=env, stdout=sink,
+        # In the repository, as the README says; its results go to runs/<time>, removed below.
+        shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=REPO, env=env, stdout=sink,
                                   stderr=subprocess.STDOUT, start_new_session=True)
     probe = None
     try:
@@ -103,7 +106,10 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log())
         assert printed and int(printed.group(1)) == domain, log()[:2000]
         probe = GraphProbe(domain)
-        assert probe.spin_until(lambda: len(probe.errors) >= 1000, 60.0), log()[-3000:]
+        # Spun all along (a probe spun only between the lines falls behind the 1 kHz stream).
+        spinner = threading.Thread(target=probe.executor.spin, daemon=True)
+        spinner.start()
+        assert wait_until(lambda: len(probe.errors) >= 1000, 60.0), log()[-3000:]
 
         # Shell 2: one line at a time; its source/export lines stay in force for the next.
         # A new terminal: none of the project's or ROS's variables until the block sets them.
@@ -118,9 +124,8 @@ def test_the_readme_watching_block_as_printed(tmp_path):
                 prefix += command + '\n'
                 continue
             streams = 'Ctrl-C' in line
-            before = max(probe.errors)
-            result = _shell(command, prefix, tmp_path, user_env, STREAMS_S if streams else 120.0)
-            probe.spin_until(lambda: False, 0.2)
+            before = max(list(probe.errors))
+            result = _shell(command, prefix, REPO, user_env, STREAMS_S if streams else 120.0)
             outputs[command] = (result, before)
             assert 'Traceback' not in result.stdout, (command, result.stdout)
             if not streams and 'refused' not in line:
@@ -130,7 +135,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
             [(result, before)] = [v for k, v in outputs.items() if k.startswith(start)]
             return result.stdout, before
 
-        echo, _ = out('ros2 topic echo /tracking_error --once')
+        echo, _ = out('ros2 topic echo /tracking_error')
         assert 'error_m:' in echo and 'mode: proposed' in echo, echo
         hz, _ = out('ros2 topic hz /tracking_error')
         rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz)]
@@ -148,23 +153,32 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         assert 'Set parameter successful' in conventional, conventional
         proposed, before_p = out('ros2 param set /controller mode proposed')
         assert 'Set parameter successful' in proposed, proposed
-        assert probe.spin_until(lambda: max(probe.errors) > before_p + 2000, 30.0)
+        assert wait_until(lambda: max(list(probe.errors)) > before_p + 2000, 30.0)
         k_c = _first_step_in_mode(probe, 'conventional', before_c)
         k_p = _first_step_in_mode(probe, 'proposed', max(k_c, before_p))
         assert 0 < k_c < k_p, (k_c, k_p)
-        back = _reversal_inverse_m(probe, k_c, 'conventional')
-        gone = _reversal_inverse_m(probe, k_p, 'proposed')
-        assert back and min(back) > 0.2e-6, back          # conventional: 0.34 um at each reversal
-        assert gone and max(gone) < 0.05e-6, gone         # proposed: the inverse response removed
-        g, _ = out('ros2 param set /controller step_injection.to_negative.g_s_a 0.2')
+        g, before_g = out('ros2 param set /controller step_injection.to_negative.g_s_a 0.2')
         assert 'Set parameter successful' in g, g
-        assert probe.controller_parameters(['step_injection.to_negative.g_s_a']) == {
-            'step_injection.to_negative.g_s_a': 0.2}
+        back = _reversal_inverse_m(probe, k_c, 'conventional')
+        gone = [w for w in _reversal_inverse_m(probe, k_p, 'proposed') if w[0] + 200 < before_g]
+        where = (k_c, k_p, before_c, before_p, {k: v[1] for k, v in outputs.items()})
+        assert back and min(v for _, _, v in back) > 0.2e-6, (back, where)   # conventional: 0.3 um
+        assert gone and max(v for _, _, v in gone) < 0.05e-6, (gone, where)  # proposed: removed
+        # The new step at the next reversals to -x: half of g_s on each side (square wave).
+        assert wait_until(lambda: max(list(probe.errors)) > before_g + 2500, 30.0)
+        errors = dict(probe.errors)
+        new_step = [k for k, m in errors.items() if k > before_g and m.reversal_direction == -1
+                    and abs(m.current_step_injection_a - 0.1) < 1e-12]
+        assert new_step and min(new_step) - before_g < 3000, (before_g, max(errors))
+        got = _shell('ros2 param get /controller step_injection.to_negative.g_s_a', prefix, REPO,
+                     user_env, 120.0).stdout
+        assert 'value is: 0.2' in got, got
         refused, _ = out('ros2 param set /controller step_injection.to_negative.tau_s -1')
         assert 'Set parameter failed' in refused and 'tau_s' in refused, refused
         assert re.search(r'range|>=|at least|positive', refused), refused
-        assert probe.controller_parameters(['step_injection.to_negative.tau_s'])[
-            'step_injection.to_negative.tau_s'] > 0.0
+        got = _shell('ros2 param get /controller step_injection.to_negative.tau_s', prefix, REPO,
+                     user_env, 120.0).stdout
+        assert float(got.split('value is:')[1]) > 0.0, got         # the last good value kept
 
         # Ctrl-C in shell 1: everything it started ends.
         children = child_pids(shell1.pid)
@@ -180,8 +194,13 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         assert 'Traceback' not in log(), log()[-3000:]
     finally:
         if probe is not None:
+            probe.executor.shutdown()
+            spinner.join(timeout=10)
             probe.close()
         with contextlib.suppress(ProcessLookupError):
             os.killpg(shell1.pid, signal.SIGKILL)
         subprocess.run([str(ros2_executable()), 'daemon', 'stop'], env=env,
                        capture_output=True, timeout=30)
+        results = re.search(r'results in (\S+)', log_path.read_text())
+        if results and Path(results.group(1)).parent == REPO / 'runs':
+            shutil.rmtree(results.group(1), ignore_errors=True)

@@ -308,6 +308,12 @@ class Stack:
         """
         long_run = write_run_scenario(self.out_dir / 'scenario_keep_running.yaml',
                                       self.scenario_path, cycles=KEEP_RUNNING_CYCLES)
+        # The proposed case's step on /step_injection (latched: the kept controller takes it
+        # over its parameter file), not the last case's (the step tuned on top of an offset).
+        self.release_step_injection()
+        self.monitor.hold_step_injection(
+            tuned_steps(json.loads((self.out_dir / 'tuning.json').read_text())),
+            str(self._bag('conventional')))
         self.monitor.watch_plant_status()
         plant_params = (dict(mode='realtime') if self.realtime
                         else dict(mode='lockstep', real_time_factor=1.0))
