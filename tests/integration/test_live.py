@@ -189,10 +189,10 @@ def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
         ok = ros2(env, 'param', 'set', '/controller', 'mode', 'conventional', check=True)
         assert 'Set parameter successful' in ok.stdout, ok.stdout
         bad = ros2(env, 'param', 'set', '/controller', 'step_injection.to_negative.tau_s', '-1')
-        assert 'Set parameter failed' in bad.stdout + bad.stderr, bad.stdout + bad.stderr
+        assert re.search(r'Set(ting)? parameter failed', bad.stdout + bad.stderr), bad.stdout + bad.stderr
         assert 'range' in (bad.stdout + bad.stderr).lower() or 'tau_s' in bad.stdout, bad.stdout
         bad = ros2(env, 'param', 'set', '/controller', 'mode', 'fast')
-        assert 'Set parameter failed' in bad.stdout + bad.stderr, bad.stdout
+        assert re.search(r'Set(ting)? parameter failed', bad.stdout + bad.stderr), bad.stdout
         got = ros2(env, 'param', 'get', '/controller', 'mode', check=True)
         assert 'conventional' in got.stdout, got.stdout
     finally:

@@ -127,6 +127,10 @@ def test_the_readme_watching_block_as_printed(tmp_path):
             before = max(list(probe.errors))
             result = _shell(command, prefix, REPO, user_env, STREAMS_S if streams else 120.0)
             outputs[command] = (result, before)
+            if command.startswith('ros2 param set'):
+                # The user watches the next reversals (two, 0.5 s apart) before the next line.
+                done = max(list(probe.errors))
+                assert wait_until(lambda d=done: max(list(probe.errors)) >= d + 1200, 60.0)
             assert 'Traceback' not in result.stdout, (command, result.stdout)
             if not streams and 'refused' not in line:
                 assert result.returncode == 0, (command, result.stdout)
@@ -174,7 +178,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
                      user_env, 120.0).stdout
         assert 'value is: 0.2' in got, got
         refused, _ = out('ros2 param set /controller step_injection.to_negative.tau_s -1')
-        assert 'Set parameter failed' in refused and 'tau_s' in refused, refused
+        assert re.search(r'Set(ting)? parameter failed', refused) and 'tau_s' in refused, refused
         assert re.search(r'range|>=|at least|positive', refused), refused
         got = _shell('ros2 param get /controller step_injection.to_negative.tau_s', prefix, REPO,
                      user_env, 120.0).stdout
