@@ -175,9 +175,10 @@ def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
     controller, plant = start_graph(ros_processes, long_run, 'paced')
     probe = LiveProbe(ros_processes.domain_id)
     try:
-        # ros2 topic echo finds the type by discovery: not before the loop runs (loaded machine).
+        # With the type named, ros2 topic echo need not discover it first (a loaded machine).
         assert probe.spin_until(lambda: len(probe.errors) >= 100, 60.0), plant.log()[-2000:]
-        out = ros2(env, 'topic', 'echo', '/tracking_error', '--once', timeout=60, check=True)
+        out = ros2(env, 'topic', 'echo', '/tracking_error', 'qg_msgs/msg/TrackingError', '--once',
+                   timeout=60, check=True)
         assert 'error_m' in out.stdout and 'mode: proposed' in out.stdout, out.stdout
         hz = ros2(env, 'topic', 'hz', '/tracking_error', '--window', '500', timeout=20)
         rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz.stdout)]

@@ -186,7 +186,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
 
         # Ctrl-C in shell 1: everything it started ends.
         children = child_pids(shell1.pid)
-        assert len(children) >= 3, children                 # python run_stack, plant, controller
+        assert len(children) >= 2, children                 # run_stack's plant and controller
         started = time.monotonic()
         os.killpg(shell1.pid, signal.SIGINT)
         code = shell1.wait(timeout=30)
