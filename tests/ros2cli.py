@@ -75,3 +75,21 @@ def _cli_env(env: Optional[Dict[str, str]]) -> Dict[str, str]:
     out.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     out['ROS_AUTOMATIC_DISCOVERY_RANGE'] = out.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or 'LOCALHOST'
     return out
+
+
+def ros2_interrupted(env: Dict[str, str], seconds: float, *args: str) -> subprocess.CompletedProcess:
+    """Run a ``ros2 ARGS`` that streams (``topic hz``, ``topic echo``) for ``seconds``, then the
+    user's Ctrl-C (SIGINT); its output as text."""
+    import signal
+    proc = subprocess.Popen([str(ros2_executable()), *args], env=_cli_env(env),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = proc.communicate(timeout=seconds)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    return subprocess.CompletedProcess(args, proc.returncode, out, None)

@@ -169,7 +169,7 @@ def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
 
 
 def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
-    from ros2cli import ros2, ros2_executable
+    from ros2cli import ros2, ros2_executable, ros2_interrupted
     ros2_executable()
     env = ros_processes.env
     controller, plant = start_graph(ros_processes, long_run, 'paced')
@@ -180,7 +180,7 @@ def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
         out = ros2(env, 'topic', 'echo', '/tracking_error', 'qg_msgs/msg/TrackingError', '--once',
                    timeout=60, check=True)
         assert 'error_m' in out.stdout and 'mode: proposed' in out.stdout, out.stdout
-        hz = ros2(env, 'topic', 'hz', '/tracking_error', '--window', '500', timeout=20)
+        hz = ros2_interrupted(env, 15.0, 'topic', 'hz', '/tracking_error', '--window', '500')
         rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz.stdout)]
         # Paced at real-time factor 1: never faster; slower only on a machine that is busy.
         floor = 900.0 if os.getloadavg()[0] < os.cpu_count() else 100.0

@@ -238,6 +238,9 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         raise KeyboardInterrupt  # SIGTERM ends the stack like Ctrl-C: every node is stopped
 
     signal.signal(signal.SIGTERM, terminate)
+    # Ctrl-C as KeyboardInterrupt even where SIGINT came ignored (a shell's background job, a
+    # CI runner): every node must be stopped, and Python keeps an ignored SIGINT ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     started = time.monotonic()
     stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
