@@ -61,12 +61,8 @@ start; 4 the following-error alarm latched during the run.
 from __future__ import annotations
 
 if __name__ == '__main__':
-    # A stop during the imports (seconds on a loaded machine, before run_node owns the
-    # signals): exit 0 at once, no KeyboardInterrupt traceback, nothing to clean up yet.
-    import os as _os
-    import signal as _signal
-    for _signum in (_signal.SIGINT, _signal.SIGTERM):
-        _signal.signal(_signum, lambda signum, frame: _os._exit(0))
+    from qg_common.early_stop import exit_on_stop_during_imports
+    exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
 from dataclasses import replace

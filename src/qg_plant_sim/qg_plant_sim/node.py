@@ -62,12 +62,8 @@ Exit codes: 0 after ``stop_after_steps`` or on SIGINT/SIGTERM; 2 a bad scenario 
 from __future__ import annotations
 
 if __name__ == '__main__':
-    # A stop during the imports (seconds on a loaded machine, before run_node owns the
-    # signals): exit 0 at once, no KeyboardInterrupt traceback, nothing to clean up yet.
-    import os as _os
-    import signal as _signal
-    for _signum in (_signal.SIGINT, _signal.SIGTERM):
-        _signal.signal(_signum, lambda signum, frame: _os._exit(0))
+    from qg_common.early_stop import exit_on_stop_during_imports
+    exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
 import time
