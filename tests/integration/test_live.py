@@ -140,10 +140,10 @@ def test_paced_lockstep_holds_the_wall_clock(ros_processes, long_run):
             # MAX_LAG_S of it: beyond that it drops the lag instead); the run's may not.
             assert 0.0 < s.real_time_factor <= 1.0 + MAX_LAG_S / STATUS_PERIOD_S + 0.01, s
             assert s.real_time_factor_run <= 1.01, s
+            assert s.missed_deadlines == 0 and s.target_real_time_factor == 1.0
         # Behind the wall clock over the run only as far as the machine's load explains (one
         # second may dip lower: a neighbour's burst on a 2-core machine).
         assert floor <= running[-1].real_time_factor_run, running[-1]
-            assert s.missed_deadlines == 0 and s.target_real_time_factor == 1.0
         took, log = assert_clean_stop(plant, signal.SIGTERM, 'paced plant')
         m = re.search(r'lockstep: (\d+) steps, 0 missed deadlines.*real-time factor ([\d.]+)', log)
         assert m and floor * 0.9 <= float(m.group(2)) <= 1.01, log[-1000:]
