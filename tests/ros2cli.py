@@ -77,19 +77,26 @@ def _cli_env(env: Optional[Dict[str, str]]) -> Dict[str, str]:
     return out
 
 
-def ros2_interrupted(env: Dict[str, str], seconds: float, *args: str) -> subprocess.CompletedProcess:
-    """Run a ``ros2 ARGS`` that streams (``topic hz``, ``topic echo``) for ``seconds``, then the
-    user's Ctrl-C (SIGINT); its output as text."""
+def run_interrupted(cmd: List[str], env: Dict[str, str], seconds: float, cwd=None
+                    ) -> subprocess.CompletedProcess:
+    """``cmd`` in a process group of its own; if it has not ended after ``seconds``, the user's
+    Ctrl-C (SIGINT to the group), then SIGKILL after 15 s more. Its output as text."""
     import signal
-    proc = subprocess.Popen([str(ros2_executable()), *args], env=_cli_env(env),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         out, _ = proc.communicate(timeout=seconds)
     except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)
         try:
             out, _ = proc.communicate(timeout=15)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            os.killpg(proc.pid, signal.SIGKILL)
             out, _ = proc.communicate()
-    return subprocess.CompletedProcess(args, proc.returncode, out, None)
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, None)
+
+
+def ros2_interrupted(env: Dict[str, str], seconds: float, *args: str) -> subprocess.CompletedProcess:
+    """Run a ``ros2 ARGS`` that streams (``topic hz``, ``topic echo``) for ``seconds``, then the
+    user's Ctrl-C; its output as text."""
+    return run_interrupted([str(ros2_executable()), *args], _cli_env(env), seconds)

@@ -28,7 +28,7 @@ pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
 from readme import REPO, readme_blocks  # noqa: E402
-from ros2cli import ros2_executable  # noqa: E402
+from ros2cli import ros2_executable, run_interrupted  # noqa: E402
 
 from qg_bench.soak import child_pids  # noqa: E402
 from qg_stack.processes import fresh_domain_id, ros_env, wait_until  # noqa: E402
@@ -45,19 +45,7 @@ TS = 1e-3
 
 def _shell(line: str, prefix: str, cwd, env, timeout_s: float) -> subprocess.CompletedProcess:
     """``line`` in bash after ``prefix``; Ctrl-C (SIGINT to its group) after ``timeout_s``."""
-    proc = subprocess.Popen(['bash', '-c', f'{prefix}\n{line}'], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    try:
-        out, _ = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            out, _ = proc.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            out, _ = proc.communicate()
-    return subprocess.CompletedProcess(line, proc.returncode, out, None)
+    return run_interrupted(['bash', '-c', f'{prefix}\n{line}'], env, timeout_s, cwd=cwd)
 
 
 def _reversal_inverse_m(probe: GraphProbe, first_step: int, mode: str):

@@ -82,7 +82,8 @@ def _alive(pid: int) -> bool:
 
 
 def compare_with_core(out_dir: Path, steps: np.ndarray, error_m: np.ndarray):
-    """(reversals compared, max |glitch diff|, max |inverse diff|, max |e diff|) [m] of the
+    """(reversals compared, max |glitch diff|, max |inverse diff|, max |e diff| [m], the
+    sample period [s]) of the
     graph's samples (``steps`` increasing, ``error_m`` theirs) against the in-process core on
     the kept graph's scenario file and step-injection file in ``out_dir``. A reversal is
     compared where the probe has every sample of its window."""
@@ -115,7 +116,7 @@ def compare_with_core(out_dir: Path, steps: np.ndarray, error_m: np.ndarray):
         compared += 1
         glitch = max(glitch, abs(got_glitch - m.glitch_m))
         inverse = max(inverse, abs(got_inverse - m.inverse_peak_m))
-    return compared, glitch, inverse, error_difference
+    return compared, glitch, inverse, error_difference, ts
 
 
 class _Probe:
@@ -215,11 +216,10 @@ def soak_keep_running(repo: Path, out_dir: Path, seconds: float, domain_id: int,
 
     def column(values, dtype):
         return np.frombuffer(values, dtype=dtype)[pick]
-    compared, glitch, inverse, error = compare_with_core(
+    compared, glitch, inverse, error, ts = compare_with_core(
         out_dir / 'run', steps, column(probe.error_m, np.float64))
     mode = column(probe.mode, np.int8)
     wall = probe.last_wall - probe.first_wall
-    ts = 1e-3
     status = probe.status
     return SoakResult(
         wall_s=wall, steps_seen=int(steps.size),
