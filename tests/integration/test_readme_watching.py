@@ -105,6 +105,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
         prefix = ''
         outputs = {}
+        ended = {}            # the last step seen when each line had returned
         for line in watch_block.strip().splitlines():
             line = line.replace('<id>', printed.group(1))
             command = line.split('#')[0].strip()
@@ -115,9 +116,10 @@ def test_the_readme_watching_block_as_printed(tmp_path):
             before = max(list(probe.errors))
             result = _shell(command, prefix, REPO, user_env, STREAMS_S if streams else 120.0)
             outputs[command] = (result, before)
+            ended[command] = max(list(probe.errors))
             if command.startswith('ros2 param set'):
                 # The user watches the next reversals (two, 0.5 s apart) before the next line.
-                done = max(list(probe.errors))
+                done = ended[command]
                 assert wait_until(lambda d=done: max(list(probe.errors)) >= d + 1200, 60.0)
             assert 'Traceback' not in result.stdout, (command, result.stdout)
             if not streams and 'refused' not in line:
@@ -161,7 +163,11 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         errors = dict(probe.errors)
         new_step = [k for k, m in errors.items() if k > before_g and m.reversal_direction == -1
                     and abs(m.current_step_injection_a - 0.1) < 1e-12]
-        assert new_step and min(new_step) - before_g < 3000, (before_g, max(errors))
+        g_line = 'ros2 param set /controller step_injection.to_negative.g_s_a 0.2'
+        # At the first reversal to -x after the CLI returned (one every 1000 steps), not before
+        # the line was typed.
+        assert new_step and before_g < min(new_step) < ended[g_line] + 1500, \
+            (before_g, ended[g_line], min(new_step) if new_step else None)
         got = _shell('ros2 param get /controller step_injection.to_negative.g_s_a', prefix, REPO,
                      user_env, 120.0).stdout
         assert 'value is: 0.2' in got, got
