@@ -22,4 +22,4 @@ if lint.returncode != 0:
     sys.exit(lint.returncode)
 
 args = sys.argv[1:] or [os.path.join(qg_env.REPO, 'tests')]
-sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra'] + args))
+sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra', '--durations=40'] + args))

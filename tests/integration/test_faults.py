@@ -39,7 +39,7 @@ from qg_common.topics import (  # noqa: E402
     TRACKING_ERROR_TOPIC,  # noqa: E402
 )
 from qg_controller.design import design_from_scenario  # noqa: E402
-from qg_controller.feedback import pid_filter  # noqa: E402
+from qg_controller.feedback import parallel_pid  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
@@ -207,7 +207,7 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
     # B started at the plant's step with its PID at rest: its first feedback current is the
     # first output of a fresh PID for that error.
     first_b = probe.errors[at]
-    fresh = pid_filter(design_from_scenario(scenario))
+    fresh = parallel_pid(design_from_scenario(scenario))   # the controller's own form
     assert first_b.current_feedback_a == fresh.step(first_b.error_m)
     # B had the tuner's injection (and applied it: the numbers below include it).
     injections = core_injections(to_negative=PAPER_INJECTION, to_positive=TO_POSITIVE)
