@@ -2,7 +2,8 @@
 
 1. Start handshake: a real-time and a paced-lockstep graph started N times: no alarm, no
    0 A command before the reference moves (the command of step 0 closes the loop first), no
-   missed deadline at the start.
+   missed deadline at the start: the lockstep numbers until the real-time plant's deadlines
+   start, after its warm-up.
 2. Paced lockstep at real-time factor 1: simulated time follows the wall clock, never a missed
    deadline; /plant/status reports the achieved factor.
 3. Clean stops: SIGINT and SIGTERM to each node in each mode end it within 2 s with exit code
@@ -23,8 +24,10 @@ rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
 
+from qg_common.scenario import load_scenario  # noqa: E402
 from qg_msgs.msg import PlantStatus  # noqa: E402
 from qg_plant_sim.node import MAX_LAG_S, PLANT_STATUS_TOPIC, STATUS_PERIOD_S  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_stack.run_scenario import write_run_scenario  # noqa: E402
 
@@ -33,6 +36,7 @@ pytestmark = pytest.mark.integration
 STOP_S = 2.0
 STARTS = 3                   # starts per mode in the handshake test
 PLANT_STOPS = 20             # the loop test of the plant's clean stop
+DEADLINES_FROM = re.compile(r'deadlines from step (\d+)')
 MODES = {'realtime': dict(mode='realtime'),
          'paced': dict(mode='lockstep', real_time_factor=1.0),
          'lockstep': dict(mode='lockstep')}
@@ -80,12 +84,11 @@ def assert_clean_stop(process, sig, what, codes=(0,)):
     return took, log
 
 
-@pytest.mark.parametrize('plant_mode', [
-    pytest.param('realtime', marks=pytest.mark.xfail(
-        strict=False, reason='open (issue 11): in real time the current limit clips within the '
-        'first 20 steps after the start, seen at step 16 on an idle and on a loaded machine')),
-    'paced'])
+@pytest.mark.parametrize('plant_mode', ['realtime', 'paced'])
 def test_start_handshake_no_alarm_no_zero_commands(ros_processes, long_run, plant_mode):
+    # The lockstep numbers of the same scenario: a paced run is them throughout, a real-time
+    # one until its deadlines start (its warm-up is paced lockstep).
+    lockstep_error_m = simulate(load_scenario(long_run), 'proposed', steps=1500)['e']
     for attempt in range(STARTS):
         probe = LiveProbe(ros_processes.domain_id)
         try:
@@ -93,6 +96,14 @@ def test_start_handshake_no_alarm_no_zero_commands(ros_processes, long_run, plan
             assert probe.spin_until(lambda p=probe: len(p.errors) >= 1500, 40.0), plant.log()[-2000:]
             errors = [probe.errors[k] for k in sorted(probe.errors)]
             assert errors[0].step == 0, f'attempt {attempt}: first step {errors[0].step}'
+            lockstep_steps = len(errors)
+            if plant_mode == 'realtime':
+                warm = DEADLINES_FROM.search(plant.log())
+                assert warm, plant.log()[-2000:]
+                lockstep_steps = min(int(warm.group(1)), len(errors))
+                assert lockstep_steps >= 50, warm.group(0)   # realtime_warmup_steps' default
+            assert [m.error_m for m in errors[:lockstep_steps]] == \
+                list(lockstep_error_m[:lockstep_steps]), f'attempt {attempt}'
             stopped = [m.step for m in errors if m.mode == 'stopped']
             limited = [m.step for m in errors if m.current_limited]
             worst = max(abs(m.error_m) for m in errors)

@@ -8,7 +8,9 @@ absolute wall-clock deadlines (time.monotonic), so simulated time runs at most t
 times the wall clock: 1.0 is a live graph that never misses a deadline; 0 (default) is as
 fast as possible.
 Real time: the node is paced by the wall clock at 1/Ts, holds the last command
-(ZOH) when the one for this step is late, and counts those missed deadlines. After
+(ZOH) when the one for this step is late, and counts those missed deadlines. Its deadlines
+start after a warm-up in paced lockstep, once ``realtime_warmup_steps`` commands in a row came
+within a period of their sample (at most 5 s; logged ``deadlines from step N: ...``). After
 ``command_timeout_s`` without any command it takes the current to 0 A (logged, counted as a
 fault, ``commands resumed`` when they come back), as a drive does when its master is gone.
 
@@ -108,6 +110,7 @@ __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
 PLANT_STATUS_TOPIC = 'plant/status'
 STATUS_PERIOD_S = 1.0        # wall time between two /plant/status [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
+WARMUP_MAX_S = 5.0           # real time: deadlines from then on, even without a warm loop [s]
 
 # (parameter name part, topic, default): a recorder must be matched before step 0, or it
 # would miss the first samples.
@@ -123,6 +126,10 @@ PARAMETERS = (
     ParameterSpec('real_time_factor', 0.0, 'lockstep: simulated time per wall time at most '
                   '(0: as fast as possible; 1.0: paced to the wall clock)', read_only=True,
                   float_range=(0.0, 100.0)),
+    ParameterSpec('realtime_warmup_steps', 50, 'real time: paced lockstep until this many '
+                  'commands in a row came within one period of their sample (at most '
+                  f'{WARMUP_MAX_S:g} s), then deadlines (0: deadlines from the first command)',
+                  read_only=True, integer_range=(0, 100000)),
     ParameterSpec('command_timeout_s', 5.0, 'wall time without a command before the plant '
                   'reports a lost controller (real time: and takes the current to 0 A) [s]',
                   read_only=True, float_range=(0.1, 3600.0)),
@@ -158,6 +165,9 @@ class PlantNode(Node):
         self.barrier = AxisBarrier(bool(other_axis))
         self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
         self.command_timeout_s = params['command_timeout_s']
+        self.warmup_steps = params['realtime_warmup_steps'] if self.mode == 'realtime' else 0
+        self._sample_sent_s = 0.0      # wall time of the last sample published
+        self._answered_in_time = 0     # warm-up: commands in a row within a period of their sample
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
 
@@ -230,6 +240,7 @@ class PlantNode(Node):
     def _publish_sample(self) -> None:
         stamp = step_stamp(self.sim.step_index, self.sample_period_s)
         self.encoder_pub.publish(encoder_sample_msg(self.sim, stamp))
+        self._sample_sent_s = time.monotonic()
         if self.clock_pub is not None:
             self.clock_pub.publish(clock_msg(stamp))
 
@@ -259,6 +270,10 @@ class PlantNode(Node):
             return
         now = time.monotonic()
         self._last_command_s = now
+        if now - self._sample_sent_s <= self.sample_period_s:
+            self._answered_in_time += 1
+        else:
+            self._answered_in_time = 0
         if self.mode == 'lockstep' or not self.commanding:
             resumed = self.watchdog.progress(now, at_step)
             if resumed is not None:
@@ -393,11 +408,11 @@ class PlantNode(Node):
             self._housekeeping(time.monotonic())
         self._advance_on_command = False
 
-    def _run_paced(self, executor) -> None:
+    def _run_paced(self, executor, until=lambda: False) -> None:
         """Lockstep, each step no earlier than its wall-clock deadline (never a missed one)."""
         period = self.sample_period_s / self.target_rtf
         deadline = time.monotonic() + period
-        while not self._stopping():
+        while not self._stopping() and not until():
             if self._may_advance():
                 now = time.monotonic()
                 if deadline > now:
@@ -410,8 +425,32 @@ class PlantNode(Node):
                 executor.spin_once(timeout_sec=0.05)
             self._housekeeping(time.monotonic())
 
+    def _warm_up(self, executor) -> None:
+        """Real time, first: paced lockstep until the loop answers within a period, as a drive
+        checks its loop before it takes deadlines. A process's first round trips are slow (its
+        first callbacks, DDS's first writes): under deadlines they would be held commands at
+        the start of motion, the reference's largest acceleration."""
+        if self.warmup_steps == 0:
+            return
+        give_up_s = time.monotonic() + WARMUP_MAX_S
+        self._run_paced(executor, until=lambda: (
+            self._answered_in_time >= self.warmup_steps or not self.commanding
+            or time.monotonic() > give_up_s))
+        if self._stopping():
+            return
+        if self._answered_in_time >= self.warmup_steps:
+            self.get_logger().info(
+                f'deadlines from step {self.sim.step_index}: the last {self.warmup_steps} '
+                f'commands each came within {self.sample_period_s * 1e3:g} ms of their sample')
+        else:
+            self.get_logger().warning(
+                f'deadlines from step {self.sim.step_index} without a warm loop: '
+                f'{self._answered_in_time} commands in a row came within a period, '
+                f'{self.warmup_steps} asked (a busy machine: expect missed deadlines)')
+
     def _run_realtime(self, executor) -> None:
         """Sleep to absolute deadlines (no drift); between them, take in commands."""
+        self._warm_up(executor)
         period = self.sample_period_s
         next_deadline = time.monotonic() + period
         while not self._stopping():
