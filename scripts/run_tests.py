@@ -23,4 +23,4 @@ if __name__ == '__main__':     # not when a worker process (a Dask LocalCluster'
         sys.exit(lint.returncode)
 
     args = sys.argv[1:] or [os.path.join(qg_env.REPO, 'tests')]
-    sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra'] + args))
+    sys.exit(pytest.main(['-p', 'no:cacheprovider', '-ra', '--durations=40'] + args))

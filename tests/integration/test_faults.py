@@ -28,7 +28,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from qg_common.qos import loop_qos  # noqa: E402
@@ -40,7 +39,7 @@ from qg_common.topics import (  # noqa: E402
     TRACKING_ERROR_TOPIC,  # noqa: E402
 )
 from qg_controller.design import design_from_scenario  # noqa: E402
-from qg_controller.feedback import pid_filter  # noqa: E402
+from qg_controller.feedback import parallel_pid  # noqa: E402
 from qg_controller.law import Controller  # noqa: E402
 from qg_controller.step_injection import StepInjection as CoreInjection  # noqa: E402
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
@@ -109,27 +108,6 @@ class FaultProbe(GraphProbe):
         return (f'\nprobe: /tracking_error {span(self.errors)}, /current_command '
                 f'{span(self.commands)}, /encoder {span(self.encoder_steps)}')
 
-    def _call(self, srv_type, service: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, service)
-        try:
-            assert client.wait_for_service(timeout_sec=timeout), f'no service {service}'
-            future = client.call_async(request)
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-            assert future.done(), f'{service} did not answer'
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
-
-    def set_parameters(self, atomically: bool = False, **values):
-        """As ``ros2 param set /controller name value``: the results (successful, reason)."""
-        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
-        params = [Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
-                  for name, value in values.items()]
-        if atomically:
-            return [self._call(SetParametersAtomically, '/controller/set_parameters_atomically',
-                               SetParametersAtomically.Request(parameters=params)).result]
-        return self._call(SetParameters, '/controller/set_parameters',
-                          SetParameters.Request(parameters=params)).results
 
 
 INJECTION_PARAMETERS = ['step_injection.to_negative.tau_s', 'step_injection.to_negative.g_s_a',
@@ -229,7 +207,7 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
     # B started at the plant's step with its PID at rest: its first feedback current is the
     # first output of a fresh PID for that error.
     first_b = probe.errors[at]
-    fresh = pid_filter(design_from_scenario(scenario))
+    fresh = parallel_pid(design_from_scenario(scenario))   # the controller's own form
     assert first_b.current_feedback_a == fresh.step(first_b.error_m)
     # B had the tuner's injection (and applied it: the numbers below include it).
     injections = core_injections(to_negative=PAPER_INJECTION, to_positive=TO_POSITIVE)
@@ -586,7 +564,12 @@ def test_bad_parameter_sets_are_refused_and_old_values_stay(ros_processes, scena
     ('qg_controller.node', {'mode': 'turbo'}, 'mode'),
     ('qg_plant_sim.node', {'command_timeout_s': 0.0}, 'command_timeout_s'),
     ('qg_plant_sim.node', {'stop_after_steps': 'many'}, 'stop_after_steps'),
-], ids=['negative-limit', 'string-limit', 'nan-g_s', 'unknown-mode', 'zero-timeout', 'string-steps'])
+    ('qg_controller.node', {'step_injection_table_file': '/nonexistent/table.csv'},
+     'step_injection_table_file: cannot read step-injection table /nonexistent/table.csv'),
+    ('qg_plant_sim.node', {'mode': 'realtime', 'other_axis_encoder_topic': '/y/encoder'},
+     'other_axis_encoder_topic needs mode lockstep'),
+], ids=['negative-limit', 'string-limit', 'nan-g_s', 'unknown-mode', 'zero-timeout', 'string-steps',
+        'missing-table', 'barrier-in-real-time'])
 def test_bad_command_line_parameter_is_one_line_error(ros_processes, module, params, what):
     process = ros_processes.start(module, *ros_params(**params))
     assert process.wait(timeout=30) == 2, log_of(process)

@@ -8,7 +8,9 @@ absolute wall-clock deadlines (time.monotonic), so simulated time runs at most t
 times the wall clock: 1.0 is a live graph that never misses a deadline; 0 (default) is as
 fast as possible.
 Real time: the node is paced by the wall clock at 1/Ts, holds the last command
-(ZOH) when the one for this step is late, and counts those missed deadlines. After
+(ZOH) when the one for this step is late, and counts those missed deadlines. Its deadlines
+start after a warm-up in paced lockstep, once ``realtime_warmup_steps`` commands in a row came
+within a period of their sample (at most 5 s; logged ``deadlines from step N: ...``). After
 ``command_timeout_s`` without any command it takes the current to 0 A (logged, counted as a
 fault, ``commands resumed`` when they come back), as a drive does when its master is gone.
 
@@ -17,18 +19,25 @@ matched and re-sends it every 0.2 s; the clock (real time, paced) starts only wh
 of step 0 arrived, i.e. when the controller has matched its topics and answered: the
 reference does not move before the loop is closed.
 
-Status: /plant/status (qg_msgs/PlantStatus) once a second of wall time: step, simulated time,
-the real-time factor achieved (last second and whole run), missed deadlines, command timeouts,
-dropped commands. The watchdog and the status run on the wall clock (``use_sim_time`` changes
-neither). SIGINT/SIGTERM end the node between two steps with its summary line.
+Two axes of one machine (``other_axis_encoder_topic``, lockstep and paced lockstep): the plant
+runs the period of step k only once the other axis' plant has sampled step k too (its /encoder
+of step k seen; ``qg_plant_sim.lockstep.AxisBarrier``), so both axes advance together on one
+simulated time; only one of them publishes /clock (``publish_clock``).
+
+Status: plant/status (qg_msgs/PlantStatus; relative, under the node's namespace) once a second
+of wall time: step, simulated time, the real-time factor achieved (last second and whole run),
+missed deadlines, command timeouts, dropped commands. The watchdog and the status run on the
+wall clock (``use_sim_time`` changes neither). SIGINT/SIGTERM end the node between two steps
+with its summary line.
 
 The rules (which command is applied, when to re-send, when the controller is lost) are in
 ``qg_plant_sim.lockstep``, the messages in ``qg_plant_sim.messages``, the parameters in
 ``PARAMETERS`` (all read-only); this node moves messages to and from them and the simulator.
 
-Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock),
-/plant/diagnostics (qg_msgs/PlantDiagnostics), /plant/status (qg_msgs/PlantStatus, 1 Hz);
-subscribes /current_command (qg_msgs/CurrentCommand).
+Topics: publishes /encoder (qg_msgs/EncoderSample), /clock (rosgraph_msgs/Clock, unless
+``publish_clock`` is false), /plant/diagnostics (qg_msgs/PlantDiagnostics), /plant/status
+(qg_msgs/PlantStatus, 1 Hz); subscribes /current_command (qg_msgs/CurrentCommand) and the
+``other_axis_encoder_topic`` (qg_msgs/EncoderSample).
 
 Faults (every dropped message is counted; the first 10 of each kind are logged, then every
 1000th, and the total is in the line at the end of the run):
@@ -55,12 +64,8 @@ Exit codes: 0 after ``stop_after_steps`` or on SIGINT/SIGTERM; 2 a bad scenario 
 from __future__ import annotations
 
 if __name__ == '__main__':
-    # A stop during the imports (seconds on a loaded machine, before run_node owns the
-    # signals): exit 0 at once, no KeyboardInterrupt traceback, nothing to clean up yet.
-    import os as _os
-    import signal as _signal
-    for _signum in (_signal.SIGINT, _signal.SIGTERM):
-        _signal.signal(_signum, lambda signum, frame: _os._exit(0))
+    from qg_common.early_stop import exit_on_stop_during_imports
+    exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
 import time
@@ -69,6 +74,8 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from qg_common.errors import NodeConfigError
+from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import (
     DropReporter,
     SpinSlices,
@@ -96,6 +103,7 @@ from .lockstep import (
     MODES,
     ON_CONTROLLER_LOSS,
     WATCHDOG_PERIOD_S,
+    AxisBarrier,
     CommandGate,
     SubscriberCount,
     Watchdog,
@@ -106,9 +114,11 @@ from .messages import PlantCdr, command_from_cdr
 
 __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
 
-PLANT_STATUS_TOPIC = '/plant/status'
+# Relative, as the graph's topics: a namespaced plant (an axis of an XY stage) has its own.
+PLANT_STATUS_TOPIC = 'plant/status'
 STATUS_PERIOD_S = 1.0        # wall time between two /plant/status [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
+WARMUP_MAX_S = 5.0           # real time: deadlines from then on, even without a warm loop [s]
 
 # (parameter name part, topic, default): a recorder must be matched before step 0, or it
 # would miss the first samples.
@@ -124,6 +134,10 @@ PARAMETERS = (
     ParameterSpec('real_time_factor', 0.0, 'lockstep: simulated time per wall time at most '
                   '(0: as fast as possible; 1.0: paced to the wall clock)', read_only=True,
                   float_range=(0.0, 100.0)),
+    ParameterSpec('realtime_warmup_steps', 50, 'real time: paced lockstep until this many '
+                  'commands in a row came within one period of their sample (at most '
+                  f'{WARMUP_MAX_S:g} s), then deadlines (0: deadlines from the first command)',
+                  read_only=True, integer_range=(0, 100000)),
     ParameterSpec('command_timeout_s', 5.0, 'wall time without a command before the plant '
                   'reports a lost controller (real time: and takes the current to 0 A) [s]',
                   read_only=True, float_range=(0.1, 3600.0)),
@@ -135,6 +149,11 @@ PARAMETERS = (
                   f'of the process, on CPU {PLANT_CPU} (0: none, the default; refused by the '
                   f'system: none, said once; {REALTIME_PRIORITY} measured, qg_common.realtime)',
                   read_only=True, integer_range=(0, MAX_PRIORITY)),
+    ParameterSpec('publish_clock', True, 'publish /clock (false: another axis\' plant of the '
+                  'same machine publishes the one clock)', read_only=True),
+    ParameterSpec('other_axis_encoder_topic', '', 'lockstep: the encoder topic of the other '
+                  'axis\' plant of one machine; the period of step k runs only once it sampled '
+                  'step k (empty: no other axis)', read_only=True),
     *(ParameterSpec(f'min_{name}_subscribers', default, f'do not start before {topic} has this '
                     'many matched subscribers', read_only=True, integer_range=(0, 100))
       for name, topic, default in _MIN_SUBSCRIBERS),
@@ -146,14 +165,24 @@ class PlantNode(Node):
         # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
         # node of its one process its own parameters (qg_stack.composed).
         super().__init__('plant', **node_options)
+        refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
         params = ParameterTable(PARAMETERS).declare(self)
         self.mode = params['mode']
         self.stop_after_steps = params['stop_after_steps']
         self.publish_diagnostics = params['publish_diagnostics']
+        self.publish_clock = params['publish_clock']
+        other_axis = params['other_axis_encoder_topic']
+        if other_axis and params['mode'] != 'lockstep':
+            raise NodeConfigError('parameter other_axis_encoder_topic needs mode lockstep (in '
+                                  'real time the wall clock is the axes\' common time)')
+        self.barrier = AxisBarrier(bool(other_axis))
         self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
         self.command_timeout_s = params['command_timeout_s']
         self.realtime_priority = params['realtime_priority']
+        self.warmup_steps = params['realtime_warmup_steps'] if self.mode == 'realtime' else 0
+        self._sample_sent_s = 0.0      # wall time of the last sample published
+        self._answered_in_time = 0     # warm-up: commands in a row within a period of their sample
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
 
@@ -192,11 +221,16 @@ class PlantNode(Node):
     def _create_topics(self) -> None:
         qos = loop_qos()
         self.encoder_pub = self.create_publisher(EncoderSample, ENCODER_TOPIC, qos)
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, qos)
+        # No publisher at all without the clock: one /clock per graph, one publisher on it.
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos) if self.publish_clock
+                          else None)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
         self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command,
                                  loop_qos(10), raw=True)
+        if self.barrier.enabled:
+            self.create_subscription(EncoderSample, self.get_parameter(
+                'other_axis_encoder_topic').value, self._on_other_axis_sample, loop_qos(10))
         self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
                                      PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
 
@@ -206,7 +240,8 @@ class PlantNode(Node):
 
     def _subscriber_counts(self) -> List[SubscriberCount]:
         return [SubscriberCount(topic, self._publishers_by_topic[topic].get_subscription_count(),
-                                required) for topic, required in self.min_subscribers.items()]
+                                required) for topic, required in self.min_subscribers.items()
+                if self._publishers_by_topic[topic] is not None]
 
     def _try_start(self, now_s: float) -> bool:
         """Publish sample 0 once every required subscriber is matched."""
@@ -222,7 +257,9 @@ class PlantNode(Node):
     # -- messages ----------------------------------------------------------------
     def _publish_sample(self) -> None:
         self.encoder_pub.publish(self.cdr.encoder_sample(self.sim))
-        self.clock_pub.publish(self.cdr.clock(self.sim.step_index))
+        self._sample_sent_s = time.monotonic()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(self.cdr.clock(self.sim.step_index))
 
     def _advance(self, current_a: float) -> None:
         """One control period with ``current_a`` held, then the next sample."""
@@ -250,14 +287,29 @@ class PlantNode(Node):
             return
         now = time.monotonic()
         self._last_command_s = now
+        if now - self._sample_sent_s <= self.sample_period_s:
+            self._answered_in_time += 1
+        else:
+            self._answered_in_time = 0
         if self.mode == 'lockstep' or not self.commanding:
             resumed = self.watchdog.progress(now, at_step)
             if resumed is not None:
                 self.get_logger().info(resumed)
             if not self.commanding:
                 self.commanding = True
-        if self._advance_on_command:
+        if self._advance_on_command and self.barrier.allows(at_step):
             self._advance(current_a)
+
+    def _on_other_axis_sample(self, msg: EncoderSample) -> None:
+        self.barrier.offer(msg.step)
+        # The other axis sampled this step last: it releases the period waiting here.
+        if self._advance_on_command and not self.done and self._may_advance():
+            self._advance(self.commands.held_current_a)
+
+    def _may_advance(self) -> bool:
+        """Lockstep: the command of this step is in and every other axis sampled it."""
+        step = self.sim.step_index
+        return self.commands.has_command_for(step) and self.barrier.allows(step)
 
     # -- wall-clock housekeeping (called from the loops; use_sim_time changes nothing) ---
     def _housekeeping(self, now: float) -> None:
@@ -364,10 +416,12 @@ class PlantNode(Node):
                                    'the clock runs')
 
     def _run_lockstep(self, executor) -> None:
-        """As fast as possible: the command's callback runs the period; the loop only wakes
-        every slice for the watchdog, the status and a stop (qg_common.node_runner.SpinSlices)."""
+        """As fast as possible: the command's callback runs the period (or, with other axes,
+        the callback of the last of them to sample the step); the loop only wakes every slice
+        for the watchdog, the status and a stop (qg_common.node_runner.SpinSlices)."""
         slices = SpinSlices(self)
-        self._advance(self.commands.held_current_a)   # the first step, its command is in
+        if self._may_advance():
+            self._advance(self.commands.held_current_a)   # the first step, its command is in
         self._advance_on_command = True
         while not self._stopping():
             slices.spin(executor)
@@ -375,12 +429,12 @@ class PlantNode(Node):
         self._advance_on_command = False
         self.destroy_timer(slices.timer)
 
-    def _run_paced(self, executor) -> None:
+    def _run_paced(self, executor, until=lambda: False) -> None:
         """Lockstep, each step no earlier than its wall-clock deadline (never a missed one)."""
         period = self.sample_period_s / self.target_rtf
         deadline = time.monotonic() + period
-        while not self._stopping():
-            if self.commands.has_command_for(self.sim.step_index):
+        while not self._stopping() and not until():
+            if self._may_advance():
                 now = time.monotonic()
                 if deadline > now:
                     time.sleep(deadline - now)
@@ -392,8 +446,32 @@ class PlantNode(Node):
                 executor.spin_once(timeout_sec=0.05)
             self._housekeeping(time.monotonic())
 
+    def _warm_up(self, executor) -> None:
+        """Real time, first: paced lockstep until the loop answers within a period, as a drive
+        checks its loop before it takes deadlines. A process's first round trips are slow (its
+        first callbacks, DDS's first writes): under deadlines they would be held commands at
+        the start of motion, the reference's largest acceleration."""
+        if self.warmup_steps == 0:
+            return
+        give_up_s = time.monotonic() + WARMUP_MAX_S
+        self._run_paced(executor, until=lambda: (
+            self._answered_in_time >= self.warmup_steps or not self.commanding
+            or time.monotonic() > give_up_s))
+        if self._stopping():
+            return
+        if self._answered_in_time >= self.warmup_steps:
+            self.get_logger().info(
+                f'deadlines from step {self.sim.step_index}: the last {self.warmup_steps} '
+                f'commands each came within {self.sample_period_s * 1e3:g} ms of their sample')
+        else:
+            self.get_logger().warning(
+                f'deadlines from step {self.sim.step_index} without a warm loop: '
+                f'{self._answered_in_time} commands in a row came within a period, '
+                f'{self.warmup_steps} asked (a busy machine: expect missed deadlines)')
+
     def _run_realtime(self, executor) -> None:
         """Sleep to absolute deadlines (no drift); between them, take in commands."""
+        self._warm_up(executor)
         period = self.sample_period_s
         next_deadline = time.monotonic() + period
         while not self._stopping():

@@ -34,7 +34,7 @@ from qg_common.topics import (
 from .processes import ros_params
 
 __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 'Launcher',
-           'Observer', 'RECORDER_IDLE_S']
+           'Observer', 'RECORDER_IDLE_S', 'recorder_args', 'finish_recorder', 'exit_error']
 
 # The composed graph's process (qg_stack.composed): the option that holds its plant until
 # START_SIGNAL, and its last line, each node's exit code.
@@ -179,9 +179,7 @@ class GraphConfig:
                           **self.plant_params)
 
     def recorder_args(self) -> List[str]:
-        idle = ({} if self.recorder_idle_timeout_s is None
-                else {'idle_timeout_s': float(self.recorder_idle_timeout_s)})
-        return ros_params(output=str(self.bag), **idle)
+        return recorder_args(self.bag, self.recorder_idle_timeout_s)
 
     def composed_args(self, plant_on_signal: bool = False) -> List[str]:
         """``python -m qg_stack.composed`` arguments: each node's own section; the empty
@@ -192,6 +190,24 @@ class GraphConfig:
             args += ['--node', 'recorder', *self.recorder_args()]
         return args + ['--node', 'controller', *self.controller_args(),
                        '--node', 'plant', *self.plant_args()]
+
+
+def recorder_args(bag: Path, idle_timeout_s: Optional[float] = RECORDER_IDLE_S,
+                  topics: Sequence[str] = ()) -> List[str]:
+    """The recorder's parameters: the bag, its idle stop (None: only on a signal), and the
+    topics (empty: the recorder's default, the graph's topics in its namespace)."""
+    idle = {} if idle_timeout_s is None else {'idle_timeout_s': float(idle_timeout_s)}
+    listed = {} if not topics else {'topics': '[' + ','.join(topics) + ']'}
+    return ros_params(output=str(bag), **idle, **listed)
+
+
+def finish_recorder(recorder: 'GraphProcess') -> List[str]:
+    """Wait for a recorder to end by itself (idle), SIGINT if it does not; its per-topic
+    report lines (``/tracking_error: recorded 700 of 700 published ...``)."""
+    if not Graph._wait_exit(recorder, RECORDER_TIMEOUT_S, _sleep):
+        recorder.stop(signal.SIGINT, timeout=30)
+    return [line.split(']: ', 1)[-1] for line in recorder.log().splitlines()
+            if 'recorded' in line or 'missing' in line]
 
 
 @dataclass
@@ -262,37 +278,48 @@ class Graph:
     # -- phases ---------------------------------------------------------------------------
     def start(self, before_plant: Optional[Callable[[], object]] = None,
               timeout_s: float = 60.0) -> None:
-        """Recorder and controller, matching, ``before_plant()``, then the plant (composed:
-        one process, whose plant waits for START_SIGNAL when there is a ``before_plant``)."""
+        """Recorder and controller, matching, ``before_plant()``, then the plant."""
+        self.start_controller()
+        self.wait_controller(timeout_s)
+        if before_plant is not None:
+            before_plant()
+        self.start_plant()
+
+    def start_controller(self) -> None:
+        """The recorder (with a bag) and the controller processes, not waiting for them
+        (composed: the graph's one process, its plant held until ``start_plant``)."""
         c = self.config
         if c.bag is not None:
             Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
         if c.composed:
             process = self.launcher.start('qg_stack.composed',
-                                          *c.composed_args(plant_on_signal=before_plant is not None),
+                                          *c.composed_args(plant_on_signal=True),
                                           name=f'graph{c.name_suffix}')
             self.controller = RoleView(process, 'controller')
             self.recorder = RoleView(process, 'recorder') if c.bag is not None else None
-        else:
-            if c.bag is not None:
-                self.recorder = self.launcher.start('qg_tuner.recorder', *c.recorder_args(),
-                                                    name=f'recorder{c.name_suffix}')
-            self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
-                                                  name=f'controller{c.name_suffix}')
-        wanted = c.min_subscribers(TRACKING_ERROR_TOPIC)
+            return
+        if c.bag is not None:
+            self.recorder = self.launcher.start('qg_tuner.recorder', *c.recorder_args(),
+                                                name=f'recorder{c.name_suffix}')
+        self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
+                                              name=f'controller{c.name_suffix}')
+
+    def wait_controller(self, timeout_s: float = 60.0) -> None:
+        """Until the controller's /tracking_error is matched with its subscribers."""
+        wanted = self.config.min_subscribers(TRACKING_ERROR_TOPIC)
         self.wait_for('the controller' + (' and the recorder' if self.recorder else ''),
                       lambda: self.observer.count(TRACKING_ERROR_TOPIC, publishers=True) >= 1
                       and self.observer.count(TRACKING_ERROR_TOPIC, publishers=False) >= wanted,
                       timeout_s, self.recorder, self.controller)
-        if before_plant is not None:
-            before_plant()
-        if c.composed:
-            if before_plant is not None:
-                os.kill(process.pid, START_SIGNAL)
-            self.plant = RoleView(process, 'plant')
-        else:
-            self.plant = self.launcher.start('qg_plant_sim.node', *c.plant_args(),
-                                             name=f'plant{c.name_suffix}')
+
+    def start_plant(self) -> None:
+        """The plant process (composed: the signal that starts the held plant)."""
+        if self.config.composed:
+            os.kill(self.controller.pid, START_SIGNAL)
+            self.plant = RoleView(self.controller.process, 'plant')
+            return
+        self.plant = self.launcher.start('qg_plant_sim.node', *self.config.plant_args(),
+                                         name=f'plant{self.config.name_suffix}')
 
     def wait_plant(self, timeout_s: Optional[float] = None,
                    idle: Optional[Callable[[], object]] = None,
@@ -328,12 +355,7 @@ class Graph:
         assert self.controller is not None, 'start() first'
         if not self._wait_exit(self.controller, CONTROLLER_TIMEOUT_S, idle or self.idle):
             raise GraphError(f'the controller did not finish; log: {self.controller.log_path}')
-        report: List[str] = []
-        if self.recorder is not None:
-            if not self._wait_exit(self.recorder, RECORDER_TIMEOUT_S, _sleep):
-                self.recorder.stop(signal.SIGINT, timeout=30)
-            report = [line.split(']: ', 1)[-1] for line in self.recorder.log().splitlines()
-                      if 'recorded' in line or 'missing' in line]
+        report = finish_recorder(self.recorder) if self.recorder is not None else []
         processes = self.processes()
         return GraphResult({role: p.returncode for role, p in processes.items()},
                            {role: p.log_path for role, p in processes.items()}, report,

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
+from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
+
 PR_SET_PDEATHSIG = 1               # linux/prctl.h
 
 _domains = itertools.count()
@@ -104,10 +106,12 @@ def die_with_parent(parent_pid: Optional[int] = None) -> Callable[[], None]:
     return preexec
 
 
-def with_namespace(args: Sequence[str], namespace: Optional[str]) -> List[str]:
-    """``args`` with the remap rules of ``namespace`` after ``--ros-args`` (added if none)."""
+def with_namespace(args: Sequence[str], namespace: Optional[str],
+                   own_clock: bool = True) -> List[str]:
+    """``args`` with the remap rules of ``namespace`` after ``--ros-args`` (added if none);
+    own_clock False keeps /clock (``qg_common.topics.namespace_remaps``)."""
     from qg_common.topics import namespace_remaps
-    remaps = namespace_remaps(namespace)
+    remaps = namespace_remaps(namespace, own_clock)
     args = list(args)
     if not remaps:
         return args
@@ -177,6 +181,9 @@ class ProcessGroup:
         self._own_domain = domain_id is None       # claimed here: given back by stop_all
         self.domain_id = fresh_domain_id() if domain_id is None else domain_id
         self.env = ros_env(self.domain_id, force_localhost)
+        # Its nodes need not look for a second graph: this domain is this group's (its flock,
+        # or run_stack's own look at the domain before it starts anything).
+        self.env[CLAIMED_DOMAIN_ENV] = str(self.domain_id)
         self.log_dir = Path(log_dir)
         self.processes: List[NodeProcess] = []
 
