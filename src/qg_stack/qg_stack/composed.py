@@ -135,7 +135,7 @@ class ComposedGraph:
     def close(self) -> None:
         """The recorder's bag closed (what DDS holds taken first); the exit codes line."""
         if self.recorder is not None:
-            self.recorder.close()
+            self.recorder.close(wait_for_lagging=False)   # its publishers: this process's, stopped
         print(f'{EXIT_CODES_LINE} ' + ' '.join(f'{role}={code}' for role, code in
                                                self.exit_codes.items()), flush=True)
 

@@ -335,12 +335,12 @@ class RecorderNode(Node):
                 target[name] = (None, max(s.last_ns, top_step * s.period_ns))
         return target
 
-    def _drain(self) -> int:
+    def _drain(self, wait_for_lagging: bool = True) -> int:
         """At the end: take what DDS holds for every topic (nothing received is lost), and wait
         (at most DRAIN_LIMIT_S in all) for a topic that lags the others: its reliable writer
         re-sends what the reader missed, which can take a heartbeat period or more."""
         deadline = time.monotonic() + DRAIN_LIMIT_S
-        target = self._catch_up_target()
+        target = self._catch_up_target() if wait_for_lagging else {}
         taken = 0
         while time.monotonic() < deadline:
             burst = self._take_waiting(BATCH_LIMIT)
@@ -351,14 +351,17 @@ class RecorderNode(Node):
                 time.sleep(0.01)
         return taken
 
-    def close(self) -> None:
-        """Write what is left, finish the bag (metadata.yaml) and log the summary; idempotent."""
+    def close(self, wait_for_lagging: bool = True) -> None:
+        """Write what is left, finish the bag (metadata.yaml) and log the summary; idempotent.
+
+        ``wait_for_lagging`` False: the publishers are in this process and stopped (a composed
+        graph), so what they sent is in the queues already; nothing is worth waiting for."""
         if self._closed:
             return
         self._closed = True
         drained = 0
         try:
-            drained = self._drain()
+            drained = self._drain(wait_for_lagging)
         finally:
             try:
                 summary = self.bag.close()
