@@ -215,7 +215,10 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
         assert refused.returncode == 2, refused.stdout + refused.stderr
         line = one_error_line(refused, 'already running on ROS_DOMAIN_ID=')
         assert any(f'/{n}' in line for n in ('run_stack', 'controller', 'recorder', 'plant'))
-        assert first.wait(timeout=300) == 0, (tmp_path / 'a.log').read_text()
+        # The first runs on undisturbed (that it then ends as a lone run would, numbers and
+        # all, test_two_graphs_on_one_domain_and_namespaces checks).
+        log = (tmp_path / 'a.log').read_text()
+        assert first.poll() is None and 'Traceback' not in log and 'error:' not in log, log
     finally:
         if first.poll() is None:
             first.send_signal(signal.SIGTERM)
