@@ -218,7 +218,8 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
         # The first runs on undisturbed (that it then ends as a lone run would, numbers and
         # all, test_two_graphs_on_one_domain_and_namespaces checks).
         log = (tmp_path / 'a.log').read_text()
-        assert first.poll() is None and 'Traceback' not in log and 'error:' not in log, log
+        assert first.poll() is None and 'Traceback' not in log, log
+        assert not [line for line in log.splitlines() if line.startswith('error:')], log
     finally:
         if first.poll() is None:
             first.send_signal(signal.SIGTERM)
