@@ -6,7 +6,8 @@ until its subscriptions are matched, and it is spun between the graph's checks.
 
 from __future__ import annotations
 
-from typing import Dict
+import threading
+from typing import Dict, Optional
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -47,6 +48,24 @@ class GraphProbe:
 
     def idle(self) -> None:
         self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_in_background(self) -> None:
+        """Spin in a thread of its own until ``stop_background`` (a probe spun only between a
+        test's steps falls behind the 1 kHz stream). Not ``executor.spin``: an EventsExecutor
+        spinning in another thread does not return from ``shutdown``."""
+        self._spinning = True
+
+        def spin() -> None:
+            while self._spinning:
+                self.executor.spin_once(timeout_sec=0.05)
+        self._spinner: Optional[threading.Thread] = threading.Thread(target=spin, daemon=True)
+        self._spinner.start()
+
+    def stop_background(self) -> None:
+        if getattr(self, '_spinner', None) is not None:
+            self._spinning = False
+            self._spinner.join(timeout=10)
+            self._spinner = None
 
     def count(self, topic: str, publishers: bool) -> int:
         return (self.node.count_publishers(topic) if publishers
@@ -102,5 +121,9 @@ class GraphProbe:
         self.injection_pub.publish(self.injection_message(source, **by_direction))
 
     def close(self) -> None:
+        self.stop_background()
+        # The executor first: an EventsExecutor keeps its nodes' entities (their DDS readers
+        # stay matched to the graph) until it is shut down.
+        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)

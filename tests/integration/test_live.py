@@ -100,31 +100,32 @@ def test_start_handshake_no_alarm_no_zero_commands(ros_processes, long_run, plan
             if plant_mode == 'realtime':
                 warm = DEADLINES_FROM.search(plant.log())
                 assert warm, plant.log()[-2000:]
-                lockstep_steps = min(int(warm.group(1)), len(errors))
-                assert lockstep_steps >= 50, warm.group(0)   # realtime_warmup_steps' default
+                # Deadlines from step N: the commands of steps 0..N came in lockstep, so the
+                # samples up to N + 1 are lockstep's; at least the default 50 commands.
+                assert int(warm.group(1)) >= 49, warm.group(0)
+                lockstep_steps = min(int(warm.group(1)) + 2, len(errors))
             assert [m.error_m for m in errors[:lockstep_steps]] == \
                 list(lockstep_error_m[:lockstep_steps]), f'attempt {attempt}'
             stopped = [m.step for m in errors if m.mode == 'stopped']
             limited = [m.step for m in errors if m.current_limited]
             worst = max(abs(m.error_m) for m in errors)
-            codes = (0,)
-            if plant_mode == 'realtime' and (stopped or limited) and before_loop_closed(errors):
+            degraded = bool(stopped or limited or worst >= 20e-6)
+            if plant_mode == 'realtime' and degraded and before_loop_closed(errors):
                 raise AssertionError(f'attempt {attempt}: alarm or limit before the loop closed')
-            if plant_mode == 'realtime' and (stopped or limited):
-                # After the start, in real time: a machine that cannot keep the 1 ms deadlines
-                # (late samples, held commands: a real following error of the plant) may trip
-                # the alarm; then the plant must have counted missed deadlines, and the
-                # controller's stop is its documented alarm exit (4).
-                codes = (0, 4)
-            else:
+            if plant_mode == 'paced' or not degraded:
                 assert not stopped, f'attempt {attempt}: alarm at steps {stopped[:5]}'
                 assert not limited, f'attempt {attempt}: current limit at steps {limited[:5]}'
                 assert worst < 20e-6, f'attempt {attempt}: |e| up to {worst * 1e6:.2f} um'
                 assert 'following error' not in controller.log()
+            # After the warm-up, in real time: a machine that cannot keep the 1 ms deadlines
+            # (late samples, held commands: a real following error of the plant) may show
+            # errors, clips or the alarm; then the plant must have counted missed deadlines,
+            # and the controller's stop is its documented alarm exit (4).
+            codes = (0, 4) if stopped else (0,)
             assert_clean_stop(plant, signal.SIGINT, f'{plant_mode} attempt {attempt} plant')
             assert_clean_stop(controller, signal.SIGINT,
                               f'{plant_mode} attempt {attempt} controller', codes)
-            if codes != (0,):
+            if plant_mode == 'realtime' and degraded:
                 missed = re.search(r'real time: \d+ steps, (\d+) missed deadlines', plant.log())
                 assert missed and int(missed.group(1)) > 0, plant.log()[-2000:]
             if plant_mode == 'paced':

@@ -17,7 +17,6 @@ import re
 import shutil
 import signal
 import subprocess
-import threading
 import time
 from pathlib import Path
 
@@ -94,9 +93,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log())
         assert printed and int(printed.group(1)) == domain, log()[:2000]
         probe = GraphProbe(domain)
-        # Spun all along (a probe spun only between the lines falls behind the 1 kHz stream).
-        spinner = threading.Thread(target=probe.executor.spin, daemon=True)
-        spinner.start()
+        probe.spin_in_background()       # all along, while the lines below run
         assert wait_until(lambda: len(probe.errors) >= 1000, 60.0), log()[-3000:]
 
         # Shell 2: one line at a time; its source/export lines stay in force for the next.
@@ -192,8 +189,6 @@ def test_the_readme_watching_block_as_printed(tmp_path):
         assert 'Traceback' not in log(), log()[-3000:]
     finally:
         if probe is not None:
-            probe.executor.shutdown()
-            spinner.join(timeout=10)
             probe.close()
         with contextlib.suppress(ProcessLookupError):
             os.killpg(shell1.pid, signal.SIGKILL)
