@@ -51,8 +51,8 @@ class GraphProbe:
 
     def spin_in_background(self) -> None:
         """Spin in a thread of its own until ``stop_background`` (a probe spun only between a
-        test's steps falls behind the 1 kHz stream). Not ``executor.spin``: an EventsExecutor
-        spinning in another thread does not return from ``shutdown``."""
+        test's steps falls behind the 1 kHz stream). Not ``executor.spin``: an executor spinning
+        in another thread need not return from ``shutdown`` (an EventsExecutor's does not)."""
         self._spinning = True
 
         def spin() -> None:
@@ -122,7 +122,7 @@ class GraphProbe:
 
     def close(self) -> None:
         self.stop_background()
-        # The executor first: an EventsExecutor keeps its nodes' entities (their DDS readers
+        # The executor first: it may keep its nodes' entities (an EventsExecutor's DDS readers
         # stay matched to the graph) until it is shut down.
         self.executor.shutdown()
         self.node.destroy_node()

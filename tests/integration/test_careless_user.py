@@ -21,6 +21,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from qg_bench.soak import child_pids  # noqa: E402
 from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -221,9 +222,20 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
         assert first.poll() is None and 'Traceback' not in log, log
         assert not [line for line in log.splitlines() if line.startswith('error:')], log
     finally:
-        if first.poll() is None:
-            first.send_signal(signal.SIGTERM)
-            first.wait(timeout=60)
+        _stop_with_every_node(first)
+
+
+def _stop_with_every_node(stack) -> None:
+    """Ctrl-C to a run_stack mid-run, then until its nodes are gone too (the next test may get
+    this domain id: a node left there would be a second graph to it)."""
+    if stack.poll() is not None:
+        return
+    children = child_pids(stack.pid)
+    stack.send_signal(signal.SIGINT)
+    stack.wait(timeout=60)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(os.path.exists(f'/proc/{p}') for p in children):
+        time.sleep(0.1)
 
 
 NODE_NAMES = {'qg_plant_sim.node': '/plant', 'qg_controller.node': '/controller',
