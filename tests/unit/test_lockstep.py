@@ -198,3 +198,18 @@ def test_a_period_runs_only_once_the_other_axis_sampled_its_step():
     assert barrier.allows(2) and not barrier.allows(3)
     barrier.offer(1)                                  # a re-sent, older sample: no step back
     assert barrier.sampled == 2 and barrier.allows(2)
+
+
+def test_loop_warm_up_counts_commands_in_a_row_within_a_period():
+    from qg_plant_sim.lockstep import LoopWarmUp
+    warm_up = LoopWarmUp(3, 1e-3)
+    for round_trip_s in (0.4e-3, 0.9e-3, 1.2e-3, 0.5e-3, 1e-3):   # the slow one starts over
+        warm_up.answered(round_trip_s)
+        assert not warm_up.warm
+    assert warm_up.in_a_row == 2
+    assert warm_up.line(40).startswith('deadlines from step 40 without a warm loop: 2 commands')
+    warm_up.answered(0.2e-3)
+    assert warm_up.warm
+    assert warm_up.line(41) == ('deadlines from step 41: the last 3 commands each came within '
+                                '1 ms of their sample')
+    assert LoopWarmUp(0, 1e-3).warm          # realtime_warmup_steps 0: deadlines at once

@@ -40,7 +40,10 @@ from typing import Optional, Sequence
 
 __all__ = ['MODES', 'ON_CONTROLLER_LOSS', 'EXIT_CONTROLLER_LOST', 'RESEND_AFTER_S',
            'WATCHDOG_PERIOD_S', 'CommandDecision', 'CommandGate', 'SubscriberCount',
-           'subscribers_ready', 'start_line', 'WatchdogAction', 'Watchdog', 'AxisBarrier']
+           'subscribers_ready', 'start_line', 'WatchdogAction', 'Watchdog', 'AxisBarrier',
+           'WARMUP_MAX_S', 'LoopWarmUp']
+
+WARMUP_MAX_S = 5.0         # real time: deadlines from then on, even without a warm loop [s]
 
 MODES = ('lockstep', 'realtime')
 ON_CONTROLLER_LOSS = ('wait', 'exit')
@@ -200,3 +203,36 @@ class AxisBarrier:
     def allows(self, step: int) -> bool:
         """True when the other axis has sampled ``step`` (or there is none): its period may run."""
         return not self.enabled or self.sampled >= step
+
+
+class LoopWarmUp:
+    """Real time: whether the loop answers fast enough for deadlines yet.
+
+    A real-time plant first runs paced lockstep, as a drive checks its loop before it takes
+    deadlines: a process's first round trips are slow (its first callbacks, DDS's first
+    writes), and under deadlines they would be held commands at the start of motion, where the
+    reference accelerates most. The loop is warm once ``steps_needed`` commands in a row came
+    within ``period_s`` of their sample; ``steps_needed`` 0: warm from the start.
+    """
+
+    def __init__(self, steps_needed: int, period_s: float) -> None:
+        self.steps_needed = steps_needed
+        self.period_s = period_s
+        self.in_a_row = 0
+
+    def answered(self, round_trip_s: float) -> None:
+        """One command, ``round_trip_s`` [s] after its sample went out."""
+        self.in_a_row = self.in_a_row + 1 if round_trip_s <= self.period_s else 0
+
+    @property
+    def warm(self) -> bool:
+        return self.in_a_row >= self.steps_needed
+
+    def line(self, step: int) -> str:
+        """The log line of the end of the warm-up at ``step``, warm or not."""
+        if self.warm:
+            return (f'deadlines from step {step}: the last {self.steps_needed} commands each '
+                    f'came within {self.period_s * 1e3:g} ms of their sample')
+        return (f'deadlines from step {step} without a warm loop: {self.in_a_row} commands in a '
+                f'row came within a period, {self.steps_needed} asked (a busy machine: expect '
+                'missed deadlines)')

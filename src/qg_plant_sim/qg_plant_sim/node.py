@@ -94,9 +94,11 @@ from .lockstep import (
     EXIT_CONTROLLER_LOST,
     MODES,
     ON_CONTROLLER_LOSS,
+    WARMUP_MAX_S,
     WATCHDOG_PERIOD_S,
     AxisBarrier,
     CommandGate,
+    LoopWarmUp,
     SubscriberCount,
     Watchdog,
     start_line,
@@ -110,7 +112,6 @@ __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'PlantNode', 'main']
 PLANT_STATUS_TOPIC = 'plant/status'
 STATUS_PERIOD_S = 1.0        # wall time between two /plant/status [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
-WARMUP_MAX_S = 5.0           # real time: deadlines from then on, even without a warm loop [s]
 
 # (parameter name part, topic, default): a recorder must be matched before step 0, or it
 # would miss the first samples.
@@ -165,9 +166,10 @@ class PlantNode(Node):
         self.barrier = AxisBarrier(bool(other_axis))
         self.target_rtf = 1.0 if self.mode == 'realtime' else params['real_time_factor']
         self.command_timeout_s = params['command_timeout_s']
-        self.warmup_steps = params['realtime_warmup_steps'] if self.mode == 'realtime' else 0
+        # Real time only, and only until the deadlines start (then None: nothing on the 1 ms path).
+        self.warm_up = (LoopWarmUp(params['realtime_warmup_steps'], self.scenario.sample_period_s)
+                        if self.mode == 'realtime' else None)
         self._sample_sent_s = 0.0      # wall time of the last sample published
-        self._answered_in_time = 0     # warm-up: commands in a row within a period of their sample
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
 
@@ -270,10 +272,8 @@ class PlantNode(Node):
             return
         now = time.monotonic()
         self._last_command_s = now
-        if now - self._sample_sent_s <= self.sample_period_s:
-            self._answered_in_time += 1
-        else:
-            self._answered_in_time = 0
+        if self.warm_up is not None:
+            self.warm_up.answered(now - self._sample_sent_s)
         if self.mode == 'lockstep' or not self.commanding:
             resumed = self.watchdog.progress(now, at_step)
             if resumed is not None:
@@ -426,27 +426,17 @@ class PlantNode(Node):
             self._housekeeping(time.monotonic())
 
     def _warm_up(self, executor) -> None:
-        """Real time, first: paced lockstep until the loop answers within a period, as a drive
-        checks its loop before it takes deadlines. A process's first round trips are slow (its
-        first callbacks, DDS's first writes): under deadlines they would be held commands at
-        the start of motion, the reference's largest acceleration."""
-        if self.warmup_steps == 0:
-            return
-        give_up_s = time.monotonic() + WARMUP_MAX_S
-        self._run_paced(executor, until=lambda: (
-            self._answered_in_time >= self.warmup_steps or not self.commanding
-            or time.monotonic() > give_up_s))
-        if self._stopping():
-            return
-        if self._answered_in_time >= self.warmup_steps:
-            self.get_logger().info(
-                f'deadlines from step {self.sim.step_index}: the last {self.warmup_steps} '
-                f'commands each came within {self.sample_period_s * 1e3:g} ms of their sample')
-        else:
-            self.get_logger().warning(
-                f'deadlines from step {self.sim.step_index} without a warm loop: '
-                f'{self._answered_in_time} commands in a row came within a period, '
-                f'{self.warmup_steps} asked (a busy machine: expect missed deadlines)')
+        """Real time, first: paced lockstep until the loop is warm (``lockstep.LoopWarmUp``),
+        at most WARMUP_MAX_S or until the controller is lost."""
+        warm_up = self.warm_up
+        if not warm_up.warm:
+            give_up_s = time.monotonic() + WARMUP_MAX_S
+            self._run_paced(executor, until=lambda: (
+                warm_up.warm or not self.commanding or time.monotonic() > give_up_s))
+            if not self._stopping():
+                log = self.get_logger()
+                (log.info if warm_up.warm else log.warning)(warm_up.line(self.sim.step_index))
+        self.warm_up = None
 
     def _run_realtime(self, executor) -> None:
         """Sleep to absolute deadlines (no drift); between them, take in commands."""
