@@ -6,7 +6,7 @@
 
 --loop future: ``qg_common.node_runner.spin_until_done`` replaced by one
 ``spin_until_future_complete`` whose future a 50 ms wall timer completes once the node is
-done (the nodes' own loop does the same now, in slices: ``SpinSlices``; kept to compare).
+done (the nodes spin once per message: measured faster; kept to compare).
 --fifo, --pin, --gc-off, --mlockall: what a real-time Linux user tries, before anything else
 runs (DDS's threads inherit it): SCHED_FIFO at PRIORITY, the plant pinned to CPU 0 and the
 controller to CPU 1, the garbage collector frozen and disabled after the imports, the memory
