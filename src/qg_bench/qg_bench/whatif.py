@@ -1,6 +1,6 @@
 """Run a qg node with one proposed change applied at run time, to measure its gain (bench only).
 
-    python -m qg_bench.whatif [--loop future|as-is] [--nice N] [--recorder-drain MS]
+    python -m qg_bench.whatif [--loop future|as-is] [--nice N]
                               [--fifo PRIORITY] [--pin 1] [--gc-off 1] [--mlockall 1]
                               MODULE [node arguments ...]
 
@@ -13,9 +13,6 @@ controller to CPU 1, the garbage collector frozen and disabled after the imports
 locked (mlockall). Each one refused (not permitted) is said on stderr and skipped.
 --nice N: the process lowers its own priority first (os.nice), e.g. for the recorder, which
 has a 10 s backlog and takes what is waiting in bursts when it runs behind.
---recorder-drain MS (qg_tuner.recorder only): the recorder's subscriptions are taken out of
-the executor (no event and no callback per message) and a timer every MS milliseconds takes
-and writes whatever is waiting (``RecorderNode._take_waiting``), as the bench's probe does.
 Nothing on disk is changed: the function is replaced in the imported module before the
 node's ``main`` runs. The bench uses this to show what a proposed fix would gain, before
 anyone makes it; it is not a way to run the project.
@@ -46,30 +43,6 @@ def spin_until_done_future(node, executor, is_done) -> None:
         node.destroy_timer(timer)
 
 
-def drain_recorder_by_timer(period_ms: float) -> None:
-    """Patch RecorderNode: subscriptions invisible to the executor, a timer drains them."""
-    from qg_tuner import recorder as recorder_module
-    cls = recorder_module.RecorderNode
-    original_init, original_destroy = cls.__init__, cls.destroy_node
-
-    def __init__(self, *args, **kwargs) -> None:
-        original_init(self, *args, **kwargs)
-        self._bench_hidden_subscriptions = list(self._subscriptions)
-        self._subscriptions.clear()
-
-        def drain() -> None:
-            if not (self._closed or self._failed):
-                self._take_waiting(recorder_module.BATCH_LIMIT)
-        self.create_timer(period_ms * 1e-3, drain)
-
-    def destroy_node(self) -> None:
-        self._subscriptions.extend(getattr(self, '_bench_hidden_subscriptions', []))
-        return original_destroy(self)
-
-    cls.__init__ = __init__
-    cls.destroy_node = destroy_node
-
-
 PINNED_CPU = {'qg_plant_sim.node': 0, 'qg_controller.node': 1}
 MCL_CURRENT_AND_FUTURE = 3          # sys/mman.h: MCL_CURRENT | MCL_FUTURE
 
@@ -98,7 +71,7 @@ def realtime_tricks(module_name: str, fifo: int, pin: bool, lock: bool) -> None:
 
 def main() -> int:
     argv = sys.argv[1:]
-    loop, nice, drain_ms = 'future', 0, None
+    loop, nice = 'future', 0
     fifo, pin, gc_off, lock = 0, False, False, False
     while argv and argv[0].startswith('--'):
         flag, value = argv[0], argv[1]
@@ -107,8 +80,6 @@ def main() -> int:
             loop = value
         elif flag == '--nice':
             nice = int(value)
-        elif flag == '--recorder-drain':
-            drain_ms = float(value)
         elif flag == '--fifo':
             fifo = int(value)
         elif flag == '--pin':
@@ -134,8 +105,6 @@ def main() -> int:
         gc.collect()
         gc.freeze()         # what the imports made is never scanned again
         gc.disable()        # no collection pause on the 1 ms path (reference counting frees the rest)
-    if drain_ms:
-        drain_recorder_by_timer(drain_ms)
     if loop == 'future':
         import qg_common.node_runner as node_support
         node_support.spin_until_done = spin_until_done_future

@@ -18,9 +18,12 @@ Parameters (all read-only; declared from ``PARAMETERS``):
 
 QoS: RELIABLE, KEEP_LAST 10000 (at 1 kHz, 10 s of backlog before anything is lost),
 VOLATILE; /step_injection TRANSIENT_LOCAL, so the last tuning result is recorded too.
-Each callback also takes whatever else is already waiting (one executor event per burst
-instead of per message). A recorder starved of CPU loses nothing either: what overflows its
-receive queue is sent again from the publishers' history (RELIABLE, 10 s deep in this graph).
+The readers are polled, not called back: a timer every ``TAKE_PERIOD_S`` takes and writes
+whatever DDS holds, topics taking turns. An executor event and a callback per message cost
+more than the writing (five messages per step: the composed graph with the recorder ran at
+1.7-2.2x real time with callbacks, 4.1-4.5x polled, against 4.8x without the recorder; issue
+14). A recorder starved of CPU loses nothing either: what overflows its receive queue is sent
+again from the publishers' history (RELIABLE, 10 s deep in this graph).
 (No transport profile of its own: one would bypass ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.)
 
 Readiness: when a subscription matches a publisher the node logs
@@ -63,7 +66,8 @@ from .recording import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSp
 
 RECORD_DEPTH = 10000
 DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long
-BATCH_LIMIT = 2000       # messages taken per callback at most, so the executor still runs
+TAKE_PERIOD_S = 0.01     # the readers are polled this often (at 1 kHz: 50 messages a time) [s]
+BATCH_LIMIT = 2000       # messages taken per poll at most, so the executor still runs
 TAKE_ROUND = 64          # messages one topic takes before the next topic's turn
 EXIT_FOREIGN = 3         # another graph's publisher on a recorded topic: the bag is mixed
 PUBLISHER_CHECK_S = 1.0
@@ -170,6 +174,12 @@ class RecorderNode(Node):
                                   f'{" ".join(str(exc).split())}') from None
         self._takers = [(name, sub.handle, sub.msg_type)
                         for name, sub in self._subscriptions_by_topic.items()]
+        # Polled: out of the executor's sight (rclpy has no public subscription outside the
+        # wait set; destroy_node gives them back to be destroyed). Their matched events stay.
+        self._polled = list(self._subscriptions_by_topic.values())
+        for sub in self._polled:
+            self._subscriptions.remove(sub)
+        self.create_timer(TAKE_PERIOD_S, self._poll)
         self.stop_requested = False
         self._failed = False
         self.exit_code = 0
@@ -184,12 +194,21 @@ class RecorderNode(Node):
 
     # -- messages ------------------------------------------------------------------
     def _writer_for(self, topic: str):
+        """The subscription's callback; not called while the readers are polled."""
         def on_message(raw: bytes) -> None:
-            if self._closed or self._failed:
-                return
-            self._write(topic, raw)
-            self._take_waiting(BATCH_LIMIT, topic)
+            if not (self._closed or self._failed):
+                self._write(topic, raw)
         return on_message
+
+    def _poll(self) -> None:
+        if not (self._closed or self._failed):
+            self._take_waiting(BATCH_LIMIT)
+
+    def destroy_node(self) -> None:
+        polled = getattr(self, '_polled', [])   # (none if __init__ stopped before them)
+        self._subscriptions.extend(s for s in polled if s not in self._subscriptions)
+        self._polled = []
+        super().destroy_node()
 
     def _write(self, topic: str, raw: bytes) -> bool:
         if topic not in self._latched_topics:  # a latched message is not the graph running
@@ -269,20 +288,12 @@ class RecorderNode(Node):
     def request_stop(self) -> None:
         self.stop_requested = True
 
-    def _take_waiting(self, limit: int, topic: Optional[str] = None) -> int:
-        """Take and write what DDS already holds (of ``topic`` only, if given), at most
-        ``limit`` messages.
-
-        Called from each callback with its topic, this takes a burst in one go instead of one
-        executor event per message (the events of messages taken here find nothing later);
-        only its own topic, because the others' messages have events of their own: trying
-        every topic at every message cost more than the writing (py-spy, issue 14). Without a
-        topic (the final drain) topics take turns, ``TAKE_ROUND`` messages each: one busy topic
-        must not starve the others (a starved reader falls hundreds of steps behind on a
-        loaded machine).
-        """
+    def _take_waiting(self, limit: int) -> int:
+        """Take and write what DDS already holds, at most ``limit`` messages. Topics take turns,
+        ``TAKE_ROUND`` messages each: one busy topic must not starve the others (a starved
+        reader falls hundreds of steps behind on a loaded machine)."""
         taken = 0
-        active = [entry for entry in self._takers if topic is None or entry[0] == topic]
+        active = list(self._takers)
         while active and taken < limit and not self._failed:
             for entry in list(active):
                 name, handle, msg_type = entry
