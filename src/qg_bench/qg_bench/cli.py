@@ -30,8 +30,8 @@ The lockstep section runs the graph as separate processes and composed in one pr
 (qg_stack.composed), each beside its ceiling: the bare round trip between two processes, and
 within one process on one executor.
 --what-if adds lockstep runs with proposed changes applied at run time (qg_bench.whatif);
---profile adds a lockstep run with py-spy on the plant and the controller (py-spy must be
-installed in the venv: .venv/bin/pip install py-spy).
+--profile adds a lockstep run with py-spy on the plant, the controller and the recorder (py-spy
+must be installed in the venv: .venv/bin/pip install py-spy).
 
 Per-step times come from a probe in this process: a raw, reliable subscriber to /clock that
 reads the DDS source time stamp of each message (the wall time at which the plant wrote it),
@@ -95,7 +95,7 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='no run of scripts/run_stack.py (section 6)')
     p.add_argument('--skip-sweep', action='store_true', help='no sweep runs (section 7)')
     p.add_argument('--profile', action='store_true',
-                   help='also a lockstep run with py-spy record on the plant and the controller '
+                   help='also a lockstep run with py-spy record on the plant, controller and recorder '
                         '(py-spy must be installed in the venv)')
     p.add_argument('--what-if', action='store_true',
                    help='also lockstep runs with proposed changes applied at run time '

@@ -50,9 +50,12 @@ def lockstep(runner: BenchRunner, args: argparse.Namespace) -> dict:
                                        ('lockstep_recorder_noprobe', True, ()),
                                        ('lockstep_noprobe', False, ())):
         runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder, timed=timed)
-    for name, with_recorder in (('composed_recorder', True), ('composed', False)):
+    for name, with_recorder, timed in (('composed_recorder', True, ('/clock',)),
+                                       ('composed', False, ('/clock',)),
+                                       ('composed_recorder_noprobe', True, ())):
+        # With the probe, /clock also leaves the process (a reader in the bench's).
         runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder,
-                                      timed=('/clock',), composed=True)
+                                      timed=timed, composed=True)
     if args.what_if:
         for name, with_recorder, whatif, rec_whatif, params in WHATIF_RUNS:
             runs[name] = runner.run_graph(name, scenario, steps, recorder=with_recorder,

@@ -1,4 +1,4 @@
-"""py-spy profiles of the plant and the controller: where a lockstep step's time goes."""
+"""py-spy profiles of the plant, the controller and the recorder: where a lockstep step's time goes."""
 
 from __future__ import annotations
 
@@ -20,6 +20,8 @@ PROFILE_CATEGORIES = (
     'rclpy publish (C++: convert, serialize, DDS write)',
     'message construction (rosidl Python classes, stamps)',
     'executor spin_once (C++: wait, take, convert, dispatch)',
+    'recorder: take from the readers (C++)',
+    'recorder: bag write (rosbags MCAP, stamps, counts)',
     'other Python (callbacks, checks, rclpy.ok, logging)',
 )
 
@@ -32,9 +34,14 @@ def _category(frames: List[str]) -> str:
         return PROFILE_CATEGORIES[1]
     if '/msg/_' in leaf or leaf.startswith(('step_stamp (', 'sim_stamp (')):
         return PROFILE_CATEGORIES[2]
-    if leaf.startswith(('spin_until_done (', 'spin_until_done_future (', 'PlantNode._run_realtime (')):
+    if leaf.startswith(('spin_until_done (', 'spin_until_done_future (', 'PlantNode._run_realtime (',
+                        'PlantNode._run_lockstep (')):
         return PROFILE_CATEGORIES[3]
-    return PROFILE_CATEGORIES[4]
+    if any(f.startswith('BagRecorder.write (') for f in frames):
+        return PROFILE_CATEGORIES[5]
+    if leaf.startswith('RecorderNode._take_waiting ('):
+        return PROFILE_CATEGORIES[4]
+    return PROFILE_CATEGORIES[6]
 
 
 def summarize_pyspy(path: str, top: int = 6) -> Optional[dict]:

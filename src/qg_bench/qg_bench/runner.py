@@ -154,16 +154,17 @@ class BenchRunner:
         return graph_result(run, self.ts)
 
     def _profile(self, run: GraphRun) -> List[subprocess.Popen]:
-        """py-spy on the plant and the controller over the steady loop (from the plant's
-        first step, for 40 % of the simulated time: ends before the plant at <= 2.5x)."""
+        """py-spy on the plant, the controller (and the recorder) over the steady loop (from
+        the plant's first step, for 40 % of the simulated time: ends before the plant at <= 2.5x)."""
         deadline = time.monotonic() + 60.0
         while 'subscribers matched' not in run.plant.log() and time.monotonic() < deadline:
             time.sleep(0.05)
         run.profile_duration_s = max(2, int(run.steps * self.ts * 0.4))
         run.profile_rate_hz = PROFILE_RATE_HZ
+        profiled = [w for w in (run.plant, run.controller, run.recorder) if w is not None]
         run.profiles = {w.name: self.out_dir / 'profiles' / f'{run.run}_{w.name}.txt'
-                        for w in (run.plant, run.controller)}
-        procs = start_profilers({w.pid: run.profiles[w.name] for w in (run.plant, run.controller)},
+                        for w in profiled}
+        procs = start_profilers({w.pid: run.profiles[w.name] for w in profiled},
                                 run.profile_duration_s)
         self.helpers.extend(procs)
         return procs
