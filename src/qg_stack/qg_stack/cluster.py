@@ -37,8 +37,9 @@ def map_on_cluster(function: Callable[[Item], Result], items: Sequence[Item], *,
     from dask.distributed import Client, LocalCluster, as_completed
     cluster = None
     if scheduler is None:
+        # host: the scheduler and its workers on loopback only (never another address).
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                               processes=True, dashboard_address=None,
+                               processes=True, host='127.0.0.1', dashboard_address=None,
                                silence_logs=logging.WARNING)
     client = Client(scheduler if scheduler is not None else cluster)
     try:

@@ -31,9 +31,9 @@ Readiness: when a subscription matches a publisher the node logs
 waits for that line (the publisher seeing the recorder is not enough: discovery is two
 one-way matches).
 
-Cost measured here (2 cores, EventsExecutor, Fast DDS shared memory): about 35 us of CPU
-per message in all, of which 9 us are the bag (``BagRecorder.write``); the rest is rclpy
-and DDS. It kept up without loss with 3 topics at 5 kHz (15,000 messages/s).
+Cost measured here (2 cores, Fast DDS shared memory, py-spy of ``scripts/bench.py
+--profile``): about 20 us per message to take it and 22 us to write it into the bag (rosbags'
+MCAP writer), five messages per control step.
 
 Stopping: SIGINT or SIGTERM (when started through ``main``) only ask the node to stop;
 the spin loop ends after the current callback, the messages already received by DDS
