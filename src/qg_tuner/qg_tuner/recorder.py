@@ -176,8 +176,7 @@ class RecorderNode(Node):
                         for name, sub in self._subscriptions_by_topic.items()]
         # Polled: out of the executor's sight (rclpy has no public subscription outside the
         # wait set; destroy_node gives them back to be destroyed). Their matched events stay.
-        self._polled = list(self._subscriptions_by_topic.values())
-        for sub in self._polled:
+        for sub in self._subscriptions_by_topic.values():
             self._subscriptions.remove(sub)
         self.create_timer(TAKE_PERIOD_S, self._poll)
         self.stop_requested = False
@@ -205,9 +204,8 @@ class RecorderNode(Node):
             self._take_waiting(BATCH_LIMIT)
 
     def destroy_node(self) -> None:
-        polled = getattr(self, '_polled', [])   # (none if __init__ stopped before them)
-        self._subscriptions.extend(s for s in polled if s not in self._subscriptions)
-        self._polled = []
+        polled = getattr(self, '_subscriptions_by_topic', {})   # (none if __init__ stopped early)
+        self._subscriptions.extend(s for s in polled.values() if s not in self._subscriptions)
         super().destroy_node()
 
     def _write(self, topic: str, raw: bytes) -> bool:
