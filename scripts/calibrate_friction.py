@@ -24,10 +24,10 @@ import argparse  # noqa: E402
 import copy  # noqa: E402
 
 import yaml  # noqa: E402
+from qg_recording.axis_recording import AxisTrace  # noqa: E402
 
 from qg_common.scenario import default_scenario_path, scenario_from_mapping  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_tuner.trace import AxisTrace  # noqa: E402
 from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 
 

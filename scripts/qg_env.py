@@ -241,8 +241,27 @@ def runtime_env(base=None):
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env.setdefault('PYTHONUNBUFFERED', '1')
+    kernel = _openblas_kernel()
+    if kernel:
+        env.setdefault('OPENBLAS_CORETYPE', kernel)
     env[READY_FLAG] = '1'
     return env
+
+
+def _openblas_kernel():
+    """The OpenBLAS kernel every x86_64 machine with AVX2 can run, or None.
+
+    OpenBLAS picks its kernels by the CPU (SkylakeX on an Intel with AVX-512, Haswell on an
+    AMD EPYC): their matrix products round differently in the last bit, so the simulation's
+    ZOH matrices, and every sample after them, differed between machines. One kernel makes
+    the same scenario give the same bits on any such machine.
+    """
+    try:
+        with open('/proc/cpuinfo') as cpuinfo:
+            flags = cpuinfo.read()
+    except OSError:
+        return None
+    return 'Haswell' if os.uname().machine == 'x86_64' and ' avx2' in flags else None
 
 
 def ensure(force_build=False):

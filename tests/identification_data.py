@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any, Dict, Optional
 
 import numpy as np
+from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, qg_typestore
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from qg_common.scenario import Scenario, read_scenario_yaml, scenario_directory, scenario_from_mapping
 from qg_stack.closed_loop import simulate
-from qg_tuner.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, qg_typestore
 from qg_tuner.friction_identification import identification_motion
 
 

@@ -3,13 +3,14 @@
 <package format="3">
   <name>qg_tuner</name>
   <version>0.1.0</version>
-  <description>Offline tuner of the injected step of Section IV: records rosbag2 (MCAP) bags of the node graph and reads the tracking error from them.</description>
+  <description>Offline tuner of the injected step of Section IV, the friction identification and the friction-table time offset, from any recording of an axis.</description>
   <maintainer email="qg@example.com">qg developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>qg_msgs</exec_depend>
   <exec_depend>qg_common</exec_depend>
+  <exec_depend>qg_recording</exec_depend>
   <exec_depend>qg_controller</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -14,14 +14,14 @@ setup(
     zip_safe=True,
     maintainer='qg developers',
     maintainer_email='qg@example.com',
-    description='Bag recorder and offline tuner of the injected step for the qg node graph.',
+    description='Offline tuner of the injected step, friction identification and time offset.',
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'recorder = qg_tuner.recorder:main',
+            'recorder = qg_recording.node:main',
             'tune = qg_tuner.cli:main',
-            'reindex = qg_tuner.reindex:main',
+            'reindex = qg_recording.reindex:main',
             'identify = qg_tuner.identify_cli:main',
         ],
     },

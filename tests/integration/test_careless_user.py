@@ -239,7 +239,7 @@ def _stop_with_every_node(stack) -> None:
 
 
 NODE_NAMES = {'qg_plant_sim.node': '/plant', 'qg_controller.node': '/controller',
-              'qg_tuner.recorder': '/recorder'}
+              'qg_recording.node': '/recorder'}
 
 
 @pytest.mark.parametrize('module', sorted(NODE_NAMES))

@@ -28,6 +28,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
+from qg_recording.bag import read_tracking_error  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from qg_common.qos import loop_qos  # noqa: E402
@@ -48,7 +49,6 @@ from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_stack.run_scenario import write_run_scenario  # noqa: E402
-from qg_tuner.bag import read_tracking_error  # noqa: E402
 
 pytestmark = pytest.mark.integration
 

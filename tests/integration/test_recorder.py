@@ -16,6 +16,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 import yaml  # noqa: E402
+from qg_recording.bag import read_tracking_error  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -27,7 +28,6 @@ from qg_controller.messages import step_injection_set_msg  # noqa: E402
 from qg_controller.step_injection import StepInjection, TunedStepInjection  # noqa: E402
 from qg_msgs.msg import EncoderSample, StepInjectionSet, TrackingError  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
-from qg_tuner.bag import read_tracking_error  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -120,7 +120,7 @@ def log_of(process) -> str:
 
 
 def start_recorder(group, output: Path, **params):
-    return group.start('qg_tuner.recorder', *ros_params(output=str(output), **params), name='recorder')
+    return group.start('qg_recording.node', *ros_params(output=str(output), **params), name='recorder')
 
 
 def steps_with_anyreader(bag: Path, topic: str = '/tracking_error') -> list:

@@ -14,6 +14,9 @@ import yaml
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
+from qg_recording.axis_recording import AxisTrace  # noqa: E402
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
+from qg_recording.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
@@ -21,10 +24,7 @@ from qg_stack.processes import (
     get_node_parameters,  # noqa: E402
     ros_params,  # noqa: E402
 )
-from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
-from qg_tuner.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 from qg_tuner.parameter_file import read_parameter_file  # noqa: E402
-from qg_tuner.trace import AxisTrace  # noqa: E402
 from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 
 

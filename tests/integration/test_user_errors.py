@@ -42,7 +42,7 @@ def commands(scenario: Path, tmp_path: Path):
     return {
         'plant': ['-m', 'qg_plant_sim.node', *ros],
         'controller': ['-m', 'qg_controller.node', *ros],
-        'recorder': ['-m', 'qg_tuner.recorder', *ros, '-p', f'output:={tmp_path / "bag"}'],
+        'recorder': ['-m', 'qg_recording.node', *ros, '-p', f'output:={tmp_path / "bag"}'],
         'tuner': ['-m', 'qg_tuner.cli', str(tmp_path), '--scenario', str(scenario), '--dry-run'],
     }
 

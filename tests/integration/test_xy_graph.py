@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
+from qg_recording.bag import bag_topics, read_tracking_error  # noqa: E402
 
 from qg_common.topics import CLOCK_TOPIC  # noqa: E402
 from qg_controller.node import STEP_INJECTION_TABLE_FILE  # noqa: E402
@@ -26,7 +27,6 @@ from qg_controller.step_injection import (  # noqa: E402
 )
 from qg_stack.circle import AXIS_COLUMNS, load_circle_scenarios, simulate_circle  # noqa: E402
 from qg_stack.xy_graph import CircleGraphRunner, recorded_topics  # noqa: E402
-from qg_tuner.bag import bag_topics, read_tracking_error  # noqa: E402
 
 # Through X's reversal at 0 deg (t = 0.49 s) and Y's at 90 deg (1.28 s) of the bundled circle
 # (R = 25 mm, 3 m/min ccw from 315 deg), and 200 ms past it.

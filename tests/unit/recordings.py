@@ -7,9 +7,8 @@ from typing import Optional
 
 import numpy as np
 from planted import planted_e_c
-
-from qg_tuner.bag_types import TRACKING_ERROR_TYPE, qg_typestore
-from qg_tuner.trace import AxisTrace
+from qg_recording.axis_recording import AxisTrace
+from qg_recording.bag_types import TRACKING_ERROR_TYPE, qg_typestore
 
 RESOLUTION = 1e-9
 

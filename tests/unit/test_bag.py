@@ -8,12 +8,11 @@ from typing import Optional
 
 import numpy as np
 import pytest
+from qg_recording.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
+from qg_recording.bag_writing import write_messages
+from qg_recording.bag_writing import write_messages as write_bag
 from rosbags.rosbag2 import StoragePlugin
-
-from qg_tuner.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
-from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
-from qg_tuner.bag_writing import write_messages
-from qg_tuner.bag_writing import write_messages as write_bag
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -270,7 +269,7 @@ def test_msg_dir_source_tree_fallback():
 def test_unreadable_folder_is_one_line(tmp_path, monkeypatch):
     import os
 
-    import qg_tuner.bag as bag_module
+    import qg_recording.bag as bag_module
     bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20)])
     real_access = os.access
     monkeypatch.setattr(bag_module.os, 'access',
@@ -370,10 +369,9 @@ int8 reversal_direction
 
 
 def test_an_older_tracking_error_without_current_limited_and_mode(tmp_path):
+    from qg_recording.bag import read_axis_trace
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    from qg_tuner.bag import read_axis_trace
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(get_types_from_msg(OLD_TRACKING_ERROR, TRACKING_ERROR_TYPE))
     Old = store.types[TRACKING_ERROR_TYPE]
@@ -397,7 +395,7 @@ def test_an_older_tracking_error_without_current_limited_and_mode(tmp_path):
 
 
 def test_generic_fields_of_the_wrong_type_or_missing(tmp_path):
-    from qg_tuner.bag import TopicFields, read_axis_trace
+    from qg_recording.bag import TopicFields, read_axis_trace
     bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(30)])
     with pytest.raises(BagError) as info:
         read_axis_trace(bag, TopicFields(reference='nope_m', error='error_m'))
@@ -417,7 +415,7 @@ def test_generic_fields_of_the_wrong_type_or_missing(tmp_path):
 
 
 def test_header_stamps_not_filled_in_fall_back_to_receive_times(tmp_path):
-    from qg_tuner.bag import read_axis_trace
+    from qg_recording.bag import read_axis_trace
     msgs = [tracking_error(k) for k in range(40)]
     for msg in msgs:
         msg.header.stamp.sec, msg.header.stamp.nanosec = 0, 0

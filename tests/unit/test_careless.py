@@ -12,6 +12,8 @@ import textwrap
 import time
 
 import pytest
+from qg_recording.bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, TopicSpec, parse_topics
+from qg_recording.bag_types import CLOCK_TYPE, qg_typestore
 
 from qg_common.topics import absolute_topic, namespace_remaps
 from qg_stack.preflight import (
@@ -24,8 +26,6 @@ from qg_stack.preflight import (
     estimate_wall_s,
 )
 from qg_stack.processes import with_namespace
-from qg_tuner.bag_types import CLOCK_TYPE, qg_typestore
-from qg_tuner.recording import DEFAULT_TOPIC_NAMES, BagRecorder, TopicSpec, parse_topics
 
 TS = qg_typestore()
 
@@ -184,8 +184,8 @@ def test_a_chunk_every_second_lets_reindex_recover_a_killed_recorder(tmp_path):
     writer = textwrap.dedent('''
         import os, sys, time
         from pathlib import Path
-        from qg_tuner.recording import BagRecorder, TopicSpec
-        from qg_tuner.bag_types import CLOCK_TYPE, qg_typestore
+        from qg_recording.bag_recorder import BagRecorder, TopicSpec
+        from qg_recording.bag_types import CLOCK_TYPE, qg_typestore
         ts = qg_typestore()
         Clock, Time = ts.types['rosgraph_msgs/msg/Clock'], ts.types['builtin_interfaces/msg/Time']
         bag = BagRecorder(Path(sys.argv[1]), [TopicSpec('/clock', CLOCK_TYPE)])
@@ -208,7 +208,7 @@ def test_a_chunk_every_second_lets_reindex_recover_a_killed_recorder(tmp_path):
                           stdout=subprocess.PIPE, text=True)
     written_by_1_4_s = int(done.stdout.split()[0])
     assert not (path / 'metadata.yaml').exists()
-    from qg_tuner.reindex import reindex_bag
+    from qg_recording.reindex import reindex_bag
     report = reindex_bag(path)
     # everything written more than about a second before the kill is recovered
     assert report.messages['/clock'] >= written_by_1_4_s > 0
@@ -217,8 +217,8 @@ def test_a_chunk_every_second_lets_reindex_recover_a_killed_recorder(tmp_path):
 def test_a_nearly_full_disk_stops_the_bag_while_it_can_close(tmp_path, monkeypatch):
     bag = BagRecorder(tmp_path / 'bag', [TopicSpec('/clock', CLOCK_TYPE)])
     monkeypatch.setattr(bag, 'free_bytes', lambda: 10_000)
-    monkeypatch.setattr('qg_tuner.recording.CHUNK_EVERY_S', 0.0)
-    from qg_tuner.errors import RecordingError
+    monkeypatch.setattr('qg_recording.bag_recorder.CHUNK_EVERY_S', 0.0)
+    from qg_recording.errors import RecordingError
     with pytest.raises(RecordingError, match='is full'):
         for k in range(10):
             bag.write('/clock', clock_raw(k * 10**6))

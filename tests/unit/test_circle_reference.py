@@ -211,8 +211,9 @@ def test_a_cosine_refuses_circle_keys_and_a_changed_feed_is_checked():
 # curve was calibrated; a fixed scenario, so that only the code can move the digest), taken before
 # the reference was generalized (commit cab8da7) and re-taken once when the PID moved from the
 # DF-II-T filter to the parallel form with conditional integration (branch 'live': the currents
-# moved by ~1e-11 relative, test_law); the arrays must not move otherwise.
-DEFAULT_CONVENTIONAL_SHA256 = '471a4d1de8bc149a6bd4ab1294e48b09151cdd6728cbbc101453fe7ce79d688f'
+# moved by ~1e-11 relative, test_law), and once for OpenBLAS's Haswell kernel, which
+# scripts/qg_env.py pins so that every x86_64 machine gives these bits; they must not move otherwise.
+DEFAULT_CONVENTIONAL_SHA256 = 'be5850046abb2257525601317f58b09a83b7f27e03c9288d5f118097dc79888c'
 DIGEST_KEYS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
                'current_friction_compensation_a', 'current_total_a', 'tau', 'direction',
                'friction_nm')

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
+from qg_recording.bag_writing import write_messages as write_bag
 from recordings import write_axis_bag, write_csv
 
 from qg_stack.closed_loop import simulate
 from qg_tuner import cli
-from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
-from qg_tuner.bag_writing import write_messages as write_bag
 from qg_tuner.parameter_file import read_parameter_file
 
 
@@ -166,7 +166,7 @@ def test_bad_inputs_are_one_line_and_write_nothing(tmp_path, good_bag, conventio
 
 
 def test_unreadable_folder(tmp_path, good_bag, capsys, monkeypatch):
-    import qg_tuner.bag as bag_module
+    import qg_recording.bag as bag_module
     real = os.access
     monkeypatch.setattr(bag_module.os, 'access',
                         lambda p, mode: False if Path(p) == good_bag else real(p, mode))

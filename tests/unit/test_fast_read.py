@@ -6,14 +6,13 @@ import math
 
 import numpy as np
 import pytest
+import qg_recording.bag as bag_module
+from qg_recording.bag import TopicFields, read_axis_trace
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
+from qg_recording.bag_writing import write_messages as write_bag
+from qg_recording.fast_read import gather_fields, raw_messages
 from rosbags.rosbag2 import StoragePlugin
 from test_bag import tracking_error
-
-import qg_tuner.bag as bag_module
-from qg_tuner.bag import TopicFields, read_axis_trace
-from qg_tuner.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
-from qg_tuner.bag_writing import write_messages as write_bag
-from qg_tuner.fast_read import gather_fields, raw_messages
 
 ARRAYS = ('t_s', 'reference_m', 'error_m', 'position_m', 'step', 'time_since_reversal_s',
           'reversal_direction')

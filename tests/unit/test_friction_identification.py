@@ -20,12 +20,12 @@ from identification_data import (
     write_identification_bag,
     write_identification_csv,
 )
+from qg_recording.bag import BagError
 
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.friction_table import FrictionTable, load_table
 from qg_plant_sim.friction import directional_branch_torque_nm, reversal_branch_torque_nm
 from qg_stack.closed_loop import scenario_friction_table, simulate
-from qg_tuner.bag import BagError
 from qg_tuner.evaluation import reversal_metrics
 from qg_tuner.friction_identification import (
     IdentificationError,

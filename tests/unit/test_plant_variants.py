@@ -92,19 +92,20 @@ def baseline_currents(n=2000):
     return out
 
 
-# Computed with the code before the plant variants were added (simulator_from_scenario of the
-# then default scenario, now paper_n2.yaml, 2000 periods of baseline_currents): sha256 of the
-# positions after each period (float64 bytes), of the per-period friction sums, the shortcut
-# count, and samples.
+# Computed with the code before the plant variants were added (simulator_from_scenario of
+# paper_n2.yaml, 2000 periods of baseline_currents): sha256 of the positions after each period
+# (float64 bytes), of the per-period friction sums, the shortcut count, and samples. With
+# OpenBLAS's Haswell kernel (scripts/qg_env.py pins it): the ZOH matrices' products round
+# differently with another kernel.
 BASELINE = {
     True: dict(
-        positions='bb51d1c46e8b64f4f686fb78ec80060ee339f98f5ea31eb3f2e6ec9efe59c188',
-        friction='c0cf2bf3f4c47559c5c8d74bc6fc4e41ab174b8ddbbc61e48358f32e7065c5b5',
+        positions='926689240ee98bd8a4fd30ac036af04afc3c00fef56506dbff1d27bddc22ae60',
+        friction='8438dbf221ab17d919797ad4bdd03d9cce991f0849014e7e251f3c16e96b0321',
         shortcut_steps=1956,
-        samples=['0x1.a105258297f86p-24', '0x1.985f1d7750edbp-22', '0x1.ecd7e28c7d804p-11',
-                 '0x1.47476f8bff523p-7', '0x1.4747023b7b570p-7', '0x1.4744ef9649837p-7',
-                 '0x1.0eddd292d029ap-8', '-0x1.c67ebd3f7be14p-18', '0x1.471a817aabc8cp-7',
-                 '-0x1.da00aacfc3ccap-18'],
+        samples=['0x1.a105258297f86p-24', '0x1.985f1d7750edbp-22', '0x1.ecd7e28c7d803p-11',
+                 '0x1.47476f8bff522p-7', '0x1.4747023b7b56fp-7', '0x1.4744ef9649836p-7',
+                 '0x1.0eddd292d029ap-8', '-0x1.c67ebd3f7ba59p-18', '0x1.471a817aabc8cp-7',
+                 '-0x1.da00aacfc34a3p-18'],
         velocity='-0x1.8a02a5b30b5e6p-14'),
     False: dict(
         positions='8b57409c4f0bd8f4274a75d303cc7c1c03e98011b5d14895ea0cfd53dc27ab49',

@@ -3,19 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from test_bag import tracking_error
-
-from qg_tuner.bag import read_tracking_error
-from qg_tuner.bag_types import (
-    CLOCK_TYPE,
-    CURRENT_COMMAND_TYPE,
-    ENCODER_SAMPLE_TYPE,
-    PLANT_DIAGNOSTICS_TYPE,
-    STEP_INJECTION_SET_TYPE,
-    TRACKING_ERROR_TYPE,
-    qg_typestore,
-)
-from qg_tuner.recording import (
+from qg_recording.bag import read_tracking_error
+from qg_recording.bag_recorder import (
     DEFAULT_TOPICS,
     BagRecorder,
     RecordingError,
@@ -26,6 +15,16 @@ from qg_tuner.recording import (
     cdr_stamp_ns,
     parse_topics,
 )
+from qg_recording.bag_types import (
+    CLOCK_TYPE,
+    CURRENT_COMMAND_TYPE,
+    ENCODER_SAMPLE_TYPE,
+    PLANT_DIAGNOSTICS_TYPE,
+    STEP_INJECTION_SET_TYPE,
+    TRACKING_ERROR_TYPE,
+    qg_typestore,
+)
+from test_bag import tracking_error
 
 TS = qg_typestore()
 

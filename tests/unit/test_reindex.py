@@ -5,10 +5,9 @@ import subprocess
 import sys
 import textwrap
 
+from qg_recording.bag_types import qg_typestore
+from qg_recording.reindex import main, reindex_bag
 from rosbags.highlevel import AnyReader
-
-from qg_tuner.bag_types import qg_typestore
-from qg_tuner.reindex import main, reindex_bag
 
 # A writer that closes one chunk (as the recorder does every second), writes a few more
 # messages into the next, unfinished chunk, and dies without closing the bag (as by SIGKILL).
@@ -16,7 +15,7 @@ KILLED_WRITER = textwrap.dedent('''
     import os, sys
     from pathlib import Path
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from qg_tuner.bag_types import qg_typestore
+    from qg_recording.bag_types import qg_typestore
     store = qg_typestore()
     Clock = store.types['rosgraph_msgs/msg/Clock']
     Time = store.types['builtin_interfaces/msg/Time']

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from qg_recording.axis_recording import AxisTrace, TraceError, on_grid
 
 from qg_tuner.reversals import Reversal, cross_check, find_reversals
-from qg_tuner.trace import AxisTrace, TraceError, on_grid
 
 TS = 1e-3
 

@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from qg_recording.bag import read_tracking_error
+from qg_recording.bag_writing import write_tracking_error_bag
 
 from qg_common.errors import ScenarioError
 from qg_common.scenario import load_scenario
 from qg_stack.closed_loop import simulate
 from qg_stack.graph import GraphConfig
 from qg_stack.run_scenario import cycles_for_seconds, write_run_scenario
-from qg_tuner.bag import read_tracking_error
-from qg_tuner.bag_writing import write_tracking_error_bag
 
 
 def params(args):

@@ -9,14 +9,14 @@ import dataclasses
 import numpy as np
 import pytest
 from planted import G_S0, K_S0
+from qg_recording.axis_recording import AxisTrace
+from qg_recording.bag import TopicFields, read_axis_trace
+from qg_recording.csv_reader import read_csv_trace
 from recordings import RESOLUTION, planted_run, trace_of_run, write_axis_bag, write_csv
 
 from qg_controller.step_injection import StepInjection, StepInjectionSet
 from qg_stack.closed_loop import simulate
-from qg_tuner.bag import TopicFields, read_axis_trace
-from qg_tuner.csv_trace import read_csv_trace
 from qg_tuner.step_response import unit_step_error
-from qg_tuner.trace import AxisTrace
 from qg_tuner.tune_recording import TuneOptions, loop_from_scenario, tune_recording
 from qg_tuner.tuning import TuningError, tune_trace
 

@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 from circle_support import frictionless_circle
+from qg_recording.bag_recorder import parse_topics
 
 from qg_common.errors import ScenarioError
 from qg_common.scenario import load_scenario
@@ -15,7 +16,6 @@ from qg_stack.circle_study import circle_at
 from qg_stack.graph import recorder_args
 from qg_stack.monitor import OBSERVED
 from qg_stack.xy_graph import XYGraphConfig, recorded_topics
-from qg_tuner.recording import parse_topics
 
 
 def args_dict(args):

@@ -110,7 +110,7 @@ class BenchRunner:
         bag = self.out_dir / 'bags' / run
         launcher = WatchedLauncher(group, self.watcher, run, {
             'qg_controller.node': whatif, 'qg_plant_sim.node': whatif,
-            'qg_tuner.recorder': whatif if recorder_whatif is None else recorder_whatif})
+            'qg_recording.node': whatif if recorder_whatif is None else recorder_whatif})
         graph = Graph(GraphConfig(
             steps=steps, scenario_file=scenario_path, plant_mode=mode,
             bag=bag if recorder else None, observers={t: 1 for t in probe_topics},

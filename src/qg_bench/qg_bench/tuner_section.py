@@ -1,7 +1,7 @@
 """Section 4 of the bench: the tuner on bags of 1 s, 10 s and 60 s of conventional data.
 
 The bags are ``qg_stack.closed_loop.simulate`` written with rosbags' Writer
-(``qg_tuner.bag_writing``); the tuner runs as the command a user types (a watched process:
+(``qg_recording.bag_writing``); the tuner runs as the command a user types (a watched process:
 wall time, peak memory, CPU), and in process the bag reading and the tuning are timed apart.
 """
 
@@ -22,7 +22,7 @@ TUNER_BAG_SECONDS = (1, 10, 60)
 
 def write_bags(runner: BenchRunner, run: dict, ts: float) -> Dict[int, dict]:
     """A bag of the first N seconds of ``run`` for each N: path, write time [s], size [B]."""
-    from qg_tuner.bag_writing import write_tracking_error_bag
+    from qg_recording.bag_writing import write_tracking_error_bag
     bag_dir = runner.out_dir / 'bags' / 'tuner'
     bag_dir.mkdir(parents=True, exist_ok=True)
     bags = {}
@@ -54,7 +54,8 @@ def cli_run(runner: BenchRunner, group, seconds: int, bag: Path, scenario_path: 
 
 def in_process(bag: Path, scenario, design) -> dict:
     """Reading the bag and tuning its trace, timed apart [s]."""
-    from qg_tuner.bag import read_tracking_error
+    from qg_recording.bag import read_tracking_error
+
     from qg_tuner.tuning import tune_trace
     t0 = time.perf_counter()
     trace = read_tracking_error(bag)

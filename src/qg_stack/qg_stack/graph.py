@@ -299,7 +299,7 @@ class Graph:
             self.recorder = RoleView(process, 'recorder') if c.bag is not None else None
             return
         if c.bag is not None:
-            self.recorder = self.launcher.start('qg_tuner.recorder', *c.recorder_args(),
+            self.recorder = self.launcher.start('qg_recording.node', *c.recorder_args(),
                                                 name=f'recorder{c.name_suffix}')
         self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
                                               name=f'controller{c.name_suffix}')

@@ -21,8 +21,9 @@ def read_cases(bags: Mapping[str, Path], sample_period_s: float, namespace: Opti
                ) -> Tuple[Dict[str, CaseTrace], Dict[str, List[ReversalMetrics]]]:
     """Each case's trace (for the figures) and metrics per reversal, from its bag (the
     graph's topics under ``namespace``, run_stack --namespace)."""
+    from qg_recording.bag import read_plant_diagnostics, read_tracking_error
+
     from qg_common.topics import PLANT_DIAGNOSTICS_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
-    from qg_tuner.bag import read_plant_diagnostics, read_tracking_error
     from qg_tuner.evaluation import reversal_metrics
 
     traces, metrics = {}, {}

@@ -84,7 +84,7 @@ _RECORDED = (TRACKING_ERROR_TOPIC, ENCODER_TOPIC, CURRENT_COMMAND_TOPIC, PLANT_D
 
 def recorded_topics() -> List[str]:
     """What the one recorder records: the graph's topics of both axes, and /clock."""
-    from qg_tuner.recording import DEFAULT_TOPIC_NAMES
+    from qg_recording.bag_recorder import DEFAULT_TOPIC_NAMES
     return [absolute_topic(name, axis) for axis in AXES for name in DEFAULT_TOPIC_NAMES
             if name != CLOCK_TOPIC] + [CLOCK_TOPIC]
 
@@ -193,7 +193,7 @@ class XYGraph:
         """The whole run; GraphError unless every node exited with code 0."""
         c = self.config
         Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
-        self.recorder = self.group.start('qg_tuner.recorder', *recorder_args(
+        self.recorder = self.group.start('qg_recording.node', *recorder_args(
             c.bag, topics=recorded_topics()), name=f'recorder{c.name_suffix}')
         for graph in self.graphs.values():
             graph.start_controller()
@@ -218,7 +218,7 @@ def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: i
     tracking_error (reference, encoder, error, every current, tau, direction) and, for the
     true path a ballbar sees, its plant/diagnostics (the true position at the end of each
     period; at sample 0 the plant's initial position). GraphError when steps are missing."""
-    from qg_tuner.bag import read_plant_diagnostics, read_tracking_error
+    from qg_recording.bag import read_plant_diagnostics, read_tracking_error
     axes = {}
     for axis in AXES:
         trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, axis))

@@ -33,13 +33,14 @@ import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
+from qg_recording.bag import RECEIVE_TIME, TopicFields, read_axis_trace
+from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
+
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
 from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
 from qg_common.topics import absolute_topic, namespace_prefix
 
-from .bag import RECEIVE_TIME, TopicFields, read_axis_trace
-from .csv_trace import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
 from .parameter_file import DIRECTION_NAMES, parameter_file_text
 from .step_response import STEP_MODELS
 from .tune_recording import POOLING, TuneOptions, TuningReport, loop_from_scenario, tune_recording

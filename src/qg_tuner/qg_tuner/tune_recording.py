@@ -29,14 +29,15 @@ from dataclasses import dataclass, field, replace
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
+from qg_recording.axis_recording import AxisTrace, GridTrace, describe_period, is_close_period, on_grid
+from qg_recording.errors import TraceError
 
 from qg_common.scenario import NominalModel, Scenario
 from qg_controller.design import DesignError, PidDesign, _solve_diophantine, design_pid
 
-from .errors import TraceError, TuningError
+from .errors import TuningError
 from .reversals import ReversalScan, cross_check, find_reversals
 from .step_response import STEP_MODELS, StepResponseError, unit_step_error
-from .trace import AxisTrace, GridTrace, describe_period, is_close_period, on_grid
 from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult, _feature_indices, lobe_end_index, tune_mirrored
 
 __all__ = ['TraceError', 'LoopModel', 'loop_from_scenario', 'TuneOptions', 'WindowInfo', 'TuningReport',

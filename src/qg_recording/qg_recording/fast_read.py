@@ -7,7 +7,7 @@ other topic parsed on the way): 60 s of a 1 kHz graph with six topics took 2-3 s
    through its summary (chunk indexes) and each chunk's message index, or from an sqlite3
    file with one query;
 2. the byte offset of each wanted field is found by walking the CDR layout of the first
-   message (qg_tuner's typestore or the bag's own definitions: alignment, strings and
+   message (qg's typestore or the bag's own definitions: alignment, strings and
    sequences as they are in that message), and the fields of every message are gathered with
    numpy at those offsets;
 3. the walk is valid for every message only if the variable-length parts before the wanted

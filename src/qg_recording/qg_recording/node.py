@@ -1,7 +1,7 @@
 """The ``recorder`` node: records the graph's topics into a rosbag2 bag (MCAP + metadata.yaml v9).
 
 Subscribes every topic with ``raw=True`` and hands the CDR bytes, undecoded, to
-``qg_tuner.recording.BagRecorder`` (time stamps, counts, gap detection, the bag itself).
+``qg_recording.bag_recorder.BagRecorder`` (time stamps, counts, gap detection, the bag itself).
 The bag embeds the message definitions, so another machine decodes it without qg_msgs;
 ``ros2 bag info``, rosbags' AnyReader and the mcap readers open it.
 
@@ -62,7 +62,7 @@ from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
-from .recording import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
+from .bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
 
 RECORD_DEPTH = 10000
 DRAIN_LIMIT_S = 5.0      # at close, take what DDS holds for at most this long

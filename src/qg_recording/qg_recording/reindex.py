@@ -3,12 +3,12 @@
 A recorder killed by SIGKILL (or a full disk, or a power cut) leaves its ``.mcap`` without the
 summary section and the bag folder without ``metadata.yaml``: no rosbag2 reader opens it.
 Every complete record before the damage is still in the file (the recorder closes a chunk at
-least every second, see ``qg_tuner.recording``). ``reindex_bag`` reads the file as a stream up
+least every second, see ``qg_recording.bag_recorder``). ``reindex_bag`` reads the file as a stream up
 to its last complete record, writes a complete bag (MCAP with summary, ``metadata.yaml`` v9,
 the message definitions and QoS of the original) and keeps the damaged file beside it as
 ``<name>.mcap.damaged``: nothing is deleted.
 
-    python -m qg_tuner.reindex BAG      # BAG: the bag folder, or its .mcap file
+    python -m qg_recording.reindex BAG      # BAG: the bag folder, or its .mcap file
 """
 
 from __future__ import annotations

@@ -33,8 +33,8 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from .axis_recording import AxisTrace
 from .errors import TraceError
-from .trace import AxisTrace
 
 __all__ = ['CsvColumns', 'read_csv_trace', 'looks_like_csv', 'UNIT_SCALES', 'parse_scale']
 

@@ -392,7 +392,7 @@ class BagRecorder:
 
     def flush_chunk(self) -> None:
         """Close the chunk being filled and push it to the file, so that a recorder killed
-        now loses at most what came after (``qg_tuner.reindex`` recovers the rest). Uses the
+        now loses at most what came after (``qg_recording.reindex`` recovers the rest). Uses the
         internals of rosbags' MCAP writer (``storage.chunk``, ``close_chunk``, ``bio``);
         guarded: another rosbags only writes its 1 MiB chunks."""
         storage = getattr(self._writer, 'storage', None)
@@ -534,7 +534,7 @@ class BagRecorder:
             self._writer.close()
         except (WriterError, OSError) as exc:
             raise RecordingError(f'cannot finish bag {self.path}: {_cause(exc)} (python -m '
-                                 f'qg_tuner.reindex {self.path} recovers what was written)') from None
+                                 f'qg_recording.reindex {self.path} recovers what was written)') from None
         finally:
             self._summary = BagSummary(self.path, [t.stats for t in self._topics.values()])
         return self._summary

@@ -55,7 +55,7 @@ def _share_dirs_from_ament() -> List[Path]:
 
 
 def _source_tree_dir() -> Path:
-    # src/qg_tuner/qg_tuner/bag_types.py -> src/qg_msgs/msg
+    # src/qg_recording/qg_recording/bag_types.py -> src/qg_msgs/msg
     return Path(__file__).resolve().parent.parent.parent / PACKAGE / 'msg'
 
 

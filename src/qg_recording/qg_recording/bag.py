@@ -41,10 +41,10 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 from rosbags.typesys.store import Typestore
 
+from .axis_recording import AxisTrace
 from .bag_types import TRACKING_ERROR_TYPE, BagTypesError, qg_typestore
 from .errors import BagError
 from .fast_read import gather_fields, raw_messages
-from .trace import AxisTrace
 
 TRACKING_ERROR_TOPIC = '/tracking_error'
 STORAGE_SUFFIXES = ('.mcap', '.db3')
@@ -593,7 +593,7 @@ def _storage_files(path: Path) -> List[Path]:
 def _fast_columns(storage_files: Sequence[Path], topic: str, connections: List[Connection],
                   store: Typestore, msgtype: str, specs: Dict[str, str],
                   time_path: Optional[str]) -> Optional[Tuple[Dict[str, np.ndarray], list]]:
-    """The columns gathered with numpy (qg_tuner.fast_read), or None to decode one by one."""
+    """The columns gathered with numpy (qg_recording.fast_read), or None to decode one by one."""
     raw = raw_messages(storage_files, topic)
     if raw is None or len(raw) != sum(int(c.msgcount) for c in connections) or not len(raw):
         return None

@@ -1,0 +1,27 @@
+from setuptools import find_packages, setup
+
+package_name = 'qg_recording'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='qg developers',
+    maintainer_email='qg@example.com',
+    description='Recordings of one axis: the rosbag2 MCAP recorder node, bag and CSV readers, '
+                'reindex.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'recorder = qg_recording.node:main',
+            'reindex = qg_recording.reindex:main',
+        ],
+    },
+)
