@@ -24,9 +24,9 @@ import argparse  # noqa: E402
 import copy  # noqa: E402
 
 import yaml  # noqa: E402
-from qg_recording.axis_recording import AxisTrace  # noqa: E402
 
 from qg_common.scenario import default_scenario_path, scenario_from_mapping  # noqa: E402
+from qg_recording.axis_recording import AxisRecording  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 
@@ -46,8 +46,8 @@ def tuned_pair(scenario):
     """The tuner's defaults (as ``python -m qg_tuner.cli``) on the in-process conventional run:
     the result for the reversal to -x (the 0.5 s one with one cycle)."""
     trace = simulate(scenario, 'conventional')
-    axis = AxisTrace(t_s=trace['t'], reference_m=trace['r'], error_m=trace['e'],
-                     position_m=trace['x_encoder'])
+    axis = AxisRecording(t_s=trace.t_s, reference_m=trace.reference_m, error_m=trace.error_m,
+                     position_m=trace.position_m)
     return tune_recording(axis, loop_from_scenario(scenario)).results[-1]
 
 

@@ -52,16 +52,15 @@ def branch(scenario, direction):
 
 
 def identify_run(run, scenario, model=None):
-    k = np.arange(run['t'].size)
-    recording = recording_from_samples(k, run['x_encoder'], k, run['current_total_a'],
+    k = np.arange(run.t_s.size)
+    recording = recording_from_samples(k, run.position_m, k, run.current_total_a,
                                        scenario.sample_period_s, source=scenario.name)
     return identify_friction(recording, model or IdentificationModel.from_scenario(scenario))
 
 
 def conventional_metrics(scenario, table):
     run = simulate(scenario, 'conventional', friction_table=table)
-    return reversal_metrics(run['t'], run['e'], run['tau'], run['direction'],
-                            scenario.sample_period_s)
+    return reversal_metrics(run, scenario.sample_period_s)
 
 
 def measure(name, scenario):
@@ -82,7 +81,7 @@ def measure(name, scenario):
           f'= {result.residual_fraction:.3%} of Tc, direction offset '
           f'{result.direction_offset_nm:+.4f} N m')
     samples = result.samples
-    truth = samples.direction * run['friction_nm'][samples.period]
+    truth = samples.direction * run.friction_nm[samples.period]
     for direction in (1, -1):
         curve = np.interp(D, result.grid_m, result.curves_nm[direction])
         error = np.abs(curve - branch(scenario, direction))

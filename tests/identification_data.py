@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any, Dict, Optional
 
 import numpy as np
-from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, qg_typestore
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from qg_common.scenario import Scenario, read_scenario_yaml, scenario_directory, scenario_from_mapping
+from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, qg_typestore
 from qg_stack.closed_loop import simulate
 from qg_tuner.friction_identification import identification_motion
 
@@ -50,8 +50,8 @@ def write_identification_bag(path: Path, run: Dict[str, np.ndarray], sample_peri
     encoder_type = ts.types[ENCODER_SAMPLE_TYPE]
     command_type = ts.types[CURRENT_COMMAND_TYPE]
     period_ns = int(round(sample_period_s * 1e9))
-    position = run['x_encoder'] if position_override is None else position_override
-    last = run['t'].size if last is None else last
+    position = run.position_m if position_override is None else position_override
+    last = run.t_s.size if last is None else last
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connections = {}
         if '/encoder' in topics:
@@ -72,7 +72,7 @@ def write_identification_bag(path: Path, run: Dict[str, np.ndarray], sample_peri
                              ts.serialize_cdr(msg, ENCODER_SAMPLE_TYPE))
             if '/current_command' in connections:
                 msg = command_type(header=header, step=k,
-                                   current_a=float(run['current_total_a'][k]))
+                                   current_a=float(run.current_total_a[k]))
                 writer.write(connections['/current_command'], ns + 1000,
                              ts.serialize_cdr(msg, CURRENT_COMMAND_TYPE))
     return path
@@ -80,10 +80,10 @@ def write_identification_bag(path: Path, run: Dict[str, np.ndarray], sample_peri
 
 def write_identification_csv(path: Path, run: Dict[str, np.ndarray],
                              header: str = 'time_s,current_a,position_m',
-                             order=('t', 'current_total_a', 'x_encoder')) -> Path:
+                             order=('t_s', 'current_total_a', 'position_m')) -> Path:
     """A drive's trace: one row per period (columns in ``order``)."""
     lines = [header] if header else []
-    columns = [run[name] for name in order]
-    lines += [','.join(repr(float(c[k])) for c in columns) for k in range(run['t'].size)]
+    columns = [getattr(run, name) for name in order]
+    lines += [','.join(repr(float(c[k])) for c in columns) for k in range(run.t_s.size)]
     path.write_text('\n'.join(lines) + '\n')
     return path

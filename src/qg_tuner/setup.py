@@ -19,9 +19,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'recorder = qg_recording.node:main',
             'tune = qg_tuner.cli:main',
-            'reindex = qg_recording.reindex:main',
             'identify = qg_tuner.identify_cli:main',
         ],
     },

@@ -90,9 +90,9 @@ def test_composed_equals_separate_processes_and_the_core(ros_processes, tmp_path
                   else None)
     core = simulate(load_scenario(scenario_path), mode, steps=STEPS, step_injections=injections)
     for graph in (composed, separate):
-        np.testing.assert_array_equal([graph[k].error_m for k in range(STEPS)], core['e'])
+        np.testing.assert_array_equal([graph[k].error_m for k in range(STEPS)], core.error_m)
         np.testing.assert_array_equal([graph[k].current_total_a for k in range(STEPS)],
-                                      core['current_total_a'])
+                                      core.current_total_a)
     # The same bag: the same topics, every message the same bytes in the same order (but the
     # step injection, stamped with the wall clock when this test published it, and latched:
     # a recorder re-matched during discovery may get it twice).

@@ -55,8 +55,8 @@ def test_graph_equals_in_process_run_and_reproduces_fig6(ros_processes, mode):
     offline = simulate(scenario, mode, steps=STEPS)
     assert graph['mode'] == {mode}
     # Same cores, same order of operations: bit-identical, not merely close.
-    np.testing.assert_array_equal(graph['e'], offline['e'])
-    np.testing.assert_array_equal(graph['current_total_a'], offline['current_total_a'])
+    np.testing.assert_array_equal(graph['e'], offline.error_m)
+    np.testing.assert_array_equal(graph['current_total_a'], offline.current_total_a)
 
     e, tau = around_reversal(graph['e'], scenario.sample_period_s)
     q = int(np.argmin(e))

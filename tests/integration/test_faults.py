@@ -28,7 +28,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from qg_recording.bag import read_tracking_error  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from qg_common.qos import loop_qos  # noqa: E402
@@ -46,6 +45,7 @@ from qg_controller.step_injection import StepInjection as CoreInjection  # noqa:
 from qg_controller.step_injection import StepInjectionSet as CoreInjectionSet  # noqa: E402
 from qg_msgs.msg import CurrentCommand, EncoderSample  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
+from qg_recording.bag import read_tracking_error  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 from qg_stack.run_scenario import write_run_scenario  # noqa: E402
@@ -225,7 +225,7 @@ def test_killed_controller_plant_waits_and_a_restarted_one_takes_over(ros_proces
     # the uninterrupted run by a transient of a few tenths of a um, which B's own integrator
     # removes within ~0.3 s (the 25 Hz loop).
     uninterrupted = simulate(scenario, 'proposed', steps=STEPS, step_injections=injections)
-    deviation = np.array([o.error_m for o in expected]) - uninterrupted['e']
+    deviation = np.array([o.error_m for o in expected]) - uninterrupted.error_m
     assert np.all(deviation[:at] == 0.0)
     assert 0.1e-6 < np.abs(deviation[at:]).max() < 2e-6
     assert np.abs(deviation[-100:]).max() <= 2e-9     # gone at the end of the run
@@ -306,8 +306,8 @@ def test_recorder_signalled_mid_run_leaves_a_complete_bag(ros_processes, scenari
            f'(steps 0..{len(steps) - 1}, 0 missing)' in log, log
     assert ', 0 missing' in log.splitlines()[-1], log
     offline = simulate(scenario, 'conventional', steps=STEPS)
-    np.testing.assert_array_equal(trace.error_m, offline['e'][:len(steps)])
-    np.testing.assert_array_equal([probe.errors[k].error_m for k in range(STEPS)], offline['e'])
+    np.testing.assert_array_equal(trace.error_m, offline.error_m[:len(steps)])
+    np.testing.assert_array_equal([probe.errors[k].error_m for k in range(STEPS)], offline.error_m)
     with AnyReader([bag]) as reader:
         for topic in ('/encoder', '/clock', '/current_command'):
             connections = [c for c in reader.connections if c.topic == topic]
@@ -418,7 +418,7 @@ def test_plant_drops_bad_commands_and_runs_on(ros_processes, scenario):
     assert dropped >= 5 and 'Traceback' not in log     # (+1 if discovery made it re-send 0)
     # Nothing of them reached the stage: the positions are those of the undisturbed run.
     offline = simulate(scenario, 'conventional', steps=SHORT + 1)
-    assert [driver.samples[k] for k in range(SHORT + 1)] == list(offline['x_encoder'])
+    assert [driver.samples[k] for k in range(SHORT + 1)] == list(offline.position_m)
 
 
 class PlantDriver(_Driver):
@@ -489,7 +489,7 @@ def test_controller_drops_bad_samples_and_runs_on(ros_processes, scenario):
     # The re-sent sample got the same answer again; nothing else was answered twice.
     assert [d for d in driver.duplicates if d[0] != 0] == [(BAD_AT, driver.commands[BAD_AT])]
     offline = simulate(scenario, 'conventional', steps=SHORT)
-    assert [driver.commands[k] for k in range(SHORT)] == list(offline['current_total_a'])
+    assert [driver.commands[k] for k in range(SHORT)] == list(offline.current_total_a)
 
 
 # -- 4. bad parameters --------------------------------------------------------------------------
@@ -618,7 +618,7 @@ def test_current_stays_within_the_limit_at_the_maximum_injection(ros_processes, 
     assert f'current limit {limit:g} A clipped the command at step' in log_of(controller)
     offline = simulate(scenario, 'proposed', steps=STEPS, step_waveform='step',
                        step_injections=core_injections((0.0, limit), (0.0, limit)))
-    np.testing.assert_array_equal(currents, offline['current_total_a'])
+    np.testing.assert_array_equal(currents, offline.current_total_a)
 
 
 def test_following_error_stops_a_jammed_axis(ros_processes, tmp_path):

@@ -72,7 +72,7 @@ def test_identifies_a_table_the_controller_reads(tmp_path, bag, scenario):
 
 def test_csv_trace(tmp_path, run, bag):
     trace = write_identification_csv(tmp_path / 'drive trace.csv', run,
-                                     header='t,x,i', order=('t', 'x_encoder', 'current_total_a'))
+                                     header='t,x,i', order=('t_s', 'position_m', 'current_total_a'))
     out = tmp_path / 'from_csv.csv'
     result = identify([trace, '--csv', '--csv-columns', 't,i,x', '--out', out], tmp_path)
     assert result.returncode == 0, result.stderr
@@ -111,7 +111,7 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, case, run, scena
     elif case == 'too few repeats':
         source, expected = _short_bag(data / 'b', run, scenario, last=2500), 'too few repeats'
     elif case == 'nan':
-        position = run['x_encoder'].copy()
+        position = run.position_m.copy()
         position[2000] = np.nan
         source = _short_bag(data / 'b', run, scenario, position_override=position)
         expected = 'NaN'

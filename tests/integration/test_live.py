@@ -88,7 +88,7 @@ def assert_clean_stop(process, sig, what, codes=(0,)):
 def test_start_handshake_no_alarm_no_zero_commands(ros_processes, long_run, plant_mode):
     # The lockstep numbers of the same scenario: a paced run is them throughout, a real-time
     # one until its deadlines start (its warm-up is paced lockstep).
-    lockstep_error_m = simulate(load_scenario(long_run), 'proposed', steps=1500)['e']
+    lockstep_error_m = simulate(load_scenario(long_run), 'proposed', steps=1500).error_m
     for attempt in range(STARTS):
         probe = LiveProbe(ros_processes.domain_id)
         try:

@@ -16,7 +16,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 import yaml  # noqa: E402
-from qg_recording.bag import read_tracking_error  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -27,6 +26,7 @@ from qg_common.stamps import step_stamp  # noqa: E402
 from qg_controller.messages import step_injection_set_msg  # noqa: E402
 from qg_controller.step_injection import StepInjection, TunedStepInjection  # noqa: E402
 from qg_msgs.msg import EncoderSample, StepInjectionSet, TrackingError  # noqa: E402
+from qg_recording.bag import read_tracking_error  # noqa: E402
 from qg_stack.processes import ros_params, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.integration

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import yaml
@@ -14,11 +16,11 @@ import yaml
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from qg_recording.axis_recording import AxisTrace  # noqa: E402
-from qg_recording.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
-from qg_recording.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 
 from qg_common.scenario import load_scenario  # noqa: E402
+from qg_recording.axis_recording import AxisRecording  # noqa: E402
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
+from qg_recording.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.processes import (
     get_node_parameters,  # noqa: E402
@@ -59,8 +61,8 @@ def test_tunes_a_bag_from_another_writer(tmp_path, good_bag, scenario, conventio
     assert sorted(p.name for p in tmp_path.iterdir()) == ['conventional', 'step.yaml']
     params = read_parameter_file(out)
     assert params.mode == 'proposed' and params.node == '/**'
-    expected = tune_recording(AxisTrace(t_s=conventional['t'], reference_m=conventional['r'],
-                                        error_m=conventional['e']), loop_from_scenario(scenario))
+    expected = tune_recording(AxisRecording(t_s=conventional.t_s, reference_m=conventional.reference_m,
+                                        error_m=conventional.error_m), loop_from_scenario(scenario))
     for direction in (1, -1):
         assert params.steps[direction] == (expected.results[direction].tau_s,
                                            expected.results[direction].g_s_a)
@@ -82,8 +84,9 @@ def bad_bags(tmp_path: Path, good_bag: Path, scenario, conventional) -> dict:
                                                 msgtype=ENCODER_SAMPLE_TYPE)
     bags['no reversal'] = write_tracking_error_bag(tmp_path / 'short', conventional, 'conventional',
                                                    scenario.sample_period_s, steps=400)
-    nan = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in conventional.items()}
-    nan['e'][700] = np.nan
+    error_with_nan = conventional.error_m.copy()
+    error_with_nan[700] = np.nan
+    nan = replace(conventional, error_m=error_with_nan)
     bags['NaN'] = write_tracking_error_bag(tmp_path / 'nan', nan, 'conventional',
                                            scenario.sample_period_s)
     return bags

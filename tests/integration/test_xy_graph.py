@@ -15,7 +15,6 @@ import pytest
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from qg_recording.bag import bag_topics, read_tracking_error  # noqa: E402
 
 from qg_common.topics import CLOCK_TOPIC  # noqa: E402
 from qg_controller.node import STEP_INJECTION_TABLE_FILE  # noqa: E402
@@ -25,6 +24,7 @@ from qg_controller.step_injection import (  # noqa: E402
     StepInjectionTable,
     save_step_injection_table,
 )
+from qg_recording.bag import bag_topics, read_tracking_error  # noqa: E402
 from qg_stack.circle import AXIS_COLUMNS, load_circle_scenarios, simulate_circle  # noqa: E402
 from qg_stack.xy_graph import CircleGraphRunner, recorded_topics  # noqa: E402
 
@@ -117,7 +117,7 @@ def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes
     assert answers['good'].successful, answers['good'].reason
     assert answers['value'] == {STEP_INJECTION_TABLE_FILE: str(good)}
     alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE})
-    np.testing.assert_array_equal(e, alone.axes['x']['e'][:steps])
+    np.testing.assert_array_equal(e, alone.axes['x'].error_m[:steps])
     np.testing.assert_array_equal(u, alone.axes['x']['current_step_injection_a'][:steps])
     assert np.abs(u).max() > 0.05
 

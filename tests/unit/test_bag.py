@@ -8,11 +8,13 @@ from typing import Optional
 
 import numpy as np
 import pytest
-from qg_recording.bag import BagError, TrackingErrorTrace, bag_topics, read_tracking_error
+from rosbags.rosbag2 import StoragePlugin
+
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import BagError, bag_topics, read_tracking_error
 from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
 from qg_recording.bag_writing import write_messages
 from qg_recording.bag_writing import write_messages as write_bag
-from rosbags.rosbag2 import StoragePlugin
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -39,7 +41,7 @@ def assert_one_line(exc: BaseException, *words: str) -> None:
         assert word in text, text
 
 
-def assert_trace_equals(trace: TrackingErrorTrace, msgs) -> None:
+def assert_trace_equals(trace: AxisRecording, msgs) -> None:
     assert len(trace) == len(msgs)
     assert trace.step.tolist() == [m.step for m in msgs]
     assert trace.t_s.tolist() == [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e9 for m in msgs]
@@ -86,7 +88,7 @@ def test_mixed_modes_and_other_topic_name(tmp_path):
     bag = write_messages(tmp_path / 'bag', msgs, topic='/run2/tracking_error')
     trace = read_tracking_error(bag, topic='/run2/tracking_error')
     assert trace.mode == 'mixed'
-    proposed = trace.with_mode('proposed')
+    proposed = trace.select([m == 'proposed' for m in trace.modes])
     assert proposed.mode == 'proposed' and proposed.step.tolist() == list(range(10, 20))
 
 
@@ -369,9 +371,10 @@ int8 reversal_direction
 
 
 def test_an_older_tracking_error_without_current_limited_and_mode(tmp_path):
-    from qg_recording.bag import read_axis_trace
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from qg_recording.bag import read_axis_recording
     store = get_typestore(Stores.ROS2_JAZZY)
     store.register(get_types_from_msg(OLD_TRACKING_ERROR, TRACKING_ERROR_TYPE))
     Old = store.types[TRACKING_ERROR_TYPE]
@@ -388,20 +391,20 @@ def test_an_older_tracking_error_without_current_limited_and_mode(tmp_path):
     trace = read_tracking_error(tmp_path / 'old')
     assert trace.step.tolist() == list(range(30)) and set(trace.modes) == {''}
     assert not trace.current_limited.any()
-    axis = read_axis_trace(tmp_path / 'old')
+    axis = read_axis_recording(tmp_path / 'old')
     assert axis.modes is None and not axis.has_bookkeeping
     assert axis.error_m.tolist() == [1e-9] * 30
     assert any('older TrackingError without current_limited, mode' in n for n in axis.notes)
 
 
 def test_generic_fields_of_the_wrong_type_or_missing(tmp_path):
-    from qg_recording.bag import TopicFields, read_axis_trace
+    from qg_recording.bag import TopicFields, read_axis_recording
     bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(30)])
     with pytest.raises(BagError) as info:
-        read_axis_trace(bag, TopicFields(reference='nope_m', error='error_m'))
+        read_axis_recording(bag, TopicFields(reference='nope_m', error='error_m'))
     assert_one_line(info.value, 'has no field "nope_m"', 'reference_m')
     with pytest.raises(BagError) as info:
-        read_axis_trace(bag, TopicFields(reference='header', error='error_m'))
+        read_axis_recording(bag, TopicFields(reference='header', error='error_m'))
     assert_one_line(info.value, 'not a number')
     ts = qg_typestore()
     encoder = ts.types[ENCODER_SAMPLE_TYPE](
@@ -410,15 +413,15 @@ def test_generic_fields_of_the_wrong_type_or_missing(tmp_path):
         step=0, position_counts=0, position_m=0.0, resolution_m=1e-9)
     other = write_bag(tmp_path / 'enc', [encoder], topic='/encoder', msgtype=ENCODER_SAMPLE_TYPE)
     with pytest.raises(BagError) as info:
-        read_axis_trace(other, TopicFields(topic='/encoder'))
+        read_axis_recording(other, TopicFields(topic='/encoder'))
     assert_one_line(info.value, 'carries qg_msgs/msg/EncoderSample', '--reference-field')
 
 
 def test_header_stamps_not_filled_in_fall_back_to_receive_times(tmp_path):
-    from qg_recording.bag import read_axis_trace
+    from qg_recording.bag import read_axis_recording
     msgs = [tracking_error(k) for k in range(40)]
     for msg in msgs:
         msg.header.stamp.sec, msg.header.stamp.nanosec = 0, 0
-    trace = read_axis_trace(write_bag(tmp_path / 'bag', msgs))
+    trace = read_axis_recording(write_bag(tmp_path / 'bag', msgs))
     assert trace.time_source == 'bag receive time'
     assert trace.t_s.tolist() == pytest.approx([k * 1e-3 for k in range(40)])

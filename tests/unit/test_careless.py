@@ -12,10 +12,10 @@ import textwrap
 import time
 
 import pytest
-from qg_recording.bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, TopicSpec, parse_topics
-from qg_recording.bag_types import CLOCK_TYPE, qg_typestore
 
 from qg_common.topics import absolute_topic, namespace_remaps
+from qg_recording.bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, TopicSpec, parse_topics
+from qg_recording.bag_types import CLOCK_TYPE, qg_typestore
 from qg_stack.preflight import (
     PreflightError,
     check_json,

@@ -214,16 +214,16 @@ def test_a_cosine_refuses_circle_keys_and_a_changed_feed_is_checked():
 # moved by ~1e-11 relative, test_law), and once for OpenBLAS's Haswell kernel, which
 # scripts/qg_env.py pins so that every x86_64 machine gives these bits; they must not move otherwise.
 DEFAULT_CONVENTIONAL_SHA256 = 'be5850046abb2257525601317f58b09a83b7f27e03c9288d5f118097dc79888c'
-DIGEST_KEYS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
-               'current_friction_compensation_a', 'current_total_a', 'tau', 'direction',
-               'friction_nm')
+DIGEST_KEYS = ('reference_m', 'position_true_m', 'position_m', 'error_m', 'current_feedforward_a',
+               'current_feedback_a', 'current_friction_compensation_a', 'current_total_a',
+               'time_since_reversal_s', 'reversal_direction', 'friction_nm')
 
 
 def test_the_cosine_run_is_bit_identical():
     result = simulate(load_scenario(scenario_directory() / 'paper_n2.yaml'), 'conventional')
     digest = hashlib.sha256()
     for key in DIGEST_KEYS:
-        digest.update(np.ascontiguousarray(result[key]).tobytes())
+        digest.update(np.ascontiguousarray(getattr(result, key)).tobytes())
     assert digest.hexdigest() == DEFAULT_CONVENTIONAL_SHA256
 
 

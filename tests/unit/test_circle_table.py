@@ -112,10 +112,10 @@ def test_a_table_at_the_references_acceleration_is_the_fixed_step_bit_for_bit():
     controller_table = Controller(scenario, 'proposed', step_injection_table=held,
                                   friction_table=None)
     plant = default_simulator(scenario)
-    for k in range(ref['e'].size):
+    for k in range(ref.error_m.size):
         out = controller_table.update(k, plant.encoder_position_m)
         plant.step(out.current_total_a)
-        assert out.current_total_a == ref['current_total_a'][k]
+        assert out.current_total_a == ref.current_total_a[k]
     # interpolated: halfway between two sizes at the reference's acceleration
     straddle = StepInjectionTable(to_positive=[(a / 2, 0.012, 0.1), (a * 1.5, 0.012, 0.2)],
                                   to_negative=[(a, 0.012, 0.1369)])
@@ -130,20 +130,21 @@ def test_two_axes_in_process_equal_each_axis_alone_and_the_table_follows_the_fee
     run = simulate_circle(pair, 'conventional')
     for axis in ('x', 'y'):
         alone = simulate(pair.axis(axis), 'conventional')
-        n = alone['e'].size
-        for key in ('e', 'x_true', 'current_total_a', 'tau', 'direction'):
-            assert np.array_equal(alone[key], run.axes[axis][key][:n])
+        n = alone.error_m.size
+        for key in ('error_m', 'position_true_m', 'current_total_a', 'time_since_reversal_s',
+                    'reversal_direction'):
+            assert np.array_equal(getattr(alone, key), getattr(run.axes[axis], key)[:n])
     # a one-point table is the fixed step; a table read at another feed takes that feed's point
     step = StepInjectionSet(StepInjection(0.013, 0.1), StepInjection(0.013, 0.1))
     one = StepInjectionTable(to_positive=[(0.1, 0.013, 0.1)], to_negative=[(0.1, 0.013, 0.1)])
     a = simulate_circle(pair, 'proposed', step_injections={'x': step, 'y': step})
     b = simulate_circle(pair, 'proposed', step_injection_tables={'x': one, 'y': one})
     for axis in ('x', 'y'):
-        assert np.array_equal(a.axes[axis]['current_total_a'], b.axes[axis]['current_total_a'])
+        assert np.array_equal(a.axes[axis].current_total_a, b.axes[axis].current_total_a)
     two = StepInjectionTable(to_positive=[(0.1, 0.013, 0.1), (0.0444, 0.020, 0.07)],
                              to_negative=[(0.1, 0.013, 0.1), (0.0444, 0.020, 0.07)])
     slow = pair.with_circle(feed_m_per_min=2.0, lead_in_s=0.3, lead_out_s=0.3)
     run = simulate_circle(slow, 'proposed', step_injection_tables={'x': two})
-    u = run.axes['x']['current_step_injection_a']
+    u = run.axes['x'].current_step_injection_a
     assert np.max(np.abs(u)) == pytest.approx(0.5 * 0.07, rel=0.01)   # the square wave's level
-    assert np.all(run.axes['y']['current_step_injection_a'] == 0.0)    # y has no table
+    assert np.all(run.axes['y'].current_step_injection_a == 0.0)    # y has no table

@@ -9,13 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import yaml
-from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
-from qg_recording.bag_writing import write_messages as write_bag
 from recordings import write_axis_bag, write_csv
 
+from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, qg_typestore
+from qg_recording.bag_writing import write_messages as write_bag
 from qg_stack.closed_loop import simulate
 from qg_tuner import cli
 from qg_tuner.parameter_file import read_parameter_file
@@ -121,14 +123,15 @@ def bad_inputs(tmp_path: Path, good_bag: Path, conventional: dict) -> dict:
                                              msgtype=ENCODER_SAMPLE_TYPE)]
     cases['wrong type'] = [tmp_path / 'other', '--topic', '/encoder']
     cases['wrong field'] = [good_bag, '--reference-field', 'nope', '--error-field', 'error_m']
-    cut_run = {k: v[:10] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    cut_run = conventional.select(slice(0, 10))
     cases['too few samples'] = [write_axis_bag(tmp_path / 'few', cut_run)]
-    head = {k: v[:400] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    head = conventional.select(slice(0, 400))
     cases['no reversal'] = [write_axis_bag(tmp_path / 'head', head)]
-    near = {k: v[:520] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    near = conventional.select(slice(0, 520))
     cases['reversal too close to the end'] = [write_axis_bag(tmp_path / 'near', near)]
-    nan = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in conventional.items()}
-    nan['e'][700] = np.nan
+    error_with_nan = conventional.error_m.copy()
+    error_with_nan[700] = np.nan
+    nan = replace(conventional, error_m=error_with_nan)
     cases['NaN'] = [write_axis_bag(tmp_path / 'nan', nan)]
     cases['proposed mode'] = [write_axis_bag(tmp_path / 'proposed', conventional, mode='proposed')]
     (tmp_path / 'bad.csv').write_text('time;ref\nx;y\n')

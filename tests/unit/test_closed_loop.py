@@ -46,19 +46,19 @@ class ExactZohPlant:
 
 def test_perfect_tracking_without_quantization(scenario):
     res = simulate(scenario, 'none', simulator_factory=ExactZohPlant)
-    assert len(res['t']) == 2000
-    worst = float(np.max(np.abs(res['e'])))
-    worst_even = float(np.max(np.abs(res['e'][::2])))
+    assert len(res.t_s) == 2000
+    worst = float(np.max(np.abs(res.error_m)))
+    worst_even = float(np.max(np.abs(res.error_m[::2])))
     print(f'\nperfect tracking, no quantization: max |e| = {worst:.3g} m '
           f'(frame boundaries {worst_even:.3g} m)')
     assert worst < 1e-9
-    assert np.all(np.isnan(res['friction_nm']))
+    assert np.all(np.isnan(res.friction_nm))
 
 
 def test_perfect_tracking_with_1nm_encoder(scenario):
     res = simulate(scenario, 'none', simulator_factory=lambda s: ExactZohPlant(s, 1e-9))
-    measured = float(np.max(np.abs(res['e'])))
-    true = float(np.max(np.abs(res['e_true'])))
+    measured = float(np.max(np.abs(res.error_m)))
+    true = float(np.max(np.abs(res.error_true_m)))
     print(f'\nperfect tracking, 1 nm encoder: max |e| = {measured:.3g} m measured, '
           f'{true:.3g} m true')
     assert measured < 2e-9 and true < 3e-9
@@ -72,7 +72,7 @@ def test_step_injection_response_is_eq_9(scenario):
     prop = simulate(scenario, 'proposed', steps=600, step_injections=inj,
                     simulator_factory=ExactZohPlant,
                     friction_table=FrictionTable([0.0, 1.0], [0.0, 0.0]))
-    diff = prop['e'] - base['e']
+    diff = prop.error_m - base.error_m
     assert np.all(diff[:509] == 0.0)
     # sampled e_us from the continuous formula (the sampled-data response is close, not equal)
     m = scenario.nominal_model
@@ -98,10 +98,10 @@ def _frictionless(scenario):
 
 def test_real_simulator_without_friction_tracks_perfectly(scenario):
     res = simulate(_frictionless(scenario), 'none')
-    measured = float(np.max(np.abs(res['e'])))
+    measured = float(np.max(np.abs(res.error_m)))
     print(f'\nBallScrewSimulator, Tc = 0, 1 nm encoder: max |e| = {measured:.3g} m')
     assert measured < 2e-9
-    assert np.all(res['friction_nm'] == 0.0)
+    assert np.all(res.friction_nm == 0.0)
 
 
 @pytest.fixture(scope='module')
@@ -114,11 +114,11 @@ def runs(scenario):
 def test_glitch_signs_and_inverse_response(runs):
     """Paper, Fig. 6: negative glitch at the 0.5 s reversal, compensation shrinks it and causes
     a positive inverse response; signs flip at the 1.0 s reversal."""
-    t = runs['none']['t']
+    t = runs['none'].t_s
     for t_rev, sign in ((0.5, -1.0), (1.0, +1.0)):
         window = (t >= t_rev) & (t < t_rev + 0.1)
-        e_none = sign * runs['none']['e'][window]          # sign: glitch made positive
-        e_conv = sign * runs['conventional']['e'][window]
+        e_none = sign * runs['none'].error_m[window]          # sign: glitch made positive
+        e_conv = sign * runs['conventional'].error_m[window]
         glitch_none = e_none.max()
         glitch_conv = e_conv.max()
         assert glitch_none > 10e-6                          # tens of micrometres
@@ -131,26 +131,26 @@ def test_glitch_signs_and_inverse_response(runs):
 
 def test_runs_are_deterministic_and_limited(scenario, runs):
     again = simulate(scenario, 'conventional')
-    for key in ('e', 'current_total_a', 'x_true', 'friction_nm'):
-        assert np.array_equal(again[key], runs['conventional'][key])
+    for key in ('error_m', 'current_total_a', 'position_true_m', 'friction_nm'):
+        assert np.array_equal(getattr(again, key), getattr(runs['conventional'], key))
     limit = scenario.controller.current_limit_a
     for res in runs.values():
-        assert np.all(np.abs(res['current_total_a']) <= limit)
+        assert np.all(np.abs(res.current_total_a) <= limit)
     # equivalent input disturbance of Fig. 6(e): friction minus compensation
     conv = runs['conventional']
-    np.testing.assert_allclose(conv['disturbance_a'],
-                               conv['friction_a'] - conv['current_friction_compensation_a'])
+    np.testing.assert_allclose(conv.disturbance_a,
+                               conv.friction_a - conv.current_friction_compensation_a)
 
 
 def test_limit_holds_with_an_absurd_table(scenario):
     res = simulate(scenario, 'conventional', steps=700,
                    friction_table=FrictionTable([0.0, 1e-6], [-1e4, 1e4]))
-    assert np.all(np.abs(res['current_total_a']) <= scenario.controller.current_limit_a)
-    assert res['limited'].any()
+    assert np.all(np.abs(res.current_total_a) <= scenario.controller.current_limit_a)
+    assert res.current_limited.any()
 
 
 def test_record_substeps(scenario):
     res = simulate(scenario, 'conventional', steps=10, record_substeps=True)
-    sub = res['friction_substeps_nm']
+    sub = res.friction_substeps_a
     assert sub.shape == (10, scenario.plant.substeps_per_sample)
-    np.testing.assert_allclose(sub.mean(axis=1), res['friction_nm'])
+    np.testing.assert_allclose(sub.mean(axis=1), res.friction_a)

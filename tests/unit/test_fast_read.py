@@ -6,13 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from rosbags.rosbag2 import StoragePlugin
+from test_bag import tracking_error
+
 import qg_recording.bag as bag_module
-from qg_recording.bag import TopicFields, read_axis_trace
+from qg_recording.bag import TopicFields, read_axis_recording
 from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
 from qg_recording.bag_writing import write_messages as write_bag
 from qg_recording.fast_read import gather_fields, raw_messages
-from rosbags.rosbag2 import StoragePlugin
-from test_bag import tracking_error
 
 ARRAYS = ('t_s', 'reference_m', 'error_m', 'position_m', 'step', 'time_since_reversal_s',
           'reversal_direction')
@@ -21,7 +22,7 @@ ARRAYS = ('t_s', 'reference_m', 'error_m', 'position_m', 'step', 'time_since_rev
 def slow(path, fields=None, monkeypatch=None):
     monkeypatch.setattr(bag_module, '_fast_columns', lambda *a, **k: None)
     try:
-        return read_axis_trace(path, fields)
+        return read_axis_recording(path, fields)
     finally:
         monkeypatch.undo()
 
@@ -50,7 +51,7 @@ def test_fast_equals_slow(tmp_path, storage, monkeypatch):
     files = sorted(p for p in bag.iterdir() if p.suffix in ('.mcap', '.db3'))
     raw = raw_messages(files, '/tracking_error')
     assert raw is not None and len(raw) == 3000
-    fast = read_axis_trace(bag)
+    fast = read_axis_recording(bag)
     assert_same(fast, slow(bag, monkeypatch=monkeypatch))
 
 
@@ -72,7 +73,7 @@ def test_a_layout_that_varies_falls_back(tmp_path, monkeypatch):
     bag = write_bag(tmp_path / 'bag', msgs)
     raw = raw_messages([bag / 'bag.mcap'], '/tracking_error')
     assert gather_fields(qg_typestore(), TRACKING_ERROR_TYPE, raw, ['error_m']) is None
-    assert_same(read_axis_trace(bag), slow(bag, monkeypatch=monkeypatch))
+    assert_same(read_axis_recording(bag), slow(bag, monkeypatch=monkeypatch))
 
 
 def test_zstd_chunks_of_the_mcap_library(tmp_path, monkeypatch):
@@ -96,7 +97,7 @@ def test_zstd_chunks_of_the_mcap_library(tmp_path, monkeypatch):
         writer.finish()
     raw = raw_messages([path], '/tracking_error')
     assert raw is not None and len(raw) == 5000
-    assert_same(read_axis_trace(path), slow(path, monkeypatch=monkeypatch))
+    assert_same(read_axis_recording(path), slow(path, monkeypatch=monkeypatch))
 
 
 def test_generic_paths_with_an_index(tmp_path, monkeypatch):
@@ -113,6 +114,6 @@ def test_generic_paths_with_an_index(tmp_path, monkeypatch):
                              velocity=np.zeros(2), effort=np.zeros(2))
             writer.write(conn, k * 2_000_000, store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
     fields = TopicFields(topic='/joint_states', reference='position[0]', position='position[1]')
-    fast = read_axis_trace(tmp_path / 'js', fields)
+    fast = read_axis_recording(tmp_path / 'js', fields)
     assert_same(fast, slow(tmp_path / 'js', fields, monkeypatch=monkeypatch))
     assert fast.reference_m[40] == pytest.approx(np.sin(1.0))

@@ -44,9 +44,10 @@ def test_the_controller_declares_the_time_offset_settable_live_within_0_to_10_ms
 def test_compensation_figure_is_drawn(tmp_path):
     import numpy as np
 
-    from qg_tuner.figures import CaseTrace, compensation_figure
+    from qg_recording.axis_recording import AxisRecording
+    from qg_tuner.figures import compensation_figure
     t = np.arange(1000) * 1e-3
-    case = CaseTrace(t_s=t, reference_m=0 * t, error_m=0 * t,
+    case = AxisRecording(t_s=t, reference_m=0 * t, error_m=0 * t,
                      current_friction_compensation_a=np.sign(t - 0.5),
                      current_step_injection_a=0.1 * (t > 0.509))
     path = compensation_figure({'conventional': case, 'time_offset_and_step': case}, 0.5,

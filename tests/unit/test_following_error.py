@@ -58,8 +58,8 @@ def test_default_limit_never_trips_on_the_papers_runs(scenario):
                                                 following_error_limit_m=1e-3), 2000)
         reference = simulate(scenario, mode, steps=2000, step_injections=injections)
         assert not any(o.stopped for o in outs)
-        np.testing.assert_array_equal([o.current_total_a for o in outs], reference['current_total_a'])
-        assert np.abs(reference['e']).max() < 0.05 * DEFAULT_FOLLOWING_ERROR_LIMIT_M
+        np.testing.assert_array_equal([o.current_total_a for o in outs], reference.current_total_a)
+        assert np.abs(reference.error_m).max() < 0.05 * DEFAULT_FOLLOWING_ERROR_LIMIT_M
 
 
 def test_trips_at_the_first_sample_over_the_limit_and_latches(scenario):
@@ -188,6 +188,6 @@ def test_the_maximum_injection_is_accepted_and_stays_within_the_limit(scenario):
     injections = StepInjectionSet(StepInjection(0.0, limit), StepInjection(0.0, limit))
     run = simulate(scenario, 'proposed', steps=2000, step_injections=injections,
                    step_waveform='step')
-    assert np.abs(run['current_total_a']).max() == limit and run['limited'].any()
-    assert np.all(np.abs(run['current_total_a']) <= limit)
-    assert np.abs(run['e']).max() < DEFAULT_FOLLOWING_ERROR_LIMIT_M   # no alarm at the maximum
+    assert np.abs(run.current_total_a).max() == limit and run.current_limited.any()
+    assert np.all(np.abs(run.current_total_a) <= limit)
+    assert np.abs(run.error_m).max() < DEFAULT_FOLLOWING_ERROR_LIMIT_M   # no alarm at the maximum

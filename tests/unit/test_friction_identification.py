@@ -20,11 +20,11 @@ from identification_data import (
     write_identification_bag,
     write_identification_csv,
 )
-from qg_recording.bag import BagError
 
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.friction_table import FrictionTable, load_table
 from qg_plant_sim.friction import directional_branch_torque_nm, reversal_branch_torque_nm
+from qg_recording.bag import BagError
 from qg_stack.closed_loop import scenario_friction_table, simulate
 from qg_tuner.evaluation import reversal_metrics
 from qg_tuner.friction_identification import (
@@ -43,10 +43,10 @@ D_CHECK = np.arange(0.0, 10e-6 + 1e-12, 1e-8)
 
 
 def recording_of(run, scenario, first=0, last=None, position=None):
-    last = run['t'].size if last is None else last
+    last = run.t_s.size if last is None else last
     k = np.arange(first, last)
-    x = run['x_encoder'] if position is None else position
-    return recording_from_samples(k, x[first:last], k, run['current_total_a'][first:last],
+    x = run.position_m if position is None else position
+    return recording_from_samples(k, x[first:last], k, run.current_total_a[first:last],
                                   scenario.sample_period_s, source='run')
 
 
@@ -161,7 +161,7 @@ def test_estimate_is_the_period_mean_of_the_plant_s_friction(default_result, def
     """Per sample, K_T i - J_n theta'' - D_n theta' at mid-period is the plant's friction
     averaged over the period (what the ZOH current balances)."""
     samples = default_result.samples
-    truth = samples.direction * default_run['friction_nm'][samples.period]
+    truth = samples.direction * default_run.friction_nm[samples.period]
     error = samples.torque_nm - truth
     assert np.sqrt(np.mean(error ** 2)) < 0.001 * 3.4
     assert np.max(np.abs(error)) < 0.01 * 3.4
@@ -180,8 +180,7 @@ def test_conventional_with_identified_table_as_with_the_model_table(default_resu
 
     def metrics(friction_table):
         run = simulate(default_scenario, 'conventional', friction_table=friction_table)
-        return reversal_metrics(run['t'], run['e'], run['tau'], run['direction'],
-                                default_scenario.sample_period_s)
+        return reversal_metrics(run, default_scenario.sample_period_s)
 
     identified, model = metrics(table), metrics(scenario_friction_table(default_scenario))
     assert len(identified) == len(model) == 3
@@ -245,8 +244,8 @@ def test_bag_gives_the_same_table_as_the_arrays(tmp_path, default_run, default_s
                                    default_scenario.sample_period_s)
     recording = read_identification_bag(bag, default_scenario.sample_period_s)
     assert recording.missing_samples == 0
-    np.testing.assert_array_equal(recording.position_m, default_run['x_encoder'])
-    np.testing.assert_array_equal(recording.current_a, default_run['current_total_a'])
+    np.testing.assert_array_equal(recording.position_m, default_run.position_m)
+    np.testing.assert_array_equal(recording.current_a, default_run.current_total_a)
     result = identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
     np.testing.assert_array_equal(result.torque_nm, default_result.torque_nm)
 
@@ -256,26 +255,26 @@ def test_csv_trace_with_header_names_and_with_columns_given(tmp_path, default_ru
     ts = default_scenario.sample_period_s
     named = write_identification_csv(tmp_path / 'named.csv', default_run,
                                      header='position,time,current',
-                                     order=('x_encoder', 't', 'current_total_a'))
+                                     order=('position_m', 't_s', 'current_total_a'))
     result = identify_friction(read_identification_csv(named, ts),
                                IdentificationModel.from_scenario(default_scenario))
     np.testing.assert_allclose(result.torque_nm, default_result.torque_nm, rtol=0, atol=1e-9)
     bare = write_identification_csv(tmp_path / 'bare.csv', default_run, header='',
-                                    order=('current_total_a', 'x_encoder', 't'))
+                                    order=('current_total_a', 'position_m', 't_s'))
     recording = read_identification_csv(bare, ts, columns=['2', '0', '1'])
-    np.testing.assert_array_equal(recording.position_m, default_run['x_encoder'])
+    np.testing.assert_array_equal(recording.position_m, default_run.position_m)
     with pytest.raises(IdentificationError, match='no time column'):
         read_identification_csv(write_identification_csv(tmp_path / 'odd.csv', default_run,
                                                          header='a,b,c'), ts)
 
 
 def test_missing_samples_are_left_out_not_invented(default_run, default_scenario):
-    n = default_run['t'].size
+    n = default_run.t_s.size
     keep = np.ones(n, dtype=bool)
     keep[[1500, 3333, 3334, 6001]] = False
     k = np.arange(n)
-    recording = recording_from_samples(k[keep], default_run['x_encoder'][keep], k,
-                                       default_run['current_total_a'],
+    recording = recording_from_samples(k[keep], default_run.position_m[keep], k,
+                                       default_run.current_total_a,
                                        default_scenario.sample_period_s)
     assert recording.missing_samples == 4
     result = identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
@@ -315,7 +314,7 @@ def test_too_few_repeats(default_run, default_scenario):
 
 
 def test_nan_in_the_recording(default_run, default_scenario):
-    position = default_run['x_encoder'].copy()
+    position = default_run.position_m.copy()
     position[1234] = np.nan
     with pytest.raises(IdentificationError, match='NaN') as exc:
         recording_of(default_run, default_scenario, position=position)
@@ -368,7 +367,7 @@ def test_experiment_identification_follows_the_stage_s_friction(experiment):
     scenario, run, result = experiment
     tc = scenario.plant.friction.coulomb_torque_nm
     samples = result.samples
-    truth = samples.direction * run['friction_nm'][samples.period]
+    truth = samples.direction * run.friction_nm[samples.period]
     assert np.sqrt(np.mean((samples.torque_nm - truth) ** 2)) < 0.005 * tc
     assert result.coulomb_torque_nm == pytest.approx(tc, rel=0.01)
     assert result.direction_offset_nm == pytest.approx(
@@ -381,7 +380,6 @@ def test_experiment_identified_table_cuts_the_inverse_response(experiment):
 
     def inverse(friction_table):
         run = simulate(scenario, 'conventional', friction_table=friction_table)
-        return max(m.inverse_peak_m for m in reversal_metrics(
-            run['t'], run['e'], run['tau'], run['direction'], scenario.sample_period_s))
+        return max(m.inverse_peak_m for m in reversal_metrics(run, scenario.sample_period_s))
 
     assert inverse(table) < 0.5 * inverse(scenario_friction_table(scenario))

@@ -510,11 +510,11 @@ def test_encoder_noise_scenario_keys_and_closed_loop_determinism():
     assert scenario.plant.variants == ('encoder_noise',)
     one = simulate(scenario, 'conventional', steps=600)
     two = simulate(scenario, 'conventional', steps=600)
-    assert np.array_equal(one['e'], two['e'])
+    assert np.array_equal(one.error_m, two.error_m)
     other = simulate(scenario_with(encoder_noise_std_m=2e-9, encoder_noise_seed=6),
                      'conventional', steps=600)
-    assert not np.array_equal(one['e'], other['e'])
-    measured = one['x_encoder'] - one['x_true']
+    assert not np.array_equal(one.error_m, other.error_m)
+    measured = one.position_m - one.position_true_m
     assert 1e-9 < measured.std() < 3e-9
 
 
@@ -610,8 +610,7 @@ def experiment():
 
 def _metrics(scenario, trace):
     from qg_tuner.evaluation import reversal_metrics
-    return {round(m.t_s, 3): m for m in reversal_metrics(
-        trace['t'], trace['e'], trace['tau'], trace['direction'], scenario.sample_period_s)}
+    return {round(m.t_s, 3): m for m in reversal_metrics(trace, scenario.sample_period_s)}
 
 
 def test_experiment_scenario_is_the_variant_stage(experiment):
@@ -635,9 +634,9 @@ def test_experiment_scenario_unrelaxed_tuning_finds_no_solution(experiment):
     for floor in (scenario.plant.encoder_resolution_m, 0.0):
         for step_model in ('continuous', 'sampled'):
             with pytest.raises(TuningError, match='meets \\(11\\)'):
-                tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
+                tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
                            design, scenario.nominal_model, scenario.sample_period_s,
-                           t=conventional['t'], relaxation='none', noise_floor_m=floor,
+                           t=conventional.t_s, relaxation='none', noise_floor_m=floor,
                            step_model=step_model)
 
 
@@ -649,8 +648,8 @@ def test_experiment_scenario_relaxed_tuning_halves_the_inverse_response(experime
     from qg_stack.closed_loop import simulate
     from qg_tuner.tuning import tune_trace
     scenario, design, conventional = experiment
-    tuned = tune_trace(conventional['tau'], conventional['e'], conventional['direction'], design,
-                       scenario.nominal_model, scenario.sample_period_s, t=conventional['t'],
+    tuned = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction, design,
+                       scenario.nominal_model, scenario.sample_period_s, t=conventional.t_s,
                        relaxation='cutoff', noise_floor_m=scenario.plant.encoder_resolution_m)
     for result in tuned.values():
         assert result.relaxed and result.relaxation.startswith('cutoff')

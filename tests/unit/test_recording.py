@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from test_bag import tracking_error
+
 from qg_recording.bag import read_tracking_error
 from qg_recording.bag_recorder import (
     DEFAULT_TOPICS,
@@ -24,7 +26,6 @@ from qg_recording.bag_types import (
     TRACKING_ERROR_TYPE,
     qg_typestore,
 )
-from test_bag import tracking_error
 
 TS = qg_typestore()
 

@@ -5,9 +5,10 @@ import subprocess
 import sys
 import textwrap
 
+from rosbags.highlevel import AnyReader
+
 from qg_recording.bag_types import qg_typestore
 from qg_recording.reindex import main, reindex_bag
-from rosbags.highlevel import AnyReader
 
 # A writer that closes one chunk (as the recorder does every second), writes a few more
 # messages into the next, unfinished chunk, and dies without closing the bag (as by SIGKILL).

@@ -10,6 +10,7 @@ from qg_controller.design import design_from_scenario
 from qg_controller.step_injection import StepInjection, StepInjectionSet
 from qg_tuner.retune import RetuneError, direction_windows, retune_direction, retune_loop
 from qg_tuner.step_response import unit_step_error
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.tuning import predict_error, tune_direction, tune_trace
 
 TS = 1e-3
@@ -79,8 +80,9 @@ def synthetic_trace(e_c_m, e_us, injections: StepInjectionSet, gain: float):
         e.append(-d * e_m)
         tau_.append(np.arange(N) * TS)
         direction.append(np.full(N, d))
-    return {'t': np.concatenate(t), 'e': np.concatenate(e), 'tau': np.concatenate(tau_),
-            'direction': np.concatenate(direction)}
+    return AxisRecording(t_s=np.concatenate(t), error_m=np.concatenate(e),
+                         time_since_reversal_s=np.concatenate(tau_),
+                         reversal_direction=np.concatenate(direction), source='synthetic')
 
 
 def test_direction_windows_skip_the_first_reversal(setting):
@@ -103,8 +105,8 @@ def _loop(setting, gain, **options):
     scenario, design, e_us = setting
     e_c_m = planted_e_c(e_us)
     conventional = synthetic_trace(e_c_m, e_us, StepInjectionSet(), gain)
-    initial = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
-                         design, scenario.nominal_model, TS, t=conventional['t'],
+    initial = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+                         design, scenario.nominal_model, TS, t=conventional.t_s,
                          relaxation='inverse')
     assert initial[-1].g_s_a == pytest.approx(G_S0, rel=1e-6)
     result = retune_loop(lambda inj: synthetic_trace(e_c_m, e_us, inj, gain), conventional,
@@ -150,8 +152,8 @@ def test_loop_rejects_bad_options(setting):
     trace = synthetic_trace(planted_e_c(e_us), e_us, StepInjectionSet(), 1.0)
     with pytest.raises(RetuneError):
         retune_loop(lambda inj: trace, trace, {}, design, scenario.nominal_model, TS)
-    initial = tune_trace(trace['tau'], trace['e'], trace['direction'], design,
-                         scenario.nominal_model, TS, t=trace['t'])
+    initial = tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction, design,
+                         scenario.nominal_model, TS, t=trace.t_s)
     with pytest.raises(RetuneError):
         retune_loop(lambda inj: trace, trace, initial, design, scenario.nominal_model, TS,
                     min_improvement=1.5)

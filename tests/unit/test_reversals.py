@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from qg_recording.axis_recording import AxisTrace, TraceError, on_grid
 
+from qg_recording.axis_recording import AxisRecording, TraceError, on_grid
 from qg_tuner.reversals import Reversal, cross_check, find_reversals
 
 TS = 1e-3
@@ -82,7 +82,7 @@ def test_cross_check_with_the_bookkeeping():
 
 def trace(t, r=None, e=None):
     r = np.zeros(t.size) if r is None else r
-    return AxisTrace(t_s=t, reference_m=r, error_m=np.zeros(t.size) if e is None else e,
+    return AxisRecording(t_s=t, reference_m=r, error_m=np.zeros(t.size) if e is None else e,
                      source='test')
 
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from qg_recording.bag import read_tracking_error
-from qg_recording.bag_writing import write_tracking_error_bag
 
 from qg_common.errors import ScenarioError
 from qg_common.scenario import load_scenario
+from qg_recording.bag import read_tracking_error
+from qg_recording.bag_writing import write_tracking_error_bag
 from qg_stack.closed_loop import simulate
 from qg_stack.graph import GraphConfig
 from qg_stack.run_scenario import cycles_for_seconds, write_run_scenario
@@ -73,12 +73,12 @@ def test_closed_loop_bag_reads_back_bit_exact(tmp_path, scenario):
                                    scenario.sample_period_s, steps=500)
     trace = read_tracking_error(bag)
     assert trace.step.tolist() == list(range(500))
-    np.testing.assert_allclose(trace.t_s, run['t'][:500], rtol=0.0, atol=1e-12)
-    for column, name in (('e', 'error_m'), ('r', 'reference_m'), ('x_encoder', 'position_m'),
-                         ('tau', 'time_since_reversal_s'), ('current_total_a', 'current_total_a'),
-                         ('current_friction_compensation_a', 'current_friction_compensation_a')):
-        np.testing.assert_array_equal(getattr(trace, name), run[column][:500], err_msg=name)
-    np.testing.assert_array_equal(trace.reversal_direction, run['direction'][:500])
+    np.testing.assert_allclose(trace.t_s, run.t_s[:500], rtol=0.0, atol=1e-12)
+    for name in ('error_m', 'reference_m', 'position_m', 'time_since_reversal_s',
+                 'current_total_a', 'current_friction_compensation_a'):
+        np.testing.assert_array_equal(getattr(trace, name), getattr(run, name)[:500],
+                                      err_msg=name)
+    np.testing.assert_array_equal(trace.reversal_direction, run.reversal_direction[:500])
     assert set(trace.modes) == {'conventional'}
 
 

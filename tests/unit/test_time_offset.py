@@ -13,8 +13,8 @@ from qg_tuner.time_offset import OffsetTrial, next_trial_offset, tune_time_offse
 def test_offset_zero_is_the_conventional_compensation_bit_for_bit(scenario):
     plain = simulate(scenario, 'conventional', steps=700)
     zero = simulate(scenario, 'conventional', steps=700, friction_table_time_offset_s=0.0)
-    for key in ('e', 'current_total_a', 'current_friction_compensation_a'):
-        assert np.array_equal(plain[key], zero[key])
+    for key in ('error_m', 'current_total_a', 'current_friction_compensation_a'):
+        assert np.array_equal(getattr(plain, key), getattr(zero, key))
 
 
 @pytest.mark.parametrize('offset_s', [1e-4, 5e-4, 9.99e-4])

@@ -6,15 +6,17 @@ from __future__ import annotations
 
 import dataclasses
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from planted import G_S0, K_S0
-from qg_recording.axis_recording import AxisTrace
-from qg_recording.bag import TopicFields, read_axis_trace
-from qg_recording.csv_reader import read_csv_trace
 from recordings import RESOLUTION, planted_run, trace_of_run, write_axis_bag, write_csv
 
 from qg_controller.step_injection import StepInjection, StepInjectionSet
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import TopicFields, read_axis_recording
+from qg_recording.csv_reader import read_csv_trace
 from qg_stack.closed_loop import simulate
 from qg_tuner.step_response import unit_step_error
 from qg_tuner.tune_recording import TuneOptions, loop_from_scenario, tune_recording
@@ -78,19 +80,18 @@ def test_without_bookkeeping_equals_with_it(loop, conventional):
 
 def test_bags_with_and_without_the_controllers_bookkeeping(tmp_path, loop, conventional):
     """qg's bag vs a foreign bag of TrackingError with only r, x and e filled in."""
-    ours = read_axis_trace(write_axis_bag(tmp_path / 'ours', conventional))
-    foreign = read_axis_trace(write_axis_bag(tmp_path / 'foreign', conventional, bookkeeping=False))
+    ours = read_axis_recording(write_axis_bag(tmp_path / 'ours', conventional))
+    foreign = read_axis_recording(write_axis_bag(tmp_path / 'foreign', conventional, bookkeeping=False))
     assert ours.has_bookkeeping and ours.modes is not None
     assert not foreign.has_bookkeeping and foreign.modes is None and foreign.step is None
     assert steps(tune_recording(ours, loop)) == steps(tune_recording(foreign, loop))
 
 
 def test_bookkeeping_mismatch_is_a_warning_and_the_reference_wins(loop, conventional):
-    run = dict(conventional)
-    tau = run['tau'].copy()
+    tau = conventional.time_since_reversal_s.copy()
     tau[1500:2000] = np.arange(500) * TS + 0.004   # the controller off by 4 samples at 1.5 s
     tau[1496:1500] = np.arange(4) * TS
-    run['tau'] = tau
+    run = replace(conventional, time_since_reversal_s=tau)
     report = tune_recording(trace_of_run(run, bookkeeping=True), loop)
     assert len(report.warnings) == 1
     assert "bookkeeping disagrees" in report.warnings[0] and 't = 1.5 s' in report.warnings[0]
@@ -101,7 +102,7 @@ def test_a_time_offset_changes_nothing(tmp_path, loop, conventional):
     plain = steps(tune_recording(trace_of_run(conventional), loop))
     assert steps(tune_recording(trace_of_run(conventional, t_offset_s=1.7e9), loop)) == plain
     bag = write_axis_bag(tmp_path / 'wall', conventional, t0_ns=1_700_000_000_123_000_000)
-    trace = read_axis_trace(bag)
+    trace = read_axis_recording(bag)
     assert trace.time_origin_s == pytest.approx(1.700000000123e9)
     report = tune_recording(trace, loop)
     assert steps(report) == plain and [w.index for w in report.windows] == [500, 1000, 1500]
@@ -131,8 +132,8 @@ def test_the_tuned_step_suppresses_the_inverse_response(scenario, loop, conventi
                         step_injections=StepInjectionSet(report.results[1].step_injection(),
                                                          injection))
     for start, d in ((1000, 1), (1500, -1)):
-        glitch_c, inverse_c = mirrored_features(conventional['e'], start, d, 500)
-        glitch_p, inverse_p = mirrored_features(proposed['e'], start, d, 500)
+        glitch_c, inverse_c = mirrored_features(conventional.error_m, start, d, 500)
+        glitch_p, inverse_p = mirrored_features(proposed.error_m, start, d, 500)
         assert glitch_p <= 1.01 * glitch_c and inverse_p <= 0.01 * inverse_c
 
 
@@ -157,10 +158,10 @@ def test_planted_step_with_literal_eq10_on_noiseless_data(loop, e_us):
 def test_planted_step_within_2_percent_with_1_nm_rounding(loop, e_us, offset_nm):
     """The same with the encoder's 1 nm rounding (of x = r - e; the grid shifted by a fraction
     of a count between cases): the default tuning lands within 2 % of the planted g_s."""
-    run = planted_run(e_us)
-    run['r'] = run['r'] + offset_nm * 1e-9
-    x = np.round((run['r'] - run['e']) / RESOLUTION) * RESOLUTION
-    run['x_encoder'], run['e'] = x, run['r'] - x
+    planted = planted_run(e_us)
+    r = planted.reference_m + offset_nm * 1e-9
+    x = np.round((r - planted.error_m) / RESOLUTION) * RESOLUTION
+    run = replace(planted, reference_m=r, position_m=x, error_m=r - x)
     report = tune_recording(trace_of_run(run), loop, TuneOptions(relaxation='none'))
     assert report.quantized and report.rounding_m == 0.5e-9
     for d in (-1, 1):
@@ -172,11 +173,11 @@ def test_planted_step_within_2_percent_with_1_nm_rounding(loop, e_us, offset_nm)
 
 
 def test_directions_that_differ_are_tuned_apart(loop, e_us):
-    run = planted_run(e_us)
+    planted = planted_run(e_us)
     # the reversals to + get a 30 % larger lobe: not the same within the noise
-    for k in (1000,):
-        run['e'][k:k + 500] *= 1.3
-    run['x_encoder'] = run['r'] - run['e']
+    e = planted.error_m.copy()
+    e[1000:1500] *= 1.3
+    run = replace(planted, error_m=e, position_m=planted.reference_m - e)
     report = tune_recording(trace_of_run(run), loop, TuneOptions(relaxation='none'))
     assert not report.pooled_directions
     assert report.results[1].g_s_a == pytest.approx(1.3 * G_S0, rel=1e-6)
@@ -206,8 +207,8 @@ def test_a_2_khz_recording(loop, run_2khz):
     assert abs(result.tau_s / 0.5e-3 - round(result.tau_s / 0.5e-3)) < 1e-9
     proposed = simulate(fast, 'proposed', step_injections=StepInjectionSet(
         report.results[1].step_injection(), result.step_injection()))
-    glitch_c, inverse_c = mirrored_features(run['e'], 3000, -1, 1000)
-    glitch_p, inverse_p = mirrored_features(proposed['e'], 3000, -1, 1000)
+    glitch_c, inverse_c = mirrored_features(run.error_m, 3000, -1, 1000)
+    glitch_p, inverse_p = mirrored_features(proposed.error_m, 3000, -1, 1000)
     assert glitch_p <= 1.01 * glitch_c and inverse_p <= 0.01 * inverse_c
     # the sampled loop model at 0.5 ms works as well
     sampled = tune_recording(trace_of_run(run), loop, TuneOptions(step_model='sampled'))
@@ -228,7 +229,7 @@ def test_a_csv_trace_as_a_drive_tool_exports_it(tmp_path, loop, conventional):
     path = write_csv(tmp_path / 'trace.csv', conventional, t0_s=12.5)
     trace = read_csv_trace(path)
     assert trace.time_source == 'csv column "Time [ms]"' and trace.time_origin_s == pytest.approx(12.5)
-    np.testing.assert_allclose(trace.reference_m, conventional['r'], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(trace.reference_m, conventional.reference_m, rtol=0, atol=1e-15)
     report = tune_recording(trace, loop)
     plain = tune_recording(trace_of_run(conventional), loop)
     assert report.quantized
@@ -238,7 +239,7 @@ def test_a_csv_trace_as_a_drive_tool_exports_it(tmp_path, loop, conventional):
 
 def test_csv_with_an_error_column_and_a_dot_decimal(tmp_path, loop, conventional):
     lines = ['t,r,e'] + [f'{t:.4f},{float(r)!r},{float(e)!r}' for t, r, e in
-                         zip(conventional['t'], conventional['r'], conventional['e'])]
+                         zip(conventional.t_s, conventional.reference_m, conventional.error_m)]
     (tmp_path / 'plain.csv').write_text('\n'.join(lines) + '\n')
     report = tune_recording(read_csv_trace(tmp_path / 'plain.csv'), loop)
     assert steps(report) == steps(tune_recording(trace_of_run(conventional), loop))
@@ -247,20 +248,20 @@ def test_csv_with_an_error_column_and_a_dot_decimal(tmp_path, loop, conventional
 # -- bad recordings ---------------------------------------------------------------------------
 
 def test_no_reversal_and_too_close_to_the_end(loop, conventional):
-    head = {k: v[:450] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    head = conventional.select(slice(0, 450))
     with pytest.raises(TuningError, match='no reversal: the reference moves one way only'):
         tune_recording(trace_of_run(head), loop)
-    short = {k: v[:530] for k, v in conventional.items() if isinstance(v, np.ndarray)}
+    short = conventional.select(slice(0, 530))
     with pytest.raises(TuningError, match='too close to the end') as info:
         tune_recording(trace_of_run(short), loop)
     assert 't = 0.5 s' in str(info.value) and '30 ms of data' in str(info.value)
-    still = AxisTrace(t_s=np.arange(100) * TS, reference_m=np.zeros(100), error_m=np.zeros(100))
+    still = AxisRecording(t_s=np.arange(100) * TS, reference_m=np.zeros(100), error_m=np.zeros(100))
     with pytest.raises(TuningError, match='does not move'):
         tune_recording(still, loop)
 
 
 def test_the_mode_field_is_checked_when_filled_in(tmp_path, loop, conventional):
-    trace = read_axis_trace(write_axis_bag(tmp_path / 'proposed', conventional, mode='proposed'))
+    trace = read_axis_recording(write_axis_bag(tmp_path / 'proposed', conventional, mode='proposed'))
     with pytest.raises(TuningError, match='conventional compensation'):
         tune_recording(trace, loop)
     report = tune_recording(trace, loop, TuneOptions(require_conventional=False))
@@ -278,16 +279,16 @@ def test_a_generic_topic_with_named_fields(tmp_path, loop, conventional):
     Header, Time = store.types['std_msgs/msg/Header'], store.types['builtin_interfaces/msg/Time']
     with Writer(tmp_path / 'drive', version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conn = writer.add_connection('/axis/state', 'drive_msgs/msg/AxisState', typestore=store)
-        for k in range(conventional['t'].size):
+        for k in range(conventional.t_s.size):
             ns = 5_000_000_000 + k * 1_000_000
             msg = AxisState(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9),
                                           frame_id=''),
-                            setpoint_mm=conventional['r'][k] * 1e3,
-                            joints=np.array([0.0, conventional['x_encoder'][k]]))
+                            setpoint_mm=conventional.reference_m[k] * 1e3,
+                            joints=np.array([0.0, conventional.position_m[k]]))
             writer.write(conn, ns, store.serialize_cdr(msg, 'drive_msgs/msg/AxisState'))
     fields = TopicFields(topic='/axis/state', reference='setpoint_mm', position='joints[1]',
                          reference_scale=1e-3)
-    trace = read_axis_trace(tmp_path / 'drive', fields)
+    trace = read_axis_recording(tmp_path / 'drive', fields)
     report = tune_recording(trace, loop)
     plain = tune_recording(trace_of_run(conventional), loop)
     assert steps(report)[-1][0] == steps(plain)[-1][0]
@@ -298,8 +299,8 @@ def test_the_bookkeeping_entry_point_agrees(design, model, loop, conventional):
     """tuning.tune_trace (the controller's tau and direction) and the recording's tuner agree
     when given the same floor and rounding."""
     report = tune_recording(trace_of_run(conventional), loop)
-    legacy = tune_trace(conventional['tau'], conventional['e'], conventional['direction'], design,
-                        model, TS, t=conventional['t'], noise_floor_m=RESOLUTION,
+    legacy = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction, design,
+                        model, TS, t=conventional.t_s, noise_floor_m=RESOLUTION,
                         rounding_m=0.5e-9)
     for d in (-1, 1):
         assert legacy[d].tau_s == pytest.approx(report.results[d].tau_s)
@@ -327,8 +328,7 @@ def test_injection_sign_convention(loop, conventional):
 
 def test_metrics_from_the_reference_equal_those_from_the_bookkeeping(conventional):
     from qg_tuner.evaluation import reversal_metrics, reversal_metrics_from_reference
-    booked = reversal_metrics(conventional['t'], conventional['e'], conventional['tau'],
-                              conventional['direction'], TS)
-    found = reversal_metrics_from_reference(conventional['t'], conventional['r'],
-                                            conventional['e'], TS)
+    booked = reversal_metrics(conventional, TS)
+    found = reversal_metrics_from_reference(conventional.t_s, conventional.reference_m,
+                                            conventional.error_m, TS)
     assert booked == found and len(found) == 3

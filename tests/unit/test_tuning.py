@@ -287,7 +287,7 @@ def conventional(scenario):
 
 def _window(trace, direction, start_s):
     k0 = int(round(start_s / TS))
-    return -direction * trace['e'][k0:k0 + 500]
+    return -direction * trace.error_m[k0:k0 + 500]
 
 
 @pytest.mark.parametrize('form', ['lobe', 'window'])
@@ -347,8 +347,8 @@ def test_tuned_step_suppresses_the_inverse_response(scenario, design, model, con
     """Tune from the conventional run, inject each direction's step alone, and compare the
     reversals at 1.0 s (d = +1) and 1.5 s (d = -1) with the conventional run."""
     floor = scenario.plant.encoder_resolution_m if noise_floor == 'encoder' else 0.0
-    results = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
-                         design, model, TS, t=conventional['t'], step_model=step_model,
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+                         design, model, TS, t=conventional.t_s, step_model=step_model,
                          noise_floor_m=floor)
     assert set(results) == {-1, 1}
     assert results[-1].n_reversals == 2 and results[1].n_reversals == 1
@@ -373,19 +373,19 @@ def test_tuned_step_suppresses_the_inverse_response(scenario, design, model, con
 
 def test_sampled_model_predicts_the_closed_loop(scenario, design, model, conventional):
     """Superposition (4) with the sampled e_us holds on the real loop to a few encoder counts."""
-    results = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
-                         design, model, TS, t=conventional['t'], step_model='sampled',
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+                         design, model, TS, t=conventional.t_s, step_model='sampled',
                          noise_floor_m=scenario.plant.encoder_resolution_m)
     result = results[1]
     proposed = simulate(scenario, 'proposed',
                         step_injections=StepInjectionSet(to_positive=result.step_injection()))
-    actual = proposed['e'][1000:1500]
+    actual = proposed.error_m[1000:1500]
     assert np.max(np.abs(actual - result.e_p_m)) < 5e-9
 
 
 def test_both_directions_injected_keep_the_glitch(scenario, design, model, conventional):
-    results = tune_trace(conventional['tau'], conventional['e'], conventional['direction'],
-                         design, model, TS, t=conventional['t'], step_model='sampled',
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+                         design, model, TS, t=conventional.t_s, step_model='sampled',
                          noise_floor_m=scenario.plant.encoder_resolution_m)
     injections = StepInjectionSet(results[1].step_injection(), results[-1].step_injection())
     proposed = simulate(scenario, 'proposed', step_injections=injections)
@@ -406,10 +406,10 @@ def test_a_60_s_trace_tunes_every_complete_reversal(scenario, design, model):
     measured by scripts/bench.py, not asserted here)."""
     long_scenario = scenario.with_reference(cycles=60)
     trace = simulate(long_scenario, 'conventional')
-    assert trace['t'].size == 60000
+    assert trace.t_s.size == 60000
     for step_model in ('continuous', 'sampled'):
-        results = tune_trace(trace['tau'], trace['e'], trace['direction'], design, model, TS,
-                             t=trace['t'], step_model=step_model,
+        results = tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction, design, model, TS,
+                             t=trace.t_s, step_model=step_model,
                              noise_floor_m=scenario.plant.encoder_resolution_m)
         assert results[-1].n_reversals + results[1].n_reversals == 119
         assert not results[-1].relaxed and not results[1].relaxed
@@ -418,16 +418,16 @@ def test_a_60_s_trace_tunes_every_complete_reversal(scenario, design, model):
 def test_short_gaps_are_filled_inside_a_window_only(conventional):
     """A real-time recording misses a sample now and then: filled, and the result unchanged."""
     from qg_tuner.tuning import fill_short_gaps
-    n = conventional['t'].size
+    n = conventional.t_s.size
     keep = np.ones(n, dtype=bool)
     keep[[700, 1201, 1202]] = False            # inside windows: filled
     keep[1450:1460] = False                    # 10 missing: left, that window is not used
     step = np.arange(n)[keep]
-    filled = fill_short_gaps(step, conventional['tau'][keep], conventional['e'][keep],
-                             conventional['direction'][keep], conventional['t'][keep], TS)
+    filled = fill_short_gaps(step, conventional.time_since_reversal_s[keep], conventional.error_m[keep],
+                             conventional.reversal_direction[keep], conventional.t_s[keep], TS)
     assert filled.n_filled == 3 and filled.n_gaps_left == 1
     assert filled.e.size == n - 10
     whole = np.concatenate((np.arange(1450), np.arange(1460, n)))
-    np.testing.assert_allclose(filled.tau, conventional['tau'][whole], atol=1e-12)
+    np.testing.assert_allclose(filled.tau, conventional.time_since_reversal_s[whole], atol=1e-12)
     i = int(np.flatnonzero(whole == 700)[0])
-    assert filled.e[i] == pytest.approx(0.5 * (conventional['e'][699] + conventional['e'][701]))
+    assert filled.e[i] == pytest.approx(0.5 * (conventional.error_m[699] + conventional.error_m[701]))

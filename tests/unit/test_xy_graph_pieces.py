@@ -6,11 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 from circle_support import frictionless_circle
-from qg_recording.bag_recorder import parse_topics
 
 from qg_common.errors import ScenarioError
 from qg_common.scenario import load_scenario
 from qg_common.topics import namespace_remaps
+from qg_recording.bag_recorder import parse_topics
 from qg_stack.circle import load_circle_scenarios, simulate_circle, write_circle_scenarios
 from qg_stack.circle_study import circle_at
 from qg_stack.graph import recorder_args
@@ -42,8 +42,8 @@ def test_the_files_run_the_same_circle_bit_for_bit(tmp_path):
     again = load_circle_scenarios(files['x'], files['y'])
     a, b = simulate_circle(circle, 'conventional'), simulate_circle(again, 'conventional')
     for axis in ('x', 'y'):
-        for name in ('e', 'current_total_a', 'x_true'):
-            np.testing.assert_array_equal(a.axes[axis][name], b.axes[axis][name])
+        for name in ('error_m', 'current_total_a', 'position_true_m'):
+            np.testing.assert_array_equal(getattr(a.axes[axis], name), getattr(b.axes[axis], name))
 
 
 def test_each_axis_waits_for_the_recorder_and_the_other_plant_and_one_plant_has_the_clock():

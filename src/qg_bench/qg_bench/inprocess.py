@@ -39,13 +39,13 @@ def core(scenario_path: Path, seconds: float) -> dict:
         walls.append(time.perf_counter() - t0)
     # The two cores alone, on the inputs of that run.
     update = Controller(scenario, 'conventional').update
-    x = run['x_encoder'].tolist()
+    x = run.position_m.tolist()
     t0 = time.perf_counter()
     for k in range(steps):
         update(k, x[k])
     t_ctrl = time.perf_counter() - t0
     step = simulator_from_scenario(scenario).step
-    currents = run['current_total_a'].tolist()
+    currents = run.current_total_a.tolist()
     t0 = time.perf_counter()
     for u in currents:
         step(u)

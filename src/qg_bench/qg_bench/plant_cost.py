@@ -30,7 +30,7 @@ def feedforward_currents(scenario: Scenario, steps: int) -> List[float]:
     """The currents [A] the controller commands (conventional mode) for the reference."""
     cycles = max(1, int(round(steps * scenario.sample_period_s * scenario.reference.frequency_hz)))
     run_ = simulate(scenario.with_reference(cycles=cycles), 'conventional')
-    return list(run_['current_total_a'][:steps])
+    return list(run_.current_total_a[:steps])
 
 
 def sine_currents(scenario: Scenario, steps: int) -> List[float]:

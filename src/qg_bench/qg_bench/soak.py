@@ -100,14 +100,14 @@ def compare_with_core(out_dir: Path, steps: np.ndarray, error_m: np.ndarray):
         to_negative=StepInjection(*tuned[-1]) if -1 in tuned else None)
     n = int(steps[-1]) + 1
     core = simulate(scenario, 'proposed', steps=n, step_injections=injections)
-    error_difference = float(np.max(np.abs(error_m - core['e'][steps])))
+    error_difference = float(np.max(np.abs(error_m - core.error_m[steps])))
     ts = scenario.sample_period_s
     graph_e = np.full(n, np.nan)
     graph_e[steps] = error_m
     window = int(round(DEFAULT_WINDOW_S / ts))
     glitch = inverse = 0.0
     compared = 0
-    for m in reversal_metrics(core['t'], core['e'], core['tau'], core['direction'], ts):
+    for m in reversal_metrics(core, ts):
         start = int(round(m.t_s / ts))
         mine = graph_e[start:start + window]
         if mine.size < window or np.isnan(mine).any():

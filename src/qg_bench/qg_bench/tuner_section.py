@@ -55,7 +55,6 @@ def cli_run(runner: BenchRunner, group, seconds: int, bag: Path, scenario_path: 
 def in_process(bag: Path, scenario, design) -> dict:
     """Reading the bag and tuning its trace, timed apart [s]."""
     from qg_recording.bag import read_tracking_error
-
     from qg_tuner.tuning import tune_trace
     t0 = time.perf_counter()
     trace = read_tracking_error(bag)
@@ -102,7 +101,7 @@ def tuner(runner: BenchRunner) -> dict:
                          'cli_wall_s': cli['cli_wall_s'], 'read_s': measured['read_s'],
                          'tune_s': measured['tune_s'], 'cli_peak_rss_mb': cli['cli_peak_rss_mb'],
                          'cli_cpu_s': cli['cli_cpu_s'],
-                         'tuned': [{'direction': r['direction'], 'tau_s': r['tau_s'],
+                         'tuned': [{'direction': r.reversal_direction, 'tau_s': r['tau_s'],
                                     'g_s_a': r['g_s_a'], 'n_reversals': r['n_reversals']}
                                    for r in cli['tuned']]}
     return {'simulate_s': t_sim, 'simulated_steps': steps, 'cli_startup': startup,

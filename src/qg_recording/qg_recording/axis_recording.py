@@ -1,10 +1,15 @@
-"""A recording of one axis, from any source, and its samples put on a regular grid (no rclpy).
+"""The recording of one axis, from any source, and its samples put on a regular grid (no rclpy).
 
-``AxisTrace`` is what every reader gives the tuner (a qg bag, any rosbag2 topic, a drive's CSV
-trace): per sample the time t [s], the position reference r [m] and the tracking error
-e = r - x [m] (design.md), the measured position x [m] when the recording has it, and the
-controller's bookkeeping (step k, time since reversal, reversal direction, mode) only when the
-recording has it (qg's /tracking_error); the tuner finds everything else from r itself.
+``AxisRecording`` is the one data type of the project's recordings: the in-process simulation
+(``qg_stack.closed_loop.simulate``), the bag readers (qg's /tracking_error, any rosbag2 topic,
+the encoder and current of an identification run) and the CSV reader of a drive's trace all
+produce it, and the tuner, the identification, the evaluation and the figures take it. Per
+sample: the time t [s], the position reference r [m], the tracking error e = r - x [m], the
+measured position x [m], the commanded current and its parts [A], and the controller's
+bookkeeping (step k, time since reversal, reversal direction, mode). Every signal but t is
+optional: a reader fills in what its recording has, and a consumer says in one line what it
+lacks (``require``). A simulation also knows what no sensor sees: the true position, the
+friction averaged over each period and at every substep.
 
 ``on_grid`` puts the samples on the grid t0 + k Ts: the sample period Ts from the times
 (median spacing, then a least-squares fit of t against k), repeated samples dropped, gaps of
@@ -16,19 +21,26 @@ one-line ``TraceError``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import List, Optional, Tuple
 
 import numpy as np
 
 from .errors import TraceError
 
-__all__ = ['TraceError', 'AxisTrace', 'GridTrace', 'on_grid', 'MIN_SAMPLES', 'describe_period',
-           'is_close_period']
+__all__ = ['TraceError', 'AxisRecording', 'GridTrace', 'on_grid', 'MIN_SAMPLES',
+           'describe_period', 'is_close_period']
 
 MIN_SAMPLES = 20              # fewer samples than this is no recording of a reversal
 _JITTER_FRACTION = 0.25       # a sample more than this fraction of Ts off the grid is irregular
 _SNAP_FRACTION = 1e-4         # a period this close to the expected one is the expected one
+
+_FLOAT_SIGNALS = ('reference_m', 'error_m', 'position_m', 'current_feedforward_a',
+                  'current_feedback_a', 'current_friction_compensation_a',
+                  'current_step_injection_a', 'current_total_a', 'time_since_reversal_s',
+                  'position_true_m', 'friction_nm', 'friction_a')
+_MATRIX_SIGNALS = ('friction_substeps_a',)
+_TYPED_SIGNALS = (('step', np.int64), ('reversal_direction', np.int8), ('current_limited', bool))
 
 
 def _frozen(array: Optional[np.ndarray], dtype=None) -> Optional[np.ndarray]:
@@ -40,19 +52,25 @@ def _frozen(array: Optional[np.ndarray], dtype=None) -> Optional[np.ndarray]:
 
 
 @dataclass(frozen=True, eq=False)
-class AxisTrace:
-    """One axis's samples in recording order. Sign convention: e = r - x.
+class AxisRecording:
+    """One axis's samples in recording order (read-only arrays). Sign convention: e = r - x.
 
     t_s [s] counts from time_origin_s (the first sample's absolute time, e.g. a wall-clock
-    stamp of 1.7e9 s), so any time offset is harmless. time_source says where t came from
-    ('header stamp', 'bag receive time', 'csv column "time [ms]"', ...). The bookkeeping arrays
-    are None when the recording has no such field (or has it all zero: not filled in).
-    notes: lines about how the trace was read (the tuner prints them).
+    stamp of 1.7e9 s), so any time offset is harmless; time_source says where t came from
+    ('header stamp', 'bag receive time', 'csv column "time [ms]"', 'simulated time').
+    Signals a recording does not have are None (the bookkeeping too when a writer left it all
+    zero). Currents [A]: current_total_a is the commanded current after the limit, held over
+    the period after its sample; current_limited says where the limit clipped it.
+    Simulation only: position_true_m (the plant's position, not quantized), friction_nm (the
+    plant's friction averaged over the period after the sample) and friction_a (the same in
+    current, T_rf / K_T), friction_substeps_a (shape (n, N), T_rf / K_T at each of the N
+    substeps of the period after each sample; NaN rows where it was not recorded).
+    notes: lines about how the recording was read (the tuner prints them).
     """
 
     t_s: np.ndarray
-    reference_m: np.ndarray
-    error_m: np.ndarray
+    reference_m: Optional[np.ndarray] = None
+    error_m: Optional[np.ndarray] = None
     position_m: Optional[np.ndarray] = None
     time_origin_s: float = 0.0
     time_source: str = ''
@@ -60,23 +78,37 @@ class AxisTrace:
     time_since_reversal_s: Optional[np.ndarray] = None
     reversal_direction: Optional[np.ndarray] = None
     modes: Optional[Tuple[str, ...]] = None
+    current_feedforward_a: Optional[np.ndarray] = None
+    current_feedback_a: Optional[np.ndarray] = None
+    current_friction_compensation_a: Optional[np.ndarray] = None
+    current_step_injection_a: Optional[np.ndarray] = None
+    current_total_a: Optional[np.ndarray] = None
+    current_limited: Optional[np.ndarray] = None
+    position_true_m: Optional[np.ndarray] = None
+    friction_nm: Optional[np.ndarray] = None
+    friction_a: Optional[np.ndarray] = None
+    friction_substeps_a: Optional[np.ndarray] = None
     source: str = ''
     topic: str = ''
     notes: Tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = np.asarray(self.t_s).shape[0]
-        for name in ('reference_m', 'error_m', 'position_m', 'step', 'time_since_reversal_s',
-                     'reversal_direction'):
+        for name in _FLOAT_SIGNALS + tuple(name for name, _ in _TYPED_SIGNALS):
             value = getattr(self, name)
             if value is not None and np.asarray(value).shape != (n,):
-                raise TraceError(f'{self.source or "trace"}: {name} has shape '
+                raise TraceError(f'{self.source or "recording"}: {name} has shape '
                                  f'{np.asarray(value).shape}, t has {n} samples')
+        substeps = self.friction_substeps_a
+        if substeps is not None and np.asarray(substeps).shape[:1] != (n,):
+            raise TraceError(f'{self.source or "recording"}: friction_substeps_a has shape '
+                             f'{np.asarray(substeps).shape}, t has {n} samples')
         if self.modes is not None and len(self.modes) != n:
-            raise TraceError(f'{self.source or "trace"}: {len(self.modes)} modes for {n} samples')
-        for name in ('t_s', 'reference_m', 'error_m', 'position_m', 'time_since_reversal_s'):
+            raise TraceError(f'{self.source or "recording"}: {len(self.modes)} modes for {n} '
+                             'samples')
+        for name in ('t_s',) + _FLOAT_SIGNALS + _MATRIX_SIGNALS:
             object.__setattr__(self, name, _frozen(getattr(self, name), float))
-        for name, dtype in (('step', np.int64), ('reversal_direction', np.int8)):
+        for name, dtype in _TYPED_SIGNALS:
             object.__setattr__(self, name, _frozen(getattr(self, name), dtype))
 
     def __len__(self) -> int:
@@ -86,18 +118,53 @@ class AxisTrace:
     def has_bookkeeping(self) -> bool:
         return self.time_since_reversal_s is not None and self.reversal_direction is not None
 
-    def select(self, mask: np.ndarray) -> 'AxisTrace':
+    @property
+    def mode(self) -> str:
+        """The controller mode of every sample ('' when not recorded, 'mixed' when it changed)."""
+        if not self.modes:
+            return ''
+        return self.modes[0] if len(set(self.modes)) == 1 else 'mixed'
+
+    @property
+    def missing_steps(self) -> int:
+        """Steps between the first and the last sample that are not in the recording."""
+        if self.step is None or len(self) == 0:
+            return 0
+        return int(self.step.max() - self.step.min() + 1 - np.unique(self.step).size)
+
+    @property
+    def error_true_m(self) -> np.ndarray:
+        """r - x with the plant's true position (simulation only)."""
+        self.require('reference_m', 'position_true_m', purpose='the true error')
+        return self.reference_m - self.position_true_m
+
+    @property
+    def disturbance_a(self) -> np.ndarray:
+        """The equivalent input disturbance of Fig. 6(e): friction minus its compensation [A]
+        (simulation only)."""
+        self.require('friction_a', 'current_friction_compensation_a',
+                     purpose='the equivalent input disturbance')
+        return self.friction_a - self.current_friction_compensation_a
+
+    def require(self, *names: str, purpose: str = '') -> None:
+        """TraceError (one line) naming the signals among ``names`` this recording lacks."""
+        missing = [name for name in names if getattr(self, name) is None]
+        if missing:
+            raise TraceError(f'{self.source or "the recording"}: no {", ".join(missing)}'
+                             + (f' ({purpose} needs it)' if purpose else ''))
+
+    def select(self, mask: np.ndarray) -> 'AxisRecording':
         """The samples where ``mask`` (bool array or indices) selects them."""
         changes = {}
-        for name in ('t_s', 'reference_m', 'error_m', 'position_m', 'step',
-                     'time_since_reversal_s', 'reversal_direction'):
-            value = getattr(self, name)
-            changes[name] = None if value is None else value[mask]
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                changes[f.name] = value[mask]
         if self.modes is not None:
             changes['modes'] = tuple(np.asarray(self.modes, dtype=object)[mask])
         return replace(self, **changes)
 
-    def with_notes(self, *lines: str) -> 'AxisTrace':
+    def with_notes(self, *lines: str) -> 'AxisRecording':
         return replace(self, notes=self.notes + tuple(lines))
 
 
@@ -106,7 +173,7 @@ class GridTrace:
     """Samples on the grid t = k Ts, k = 0..n-1 (k = 0 at the first sample).
 
     valid[k] is False where a sample is missing and was not filled (r and e are NaN there).
-    source_index[k]: the AxisTrace sample at grid point k (-1: filled or missing).
+    source_index[k]: the AxisRecording sample at grid point k (-1: filled or missing).
     """
 
     sample_period_s: float
@@ -166,7 +233,7 @@ def _cubic_fill(values: np.ndarray, known: np.ndarray, at: np.ndarray) -> np.nda
     return out
 
 
-def on_grid(trace: AxisTrace, *, expected_period_s: Optional[float] = None,
+def on_grid(trace: AxisRecording, *, expected_period_s: Optional[float] = None,
             sample_period_s: Optional[float] = None, max_gap_samples: int = 3,
             consecutive: bool = False) -> GridTrace:
     """Put the trace on a regular grid (see the module docstring).

@@ -10,7 +10,7 @@
 Messages are decoded with the definitions embedded in the bag; a bag without them
 (older rosbag2 SQLite3 bags) is decoded with the qg_msgs typestore of ``bag_types``.
 
-``read_axis_trace(path, fields)`` reads any topic of any type into an ``AxisTrace`` (the
+``read_axis_recording(path, fields)`` reads any topic of any type into an ``AxisRecording`` (the
 reference, the error or the position, and a time, by field paths such as ``reference_m``,
 ``pose.position.x``, ``position[0]``), the controller's bookkeeping only when the topic is qg's
 TrackingError and has it filled in (a foreign bag of that type with only r, x and e is fine,
@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import os
 import sqlite3
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
@@ -41,7 +41,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 from rosbags.typesys.store import Typestore
 
-from .axis_recording import AxisTrace
+from .axis_recording import AxisRecording
 from .bag_types import TRACKING_ERROR_TYPE, BagTypesError, qg_typestore
 from .errors import BagError
 from .fast_read import gather_fields, raw_messages
@@ -60,58 +60,6 @@ def _one_line(text: object) -> str:
 _FLOAT_FIELDS = ('reference_m', 'position_m', 'error_m', 'current_feedforward_a',
                  'current_feedback_a', 'current_friction_compensation_a',
                  'current_step_injection_a', 'current_total_a', 'time_since_reversal_s')
-
-
-@dataclass(frozen=True, eq=False)
-class TrackingErrorTrace:
-    """The controller's samples of one topic, in the order of the bag (read-only arrays).
-
-    One entry per ``qg_msgs/TrackingError`` message. Sign convention: e = r - x.
-    """
-
-    step: np.ndarray                             # control step k (int64)
-    t_s: np.ndarray                              # header stamp t [s] (simulated time)
-    reference_m: np.ndarray                      # reference r [m]
-    position_m: np.ndarray                       # measured position x [m]
-    error_m: np.ndarray                          # tracking error e = r - x [m]
-    current_feedforward_a: np.ndarray            # C_FF [A]
-    current_feedback_a: np.ndarray               # C_FB (PID) [A]
-    current_friction_compensation_a: np.ndarray  # friction table, read with r [A]
-    current_step_injection_a: np.ndarray         # injected step [A]
-    current_total_a: np.ndarray                  # commanded total after the limit [A]
-    current_limited: np.ndarray                  # the limit clipped the total (bool)
-    time_since_reversal_s: np.ndarray            # tau since the last reversal [s]
-    reversal_direction: np.ndarray               # velocity sign after it: +1, -1, 0 (int8)
-    modes: Tuple[str, ...]                       # controller mode of each sample
-    source: str = ''                             # the bag it was read from
-    topic: str = TRACKING_ERROR_TOPIC
-
-    def __len__(self) -> int:
-        return int(self.step.shape[0])
-
-    @property
-    def mode(self) -> str:
-        """The controller mode of every sample, or ``'mixed'`` when it changed in the bag."""
-        distinct = set(self.modes)
-        return self.modes[0] if len(distinct) == 1 else 'mixed'
-
-    @property
-    def missing_steps(self) -> int:
-        """Steps between the first and the last sample that are not in the trace."""
-        if len(self) == 0:
-            return 0
-        return int(self.step.max() - self.step.min() + 1 - np.unique(self.step).size)
-
-    def select(self, mask: np.ndarray) -> 'TrackingErrorTrace':
-        """The samples where ``mask`` (bool array, or indices) selects them."""
-        arrays = {f.name: _frozen(getattr(self, f.name)[mask]) for f in fields(self)
-                  if isinstance(getattr(self, f.name), np.ndarray)}
-        modes = tuple(np.asarray(self.modes, dtype=object)[mask])
-        return TrackingErrorTrace(**arrays, modes=modes, source=self.source, topic=self.topic)
-
-    def with_mode(self, mode: str) -> 'TrackingErrorTrace':
-        """The samples recorded in controller mode ``mode``."""
-        return self.select(np.array([m == mode for m in self.modes], dtype=bool))
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -385,7 +333,7 @@ def _decoded(reader: AnyReader, connections: List[Connection], path: Path, store
                            f'({_one_line(exc) or type(exc).__name__})') from None
 
 
-def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> TrackingErrorTrace:
+def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> AxisRecording:
     """The ``qg_msgs/TrackingError`` samples of ``topic`` in the bag at ``path``.
 
     Raises:
@@ -430,17 +378,18 @@ def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> Tr
     return trace
 
 
-def _build_trace(columns: Dict[str, list], source: str, topic: str) -> TrackingErrorTrace:
+def _build_trace(columns: Dict[str, list], source: str, topic: str) -> AxisRecording:
     arrays = {name: _frozen(np.asarray(columns[name], dtype=np.float64))
               for name in ('t_s', *_FLOAT_FIELDS)}
-    return TrackingErrorTrace(
-        step=_frozen(np.asarray(columns['step'], dtype=np.int64)),
-        current_limited=_frozen(np.asarray(columns['current_limited'], dtype=bool)),
-        reversal_direction=_frozen(np.asarray(columns['reversal_direction'], dtype=np.int8)),
-        modes=tuple(columns['mode']), source=source, topic=topic, **arrays)
+    return AxisRecording(
+        step=np.asarray(columns['step'], dtype=np.int64),
+        current_limited=np.asarray(columns['current_limited'], dtype=bool),
+        reversal_direction=np.asarray(columns['reversal_direction'], dtype=np.int8),
+        modes=tuple(columns['mode']), source=source, topic=topic, time_source='header stamp',
+        **arrays)
 
 
-def _check_finite(trace: TrackingErrorTrace, path: Path) -> None:
+def _check_finite(trace: AxisRecording, path: Path) -> None:
     bad = np.zeros(len(trace), dtype=bool)
     for name in _FLOAT_FIELDS:
         bad |= ~np.isfinite(getattr(trace, name))
@@ -454,7 +403,7 @@ def _check_finite(trace: TrackingErrorTrace, path: Path) -> None:
                    f'{int(trace.step[first])}: {", ".join(first_fields)})')
 
 
-# -- any topic, any type: an AxisTrace --------------------------------------------------
+# -- any topic, any type: an AxisRecording --------------------------------------------------
 RECEIVE_TIME = 'receive'        # --time-field value: the bag's receive (log) time
 
 
@@ -727,8 +676,8 @@ def _match(t_main: np.ndarray, t_other: np.ndarray, values: np.ndarray) -> np.nd
     return out
 
 
-def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> AxisTrace:
-    """The axis samples of a bag as an AxisTrace (see TopicFields and the module docstring).
+def read_axis_recording(path: PathLike, fields: Optional[TopicFields] = None) -> AxisRecording:
+    """The axis samples of a bag as an AxisRecording (see TopicFields and the module docstring).
 
     With the default fields, the topic must carry qg_msgs/TrackingError (reference_m,
     position_m, error_m, header stamp); its bookkeeping is kept where it is filled in.
@@ -830,7 +779,7 @@ def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> Axi
         tau = direction = None            # not filled in (a foreign writer)
     if modes is not None and all(m == '' for m in modes):
         modes = None
-    trace = AxisTrace(
+    trace = AxisRecording(
         t_s=t_rel, reference_m=reference, error_m=error, position_m=position,
         time_origin_s=t0, time_source=time_from,
         step=None if step is None else step.astype(np.int64),
@@ -846,26 +795,13 @@ def read_axis_trace(path: PathLike, fields: Optional[TopicFields] = None) -> Axi
 PLANT_DIAGNOSTICS_TYPE = 'qg_msgs/msg/PlantDiagnostics'
 
 
-@dataclass(frozen=True, eq=False)
-class PlantDiagnosticsTrace:
-    """What only the simulator knows, per control period: the true friction between samples.
-
-    step, t_s [s] (start of each period), current_a [A]; position_m [m]: the true (unquantized)
-    position at the end of each period; substep_t_s [s] and substep_friction_a [A] (= T_rf /
-    K_T), flattened over all periods, one per 10 us substep.
-    """
-
-    step: np.ndarray
-    t_s: np.ndarray
-    current_a: np.ndarray
-    substep_t_s: np.ndarray
-    substep_friction_a: np.ndarray
-    position_m: np.ndarray
-
-
 def read_plant_diagnostics(path: PathLike,
-                           topic: str = '/plant/diagnostics') -> Optional[PlantDiagnosticsTrace]:
-    """The plant's diagnostics in the bag, or None when the bag has none (a real machine's)."""
+                           topic: str = '/plant/diagnostics') -> Optional[AxisRecording]:
+    """What only the simulator knows, from its diagnostics in the bag (None when the bag has
+    none, as a real machine's): per control period, its step, start t_s [s] and current [A],
+    the true friction at every substep as current (friction_substeps_a = T_rf / K_T [A]), and
+    position_true_m at each sample [m] (the true position the plant reported at the end of the
+    period before; NaN at a sample whose previous period was not recorded)."""
     path = Path(path)
     with _OpenBag(path, _default_typestore()) as reader:
         connections = [c for c in reader.connections
@@ -874,20 +810,40 @@ def read_plant_diagnostics(path: PathLike,
             return None
         store = (reader.typestore if PLANT_DIAGNOSTICS_TYPE in reader.typestore.fielddefs
                  else _default_typestore())
-        steps, starts, currents, sub_t, sub_f, positions = [], [], [], [], [], []
+        steps, starts, currents, friction, end_positions = [], [], [], [], []
         for msg in _decoded(reader, connections, path, store, PLANT_DIAGNOSTICS_TYPE, topic):
-            t0 = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9
-            friction = np.asarray(msg.friction_torque_nm, dtype=float)
             steps.append(int(msg.step))
-            starts.append(t0)
+            starts.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9)
             currents.append(float(msg.current_a))
-            positions.append(float(msg.position_m))
-            sub_t.append(t0 + np.arange(friction.size) * msg.substep_period_s)
-            sub_f.append(friction / msg.torque_constant_nm_per_a)
+            end_positions.append(float(msg.position_m))
+            friction.append(np.asarray(msg.friction_torque_nm, dtype=float)
+                            / msg.torque_constant_nm_per_a)
     if not steps:
         return None
-    return PlantDiagnosticsTrace(
-        step=_frozen(np.asarray(steps, dtype=np.int64)), t_s=_frozen(np.asarray(starts)),
-        current_a=_frozen(np.asarray(currents)), substep_t_s=_frozen(np.concatenate(sub_t)),
-        substep_friction_a=_frozen(np.concatenate(sub_f)),
-        position_m=_frozen(np.asarray(positions)))
+    step = np.asarray(steps, dtype=np.int64)
+    return AxisRecording(
+        t_s=np.asarray(starts), step=step, current_total_a=np.asarray(currents),
+        friction_substeps_a=np.vstack(friction),
+        position_true_m=_by_step(step, step + 1, np.asarray(end_positions)),
+        time_source='header stamp', source=str(path), topic=topic)
+
+
+def _by_step(wanted: np.ndarray, have: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """values (rows keyed by the steps ``have``) at the steps ``wanted``; NaN rows where none."""
+    out = np.full((wanted.size,) + values.shape[1:], np.nan)
+    order = np.argsort(have, kind='stable')
+    pos = np.clip(np.searchsorted(have[order], wanted), 0, max(have.size - 1, 0))
+    hit = have[order][pos] == wanted
+    out[hit] = values[order][pos[hit]]
+    return out
+
+
+def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording) -> AxisRecording:
+    """``recording`` (of the controller, with steps) with the simulator's friction at every
+    substep and true position, matched by step (NaN where the diagnostics lack a step)."""
+    recording.require('step', purpose='matching the plant diagnostics')
+    return replace(recording,
+                   friction_substeps_a=_by_step(recording.step, diagnostics.step,
+                                                diagnostics.friction_substeps_a),
+                   position_true_m=_by_step(recording.step, diagnostics.step,
+                                            diagnostics.position_true_m))

@@ -9,14 +9,14 @@ tuner can be tested and measured on bags of another writer. MCAP (or SQLite3) st
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping, Optional, Sequence, Tuple
+from typing import Iterable, Iterator, Optional, Sequence, Tuple
 
-import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from qg_common.topics import AXIS_FRAME_ID, absolute_topic
 from qg_common.topics import TRACKING_ERROR_TOPIC as _TRACKING_ERROR
 
+from .axis_recording import AxisRecording
 from .bag_types import HEADER_TYPE, TIME_TYPE, TRACKING_ERROR_TYPE, qg_typestore
 
 TRACKING_ERROR_TOPIC = absolute_topic(_TRACKING_ERROR)     # as a bag names it
@@ -43,39 +43,42 @@ def write_messages(path: Path, messages: Iterable[object], topic: str = TRACKING
     return Path(path)
 
 
-def tracking_error_messages(run: Mapping[str, np.ndarray], mode: str, sample_period_s: float,
+def tracking_error_messages(run: AxisRecording, mode: str, sample_period_s: float,
                             steps: Optional[int] = None) -> Iterator[object]:
     """The TrackingError of each of the first ``steps`` samples (default: all) of ``run``,
     stamped k Ts on simulated time, as the controller node publishes them."""
     ts = qg_typestore()
     header, time, tracking_error = (ts.types[HEADER_TYPE], ts.types[TIME_TYPE],
                                     ts.types[TRACKING_ERROR_TYPE])
-    n = run['t'].size if steps is None else int(steps)
+    n = run.t_s.size if steps is None else int(steps)
     # Python floats once per column: converting per element costs more than the writing.
-    cols = {name: run[name][:n].tolist() for name in (
-        'r', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
-        'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a', 'tau')}
-    limited = run['limited'][:n].astype(bool).tolist()
-    direction = run['direction'][:n].astype(int).tolist()
+    cols = {name: getattr(run, name)[:n].tolist() for name in (
+        'reference_m', 'position_m', 'error_m', 'current_feedforward_a', 'current_feedback_a',
+        'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
+        'time_since_reversal_s')}
+    limited = run.current_limited[:n].astype(bool).tolist()
+    direction = run.reversal_direction[:n].astype(int).tolist()
     period_ns = int(round(sample_period_s * NS_PER_S))
     for k in range(n):
         ns = k * period_ns
         yield tracking_error(
             header=header(stamp=time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S),
                           frame_id=AXIS_FRAME_ID),
-            step=k, reference_m=cols['r'][k], position_m=cols['x_encoder'][k],
-            error_m=cols['e'][k], current_feedforward_a=cols['current_feedforward_a'][k],
+            step=k, reference_m=cols['reference_m'][k], position_m=cols['position_m'][k],
+            error_m=cols['error_m'][k], current_feedforward_a=cols['current_feedforward_a'][k],
             current_feedback_a=cols['current_feedback_a'][k],
             current_friction_compensation_a=cols['current_friction_compensation_a'][k],
             current_step_injection_a=cols['current_step_injection_a'][k],
             current_total_a=cols['current_total_a'][k], current_limited=limited[k],
-            time_since_reversal_s=cols['tau'][k], reversal_direction=direction[k], mode=mode)
+            time_since_reversal_s=cols['time_since_reversal_s'][k],
+            reversal_direction=direction[k], mode=mode)
 
 
-def write_tracking_error_bag(path: Path, run: Mapping[str, np.ndarray], mode: str,
+def write_tracking_error_bag(path: Path, run: AxisRecording, mode: str,
                              sample_period_s: float, steps: Optional[int] = None,
                              storage: StoragePlugin = StoragePlugin.MCAP) -> Path:
     """A new bag at ``path`` with /tracking_error of the first ``steps`` samples of ``run``
-    (a ``closed_loop.simulate`` result; default: all), each at its simulated time."""
+    (an AxisRecording with the controller's columns, e.g. a simulation; default: all), each at
+    its simulated time."""
     return write_messages(path, tracking_error_messages(run, mode, sample_period_s, steps),
                           storage=storage, period_ns=int(round(sample_period_s * NS_PER_S)))

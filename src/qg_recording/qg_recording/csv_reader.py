@@ -1,4 +1,4 @@
-"""A drive's CSV trace as an AxisTrace (no rclpy).
+"""A drive's CSV trace as an AxisRecording (no rclpy).
 
 Drive tools (servo-drive scopes and traces, CNC oscilloscopes, a logger's export) write one
 row per sample with columns such as time, position setpoint (the reference), actual position
@@ -33,7 +33,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from .axis_recording import AxisTrace
+from .axis_recording import AxisRecording
 from .errors import TraceError
 
 __all__ = ['CsvColumns', 'read_csv_trace', 'looks_like_csv', 'UNIT_SCALES', 'parse_scale']
@@ -337,8 +337,8 @@ def _checked_error(reference: np.ndarray, position: Optional[np.ndarray],
     return error
 
 
-def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None) -> AxisTrace:
-    """The samples of a CSV trace as an AxisTrace (module docstring). Raises TraceError."""
+def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None) -> AxisRecording:
+    """The samples of a CSV trace as an AxisRecording (module docstring). Raises TraceError."""
     path = Path(path)
     columns = columns or CsvColumns()
     where = str(path)
@@ -366,7 +366,7 @@ def read_csv_trace(path: Union[str, Path], columns: Optional[CsvColumns] = None)
                       for role, i in picks.items() if i is not None)
     notes.insert(0, f'CSV columns: {named}')
     t0 = float(t[0]) if t.size else 0.0
-    return AxisTrace(t_s=t - t0, reference_m=reference, error_m=error, position_m=position,
+    return AxisRecording(t_s=t - t0, reference_m=reference, error_m=error, position_m=position,
                      time_origin_s=t0,
                      time_source=('row number' if no_time else
                                   f'csv column "{header[picks["time"]]}"' if header

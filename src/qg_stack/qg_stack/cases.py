@@ -45,9 +45,8 @@ def say(text: str) -> None:
 def bag_trace(bag: Path, namespace: Optional[str] = None) -> Dict[str, object]:
     """A recorded run's per-sample arrays as qg_tuner.time_offset reads them (the graph's
     /tracking_error, under ``namespace`` when the graph ran under one)."""
-    from qg_recording.bag import read_tracking_error
-
     from qg_common.topics import TRACKING_ERROR_TOPIC
+    from qg_recording.bag import read_tracking_error
     trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
     return {'t': trace.t_s, 'e': trace.error_m, 'tau': trace.time_since_reversal_s,
             'direction': trace.reversal_direction}

@@ -24,6 +24,8 @@ from typing import Dict, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
+from qg_recording.axis_recording import AxisRecording
+
 from qg_common.errors import ScenarioError
 from qg_common.scenario import CircleReferenceParams, Scenario, load_scenario, scenario_directory
 from qg_controller.law import Controller
@@ -34,7 +36,7 @@ from .closed_loop import default_simulator, scenario_friction_table
 
 __all__ = ['AXES', 'CircleScenarios', 'CircleRun', 'load_circle_scenarios', 'simulate_circle',
            'default_circle_paths', 'circle_samples', 'circle_run', 'write_circle_scenarios',
-           'AXIS_COLUMNS', 'axis_arrays']
+           'AXIS_COLUMNS', 'axis_recording']
 
 AXES = ('x', 'y')
 _SAME_CIRCLE = ('radius_m', 'feed_m_per_min', 'direction', 'turns', 'lead_in_s', 'lead_out_s')
@@ -125,7 +127,7 @@ def load_circle_scenarios(x_path: Optional[PathLike] = None,
 class CircleRun:
     """One run of both axes.
 
-    axes: {'x' | 'y': per-sample arrays as ``simulate`` returns them}; t [s]; theta_rad: the
+    axes: {'x' | 'y': the AxisRecording of the axis}; t [s]; theta_rad: the
     reference angle about the circle's centre (unwrapped); actual_m: (n, 2) the plants' true
     positions in circle coordinates (about the nominal centre); radial_deviation_m: |actual| -
     R at each sample [m]; constant_feed: bool per sample, t inside the constant-feed part;
@@ -140,14 +142,14 @@ class CircleRun:
     actual_m: np.ndarray
     radial_deviation_m: np.ndarray
     constant_feed: np.ndarray
-    axes: Dict[str, Dict[str, np.ndarray]]
+    axes: Dict[str, AxisRecording]
 
     @property
     def sample_period_s(self) -> float:
         return self.scenarios.x.sample_period_s
 
 
-# The float columns of one axis, per sample (the names of ``simulate``).
+# The float columns of one axis, per sample, as the loop fills them.
 AXIS_COLUMNS = ('r', 'x_true', 'x_encoder', 'e', 'current_feedforward_a', 'current_feedback_a',
                 'current_friction_compensation_a', 'current_step_injection_a', 'current_total_a',
                 'tau')
@@ -161,20 +163,28 @@ class _AxisRecorder:
         self.limited = np.zeros(n, dtype=bool)
         self.direction = np.zeros(n, dtype=np.int8)
 
-    def result(self, scenario: Scenario) -> Dict[str, np.ndarray]:
-        return axis_arrays(self.columns, self.limited, self.direction, scenario.sample_period_s)
+    def result(self, scenario: Scenario, mode: str) -> AxisRecording:
+        return axis_recording(self.columns, self.limited, self.direction,
+                              scenario.sample_period_s, source=f'the simulation of '
+                              f'"{scenario.name}", {mode}')
 
 
-def axis_arrays(columns: Mapping[str, np.ndarray], limited: np.ndarray, direction: np.ndarray,
-                sample_period_s: float) -> Dict[str, np.ndarray]:
-    """One axis' arrays as ``simulate`` names them, from the AXIS_COLUMNS,
-    the limit flags and the reversal directions: adds t [s] and e_true = r - x_true [m]."""
-    out = dict(columns)
-    out['t'] = np.arange(len(limited)) * sample_period_s
-    out['e_true'] = out['r'] - out['x_true']
-    out['limited'] = limited
-    out['direction'] = direction
-    return out
+def axis_recording(columns: Mapping[str, np.ndarray], limited: np.ndarray,
+                   direction: np.ndarray, sample_period_s: float, source: str = ''
+                   ) -> AxisRecording:
+    """One axis' AxisRecording from the AXIS_COLUMNS, the limit flags and the reversal
+    directions, sample k at t = k Ts."""
+    c = columns
+    return AxisRecording(
+        t_s=np.arange(len(limited)) * sample_period_s, reference_m=c['r'], error_m=c['e'],
+        position_m=c['x_encoder'], position_true_m=c['x_true'],
+        current_feedforward_a=c['current_feedforward_a'],
+        current_feedback_a=c['current_feedback_a'],
+        current_friction_compensation_a=c['current_friction_compensation_a'],
+        current_step_injection_a=c['current_step_injection_a'],
+        current_total_a=c['current_total_a'], current_limited=limited,
+        time_since_reversal_s=c['tau'], reversal_direction=direction,
+        time_source='simulated time', source=source)
 
 
 def circle_samples(path: CirclePath, sample_period_s: float, settle_s: float = 0.0) -> int:
@@ -183,14 +193,15 @@ def circle_samples(path: CirclePath, sample_period_s: float, settle_s: float = 0
 
 
 def circle_run(scenarios: CircleScenarios, mode: str,
-               axes: Dict[str, Dict[str, np.ndarray]]) -> CircleRun:
-    """The CircleRun of both axes' per-sample arrays (the names of ``simulate``; equal lengths):
+               axes: Dict[str, AxisRecording]) -> CircleRun:
+    """The CircleRun of both axes' recordings (equal lengths):
     the reference angle, the actual path about the nominal centre, its radial deviation."""
     path = scenarios.path()
-    n = len(axes['x']['t'])
+    n = len(axes['x'])
     t = np.arange(n) * scenarios.x.sample_period_s
     centre = path.centre_m
-    actual = np.column_stack([axes['x']['x_true'] - centre[0], axes['y']['x_true'] - centre[1]])
+    actual = np.column_stack([axes['x'].position_true_m - centre[0],
+                              axes['y'].position_true_m - centre[1]])
     radial = np.hypot(actual[:, 0], actual[:, 1]) - path.radius_m
     theta = np.array([path.theta(v) for v in t])
     constant = (t >= path.constant_feed_start_s) & (t <= path.constant_feed_end_s)
@@ -259,5 +270,5 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
             rec.limited[k] = out.limited
             rec.direction[k] = out.reversal_direction
 
-    return circle_run(scenarios, mode, {axis: rec.result(scenarios.axis(axis))
+    return circle_run(scenarios, mode, {axis: rec.result(scenarios.axis(axis), mode)
                                         for axis, rec in zip(AXES, recorders)})

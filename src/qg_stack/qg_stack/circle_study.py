@@ -156,14 +156,13 @@ def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
     for axis in AXES:
         a = run.axes[axis]
         rows = axis_reversal_metrics(
-            a['t'], a['e'], a['tau'], a['direction'], run.sample_period_s,
-            constant_feed_s=(path.constant_feed_start_s, path.constant_feed_end_s),
+            a, run.sample_period_s, constant_feed_s=(path.constant_feed_start_s, path.constant_feed_end_s),
             window_s=window_s)
         # None (JSON null) when no reversal window of the axis lies in the constant-feed part
         axes[axis] = {
             'max_glitch_um': max(m.glitch_m for m in rows) * 1e6 if rows else None,
             'max_inverse_um': max(m.inverse_peak_m for m in rows) * 1e6 if rows else None,
-            'limited_samples': int(np.count_nonzero(a['limited'])),
+            'limited_samples': int(np.count_nonzero(a.current_limited)),
             'reversals': [m.as_json() for m in rows],
         }
     return {
@@ -202,14 +201,14 @@ def _reduce(run: CircleRun, window_s: float, keep_traces: bool, label: str) -> _
                     or rev.time_s + _AFTER_S > run.path.constant_feed_end_s:
                 continue
             sel = (run.t >= rev.time_s - _BEFORE_S) & (run.t <= rev.time_s + _AFTER_S)
-            windows[key] = (rev.time_s, run.t[sel] - rev.time_s, a['e'][sel].copy())
+            windows[key] = (rev.time_s, run.t[sel] - rev.time_s, a.error_m[sel].copy())
     traces = {}
     if keep_traces:
         acceleration = run.path.reversal_acceleration_mps2
         for axis in AXES:
             a = run.axes[axis]
-            traces[axis] = ConventionalTrace(acceleration, a['t'], a['tau'], a['e'],
-                                             a['direction'], f'{axis} {label}')
+            traces[axis] = ConventionalTrace(acceleration, a.t_s, a.time_since_reversal_s, a.error_m,
+                                             a.reversal_direction, f'{axis} {label}')
     return _Reduced(case_metrics(run, window_s), (run.theta_rad[cf], run.radial_deviation_m[cf]),
                     windows, traces)
 

@@ -7,7 +7,7 @@ lockstep, so both must give the same numbers.
 
 from __future__ import annotations
 
-from typing import Callable, Dict, Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from qg_controller.law import Controller
 from qg_controller.step_injection import StepInjectionSet
 from qg_plant_sim.factory import simulator_from_scenario
 from qg_plant_sim.friction_table_writer import model_friction_table
+from qg_recording.axis_recording import AxisRecording
 
 __all__ = ['default_simulator', 'scenario_friction_table', 'simulate', 'default_steps']
 
@@ -49,17 +50,16 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
              friction_table: Optional[FrictionTable] = None,
              record_substeps: bool = False,
              step_waveform: str = 'square',
-             friction_table_time_offset_s: float = 0.0) -> Dict[str, np.ndarray]:
+             friction_table_time_offset_s: float = 0.0) -> AxisRecording:
     """Run ``steps`` samples (default: the reference's duration) of mode 'none' /
-    'conventional' / 'proposed'; return per-sample arrays, index k, time t = k Ts:
+    'conventional' / 'proposed'; the AxisRecording of the run, sample k at t = k Ts:
 
-    t [s]; r, x_true (plant position at t), x_encoder (what the controller read), e (= r -
-    x_encoder, the controller's error), e_true (= r - x_true) [m]; u_ff, u_fb, u_fric, u_step,
-    u (commanded, after the limit) [A]; limited (bool); tau [s] since the last reversal and
-    direction (+1/-1); friction_nm: the plant friction averaged over [t, t + Ts] [N m]
-    (NaN if the simulator does not report it), friction_a = friction_nm / K_T, and
-    disturbance_a = friction_a - u_fric, the equivalent input disturbance of Fig. 6(e).
-    With record_substeps, friction_substeps_nm has shape (steps, N).
+    the reference, the encoder's position (what the controller read) and e = r - x_encoder
+    [m], every part of the current [A] and the controller's bookkeeping, as the controller
+    publishes them on /tracking_error; and what only a simulation knows: position_true_m,
+    friction_nm (the plant's friction averaged over [t, t + Ts], NaN if the simulator does
+    not report it), friction_a = friction_nm / K_T, and with record_substeps the friction at
+    every substep (friction_substeps_a, shape (steps, N)).
 
     simulator_factory(scenario) -> object with step(current_a), position_m,
     encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
@@ -118,13 +118,13 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
         else:
             fr_[k] = np.nan
 
-    result = dict(columns)
-    result['t'] = np.arange(n) * scenario.sample_period_s
-    result['e_true'] = columns['r'] - columns['x_true']
-    result['limited'] = limited
-    result['direction'] = direction
-    result['friction_a'] = columns['friction_nm'] / scenario.plant.torque_constant_nm_per_a
-    result['disturbance_a'] = result['friction_a'] - columns['current_friction_compensation_a']
-    if substeps is not None:
-        result['friction_substeps_nm'] = substeps
-    return result
+    k_t = scenario.plant.torque_constant_nm_per_a
+    return AxisRecording(
+        t_s=np.arange(n) * scenario.sample_period_s, reference_m=r_, error_m=e_,
+        position_m=xe_, position_true_m=xt_, step=np.arange(n, dtype=np.int64),
+        time_since_reversal_s=tau_, reversal_direction=direction, modes=(mode,) * n,
+        current_feedforward_a=uff_, current_feedback_a=ufb_,
+        current_friction_compensation_a=ufr_, current_step_injection_a=ust_,
+        current_total_a=u_, current_limited=limited, friction_nm=fr_, friction_a=fr_ / k_t,
+        friction_substeps_a=None if substeps is None else substeps / k_t,
+        time_source='simulated time', source=f'the simulation of "{scenario.name}", {mode}')

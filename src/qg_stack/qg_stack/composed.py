@@ -82,9 +82,8 @@ class ComposedGraph:
     loop, ``nodes`` what it adds to the executor and ends (the plant joins later)."""
 
     def __init__(self, own_args: Dict[str, List[str]], plant_on_signal: bool) -> None:
-        from qg_recording.node import RecorderNode
-
         from qg_controller.node import ControllerNode
+        from qg_recording.node import RecorderNode
         self.own_args = own_args
         self.start_signal_seen = not plant_on_signal
         if plant_on_signal:

@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Dict, List, Mapping
 
 from qg_common.scenario import Scenario
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.evaluation import ReversalMetrics
-from qg_tuner.figures import CaseTrace
 
 __all__ = ['draw_figures', 'MAX_FIGURES']
 
@@ -19,7 +19,7 @@ MAX_FIGURES = 7
 FRICTION_CASES = ('none', 'conventional', 'proposed')
 
 
-def draw_figures(traces: Dict[str, CaseTrace], metrics: Mapping[str, List[ReversalMetrics]],
+def draw_figures(traces: Dict[str, AxisRecording], metrics: Mapping[str, List[ReversalMetrics]],
                  scenario: Scenario, fig_dir: Path) -> List[Path]:
     """PNG files in ``fig_dir`` (created); the reversals are those of the conventional case."""
     from qg_tuner.figures import compensation_figure, error_figure, friction_figure, overview_figure

@@ -11,33 +11,26 @@ from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Tuple
 
 from qg_common.scenario import Scenario
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.evaluation import ReversalMetrics, metrics_table
-from qg_tuner.figures import CaseTrace
 
 __all__ = ['read_cases', 'metrics_text', 'summary', 'tuned_step_text']
 
 
 def read_cases(bags: Mapping[str, Path], sample_period_s: float, namespace: Optional[str] = None
-               ) -> Tuple[Dict[str, CaseTrace], Dict[str, List[ReversalMetrics]]]:
+               ) -> Tuple[Dict[str, AxisRecording], Dict[str, List[ReversalMetrics]]]:
     """Each case's trace (for the figures) and metrics per reversal, from its bag (the
     graph's topics under ``namespace``, run_stack --namespace)."""
-    from qg_recording.bag import read_plant_diagnostics, read_tracking_error
-
     from qg_common.topics import PLANT_DIAGNOSTICS_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
+    from qg_recording.bag import read_plant_diagnostics, read_tracking_error, with_plant_diagnostics
     from qg_tuner.evaluation import reversal_metrics
 
     traces, metrics = {}, {}
     for case, bag in bags.items():
         trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
         diag = read_plant_diagnostics(bag, absolute_topic(PLANT_DIAGNOSTICS_TOPIC, namespace))
-        traces[case] = CaseTrace(
-            t_s=trace.t_s, reference_m=trace.reference_m, error_m=trace.error_m,
-            current_friction_compensation_a=trace.current_friction_compensation_a,
-            current_step_injection_a=trace.current_step_injection_a,
-            substep_t_s=diag.substep_t_s if diag is not None else None,
-            substep_friction_a=diag.substep_friction_a if diag is not None else None)
-        metrics[case] = reversal_metrics(trace.t_s, trace.error_m, trace.time_since_reversal_s,
-                                         trace.reversal_direction, sample_period_s)
+        traces[case] = trace if diag is None else with_plant_diagnostics(trace, diag)
+        metrics[case] = reversal_metrics(trace, sample_period_s)
     return traces, metrics
 
 

@@ -203,8 +203,7 @@ class Row:
 
 
 def at_reversal(scenario: Scenario, trace: Dict[str, np.ndarray], t_s: float):
-    for m in reversal_metrics(trace['t'], trace['e'], trace['tau'], trace['direction'],
-                              scenario.sample_period_s):
+    for m in reversal_metrics(trace, scenario.sample_period_s):
         if abs(m.t_s - t_s) < 0.5 * scenario.sample_period_s:
             return m
     raise RuntimeError(f'no reversal at {t_s} s')
@@ -231,9 +230,9 @@ def time_offset_cases(scenario: Scenario, conventional: Dict[str, np.ndarray], r
     tuned = None
     for relaxation in ('cutoff', 'inverse'):
         try:
-            tuned = tune_trace(offset_run['tau'], offset_run['e'], offset_run['direction'],
+            tuned = tune_trace(offset_run.time_since_reversal_s, offset_run.error_m, offset_run.reversal_direction,
                                design_from_scenario(scenario), scenario.nominal_model, ts,
-                               t=offset_run['t'], relaxation=relaxation,
+                               t=offset_run.t_s, relaxation=relaxation,
                                noise_floor_m=scenario.plant.encoder_resolution_m)
             break
         except TuningError:
@@ -264,16 +263,16 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
     # without compensation (the feedforward's model mismatch; 0 for P_n).
     k0 = int(round(EVALUATED_REVERSAL_S / ts))
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
-    row.linear_error = float(np.max(np.abs(linear['e'][k0:k0 + WINDOW_SAMPLES])))
+    row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
     tuned = None
     failures = []
     # The paper's relaxation first; where no cut-off gives a solution, the 'inverse' one
     # (least inverse response subject to (11)), named in the table.
     for relaxation in ('cutoff', 'inverse'):
         try:
-            tuned = tune_trace(conventional['tau'], conventional['e'],
-                               conventional['direction'], design, scenario.nominal_model, ts,
-                               t=conventional['t'], relaxation=relaxation, noise_floor_m=floor)
+            tuned = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                               conventional.reversal_direction, design, scenario.nominal_model, ts,
+                               t=conventional.t_s, relaxation=relaxation, noise_floor_m=floor)
             break
         except TuningError as exc:
             failures.append(f'{relaxation}: {exc}')
@@ -296,7 +295,7 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
         time_offset_cases(scenario, conventional, row)
     prop = at_reversal(scenario, proposed, EVALUATED_REVERSAL_S)
     row.prop_glitch, row.prop_inverse = prop.glitch_m, prop.inverse_peak_m
-    measured = proposed['e'][k0:k0 + result.e_p_m.size]
+    measured = proposed.error_m[k0:k0 + result.e_p_m.size]
     row.superposition_error = float(np.max(np.abs(measured - result.e_p_m)))
     if row.conv_inverse > 2.0 * floor \
             and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:

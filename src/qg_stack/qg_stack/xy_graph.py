@@ -55,7 +55,7 @@ from .circle import (
     AXES,
     CircleRun,
     CircleScenarios,
-    axis_arrays,
+    axis_recording,
     circle_run,
     circle_samples,
     write_circle_scenarios,
@@ -218,7 +218,7 @@ def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: i
     tracking_error (reference, encoder, error, every current, tau, direction) and, for the
     true path a ballbar sees, its plant/diagnostics (the true position at the end of each
     period; at sample 0 the plant's initial position). GraphError when steps are missing."""
-    from qg_recording.bag import read_plant_diagnostics, read_tracking_error
+    from qg_recording.bag import read_plant_diagnostics, read_tracking_error, with_plant_diagnostics
     axes = {}
     for axis in AXES:
         trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, axis))
@@ -229,18 +229,19 @@ def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: i
             raise GraphError(f'{bag}: the {axis} axis\' tracking_error or plant/diagnostics '
                              f'do not hold every step 0..{samples - 1} in order')
         initial = default_simulator(scenarios.axis(axis)).position_m
+        true_position = with_plant_diagnostics(trace, diag).position_true_m
         columns = {
             'r': trace.reference_m, 'x_encoder': trace.position_m, 'e': trace.error_m,
-            'x_true': np.concatenate([[initial], diag.position_m[:samples - 1]]),
+            'x_true': np.concatenate([[initial], true_position[1:samples]]),
             'current_feedforward_a': trace.current_feedforward_a,
             'current_feedback_a': trace.current_feedback_a,
             'current_friction_compensation_a': trace.current_friction_compensation_a,
             'current_step_injection_a': trace.current_step_injection_a,
             'current_total_a': trace.current_total_a, 'tau': trace.time_since_reversal_s}
-        axes[axis] = axis_arrays({k: np.array(v[:samples]) for k, v in columns.items()},
-                                 np.array(trace.current_limited[:samples]),
-                                 np.array(trace.reversal_direction[:samples]),
-                                 scenarios.axis(axis).sample_period_s)
+        axes[axis] = axis_recording({k: np.array(v[:samples]) for k, v in columns.items()},
+                                    np.array(trace.current_limited[:samples]),
+                                    np.array(trace.reversal_direction[:samples]),
+                                    scenarios.axis(axis).sample_period_s, source=str(bag))
     return circle_run(scenarios, mode, axes)
 
 

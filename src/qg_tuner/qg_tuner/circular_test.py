@@ -24,11 +24,13 @@ radial deviation magnified about it (rings every division, in micrometres), quad
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
+
+from qg_recording.axis_recording import AxisRecording
 
 from .acceleration_table import samples_since_reversal
 from .errors import TuningError
@@ -122,20 +124,21 @@ def circular_deviation(x: np.ndarray, y: np.ndarray, nominal_radius_m: float,
                              float(radial.min()), float(radial.max()))
 
 
-def axis_reversal_metrics(t: np.ndarray, e: np.ndarray, tau: np.ndarray,
-                          direction: np.ndarray, sample_period_s: float, *,
+def axis_reversal_metrics(recording: AxisRecording, sample_period_s: float, *,
                           constant_feed_s: Tuple[float, float],
                           window_s: float = DEFAULT_WINDOW_S) -> List[ReversalMetrics]:
     """Glitch and inverse response of each reversal of one axis whose window [t_rev, t_rev +
     window_s] lies in the constant-feed part constant_feed_s = (start, end) [s].
 
-    Per-sample t, e, tau, direction as on /tracking_error. The windows are cut on the samples
+    recording: one axis with the controller's bookkeeping. The windows are cut on the samples
     since each reversal (qg_tuner.acceleration_table.samples_since_reversal), so a reversal
     between samples is measured from the first sample after it; t_s of each result is that
     sample's time.
     """
-    grid = samples_since_reversal(tau, direction, sample_period_s)
-    metrics = reversal_metrics(t, e, grid, direction, sample_period_s, window_s=window_s)
+    grid = samples_since_reversal(recording.time_since_reversal_s, recording.reversal_direction,
+                                  sample_period_s)
+    metrics = reversal_metrics(replace(recording, time_since_reversal_s=grid), sample_period_s,
+                               window_s=window_s)
     start, end = constant_feed_s
     half = 0.5 * sample_period_s
     return [m for m in metrics if m.t_s >= start - half and m.t_s + window_s <= end + half]

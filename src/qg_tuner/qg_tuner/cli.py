@@ -33,13 +33,12 @@ import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-from qg_recording.bag import RECEIVE_TIME, TopicFields, read_axis_trace
-from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
-
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
 from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
 from qg_common.topics import absolute_topic, namespace_prefix
+from qg_recording.bag import RECEIVE_TIME, TopicFields, read_axis_recording
+from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
 
 from .parameter_file import DIRECTION_NAMES, parameter_file_text
 from .step_response import STEP_MODELS
@@ -68,7 +67,7 @@ def _scale(text, what: str) -> Optional[float]:
 
 
 def read_recording(path: Path, args: Optional[argparse.Namespace] = None):
-    """The AxisTrace of a bag or a CSV trace, as the command-line options say."""
+    """The AxisRecording of a bag or a CSV trace, as the command-line options say."""
     args = args or _parser().parse_args([str(path)])
     length = _scale(args.length_scale, '--length-scale')
     scales = {name: _scale(getattr(args, f'{name}_scale'), f'--{name}-scale') or length
@@ -90,7 +89,7 @@ def read_recording(path: Path, args: Optional[argparse.Namespace] = None):
         reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
         error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
         error_sign=args.error_sign)
-    return read_axis_trace(path, fields)
+    return read_axis_recording(path, fields)
 
 
 def tune_bag(bag: Path, scenario: Scenario, *, topic: str = '/tracking_error',
@@ -103,7 +102,7 @@ def tune_bag(bag: Path, scenario: Scenario, *, topic: str = '/tracking_error',
     The defaults of the command line (noise floor None: one encoder count on a quantized
     trace). report(line) gets the tuner's lines. Raises BagError, TraceError or TuningError.
     """
-    trace = read_axis_trace(bag, TopicFields(topic=topic))
+    trace = read_axis_recording(bag, TopicFields(topic=topic))
     loop = loop_from_scenario(scenario)
     result = tune_recording(trace, loop, TuneOptions(
         step_model=step_model, relaxation=relaxation, glitch_tolerance=glitch_tolerance,

@@ -21,6 +21,8 @@ from typing import List, Optional
 
 import numpy as np
 
+from qg_recording.axis_recording import AxisRecording
+
 from .tuning import split_reversals
 
 __all__ = ['ReversalMetrics', 'reversal_metrics', 'reversal_metrics_from_reference',
@@ -64,25 +66,26 @@ def window_metrics(e_window: np.ndarray, direction: int, sample_period_s: float)
     return glitch, k_q * sample_period_s, max(float(e_m[k_p]), 0.0), k_p * sample_period_s
 
 
-def reversal_metrics(t_s: np.ndarray, error_m: np.ndarray, time_since_reversal_s: np.ndarray,
-                     reversal_direction: np.ndarray, sample_period_s: float,
+def reversal_metrics(recording: AxisRecording, sample_period_s: float,
                      window_s: Optional[float] = DEFAULT_WINDOW_S) -> List[ReversalMetrics]:
-    """One ReversalMetrics per complete reversal window of a recorded trace, in time order.
-
-    Per-sample arrays as on /tracking_error: t [s], e [m], tau [s], direction (+1 / -1).
-    window_s: the part of each window measured (None: up to the next reversal).
+    """One ReversalMetrics per complete reversal window of a recording with the controller's
+    bookkeeping (t, e, tau since the reversal, direction +1 / -1, as on /tracking_error), in
+    time order. window_s: the part of each window measured (None: up to the next reversal).
     """
-    t_s = np.asarray(t_s, dtype=float)
-    error_m = np.asarray(error_m, dtype=float)
-    windows = split_reversals(time_since_reversal_s, reversal_direction, sample_period_s,
-                              t=t_s, window_s=window_s)
+    recording.require('error_m', 'time_since_reversal_s', 'reversal_direction',
+                      purpose='the metrics per reversal')
+    t_s = np.asarray(recording.t_s, dtype=float)
+    error_m = np.asarray(recording.error_m, dtype=float)
+    windows = split_reversals(recording.time_since_reversal_s, recording.reversal_direction,
+                              sample_period_s, t=t_s, window_s=window_s)
     n = windows.n_samples
     metrics = []
     for start, direction in zip(windows.starts, windows.directions):
         e_window = error_m[start:start + n]
         glitch, tau_q, inverse, tau_p = window_metrics(e_window, int(direction), sample_period_s)
         metrics.append(ReversalMetrics(
-            t_s=float(t_s[start] - time_since_reversal_s[start]), direction=int(direction),
+            t_s=float(t_s[start] - recording.time_since_reversal_s[start]),
+            direction=int(direction),
             glitch_m=glitch, glitch_after_s=tau_q, inverse_peak_m=inverse, inverse_after_s=tau_p,
             rms_m=float(np.sqrt(np.mean(e_window ** 2)))))
     return metrics

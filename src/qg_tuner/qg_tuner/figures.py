@@ -7,17 +7,18 @@ K_T, as the paper does), time in milliseconds after the reversal.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import matplotlib
 import numpy as np
 
+from qg_recording.axis_recording import AxisRecording
+
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ['CaseTrace', 'STYLES', 'error_figure', 'friction_figure', 'overview_figure',
+__all__ = ['STYLES', 'error_figure', 'friction_figure', 'overview_figure',
            'tuning_figure', 'compensation_figure']
 
 STYLES = {
@@ -30,18 +31,14 @@ STYLES = {
 }
 
 
-@dataclass(frozen=True)
-class CaseTrace:
-    """One case's samples (t [s], r, e [m], friction compensation and step currents [A]) and,
-    when the plant's diagnostics were recorded, the true friction at every substep [A]."""
-
-    t_s: np.ndarray
-    reference_m: np.ndarray
-    error_m: np.ndarray
-    current_friction_compensation_a: np.ndarray
-    current_step_injection_a: np.ndarray
-    substep_t_s: Optional[np.ndarray] = None
-    substep_friction_a: Optional[np.ndarray] = None
+def _substeps(case: AxisRecording) -> Tuple[np.ndarray, np.ndarray]:
+    """The true friction at every substep [A] and its times [s], flattened (NaN rows out)."""
+    friction = case.friction_substeps_a
+    n_sub = friction.shape[1]
+    period = float(np.median(np.diff(case.t_s))) if len(case) > 1 else 0.0
+    t_sub = case.t_s[:, None] + np.arange(n_sub)[None, :] * (period / n_sub)
+    known = np.isfinite(friction).all(axis=1)
+    return t_sub[known].ravel(), friction[known].ravel()
 
 
 def _save(fig, path: Path) -> Path:
@@ -55,7 +52,7 @@ def _window(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
 
 
-def error_figure(cases: Dict[str, CaseTrace], reversal_s: float, direction: int,
+def error_figure(cases: Dict[str, AxisRecording], reversal_s: float, direction: int,
                  path: Path, before_s: float = 0.02, after_s: float = 0.15,
                  title: str = '') -> Path:
     """Fig. 9(a)-(b): the tracking error of each case around one reversal, and a zoom."""
@@ -86,7 +83,7 @@ def error_figure(cases: Dict[str, CaseTrace], reversal_s: float, direction: int,
     return _save(fig, path)
 
 
-def compensation_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
+def compensation_figure(cases: Dict[str, AxisRecording], reversal_s: float, path: Path,
                         before_s: float = 0.02, after_s: float = 0.15) -> Path:
     """Fig. 9(c) / 10(c): the compensation input of each case (friction compensation plus the
     injected step [A], held over each sample), around one reversal, and the injected step alone."""
@@ -112,21 +109,22 @@ def compensation_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Pa
     return _save(fig, path)
 
 
-def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
+def friction_figure(cases: Dict[str, AxisRecording], reversal_s: float, path: Path,
                     before_s: float = 0.005, after_s: float = 0.03) -> Optional[Path]:
     """Fig. 6(d)-(f): applied friction vs its compensation, and the equivalent input
     disturbance (friction minus compensation) between the samples, which the ZOH makes
     spike-like (Section III-B)."""
-    shown = {n: c for n, c in cases.items() if c.substep_friction_a is not None}
+    shown = {n: c for n, c in cases.items() if c.friction_substeps_a is not None}
     if not shown:
         return None
     fig, (ax_f, ax_d, ax_z) = plt.subplots(3, 1, figsize=(9, 10), sharex=True)
     for name, case in shown.items():
-        sub = _window(case.substep_t_s, reversal_s - before_s, reversal_s + after_s)
-        tau_sub_ms = (case.substep_t_s[sub] - reversal_s) * 1e3
-        friction = case.substep_friction_a[sub]
+        substep_t_s, substep_friction_a = _substeps(case)
+        sub = _window(substep_t_s, reversal_s - before_s, reversal_s + after_s)
+        tau_sub_ms = (substep_t_s[sub] - reversal_s) * 1e3
+        friction = substep_friction_a[sub]
         # The compensation is held over each period (ZOH): expand it onto the substep grid.
-        idx = np.searchsorted(case.t_s, case.substep_t_s[sub], side='right') - 1
+        idx = np.searchsorted(case.t_s, substep_t_s[sub], side='right') - 1
         held = (case.current_friction_compensation_a + case.current_step_injection_a)[np.clip(idx, 0, None)]
         style = STYLES.get(name, dict(label=name))
         if name == 'conventional':  # Fig. 6(d): the friction that acts, and what compensates it
@@ -155,7 +153,7 @@ def friction_figure(cases: Dict[str, CaseTrace], reversal_s: float, path: Path,
     return _save(fig, path)
 
 
-def overview_figure(cases: Dict[str, CaseTrace], reversals_s: List[float], path: Path) -> Path:
+def overview_figure(cases: Dict[str, AxisRecording], reversals_s: List[float], path: Path) -> Path:
     """Fig. 6(a)-(b): the reference and the tracking error of each case over the whole run."""
     fig, (ax_r, ax_e) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     first = next(iter(cases.values()))

@@ -35,8 +35,6 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from qg_recording.bag import BagError, resolve_bag_path
-from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, BagTypesError, qg_typestore
 
 from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
@@ -45,6 +43,8 @@ from qg_common.text_file import read_text
 from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT
 from qg_common.topics import ENCODER_TOPIC as _ENCODER
 from qg_common.topics import absolute_topic
+from qg_recording.bag import BagError, resolve_bag_path
+from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, BagTypesError, qg_typestore
 
 from .friction_identification import (
     IdentificationError,

@@ -51,6 +51,7 @@ import numpy as np
 from qg_common.scenario import NominalModel
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection, StepInjectionSet
+from qg_recording.axis_recording import AxisRecording
 
 from .errors import RetuneError
 from .evaluation import DEFAULT_WINDOW_S, ReversalMetrics, reversal_metrics
@@ -60,8 +61,7 @@ from .tuning import TuningError, TuningResult, predict_error, split_reversals, t
 __all__ = ['RetuneError', 'RetuneStep', 'RetuneRound', 'RetuneResult', 'direction_windows',
            'retune_direction', 'evaluate_trace', 'retune_loop']
 
-Trace = Mapping[str, np.ndarray]
-Runner = Callable[[StepInjectionSet], Trace]
+Runner = Callable[[StepInjectionSet], AxisRecording]
 
 # Two timings are the same when they differ by less than this fraction of Ts.
 _SAME_TIME_FRACTION = 1e-3
@@ -129,7 +129,7 @@ def _injection_set(steps: Mapping[int, StepInjection]) -> StepInjectionSet:
     return StepInjectionSet(to_positive=steps.get(1), to_negative=steps.get(-1))
 
 
-def direction_windows(trace: Trace, sample_period_s: float, *, skip_first_reversal: bool = True,
+def direction_windows(trace: AxisRecording, sample_period_s: float, *, skip_first_reversal: bool = True,
                       window_s: Optional[float] = None) -> Dict[int, Tuple[np.ndarray, np.ndarray, int]]:
     """{direction: (tau grid [s], mean error [m] of its windows, number of windows)}.
 
@@ -137,13 +137,13 @@ def direction_windows(trace: Trace, sample_period_s: float, *, skip_first_revers
     /tracking_error. The complete reversal windows (tuning.split_reversals) are averaged per
     direction; skip_first_reversal leaves out the first one of the trace.
     """
-    windows = split_reversals(trace['tau'], trace['direction'], sample_period_s, t=trace['t'],
-                              window_s=window_s)
+    windows = split_reversals(trace.time_since_reversal_s, trace.reversal_direction,
+                              sample_period_s, t=trace.t_s, window_s=window_s)
     starts, directions = windows.starts, windows.directions
     if skip_first_reversal and starts.size:
         starts, directions = starts[1:], directions[1:]
     n = windows.n_samples
-    e = np.asarray(trace['e'], dtype=float)
+    e = np.asarray(trace.error_m, dtype=float)
     out = {}
     for d in (-1, 1):
         rows = starts[directions == d]
@@ -199,11 +199,10 @@ def retune_direction(tau: np.ndarray, e_p: np.ndarray, direction: int, previous:
     return RetuneStep(total.step_injection(), 'retuned total', total)
 
 
-def evaluate_trace(trace: Trace, sample_period_s: float, *, skip_first_reversal: bool = True,
+def evaluate_trace(trace: AxisRecording, sample_period_s: float, *, skip_first_reversal: bool = True,
                    window_s: Optional[float] = DEFAULT_WINDOW_S) -> Tuple[ReversalMetrics, ...]:
     """The metrics (qg_tuner.evaluation) of the evaluated reversals of a trace."""
-    metrics = reversal_metrics(trace['t'], trace['e'], trace['tau'], trace['direction'],
-                               sample_period_s, window_s=window_s)
+    metrics = reversal_metrics(trace, sample_period_s, window_s=window_s)
     if skip_first_reversal:
         metrics = metrics[1:]
     if not metrics:
@@ -224,7 +223,7 @@ def _measure(metrics: Tuple[ReversalMetrics, ...],
     return inverse, glitch, max(ratios) if ratios else math.nan
 
 
-def retune_loop(run: Runner, conventional_trace: Trace,
+def retune_loop(run: Runner, conventional_trace: AxisRecording,
                 initial: Mapping[int, TuningResult], design: PidDesign,
                 nominal_model: NominalModel, sample_period_s: float, *, max_rounds: int = 6,
                 min_improvement: float = 0.05, glitch_tolerance: float = 0.10,

@@ -22,9 +22,11 @@ positive while an inverse response remains, negative once the offset over-compen
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, List, Mapping, Optional, Sequence
+from typing import Callable, List, Optional, Sequence
 
 import numpy as np
+
+from qg_recording.axis_recording import AxisRecording
 
 from .errors import TuningError
 from .evaluation import ReversalMetrics, reversal_metrics
@@ -34,7 +36,6 @@ __all__ = ['OffsetTrial', 'OffsetTuning', 'LobeWindow', 'lobe_window', 'signed_l
            'next_trial_offset', 'choose_offset', 'tune_time_offset']
 
 # A run's per-sample arrays as on /tracking_error: 't', 'e', 'tau', 'direction'.
-Trace = Mapping[str, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -68,12 +69,11 @@ class OffsetTuning:
                 f'-> {chosen.glitch_m * 1e6:.4f} um')
 
 
-def _metrics(trace: Trace, sample_period_s: float) -> List[ReversalMetrics]:
-    return reversal_metrics(trace['t'], trace['e'], trace['tau'], trace['direction'],
-                            sample_period_s)
+def _metrics(trace: AxisRecording, sample_period_s: float) -> List[ReversalMetrics]:
+    return reversal_metrics(trace, sample_period_s)
 
 
-def lobe_window(conventional: Trace, sample_period_s: float) -> LobeWindow:
+def lobe_window(conventional: AxisRecording, sample_period_s: float) -> LobeWindow:
     """The inverse lobe of the conventional run (the reversal with the largest one)."""
     metrics = _metrics(conventional, sample_period_s)
     lobes = [m for m in metrics if m.inverse_peak_m > 0.0]
@@ -85,10 +85,10 @@ def lobe_window(conventional: Trace, sample_period_s: float) -> LobeWindow:
     return LobeWindow(start=glitch + 1, stop=peak + (peak - glitch))
 
 
-def signed_lobe_measure(trace: Trace, window: LobeWindow, sample_period_s: float) -> float:
+def signed_lobe_measure(trace: AxisRecording, window: LobeWindow, sample_period_s: float) -> float:
     """Mean of e_m = -d e over the window, averaged over the complete reversal windows [m]."""
-    windows = split_reversals(trace['tau'], trace['direction'], sample_period_s, t=trace['t'])
-    error = np.asarray(trace['e'], dtype=float)
+    windows = split_reversals(trace.time_since_reversal_s, trace.reversal_direction, sample_period_s, t=trace.t_s)
+    error = np.asarray(trace.error_m, dtype=float)
     values = [float(np.mean(-d * error[s + window.start:s + window.stop]))
               for s, d in zip(windows.starts, windows.directions)]
     if not values:
@@ -112,8 +112,8 @@ def choose_offset(trials: Sequence[OffsetTrial], glitch_tolerance: float = 0.0) 
     return min(allowed, key=lambda t: (t.inverse_m, t.offset_s)).offset_s
 
 
-def tune_time_offset(run: Callable[[float], Trace], sample_period_s: float,
-                     conventional: Optional[Trace] = None, max_runs: int = 3,
+def tune_time_offset(run: Callable[[float], AxisRecording], sample_period_s: float,
+                     conventional: Optional[AxisRecording] = None, max_runs: int = 3,
                      glitch_tolerance: float = 0.0) -> OffsetTuning:
     """The procedure of the module docstring. ``run(offset_s)`` records one run of the
     conventional compensation with that offset and returns its trace; ``conventional`` is the
@@ -123,7 +123,7 @@ def tune_time_offset(run: Callable[[float], Trace], sample_period_s: float,
     base_trace = run(0.0) if conventional is None else conventional
     window = lobe_window(base_trace, sample_period_s)
 
-    def trial(offset_s: float, trace: Trace) -> OffsetTrial:
+    def trial(offset_s: float, trace: AxisRecording) -> OffsetTrial:
         metrics = _metrics(trace, sample_period_s)
         return OffsetTrial(offset_s, signed_lobe_measure(trace, window, sample_period_s),
                            max(m.glitch_m for m in metrics), max(m.inverse_peak_m for m in metrics),

@@ -1,6 +1,6 @@
 """Tune (tau_s, g_s) from any recording of an axis (no rclpy): the tuner's whole procedure.
 
-    trace (AxisTrace: t, r, e, maybe x and the controller's bookkeeping)
+    trace (AxisRecording: t, r, e, maybe x and the controller's bookkeeping)
       -> samples on a grid (trace.on_grid: the sample period from the times, short gaps filled)
       -> reversals of the reference (reversals.find_reversals), cross-checked against the
          controller's bookkeeping when the trace has it (a difference is a warning line)
@@ -26,14 +26,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
-from qg_recording.axis_recording import AxisTrace, GridTrace, describe_period, is_close_period, on_grid
-from qg_recording.errors import TraceError
 
 from qg_common.scenario import NominalModel, Scenario
 from qg_controller.design import DesignError, PidDesign, _solve_diophantine, design_pid
+from qg_recording.axis_recording import AxisRecording, GridTrace, describe_period, is_close_period, on_grid
+from qg_recording.errors import TraceError
 
 from .errors import TuningError
 from .reversals import ReversalScan, cross_check, find_reversals
@@ -223,7 +223,7 @@ class TuningReport:
 
 # -- pieces ----------------------------------------------------------------------------------
 
-def _mode_filter(trace: AxisTrace, require: bool) -> Tuple[AxisTrace, List[str]]:
+def _mode_filter(trace: AxisRecording, require: bool) -> Tuple[AxisRecording, List[str]]:
     if trace.modes is None:
         return trace, []
     modes = set(trace.modes) - {''}
@@ -243,7 +243,7 @@ def _mode_filter(trace: AxisTrace, require: bool) -> Tuple[AxisTrace, List[str]]
         f'{", ".join(sorted(modes - {"conventional"}))} left out (only conventional kept)']
 
 
-def _grid_positions(trace: AxisTrace, grid: GridTrace) -> np.ndarray:
+def _grid_positions(trace: AxisRecording, grid: GridTrace) -> np.ndarray:
     """x on the grid (NaN where filled or missing): the recorded position, else r - e."""
     x_source = (trace.position_m if trace.position_m is not None
                 else trace.reference_m - trace.error_m)
@@ -322,7 +322,7 @@ def _split_notes(notes: Tuple[str, ...]) -> Tuple[List[str], List[str]]:
             [line for line in notes if line.startswith('warning:')])
 
 
-def _sample_grid(trace: AxisTrace, loop: LoopModel, options: TuneOptions, lines: List[str],
+def _sample_grid(trace: AxisRecording, loop: LoopModel, options: TuneOptions, lines: List[str],
                  warnings: List[str]) -> GridTrace:
     """The samples on a grid (period from the times, short gaps filled); says so in lines."""
     consecutive = trace.time_source == 'bag receive time'
@@ -360,7 +360,7 @@ def _check_loop_period(where: str, period: float, loop: LoopModel, options: Tune
                      '(--loop-period-s refuses data at another period)')
 
 
-def _encoder_noise(trace: AxisTrace, grid: GridTrace, loop: LoopModel, options: TuneOptions,
+def _encoder_noise(trace: AxisRecording, grid: GridTrace, loop: LoopModel, options: TuneOptions,
                    lines: List[str]) -> _EncoderNoise:
     """Encoder grid, noise estimate, noise floor and rounding interval (module docstring)."""
     x = _grid_positions(trace, grid)
@@ -391,7 +391,7 @@ def _encoder_noise(trace: AxisTrace, grid: GridTrace, loop: LoopModel, options: 
                          floor_m=floor, rounding_m=rounding)
 
 
-def _reversals(where: str, trace: AxisTrace, grid: GridTrace, resolution_m: float,
+def _reversals(where: str, trace: AxisRecording, grid: GridTrace, resolution_m: float,
                options: TuneOptions, lines: List[str], warnings: List[str]) -> ReversalScan:
     """The reversals of the reference, cross-checked against the controller's bookkeeping when
     the trace has it. Raises TuningError when there is none."""
@@ -622,31 +622,73 @@ def _tune_groups(where: str, groups: Dict[Tuple[int, ...], np.ndarray], used: Li
     return results, as_recorded, other_form, alone
 
 
-def tune_recording(trace: AxisTrace, loop: LoopModel,
-                   options: Optional[TuneOptions] = None) -> TuningReport:
-    """Tune every reversal direction of a recording (module docstring). Raises TraceError or
-    TuningError with one line."""
-    options = options or TuneOptions()
-    options.check()
+@dataclass
+class _Read:
+    """One recording as the procedure sees it: on its grid, its encoder, its reversal windows."""
+
+    trace: AxisRecording
+    grid: GridTrace
+    enc: _EncoderNoise
+    scan: ReversalScan
+    infos: List[dict]
+
+
+def _read(trace: AxisRecording, loop: LoopModel, options: TuneOptions, lines: List[str],
+          warnings: List[str]) -> _Read:
     where = trace.source or 'trace'
-    lines, warnings = _split_notes(trace.notes)
+    trace.require('reference_m', 'error_m', purpose='the tuner')
     trace, mode_lines = _mode_filter(trace, options.require_conventional)
     warnings += mode_lines
     grid = _sample_grid(trace, loop, options, lines, warnings)
-    period = grid.sample_period_s
-    _check_loop_period(where, period, loop, options, lines)
+    _check_loop_period(where, grid.sample_period_s, loop, options, lines)
     enc = _encoder_noise(trace, grid, loop, options, lines)
     scan = _reversals(where, trace, grid, enc.resolution_m, options, lines, warnings)
-    start_s = None if scan.start_index is None else scan.start_index * period
-    describe = _at(0.0, period)
     infos = _windows(grid, scan, enc.floor_m)
-    used, n = _common_length(infos, _usable(where, infos, describe), options, period, lines, describe)
-    tune = _tuner(options, _unit_step(loop, period, n, options.step_model), period, enc)
     e = np.asarray(grid.error_m)
-    rows = {id(w): -w['direction'] * e[w['index']:w['index'] + n] for w in used}
+    for w in infos:
+        w['e_m'] = -w['direction'] * e[w['index']:w['index'] + w['length']]
+    return _Read(trace, grid, enc, scan, infos)
+
+
+def tune_recording(recording: Union[AxisRecording, Sequence[AxisRecording]], loop: LoopModel,
+                   options: Optional[TuneOptions] = None) -> TuningReport:
+    """Tune every reversal direction of a recording (module docstring), or of several
+    recordings of one axis and loop together (their reversal windows pooled as one
+    recording's: e.g. runs of equal acceleration). This is the project's one tuner: the CLI,
+    run_stack, the sweep, the circle study's acceleration table, the time-offset cases and the
+    bench call it. Raises TraceError or TuningError with one line."""
+    options = options or TuneOptions()
+    options.check()
+    traces = [recording] if isinstance(recording, AxisRecording) else list(recording)
+    if not traces:
+        raise TuningError('no recording to tune')
+    where = traces[0].source or 'trace'
+    lines, warnings = [], []
+    read = []
+    for trace in traces:
+        own_lines, own_warnings = _split_notes(trace.notes)
+        read.append(_read(trace, loop, options, own_lines, own_warnings))
+        prefix = f'{trace.source}: ' if len(traces) > 1 else ''
+        lines += [prefix + line for line in own_lines]
+        warnings += own_warnings
+    period = read[0].grid.sample_period_s
+    for other in read[1:]:
+        if not is_close_period(other.grid.sample_period_s, period):
+            raise TuningError(f'{other.trace.source}: sampled at '
+                              f'{describe_period(other.grid.sample_period_s)}, '
+                              f'{where} at {describe_period(period)}: tune them apart')
+    enc = max((r.enc for r in read), key=lambda e: e.floor_m)
+    first = read[0]
+    start_s = None if first.scan.start_index is None else first.scan.start_index * period
+    describe = _at(0.0, period)
+    infos = [w for r in read for w in r.infos]
+    used, n = _common_length(infos, _usable(where, infos, describe), options, period, lines,
+                             describe)
+    tune = _tuner(options, _unit_step(loop, period, n, options.step_model), period, enc)
+    rows = {id(w): w['e_m'][:n] for w in used}
     groups, spread, tolerance, pooled = _pool_windows(used, rows, enc, options, lines, warnings)
-    results, as_recorded, other_form, alone = _tune_groups(where, groups, used, rows, tune, options,
-                                                           enc.rounding_m, lines)
+    results, as_recorded, other_form, alone = _tune_groups(where, groups, used, rows, tune,
+                                                           options, enc.rounding_m, lines)
     windows = tuple(WindowInfo(index=w['index'], t_s=w['t_s'], direction=w['direction'],
                                length=w['length'], closed=w['closed'], used=w['used'],
                                reason=w['reason'], g_s_alone_a=alone.get(id(w), float('nan')))
@@ -657,4 +699,4 @@ def tune_recording(trace: AxisTrace, loop: LoopModel,
         quantized=enc.quantized, resolution_m=enc.resolution_m, noise_floor_m=enc.floor_m,
         noise_estimate_m=enc.noise_m, rounding_m=enc.rounding_m, g_s_as_recorded_a=as_recorded,
         other_form=other_form, lines=tuple(lines), warnings=tuple(warnings),
-        time_origin_s=trace.time_origin_s, start_of_motion_s=start_s, grid=grid)
+        time_origin_s=first.trace.time_origin_s, start_of_motion_s=start_s, grid=first.grid)
