@@ -8,8 +8,8 @@ def test_each_stack_lands_in_its_category_and_the_shares_sum_to_one(tmp_path):
     raw.write_text('\n'.join([
         'main (m.py:1);PlantNode._run_lockstep (qg_plant_sim/node.py:424) 30',
         'main (m.py:1);PlantNode._advance (n.py:2);Publisher.publish (rclpy/publisher.py:72) 50',
-        'main (m.py:1);RecorderNode._poll (r.py:1);RecorderNode._take_waiting (r.py:302) 8',
-        'main (m.py:1);RecorderNode._write (r.py:2);BagRecorder.write (b.py:1);x (w.py:3) 7',
+        'main (m.py:1);RecordingSession.take_waiting (s.py:1);PolledReaders.take (r.py:302) 8',
+        'main (m.py:1);RecordingSession.write (s.py:2);BagRecorder.write (b.py:1);x (w.py:3) 7',
         'main (m.py:1);Controller.update (law.py:9) 5',
         'not a stack line',
     ]) + '\n')

@@ -1,4 +1,5 @@
-"""The recorder's ROS-free core: stamps and steps read from CDR bytes, counts, gaps, the bag it writes."""
+"""The recorder's ROS-free core: stamps and steps read from CDR bytes, counts, gaps, the bag it writes,
+and the session's decisions: polling in turns, the stop rules, the final drain, the exit codes."""
 
 from __future__ import annotations
 
@@ -23,6 +24,17 @@ from qg_recording.bag_types import (
     STEP_INJECTION_SET_TYPE,
     TRACKING_ERROR_TYPE,
     qg_typestore,
+)
+from qg_recording.recording_session import (
+    BATCH_LIMIT,
+    DRAIN_LIMIT_S,
+    EXIT_FOREIGN_PUBLISHER,
+    EXIT_WRITE_FAILED,
+    PUBLISHER_CHECK_S,
+    TAKE_ROUND,
+    RecordingSession,
+    StopRules,
+    catch_up_target,
 )
 from test_bag import tracking_error
 
@@ -191,3 +203,245 @@ def test_output_must_not_exist(tmp_path):
     with pytest.raises(RecordingError) as info:
         BagRecorder(tmp_path / 'bag', DEFAULT_TOPICS)
     assert 'exists already' in str(info.value) and '\n' not in str(info.value)
+
+
+# -- the recording session: what the recorder node decides, without ROS --------------------------
+
+class FakeReaders:
+    """The recorder's readers: a queue of CDR messages and a publisher count per topic."""
+
+    def __init__(self, queues, publishers=None, nodes=None):
+        self.queues = {topic: list(raws) for topic, raws in queues.items()}
+        self.publishers = dict(publishers or {})
+        self.nodes = dict(nodes or {})
+        self.taken = []                    # the topics in the order they were taken from
+
+    def take(self, topic):
+        if not self.queues.get(topic):
+            return None
+        self.taken.append(topic)
+        return self.queues[topic].pop(0)
+
+    def publisher_count(self, topic):
+        return self.publishers.get(topic, 1)
+
+    def publisher_nodes(self, topic):
+        return self.nodes.get(topic, [])
+
+
+class FakeClock:
+    """Monotonic time [s] that moves only when told or slept; ``on_sleep`` runs at each sleep."""
+
+    def __init__(self):
+        self.now_s = 100.0
+        self.on_sleep = None
+
+    def __call__(self):
+        return self.now_s
+
+    def sleep(self, seconds):
+        self.now_s += seconds
+        if self.on_sleep is not None:
+            self.on_sleep()
+
+
+class Lines:
+    def __init__(self):
+        self.lines = []
+
+    def debug(self, message):
+        self.lines.append(('debug', message))
+
+    def info(self, message):
+        self.lines.append(('info', message))
+
+    def error(self, message):
+        self.lines.append(('error', message))
+
+    def of(self, level):
+        return [text for at, text in self.lines if at == level]
+
+
+def errors_raw(steps):
+    return [bytes(TS.serialize_cdr(tracking_error(k), TRACKING_ERROR_TYPE)) for k in steps]
+
+
+def encoder_raw(steps):
+    return [bytes(TS.serialize_cdr(stepped(ENCODER_SAMPLE_TYPE, k, '', sec=k // 1000,
+                                           nanosec=(k % 1000) * 1_000_000), ENCODER_SAMPLE_TYPE))
+            for k in steps]
+
+
+def clock_raw(steps):
+    return [bytes(TS.serialize_cdr(TS.types[CLOCK_TYPE](clock=TS.types['builtin_interfaces/msg/Time'](
+        sec=k // 1000, nanosec=(k % 1000) * 1_000_000)), CLOCK_TYPE)) for k in steps]
+
+
+def session_of(tmp_path, readers, topics=('/tracking_error', '/encoder'), rules=None):
+    clock, log = FakeClock(), Lines()
+    bag = BagRecorder(tmp_path / 'bag', parse_topics(list(topics)))
+    session = RecordingSession(bag, readers, rules or StopRules(), log, monotonic=clock, sleep=clock.sleep)
+    return session, clock, log
+
+
+def test_topics_take_turns_a_round_each_up_to_the_batch_limit(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(300)), '/encoder': encoder_raw(range(100))})
+    session, _, _ = session_of(tmp_path, readers)
+    limit = 2 * TAKE_ROUND + 40
+    assert session.take_waiting(limit) == limit
+    assert readers.taken == (['/tracking_error'] * TAKE_ROUND + ['/encoder'] * TAKE_ROUND
+                             + ['/tracking_error'] * 40)
+    readers.taken.clear()
+    session.poll()                              # everything left: well below BATCH_LIMIT
+    assert readers.taken == (['/tracking_error'] * TAKE_ROUND + ['/encoder'] * (100 - TAKE_ROUND)
+                             + ['/tracking_error'] * (300 - 40 - 2 * TAKE_ROUND))
+    assert session.bag.message_count == 400 and BATCH_LIMIT > 400
+    session.close()
+    assert read_tracking_error(tmp_path / 'bag').step.tolist() == list(range(300))
+
+
+def test_a_failed_write_stops_the_recording_with_exit_code_1(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(10))})
+    session, _, log = session_of(tmp_path, readers, topics=('/tracking_error',))
+    written = []
+
+    def full_disk(topic, raw):
+        if len(written) == 3:
+            raise OSError(28, 'No space left on device')
+        written.append(raw)
+    session.bag.write = full_disk
+    assert session.take_waiting(BATCH_LIMIT) == 3
+    assert session.failed and session.done and session.exit_code == EXIT_WRITE_FAILED
+    (line,) = log.of('error')
+    assert line == (f'cannot write to {tmp_path / "bag"}: No space left on device: '
+                    f'{tmp_path / "bag"}; stopping')
+    session.poll()
+    session.receive('/tracking_error', b'')
+    assert len(readers.queues['/tracking_error']) == 6 and len(written) == 3
+
+
+def test_stop_after_messages_and_duration(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(10))})
+    session, clock, _ = session_of(tmp_path, readers, rules=StopRules(stop_after_messages=10))
+    session.take_waiting(9)
+    assert not session.done
+    session.take_waiting(9)
+    assert session.done and session.exit_code == 0
+    timed, clock, _ = session_of(tmp_path / 'timed', FakeReaders({}), rules=StopRules(duration_s=2.5))
+    clock.now_s += 2.4
+    assert not timed.done
+    clock.now_s += 0.1
+    assert timed.done and timed.exit_code == 0
+    session.request_stop()
+    assert session.stop_requested and session.done
+
+
+def test_idle_timeout_once_every_streamed_publisher_left(tmp_path):
+    injection = bytes(TS.serialize_cdr(TS.types[STEP_INJECTION_SET_TYPE](
+        header=header(0, 0, ''), injections=[], source='manual'), STEP_INJECTION_SET_TYPE))
+    readers = FakeReaders({'/step_injection': [injection]},
+                          publishers={'/tracking_error': 1, '/step_injection': 1})
+    session, clock, _ = session_of(tmp_path, readers, topics=('/tracking_error', '/step_injection'),
+                                   rules=StopRules(idle_timeout_s=2.0))
+    session.poll()
+    readers.publishers['/tracking_error'] = 0
+    clock.now_s += 10.0
+    assert not session.done                     # a latched message is not the graph running
+    readers.queues['/tracking_error'] = errors_raw([0])
+    readers.publishers['/tracking_error'] = 1
+    session.poll()
+    clock.now_s += 2.0
+    assert not session.done                     # quiet, but its publisher is still there
+    readers.publishers['/tracking_error'] = 0   # the latched publisher stays: not waited for
+    assert session.done and session.exit_code == 0
+
+
+def test_a_second_publisher_on_a_streamed_topic_stops_with_exit_code_3(tmp_path):
+    readers = FakeReaders({}, publishers={'/encoder': 2},
+                          nodes={'/encoder': ['/plant', '/other/plant', '/plant']})
+    session, clock, log = session_of(tmp_path, readers)
+    assert not session.done                     # looked at once a second, from the start
+    clock.now_s += PUBLISHER_CHECK_S
+    assert session.done and session.failed and session.exit_code == EXIT_FOREIGN_PUBLISHER
+    (line,) = log.of('error')
+    assert line.startswith('2 publishers on /encoder (/other/plant, /plant): another graph')
+    latched = FakeReaders({}, publishers={'/step_injection': 3})
+    session, clock, log = session_of(tmp_path / 'latched', latched,
+                                     topics=('/tracking_error', '/step_injection'))
+    clock.now_s += PUBLISHER_CHECK_S
+    assert not session.done and log.of('error') == []
+
+
+def test_close_drains_the_queues_and_logs_the_summary(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(50)), '/encoder': encoder_raw(range(50))})
+    session, _, log = session_of(tmp_path, readers)
+    session.take_waiting(30)
+    summary = session.close()
+    assert session.close() is None and session.closed           # idempotent
+    assert summary.message_count == 100 and session.exit_code == 0
+    lines = log.of('info')
+    assert lines[0] == '70 messages taken from the queues at the end'
+    assert lines[1:] == summary.lines()
+    assert '/encoder: recorded 50 of 50 published (steps 0..49, 0 missing)' in lines
+
+
+def test_close_waits_for_a_lagging_topic_while_its_publisher_is_there(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(100)), '/encoder': encoder_raw(range(60)),
+                           '/clock': clock_raw(range(90))})
+    session, clock, _ = session_of(tmp_path, readers, topics=('/tracking_error', '/encoder', '/clock'))
+    session.poll()
+    assert catch_up_target([session.bag.stats(t) for t in ('/tracking_error', '/encoder', '/clock')]) == {
+        '/tracking_error': (99, None), '/encoder': (99, None), '/clock': (None, 99_000_000)}
+    resent = {'/encoder': encoder_raw(range(60, 100)), '/clock': clock_raw(range(90, 100))}
+
+    def resend():                                # the reliable writers re-send after a while
+        if clock.now_s >= 100.05:
+            for topic, raws in resent.items():
+                readers.queues[topic].extend(raws)
+            resent.clear()
+    clock.on_sleep = resend
+    summary = session.close()
+    assert {t.topic: t.count for t in summary.topics} == {'/tracking_error': 100, '/encoder': 100,
+                                                         '/clock': 100}
+    assert clock.now_s < 100.0 + DRAIN_LIMIT_S
+
+
+def test_close_waits_no_longer_than_the_drain_limit_nor_for_publishers_gone(tmp_path):
+    readers = FakeReaders({'/tracking_error': errors_raw(range(100)), '/encoder': encoder_raw(range(60))})
+    session, clock, _ = session_of(tmp_path, readers)
+    session.poll()
+    session.close()
+    assert clock.now_s == pytest.approx(100.0 + DRAIN_LIMIT_S, abs=0.02)
+    gone = FakeReaders({'/tracking_error': errors_raw(range(100)), '/encoder': encoder_raw(range(60))},
+                       publishers={'/encoder': 0})
+    session, clock, _ = session_of(tmp_path / 'gone', gone)
+    session.poll()
+    session.close()
+    assert clock.now_s == 100.0
+    composed = FakeReaders({'/tracking_error': errors_raw(range(100)), '/encoder': encoder_raw(range(60))})
+    session, clock, _ = session_of(tmp_path / 'composed', composed)
+    session.poll()
+    session.close(wait_for_lagging=False)
+    assert clock.now_s == 100.0
+
+
+def test_repeated_steps_while_two_publishers_were_matched_are_exit_code_3(tmp_path):
+    for most, code in ((1, 0), (2, EXIT_FOREIGN_PUBLISHER)):
+        readers = FakeReaders({'/tracking_error': errors_raw([0, 1, 2, 1, 2, 3])})
+        session, _, log = session_of(tmp_path / str(most), readers, topics=('/tracking_error',))
+        session.publishers_matched('/tracking_error', most)
+        session.close()
+        assert session.exit_code == code
+        assert log.of('info')[0] == f'/tracking_error: matched {most} publisher{"s" if most > 1 else ""}'
+        assert any('repeated steps on /tracking_error' in line for line in log.of('error')) == bool(code)
+
+
+def test_a_bag_that_cannot_be_finished_is_exit_code_1(tmp_path):
+    session, _, log = session_of(tmp_path, FakeReaders({}))
+
+    def cannot_finish():
+        raise RecordingError('cannot finish bag x: No space left on device')
+    session.bag.close = cannot_finish
+    assert session.close() is None
+    assert session.exit_code == EXIT_WRITE_FAILED and log.of('error') == [
+        'cannot finish bag x: No space left on device']

@@ -39,7 +39,7 @@ def _category(frames: List[str]) -> str:
         return PROFILE_CATEGORIES[3]
     if any(f.startswith('BagRecorder.write (') for f in frames):
         return PROFILE_CATEGORIES[5]
-    if leaf.startswith('RecorderNode._take_waiting ('):
+    if leaf.startswith('PolledReaders.take ('):
         return PROFILE_CATEGORIES[4]
     return PROFILE_CATEGORIES[6]
 
