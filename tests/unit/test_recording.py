@@ -246,17 +246,12 @@ class FakeClock:
 
 
 class Lines:
+    """The session's log: (level, line) in the order logged."""
+
     def __init__(self):
         self.lines = []
-
-    def debug(self, message):
-        self.lines.append(('debug', message))
-
-    def info(self, message):
-        self.lines.append(('info', message))
-
-    def error(self, message):
-        self.lines.append(('error', message))
+        for level in ('debug', 'info', 'error'):
+            setattr(self, level, lambda message, level=level: self.lines.append((level, message)))
 
     def of(self, level):
         return [text for at, text in self.lines if at == level]

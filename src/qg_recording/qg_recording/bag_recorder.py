@@ -58,6 +58,11 @@ from .bag_types import (
 )
 from .errors import RecordingError
 
+__all__ = ['BAG_VERSION', 'CHUNK_BYTES', 'CHUNK_EVERY_S', 'DEFAULT_TOPICS', 'DEFAULT_TOPIC_NAMES',
+           'OTHER_CLOCK_NS', 'PENDING_LIMIT', 'RESERVE_BYTES', 'BagRecorder', 'BagSummary', 'CdrLayout',
+           'QosProvider', 'RecordingError', 'TopicSpec', 'TopicStats', 'cdr_header_step', 'cdr_layout',
+           'cdr_stamp_ns', 'parse_topics']
+
 BAG_VERSION = 9
 OTHER_CLOCK_NS = 3600 * 1_000_000_000   # a stamp this far from the bag's time is another clock
 PENDING_LIMIT = 10000                    # messages held at most before the bag's clock is known

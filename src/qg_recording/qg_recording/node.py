@@ -6,6 +6,7 @@ when to stop and writes through :class:`~qg_recording.bag_recorder.BagRecorder`.
 Parameters: ``PARAMETERS`` (all read-only; ``ros2 param describe /recorder NAME``), and
 ``scenario_file``, checked at start like every node's. SIGINT or SIGTERM (through ``main``)
 ask it to stop: what DDS holds is written and the bag closed, so a bag on disk always opens.
+No transport profile of its own: one would bypass ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 """
 
 from __future__ import annotations
@@ -188,13 +189,6 @@ class RecorderNode(Node):
     def exit_code(self) -> int:
         return self.session.exit_code
 
-    @property
-    def stop_requested(self) -> bool:
-        return self.session.stop_requested
-
-    def request_stop(self) -> None:
-        self.session.request_stop()
-
     def close(self, wait_for_lagging: bool = True) -> None:
         """Write what is left, finish the bag and log its summary; idempotent."""
         self.session.close(wait_for_lagging)
@@ -208,9 +202,9 @@ class RecorderNode(Node):
 def _stop_on_signals(node: RecorderNode) -> RecorderNode:
     """SIGINT/SIGTERM ask the node to stop; a second one ends the process the usual way."""
     def on_signal(signum, frame) -> None:
-        if node.stop_requested:
+        if node.session.stop_requested:
             raise KeyboardInterrupt
-        node.request_stop()
+        node.session.request_stop()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, on_signal)
     return node
