@@ -81,6 +81,15 @@ def test_run_stack_end_to_end(tmp_path):
         assert b['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, b)
     assert 'recorded' in result.stdout and ' 0 missing' in result.stdout
 
+    # One tuner: the sweep's tuning of the recording of (b) is run_stack's step, exactly.
+    from qg_common.scenario import load_scenario
+    from qg_recording.bag import read_tracking_error
+    from qg_stack.sweep import tune_step
+    sweep = tune_step(load_scenario(out / 'scenario_cases.yaml'),
+                      read_tracking_error(Path(summary['bags']['conventional'])))
+    assert {row['direction']: (row['tau_s'], row['g_s_a']) for row in summary['tuning']} == \
+        {d: (r.tau_s, r.g_s_a) for d, r in sweep.results.items()}
+
 
 def test_console_script_takes_the_same_options():
     """``ros2 run qg_stack run_stack`` runs the installed console script: the same main."""

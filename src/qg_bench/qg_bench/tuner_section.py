@@ -55,14 +55,12 @@ def cli_run(runner: BenchRunner, group, seconds: int, bag: Path, scenario_path: 
 def in_process(bag: Path, scenario, design) -> dict:
     """Reading the bag and tuning its trace, timed apart [s]."""
     from qg_recording.bag import read_tracking_error
-    from qg_tuner.tuning import tune_trace
+    from qg_tuner.tune_recording import loop_from_scenario, tune_recording
     t0 = time.perf_counter()
     trace = read_tracking_error(bag)
     t_read = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction,
-               design, scenario.nominal_model, scenario.sample_period_s, t=trace.t_s,
-               noise_floor_m=scenario.plant.encoder_resolution_m)
+    tune_recording(trace, loop_from_scenario(scenario))
     return {'messages': len(trace), 'read_s': t_read, 'tune_s': time.perf_counter() - t0}
 
 

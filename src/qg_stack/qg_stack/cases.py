@@ -267,7 +267,7 @@ class Stack:
             'from the plant\'s branch over the pre-rolling region: '
             f'{self.friction_table["max_error_fraction_of_tc"]:.2%} of Tc')
 
-    # -- the friction-table time offset (issue 17) -----------------------------------------
+    # -- the friction-table time offset ------------------------------------------------------
     def tune_time_offset(self, max_runs: int = 3) -> float:
         """The offset from recorded conventional runs at trial offsets (the bag of (b) is the
         offset-0 run; qg_tuner.time_offset's secant); the chosen trial's bag is the case

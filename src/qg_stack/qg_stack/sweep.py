@@ -10,16 +10,17 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
 
 ``run_case`` runs in process (qg_stack.closed_loop.simulate, the cores of the node graph):
   1. the conventional compensation;
-  2. the tuning (qg_tuner.tuning.tune_trace, relaxation 'cutoff', noise floor = encoder
-     resolution) and the proposed compensation with that step;
-     (where no cut-off gives a solution, the 'inverse' relaxation, named in the table);
+  2. the tuning (the project's tuner, qg_tuner.tune_recording, with the CLI's defaults: the
+     paper's relaxation 'cutoff', the encoder's count as noise floor and its rounding
+     interval) and the proposed compensation with that step; where no cut-off gives a
+     solution, the 'inverse' relaxation, named in the table;
   3. where the one-shot tuning leaves more than ``retune_above`` percent of the inverse
      response, the re-tuning loop of qg_tuner.retune (the measured e_p as the new e_c, the
      sizes added at the same tau_s, else the total re-tuned; until it no longer improves).
      Its rounds use the 'inverse' relaxation by default: the one-shot residual is mostly what
      (4) itself predicts for the 'cutoff' step (the glitch bound (11) caps g_s), so re-tuning
      with 'cutoff' again would give the same step;
-  4. (issue 17) the friction-table time offset tuned from runs at trial offsets
+  4. the friction-table time offset tuned from runs at trial offsets
      (qg_tuner.time_offset), and the paper's step tuned on the chosen offset's e_c and
      applied with it (``time_offset_cases``);
 and evaluates the reversal at 1.5 s (direction -1, after the first cycle, so the injected
@@ -43,10 +44,12 @@ from qg_controller.design import design_from_scenario, discrete_feedback_tf
 from qg_controller.step_injection import StepInjectionSet
 from qg_plant_sim.factory import variant_stage_model
 from qg_plant_sim.plant_variants import linear_plant
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.evaluation import reversal_metrics
 from qg_tuner.retune import retune_loop
 from qg_tuner.time_offset import tune_time_offset
-from qg_tuner.tuning import TuningError, tune_trace
+from qg_tuner.tune_recording import TuneOptions, TuningReport, loop_from_scenario, tune_recording
+from qg_tuner.tuning import TuningError
 
 from .closed_loop import simulate
 
@@ -172,7 +175,7 @@ class Row:
     final_inverse: float = math.nan
     note: str = ''
     seconds: float = 0.0
-    offset_s: float = math.nan            # the friction-table time offset tuned (issue 17)
+    offset_s: float = math.nan            # the friction-table time offset tuned
     offset_glitch: float = math.nan
     offset_inverse: float = math.nan
     offset_step_tau_s: float = math.nan   # the step tuned on the offset's run
@@ -202,21 +205,42 @@ class Row:
         return (self.final_glitch / self.conv_glitch - 1.0) * 100.0
 
 
-def at_reversal(scenario: Scenario, trace: Dict[str, np.ndarray], t_s: float):
+def at_reversal(scenario: Scenario, trace: AxisRecording, t_s: float):
     for m in reversal_metrics(trace, scenario.sample_period_s):
         if abs(m.t_s - t_s) < 0.5 * scenario.sample_period_s:
             return m
     raise RuntimeError(f'no reversal at {t_s} s')
 
 
-def time_offset_cases(scenario: Scenario, conventional: Dict[str, np.ndarray], row: Row) -> None:
-    """Issue 17 in process: the offset tuned from runs at trial offsets (the conventional run
-    is the offset-0 one), then the paper's step tuned on the chosen offset's e_c and applied
-    with the offset; their glitch and inverse response at the evaluated reversal in ``row``."""
-    ts = scenario.sample_period_s
-    runs: Dict[float, Dict[str, np.ndarray]] = {0.0: conventional}
+def tune_step(scenario: Scenario, conventional: AxisRecording) -> TuningReport:
+    """The project's tuner (the CLI's, with its defaults) on a simulated conventional run: the
+    paper's relaxation 'cutoff' first, where it finds no solution the 'inverse' one. Raises
+    TuningError with both reasons."""
+    failures = []
+    for relaxation in ('cutoff', 'inverse'):
+        try:
+            return tune_recording(conventional, loop_from_scenario(scenario),
+                                  TuneOptions(relaxation=relaxation))
+        except TuningError as exc:
+            failures.append(f'{relaxation}: {exc}')
+    raise TuningError('; '.join(failures))
 
-    def run(offset_s: float) -> Dict[str, np.ndarray]:
+
+def injections_of(report: TuningReport) -> StepInjectionSet:
+    """The tuned step of each direction as the controller takes it."""
+    results = report.results
+    return StepInjectionSet(results[1].step_injection() if 1 in results else None,
+                            results[-1].step_injection() if -1 in results else None)
+
+
+def time_offset_cases(scenario: Scenario, conventional: AxisRecording, row: Row) -> None:
+    """The offset tuned from runs at trial offsets (the conventional run is the offset-0 one),
+    then the paper's step tuned on the chosen offset's e_c and applied with the offset; their
+    glitch and inverse response at the evaluated reversal in ``row``."""
+    ts = scenario.sample_period_s
+    runs: Dict[float, AxisRecording] = {0.0: conventional}
+
+    def run(offset_s: float) -> AxisRecording:
         runs[offset_s] = simulate(scenario, 'conventional', friction_table_time_offset_s=offset_s)
         return runs[offset_s]
 
@@ -227,21 +251,13 @@ def time_offset_cases(scenario: Scenario, conventional: Dict[str, np.ndarray], r
     offset_run = runs[row.offset_s]
     m = at_reversal(scenario, offset_run, EVALUATED_REVERSAL_S)
     row.offset_glitch, row.offset_inverse = m.glitch_m, m.inverse_peak_m
-    tuned = None
-    for relaxation in ('cutoff', 'inverse'):
-        try:
-            tuned = tune_trace(offset_run.time_since_reversal_s, offset_run.error_m, offset_run.reversal_direction,
-                               design_from_scenario(scenario), scenario.nominal_model, ts,
-                               t=offset_run.t_s, relaxation=relaxation,
-                               noise_floor_m=scenario.plant.encoder_resolution_m)
-            break
-        except TuningError:
-            continue
-    if tuned is None:
+    try:
+        tuned = tune_step(scenario, offset_run)
+    except TuningError:
         return
-    row.offset_step_tau_s, row.offset_step_g_s = tuned[-1].tau_s, tuned[-1].g_s_a
-    injections = StepInjectionSet(tuned[1].step_injection() if 1 in tuned else None,
-                                  tuned[-1].step_injection())
+    row.offset_step_tau_s = tuned.results[-1].tau_s
+    row.offset_step_g_s = tuned.results[-1].g_s_a
+    injections = injections_of(tuned)
     both = simulate(scenario, 'proposed', step_injections=injections,
                     friction_table_time_offset_s=row.offset_s)
     m = at_reversal(scenario, both, EVALUATED_REVERSAL_S)
@@ -264,33 +280,22 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
     k0 = int(round(EVALUATED_REVERSAL_S / ts))
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
     row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
-    tuned = None
-    failures = []
-    # The paper's relaxation first; where no cut-off gives a solution, the 'inverse' one
-    # (least inverse response subject to (11)), named in the table.
-    for relaxation in ('cutoff', 'inverse'):
-        try:
-            tuned = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
-                               conventional.reversal_direction, design, scenario.nominal_model, ts,
-                               t=conventional.t_s, relaxation=relaxation, noise_floor_m=floor)
-            break
-        except TuningError as exc:
-            failures.append(f'{relaxation}: {exc}')
-    if tuned is None:
-        row.note = 'no tuning (' + '; '.join(failures) + ')'
+    try:
+        report = tune_step(scenario, conventional)
+    except TuningError as exc:
+        row.note = f'no tuning ({exc})'
         row.seconds = time.perf_counter() - start
         return row
+    tuned = report.results
     result = tuned[-1]   # the evaluated reversal's direction
     row.tau_s, row.g_s = result.tau_s, result.g_s_a
     row.relaxation = result.relaxation if result.relaxed else 'none'
     row.predicted_inverse = max(result.e_p_max_m, 0.0)
 
-    def run(injections: StepInjectionSet) -> Dict[str, np.ndarray]:
+    def run(injections: StepInjectionSet) -> AxisRecording:
         return simulate(scenario, 'proposed', step_injections=injections)
 
-    injections = StepInjectionSet(tuned[1].step_injection() if 1 in tuned else None,
-                                  tuned[-1].step_injection())
-    proposed = run(injections)
+    proposed = run(injections_of(report))
     if time_offset:
         time_offset_cases(scenario, conventional, row)
     prop = at_reversal(scenario, proposed, EVALUATED_REVERSAL_S)
@@ -319,7 +324,7 @@ def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
               scheduler: Optional[str] = None,
               selected: Optional[Sequence[Case]] = None) -> List[Row]:
     """Every case of ``cases(base, quick)`` (or ``selected``), ``progress(case, row)`` after
-    each; ``time_offset``: the time-offset cases too (issue 17).
+    each; ``time_offset``: the time-offset cases too.
 
     ``parallel``: on a Dask cluster (``qg_stack.cluster``: a LocalCluster of ``workers``
     processes, default one per core, or the running one at ``scheduler``); else one after the

@@ -436,9 +436,8 @@ def _unusable_reason(e_m: np.ndarray, floor_m: float, cut_by: str, after_ms: flo
         return (f'too close to {cut_by} ({after_ms:.4g} ms of data after it; '
                 f'the inverse lobe has not returned below the noise floor '
                 f'{floor_m * 1e9:.3g} nm)')
-    if lobe_open and floor_m > 0.0:
-        return (f'the inverse lobe has not returned below the noise floor '
-                f'{floor_m * 1e9:.3g} nm before the next reversal')
+    # Closed by the next reversal, a lobe still above the floor (the feedforward's own error on
+    # a plant unlike its model) runs to that reversal, as in the paper's eq. (10) over tau >= tau_i.
     return None
 
 
