@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # python-control is imported where its transfer functions are
 
 from qg_common.scenario import NominalModel, Scenario
 
+from .discretization import tustin_transfer_function
 from .errors import DesignError
 
 __all__ = [
@@ -129,15 +130,9 @@ def design_pid(nominal_model: NominalModel, wc_rad_s: float, sample_period_s: fl
     ki = b0 / a1
     kp = (b1 - ki) / a1
     kd = (b2 - kp) / a1
-    # Tustin by scipy (python-control's c2d gives the same, tested; importing python-control
-    # costs the controller and the tuner about 1 s of start-up, so only the functions returning
-    # its transfer functions import it).
-    from scipy.signal import cont2discrete
-    num, den, _ = cont2discrete(([b2, b1, b0], [1.0, a1, 0.0]), sample_period_s,
-                                method='bilinear')
-    num = np.atleast_1d(np.squeeze(num)).astype(float)
-    den = np.atleast_1d(np.squeeze(den)).astype(float)
-    num, den = num / den[0], den / den[0]
+    # python-control's c2d gives the same (tested); importing it costs the controller and the
+    # tuner about 1 s of start-up, so only the functions returning its transfer functions do.
+    num, den = tustin_transfer_function([b2, b1, b0], [1.0, a1, 0.0], sample_period_s)
     return PidDesign(kp=kp, ki=ki, kd=kd, T_f_s=T_f, a1=a1, b0=b0, b1=b1, b2=b2,
                      wc_rad_s=float(wc_rad_s), sample_period_s=float(sample_period_s),
                      discrete_num=tuple(float(c) for c in num),

@@ -27,10 +27,10 @@ from __future__ import annotations
 from typing import Tuple
 
 import numpy as np
-from scipy.signal import cont2discrete
 
 from qg_common.scenario import NominalModel
 
+from .discretization import zoh_matrices
 from .reference import Reference
 
 __all__ = ['MultirateFeedforward', 'zoh_state_space']
@@ -45,8 +45,7 @@ def zoh_state_space(nominal_model: NominalModel, sample_period_s: float) -> Tupl
     gain = nominal_model.lead_m_per_rad * nominal_model.torque_constant_nm_per_a
     A = np.array([[0.0, 1.0], [0.0, -D / J]])
     B = np.array([[0.0], [gain / J]])
-    C = np.array([[1.0, 0.0]])
-    A_d, B_d, _, _, _ = cont2discrete((A, B, C, np.zeros((1, 1))), sample_period_s, method='zoh')
+    A_d, B_d = zoh_matrices(A, B, sample_period_s)
     return np.asarray(A_d, dtype=float), np.asarray(B_d, dtype=float)
 
 
