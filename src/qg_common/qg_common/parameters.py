@@ -23,15 +23,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from .errors import NodeConfigError
 
-__all__ = ['ParameterSpec', 'ParameterTable', 'SCENARIO_FILE']
+if TYPE_CHECKING:  # a node's ROS-free core holds its table without importing rclpy
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+__all__ = ['ParameterSpec', 'ParameterTable', 'SCENARIO_FILE', 'reference_table']
 
 ParameterValue = Union[bool, int, float, str, Tuple[str, ...]]
 
@@ -78,6 +80,11 @@ class ParameterSpec:
         """The rcl_interfaces ParameterType of the parameter."""
         return _TYPES[type(self.default)]
 
+    @property
+    def bounds(self) -> Optional[Tuple[Union[int, float], Union[int, float]]]:
+        """The inclusive (from, to) of a double or an integer parameter, or None."""
+        return self.float_range if self.float_range is not None else self.integer_range
+
     def descriptor(self) -> ParameterDescriptor:
         """The descriptor rclpy enforces and ``ros2 param describe`` shows."""
         descriptor = ParameterDescriptor(type=self.type, description=self.description,
@@ -107,7 +114,7 @@ class ParameterSpec:
             return f'{self.name} must be {_WHAT[self.type]}, got {value!r}'
         if self.type == ParameterType.PARAMETER_DOUBLE and not math.isfinite(value):
             return f'{self.name} must be finite, got {value!r}'
-        bounds = self.float_range if self.float_range is not None else self.integer_range
+        bounds = self.bounds
         if bounds is not None and not bounds[0] <= value <= bounds[1]:
             return (f'{self.name} must be within [{_number(bounds[0])}, {_number(bounds[1])}], '
                     f'got {value!r}')
@@ -167,6 +174,7 @@ class ParameterTable:
         Register it once per node (``node.add_pre_set_parameters_callback``): rclpy joins the
         lists that several such callbacks return. Parameters not in the table pass unchanged.
         """
+        from rclpy.parameter import Parameter
         converted = []
         for param in params:
             spec = self.specs.get(param.name)
@@ -207,6 +215,37 @@ def declare_parameter(node: Node, spec: ParameterSpec) -> Any:
 
 def _ros_value(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
+
+
+_TYPE_NAMES = {ParameterType.PARAMETER_BOOL: 'bool', ParameterType.PARAMETER_INTEGER: 'integer',
+               ParameterType.PARAMETER_DOUBLE: 'double', ParameterType.PARAMETER_STRING: 'string',
+               ParameterType.PARAMETER_STRING_ARRAY: 'string array'}
+
+
+def reference_table(specs: Iterable[ParameterSpec]) -> str:
+    """The parameters ``specs`` as a Markdown table (name, type, default, allowed values,
+    when settable, description), one row each in their order, for a node's reference page."""
+    rows = ['| parameter | type | default | allowed | settable | description |',
+            '|---|---|---|---|---|---|']
+    for spec in specs:
+        bounds = spec.bounds
+        allowed = (f'[{_number(bounds[0])}, {_number(bounds[1])}]' if bounds is not None
+                   else ', '.join(f'`{c}`' for c in spec.choices) if spec.choices is not None
+                   else '')
+        cells = (f'`{spec.name}`', _TYPE_NAMES[spec.type], f'`{_default_text(spec.default)}`',
+                 allowed, 'at start' if spec.read_only else 'live', spec.description)
+        rows.append('| ' + ' | '.join(cell.replace('|', '\\|') for cell in cells) + ' |')
+    return '\n'.join(rows) + '\n'
+
+
+def _default_text(value: ParameterValue) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, tuple):
+        return '[' + ', '.join(repr(v) for v in value) + ']'
+    return _number(value)
 
 
 SCENARIO_FILE = ParameterSpec(
