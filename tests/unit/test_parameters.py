@@ -13,7 +13,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from qg_common.errors import NodeConfigError  # noqa: E402
-from qg_common.parameters import SCENARIO_FILE, ParameterSpec, ParameterTable  # noqa: E402
+from qg_common.parameters import SCENARIO_FILE, ParameterSpec, ParameterTable, reference_table  # noqa: E402
 from qg_stack.processes import fresh_domain_id  # noqa: E402
 
 TAU = ParameterSpec('tau_s', 0.0, 'a time [s]', float_range=(0.0, 10.0))
@@ -216,6 +216,20 @@ def test_a_bad_set_is_refused_with_a_reason_and_the_value_stays(context, param, 
         assert node.get_parameter(param.name).value == before[param.name]
     finally:
         node.destroy_node()
+
+
+def test_reference_table_is_one_markdown_row_per_parameter_in_order():
+    piped = ParameterSpec('ratio', 1.5, 'a | b [1]', float_range=(0.5, 2.0))
+    lines = reference_table(TABLE + (piped,)).splitlines()
+    assert lines[:2] == ['| parameter | type | default | allowed | settable | description |',
+                         '|---|---|---|---|---|---|']
+    assert lines[2:] == [
+        '| `tau_s` | double | `0` | [0, 10] | live | a time [s] |',
+        '| `steps` | integer | `0` | [0, 100] | at start | a count |',
+        "| `mode` | string | `'a'` | `a`, `b` | live | a choice |",
+        '| `flag` | bool | `false` |  | at start | a switch |',
+        "| `names` | string array | `['/x', '/y']` |  | at start | a list |",
+        '| `ratio` | double | `1.5` | [0.5, 2] | live | a \\| b [1] |']
 
 
 def test_scenario_file_is_a_read_only_string():
