@@ -33,7 +33,7 @@ the PID is no longer stepped (no wind-up), until ``reset``. ``following_error_al
 The reference is any of qg_controller.reference (the paper's cosine, one axis of a circle).
 With a step-injection table (``set_step_injection_table``) the step of each reversal is the
 table's at the reference's acceleration at that reversal, evaluated once per reversal; without
-one (the default) the fixed injections apply, bit for bit as before.
+one (the default) the fixed injections of ``set_step_injection`` apply.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ if __name__ == '__main__':
     exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
-from typing import List, Optional
+from typing import Any, List, Optional
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -49,7 +49,7 @@ __all__ = ['DIRECTIONS', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerN
 
 
 class ControllerNode(Node):
-    def __init__(self, **node_options) -> None:
+    def __init__(self, **node_options: Any) -> None:
         # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
         # node of its one process its own parameters (qg_stack.composed).
         super().__init__('controller', **node_options)

@@ -13,7 +13,7 @@ Position, velocity and acceleration are continuous at t = 0 and at the end excep
 acceleration (a step of A (2 pi f)^2), so the reference holds at 0 after the last cycle.
 
 Reversals of the velocity are at t_m = m / (2 f), m = 1 .. 2 cycles - 1. The direction of a
-reversal is the sign of the velocity AFTER it (design.md): odd m (top of the cosine,
+reversal is the sign of the velocity AFTER it: odd m (top of the cosine,
 positive to negative velocity) is -1, even m is +1. The end of the run is not a reversal (the
 velocity goes to zero and stays). The start of motion at t = 0 is given as an anchor reversal
 with direction +1 and ``is_start=True``: the stage starts from rest after a move in -x, so the

@@ -1,7 +1,7 @@
 """The injected step of Section IV (Fig. 7): a current step of size g_s at tau_s after a reversal.
 
 tau [s] is the time since the last reversal of the reference; d the reversal's direction (the
-sign of the reference velocity after it, design.md). g_s is the paper's signed size for that
+sign of the reference velocity after it). g_s is the paper's signed size for that
 direction: at the paper's reversal (t = 0.5 s, d = -1) the inverse response is positive, a
 positive current step gives e_us <= 0 (eq. 9), and g_s > 0 (0.1379 A at tau_s = 9 ms in the
 paper's simulation). tau_s is meant to lie on the Ts grid (1 ns slack).
