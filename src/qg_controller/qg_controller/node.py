@@ -84,14 +84,9 @@ class ControllerNode(Node):
         report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
         log.info(self.settings.describe())
 
-    @property
-    def done(self) -> bool:
-        """run_node's loop ends once the run ended (stop_after_steps)."""
-        return self.monitor.done
-
-    @property
-    def exit_code(self) -> int:
-        return self.monitor.exit_code
+    # What run_node reads: the end of the run and its exit code (qg_controller.supervision).
+    done = property(lambda self: self.monitor.done, doc='True once stop_after_steps was answered')
+    exit_code = property(lambda self: self.monitor.exit_code, doc='0, or 4: the alarm latched')
 
     # -- parameters --------------------------------------------------------------
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
