@@ -634,7 +634,8 @@ def test_experiment_scenario_unrelaxed_tuning_finds_no_solution(experiment):
     for floor in (scenario.plant.encoder_resolution_m, 0.0):
         for step_model in ('continuous', 'sampled'):
             with pytest.raises(TuningError, match='meets \\(11\\)'):
-                tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+                tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                           conventional.reversal_direction,
                            design, scenario.nominal_model, scenario.sample_period_s,
                            t=conventional.t_s, relaxation='none', noise_floor_m=floor,
                            step_model=step_model)
@@ -648,7 +649,8 @@ def test_experiment_scenario_relaxed_tuning_halves_the_inverse_response(experime
     from qg_stack.closed_loop import simulate
     from qg_tuner.tuning import tune_trace
     scenario, design, conventional = experiment
-    tuned = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction, design,
+    tuned = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                       conventional.reversal_direction, design,
                        scenario.nominal_model, scenario.sample_period_s, t=conventional.t_s,
                        relaxation='cutoff', noise_floor_m=scenario.plant.encoder_resolution_m)
     for result in tuned.values():

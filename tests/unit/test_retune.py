@@ -8,9 +8,9 @@ from planted import G_S0, K_S0, planted_e_c
 from qg_common.scenario import load_scenario
 from qg_controller.design import design_from_scenario
 from qg_controller.step_injection import StepInjection, StepInjectionSet
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.retune import RetuneError, direction_windows, retune_direction, retune_loop
 from qg_tuner.step_response import unit_step_error
-from qg_recording.axis_recording import AxisRecording
 from qg_tuner.tuning import predict_error, tune_direction, tune_trace
 
 TS = 1e-3
@@ -105,7 +105,8 @@ def _loop(setting, gain, **options):
     scenario, design, e_us = setting
     e_c_m = planted_e_c(e_us)
     conventional = synthetic_trace(e_c_m, e_us, StepInjectionSet(), gain)
-    initial = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+    initial = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                         conventional.reversal_direction,
                          design, scenario.nominal_model, TS, t=conventional.t_s,
                          relaxation='inverse')
     assert initial[-1].g_s_a == pytest.approx(G_S0, rel=1e-6)

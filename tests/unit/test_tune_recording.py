@@ -5,7 +5,6 @@ controller's bookkeeping, CSV traces."""
 from __future__ import annotations
 
 import dataclasses
-
 from dataclasses import replace
 
 import numpy as np
@@ -299,7 +298,8 @@ def test_the_bookkeeping_entry_point_agrees(design, model, loop, conventional):
     """tuning.tune_trace (the controller's tau and direction) and the recording's tuner agree
     when given the same floor and rounding."""
     report = tune_recording(trace_of_run(conventional), loop)
-    legacy = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction, design,
+    legacy = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                        conventional.reversal_direction, design,
                         model, TS, t=conventional.t_s, noise_floor_m=RESOLUTION,
                         rounding_m=0.5e-9)
     for d in (-1, 1):

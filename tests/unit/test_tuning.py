@@ -347,7 +347,8 @@ def test_tuned_step_suppresses_the_inverse_response(scenario, design, model, con
     """Tune from the conventional run, inject each direction's step alone, and compare the
     reversals at 1.0 s (d = +1) and 1.5 s (d = -1) with the conventional run."""
     floor = scenario.plant.encoder_resolution_m if noise_floor == 'encoder' else 0.0
-    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                         conventional.reversal_direction,
                          design, model, TS, t=conventional.t_s, step_model=step_model,
                          noise_floor_m=floor)
     assert set(results) == {-1, 1}
@@ -373,7 +374,8 @@ def test_tuned_step_suppresses_the_inverse_response(scenario, design, model, con
 
 def test_sampled_model_predicts_the_closed_loop(scenario, design, model, conventional):
     """Superposition (4) with the sampled e_us holds on the real loop to a few encoder counts."""
-    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                         conventional.reversal_direction,
                          design, model, TS, t=conventional.t_s, step_model='sampled',
                          noise_floor_m=scenario.plant.encoder_resolution_m)
     result = results[1]
@@ -384,7 +386,8 @@ def test_sampled_model_predicts_the_closed_loop(scenario, design, model, convent
 
 
 def test_both_directions_injected_keep_the_glitch(scenario, design, model, conventional):
-    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m, conventional.reversal_direction,
+    results = tune_trace(conventional.time_since_reversal_s, conventional.error_m,
+                         conventional.reversal_direction,
                          design, model, TS, t=conventional.t_s, step_model='sampled',
                          noise_floor_m=scenario.plant.encoder_resolution_m)
     injections = StepInjectionSet(results[1].step_injection(), results[-1].step_injection())
@@ -408,7 +411,8 @@ def test_a_60_s_trace_tunes_every_complete_reversal(scenario, design, model):
     trace = simulate(long_scenario, 'conventional')
     assert trace.t_s.size == 60000
     for step_model in ('continuous', 'sampled'):
-        results = tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction, design, model, TS,
+        results = tune_trace(trace.time_since_reversal_s, trace.error_m, trace.reversal_direction,
+                             design, model, TS,
                              t=trace.t_s, step_model=step_model,
                              noise_floor_m=scenario.plant.encoder_resolution_m)
         assert results[-1].n_reversals + results[1].n_reversals == 119

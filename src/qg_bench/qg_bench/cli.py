@@ -24,7 +24,7 @@ Prints, with the machine's core count and load at start and end:
   the main job, ``scripts/run_stack.py`` and ``--composed``, each as a whole process from a
      warm set-up, with the simulated seconds it ran and its phases (qg_bench.main_job);
   7. the quick sweep serially and on a Dask LocalCluster of 1 and 2 workers (qg_bench.sweep_section);
-  and the headline figures of issue 14, from this run (qg_bench.headline; the JSON's top level).
+  and the headline figures, from this run (qg_bench.headline; the JSON's top level).
 Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
 The lockstep section runs the graph as separate processes and composed in one process
 (qg_stack.composed), each beside its ceiling: the bare round trip between two processes, and

@@ -1,4 +1,4 @@
-"""The bench's headline figures (issue 14), each from this run, beside its target and ceiling.
+"""The bench's headline figures, each from this run, beside its target and ceiling.
 
 Keys of the JSON's top level: ``lockstep_recorder_x`` and ``lockstep_ceiling_x`` (separate
 processes with the recorder, and the bare two-process round trip), ``composed_recorder_x`` and
@@ -17,7 +17,7 @@ from .text import fmt, mark, say
 
 __all__ = ['headline', 'print_headline', 'TARGETS']
 
-# (key, target, what): targets of issue 14 (goals, not assertions); None: no target.
+# (key, target, what): the speed goals (goals, not assertions); None: no target.
 TARGETS = (
     ('lockstep_recorder_x', 4.0, 'separate processes + recorder, >= 4x and >= 0.85 of ceiling'),
     ('lockstep_ceiling_x', None, 'bare two-process round trip'),
@@ -89,7 +89,7 @@ def _value(key: str, value: Optional[float], figures: Dict[str, Optional[float]]
 
 def print_headline(figures: Dict[str, Optional[float]], load: dict) -> List[str]:
     """The table of the headline figures; one verdict per figure with a target."""
-    say(f'\nHeadline (issue 14), this run; load average at start {load["load_1min"]:.2f} on '
+    say(f'\nHeadline, this run; load average at start {load["load_1min"]:.2f} on '
         f'{load["cores"]} cores:')
     verdicts = []
     for key, target, what in TARGETS:

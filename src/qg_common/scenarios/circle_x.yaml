@@ -1,4 +1,4 @@
-# X axis of the circular test (issue 15): the paper's stage, no modelling error, with the n = 2
+# X axis of the circular test: the paper's stage, no modelling error, with the n = 2
 # pre-rolling curve of paper_n2.yaml and its table (the curve family of circle_y.yaml; the
 # default scenario's n = 7.5 is calibrated to the paper's one reversal of Section V-A).
 # The Y axis is circle_y.yaml; scripts/circle_test.py runs both together.

@@ -1,4 +1,4 @@
-# Y axis of the circular test (issue 15): a heavier axis with more friction, no modelling
+# Y axis of the circular test: a heavier axis with more friction, no modelling
 # error. The X axis is circle_x.yaml; scripts/circle_test.py runs both together.
 # Every node and the tuner read this one file; no constant is typed twice.
 # Units are in the key names: _m metres, _s seconds, _a amperes, _nm newton-metres.

@@ -222,7 +222,7 @@ class Stack:
             self.monitor.node.destroy_publisher(self.monitor.injection_pub)
             self.monitor.injection_pub = None
 
-    # -- the friction table: identified from a recording (issue 13) ------------------------
+    # -- the friction table: identified from a recording ---------------------------------
     def identify_friction_table(self, source: str) -> None:
         """``source`` 'identified': the identification run (mode none, the identification
         motion of the scenario, recorded), identify_cli on its bag, and the cases' scenario

@@ -24,13 +24,12 @@ from typing import Dict, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
-from qg_recording.axis_recording import AxisRecording
-
 from qg_common.errors import ScenarioError
 from qg_common.scenario import CircleReferenceParams, Scenario, load_scenario, scenario_directory
 from qg_controller.law import Controller
 from qg_controller.reference import CirclePath, circle_from_params
 from qg_controller.step_injection import StepInjectionSet, StepInjectionTable
+from qg_recording.axis_recording import AxisRecording
 
 from .closed_loop import default_simulator, scenario_friction_table
 

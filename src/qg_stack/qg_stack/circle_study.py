@@ -1,4 +1,4 @@
-"""The circular test of issue 15 in process: feeds x directions x cases, a table over acceleration.
+"""The circular test in process: feeds x directions x cases, a table over acceleration.
 
 Per feed F of a list, at one radius R (reversal acceleration a = v^2 / R, v = F / 60) and per
 direction (ccw, cw), both axes (``qg_stack.circle``) run the cases

@@ -12,7 +12,7 @@ numerically controlled machine tools"):
   geometric distances sum (rho_i - R_fit)^2 (Gauss-Newton from the algebraic fit; both give
   the same centre to well below a nanometre here). G about the nominal centre is reported too:
   it is the radial-deviation range;
-* per reversal of each axis, on that axis' own error e = r - x (design.md): the quadrant glitch
+* per reversal of each axis, on that axis' own error e = r - x: the quadrant glitch
   and the inverse response of ``qg_tuner.evaluation`` (the same definitions as the tuner), from
   the windows that lie wholly in the constant-feed part.
 

@@ -159,7 +159,7 @@ def results_as_dicts(results: Dict[int, TuningResult],
 
 
 def result_table(results: Dict[int, TuningResult]) -> str:
-    """One row per direction; e_p in the paper's frame (design.md: the glitch negative, the
+    """One row per direction; e_p in the paper's frame (the glitch negative, the
     inverse response positive, at both reversals)."""
     header = (f'{"reversal":<14}{"tau_q":>7}{"e_q":>9}{"tau_i":>7}{"tau_s":>7}{"g_s":>9}'
               f'{"e_p min":>9}{"e_p max":>9}  relaxed')

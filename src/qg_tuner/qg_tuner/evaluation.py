@@ -1,6 +1,6 @@
 """Metrics of a run per reversal: quadrant glitch, inverse response, RMS error (Section V).
 
-Same definitions as the tuner (qg_tuner.tuning, design.md), in the mirrored frame
+Same definitions as the tuner (qg_tuner.tuning), in the mirrored frame
 e_m = -d e, so the glitch is negative and the inverse response positive for both directions:
 
 * glitch: -min e_m over the window, and its time after the reversal (tau_q);

@@ -29,7 +29,7 @@ What a user runs on a machine, with nothing from inside the plant:
    noise); the table holds the curve at the scenario's resolution (0.1 um) over it, and the
    plateau (the saturated value) beyond.
 
-Sign conventions (design.md): friction opposes motion, J theta'' + D theta' = K_T i - T_rf;
+Sign conventions (the README's): friction opposes motion, J theta'' + D theta' = K_T i - T_rf;
 the table is for a reversal to +x, from about -Tc at d = 0 to +Tc.
 
 Pure numerics (numpy, scipy): no rclpy, nothing of the simulator. Every problem with the data

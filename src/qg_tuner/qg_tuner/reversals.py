@@ -4,7 +4,8 @@ A reversal is where the reference velocity changes sign: the reference stops mov
 and moves the other way. It is located to the sample: tau = 0 at the last sample before the
 reference moves in the new direction, i.e. the extreme sample of the reference (the last one
 of a dwell at the turning point). Its direction is the sign of the velocity after it
-(design.md): the paper's reversal at t = 0.5 s, at the top of r = A (1 - cos 2 pi f t), is -1.
+(the README's sign conventions): the paper's reversal at t = 0.5 s,
+ at the top of r = A (1 - cos 2 pi f t), is -1.
 
 Found with hysteresis (a zig-zag on the position): the running extreme of the current motion
 is confirmed as a reversal once the reference has moved ``hysteresis_m`` back from it, so a

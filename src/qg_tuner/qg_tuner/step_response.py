@@ -1,6 +1,6 @@
 """e_us: the tracking error caused by a unit step of current injected at tau = 0 (eqs. 7-9).
 
-Sign convention (design.md): e = r - x [m]. A positive current step pushes the stage to +x, so
+Sign convention (the README's): e = r - x [m]. A positive current step pushes the stage to +x, so
 e_us <= 0, in metres per ampere of step. Two models of it, both built from the controller's own
 design (qg_controller.design, one source of truth):
 

@@ -87,7 +87,8 @@ def lobe_window(conventional: AxisRecording, sample_period_s: float) -> LobeWind
 
 def signed_lobe_measure(trace: AxisRecording, window: LobeWindow, sample_period_s: float) -> float:
     """Mean of e_m = -d e over the window, averaged over the complete reversal windows [m]."""
-    windows = split_reversals(trace.time_since_reversal_s, trace.reversal_direction, sample_period_s, t=trace.t_s)
+    windows = split_reversals(trace.time_since_reversal_s, trace.reversal_direction, sample_period_s,
+                              t=trace.t_s)
     error = np.asarray(trace.error_m, dtype=float)
     values = [float(np.mean(-d * error[s + window.start:s + window.stop]))
               for s, d in zip(windows.starts, windows.directions)]

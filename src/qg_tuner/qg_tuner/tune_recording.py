@@ -4,7 +4,7 @@
       -> samples on a grid (trace.on_grid: the sample period from the times, short gaps filled)
       -> reversals of the reference (reversals.find_reversals), cross-checked against the
          controller's bookkeeping when the trace has it (a difference is a warning line)
-      -> one window per reversal, up to the next one, mirrored e_m = -d e (design.md)
+      -> one window per reversal, up to the next one, mirrored e_m = -d e
       -> windows averaged where the data say they agree: all of them (both directions) when
          they agree within the noise, else per direction
       -> Fig. 8 with eq. (10) (tuning.tune_mirrored), e_us of the loop at the data's period

@@ -12,7 +12,7 @@ with e_us of eq. (9) or of the sampled loop (``step_response``). The procedure o
 tau_s from tau_q by Ts, takes g_s by (10) and accepts the first tau_s meeting (11). When none
 does, Section V-B relaxes (5); here by one of RELAXATIONS, always named in the result.
 
-Signs (design.md): e = r - x. A reversal has the direction d = +1 / -1 of the reference
+Signs (the README's conventions): e = r - x. A reversal has the direction d = +1 / -1 of the reference
 velocity after it. The paper's reversal is d = -1: the glitch is negative, e_q = -min e_c > 0
 at tau_q, tau_i is the first sample after tau_q with e_c >= 0 and the inverse response is the
 positive lobe after it; a positive current step gives e_us <= 0, so g_s > 0. Every function
