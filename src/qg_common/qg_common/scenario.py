@@ -44,8 +44,8 @@ from .errors import ScenarioError
 from .text_file import read_text
 
 __all__ = [
-    'ScenarioError', 'NominalModel', 'FrictionParams', 'TwoInertiaParams', 'PlantParams',
-    'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
+    'ScenarioError', 'NominalModel', 'DEFAULT_FRICTION_MODEL', 'FrictionParams', 'TwoInertiaParams',
+    'PlantParams', 'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
     'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'load_scenario',
     'default_scenario_path', 'scenario_directory',
 ]
@@ -61,9 +61,16 @@ class NominalModel:
     viscosity_nms_per_rad: float
 
 
+#: The friction model of a ``friction`` section without ``model`` (qg_plant_sim.friction_model
+#: holds the models by name and refuses an unknown one).
+DEFAULT_FRICTION_MODEL = 'maxwell_slip'
+
+
 @dataclass(frozen=True)
 class FrictionParams:
     """Rolling friction: Tc in the rolling region, pre-rolling width and shape.
+
+    model: the friction model's name (``friction: model``, default ``maxwell_slip``).
 
     coulomb_torque_positive_nm / coulomb_torque_negative_nm (plant only; None: both equal
     coulomb_torque_nm): a direction-dependent Tc, +Tc_pos rolling in +x and -Tc_neg rolling in
@@ -76,6 +83,7 @@ class FrictionParams:
     shape_exponent: float
     coulomb_torque_positive_nm: Optional[float] = None
     coulomb_torque_negative_nm: Optional[float] = None
+    model: str = DEFAULT_FRICTION_MODEL
 
     @property
     def is_direction_dependent(self) -> bool:
@@ -323,7 +331,7 @@ def _integer(section: Mapping[str, Any], key: str, where: str, *, default: Optio
 
 
 _DIRECTIONAL_KEYS = ('coulomb_torque_positive_nm', 'coulomb_torque_negative_nm')
-_FRICTION_KEYS = ('coulomb_torque_nm', 'pre_rolling_displacement_m', 'shape_exponent')
+_FRICTION_KEYS = ('model', 'coulomb_torque_nm', 'pre_rolling_displacement_m', 'shape_exponent')
 _PLANT_KEYS = tuple(f.name for f in fields(NominalModel)) + (
     'friction', 'substeps_per_sample', 'encoder_resolution_m', 'initial_position_m',
     'initial_friction_direction', 'two_inertia', 'current_loop_time_constant_s',
@@ -360,6 +368,17 @@ def _check_keys(section: Mapping[str, Any], allowed: Tuple[str, ...], where: str
             raise ScenarioError(f'{where}: unknown key "{key}" ({hint}known: {", ".join(allowed)})')
 
 
+def _model_name(section: Mapping[str, Any], where: str, base: Optional[FrictionParams]) -> str:
+    """``model``: a name (which names exist is the plant's registry's to say)."""
+    if 'model' not in section:
+        return base.model if base is not None else DEFAULT_FRICTION_MODEL
+    value = section['model']
+    if not isinstance(value, str) or not re.fullmatch(r'[a-z][a-z0-9_]*', value):
+        raise ScenarioError(f'{where}: "model" must be a friction model\'s name such as '
+                            f'"{DEFAULT_FRICTION_MODEL}", got {value!r}')
+    return value
+
+
 def _friction(section: Mapping[str, Any], where: str,
               base: Optional[FrictionParams] = None, plant: bool = False) -> FrictionParams:
     def get(key: str, **kw: Any) -> float:
@@ -391,6 +410,7 @@ def _friction(section: Mapping[str, Any], where: str,
         shape_exponent=get('shape_exponent', positive=True),
         coulomb_torque_positive_nm=positive,
         coulomb_torque_negative_nm=negative,
+        model=_model_name(section, where, base),
     )
     if params.shape_exponent < 1.0:
         # Below 1 the branch is convex: a negative density of slip elements, not physical.

@@ -1,7 +1,7 @@
 """Linear part of the ball-screw stage: the rigid model of eq. (1), and the two-inertia variant.
 
-Kept apart from the stepping (simulator.py), Drake style: this module only
-describes the system and its exact discretisations.
+Kept apart from the stepping (``stepping``), Drake style: this module only
+describes the system and its exact discretisations (``zoh_matrices``).
 
 In table coordinates x = R theta, J theta'' + D theta' = tau gives
 
@@ -35,9 +35,25 @@ import numpy as np
 
 if TYPE_CHECKING:  # python-control is imported where a transfer function is built
     import control
-from scipy.signal import cont2discrete
+# scipy.linalg, not scipy.signal: the plant node starts without scipy.signal's seconds of imports.
+from scipy.linalg import expm
 
-__all__ = ['RigidStageModel', 'TwoInertiaStageModel']
+__all__ = ['zoh_matrices', 'RigidStageModel', 'TwoInertiaStageModel']
+
+
+def zoh_matrices(A: np.ndarray, B: np.ndarray, period_s: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH of x' = A x + B u over ``period_s`` [s], u held: (Phi, Gamma).
+
+    exp([[A, B], [0, 0]] period_s) = [[Phi, Gamma], [0, I]]: the computation of
+    scipy.signal.cont2discrete(..., method='zoh'), operation for operation (the same
+    bits, tested), and Phi and Gamma are views of that one matrix as there.
+    """
+    if not period_s > 0.0:
+        raise ValueError(f'period_s must be > 0, got {period_s!r}')
+    n, m = A.shape[0], B.shape[1]
+    augmented = np.vstack((np.hstack((A, B)), np.hstack((np.zeros((m, n)), np.zeros((m, m))))))
+    upper = expm(period_s * augmented)[:n, :]
+    return upper[:, 0:n], upper[:, n:]
 
 
 @dataclass(frozen=True)
@@ -94,9 +110,8 @@ class RigidStageModel:
 
         Returns (Phi 2x2, Gamma shape (2,)) with [x, v]_{k+1} = Phi [x, v]_k + Gamma tau_k.
         """
-        if not period_s > 0.0:
-            raise ValueError(f'period_s must be > 0, got {period_s!r}')
-        Phi, Gamma, _, _, _ = cont2discrete(self.state_space(), period_s, method='zoh')
+        A, B, _, _ = self.state_space()
+        Phi, Gamma = zoh_matrices(A, B, period_s)
         return np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float).reshape(2)
 
 
@@ -185,7 +200,6 @@ class TwoInertiaStageModel:
 
     def zoh(self, period_s: float) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ZOH over ``period_s`` [s] with both torques held: (Phi 4x4, Gamma 4x2)."""
-        if not period_s > 0.0:
-            raise ValueError(f'period_s must be > 0, got {period_s!r}')
-        Phi, Gamma, _, _, _ = cont2discrete(self.state_space(), period_s, method='zoh')
+        A, B, _, _ = self.state_space()
+        Phi, Gamma = zoh_matrices(A, B, period_s)
         return np.asarray(Phi, dtype=float), np.asarray(Gamma, dtype=float)

@@ -1,10 +1,12 @@
 """Build the simulated stage of a scenario (the one place that maps scenario keys to the simulator).
 
 The rigid plant of eq. (1) with symmetric friction, no current lag and no encoder noise (the
-default scenario, and every scenario that only changes R, K_T, J, D or the friction's Tc,
-width and shape) is BallScrewSimulator, exactly as before. Any structural variant
+default scenario, and every scenario that only changes R, K_T, J, D or the friction's
+parameters) is BallScrewSimulator, its linear part in plain floats. Any structural variant
 (PlantParams.variants: two-inertia, direction-dependent Tc, current-loop lag, encoder noise)
-is VariantStageSimulator (qg_plant_sim.plant_variants), which has the same interface.
+is VariantStageSimulator (qg_plant_sim.plant_variants), which has the same interface. The
+friction models come from the registry ``friction_model.FRICTION_MODELS`` by the scenario's
+``plant: friction: model``.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ from typing import Union
 from qg_common.scenario import PlantParams, Scenario
 
 from .dynamics import RigidStageModel, TwoInertiaStageModel
+from .friction_model import FrictionModel, build_friction_model
 from .plant_variants import VariantStageSimulator
 from .simulator import BallScrewSimulator
 
-__all__ = ['stage_model', 'variant_stage_model', 'simulator_from_scenario']
+__all__ = ['stage_model', 'variant_stage_model', 'plant_friction_model', 'simulator_from_scenario']
 
 
 def stage_model(plant: PlantParams) -> RigidStageModel:
@@ -49,6 +52,15 @@ def variant_stage_model(plant: PlantParams) -> Union[RigidStageModel, TwoInertia
     )
 
 
+def plant_friction_model(scenario: Scenario, share: float = 1.0) -> FrictionModel:
+    """The model of ``share`` of the plant's friction, at rest at the plant's initial position."""
+    plant = scenario.plant
+    return build_friction_model(plant.friction, share=share,
+                                initial_position_m=plant.initial_position_m,
+                                initial_direction=plant.initial_friction_direction,
+                                where=f'{scenario.source_path or scenario.name}: plant: friction')
+
+
 def simulator_from_scenario(scenario: Scenario, *, rolling_shortcut: bool = True
                             ) -> Union[BallScrewSimulator, VariantStageSimulator]:
     """A fresh simulator at rest, as the scenario's ``plant`` section describes it."""
@@ -56,9 +68,7 @@ def simulator_from_scenario(scenario: Scenario, *, rolling_shortcut: bool = True
     if not plant.variants:
         return BallScrewSimulator(
             stage_model(plant),
-            coulomb_torque_nm=plant.friction.coulomb_torque_nm,
-            pre_rolling_displacement_m=plant.friction.pre_rolling_displacement_m,
-            shape_exponent=plant.friction.shape_exponent,
+            friction=plant_friction_model(scenario),
             substeps_per_sample=plant.substeps_per_sample,
             sample_period_s=scenario.sample_period_s,
             encoder_resolution_m=plant.encoder_resolution_m,
@@ -67,13 +77,11 @@ def simulator_from_scenario(scenario: Scenario, *, rolling_shortcut: bool = True
             rolling_shortcut=rolling_shortcut,
         )
     ti = plant.two_inertia
+    motor_share = ti.motor_side_friction_fraction if ti is not None else 0.0
     return VariantStageSimulator(
         variant_stage_model(plant),
-        coulomb_torque_positive_nm=plant.friction.tc_positive_nm,
-        coulomb_torque_negative_nm=plant.friction.tc_negative_nm,
-        pre_rolling_displacement_m=plant.friction.pre_rolling_displacement_m,
-        shape_exponent=plant.friction.shape_exponent,
-        motor_side_friction_fraction=ti.motor_side_friction_fraction if ti is not None else 0.0,
+        table_friction=plant_friction_model(scenario, 1.0 - motor_share),
+        motor_friction=plant_friction_model(scenario, motor_share) if motor_share > 0.0 else None,
         current_loop_time_constant_s=plant.current_loop_time_constant_s,
         substeps_per_sample=plant.substeps_per_sample,
         sample_period_s=scenario.sample_period_s,

@@ -180,7 +180,38 @@ class RollingFriction:
         self._torque = torque
         return torque
 
+    def rolling_torque_nm(self, direction: int) -> float:
+        """The saturated friction while rolling in ``direction`` (+1: +Tc, -1: -Tc) [N m]."""
+        return self._coulomb if direction > 0 else -self._coulomb
+
+    def reset(self, position_m: float, direction: int) -> None:
+        """At rest at ``position_m`` [m] in the rolling region, having last moved in
+        ``direction`` (+1 or -1): no turning point remembered."""
+        if direction not in (1, -1):
+            raise ValueError(f'direction must be +1 or -1, got {direction!r}')
+        self._direction = 1.0 if direction > 0 else -1.0
+        self._position = float(position_m)
+        self._torque = self._direction * self._coulomb
+        del self._stack[:]
+
     # -- inspection -------------------------------------------------------------
+    def reversal_branch_torque_nm(self, displacement_m: float) -> float:
+        """The branch after a reversal from the rolling region to +x, ``displacement_m`` [m]
+        from it: ``reversal_branch_torque_nm`` of this model's Tc, d_pr and n [N m]."""
+        return float(reversal_branch_torque_nm(displacement_m, self._coulomb, self._width,
+                                               self._exponent))
+
+    @property
+    def branch_formula(self) -> str:
+        """The reversal branch with this model's parameters, as one line of text."""
+        return (f'branch T = -Tc + 2 Tc (1 - (1 - d/d_pr)^n), Tc = {self._coulomb!r} N m, '
+                f'd_pr = {self._width!r} m, n = {self._exponent!r}')
+
+    @property
+    def is_frictionless(self) -> bool:
+        """True when Tc = 0: every torque of this model is zero."""
+        return self._coulomb == 0.0
+
     @property
     def is_rolling(self) -> bool:
         """True in the rolling region (no turning point remembered): T = direction * Tc."""
@@ -290,9 +321,28 @@ class DirectionalRollingFriction:
         """Move to ``position_m`` [m] and return the friction torque there [N m]."""
         return self._symmetric.torque_at(position_m) + self._bias
 
-    def rolling_torque_nm(self, direction: float) -> float:
+    def rolling_torque_nm(self, direction: int) -> float:
         """The saturated friction while rolling in ``direction`` (+1: Tc_pos, -1: -Tc_neg)."""
         return self._positive if direction > 0 else -self._negative
+
+    def reset(self, position_m: float, direction: int) -> None:
+        """At rest at ``position_m`` [m] in the rolling region having last moved in ``direction``."""
+        self._symmetric.reset(position_m, direction)
+
+    def reversal_branch_torque_nm(self, displacement_m: float) -> float:
+        """The odd-symmetric part of the branches after a reversal (the mean Tc_m's branch, T_b
+        left out): what an odd-symmetric friction table of this friction holds [N m]."""
+        return self._symmetric.reversal_branch_torque_nm(displacement_m)
+
+    @property
+    def branch_formula(self) -> str:
+        """The odd-symmetric branch (``reversal_branch_torque_nm``) as one line of text."""
+        return self._symmetric.branch_formula
+
+    @property
+    def is_frictionless(self) -> bool:
+        """True when Tc_pos = Tc_neg = 0: every torque of this model is zero."""
+        return self._positive == 0.0 and self._negative == 0.0
 
     @property
     def symmetric(self) -> RollingFriction:

@@ -5,7 +5,8 @@ from the simulator's friction model, as a stand-in for a table measured on a mac
 paper's ref. [6] table is data-based). ``--friction nominal`` (default) samples the scenario's
 ``friction_model`` (what the controller is told; for the default scenario the plant itself);
 ``--friction plant`` the simulated plant's own friction (its Tc and shape; for a
-direction-dependent Tc, their mean). Every table in ``scenarios/friction_tables/`` was written
+direction-dependent Tc, their mean). Any model of the registry (``friction_model``) is sampled
+through its ``reversal_branch_torque_nm``. Every table in ``scenarios/friction_tables/`` was written
 by this tool; a test checks that it still writes the same bytes.
 
     ros2 run qg_plant_sim write_friction_table --out table.csv [--scenario FILE]
@@ -23,7 +24,7 @@ from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
 from qg_common.scenario import FrictionParams, load_scenario
 
-from .friction import reversal_branch_torque_nm
+from .friction_model import build_friction_model
 
 __all__ = ['FrictionTableWriterError', 'model_friction_table', 'main']
 
@@ -32,11 +33,14 @@ class FrictionTableWriterError(QgError, ValueError):
     """The table cannot be made with these settings."""
 
 
-def model_friction_table(friction: FrictionParams,
-                         resolution_m: float) -> Tuple[List[float], List[float]]:
-    """(displacement [m], torque [N m]) of the reversal branch to +x, every ``resolution_m``
-    over 0..d_pr (d_pr itself always included); the rolling region is the last value."""
-    width = friction.pre_rolling_displacement_m
+def model_friction_table(friction: FrictionParams, resolution_m: float,
+                         where: str = 'friction') -> Tuple[List[float], List[float]]:
+    """(displacement [m], torque [N m]) of the reversal branch to +x of the friction model of
+    ``friction`` (its odd-symmetric part, ``FrictionModel.reversal_branch_torque_nm``), every
+    ``resolution_m`` over 0..d_pr (d_pr itself always included); the rolling region is the
+    last value. ``where`` starts the error of an unknown model."""
+    model = build_friction_model(friction, where=where)
+    width = model.pre_rolling_displacement_m
     if not (math.isfinite(resolution_m) and resolution_m > 0.0):
         raise FrictionTableWriterError(
             f'friction table: resolution must be finite and > 0, got {resolution_m!r}')
@@ -49,8 +53,7 @@ def model_friction_table(friction: FrictionParams,
         grid.append(width)
     else:
         grid[-1] = width
-    torque = [float(reversal_branch_torque_nm(d, friction.coulomb_torque_nm, width,
-                                              friction.shape_exponent)) for d in grid]
+    torque = [model.reversal_branch_torque_nm(d) for d in grid]
     return grid, torque
 
 
@@ -71,15 +74,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
         scenario = load_scenario(args.scenario or None, require_friction_table=False)
+        section = 'friction_model' if args.friction == 'nominal' else 'plant: friction'
         friction = (scenario.friction_model if args.friction == 'nominal'
                     else scenario.plant.friction)
         resolution_m = (scenario.controller.friction_table_resolution_m
                         if args.resolution_m is None else args.resolution_m)
-        grid, torque = model_friction_table(friction, resolution_m)
+        where = f'{scenario.source_path or scenario.name}: {section}'
+        grid, torque = model_friction_table(friction, resolution_m, where)
         write_table_csv(args.out, grid, torque, provenance=[
             f'source: {args.friction} friction model of scenario "{scenario.name}"',
-            f'branch T = -Tc + 2 Tc (1 - (1 - d/d_pr)^n), Tc = {friction.coulomb_torque_nm!r} N m, '
-            f'd_pr = {friction.pre_rolling_displacement_m!r} m, n = {friction.shape_exponent!r}',
+            build_friction_model(friction, where=where).branch_formula,
             f'resolution {resolution_m!r} m; written by qg_plant_sim write_friction_table'])
     except QgError as exc:
         sys.stderr.write(f'error: {one_line(exc)}\n')
