@@ -28,14 +28,16 @@ PROFILE_CATEGORIES = (
 
 def _category(frames: List[str]) -> str:
     leaf = frames[-1]
-    if any(f.startswith(('Controller.update (', 'BallScrewSimulator.step (')) for f in frames):
+    if any(f.startswith(('Controller.update (', 'BallScrewSimulator.step (', 'StageStepper.step ('))
+           for f in frames):
         return PROFILE_CATEGORIES[0]
     if leaf.startswith('Publisher.publish ('):
         return PROFILE_CATEGORIES[1]
     if '/msg/_' in leaf or leaf.startswith(('step_stamp (', 'sim_stamp (')):
         return PROFILE_CATEGORIES[2]
     if leaf.startswith(('spin_until_done (', 'spin_until_done_future (', 'PlantNode._run_realtime (',
-                        'PlantNode._run_lockstep (')):
+                        'PlantNode._run_lockstep (', 'PlantLoop._run_realtime (',
+                        'PlantLoop._run_lockstep (')):
         return PROFILE_CATEGORIES[3]
     if any(f.startswith('BagRecorder.write (') for f in frames):
         return PROFILE_CATEGORIES[5]
