@@ -15,20 +15,13 @@ class Sim:
 
 
 class Log:
+    """A logger keeping (level, line) of every call: log.info(line), log.error(line), ..."""
+
     def __init__(self):
         self.lines = []
 
-    def debug(self, m):
-        self.lines.append(('debug', m))
-
-    def info(self, m):
-        self.lines.append(('info', m))
-
-    def warning(self, m):
-        self.lines.append(('warning', m))
-
-    def error(self, m):
-        self.lines.append(('error', m))
+    def __getattr__(self, level):
+        return lambda line: self.lines.append((level, line))
 
 
 def make(mode='lockstep', subscribers=1, on_loss='wait', stop_after=0, controller=None):
