@@ -31,7 +31,7 @@ from .errors import DesignError
 __all__ = [
     'DesignError', 'PidDesign', 'design_pid', 'design_from_scenario', 'nominal_plant_tf',
     'feedback_tf', 'discrete_feedback_tf', 'sensitivity_times_plant_tf',
-    'closed_loop_characteristic_polynomial',
+    'closed_loop_characteristic_polynomial', 'solve_diophantine',
 ]
 
 
@@ -78,7 +78,7 @@ def nominal_plant_tf(nominal_model: NominalModel) -> 'control.TransferFunction':
     return control.tf([gain], [nominal_model.inertia_kgm2, nominal_model.viscosity_nms_per_rad, 0.0])
 
 
-def _solve_diophantine(nominal_model: NominalModel, wc_rad_s: float) -> Tuple[float, float, float, float]:
+def solve_diophantine(nominal_model: NominalModel, wc_rad_s: float) -> Tuple[float, float, float, float]:
     """(a1, b0, b1, b2) such that A(s) L(s) + B(s) P(s) = J (s + wc)^4.
 
     A = J s^2 + D s, B = R K_T, L = s^2 + a1 s (monic, integrator imposed: l0 = 0),
@@ -120,7 +120,7 @@ def design_pid(nominal_model: NominalModel, wc_rad_s: float, sample_period_s: fl
     for name, value in (('wc_rad_s', wc_rad_s), ('sample_period_s', sample_period_s)):
         if not (math.isfinite(value) and value > 0.0):
             raise DesignError(f'{name} must be finite and > 0, got {value!r}')
-    a1, b0, b1, b2 = _solve_diophantine(nominal_model, wc_rad_s)
+    a1, b0, b1, b2 = solve_diophantine(nominal_model, wc_rad_s)
     if a1 <= 0.0:
         # T_f = 1/a1 must be a positive time constant: wc too low for this D/J.
         raise DesignError(f'pole placement gives a1={a1:.6g} <= 0 (wc too small for D/J); '

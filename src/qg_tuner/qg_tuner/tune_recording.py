@@ -31,14 +31,14 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from qg_common.scenario import NominalModel, Scenario
-from qg_controller.design import DesignError, PidDesign, _solve_diophantine, design_pid
+from qg_controller.design import DesignError, PidDesign, design_pid, solve_diophantine
 from qg_recording.axis_recording import AxisRecording, GridTrace, describe_period, is_close_period, on_grid
 from qg_recording.errors import TraceError
 
 from .errors import TuningError
 from .reversals import ReversalScan, cross_check, find_reversals
 from .step_response import STEP_MODELS, StepResponseError, unit_step_error
-from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult, _feature_indices, lobe_end_index, tune_mirrored
+from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult, feature_indices, lobe_end_index, tune_mirrored
 
 __all__ = ['TraceError', 'LoopModel', 'loop_from_scenario', 'TuneOptions', 'WindowInfo', 'TuningReport',
            'tune_recording', 'POOLING']
@@ -72,7 +72,7 @@ class LoopModel:
         try:
             if discrete:
                 return design_pid(self.nominal_model, wc, period)
-            a1, b0, b1, b2 = _solve_diophantine(self.nominal_model, wc)
+            a1, b0, b1, b2 = solve_diophantine(self.nominal_model, wc)
         except DesignError as exc:
             raise TuningError(f'the closed loop of eq. (9): {exc}') from None
         if a1 <= 0.0:
@@ -424,7 +424,7 @@ def _unusable_reason(e_m: np.ndarray, floor_m: float, cut_by: str, after_ms: flo
     """Why a mirrored window e_m [m] cannot be tuned (None if it can). cut_by: what ended it
     early ('' for the next reversal); after_ms: its length [ms]."""
     try:
-        k_q, _, k_i = _feature_indices(e_m)
+        k_q, _, k_i = feature_indices(e_m)
         lobe_open = lobe_end_index(e_m, k_i, floor_m) is None
     except TuningError as exc:
         if cut_by:

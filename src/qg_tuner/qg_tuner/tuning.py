@@ -55,7 +55,8 @@ from .errors import TuningError
 from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
 __all__ = ['TuningError', 'RELAXATIONS', 'EQ10_FORMS', 'ReversalFeatures', 'reversal_features',
-           'lobe_end_index', 'predict_error', 'TuningResult', 'tune_direction', 'tune_mirrored',
+           'lobe_end_index', 'feature_indices', 'predict_error', 'TuningResult', 'tune_direction',
+           'tune_mirrored',
            'TraceWindows', 'split_reversals', 'tune_trace', 'FilledTrace', 'fill_short_gaps']
 
 RELAXATIONS = ('cutoff', 'inverse', 'glitch', 'none')
@@ -79,7 +80,7 @@ class ReversalFeatures:
     tau_i_s: float
 
 
-def _feature_indices(e_m: np.ndarray) -> Tuple[int, float, int]:
+def feature_indices(e_m: np.ndarray) -> Tuple[int, float, int]:
     """(k_q, e_q, k_i) of a mirrored error; raises TuningError when there is no glitch or no
     zero-cross after it."""
     if e_m.size == 0:
@@ -102,7 +103,7 @@ def reversal_features(tau_s_array: np.ndarray, e_mirrored: np.ndarray) -> Revers
     if tau.shape != e_m.shape or tau.ndim != 1:
         raise TuningError(f'tau and error must be 1-D of one length, got {tau.shape} and '
                           f'{e_m.shape}')
-    k_q, e_q, k_i = _feature_indices(e_m)
+    k_q, e_q, k_i = feature_indices(e_m)
     return ReversalFeatures(float(tau[k_q]), e_q, float(tau[k_i]))
 
 
@@ -375,7 +376,7 @@ def tune_mirrored(e_m: np.ndarray, e_us: np.ndarray, direction: int, sample_peri
     The lobe's end is reported as NaN when it runs to the window's end."""
     e_m = np.asarray(e_m, dtype=float)
     n = e_m.size
-    k_q, e_q, k_i = _feature_indices(e_m)
+    k_q, e_q, k_i = feature_indices(e_m)
     lobe_end = lobe_end_index(e_m, k_i, noise_floor_m)
     if eq10 == 'lobe' and lobe_end is None and require_lobe_end:
         raise TuningError(f'the inverse lobe after tau_i = {k_i * sample_period_s:.4g} s has '
