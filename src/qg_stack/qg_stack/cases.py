@@ -21,6 +21,7 @@ from qg_common.errors import QgError
 from qg_common.scenario import load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
+from qg_recording.axis_recording import AxisRecording
 
 from .closed_loop import default_steps
 from .graph import Graph, GraphConfig
@@ -42,14 +43,11 @@ def say(text: str) -> None:
     print(text, flush=True)
 
 
-def bag_trace(bag: Path, namespace: Optional[str] = None) -> Dict[str, object]:
-    """A recorded run's per-sample arrays as qg_tuner.time_offset reads them (the graph's
-    /tracking_error, under ``namespace`` when the graph ran under one)."""
+def bag_trace(bag: Path, namespace: Optional[str] = None) -> AxisRecording:
+    """A recorded run's /tracking_error (under ``namespace`` when the graph ran under one)."""
     from qg_common.topics import TRACKING_ERROR_TOPIC
     from qg_recording.bag import read_tracking_error
-    trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
-    return {'t': trace.t_s, 'e': trace.error_m, 'tau': trace.time_since_reversal_s,
-            'direction': trace.reversal_direction}
+    return read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
 
 
 def direction_name(direction: int) -> str:
@@ -284,8 +282,8 @@ class Stack:
             return bag_trace(trial_bags[offset_s], self.namespace)
 
         ts = self.scenario.sample_period_s
-        tuning = tune_time_offset(run, ts, conventional=bag_trace(self.bags['conventional'], self.namespace),
-                                  max_runs=max_runs)
+        conventional = bag_trace(self.bags['conventional'], self.namespace)
+        tuning = tune_time_offset(run, ts, conventional=conventional, max_runs=max_runs)
         offset = tuning.offset_s
         if offset == 0.0:
             trial_bags[0.0] = self.bags['conventional']
