@@ -9,7 +9,7 @@
 
 Per feed and direction, the X and Y axes (scenarios circle_x.yaml, circle_y.yaml: each its own
 stage, friction and controller) run a circle with the cases none, conventional,
-proposed_fixed (the paper's step, tuned at the middle feed) and proposed_table (the step read
+proposed (the paper's step, tuned at the middle feed) and proposed_table (the step read
 at each reversal from a table over the reversal acceleration v^2 / R, which the tuner fills
 from the conventional runs of every --feeds feed; the --check-feeds feeds are not tuned, the
 table interpolates there), time_offset (the conventional compensation with its table read at
@@ -63,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--lead-arc-deg', type=float, default=DEFAULT_LEAD_ARC_DEG,
                    help='arc of the lead-in and lead-out ramps (default: %(default)s)')
     p.add_argument('--tuning-feed', type=float, metavar='MM_MIN', default=None,
-                   help='feed whose step proposed_fixed uses (default: the middle --feeds)')
+                   help='feed whose step proposed uses (default: the middle --feeds)')
     p.add_argument('--out', type=Path, default=None,
                    help='folder for tables and figures (default: runs/circle/<time>)')
     p.add_argument('--json', type=Path, default=None, help='write the summary here')
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     print(format_table(summary))
     print()
     print(f'Tuned steps (tuning feed {summary["tuning_feed_mm_min"]:.0f} mm/min for '
-          'proposed_fixed):')
+          'proposed):')
     for row in summary['tuning_table']:
         print(f'  {row["axis"]} d={row["direction"]:+d} a={row["acceleration_m_s2"]:.4f} m/s^2: '
               f'tau_s = {row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A '

@@ -248,12 +248,12 @@ def test_a_node_started_alone_beside_one_of_its_name_is_refused(ros_processes, t
     domain looks for one of its name before it makes a topic, and refuses in one line."""
     from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
     from qg_stack.processes import ros_params, wait_until
-    args = ros_params(output=str(tmp_path / 'bag')) if 'recorder' in module else ()
+    args = ros_params(output=str(tmp_path / 'bag')) if 'recording' in module else ()
     first = ros_processes.start(module, *args, name='first')
     assert wait_until(lambda: '[INFO]' in first.log() or not first.alive(), 60.0), first.log()
     env = dict(ros_processes.env)
     del env[CLAIMED_DOMAIN_ENV]                 # what a user's shell has: nobody claimed it
-    args = ros_params(output=str(tmp_path / 'bag2')) if 'recorder' in module else ()
+    args = ros_params(output=str(tmp_path / 'bag2')) if 'recording' in module else ()
     second = subprocess.run([sys.executable, '-m', module, *args], env=env,
                             capture_output=True, text=True, timeout=120)
     assert second.returncode == 2, second.stdout + second.stderr

@@ -11,7 +11,7 @@ import yaml
 pytest.importorskip('distributed')
 
 from qg_common.scenario import default_scenario_path  # noqa: E402
-from qg_stack.sweep import cases, run_sweep  # noqa: E402
+from qg_stack.sweep import mismatches, run_sweep  # noqa: E402
 from qg_stack.sweep_report import summary  # noqa: E402
 
 # Short cases of different kinds: the nominal plant, a mismatch, the two-inertia stage, and
@@ -26,7 +26,7 @@ def base():
 
 @pytest.fixture(scope='module')
 def selected(base):
-    by_name = {(c.parameter, c.label): c for c in cases(base, quick=False)}
+    by_name = {(c.parameter, c.label): c for c in mismatches(base, quick=False)}
     return [by_name[name] for name in PICKED]
 
 
@@ -39,7 +39,7 @@ def test_local_cluster_of_two_workers_gives_the_serial_rows(base, selected, seri
     done = []
     rows = run_sweep(base, selected=selected, time_offset=False, parallel=True, workers=2,
                      progress=lambda case, row: done.append(case.parameter))
-    assert [r.case.parameter for r in rows] == [p for p, _ in PICKED]
+    assert [r.mismatch.parameter for r in rows] == [p for p, _ in PICKED]
     assert sorted(done) == sorted(p for p, _ in PICKED)
     assert json.dumps(summary(rows)) == serial
 

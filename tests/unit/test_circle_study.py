@@ -79,7 +79,7 @@ def test_the_summary_has_the_documented_shape(summary):
     for feed in summary['feeds']:
         assert feed['direction'] in ('ccw', 'cw')
         assert feed['acceleration_m_s2'] == pytest.approx((feed['feed_mm_min'] / 6e4) ** 2 / 0.025)
-        assert set(feed['cases']) == {'none', 'conventional', 'proposed_fixed', 'proposed_table',
+        assert set(feed['cases']) == {'none', 'conventional', 'proposed', 'proposed_table',
                                       'time_offset', 'time_offset_and_step'}
         for case in feed['cases'].values():
             assert {'circular_deviation_um', 'max_glitch_um', 'max_inverse_um'} <= set(case)
@@ -121,7 +121,7 @@ def test_away_from_the_tuning_feed_the_table_beats_the_fixed_step(summary):
     feed a smaller circular deviation (the fixed step arrives before the slower glitch's peak and
     deepens it), above it the same within the radius' resolution."""
     tuning = summary['tuning_feed_mm_min']
-    fixed = axis_values(summary, 'proposed_fixed', 'max_inverse_um')
+    fixed = axis_values(summary, 'proposed', 'max_inverse_um')
     table = axis_values(summary, 'proposed_table', 'max_inverse_um')
     others = [k for k in table if k[0] != tuning]
     assert others
@@ -130,9 +130,9 @@ def test_away_from_the_tuning_feed_the_table_beats_the_fixed_step(summary):
     for feed in summary['feeds']:
         cases = feed['cases']
         table_g = cases['proposed_table']['circular_deviation_um']
-        fixed_g = cases['proposed_fixed']['circular_deviation_um']
+        fixed_g = cases['proposed']['circular_deviation_um']
         if feed['feed_mm_min'] == tuning:
-            assert cases['proposed_table'] == cases['proposed_fixed']     # the same step
+            assert cases['proposed_table'] == cases['proposed']     # the same step
         elif feed['feed_mm_min'] < tuning:
             assert table_g < fixed_g      # the early fixed step deepened the glitch there
         else:

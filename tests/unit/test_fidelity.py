@@ -1,7 +1,6 @@
 """Issue 13 / 17 pieces of run_stack: the table's deviation, the node's time-offset parameter,
 panel (c), the sweep's offset cases."""
 
-import math
 
 import pytest
 
@@ -58,18 +57,18 @@ def test_compensation_figure_is_drawn(tmp_path):
 def test_sweep_time_offset_cases_on_the_default_scenario_reduce_the_inverse_response():
     """Measured in process (the nominal case of the sweep): the offset and the offset + step
     both leave less inverse response than the conventional compensation, glitch not larger."""
-    from qg_stack.closed_loop import simulate
-    from qg_stack.sweep import EVALUATED_REVERSAL_S, Case, Row, at_reversal, time_offset_cases
+    import yaml
+
+    from qg_common.scenario import default_scenario_path
+    from qg_stack.sweep import Mismatch, run_case
     scenario = load_scenario()
-    conventional = simulate(scenario, 'conventional')
-    conv = at_reversal(scenario, conventional, EVALUATED_REVERSAL_S)
-    row = Row(Case('nominal', '', 1.0, {}), math.nan)
-    time_offset_cases(scenario, conventional, row)
+    row = run_case(yaml.safe_load(default_scenario_path().read_text()),
+                   Mismatch('nominal', '', 1.0, {}), retune_above=1e9, retune_relaxation='inverse')
     assert 0.0 < row.offset_s <= scenario.sample_period_s
-    assert row.offset_inverse < 0.2 * conv.inverse_peak_m
-    assert row.offset_glitch <= conv.glitch_m * (1 + 1e-9)
+    assert row.offset_inverse < 0.2 * row.conv_inverse
+    assert row.offset_glitch <= row.conv_glitch * (1 + 1e-9)
     assert row.offset_step_inverse <= row.offset_inverse + 1e-9
-    assert row.offset_step_glitch <= conv.glitch_m * 1.05
+    assert row.offset_step_glitch <= row.conv_glitch * 1.05
     from qg_stack.sweep_report import offset_table, summary
     assert 'nominal' in offset_table([row]).splitlines()[1]
     assert summary([row])[0]['time_offset']['offset_s'] == row.offset_s
@@ -82,12 +81,12 @@ def test_sweep_leaves_the_time_offset_out_where_there_is_no_inverse_response():
 
     from qg_common.scenario import default_scenario_path
     from qg_stack.closed_loop import simulate
-    from qg_stack.sweep import Case, Row, scenario_for, time_offset_cases
-    case = Case('D/D_n', '1.25', 1.25, {'viscosity_nms_per_rad': 0.125})
-    scenario = scenario_for(yaml.safe_load(default_scenario_path().read_text()), case)
-    row = Row(case, math.nan)
-    time_offset_cases(scenario, simulate(scenario, 'conventional'), row)
-    assert math.isnan(row.offset_s) and math.isnan(row.offset_step_g_s)
+    from qg_stack.sweep import InProcessCases, Mismatch, scenario_for
+    from qg_tuner.tuning import TuningError
+    mismatch = Mismatch('D/D_n', '1.25', 1.25, {'viscosity_nms_per_rad': 0.125})
+    scenario = scenario_for(yaml.safe_load(default_scenario_path().read_text()), mismatch)
+    with pytest.raises(TuningError):
+        InProcessCases(scenario).tune_time_offset(simulate(scenario, 'conventional'))
 
 
 def test_default_run_reproduces_the_papers_tuned_step():

@@ -12,7 +12,7 @@ from qg_common.scenario import default_scenario_path, load_scenario
 from qg_recording.bag import read_tracking_error
 from qg_recording.bag_writing import write_tracking_error_bag
 from qg_stack.closed_loop import simulate
-from qg_stack.sweep import Case, run_case, tune_step
+from qg_stack.sweep import Mismatch, run_case, tune_step
 from qg_tuner.cli import main as tune_main
 
 
@@ -47,7 +47,7 @@ def test_the_sweep_nominal_case_is_the_default_step(scenario, conventional):
     """run_stack's default flow tunes 9 ms and 0.1366 A (README, measured on the graph); the
     sweep's nominal row must give tau_s equal and g_s within 1 %."""
     base = yaml.safe_load(default_scenario_path().read_text())
-    row = run_case(base, Case('nominal', 'P_n', 1.0, {}, nominal=True), retune_above=20.0,
+    row = run_case(base, Mismatch('nominal', 'P_n', 1.0, {}, nominal=True), retune_above=20.0,
                    retune_relaxation='inverse', time_offset=False)
     assert round(row.tau_s * 1e3) == 9
     assert row.g_s == pytest.approx(0.1366, rel=0.01)

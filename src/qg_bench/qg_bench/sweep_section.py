@@ -24,10 +24,10 @@ def sweep(quick: bool = True) -> Dict[str, object]:
     import yaml
 
     from qg_common.scenario import default_scenario_path
-    from qg_stack.sweep import cases, run_sweep
+    from qg_stack.sweep import mismatches, run_sweep
     from qg_stack.sweep_report import summary
     base = yaml.safe_load(default_scenario_path().read_text())
-    selected = cases(base, quick)
+    selected = mismatches(base, quick)
     progress(f'sweep: {len(selected)} cases serially')
     t0 = time.perf_counter()
     rows = run_sweep(base, selected=selected)

@@ -5,7 +5,7 @@ direction (ccw, cw), both axes (``qg_stack.circle``) run the cases
 
 * ``none``: no friction compensation;
 * ``conventional``: the friction table read with the reference (the paper's Section III);
-* ``proposed_fixed``: the paper's step, one (tau_s, g_s) per axis and reversal direction,
+* ``proposed``: the paper's step, one (tau_s, g_s) per axis and reversal direction,
   tuned at the tuning feed (the middle one) and used at every feed;
 * ``proposed_table``: the step read at each reversal from a table over the reversal
   acceleration (``qg_controller.step_injection.StepInjectionTable``), whose points the tuner
@@ -46,6 +46,7 @@ from qg_controller.step_injection import (
     save_step_injection_table,
 )
 from qg_tuner.acceleration_table import ConventionalTrace, TablePoint, tune_acceleration_table
+from qg_tuner.cases import Case, cases_for, run_cases
 from qg_tuner.circular_test import (
     axis_reversal_metrics,
     circular_deviation,
@@ -60,9 +61,8 @@ from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, sim
 __all__ = ['CASES', 'DIRECTIONS', 'CircleStudyError', 'StudyOptions', 'circle_at', 'case_metrics',
            'run_study', 'format_table']
 
-CASES = ('none', 'conventional', 'proposed_fixed', 'proposed_table', 'time_offset',
-         'time_offset_and_step')
-_MODES = {'none': 'none', 'conventional': 'conventional', 'time_offset': 'conventional'}
+CASE_TABLE = cases_for(several_accelerations=True)
+CASES = tuple(case.name for case in CASE_TABLE)
 _TUNED_FROM = ('conventional', 'time_offset')       # the cases whose error the tuner reads
 DIRECTIONS = ('ccw', 'cw')
 DEFAULT_RADIUS_M = 25e-3
@@ -82,7 +82,7 @@ class CircleStudyError(QgError, ValueError):
 @dataclass
 class StudyOptions:
     """What to run. feeds_m_per_min are tuned; check_feeds_m_per_min only evaluated.
-    tuning_feed_m_per_min: the feed of proposed_fixed (None: the middle tuned feed).
+    tuning_feed_m_per_min: the feed of the proposed case's step (None: the middle tuned feed).
     runner: runs one circle with the arguments of ``simulate_circle`` and returns its CircleRun
     (None: ``simulate_circle``, in process; ``qg_stack.xy_graph.CircleGraphRunner``: through
     the XY node graph)."""
@@ -232,7 +232,7 @@ def _figures(out: Path, feed: float, acceleration: float, radius_m: float,
                        {c: reduced[(direction, c)].polar for c in ('none', 'conventional')}))
         panels.append((f'{direction}: conventional and the proposed steps (zoom)', direction,
                        {c: reduced[(direction, c)].polar
-                        for c in ('conventional', 'proposed_fixed', 'proposed_table',
+                        for c in ('conventional', 'proposed', 'proposed_table',
                                   'time_offset', 'time_offset_and_step')}))
     polar = polar_figure(panels, out / f'{stem}_polar.png',
                          suptitle=f'Radial deviation, magnified (ballbar plot): {title}')
@@ -252,6 +252,112 @@ def _figures(out: Path, feed: float, acceleration: float, radius_m: float,
     return [polar, errors]
 
 
+class CircleCases:
+    """The case table (``qg_tuner.cases``) on the circle: a case runs at every feed and
+    direction (``options.runner``, in process by default); its step is tuned on each axis'
+    error of the case it is tuned from, every tuned feed and both directions together (a table
+    over the reversal acceleration; the fixed step is the table's point at the tuning feed);
+    the time offset per axis from trial runs at the tuning feed."""
+
+    several_accelerations = True
+
+    def __init__(self, options: StudyOptions, base: CircleScenarios,
+                 circles: Dict[Tuple[float, str], CircleScenarios], feeds: Sequence[float],
+                 out: Optional[Path], log: Callable[[str], None]) -> None:
+        self.options, self.base, self.circles, self.feeds = options, base, circles, feeds
+        self.out, self.log = out, log
+        self.reduced: Dict[Tuple[float, str, str], _Reduced] = {}
+        self.tables: Dict[str, Tuple[Dict[str, StepInjectionTable], Dict[str, List[TablePoint]]]] = {}
+        self.points: Dict[str, List[TablePoint]] = {}
+        self.table_files: Dict[str, str] = {}
+        self.offsets: dict = {}
+        self.chosen_offsets: Dict[str, float] = {}
+
+    def _one(self, feed: float, direction: str, case: Case, **kw) -> None:
+        options = self.options
+        t0 = time.monotonic()
+        result = (options.runner or simulate_circle)(self.circles[(feed, direction)], case.mode,
+                                                     settle_s=options.tuning_window_s, **kw)
+        self.reduced[(feed, direction, case.name)] = _reduce(
+            result, options.window_s, case.name in _TUNED_FROM,
+            f'{feed * 1000:.0f} mm/min {direction}')
+        self.log(f'  {feed * 1000:6.0f} mm/min {direction:3s} {case.name:15s} '
+                 f'{result.t[-1]:6.2f} s simulated in {time.monotonic() - t0:5.2f} s')
+
+    def run(self, case: Case, step, offsets_s: Optional[Dict[str, float]]) -> None:
+        kw: dict = {}
+        if case.step == 'fixed':
+            kw['step_injections'] = step
+        elif case.step == 'per_acceleration':
+            kw['step_injection_tables'] = step
+        if offsets_s is not None:
+            kw['friction_table_time_offsets_s'] = offsets_s
+        for feed in self.feeds:
+            for direction in self.options.directions:
+                self._one(feed, direction, case, **kw)
+
+    def _check_not_limited(self, case: str) -> None:
+        for feed in self.options.feeds_m_per_min:
+            for direction in self.options.directions:
+                for axis, values in self.reduced[(feed, direction, case)].metrics['axes'].items():
+                    if values['limited_samples']:
+                        limit = self.base.axis(axis).controller.current_limit_a
+                        raise CircleStudyError(
+                            f'the {axis} axis reaches its current limit ({limit:g} A) in '
+                            f'{values["limited_samples"]} samples of the {case} run at '
+                            f'{feed * 1000:.0f} mm/min {direction}: no e_c to tune from; lower '
+                            'the feed, raise the radius or lengthen the ramps (lead_arc_deg)')
+
+    def _tables(self, case: str):
+        """Each axis' table from the runs of ``case`` at every tuned feed (both directions
+        together), tuned once per case."""
+        if case in self.tables:
+            return self.tables[case]
+        self._check_not_limited(case)
+        options = self.options
+        tables: Dict[str, StepInjectionTable] = {}
+        points: Dict[str, List[TablePoint]] = {}
+        for axis in AXES:
+            scenario = self.base.axis(axis)
+            traces = [self.reduced[(f, d, case)].traces[axis]
+                      for f in options.feeds_m_per_min for d in options.directions]
+            tables[axis], points[axis] = tune_acceleration_table(
+                traces, design_from_scenario(scenario), scenario.nominal_model,
+                scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
+                window_s=options.tuning_window_s,
+                current_limit_a=scenario.controller.current_limit_a)
+        if case == 'conventional':
+            self.points = points
+            if self.out is not None:
+                for axis in AXES:
+                    self.table_files[axis] = str(save_step_injection_table(
+                        self.out / f'step_injection_table_{axis}.csv', tables[axis], comments=[
+                            f'{axis} axis, tuned by qg_tuner.acceleration_table (Fig. 8, eqs. '
+                            f'(10)-(12)) from the conventional runs of a circle R = '
+                            f'{options.radius_m * 1e3:g} mm',
+                            'feeds ' + ', '.join(f'{f * 1000:.0f}' for f in options.feeds_m_per_min)
+                            + ' mm/min, ' + ' and '.join(options.directions)]))
+        self.tables[case] = (tables, points)
+        return self.tables[case]
+
+    def tune_step(self, case: Case, tuned_on) -> object:
+        tables, points = self._tables(case.step_from)
+        if case.step == 'per_acceleration':
+            return tables
+        options = self.options
+        tuning_acc = self.circles[(options.tuning_feed_m_per_min, options.directions[0])] \
+            .circle.reversal_acceleration_m_s2
+        return {axis: _fixed_from(points[axis], tuning_acc) for axis in AXES}
+
+    def tune_time_offset(self, conventional) -> Tuple[Dict[str, float], None]:
+        options = self.options
+        self.offsets = _tune_offsets(
+            self.circles[(options.tuning_feed_m_per_min, options.directions[0])],
+            options.tuning_window_s, options.runner or simulate_circle, self.log)
+        self.chosen_offsets = {axis: tuning.offset_s for axis, tuning in self.offsets.items()}
+        return self.chosen_offsets, None
+
+
 def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
               log: Callable[[str], None] = lambda _: None) -> dict:
     """Run everything; return the summary (the ``--json`` document of scripts/circle_test.py).
@@ -267,80 +373,11 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     feeds = sorted(set(options.feeds_m_per_min) | set(options.check_feeds_m_per_min))
     circles = {(f, d): circle_at(base, options.radius_m, f, d, options.turns, options.lead_arc_deg)
                for f in feeds for d in options.directions}
-    reduced: Dict[Tuple[float, str, str], _Reduced] = {}
-
-    def run(feed: float, direction: str, case: str, **kw) -> None:
-        mode = _MODES.get(case, 'proposed')
-        t0 = time.monotonic()
-        result = (options.runner or simulate_circle)(circles[(feed, direction)], mode,
-                                                     settle_s=options.tuning_window_s, **kw)
-        reduced[(feed, direction, case)] = _reduce(
-            result, options.window_s, case in _TUNED_FROM,
-            f'{feed * 1000:.0f} mm/min {direction}')
-        log(f'  {feed * 1000:6.0f} mm/min {direction:3s} {case:15s} '
-            f'{result.t[-1]:6.2f} s simulated in {time.monotonic() - t0:5.2f} s')
-
-    for feed in feeds:
-        for direction in options.directions:
-            for case in ('none', 'conventional'):
-                run(feed, direction, case)
-
-    for feed in options.feeds_m_per_min:
-        for direction in options.directions:
-            for axis, values in reduced[(feed, direction, 'conventional')].metrics['axes'].items():
-                if values['limited_samples']:
-                    limit = base.axis(axis).controller.current_limit_a
-                    raise CircleStudyError(
-                        f'the {axis} axis reaches its current limit ({limit:g} A) in '
-                        f'{values["limited_samples"]} samples of the conventional run at '
-                        f'{feed * 1000:.0f} mm/min {direction}: no e_c to tune from; lower the '
-                        'feed, raise the radius or lengthen the ramps (lead_arc_deg)')
-
-    # The tuner on each axis' conventional error, every tuned feed, both directions together.
-    def tune_tables(case: str):
-        tables: Dict[str, StepInjectionTable] = {}
-        points: Dict[str, List[TablePoint]] = {}
-        for axis in AXES:
-            scenario = base.axis(axis)
-            traces = [reduced[(f, d, case)].traces[axis]
-                      for f in options.feeds_m_per_min for d in options.directions]
-            tables[axis], points[axis] = tune_acceleration_table(
-                traces, design_from_scenario(scenario), scenario.nominal_model,
-                scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
-                window_s=options.tuning_window_s,
-                current_limit_a=scenario.controller.current_limit_a)
-        return tables, points
-    tables, points = tune_tables('conventional')
-    tuning_acc = circles[(options.tuning_feed_m_per_min, options.directions[0])] \
-        .circle.reversal_acceleration_m_s2
-    fixed = {axis: _fixed_from(points[axis], tuning_acc) for axis in AXES}
-    table_files = {}
-    if out is not None:
-        for axis in AXES:
-            table_files[axis] = str(save_step_injection_table(
-                out / f'step_injection_table_{axis}.csv', tables[axis], comments=[
-                    f'{axis} axis, tuned by qg_tuner.acceleration_table (Fig. 8, eqs. (10)-(12)) '
-                    f'from the conventional runs of a circle R = {options.radius_m * 1e3:g} mm',
-                    'feeds ' + ', '.join(f'{f * 1000:.0f}' for f in options.feeds_m_per_min)
-                    + ' mm/min, ' + ' and '.join(options.directions)]))
-
-    for feed in feeds:
-        for direction in options.directions:
-            run(feed, direction, 'proposed_fixed', step_injections=fixed)
-            run(feed, direction, 'proposed_table', step_injection_tables=tables)
-
-    # The time offset per axis from trial runs at the tuning feed, then every feed with it.
-    offsets = _tune_offsets(circles[(options.tuning_feed_m_per_min, options.directions[0])],
-                            options.tuning_window_s, options.runner or simulate_circle, log)
-    chosen = {axis: tuning.offset_s for axis, tuning in offsets.items()}
-    for feed in feeds:
-        for direction in options.directions:
-            run(feed, direction, 'time_offset', friction_table_time_offsets_s=chosen)
-    offset_tables, _ = tune_tables('time_offset')
-    for feed in feeds:
-        for direction in options.directions:
-            run(feed, direction, 'time_offset_and_step', step_injection_tables=offset_tables,
-                friction_table_time_offsets_s=chosen)
+    runner = CircleCases(options, base, circles, feeds, out, log)
+    run_cases(runner, CASE_TABLE)
+    reduced = runner.reduced
+    points, table_files, offsets = runner.points, runner.table_files, runner.offsets
+    chosen = runner.chosen_offsets
 
     figures: List[str] = []
     entries = []
@@ -400,7 +437,7 @@ def _tune_offsets(circle: CircleScenarios, settle_s: float, runner: Callable[...
 
 def format_table(summary: dict) -> str:
     """The feeds x cases table: G, and the largest glitch and inverse response of X / Y."""
-    short = {'none': 'none', 'conventional': 'conv', 'proposed_fixed': 'fixed',
+    short = {'none': 'none', 'conventional': 'conv', 'proposed': 'fixed',
              'proposed_table': 'table', 'time_offset': 'offset',
              'time_offset_and_step': 'offset + table'}
     head1 = f'{"feed":>6} {"a":>7} {"dir":>4}  ' + ''.join(

@@ -7,7 +7,7 @@ subscribers, the recorder and the caller's observers are matched. The run ends w
 plant has done ``steps`` samples; the controller ends one sample earlier (it answers samples
 0 .. steps - 1) and the recorder ends by itself once the graph has gone quiet.
 
-Used by run_stack (``qg_stack.cases``), the bench (``qg_bench.graph_run``) and the
+Used by run_stack (``qg_stack.stack``), the bench (``qg_bench.graph_run``) and the
 integration tests; the processes come from the caller's launcher (a
 ``qg_stack.processes.ProcessGroup``, or the bench's watched one).
 """

@@ -38,8 +38,8 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from qg_common.errors import QgError, ScenarioError
+from qg_tuner.cases import run_cases as run_table
 
-from .cases import Stack, StackError, say
 from .graph import GraphError
 from .preflight import (
     PreflightError,
@@ -51,6 +51,7 @@ from .preflight import (
     check_wall_time,
 )
 from .run_scenario import write_run_scenario
+from .stack import GraphCases, Stack, StackError, say
 from .stack_figures import draw_figures
 from .stack_report import metrics_text, read_cases, summary, tuned_step_text
 
@@ -92,26 +93,12 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
 
 
 def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
-    """The friction table (identified by default), (a) none, (b) conventional, the tuner on
-    (b), (c) proposed applied live; the time offset tuned from recorded trials, (d) the chosen
-    offset's run, (e) a step tuned on (d) applied live with the offset; the tuning of (c)."""
+    """The friction table (identified by default), then the case table (``qg_tuner.cases``) on
+    the graph; returns the tuning of the paper's case (proposed)."""
     stack.identify_friction_table(friction_table)
-    say('\n(a) without compensation')
-    stack.run_case('none', 'none')
-    say('\n(b) conventional compensation')
-    stack.run_case('conventional', 'conventional')
-    say('\ntuning (tau_s, g_s) from the bag of (b)')
-    tuning = stack.tune(publish=False)
-    say('\n(c) proposed: the tuned step applied live to the running controller')
-    stack.run_case('proposed', 'proposed', before_plant=stack.apply_tuned_step_live)
-    say('\n(d) time offset: friction_table_time_offset_s tuned from recorded conventional runs')
-    offset = stack.tune_time_offset()
-    say('\n(e) time offset and step: a step tuned on the run of (d), applied live with the offset')
-    stack.release_step_injection()
-    stack.run_case('time_offset_and_step', 'proposed',
-                   before_plant=lambda: stack.apply_tuned_step_live('time_offset', 'time_offset_'),
-                   controller_params={'friction_table_time_offset_s': offset})
-    return tuning
+    runner = GraphCases(stack)
+    run_table(runner)
+    return runner.tuning['proposed']
 
 
 def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional[Path]) -> None:

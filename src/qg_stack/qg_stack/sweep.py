@@ -8,7 +8,8 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
   (100 kg table, damping ratio 0.05, 30 % of the friction on the motor side, as in
   scenarios/experiment.yaml), the current-loop lag tau_i, and the encoder noise sigma,
 
-``run_case`` runs in process (qg_stack.closed_loop.simulate, the cores of the node graph):
+``run_case`` runs the cases of the case table (``qg_tuner.cases``) in process
+(``InProcessCases``: qg_stack.closed_loop.simulate, the cores of the node graph):
   1. the conventional compensation;
   2. the tuning (the project's tuner, qg_tuner.tune_recording, with the CLI's defaults: the
      paper's relaxation 'cutoff', the encoder's count as noise floor and its rounding
@@ -22,7 +23,7 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
      with 'cutoff' again would give the same step;
   4. the friction-table time offset tuned from runs at trial offsets
      (qg_tuner.time_offset), and the paper's step tuned on the chosen offset's e_c and
-     applied with it (``time_offset_cases``);
+     applied with it;
 and evaluates the reversal at 1.5 s (direction -1, after the first cycle, so the injected
 square wave is at full height). The table, figure and JSON are ``qg_stack.sweep_report``'s.
 """
@@ -35,7 +36,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -45,7 +46,9 @@ from qg_controller.step_injection import StepInjectionSet
 from qg_plant_sim.factory import variant_stage_model
 from qg_plant_sim.plant_variants import linear_plant
 from qg_recording.axis_recording import AxisRecording
-from qg_tuner.evaluation import reversal_metrics
+from qg_tuner.cases import CASES, run_cases
+from qg_tuner.cases import Case as TableCase
+from qg_tuner.evaluation import ReversalMetrics, reversal_metrics
 from qg_tuner.retune import retune_loop
 from qg_tuner.time_offset import tune_time_offset
 from qg_tuner.tune_recording import TuneOptions, TuningReport, loop_from_scenario, tune_recording
@@ -53,7 +56,8 @@ from qg_tuner.tuning import TuningError
 
 from .closed_loop import simulate
 
-__all__ = ['Case', 'Row', 'cases', 'run_case', 'run_sweep', 'EVALUATED_REVERSAL_S']
+__all__ = ['Mismatch', 'Row', 'mismatches', 'run_case', 'run_sweep', 'InProcessCases',
+           'tune_step', 'EVALUATED_REVERSAL_S']
 
 EVALUATED_REVERSAL_S = 1.5
 WINDOW_SAMPLES = 200          # the metrics' window, qg_tuner.evaluation.DEFAULT_WINDOW_S / Ts
@@ -76,7 +80,7 @@ def two_inertia_section(anti_resonance_hz: float, total_inertia_kgm2: float = 0.
 
 
 @dataclass
-class Case:
+class Mismatch:
     parameter: str
     label: str
     value: float            # the x of the figure
@@ -84,40 +88,40 @@ class Case:
     nominal: bool = False
 
 
-def cases(base: dict, quick: bool) -> List[Case]:
+def mismatches(base: dict, quick: bool) -> List[Mismatch]:
     j_n = base['nominal_model']['inertia_kgm2']
     d_n = base['nominal_model']['viscosity_nms_per_rad']
     tc_n = base['friction_model']['coulomb_torque_nm']
     n_n = base['friction_model']['shape_exponent']
     pick = (lambda values: values[::2]) if quick else (lambda values: values)
-    out: List[Case] = [Case('nominal', 'P_n', 1.0, {}, nominal=True)]
+    out: List[Mismatch] = [Mismatch('nominal', 'P_n', 1.0, {}, nominal=True)]
     for ratio in pick([0.8, 0.9, 1.1, 1.2, 1.5]):
-        out.append(Case('J/J_n', f'{ratio:g}', ratio, {'inertia_kgm2': ratio * j_n}))
+        out.append(Mismatch('J/J_n', f'{ratio:g}', ratio, {'inertia_kgm2': ratio * j_n}))
     for ratio in pick([0.5, 0.8, 1.25, 2.0]):
-        out.append(Case('D/D_n', f'{ratio:g}', ratio, {'viscosity_nms_per_rad': ratio * d_n}))
+        out.append(Mismatch('D/D_n', f'{ratio:g}', ratio, {'viscosity_nms_per_rad': ratio * d_n}))
     for ratio in pick([0.8, 0.9, 1.1, 1.2]):
-        out.append(Case('Tc/Tc_n', f'{ratio:g}', ratio,
+        out.append(Mismatch('Tc/Tc_n', f'{ratio:g}', ratio,
                         {'friction': {'coulomb_torque_nm': ratio * tc_n}}))
     for ratio in pick([0.5, 0.75, 1.25, 1.5, 2.0]):   # n = 1 .. 4 on paper_n2
-        out.append(Case('n/n_n', f'{ratio:g}', ratio,
+        out.append(Mismatch('n/n_n', f'{ratio:g}', ratio,
                         {'friction': {'shape_exponent': ratio * n_n}}))
     for split in pick([0.1, 0.3]):
-        out.append(Case('Tc_pos/Tc_neg', f'{(1 + split) / (1 - split):.3g}',
+        out.append(Mismatch('Tc_pos/Tc_neg', f'{(1 + split) / (1 - split):.3g}',
                         (1 + split) / (1 - split),
                         {'friction': {'coulomb_torque_positive_nm': tc_n * (1 + split),
                                       'coulomb_torque_negative_nm': tc_n * (1 - split)}}))
     for f_ar in pick([150.0, 200.0, 300.0, 450.0, 700.0, 1000.0]):
-        out.append(Case('f_ar [Hz]', f'{f_ar:g}', f_ar, {'two_inertia': two_inertia_section(f_ar)}))
+        out.append(Mismatch('f_ar [Hz]', f'{f_ar:g}', f_ar, {'two_inertia': two_inertia_section(f_ar)}))
     for tau_ms in pick([0.05, 0.1, 0.2, 0.5, 1.0]):
-        out.append(Case('tau_i [ms]', f'{tau_ms:g}', tau_ms,
+        out.append(Mismatch('tau_i [ms]', f'{tau_ms:g}', tau_ms,
                         {'current_loop_time_constant_s': tau_ms * 1e-3}))
     for sigma_nm in pick([1.0, 3.0, 10.0]):
-        out.append(Case('noise [nm]', f'{sigma_nm:g}', sigma_nm,
+        out.append(Mismatch('noise [nm]', f'{sigma_nm:g}', sigma_nm,
                         {'encoder_noise_std_m': sigma_nm * 1e-9, 'encoder_noise_seed': 1}))
     return out
 
 
-def scenario_for(base: dict, case: Case) -> Scenario:
+def scenario_for(base: dict, case: Mismatch) -> Scenario:
     data = copy.deepcopy(base)
     plant = data.setdefault('plant', {})
     for key, value in case.plant.items():
@@ -156,7 +160,7 @@ def loop_spectral_radius(scenario: Scenario) -> float:
 
 @dataclass
 class Row:
-    case: Case
+    mismatch: Mismatch
     radius: float
     conv_glitch: float = math.nan
     conv_inverse: float = math.nan
@@ -233,79 +237,100 @@ def injections_of(report: TuningReport) -> StepInjectionSet:
                             results[-1].step_injection() if -1 in results else None)
 
 
-def time_offset_cases(scenario: Scenario, conventional: AxisRecording, row: Row) -> None:
-    """The offset tuned from runs at trial offsets (the conventional run is the offset-0 one),
-    then the paper's step tuned on the chosen offset's e_c and applied with the offset; their
-    glitch and inverse response at the evaluated reversal in ``row``."""
-    ts = scenario.sample_period_s
-    runs: Dict[float, AxisRecording] = {0.0: conventional}
+class InProcessCases:
+    """The case table's runner in process (qg_tuner.cases): each case a ``simulate`` run of the
+    scenario; steps by the project's tuner (``tune_step``); the time offset from runs at trial
+    offsets (the conventional run is the offset-0 one, the chosen trial the time_offset case).
+    ``reports``: the tuning of each case with a step."""
 
-    def run(offset_s: float) -> AxisRecording:
-        runs[offset_s] = simulate(scenario, 'conventional', friction_table_time_offset_s=offset_s)
-        return runs[offset_s]
+    several_accelerations = False
 
-    try:
-        row.offset_s = tune_time_offset(run, ts, conventional=conventional).offset_s
-    except TuningError:
-        return   # no inverse response to tune an offset on (D/D_n = 1.25 on the default)
-    offset_run = runs[row.offset_s]
-    m = at_reversal(scenario, offset_run, EVALUATED_REVERSAL_S)
-    row.offset_glitch, row.offset_inverse = m.glitch_m, m.inverse_peak_m
-    try:
-        tuned = tune_step(scenario, offset_run)
-    except TuningError:
-        return
-    row.offset_step_tau_s = tuned.results[-1].tau_s
-    row.offset_step_g_s = tuned.results[-1].g_s_a
-    injections = injections_of(tuned)
-    both = simulate(scenario, 'proposed', step_injections=injections,
-                    friction_table_time_offset_s=row.offset_s)
-    m = at_reversal(scenario, both, EVALUATED_REVERSAL_S)
-    row.offset_step_glitch, row.offset_step_inverse = m.glitch_m, m.inverse_peak_m
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.reports: Dict[str, TuningReport] = {}
+        self.offset_s = math.nan
+
+    def run(self, case: TableCase, step: Optional[StepInjectionSet],
+            offset_s: Optional[float]) -> AxisRecording:
+        return simulate(self.scenario, case.mode, step_injections=step,
+                        friction_table_time_offset_s=offset_s or 0.0)
+
+    def tune_step(self, case: TableCase, tuned_on: AxisRecording) -> StepInjectionSet:
+        self.reports[case.name] = tune_step(self.scenario, tuned_on)
+        return injections_of(self.reports[case.name])
+
+    def tune_time_offset(self, conventional: AxisRecording) -> Tuple[float, AxisRecording]:
+        runs: Dict[float, AxisRecording] = {0.0: conventional}
+
+        def run(offset_s: float) -> AxisRecording:
+            runs[offset_s] = simulate(self.scenario, 'conventional',
+                                      friction_table_time_offset_s=offset_s)
+            return runs[offset_s]
+
+        self.offset_s = tune_time_offset(run, self.scenario.sample_period_s,
+                                         conventional=conventional).offset_s
+        return self.offset_s, runs[self.offset_s]
 
 
-def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str,
+def sweep_cases(time_offset: bool) -> Tuple[TableCase, ...]:
+    """The case table's cases the sweep evaluates (all with a compensation)."""
+    return tuple(c for c in CASES if c.name != 'none' and (time_offset or not c.time_offset))
+
+
+def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxation: str,
              time_offset: bool = True) -> Row:
+    """One mismatch: the case table in process, its metrics at the evaluated reversal; the
+    re-tuning loop where the one-shot step leaves more than ``retune_above`` percent."""
     start = time.perf_counter()
-    scenario = scenario_for(base, case)
-    row = Row(case, loop_spectral_radius(scenario))
+    scenario = scenario_for(base, mismatch)
+    row = Row(mismatch, loop_spectral_radius(scenario))
     ts = scenario.sample_period_s
     floor = scenario.plant.encoder_resolution_m
-    design = design_from_scenario(scenario)
-    conventional = simulate(scenario, 'conventional')
-    conv = at_reversal(scenario, conventional, EVALUATED_REVERSAL_S)
-    row.conv_glitch, row.conv_inverse = conv.glitch_m, conv.inverse_peak_m
+    k0 = int(round(EVALUATED_REVERSAL_S / ts))
     # The part of e no friction compensation can act on: the same plant without friction and
     # without compensation (the feedforward's model mismatch; 0 for P_n).
-    k0 = int(round(EVALUATED_REVERSAL_S / ts))
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
     row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
-    try:
-        report = tune_step(scenario, conventional)
-    except TuningError as exc:
-        row.note = f'no tuning ({exc})'
+    runner = InProcessCases(scenario)
+    done = run_cases(runner, sweep_cases(time_offset), leave_out_on=(TuningError,))
+    runs = done.results
+
+    def at(case: str) -> Optional[ReversalMetrics]:
+        return at_reversal(scenario, runs[case], EVALUATED_REVERSAL_S) if case in runs else None
+
+    conventional = runs['conventional']
+    conv = at('conventional')
+    row.conv_glitch, row.conv_inverse = conv.glitch_m, conv.inverse_peak_m
+    if 'proposed' not in runs:
+        row.note = f'no tuning ({done.left_out["proposed"]})'
         row.seconds = time.perf_counter() - start
         return row
+    report = runner.reports['proposed']
     tuned = report.results
     result = tuned[-1]   # the evaluated reversal's direction
     row.tau_s, row.g_s = result.tau_s, result.g_s_a
     row.relaxation = result.relaxation if result.relaxed else 'none'
     row.predicted_inverse = max(result.e_p_max_m, 0.0)
-
-    def run(injections: StepInjectionSet) -> AxisRecording:
-        return simulate(scenario, 'proposed', step_injections=injections)
-
-    proposed = run(injections_of(report))
-    if time_offset:
-        time_offset_cases(scenario, conventional, row)
-    prop = at_reversal(scenario, proposed, EVALUATED_REVERSAL_S)
+    prop = at('proposed')
     row.prop_glitch, row.prop_inverse = prop.glitch_m, prop.inverse_peak_m
-    measured = proposed.error_m[k0:k0 + result.e_p_m.size]
+    measured = runs['proposed'].error_m[k0:k0 + result.e_p_m.size]
     row.superposition_error = float(np.max(np.abs(measured - result.e_p_m)))
+    if 'time_offset' in runs:
+        row.offset_s = runner.offset_s
+        offset = at('time_offset')
+        row.offset_glitch, row.offset_inverse = offset.glitch_m, offset.inverse_peak_m
+    if 'time_offset_and_step' in runs:
+        step = runner.reports['time_offset_and_step'].results[-1]
+        row.offset_step_tau_s, row.offset_step_g_s = step.tau_s, step.g_s_a
+        both = at('time_offset_and_step')
+        row.offset_step_glitch, row.offset_step_inverse = both.glitch_m, both.inverse_peak_m
     if row.conv_inverse > 2.0 * floor \
             and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:
-        loop = retune_loop(run, conventional, tuned, design, scenario.nominal_model, ts,
-                           relaxation=retune_relaxation, noise_floor_m=floor)
+        loop = retune_loop(lambda injections: simulate(scenario, 'proposed',
+                                                       step_injections=injections),
+                           conventional, tuned, design_from_scenario(scenario),
+                           scenario.nominal_model, ts, relaxation=retune_relaxation,
+                           noise_floor_m=floor)
         best = loop.best
         row.rounds = loop.rounds_used
         step = best.steps[-1].injection
@@ -319,11 +344,11 @@ def run_case(base: dict, case: Case, retune_above: float, retune_relaxation: str
 
 def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
               retune_relaxation: str = 'inverse',
-              progress: Callable[[Case, Row], object] = lambda case, row: None,
+              progress: Callable[[Mismatch, Row], object] = lambda case, row: None,
               time_offset: bool = True, parallel: bool = False, workers: Optional[int] = None,
               scheduler: Optional[str] = None,
-              selected: Optional[Sequence[Case]] = None) -> List[Row]:
-    """Every case of ``cases(base, quick)`` (or ``selected``), ``progress(case, row)`` after
+              selected: Optional[Sequence[Mismatch]] = None) -> List[Row]:
+    """Every case of ``mismatches(base, quick)`` (or ``selected``), ``progress(case, row)`` after
     each; ``time_offset``: the time-offset cases too.
 
     ``parallel``: on a Dask cluster (``qg_stack.cluster``: a LocalCluster of ``workers``
@@ -331,7 +356,7 @@ def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
     other in this process. Each case depends on nothing but its inputs (the encoder noise has
     its seed), so the rows are those of the serial run, in the same order (tested).
     """
-    todo = list(cases(base, quick) if selected is None else selected)
+    todo = list(mismatches(base, quick) if selected is None else selected)
     one = functools.partial(run_case, base, retune_above=retune_above,
                             retune_relaxation=retune_relaxation, time_offset=time_offset)
     if parallel or scheduler is not None:

@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import List
 
-from .sweep import Case, Row
+from .sweep import Mismatch, Row
 
 __all__ = ['table', 'figure', 'summary']
 
@@ -44,7 +44,7 @@ def table(rows: List[Row]) -> str:
             relax = f'{float(relax.split()[1]) * 1e3:.0f}'
         elif relax.startswith('inverse'):
             relax = 'inverse'
-        line = (f'{r.case.parameter:<14}{r.case.label:>6}{r.radius:>7.3f}'
+        line = (f'{r.mismatch.parameter:<14}{r.mismatch.label:>6}{r.radius:>7.3f}'
                 f'{_f(r.linear_error * 1e6, ".3f", 7)}'
                 f'{_f(r.conv_glitch * 1e6, ".3f", 9)}{_f(r.conv_inverse * 1e6, ".3f", 7)}'
                 f'{relax:>8}{_f(r.tau_s * 1e3, ".0f", 6)}{_f(r.g_s, ".3f", 7)}'
@@ -67,8 +67,8 @@ def figure(rows: List[Row], path: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    parameters = [p for p in dict.fromkeys(r.case.parameter for r in rows) if p != 'nominal']
-    nominal = next((r for r in rows if r.case.nominal), None)
+    parameters = [p for p in dict.fromkeys(r.mismatch.parameter for r in rows) if p != 'nominal']
+    nominal = next((r for r in rows if r.mismatch.nominal), None)
     nominal_x = {'J/J_n': 1.0, 'D/D_n': 1.0, 'Tc/Tc_n': 1.0, 'n/n_n': 1.0,
                  'Tc_pos/Tc_neg': 1.0, 'tau_i [ms]': 0.0, 'noise [nm]': 0.0}
     cols = 3
@@ -76,13 +76,13 @@ def figure(rows: List[Row], path: Path) -> None:
     fig, axes = plt.subplots(nrows, cols, figsize=(4.6 * cols, 3.4 * nrows), squeeze=False)
     legend = None
     for ax, parameter in zip(axes.flat, parameters):
-        group = [r for r in rows if r.case.parameter == parameter]
+        group = [r for r in rows if r.mismatch.parameter == parameter]
         if nominal is not None and parameter in nominal_x:
-            group = sorted(group + [Row(Case(parameter, 'nominal', nominal_x[parameter], {}),
+            group = sorted(group + [Row(Mismatch(parameter, 'nominal', nominal_x[parameter], {}),
                                         nominal.radius, **{k: getattr(nominal, k) for k in (
                                             'conv_glitch', 'conv_inverse', 'prop_glitch',
-                                            'prop_inverse')})], key=lambda r: r.case.value)
-        x = [r.case.value for r in group]
+                                            'prop_inverse')})], key=lambda r: r.mismatch.value)
+        x = [r.mismatch.value for r in group]
         ax.plot(x, [r.reduction for r in group], 'o-', color='tab:blue',
                 label='inverse-response reduction, one-shot')
         ax.plot(x, [r.final_reduction if r.rounds is not None else r.reduction for r in group],
@@ -118,7 +118,7 @@ def figure(rows: List[Row], path: Path) -> None:
 def summary(rows: List[Row]) -> List[dict]:
     """One entry per case: the mismatch, and each stage's glitch and inverse response [um]."""
     return [{
-        'parameter': r.case.parameter, 'value': r.case.value, 'plant': r.case.plant,
+        'parameter': r.mismatch.parameter, 'value': r.mismatch.value, 'plant': r.mismatch.plant,
         'loop_spectral_radius': r.radius, 'linear_error_um': r.linear_error * 1e6,
         'conventional': {'glitch_um': r.conv_glitch * 1e6, 'inverse_um': r.conv_inverse * 1e6},
         'tuned': {'tau_s': r.tau_s, 'g_s_a': r.g_s, 'relaxation': r.relaxation,
@@ -147,7 +147,8 @@ def offset_table(rows: List[Row]) -> str:
     for r in rows:
         def pair(g: float, i: float) -> str:
             return f'{_f(g * 1e6, ".3f", 7)}/{_f(i * 1e6, ".3f", 6).strip():<6}'
-        lines.append(f'{r.case.parameter:<14}{r.case.label:>6}{pair(r.conv_glitch, r.conv_inverse):>15}'
+        lines.append(f'{r.mismatch.parameter:<14}{r.mismatch.label:>6}'
+                     f'{pair(r.conv_glitch, r.conv_inverse):>15}'
                      f'{pair(r.prop_glitch, r.prop_inverse):>15}{_f(r.offset_s * 1e3, ".3f", 12)}'
                      f'{pair(r.offset_glitch, r.offset_inverse):>15}'
                      f'{pair(r.offset_step_glitch, r.offset_step_inverse):>17}')

@@ -33,21 +33,14 @@ import numpy as np
 from qg_recording.axis_recording import AxisRecording
 
 from .acceleration_table import samples_since_reversal
+from .cases import STYLES
 from .errors import TuningError
 from .evaluation import DEFAULT_WINDOW_S, ReversalMetrics, reversal_metrics
 
 __all__ = ['LeastSquaresCircle', 'least_squares_circle', 'CircularDeviation',
            'circular_deviation', 'axis_reversal_metrics', 'polar_figure',
-           'reversal_error_figure', 'CASE_STYLES']
+           'reversal_error_figure']
 
-CASE_STYLES = {
-    'none': dict(color='black', linestyle='-', label='without compensation'),
-    'conventional': dict(color='magenta', linestyle='-.', label='conventional compensation'),
-    'proposed_fixed': dict(color='tab:blue', linestyle=':', linewidth=2.0,
-                           label='proposed, one step (tuned at the middle feed)'),
-    'proposed_table': dict(color='tab:green', linestyle='--', linewidth=1.6,
-                           label='proposed, table over acceleration'),
-}
 
 
 @dataclass(frozen=True)
@@ -182,7 +175,7 @@ def _polar_panel(ax, traces: Dict[str, Tuple[np.ndarray, np.ndarray]], title: st
                     f'{ring * div:+g}', fontsize=6, color='0.5', ha='center', va='center')
     for name, (theta, dev) in traces.items():
         rr = base + dev * 1e6
-        style = dict(CASE_STYLES.get(name, dict(label=name)))
+        style = dict(STYLES.get(name, dict(label=name)))
         style['linestyle'] = '-'
         ax.plot(rr * np.cos(theta), rr * np.sin(theta), zorder=3, **style)
     reach = base + outer
@@ -239,7 +232,7 @@ def reversal_error_figure(panels: Sequence[Tuple[str, Dict[str, Tuple[np.ndarray
         zoom = 0.0
         for name, (tau, e) in traces.items():
             ax.plot(tau * 1e3, e * 1e6, drawstyle='steps-post',
-                    **CASE_STYLES.get(name, dict(label=name)))
+                    **STYLES.get(name, dict(label=name)))
             if name not in zoom_without and e.size:
                 zoom = max(zoom, float(np.max(np.abs(e))) * 1e6)
         if zoom > 0.0:

@@ -15,20 +15,14 @@ import numpy as np
 
 from qg_recording.axis_recording import AxisRecording
 
+from .cases import STYLES
+
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 __all__ = ['STYLES', 'error_figure', 'friction_figure', 'overview_figure',
            'tuning_figure', 'compensation_figure']
 
-STYLES = {
-    'none': dict(color='black', linestyle='-', label='without compensation'),
-    'conventional': dict(color='magenta', linestyle='-.', label='conventional compensation'),
-    'proposed': dict(color='tab:blue', linestyle=':', linewidth=2.0, label='proposed (injected step)'),
-    'time_offset': dict(color='tab:green', linestyle='--', label='friction-table time offset'),
-    'time_offset_and_step': dict(color='tab:red', linestyle=(0, (1, 2)), linewidth=2.0,
-                                 label='time offset + injected step'),
-}
 
 
 def _substeps(case: AxisRecording) -> Tuple[np.ndarray, np.ndarray]:

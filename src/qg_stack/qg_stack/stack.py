@@ -1,9 +1,10 @@
-"""The cases of run_stack on one node graph: (a) none, (b) conventional, the tuner, (c) proposed.
+"""run_stack's graph and the case table on it (``GraphCases``, a ``qg_tuner.cases`` runner).
 
 Each case is one ``qg_stack.graph`` run, recorded to ``<out>/bags/<case>``; the tuner runs on
-the bag of (b) as a command (``python -m qg_tuner.cli``, as a user would); for (c) it
-publishes its result to the controller already running in mode ``proposed``, which must
-apply it live before the plant starts (checked through the controller's parameters).
+the bag of the case a step is tuned from as a command (``python -m qg_tuner.cli``, as a user
+would) and publishes its result to the controller already running in mode ``proposed``,
+which must apply it live before the plant starts (checked through the controller's
+parameters); the time offset is tuned from recorded conventional runs at trial offsets.
 """
 
 from __future__ import annotations
@@ -15,13 +16,14 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Tuple
 
 from qg_common.errors import QgError
 from qg_common.scenario import load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
 from qg_recording.axis_recording import AxisRecording
+from qg_tuner.cases import Case
 
 from .closed_loop import default_steps
 from .graph import Graph, GraphConfig
@@ -29,7 +31,7 @@ from .monitor import OBSERVED, Monitor
 from .processes import ProcessGroup, die_with_parent, ros_params
 from .run_scenario import write_run_scenario
 
-__all__ = ['StackError', 'Stack', 'say', 'tuned_steps', 'bag_trace']
+__all__ = ['StackError', 'Stack', 'GraphCases', 'say', 'tuned_steps', 'bag_trace']
 
 KEEP_RUNNING_CYCLES = 100000   # the scenario schema's cap: about 28 h at 1 Hz
 KEEP_RUNNING_STATUS_S = 5.0     # wall time between two status lines of a kept graph
@@ -370,3 +372,49 @@ class Stack:
         finally:
             signal.signal(signal.SIGINT, previous[0])
             signal.signal(signal.SIGTERM, previous[1])
+
+
+class GraphCases:
+    """The case table (``qg_tuner.cases``) on run_stack's graph: a case is a graph run recorded
+    to ``bags/<case>``; a step is tuned on the bag of the case it is tuned from, by the tuner
+    command, and handed to the case's running controller live; the time offset comes from
+    recorded trials, the chosen one being the time_offset case. ``tuning``: the tuner's rows
+    of each case with a step."""
+
+    several_accelerations = False
+
+    def __init__(self, stack: Stack) -> None:
+        self.stack = stack
+        self.tuning: Dict[str, List[dict]] = {}
+        self._letters = iter('abcdefghijklmnopqrstuvwxyz')
+
+    def _heading(self, case: Case) -> None:
+        say(f'\n({next(self._letters)}) {case.name}: {case.description}')
+
+    @staticmethod
+    def _stem(case: Case) -> str:
+        """The prefix of the tuner's files of ``case``: none for the paper's case."""
+        return '' if case.step_from == 'conventional' else f'{case.step_from}_'
+
+    def tune_step(self, case: Case, tuned_on: Path) -> str:
+        # Tuned once, when the case's controller is up: the tuner publishes to it (run).
+        say(f'\ntuning (tau_s, g_s) from the bag of {case.step_from}, for {case.name}')
+        return case.step_from
+
+    def run(self, case: Case, step: Optional[str], offset_s: Optional[float]) -> Path:
+        self._heading(case)
+        params = {} if offset_s is None else {'friction_table_time_offset_s': offset_s}
+        before_plant = None
+        if step is not None:
+            say('    the tuned step applied live to the running controller')
+            self.stack.release_step_injection()     # one case's step is not the next one's
+
+            def before_plant() -> None:
+                self.tuning[case.name] = self.stack.apply_tuned_step_live(step, self._stem(case))
+        return self.stack.run_case(case.name, case.mode, before_plant=before_plant,
+                                   controller_params=params)
+
+    def tune_time_offset(self, conventional: Path) -> Tuple[float, Path]:
+        say('\n(time offset) friction_table_time_offset_s tuned from recorded conventional runs')
+        offset = self.stack.tune_time_offset()
+        return offset, self.stack.bags['time_offset']
