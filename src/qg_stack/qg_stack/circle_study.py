@@ -30,14 +30,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from qg_common.errors import QgError
-from qg_controller.design import design_from_scenario
 from qg_controller.reference import circle_from_params
 from qg_controller.step_injection import (
     StepInjection,
@@ -45,7 +44,7 @@ from qg_controller.step_injection import (
     StepInjectionTable,
     save_step_injection_table,
 )
-from qg_tuner.acceleration_table import ConventionalTrace, TablePoint, tune_acceleration_table
+from qg_tuner.acceleration_table import RecordingAtAcceleration, TablePoint, tune_acceleration_table
 from qg_tuner.circular_test import (
     axis_reversal_metrics,
     circular_deviation,
@@ -54,6 +53,7 @@ from qg_tuner.circular_test import (
 )
 from qg_tuner.evaluation import DEFAULT_WINDOW_S
 from qg_tuner.time_offset import tune_time_offset
+from qg_tuner.tune_recording import TuneOptions, loop_from_scenario
 
 from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, simulate_circle
 
@@ -181,12 +181,12 @@ def case_metrics(run: CircleRun, window_s: float = DEFAULT_WINDOW_S) -> dict:
 @dataclass
 class _Reduced:
     """What is kept of a run: metrics, the polar trace, the error around one reversal of each
-    axis and direction, and (conventional) the traces the tuner needs."""
+    axis and direction, and (conventional) each axis' recording for the tuner."""
 
     metrics: dict
     polar: Tuple[np.ndarray, np.ndarray]
     windows: Dict[Tuple[str, int], Tuple[float, np.ndarray, np.ndarray]]
-    traces: Dict[str, ConventionalTrace] = field(default_factory=dict)
+    traces: Dict[str, RecordingAtAcceleration] = field(default_factory=dict)
 
 
 def _reduce(run: CircleRun, window_s: float, keep_traces: bool, label: str) -> _Reduced:
@@ -206,9 +206,9 @@ def _reduce(run: CircleRun, window_s: float, keep_traces: bool, label: str) -> _
     if keep_traces:
         acceleration = run.path.reversal_acceleration_mps2
         for axis in AXES:
-            a = run.axes[axis]
-            traces[axis] = ConventionalTrace(acceleration, a.t_s, a.time_since_reversal_s, a.error_m,
-                                             a.reversal_direction, f'{axis} {label}')
+            # renamed for the tuner's lines; the arrays are the run's own
+            traces[axis] = RecordingAtAcceleration(
+                acceleration, replace(run.axes[axis], source=f'{axis} {label}'))
     return _Reduced(case_metrics(run, window_s), (run.theta_rad[cf], run.radial_deviation_m[cf]),
                     windows, traces)
 
@@ -302,12 +302,10 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
         points: Dict[str, List[TablePoint]] = {}
         for axis in AXES:
             scenario = base.axis(axis)
-            traces = [reduced[(f, d, case)].traces[axis]
-                      for f in options.feeds_m_per_min for d in options.directions]
+            runs = [reduced[(f, d, case)].traces[axis]
+                    for f in options.feeds_m_per_min for d in options.directions]
             tables[axis], points[axis] = tune_acceleration_table(
-                traces, design_from_scenario(scenario), scenario.nominal_model,
-                scenario.sample_period_s, noise_floor_m=scenario.plant.encoder_resolution_m,
-                window_s=options.tuning_window_s,
+                runs, loop_from_scenario(scenario), TuneOptions(window_s=options.tuning_window_s),
                 current_limit_a=scenario.controller.current_limit_a)
         return tables, points
     tables, points = tune_tables('conventional')

@@ -4,7 +4,8 @@
       -> samples on a grid (trace.on_grid: the sample period from the times, short gaps filled)
       -> reversals of the reference (reversals.find_reversals), cross-checked against the
          controller's bookkeeping when the trace has it (a difference is a warning line)
-      -> one window per reversal, up to the next one, mirrored e_m = -d e
+      -> one window per reversal, up to the next one, mirrored e_m = -d e; it starts where
+         the controller counts the step's tau_s from (below)
       -> windows averaged where the data say they agree: all of them (both directions) when
          they agree within the noise, else per direction
       -> Fig. 8 with eq. (10) (tuning.tune_mirrored), e_us of the loop at the data's period
@@ -15,6 +16,18 @@ and sample period, each overridable (the CLI's --inertia, --bandwidth-hz, ...). 
 sampled at another period than the scenario's is tuned with the PID designed at the data's
 period (the loop that made the recording runs at it); a loop period given explicitly that
 differs from the data's is refused with both periods named.
+
+Where a window starts. The controller switches the step at the first sample with tau >= tau_s,
+tau counted from the reference's reversal: the k_s-th sample after its first sample of the
+reversal, for tau_s = k_s Ts. Eq. (4) and e_us count from the window's first sample the same
+way, so the window must start at that sample. On a reference whose reversals lie on samples
+(the paper's cosine) it is the extreme sample of the reference, where reversals.find_reversals
+puts tau = 0. A reversal between samples (any circle) has tau in [0, Ts) at the controller's
+first sample, and the extreme sample of the reference may be the one before it. So, with
+window_start 'auto', a recording with the controller's bookkeeping starts each window at the
+controller's first sample of the reversal when that is within one sample of the reference's
+(a line says how many moved); a reversal the bookkeeping disagrees about (a warning) and a
+recording without bookkeeping start at the extreme sample, as window_start 'reference' does.
 
 Defaults on a trace whose positions lie on the encoder's grid (quantized): noise floor one
 count (or three times the noise estimated from the trace, if larger), rounding +-half a count
@@ -41,12 +54,16 @@ from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult, feature_indices, lobe_end_index, tune_mirrored
 
 __all__ = ['TraceError', 'LoopModel', 'loop_from_scenario', 'TuneOptions', 'WindowInfo', 'TuningReport',
-           'tune_recording', 'POOLING']
+           'tune_recording', 'POOLING', 'WINDOW_STARTS']
 
 POOLING = ('auto', 'per-direction', 'all')
+WINDOW_STARTS = ('auto', 'reference')
 _QUANTIZED_FRACTION = 0.99     # this share of positions on the grid: the trace is quantized
 _ON_GRID_COUNTS = 1e-3         # a position within this many counts of the grid is on it
 _ROUNDING_NOISE_COUNTS = 0.317  # what _noise_estimate gives for rounding alone [counts]
+# The controller's tau is t - t_rev in floating point: a reversal on a sample gives tau a few
+# ulps below 0 there, which is still that sample (this fraction of Ts).
+_ON_SAMPLE_FRACTION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -141,6 +158,9 @@ class TuneOptions:
     this period (the times only order them). pooling: 'auto' (windows averaged where they
     agree), 'per-direction' or 'all'. rounding: 'auto' (the rounding interval on a quantized
     trace) or 'off'. require_conventional: refuse a trace whose controller says another mode.
+    window_start: 'auto' (the controller's first sample of each reversal where its bookkeeping
+    agrees within one sample, else the reference's extreme sample) or 'reference' (always the
+    extreme sample; module docstring). window_s [s]: the windows cut to this length at most.
     """
 
     step_model: str = 'continuous'
@@ -156,6 +176,7 @@ class TuneOptions:
     hysteresis_m: Optional[float] = None
     pooling: str = 'auto'
     require_conventional: bool = True
+    window_start: str = 'auto'
 
     def check(self) -> None:
         if self.step_model not in STEP_MODELS:
@@ -168,6 +189,8 @@ class TuneOptions:
             raise TuningError(f'pooling must be one of {", ".join(POOLING)}')
         if self.rounding not in ('auto', 'off'):
             raise TuningError('rounding must be auto or off')
+        if self.window_start not in WINDOW_STARTS:
+            raise TuningError(f'window_start must be one of {", ".join(WINDOW_STARTS)}')
         for name in ('glitch_tolerance', 'noise_floor_m', 'window_s', 'sample_period_s',
                      'loop_period_s', 'hysteresis_m'):
             value = getattr(self, name)
@@ -182,7 +205,7 @@ class TuneOptions:
 class WindowInfo:
     """One reversal of the recording: where, which way, how long, and whether it was used."""
 
-    index: int               # grid sample of the reversal (tau = 0)
+    index: int               # grid sample where the window starts (tau = 0 of eq. (4))
     t_s: float               # its time from the first sample [s]
     direction: int
     length: int              # samples up to the next reversal (or the end of valid data)
@@ -190,6 +213,9 @@ class WindowInfo:
     used: bool
     reason: str = ''         # why not used
     g_s_alone_a: float = float('nan')   # the tuning of this window alone
+    # samples from the reference's extreme to the window's first sample (the controller's
+    # first sample of a reversal between samples: +1)
+    shift_samples: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -391,10 +417,26 @@ def _encoder_noise(trace: AxisRecording, grid: GridTrace, loop: LoopModel, optio
                          floor_m=floor, rounding_m=rounding)
 
 
-def _reversals(where: str, trace: AxisRecording, grid: GridTrace, resolution_m: float,
-               options: TuneOptions, lines: List[str], warnings: List[str]) -> ReversalScan:
-    """The reversals of the reference, cross-checked against the controller's bookkeeping when
-    the trace has it. Raises TuningError when there is none."""
+def _bookkeeping_on_grid(trace: AxisRecording,
+                         grid: GridTrace) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """The controller's tau [s] and direction on the grid (NaN / 0 where filled or missing), or
+    None when the trace does not have them."""
+    if not trace.has_bookkeeping:
+        return None
+    tau_grid = np.full(len(grid), np.nan)
+    dir_grid = np.zeros(len(grid), dtype=np.int8)
+    have = grid.source_index >= 0
+    tau_grid[have] = trace.time_since_reversal_s[grid.source_index[have]]
+    dir_grid[have] = trace.reversal_direction[grid.source_index[have]]
+    return tau_grid, dir_grid
+
+
+def _reversals(where: str, grid: GridTrace, booked: Optional[Tuple[np.ndarray, np.ndarray]],
+               resolution_m: float, options: TuneOptions, lines: List[str],
+               warnings: List[str]) -> ReversalScan:
+    """The reversals of the reference, cross-checked against the controller's bookkeeping
+    (booked: tau and direction on the grid) when the trace has it. Raises TuningError when
+    there is none."""
     period = grid.sample_period_s
     r = np.asarray(grid.reference_m)
     scan: ReversalScan = find_reversals(r, grid.valid, options.hysteresis_m, resolution_m)
@@ -410,14 +452,47 @@ def _reversals(where: str, trace: AxisRecording, grid: GridTrace, resolution_m: 
                  + (f'; it starts moving at {describe(scan.start_index)} (not a reversal)'
                     if scan.start_index is not None and scan.start_index > 0 else
                     '; the start of motion is not a reversal'))
-    if trace.has_bookkeeping:
-        tau_grid = np.full(len(grid), np.nan)
-        dir_grid = np.zeros(len(grid), dtype=np.int8)
-        have = grid.source_index >= 0
-        tau_grid[have] = trace.time_since_reversal_s[grid.source_index[have]]
-        dir_grid[have] = trace.reversal_direction[grid.source_index[have]]
-        warnings += cross_check(scan, tau_grid, dir_grid, period, describe)
+    if booked is not None:
+        warnings += cross_check(scan, booked[0], booked[1], period, describe)
     return scan
+
+
+def _controller_first_samples(tau: np.ndarray, direction: np.ndarray,
+                              period: float) -> Dict[int, int]:
+    """{grid sample: direction} of the controller's first sample after each reversal it booked:
+    where its tau falls back or its direction changes, less the whole periods its tau says have
+    passed since the reversal (none when tau is in [0, Ts) there, as without missing samples)."""
+    ok = np.isfinite(tau) & (direction != 0)
+    fell_back = (tau[1:] < tau[:-1] - 0.5 * period) | (direction[1:] != direction[:-1])
+    ks = np.flatnonzero(ok[1:] & ok[:-1] & fell_back) + 1
+    return {int(k - math.floor(tau[k] / period + _ON_SAMPLE_FRACTION)): int(direction[k])
+            for k in ks}
+
+
+def _window_starts(scan: ReversalScan, booked: Optional[Tuple[np.ndarray, np.ndarray]],
+                   period: float, options: TuneOptions, lines: List[str]) -> List[int]:
+    """The first sample of each reversal's window (module docstring): the controller's first
+    sample of the reversal where its bookkeeping has it within one sample of the reference's
+    extreme (same direction), else the extreme sample."""
+    extremes = [rev.index for rev in scan.reversals]
+    if options.window_start == 'reference' or booked is None:
+        return extremes
+    first = _controller_first_samples(booked[0], booked[1], period)
+    starts = []
+    for rev in scan.reversals:
+        near = [k for k in (rev.index, rev.index + 1, rev.index - 1)
+                if first.get(k) == rev.direction]
+        starts.append(near[0] if near else rev.index)
+    if any(b <= a for a, b in zip(starts, starts[1:])):
+        return extremes     # reversals a sample apart: no sample-exact count to keep
+    moved = sum(s != e for s, e in zip(starts, extremes))
+    unmatched = sum(first.get(s) != rev.direction for s, rev in zip(starts, scan.reversals))
+    lines.append(f"windows start at the controller's first sample of each reversal, where it "
+                 f'counts tau_s from (window_start {options.window_start}): {moved} of '
+                 f"{len(starts)} one sample off the reference's extreme sample"
+                 + (f', {unmatched} at the extreme (the bookkeeping disagrees)' if unmatched
+                    else ''))
+    return starts
 
 
 def _unusable_reason(e_m: np.ndarray, floor_m: float, cut_by: str, after_ms: float) -> Optional[str]:
@@ -441,26 +516,26 @@ def _unusable_reason(e_m: np.ndarray, floor_m: float, cut_by: str, after_ms: flo
     return None
 
 
-def _windows(grid: GridTrace, scan: ReversalScan, floor_m: float) -> List[dict]:
-    """One window per reversal, up to the next one or a gap: where, which way, how long, and
-    whether it can be tuned (used, reason)."""
+def _windows(grid: GridTrace, scan: ReversalScan, starts: List[int],
+             floor_m: float) -> List[dict]:
+    """One window per reversal, from its start (_window_starts) up to the next one or a gap:
+    where, which way, how long, and whether it can be tuned (used, reason)."""
     period = grid.sample_period_s
     e = np.asarray(grid.error_m)
     valid = np.asarray(grid.valid)
-    starts = [rev.index for rev in scan.reversals]
     infos: List[dict] = []
-    for i, rev in enumerate(scan.reversals):
+    for i, (rev, start) in enumerate(zip(scan.reversals, starts)):
         nxt = starts[i + 1] if i + 1 < len(starts) else len(grid)
-        bad = np.flatnonzero(~valid[rev.index:nxt])
-        end = rev.index + int(bad[0]) if bad.size else nxt
+        bad = np.flatnonzero(~valid[start:nxt])
+        end = start + int(bad[0]) if bad.size else nxt
         closed = end == nxt and i + 1 < len(starts)
         cut_by = ('the end of the recording' if end == len(grid) and not closed
                   else 'a gap in the recording' if bad.size else '')
-        reason = _unusable_reason(-rev.direction * e[rev.index:end], floor_m, cut_by,
-                                  (end - rev.index) * period * 1e3)
-        infos.append(dict(index=rev.index, t_s=rev.index * period, direction=rev.direction,
-                          length=end - rev.index, closed=closed, used=reason is None,
-                          reason=reason or ''))
+        reason = _unusable_reason(-rev.direction * e[start:end], floor_m, cut_by,
+                                  (end - start) * period * 1e3)
+        infos.append(dict(index=start, t_s=start * period, direction=rev.direction,
+                          length=end - start, closed=closed, used=reason is None,
+                          reason=reason or '', shift=start - rev.index))
     return infos
 
 
@@ -491,9 +566,13 @@ def _common_length(infos: List[dict], used: List[dict], options: TuneOptions, pe
                 w['reason'] = (f'shorter than the other windows ({w["length"] * period * 1e3:.4g} '
                                f'ms, the whole-window form needs {shortest_closed * period * 1e3:.4g})')
         used = [w for w in infos if w['used']]
-    n = min(w['length'] for w in used)
+    shortest = min(w['length'] for w in used)
+    n = shortest
     if options.window_s is not None:
         n = min(n, max(int(round(options.window_s / period)), 2))
+    lines.append(f'windows of {n} samples ({n * period * 1e3:.4g} ms: '
+                 + ('the shortest usable window' if n == shortest else
+                    f'window_s {options.window_s * 1e3:.4g} ms') + ')')
     for w in [w for w in infos if not w['used']]:
         lines.append(f'reversal at {describe(w["index"])} ({w["direction"]:+d}) left out: '
                      f'{w["reason"]}')
@@ -641,8 +720,10 @@ def _read(trace: AxisRecording, loop: LoopModel, options: TuneOptions, lines: Li
     grid = _sample_grid(trace, loop, options, lines, warnings)
     _check_loop_period(where, grid.sample_period_s, loop, options, lines)
     enc = _encoder_noise(trace, grid, loop, options, lines)
-    scan = _reversals(where, trace, grid, enc.resolution_m, options, lines, warnings)
-    infos = _windows(grid, scan, enc.floor_m)
+    booked = _bookkeeping_on_grid(trace, grid)
+    scan = _reversals(where, grid, booked, enc.resolution_m, options, lines, warnings)
+    starts = _window_starts(scan, booked, grid.sample_period_s, options, lines)
+    infos = _windows(grid, scan, starts, enc.floor_m)
     e = np.asarray(grid.error_m)
     for w in infos:
         w['e_m'] = -w['direction'] * e[w['index']:w['index'] + w['length']]
@@ -690,7 +771,8 @@ def tune_recording(recording: Union[AxisRecording, Sequence[AxisRecording]], loo
                                                            options, enc.rounding_m, lines)
     windows = tuple(WindowInfo(index=w['index'], t_s=w['t_s'], direction=w['direction'],
                                length=w['length'], closed=w['closed'], used=w['used'],
-                               reason=w['reason'], g_s_alone_a=alone.get(id(w), float('nan')))
+                               reason=w['reason'], g_s_alone_a=alone.get(id(w), float('nan')),
+                               shift_samples=w['shift'])
                     for w in infos)
     return TuningReport(
         results=results, sample_period_s=period, loop=loop, windows=windows,
