@@ -5,7 +5,7 @@ a drive's CSV trace."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
@@ -43,8 +43,10 @@ def _stamp(ts, ns: int):
 def write_identification_bag(path: Path, run: Dict[str, np.ndarray], sample_period_s: float,
                              resolution_m: float = 1e-9, first: int = 0,
                              last: Optional[int] = None, topics=('/encoder', '/current_command'),
-                             position_override: Optional[np.ndarray] = None) -> Path:
-    """/encoder and /current_command of samples first .. last of ``run`` (as the nodes publish)."""
+                             position_override: Optional[np.ndarray] = None,
+                             lost_encoder_steps: Sequence[int] = ()) -> Path:
+    """/encoder and /current_command of samples first .. last of ``run`` (as the nodes publish),
+    the encoder samples of ``lost_encoder_steps`` left out (lost on the way)."""
     ts = qg_typestore()
     header_type = ts.types['std_msgs/msg/Header']
     encoder_type = ts.types[ENCODER_SAMPLE_TYPE]
@@ -64,7 +66,7 @@ def write_identification_bag(path: Path, run: Dict[str, np.ndarray], sample_peri
             ns = k * period_ns
             header = header_type(stamp=_stamp(ts, ns), frame_id='x_axis')
             x = float(position[k])
-            if '/encoder' in connections:
+            if '/encoder' in connections and k not in lost_encoder_steps:
                 msg = encoder_type(header=header, step=k,
                                    position_counts=int(round(x / resolution_m)) if np.isfinite(x) else 0,
                                    position_m=x, resolution_m=resolution_m)

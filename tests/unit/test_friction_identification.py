@@ -1,7 +1,7 @@
-"""Friction identification from a recording (qg_tuner.friction_identification, identify_cli's
-readers): planted curves recovered, both directions, with encoder noise, from a bag and from a
-CSV trace; bad recordings refused with one line; the identified table against the model
-table in the conventional compensation; the motion and why.
+"""Friction identification from a recording (qg_tuner.friction_identification, and the readers
+of an identification run in qg_recording): planted curves recovered, both directions, with
+encoder noise, from a bag and from a CSV trace; bad recordings refused with one line; the
+identified table against the model table in the conventional compensation; the motion and why.
 
 The data are in-process runs (qg_stack.closed_loop.simulate) of the identification motion in
 mode none; the identification sees only the commanded current and the encoder, the plant's
@@ -24,7 +24,9 @@ from identification_data import (
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.friction_table import FrictionTable, load_table
 from qg_plant_sim.friction import directional_branch_torque_nm, reversal_branch_torque_nm
-from qg_recording.bag import BagError
+from qg_recording.bag import BagError, join_by_step, read_motion_recording
+from qg_recording.csv_reader import CsvColumns, read_csv_motion
+from qg_recording.errors import TraceError
 from qg_stack.closed_loop import scenario_friction_table, simulate
 from qg_tuner.evaluation import reversal_metrics
 from qg_tuner.friction_identification import (
@@ -36,7 +38,6 @@ from qg_tuner.friction_identification import (
     motion_figures,
     recording_from_samples,
 )
-from qg_tuner.identify_cli import read_identification_bag, read_identification_csv
 
 # Over 0 .. 10 um, the pre-rolling region of the paper (Fig. 3(c)).
 D_CHECK = np.arange(0.0, 10e-6 + 1e-12, 1e-8)
@@ -242,11 +243,13 @@ def test_bag_gives_the_same_table_as_the_arrays(tmp_path, default_run, default_s
                                                 default_result):
     bag = write_identification_bag(tmp_path / 'ident', default_run,
                                    default_scenario.sample_period_s)
-    recording = read_identification_bag(bag, default_scenario.sample_period_s)
-    assert recording.missing_samples == 0
+    recording = read_motion_recording(bag)
+    assert recording.missing_steps == 0
+    np.testing.assert_array_equal(recording.step, np.arange(default_run.t_s.size))
     np.testing.assert_array_equal(recording.position_m, default_run.position_m)
-    np.testing.assert_array_equal(recording.current_a, default_run.current_total_a)
+    np.testing.assert_array_equal(recording.current_total_a, default_run.current_total_a)
     result = identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
+    assert result.missing_samples == 0
     np.testing.assert_array_equal(result.torque_nm, default_result.torque_nm)
 
 
@@ -256,16 +259,73 @@ def test_csv_trace_with_header_names_and_with_columns_given(tmp_path, default_ru
     named = write_identification_csv(tmp_path / 'named.csv', default_run,
                                      header='position,time,current',
                                      order=('position_m', 't_s', 'current_total_a'))
-    result = identify_friction(read_identification_csv(named, ts),
+    assert ts == default_scenario.sample_period_s
+    result = identify_friction(read_csv_motion(named),
                                IdentificationModel.from_scenario(default_scenario))
     np.testing.assert_allclose(result.torque_nm, default_result.torque_nm, rtol=0, atol=1e-9)
     bare = write_identification_csv(tmp_path / 'bare.csv', default_run, header='',
                                     order=('current_total_a', 'position_m', 't_s'))
-    recording = read_identification_csv(bare, ts, columns=['2', '0', '1'])
+    recording = read_csv_motion(bare, CsvColumns(time='2', current='0', position='1'))
     np.testing.assert_array_equal(recording.position_m, default_run.position_m)
-    with pytest.raises(IdentificationError, match='no time column'):
-        read_identification_csv(write_identification_csv(tmp_path / 'odd.csv', default_run,
-                                                         header='a,b,c'), ts)
+    with pytest.raises(TraceError, match='no time column'):
+        read_csv_motion(write_identification_csv(tmp_path / 'odd.csv', default_run,
+                                                 header='a,b,c'))
+
+
+def test_a_drive_s_trace_with_preamble_units_and_decimal_commas(tmp_path, default_run,
+                                                                default_scenario, default_result):
+    """A scope export: preamble, ';' and decimal commas, time in ms, position in um, the
+    current in mA under a drive's name for it."""
+    rows = [f'{t * 1e3:.3f};{x * 1e6!r};{i * 1e3!r}'.replace('.', ',') for t, x, i in
+            zip(default_run.t_s, default_run.position_m, default_run.current_total_a)]
+    path = tmp_path / 'scope.csv'
+    path.write_text('Drive scope export\nAxis: X\n\nTime [ms];Position actual [um];'
+                    'Torque current [mA]\n' + '\n'.join(rows) + '\n')
+    recording = read_csv_motion(path)
+    assert recording.step is None and recording.time_source == 'csv column "Time [ms]"'
+    np.testing.assert_allclose(recording.position_m, default_run.position_m, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(recording.current_total_a, default_run.current_total_a,
+                               rtol=1e-15, atol=0)
+    result = identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
+    np.testing.assert_allclose(result.torque_nm, default_result.torque_nm, rtol=0, atol=1e-9)
+    with pytest.raises(TraceError, match='"Time \\[A\\]" for the time has the unit "A"'):
+        path.write_text('Time [A];x;i\n0;0;0\n')
+        read_csv_motion(path)
+
+
+def test_join_by_step_keeps_the_last_of_a_repeated_step_and_leaves_gaps_nan():
+    steps, (position, current) = join_by_step(([3, 1, 2, 2], [30.0, 10.0, 20.0, 21.0]),
+                                              ([1, 2, 4], [-1.0, -2.0, -4.0]))
+    np.testing.assert_array_equal(steps, [1, 2, 3, 4])
+    np.testing.assert_array_equal(position, [10.0, 21.0, 30.0, np.nan])
+    np.testing.assert_array_equal(current, [-1.0, -2.0, np.nan, -4.0])
+
+
+def test_a_bag_with_lost_encoder_messages(tmp_path, default_run, default_scenario):
+    lost = [1500, 3333, 3334, 6001]
+    bag = write_identification_bag(tmp_path / 'lossy', default_run,
+                                   default_scenario.sample_period_s, lost_encoder_steps=lost)
+    recording = read_motion_recording(bag)
+    np.testing.assert_array_equal(recording.step, np.arange(default_run.t_s.size))
+    np.testing.assert_array_equal(np.flatnonzero(np.isnan(recording.position_m)), lost)
+    assert not np.isnan(recording.current_total_a).any()
+    assert '4 step(s) without an encoder sample (/encoder)' in recording.notes
+    model = IdentificationModel.from_scenario(default_scenario)
+    result = identify_friction(recording, model)
+    assert result.missing_samples == 4
+    per_direction, _ = errors_of_tc(result, default_scenario)
+    assert max(per_direction.values()) < 0.02
+    # Placed on the grid by the times alone (no steps), the same samples give the same table.
+    by_time = dataclasses.replace(recording, step=None).select(~np.isnan(recording.position_m))
+    np.testing.assert_array_equal(identify_friction(by_time, model).torque_nm, result.torque_nm)
+
+
+def test_a_recording_without_the_current_is_refused(default_run, default_scenario):
+    recording = dataclasses.replace(recording_of(default_run, default_scenario),
+                                    current_total_a=None)
+    with pytest.raises(IdentificationError, match='no current_total_a') as exc:
+        identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
+    _message(exc)
 
 
 def test_missing_samples_are_left_out_not_invented(default_run, default_scenario):
@@ -276,8 +336,10 @@ def test_missing_samples_are_left_out_not_invented(default_run, default_scenario
     recording = recording_from_samples(k[keep], default_run.position_m[keep], k,
                                        default_run.current_total_a,
                                        default_scenario.sample_period_s)
-    assert recording.missing_samples == 4
+    np.testing.assert_array_equal(np.flatnonzero(np.isnan(recording.position_m)),
+                                  [1500, 3333, 3334, 6001])
     result = identify_friction(recording, IdentificationModel.from_scenario(default_scenario))
+    assert result.missing_samples == 4
     per_direction, _ = errors_of_tc(result, default_scenario)
     assert max(per_direction.values()) < 0.02
     assert any('missing' in note for note in result.notes)
@@ -326,15 +388,17 @@ def test_bag_without_the_current_topic(tmp_path, default_run, default_scenario):
                                    default_scenario.sample_period_s, last=500,
                                    topics=('/encoder',))
     with pytest.raises(BagError, match='no topic /current_command') as exc:
-        read_identification_bag(bag, default_scenario.sample_period_s)
+        read_motion_recording(bag)
     _message(exc)
 
 
 def test_sample_period_must_be_the_scenario_s(tmp_path, default_run, default_scenario):
     bag = write_identification_bag(tmp_path / 'ident', default_run,
                                    default_scenario.sample_period_s, last=500)
+    other_rate = dataclasses.replace(IdentificationModel.from_scenario(default_scenario),
+                                     sample_period_s=0.5e-3)
     with pytest.raises(IdentificationError, match='sample period') as exc:
-        read_identification_bag(bag, 0.5e-3)
+        identify_friction(read_motion_recording(bag), other_rate)
     _message(exc)
 
 

@@ -16,6 +16,10 @@ reference, the error or the position, and a time, by field paths such as ``refer
 TrackingError and has it filled in (a foreign bag of that type with only r, x and e is fine,
 and so is an older TrackingError without ``current_limited`` or ``mode``).
 
+``read_motion_recording(path)`` reads an identification run: the encoder (/encoder, step and
+position) and the commanded current (/current_command, step and current), joined by step into
+one ``AxisRecording`` (``position_m``, ``current_total_a``; NaN where one topic lacks a step).
+
 Every problem with the bag is a ``BagError`` whose message is one line naming the path:
 missing path, unreadable (permission), not a bag, a bag still being written (an MCAP
 without its footer, or a folder without metadata.yaml whose storage file a live process
@@ -41,12 +45,30 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 from rosbags.typesys.store import Typestore
 
+from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT_COMMAND
+from qg_common.topics import ENCODER_TOPIC as _ENCODER
+from qg_common.topics import absolute_topic
+
 from .axis_recording import AxisRecording
-from .bag_types import TRACKING_ERROR_TYPE, BagTypesError, qg_typestore
+from .bag_types import (
+    CURRENT_COMMAND_TYPE,
+    ENCODER_SAMPLE_TYPE,
+    TRACKING_ERROR_TYPE,
+    BagTypesError,
+    qg_typestore,
+)
 from .errors import BagError
 from .fast_read import gather_fields, raw_messages
 
+__all__ = ['BagError', 'TRACKING_ERROR_TOPIC', 'ENCODER_TOPIC', 'CURRENT_COMMAND_TOPIC',
+           'STORAGE_SUFFIXES', 'RECEIVE_TIME', 'PLANT_DIAGNOSTICS_TYPE', 'TopicFields',
+           'resolve_bag_path', 'bag_topics', 'read_tracking_error', 'read_axis_recording',
+           'read_plant_diagnostics', 'with_plant_diagnostics', 'read_motion_recording',
+           'join_by_step']
+
 TRACKING_ERROR_TOPIC = '/tracking_error'
+ENCODER_TOPIC = absolute_topic(_ENCODER)                 # as the recorder names them in a bag
+CURRENT_COMMAND_TOPIC = absolute_topic(_CURRENT_COMMAND)
 STORAGE_SUFFIXES = ('.mcap', '.db3')
 
 PathLike = Union[str, Path]
@@ -847,3 +869,84 @@ def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording)
                                                 diagnostics.friction_substeps_a),
                    position_true_m=_by_step(recording.step, diagnostics.step,
                                             diagnostics.position_true_m))
+
+
+# -- an identification run: the encoder and the commanded current, joined by step ---------
+def join_by_step(*columns: Tuple[np.ndarray, np.ndarray]) -> Tuple[np.ndarray, List[np.ndarray]]:
+    """The steps of all ``columns`` ((steps, values) pairs), sorted, each once, and every
+    column's values [float] at them: NaN where a column lacks a step. A step that a column
+    repeats keeps its last value (a message sent again replaces the one before)."""
+    last_of_each: List[Tuple[np.ndarray, np.ndarray]] = []
+    for steps, values in columns:
+        steps = np.asarray(steps, dtype=np.int64)
+        # np.unique on the reversed steps: the first of each there is the last here.
+        last = steps.size - 1 - np.unique(steps[::-1], return_index=True)[1]
+        last_of_each.append((steps[last], np.asarray(values, dtype=float)[last]))
+    union = np.unique(np.concatenate([steps for steps, _ in last_of_each]
+                                     or [np.zeros(0, dtype=np.int64)]))
+    joined = []
+    for steps, values in last_of_each:
+        at_union = np.full(union.size, np.nan)
+        at_union[np.searchsorted(union, steps)] = values
+        joined.append(at_union)
+    return union, joined
+
+
+def _motion_topic(reader: AnyReader, path: Path, topic: str, msgtype: str, value_field: str,
+                  storage: Sequence[Path]) -> Dict[str, np.ndarray]:
+    """step, value (``value_field``) and '_t_ns' (header stamp) of the messages of ``topic``;
+    BagError when it has none or a value is NaN or infinite."""
+    columns, _, _ = _read_columns(reader, path, topic, {'step': 'step', 'value': value_field},
+                                  None, storage)
+    if columns['_receive_ns'].size == 0:
+        raise BagError(f'{path}: {topic} has no messages')
+    bad = ~np.isfinite(columns['value'])
+    if bad.any():
+        count = int(bad.sum())
+        raise BagError(f'{path}: {count} sample{"s" if count > 1 else ""} of {topic} '
+                       f'{"are" if count > 1 else "is"} NaN or infinite (first at step '
+                       f'{int(columns["step"][int(np.argmax(bad))])}: {value_field})')
+    return columns
+
+
+def read_motion_recording(path: PathLike, encoder_topic: str = ENCODER_TOPIC,
+                          current_topic: str = CURRENT_COMMAND_TOPIC) -> AxisRecording:
+    """The encoder samples (qg_msgs/EncoderSample: step, position_m) and the current commands
+    (qg_msgs/CurrentCommand: step, current_a) of a bag, joined by step (``join_by_step``).
+
+    One sample per step that either topic has, in step order: position_m NaN where the encoder
+    lacks the step, current_total_a NaN where the command does (the command of step k answers
+    the encoder sample k and is held over the period after it). t_s: the header stamp, the
+    encoder's where it has the step, else the command's. Raises BagError (one line).
+    """
+    path = Path(path)
+    storage = _storage_files(path)
+    wanted = ((encoder_topic, ENCODER_SAMPLE_TYPE, 'position_m'),
+              (current_topic, CURRENT_COMMAND_TYPE, 'current_a'))
+    with _OpenBag(path, _LAZY) as reader:
+        for topic, msgtype, _ in wanted:
+            _, carried = _topic_connections(reader, topic, path)
+            if carried != msgtype:
+                raise BagError(f'{path}: {topic} carries {carried}, not {msgtype}')
+        encoder, command = (_motion_topic(reader, path, topic, msgtype, value_field, storage)
+                            for topic, msgtype, value_field in wanted)
+    t0_ns = int(min(encoder['_t_ns'].min(), command['_t_ns'].min()))
+    encoder_step = encoder['step'].astype(np.int64)
+    command_step = command['step'].astype(np.int64)
+    step, (position, current, t_encoder, t_command) = join_by_step(
+        (encoder_step, encoder['value']), (command_step, command['value']),
+        (encoder_step, (encoder['_t_ns'] - t0_ns) / 1e9),
+        (command_step, (command['_t_ns'] - t0_ns) / 1e9))
+    notes: List[str] = []
+    for name, values, topic in (('encoder sample', position, encoder_topic),
+                                ('current command', current, current_topic)):
+        lacking = int(np.isnan(values).sum())
+        if lacking:
+            notes.append(f'{lacking} step(s) without a {name} ({topic})')
+    if _constant(encoder['_t_ns']):
+        notes.append(f'{encoder_topic}: every header stamp is the same: the steps alone place '
+                     'the samples')
+    return AxisRecording(
+        t_s=np.where(np.isnan(t_encoder), t_command, t_encoder), step=step, position_m=position,
+        current_total_a=current, time_origin_s=t0_ns / 1e9, time_source='header stamp',
+        source=str(path), topic=encoder_topic, notes=tuple(notes))

@@ -7,7 +7,11 @@ What a user runs on a machine, with nothing from inside the plant:
    reverses from the rolling region in both directions, several times, while the inertia and
    viscosity torques stay a fraction of a percent of Tc;
 2. run by the controller in mode ``none`` (no friction compensation) and recorded: the
-   commanded current (held by the drive over each period, ZOH) and the encoder position;
+   commanded current (held by the drive over each period, ZOH) and the encoder position, an
+   ``AxisRecording`` with ``position_m`` and ``current_total_a`` (a bag's /encoder and
+   /current_command joined by step: ``qg_recording.bag.read_motion_recording``; a drive's CSV
+   trace: ``qg_recording.csv_reader.read_csv_motion``; arrays: :func:`recording_from_samples`),
+   placed on the control grid by its steps, else by its times;
 3. :func:`identify_friction`: the friction torque of eq. (1),
 
        T_rf = K_T i - J_n theta'' - D_n theta',   theta = x / R,
@@ -48,15 +52,21 @@ from scipy.signal import savgol_filter
 
 from qg_common.errors import QgError
 from qg_common.scenario import Scenario
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import join_by_step
 
 __all__ = [
-    'IdentificationError', 'IdentificationMotion', 'identification_motion', 'MotionRecording',
+    'IdentificationError', 'IdentificationMotion', 'identification_motion',
     'recording_from_samples', 'IdentificationModel', 'IdentificationOptions', 'Reversal',
     'BranchSamples', 'IdentificationResult', 'identify_friction', 'local_quadratic',
-    'DIRECTION_NAMES',
+    'DIRECTION_NAMES', 'PERIOD_TOLERANCE',
 ]
 
 DIRECTION_NAMES = {1: 'to +x', -1: 'to -x'}
+# The sample period of the data must be the model's within this fraction.
+PERIOD_TOLERANCE = 0.01
+# More samples than this between the first and the last step is not one recording.
+_MAX_GRID_SAMPLES = 100_000_000
 
 
 class IdentificationError(QgError, ValueError):
@@ -169,29 +179,6 @@ def identification_motion(scenario: Scenario, *, samples_over_pre_rolling: float
 
 
 # -- the recording ---------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class MotionRecording:
-    """Samples on the control grid k = 0 .. n-1 (t_k = t0 + k Ts), NaN where none was recorded.
-
-    position_m[k]: the encoder at t_k; current_a[k]: the commanded current held over
-    [t_k, t_k + Ts) (the answer to sample k).
-    """
-
-    t0_s: float
-    sample_period_s: float
-    position_m: np.ndarray
-    current_a: np.ndarray
-    source: str = ''
-    missing_samples: int = 0
-
-    def __len__(self) -> int:
-        return int(self.position_m.shape[0])
-
-    @property
-    def t_s(self) -> np.ndarray:
-        return self.t0_s + np.arange(len(self)) * self.sample_period_s
-
-
 def _check_finite(name: str, values: np.ndarray, source: str) -> None:
     bad = ~np.isfinite(values)
     if bad.any():
@@ -202,10 +189,11 @@ def _check_finite(name: str, values: np.ndarray, source: str) -> None:
 def recording_from_samples(encoder_steps: Sequence[int], encoder_position_m: Sequence[float],
                            command_steps: Sequence[int], command_current_a: Sequence[float],
                            sample_period_s: float, *, t0_s: float = 0.0,
-                           source: str = 'the recording') -> MotionRecording:
-    """Join the encoder samples and the current commands by their step (a command answers the
-    encoder sample of its step). Steps missing from either are NaN; a repeated step keeps its
-    last value. ``t0_s``: the time of the first step."""
+                           source: str = 'the recording') -> AxisRecording:
+    """The encoder samples and the current commands joined by their step (a command answers
+    the encoder sample of its step; ``qg_recording.bag.join_by_step``): one sample per step
+    either has, position_m or current_total_a NaN where the other lacks it; a repeated step
+    keeps its last value. t_s = (k - k_first) Ts from ``t0_s``, the time of the first step."""
     enc_k = np.asarray(encoder_steps, dtype=np.int64)
     cmd_k = np.asarray(command_steps, dtype=np.int64)
     enc_x = np.asarray(encoder_position_m, dtype=float)
@@ -215,19 +203,69 @@ def recording_from_samples(encoder_steps: Sequence[int], encoder_position_m: Seq
                                   'samples')
     _check_finite('encoder position', enc_x, source)
     _check_finite('current', cmd_i, source)
-    first = int(min(enc_k.min(), cmd_k.min()))
-    last = int(max(enc_k.max(), cmd_k.max()))
-    n = last - first + 1
-    if n > 100_000_000:
+    steps, (position, current) = join_by_step((enc_k, enc_x), (cmd_k, cmd_i))
+    return AxisRecording(t_s=(steps - steps[0]) * float(sample_period_s), step=steps,
+                         position_m=position, current_total_a=current, time_origin_s=float(t0_s),
+                         time_source='step x sample period', source=source)
+
+
+def _check_period(steps: np.ndarray, times: np.ndarray, sample_period_s: float,
+                  source: str) -> None:
+    """The times advance by Ts per step (a recording of another axis or rate is refused)."""
+    order = np.argsort(steps, kind='stable')
+    dk = np.diff(steps[order]).astype(float)
+    dt = np.diff(times[order])
+    ok = (dk > 0) & np.isfinite(dt)
+    if not ok.any() or not np.any(dt[ok] != 0.0):
+        return   # a single sample, or stamps not filled in: the steps alone place the samples
+    period = float(np.median(dt[ok] / dk[ok]))
+    if abs(period - sample_period_s) > PERIOD_TOLERANCE * sample_period_s:
+        raise IdentificationError(f'{source}: the samples are {period:.6g} s apart, the '
+                                  f'scenario\'s sample period is {sample_period_s:g} s')
+
+
+def _grid_steps(recording: AxisRecording, sample_period_s: float, source: str) -> np.ndarray:
+    """Each sample's index k on the control grid (k = 0 at the first): its step when the
+    recording has steps (the times then only check the period), else its time / Ts."""
+    t = np.asarray(recording.t_s, dtype=float)
+    if recording.step is not None:
+        k = recording.step - recording.step.min()
+        _check_period(k, t, sample_period_s, source)
+        return k
+    _check_finite('time', t, source)
+    if np.any(np.diff(t) <= 0.0):
+        raise IdentificationError(f'{source}: the time column does not increase')
+    k_float = (t - t[0]) / sample_period_s
+    k = np.round(k_float).astype(np.int64)
+    _check_period(k, t, sample_period_s, source)
+    if np.max(np.abs(k_float - k)) > 0.25:
+        raise IdentificationError(f'{source}: the samples are not on a grid of the sample period '
+                                  f'{sample_period_s:g} s (irregular sampling)')
+    return k
+
+
+def _on_control_grid(recording: AxisRecording, sample_period_s: float, source: str
+                     ) -> Tuple[float, np.ndarray, np.ndarray]:
+    """(t0 [s], position [m], current [A]) on the control grid t_k = t0 + k Ts, k = 0 .. n-1:
+    position[k] the encoder at t_k, current[k] the current held over [t_k, t_k + Ts); NaN
+    where the recording has no sample."""
+    lacking = [name for name in ('position_m', 'current_total_a')
+               if getattr(recording, name) is None]
+    if lacking:
+        raise IdentificationError(f'{source}: no {" and no ".join(lacking)} (the identification '
+                                  'needs the encoder position and the commanded current)')
+    if len(recording) == 0:
+        raise IdentificationError(f'{source}: no samples')
+    k = _grid_steps(recording, sample_period_s, source)
+    n = int(k.max()) + 1
+    if n > _MAX_GRID_SAMPLES:
         raise IdentificationError(f'{source}: steps span {n} samples: not one recording')
     position = np.full(n, np.nan)
     current = np.full(n, np.nan)
-    position[enc_k - first] = enc_x
-    current[cmd_k - first] = cmd_i
-    missing = int(np.count_nonzero(np.isnan(position) | np.isnan(current)))
-    return MotionRecording(t0_s=float(t0_s), sample_period_s=float(sample_period_s),
-                           position_m=position, current_a=current, source=source,
-                           missing_samples=missing)
+    position[k] = recording.position_m
+    current[k] = recording.current_total_a
+    t0_s = recording.time_origin_s + float(recording.t_s[int(np.argmin(k))])
+    return t0_s, position, current
 
 
 # -- the model and the options ---------------------------------------------------------------
@@ -557,30 +595,25 @@ class _PeriodTorque:
     valid: np.ndarray
 
 
-def _smoother(recording: MotionRecording, model: IdentificationModel,
-              options: IdentificationOptions, source: str) -> Tuple[int, int]:
-    """(window, order) of the smoother [samples], after checking the recording against them
-    and the model's sample period."""
-    ts = model.sample_period_s
-    if not math.isclose(recording.sample_period_s, ts, rel_tol=1e-6):
-        raise IdentificationError(f'{source}: recorded every {recording.sample_period_s:g} s, the '
-                                  f'scenario\'s sample period is {ts:g} s')
+def _smoother(position_m: np.ndarray, current_a: np.ndarray, options: IdentificationOptions,
+              source: str) -> Tuple[int, int]:
+    """(window, order) of the smoother [samples], after checking the samples on the grid,
+    position [m] and current [A], against them."""
     window, order = int(options.smoother_window), int(options.smoother_order)
     if window % 2 == 0 or window <= order + 1:
         raise IdentificationError(f'smoother window must be odd and > order + 1, got {window}')
     minimum = 4 * window
-    recorded = int(np.count_nonzero(np.isfinite(recording.position_m)
-                                    & np.isfinite(recording.current_a)))
+    recorded = int(np.count_nonzero(np.isfinite(position_m) & np.isfinite(current_a)))
     if recorded < minimum:
         raise IdentificationError(f'{source}: too short: {recorded} samples with both position and '
                                   f'current, need at least {minimum}')
     return window, order
 
 
-def _period_torque(recording: MotionRecording, model: IdentificationModel, xs: np.ndarray,
+def _period_torque(current_a: np.ndarray, model: IdentificationModel, xs: np.ndarray,
                    vs: np.ndarray) -> _PeriodTorque:
     """Eq. (1) per period from the smoothed position xs [m] and velocity vs [m/s]: the current
-    i_k held over the period; exact period means of theta'' and theta'."""
+    i_k [A] held over the period; exact period means of theta'' and theta'."""
     ts = model.sample_period_s
     r_lead = model.lead_m_per_rad
     acc_mid = (vs[1:] - vs[:-1]) / ts
@@ -588,17 +621,17 @@ def _period_torque(recording: MotionRecording, model: IdentificationModel, xs: n
     x_mid = 0.5 * (xs[1:] + xs[:-1])
     inertia = model.inertia_kgm2 * acc_mid / r_lead
     viscous = model.viscosity_nms_per_rad * vel_mid / r_lead
-    torque = model.torque_constant_nm_per_a * recording.current_a[:-1] - inertia - viscous
+    torque = model.torque_constant_nm_per_a * current_a[:-1] - inertia - viscous
     valid = np.isfinite(torque) & np.isfinite(x_mid)
     return _PeriodTorque(x_mid_m=x_mid, inertia_nm=inertia, viscous_nm=viscous, torque_nm=torque,
                          valid=valid)
 
 
-def _reversals(recording: MotionRecording, xs: np.ndarray, ts: float,
-               options: IdentificationOptions, source: str):
-    """The reversals of the measured motion xs [m], each used or not (too little travel before
-    or after it): (reversals, used ranges (index, sub-sample index, the next one's, direction,
-    position [m]), typical stroke [m], minimum travel [m]). ts: the sample period [s]."""
+def _reversals(t0_s: float, xs: np.ndarray, ts: float, options: IdentificationOptions,
+               source: str):
+    """The reversals of the measured motion xs [m] on the grid t0_s + k ts [s], each used or
+    not (too little travel before or after it): (reversals, used ranges (index, sub-sample
+    index, the next one's, direction, position [m]), typical stroke [m], minimum travel [m])."""
     turning = _turning_points(xs, options.reversal_hysteresis_m)
     if not turning:
         raise IdentificationError(
@@ -625,7 +658,7 @@ def _reversals(recording: MotionRecording, xs: np.ndarray, ts: float,
         elif after < min_travel:
             reason = f'travel after it {after * 1e6:.3g} um < {min_travel * 1e6:.3g} um'
         next_sub = float(positions[j + 2]) if j == len(turning) - 1 or reason else refined[j + 1][0]
-        reversals.append(Reversal(time_s=recording.t0_s + k_sub * ts,
+        reversals.append(Reversal(time_s=t0_s + k_sub * ts,
                                   position_m=x_rev, direction=direction, travel_before_m=before,
                                   travel_after_m=after, used=not reason, reason=reason))
         if not reason:
@@ -792,27 +825,32 @@ def _model_terms(samples: BranchSamples, width_m: float, t_sat: float,
     return max_inertia, max_viscous
 
 
-def identify_friction(recording: MotionRecording, model: IdentificationModel,
+def identify_friction(recording: AxisRecording, model: IdentificationModel,
                       options: Optional[IdentificationOptions] = None) -> IdentificationResult:
-    """Identify the friction table from a recording of the identification motion in mode none.
+    """Identify the friction table from a recording of the identification motion in mode none:
+    its encoder ``position_m`` and commanded ``current_total_a`` (held over the period after
+    each sample), placed on the control grid by ``step``, else by ``t_s``.
 
-    Raises IdentificationError (one line) when the recording cannot give a table: too short,
-    sample period not the model's, no reversal, too few repeats, no plateau.
+    Raises IdentificationError (one line) when the recording cannot give a table: no position
+    or current, sample period not the model's, too short, no reversal, too few repeats, no
+    plateau.
     """
     options = options or IdentificationOptions()
     source = recording.source or 'the recording'
-    window, order = _smoother(recording, model, options, source)
+    t0_s, position_m, current_a = _on_control_grid(recording, model.sample_period_s, source)
+    window, order = _smoother(position_m, current_a, options, source)
     notes: List[str] = []
-    if recording.missing_samples:
-        notes.append(f'{recording.missing_samples} sample(s) missing (position or current): the '
+    missing_samples = int(np.count_nonzero(np.isnan(position_m) | np.isnan(current_a)))
+    if missing_samples:
+        notes.append(f'{missing_samples} sample(s) missing (position or current): the '
                      'periods around them are not used')
-    xs, vs = _smooth(recording.position_m, window, order, model.sample_period_s)
-    periods = _period_torque(recording, model, xs, vs)
-    reversals, used_ranges, typical, min_travel = _reversals(recording, xs, model.sample_period_s,
+    xs, vs = _smooth(position_m, window, order, model.sample_period_s)
+    periods = _period_torque(current_a, model, xs, vs)
+    reversals, used_ranges, typical, min_travel = _reversals(t0_s, xs, model.sample_period_s,
                                                              options, source)
     _check_repeats(reversals, used_ranges, min_travel, options, source)
     d_max = _analysed_displacement(reversals, used_ranges, typical, model, options, source)
-    samples = _branch_samples(used_ranges, periods, d_max, len(recording))
+    samples = _branch_samples(used_ranges, periods, d_max, position_m.size)
     res = model.table_resolution_m
     grid = np.arange(0.0, d_max + 0.5 * res, res)
     curves, errors = _direction_curves(samples, grid, options, res, source)
@@ -826,7 +864,7 @@ def identify_friction(recording: MotionRecording, model: IdentificationModel,
         displacement_m=table_d, torque_nm=table_t, coulomb_torque_nm=t_sat,
         pre_rolling_width_m=float(table_d[-1]), grid_m=grid, curves_nm=curves, curve_nm=curve,
         samples=samples, reversals=tuple(reversals), **figures, max_inertia_torque_nm=max_inertia,
-        max_viscous_torque_nm=max_viscous, missing_samples=recording.missing_samples,
+        max_viscous_torque_nm=max_viscous, missing_samples=missing_samples,
         source=source, stroke_m=typical,
         reversal_interval_s=(float(np.median(np.diff([r.time_s for r in reversals])))
                              if len(reversals) >= 2 else math.nan),

@@ -10,12 +10,13 @@ On the machine: run the motion that ``--print-motion`` gives for the scenario (s
 over a stroke of several pre-rolling widths, both directions, several repeats) with the
 controller in mode ``none`` and record it (``ros2 bag record /encoder /current_command``, or
 qg's recorder); then this command reads ONLY the commanded current (/current_command: step,
-current_a, header stamp) and the encoder (/encoder: step, position_m), identifies the friction
-torque against the displacement from the measured reversals
-(``qg_tuner.friction_identification``), and writes the table file the controller reads
-(``controller.friction_table_file`` of the scenario; ``qg_common.friction_table_file``), its
-provenance in the header. A drive's CSV trace with the columns time [s], current [A] and
-position [m] works too (``--csv``; the header row names them, or ``--csv-columns``).
+current_a, header stamp) and the encoder (/encoder: step, position_m), joined by step
+(``qg_recording.bag.read_motion_recording``), identifies the friction torque against the
+displacement from the measured reversals (``qg_tuner.friction_identification``), and writes
+the table file the controller reads (``controller.friction_table_file`` of the scenario;
+``qg_common.friction_table_file``), its provenance in the header. A drive's CSV trace with the
+columns time [s], current [A] and position [m] works too (``--csv``; the header row names them,
+with their units, or ``--csv-columns``; read by ``qg_recording.csv_reader.read_csv_motion``).
 
 The scenario gives K_T, J_n, D_n, R (``nominal_model``), the sample period and the table
 resolution. Exit codes: 0 done; 2 a bad bag, trace, scenario or option, or a recording that
@@ -25,226 +26,63 @@ gives no table (one line ``error: ...`` on stderr, nothing written).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
 import sys
 import tempfile
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
 from qg_common.scenario import Scenario, load_scenario
-from qg_common.text_file import read_text
-from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT
-from qg_common.topics import ENCODER_TOPIC as _ENCODER
-from qg_common.topics import absolute_topic
-from qg_recording.bag import BagError, resolve_bag_path
-from qg_recording.bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, BagTypesError, qg_typestore
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, read_motion_recording
+from qg_recording.csv_reader import CsvColumns, looks_like_csv, read_csv_motion
 
 from .friction_identification import (
     IdentificationError,
     IdentificationModel,
     IdentificationOptions,
     IdentificationResult,
-    MotionRecording,
     identification_motion,
     identify_friction,
-    recording_from_samples,
 )
 
-ENCODER_TOPIC = absolute_topic(_ENCODER)             # as the recorder names it in a bag
-CURRENT_COMMAND_TOPIC = absolute_topic(_CURRENT)
-
-__all__ = ['read_identification_bag', 'read_identification_csv', 'identify_recording',
-           'identification_figure', 'main', 'CSV_COLUMN_NAMES']
-
-# Header names recognised in a CSV trace (case-insensitive), per column.
-CSV_COLUMN_NAMES = {
-    'time': ('time', 'time_s', 't', 't_s', 'timestamp', 'stamp'),
-    'current': ('current', 'current_a', 'i', 'i_a', 'current_command', 'current_total_a', 'iq'),
-    'position': ('position', 'position_m', 'x', 'x_m', 'encoder', 'encoder_m', 'x_encoder'),
-}
-# The sample period of the data must be the scenario's within this fraction.
-PERIOD_TOLERANCE = 0.01
+__all__ = ['read_identification_recording', 'identify_recording', 'identification_figure',
+           'report_lines', 'main']
 
 
-# -- reading a bag ---------------------------------------------------------------------------
-def _one(text: object) -> str:
-    return ' '.join(str(text).split()).rstrip('.') or 'unknown error'
+# -- reading ---------------------------------------------------------------------------------
+def _csv_columns(spec: Optional[str]) -> Optional[CsvColumns]:
+    """``--csv-columns TIME,CURRENT,POSITION`` (header names or 0-based indices)."""
+    if spec is None:
+        return None
+    names = spec.split(',')
+    if len(names) != 3:
+        raise IdentificationError('--csv-columns needs three columns: TIME,CURRENT,POSITION')
+    return CsvColumns(time=names[0], current=names[1], position=names[2])
 
 
-def _stamp_s(msg) -> float:
-    stamp = msg.header.stamp
-    return (int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)) / 1e9
-
-
-def _check_period(steps: np.ndarray, times: np.ndarray, sample_period_s: float,
-                  source: str) -> None:
-    """The stamps advance by Ts per step (a recording of another axis or rate is refused)."""
-    order = np.argsort(steps, kind='stable')
-    dk = np.diff(steps[order]).astype(float)
-    dt = np.diff(times[order])
-    ok = dk > 0
-    if not ok.any() or not np.any(dt[ok] != 0.0):
-        return   # a single sample, or stamps not filled in: the steps alone place the samples
-    period = float(np.median(dt[ok] / dk[ok]))
-    if abs(period - sample_period_s) > PERIOD_TOLERANCE * sample_period_s:
-        raise IdentificationError(f'{source}: the samples are {period:.6g} s apart, the '
-                                  f'scenario\'s sample period is {sample_period_s:g} s')
-
-
-def read_identification_bag(path, sample_period_s: float, *,
-                            encoder_topic: str = ENCODER_TOPIC,
-                            current_topic: str = CURRENT_COMMAND_TOPIC) -> MotionRecording:
-    """The encoder samples and current commands of a rosbag2 bag (folder, .mcap or .db3),
-    joined by step. Raises BagError or IdentificationError (one line naming the bag)."""
-    from rosbags.highlevel import AnyReader
-
-    path = Path(path)
-    target = resolve_bag_path(path)
-    try:
-        default_store = qg_typestore()
-    except BagTypesError:
-        default_store = None
-    wanted = {encoder_topic: ENCODER_SAMPLE_TYPE, current_topic: CURRENT_COMMAND_TYPE}
-    columns: Dict[str, Dict[str, List[float]]] = {
-        topic: {'step': [], 't': [], 'value': []} for topic in wanted}
-    try:
-        with AnyReader([target], default_typestore=default_store) as reader:
-            present = {c.topic: c.msgtype for c in reader.connections}
-            for topic, msgtype in wanted.items():
-                if topic not in present:
-                    have = ', '.join(f'{t} ({m})' for t, m in sorted(present.items())) or 'none'
-                    raise BagError(f'{path}: no topic {topic} in the bag (it has: {have})')
-                if present[topic] != msgtype:
-                    raise BagError(f'{path}: {topic} carries {present[topic]}, not {msgtype}')
-            connections = [c for c in reader.connections if c.topic in wanted]
-            for connection, _, raw in reader.messages(connections=connections):
-                msg = reader.deserialize(raw, connection.msgtype)
-                column = columns[connection.topic]
-                column['step'].append(int(msg.step))
-                column['t'].append(_stamp_s(msg))
-                column['value'].append(float(msg.position_m if connection.topic == encoder_topic
-                                             else msg.current_a))
-    except QgError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds for a bad bag
-        raise BagError(f'{path}: cannot read the bag ({_one(exc)})') from None
-    for topic in wanted:
-        if not columns[topic]['step']:
-            raise BagError(f'{path}: {topic} has no messages')
-    enc, cmd = columns[encoder_topic], columns[current_topic]
-    enc_steps = np.asarray(enc['step'], dtype=np.int64)
-    enc_t = np.asarray(enc['t'], dtype=float)
-    _check_period(enc_steps, enc_t, sample_period_s, str(path))
-    first = int(min(enc_steps.min(), min(cmd['step'])))
-    at_first = np.flatnonzero(enc_steps == enc_steps.min())[0]
-    t0 = float(enc_t[at_first] - (enc_steps[at_first] - first) * sample_period_s)
-    return recording_from_samples(enc_steps, enc['value'], cmd['step'], cmd['value'],
-                                  sample_period_s, t0_s=t0, source=str(path))
-
-
-# -- reading a CSV trace ---------------------------------------------------------------------
-def _is_number(cell: str) -> bool:
-    try:
-        float(cell)
-    except ValueError:
-        return False
-    return True
-
-
-def _column_index(spec: str, header: Optional[List[str]], what: str, source: str) -> int:
-    spec = spec.strip()
-    if header is not None:
-        lowered = [h.strip().lower() for h in header]
-        if spec.lower() in lowered:
-            return lowered.index(spec.lower())
-    if spec.isdigit():
-        return int(spec)
-    have = f' (the header has: {", ".join(header)})' if header else ' (the file has no header row)'
-    raise IdentificationError(f'{source}: no {what} column "{spec}"{have}')
-
-
-def read_identification_csv(path, sample_period_s: float,
-                            columns: Optional[Sequence[str]] = None) -> MotionRecording:
-    """A drive's trace: one row per control period with time [s], commanded current [A]
-    (held until the next row) and encoder position [m]. ``columns``: the (time, current,
-    position) column names or 0-based indices; default: from the header row
-    (:data:`CSV_COLUMN_NAMES`), else the first three columns in that order. Lines starting
-    with ``#`` and blank lines are skipped."""
-    path = Path(path)
-    source = str(path)
-    text = read_text(path, 'trace', IdentificationError)
-    lines = [(n, line) for n, line in enumerate(text.splitlines(), start=1)
-             if line.strip() and not line.lstrip().startswith('#')]
-    if not lines:
-        raise IdentificationError(f'{path}: the trace is empty')
-    dialect = csv.excel
-    try:
-        dialect = csv.Sniffer().sniff(lines[0][1], delimiters=',;\t ')
-    except csv.Error:
-        pass
-    rows = list(csv.reader([line for _, line in lines], dialect))
-    header: Optional[List[str]] = None
-    if rows and not all(_is_number(c) for c in rows[0] if c.strip()):
-        header = [c.strip() for c in rows[0]]
-        rows = rows[1:]
-        numbers = lines[1:]
-    else:
-        numbers = lines
-    if columns is not None:
-        if len(columns) != 3:
-            raise IdentificationError('--csv-columns needs three columns: TIME,CURRENT,POSITION')
-        index = [_column_index(spec, header, what, source)
-                 for spec, what in zip(columns, ('time', 'current', 'position'))]
-    elif header is not None:
-        lowered = [h.lower() for h in header]
-        index = []
-        for what, names in CSV_COLUMN_NAMES.items():
-            found = [lowered.index(name) for name in names if name in lowered]
-            if not found:
-                raise IdentificationError(
-                    f'{path}: no {what} column in the header ({", ".join(header)}); name it '
-                    f'{" or ".join(names[:3])}, or give --csv-columns TIME,CURRENT,POSITION')
-            index.append(found[0])
-    else:
-        index = [0, 1, 2]
-    values = np.empty((len(rows), 3))
-    for r, (row, (number, _)) in enumerate(zip(rows, numbers)):
-        try:
-            values[r] = [float(row[c]) for c in index]
-        except IndexError:
-            raise IdentificationError(f'{path}: line {number}: {len(row)} columns, need column '
-                                      f'{max(index)}') from None
-        except ValueError:
-            raise IdentificationError(f'{path}: line {number}: not a number') from None
-    if values.shape[0] < 2:
-        raise IdentificationError(f'{path}: too short: {values.shape[0]} sample(s)')
-    t, current, position = values.T
-    for name, column in (('time', t), ('current', current), ('position', position)):
-        bad = ~np.isfinite(column)
-        if bad.any():
-            raise IdentificationError(f'{path}: {int(bad.sum())} {name} value(s) are NaN or '
-                                      f'infinite (first on line {numbers[int(np.argmax(bad))][0]})')
-    steps_f = (t - t[0]) / sample_period_s
-    steps = np.round(steps_f).astype(np.int64)
-    if np.any(np.diff(t) <= 0.0):
-        raise IdentificationError(f'{path}: the time column does not increase')
-    _check_period(steps, t, sample_period_s, source)
-    if np.max(np.abs(steps_f - steps)) > 0.25:
-        raise IdentificationError(f'{path}: the rows are not on a grid of the sample period '
-                                  f'{sample_period_s:g} s (irregular sampling)')
-    return recording_from_samples(steps, position, steps, current, sample_period_s,
-                                  t0_s=float(t[0]), source=source)
+def read_identification_recording(path: Path, *, csv: bool = False,
+                                  csv_columns: Optional[str] = None,
+                                  encoder_topic: str = ENCODER_TOPIC,
+                                  current_topic: str = CURRENT_COMMAND_TOPIC) -> AxisRecording:
+    """The recording of an identification run: a CSV trace (``csv``, ``csv_columns``, or a
+    .csv, .tsv, .txt or .dat file), else a bag's encoder and current command topics. Raises a
+    QgError (one line)."""
+    if csv or csv_columns is not None or (looks_like_csv(path) and path.is_file()):
+        if not path.is_file():
+            raise IdentificationError(f'{path}: no such trace file')
+        return read_csv_motion(path, _csv_columns(csv_columns))
+    return read_motion_recording(path, encoder_topic, current_topic)
 
 
 # -- identification and outputs --------------------------------------------------------------
-def identify_recording(recording: MotionRecording, scenario: Scenario,
+def identify_recording(recording: AxisRecording, scenario: Scenario,
                        options: Optional[IdentificationOptions] = None) -> IdentificationResult:
     """The identification of ``recording`` with the scenario's nominal model."""
     return identify_friction(recording, IdentificationModel.from_scenario(scenario),
@@ -417,18 +255,9 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
             raise IdentificationError('--min-repeats must be >= 1')
         options = IdentificationOptions(min_repeats=args.min_repeats,
                                         smoother_window=args.smoother_window)
-        period = scenario.sample_period_s
-        as_csv = args.csv or args.csv_columns is not None or (
-            args.recording.suffix.lower() in ('.csv', '.txt') and args.recording.is_file())
-        if as_csv:
-            if not args.recording.is_file():
-                raise IdentificationError(f'{args.recording}: no such trace file')
-            columns = args.csv_columns.split(',') if args.csv_columns else None
-            recording = read_identification_csv(args.recording, period, columns)
-        else:
-            recording = read_identification_bag(args.recording, period,
-                                                encoder_topic=args.encoder_topic,
-                                                current_topic=args.current_topic)
+        recording = read_identification_recording(
+            args.recording, csv=args.csv, csv_columns=args.csv_columns,
+            encoder_topic=args.encoder_topic, current_topic=args.current_topic)
         result = identify_recording(recording, scenario, options)
         for path in (args.out, args.figure, args.json):
             if path is not None and not path.parent.resolve().is_dir():
