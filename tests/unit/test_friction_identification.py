@@ -276,7 +276,7 @@ def test_a_drive_s_trace_with_preamble_units_and_decimal_commas(tmp_path, defaul
                                                                 default_scenario, default_result):
     """A scope export: preamble, ';' and decimal commas, time in ms, position in um, the
     current in mA under a drive's name for it."""
-    rows = [f'{t * 1e3:.3f};{x * 1e6!r};{i * 1e3!r}'.replace('.', ',') for t, x, i in
+    rows = [f'{t * 1e3:.3f};{float(x) * 1e6!r};{float(i) * 1e3!r}'.replace('.', ',') for t, x, i in
             zip(default_run.t_s, default_run.position_m, default_run.current_total_a)]
     path = tmp_path / 'scope.csv'
     path.write_text('Drive scope export\nAxis: X\n\nTime [ms];Position actual [um];'
@@ -309,7 +309,7 @@ def test_a_bag_with_lost_encoder_messages(tmp_path, default_run, default_scenari
     np.testing.assert_array_equal(recording.step, np.arange(default_run.t_s.size))
     np.testing.assert_array_equal(np.flatnonzero(np.isnan(recording.position_m)), lost)
     assert not np.isnan(recording.current_total_a).any()
-    assert '4 step(s) without an encoder sample (/encoder)' in recording.notes
+    assert '4 step(s) with no encoder sample (/encoder)' in recording.notes
     model = IdentificationModel.from_scenario(default_scenario)
     result = identify_friction(recording, model)
     assert result.missing_samples == 4
@@ -399,6 +399,12 @@ def test_sample_period_must_be_the_scenario_s(tmp_path, default_run, default_sce
                                      sample_period_s=0.5e-3)
     with pytest.raises(IdentificationError, match='sample period') as exc:
         identify_friction(read_motion_recording(bag), other_rate)
+    _message(exc)
+    # A trace placed by its times: rows 2 ms apart are not every other sample of a 1 ms grid.
+    slow_rows = dataclasses.replace(default_run, t_s=2.0 * default_run.t_s)
+    trace = write_identification_csv(tmp_path / 'at_2_ms.csv', slow_rows)
+    with pytest.raises(IdentificationError, match='0.002 s apart.*sample period is 0.001 s') as exc:
+        identify_friction(read_csv_motion(trace), IdentificationModel.from_scenario(default_scenario))
     _message(exc)
 
 

@@ -942,7 +942,7 @@ def read_motion_recording(path: PathLike, encoder_topic: str = ENCODER_TOPIC,
                                 ('current command', current, current_topic)):
         lacking = int(np.isnan(values).sum())
         if lacking:
-            notes.append(f'{lacking} step(s) without a {name} ({topic})')
+            notes.append(f'{lacking} step(s) with no {name} ({topic})')
     if _constant(encoder['_t_ns']):
         notes.append(f'{encoder_topic}: every header stamp is the same: the steps alone place '
                      'the samples')

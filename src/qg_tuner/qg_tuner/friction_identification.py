@@ -209,19 +209,23 @@ def recording_from_samples(encoder_steps: Sequence[int], encoder_position_m: Seq
                          time_source='step x sample period', source=source)
 
 
-def _check_period(steps: np.ndarray, times: np.ndarray, sample_period_s: float,
-                  source: str) -> None:
-    """The times advance by Ts per step (a recording of another axis or rate is refused)."""
+def _check_period(period_s: float, sample_period_s: float, source: str) -> None:
+    """A recording of another axis or rate is refused."""
+    if abs(period_s - sample_period_s) > PERIOD_TOLERANCE * sample_period_s:
+        raise IdentificationError(f'{source}: the samples are {period_s:.6g} s apart, the '
+                                  f'scenario\'s sample period is {sample_period_s:g} s')
+
+
+def _period_of_steps(steps: np.ndarray, times: np.ndarray) -> Optional[float]:
+    """The time per step [s] (median), or None when the times do not advance (a single
+    sample, or stamps not filled in: the steps alone place the samples then)."""
     order = np.argsort(steps, kind='stable')
     dk = np.diff(steps[order]).astype(float)
     dt = np.diff(times[order])
     ok = (dk > 0) & np.isfinite(dt)
     if not ok.any() or not np.any(dt[ok] != 0.0):
-        return   # a single sample, or stamps not filled in: the steps alone place the samples
-    period = float(np.median(dt[ok] / dk[ok]))
-    if abs(period - sample_period_s) > PERIOD_TOLERANCE * sample_period_s:
-        raise IdentificationError(f'{source}: the samples are {period:.6g} s apart, the '
-                                  f'scenario\'s sample period is {sample_period_s:g} s')
+        return None
+    return float(np.median(dt[ok] / dk[ok]))
 
 
 def _grid_steps(recording: AxisRecording, sample_period_s: float, source: str) -> np.ndarray:
@@ -230,14 +234,18 @@ def _grid_steps(recording: AxisRecording, sample_period_s: float, source: str) -
     t = np.asarray(recording.t_s, dtype=float)
     if recording.step is not None:
         k = recording.step - recording.step.min()
-        _check_period(k, t, sample_period_s, source)
+        period = _period_of_steps(k, t)
+        if period is not None:
+            _check_period(period, sample_period_s, source)
         return k
     _check_finite('time', t, source)
     if np.any(np.diff(t) <= 0.0):
         raise IdentificationError(f'{source}: the time column does not increase')
+    # The spacing itself: steps rounded from the times would follow any rate.
+    if t.size > 1:
+        _check_period(float(np.median(np.diff(t))), sample_period_s, source)
     k_float = (t - t[0]) / sample_period_s
     k = np.round(k_float).astype(np.int64)
-    _check_period(k, t, sample_period_s, source)
     if np.max(np.abs(k_float - k)) > 0.25:
         raise IdentificationError(f'{source}: the samples are not on a grid of the sample period '
                                   f'{sample_period_s:g} s (irregular sampling)')
