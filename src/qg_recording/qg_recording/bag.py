@@ -50,14 +50,8 @@ from qg_common.topics import ENCODER_TOPIC as _ENCODER
 from qg_common.topics import absolute_topic
 
 from .axis_recording import AxisRecording
-from .bag_types import (
-    CURRENT_COMMAND_TYPE,
-    ENCODER_SAMPLE_TYPE,
-    TRACKING_ERROR_TYPE,
-    BagTypesError,
-    qg_typestore,
-)
-from .errors import BagError
+from .bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, qg_typestore
+from .errors import BagError, BagTypesError
 from .fast_read import gather_fields, raw_messages
 
 __all__ = ['BagError', 'TRACKING_ERROR_TOPIC', 'ENCODER_TOPIC', 'CURRENT_COMMAND_TOPIC',
