@@ -25,7 +25,7 @@ from qg_controller.step_injection import (  # noqa: E402
     save_step_injection_table,
 )
 from qg_recording.bag import bag_topics, read_tracking_error  # noqa: E402
-from qg_stack.circle import AXIS_COLUMNS, load_circle_scenarios, simulate_circle  # noqa: E402
+from qg_stack.circle import load_circle_scenarios, simulate_circle  # noqa: E402
 from qg_stack.xy_graph import CircleGraphRunner, recorded_topics  # noqa: E402
 
 # Through X's reversal at 0 deg (t = 0.49 s) and Y's at 90 deg (1.28 s) of the bundled circle
@@ -36,6 +36,12 @@ STEPS = 1500
 TABLE = StepInjectionTable(to_negative=[(0.05, 0.016, 0.10), (0.2, 0.011, 0.17)],
                            to_positive=[(0.05, 0.015, 0.09), (0.2, 0.012, 0.15)])
 FIXED = StepInjectionSet(StepInjection(0.014, 0.18), StepInjection(0.014, 0.19))
+
+# Every per-sample signal of an axis that the graph's bag holds (the true position from the
+# plant's diagnostics).
+RECORDED = ('reference_m', 'position_true_m', 'position_m', 'error_m', 'current_feedforward_a',
+            'current_feedback_a', 'current_friction_compensation_a', 'current_step_injection_a',
+            'current_total_a', 'time_since_reversal_s', 'current_limited', 'reversal_direction')
 
 
 def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_path):
@@ -49,11 +55,12 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
     alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE},
                             step_injections={'y': FIXED})
     for axis in ('x', 'y'):
-        for name in AXIS_COLUMNS + ('limited', 'direction'):
-            np.testing.assert_array_equal(graph.axes[axis][name], alone.axes[axis][name][:STEPS],
+        for name in RECORDED:
+            np.testing.assert_array_equal(getattr(graph.axes[axis], name),
+                                          getattr(alone.axes[axis], name)[:STEPS],
                                           err_msg=f'{axis} {name}')
         # the table (x) and the fixed step (y) did act, at both reversals of the run
-        assert np.abs(graph.axes[axis]['current_step_injection_a']).max() > 0.05
+        assert np.abs(graph.axes[axis].current_step_injection_a).max() > 0.05
     np.testing.assert_array_equal(graph.radial_deviation_m, alone.radial_deviation_m[:STEPS])
 
     # One bag by one recorder: both namespaces and the one /clock, nothing missing.
@@ -118,6 +125,6 @@ def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes
     assert answers['value'] == {STEP_INJECTION_TABLE_FILE: str(good)}
     alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE})
     np.testing.assert_array_equal(e, alone.axes['x'].error_m[:steps])
-    np.testing.assert_array_equal(u, alone.axes['x']['current_step_injection_a'][:steps])
+    np.testing.assert_array_equal(u, alone.axes['x'].current_step_injection_a[:steps])
     assert np.abs(u).max() > 0.05
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 from typing import Callable, List, Optional, Sequence
 
 import rclpy
@@ -40,6 +41,7 @@ __all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'report_realtime
 
 _stop_signal: List[Optional[int]] = [None]
 STOP_DELIVERY_S = 0.5    # after a signal: the longest wait for subscribers' acknowledgements [s]
+DELIVERY_SLICE_S = 0.1   # how often that wait looks for a stop request [s]
 
 
 def stop_requested() -> bool:
@@ -109,14 +111,26 @@ def wait_until_delivered(node: Node, timeout_s: float = 10.0) -> None:
 
     A reliable reader that fell behind (a recorder under load) asks the writer again for what it
     missed; once this process is gone nobody could answer, and those samples would be lost.
+    ``timeout_s`` [s] bounds the whole wait; a stop requested meanwhile (a signal, the parent's
+    death) ends it within STOP_DELIVERY_S: a subscriber killed with the graph never answers.
     """
     from rclpy.duration import Duration
-    deadline = Duration(seconds=timeout_s)
+    deadline = time.monotonic() + timeout_s
+    stop_seen = False
     for publisher in list(node.publishers):
-        try:
-            publisher.wait_for_all_acked(deadline)
-        except Exception:  # noqa: BLE001 - best effort at shutdown (context already gone)
-            return
+        while True:
+            now = time.monotonic()
+            if stop_requested() and not stop_seen:
+                stop_seen = True
+                deadline = min(deadline, now + STOP_DELIVERY_S)
+            left = deadline - now
+            if left <= 0.0:
+                return
+            try:
+                if publisher.wait_for_all_acked(Duration(seconds=min(DELIVERY_SLICE_S, left))):
+                    break
+            except Exception:  # noqa: BLE001 - best effort at shutdown (context already gone)
+                return
 
 
 def _members(node) -> List[Node]:
