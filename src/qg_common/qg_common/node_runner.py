@@ -85,7 +85,7 @@ def spin_until_done(node: Node, executor, is_done: Callable[[], bool]) -> None:
 
 def report_realtime_scheduling(node: Node, priority: int, cpu: int) -> None:
     """``qg_common.realtime.use_realtime_scheduling`` for ``node``'s process, with one line
-    of what it got (or, where the system refused, why not: the node runs on as before)."""
+    of what it got (or, where the system refused, why not: the node runs on without it)."""
     if priority <= 0:
         return
     from .realtime import use_realtime_scheduling

@@ -10,7 +10,7 @@ the machine loaded, a plant so scheduled stalled for good after 39 s (its DDS th
 the same priority on the same CPU, never yield to one another) and the recorder lost 11,000
 samples. So a node asks for it only when told (``realtime_priority`` > 0): every thread of the
 process (the DDS library's deliver the messages) and a CPU each. Where the system refuses (no
-CAP_SYS_NICE, a single CPU) the node runs as before and says so once.
+CAP_SYS_NICE, a single CPU) the node runs without it and says so once.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ variants (see qg_plant_sim.plant_variants and the scenario files' comments):
 * ``current_loop_time_constant_s``: first-order lag of the current loop;
 * ``encoder_noise_std_m``, ``encoder_noise_seed``: Gaussian encoder noise.
 
-Every one defaults to the rigid plant of eq. (1) with the behaviour of before.
+Every one defaults to the rigid plant of eq. (1): a scenario without them is that plant.
 
 The ``reference`` section has a ``shape``: ``cosine`` (the default, the paper's Fig. 6(a):
 ``amplitude_m``, ``frequency_hz``, ``cycles``) or ``circle`` (one axis of an ISO 230-4
@@ -147,7 +147,7 @@ class PlantParams:
     @property
     def variants(self) -> Tuple[str, ...]:
         """The structural plant variants in use (empty: the rigid plant of eq. (1), the
-        simulator of before). Parameter changes (J, D, Tc, shape) are not listed."""
+        rigid simulator). Parameter changes (J, D, Tc, shape) are not listed."""
         names = []
         if self.two_inertia is not None:
             names.append('two_inertia')

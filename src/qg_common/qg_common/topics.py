@@ -2,7 +2,7 @@
 
 The names are relative: they resolve under a node's namespace, so that run_stack
 ``--namespace NAME`` puts a whole graph under ``/NAME`` and two graphs share a domain without
-cross-talk. With no namespace they resolve exactly as before (``encoder`` -> ``/encoder``).
+cross-talk. With no namespace they resolve to the root (``encoder`` -> ``/encoder``).
 ``/clock`` is absolute (ROS time sources subscribe it so); a namespaced graph remaps it per
 node (``namespace_remaps``).
 """

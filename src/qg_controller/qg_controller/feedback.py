@@ -129,7 +129,7 @@ class ParallelPid:
         self.reset()
 
     def reset(self) -> None:
-        """At rest, as before the first sample."""
+        """At rest: the state before the first sample."""
         self._integral = 0.0
         self._derivative = 0.0
         self._last_e = 0.0

@@ -6,7 +6,7 @@ namespace loads it (``--ros-args --params-file FILE``); ``node`` names one node 
 every node given it would be offered ``mode: proposed``.
 
 By default the same block is repeated under ``controller:`` (COMPAT_NODE_KEY) for readers of
-the old layout (``yaml['controller']['ros__parameters']``); for the node /controller both
+the node-name layout (``yaml['controller']['ros__parameters']``); for the node /controller both
 blocks set the same values. A given ``node`` writes that one block only.
 
 ``read_parameter_file`` reads what a file says for the step injection whatever its key (the
