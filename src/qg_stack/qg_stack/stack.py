@@ -1,10 +1,12 @@
 """run_stack's graph and the case table on it (``GraphCases``, a ``qg_tuner.cases`` runner).
 
 Each case is one ``qg_stack.graph`` run, recorded to ``<out>/bags/<case>``; the tuner runs on
-the bag of the case a step is tuned from as a command (``python -m qg_tuner.cli``, as a user
-would) and publishes its result to the controller already running in mode ``proposed``,
-which must apply it live before the plant starts (checked through the controller's
-parameters); the time offset is tuned from recorded conventional runs at trial offsets.
+the bag of the case a step is tuned from, in this process with the command's own options and
+output (``qg_tuner.cli.run``: no process to start), and its result goes to the controller
+already running in mode ``proposed`` on /step_injection, which it must apply live before the
+plant starts (checked through the controller's parameters); the friction identification
+runs in this process too (``qg_tuner.identify_cli.run``); the time offset is tuned from
+recorded conventional runs at trial offsets.
 """
 
 from __future__ import annotations
@@ -12,8 +14,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Tuple
@@ -28,7 +28,7 @@ from qg_tuner.cases import Case
 from .closed_loop import default_steps
 from .graph import Graph, GraphConfig
 from .monitor import OBSERVED, Monitor
-from .processes import ProcessGroup, die_with_parent, ros_params
+from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
 
 __all__ = ['StackError', 'Stack', 'GraphCases', 'say', 'tuned_steps', 'bag_trace']
@@ -169,34 +169,36 @@ class Stack:
         return bag
 
     def tune(self, publish: bool, case: str = 'conventional', stem: str = '') -> List[dict]:
-        """The tuner command on the bag of ``case`` (default (b)); its ``--json`` rows, also
-        in ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``.
-        ``publish``: hand the result to the running controller (and the recorder) on
-        /step_injection."""
-        cmd = [sys.executable, '-m', 'qg_tuner.cli', str(self._bag(case)),
-               '--scenario', str(self.scenario_path),
-               '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
-               '--json', str(self.out_dir / f'{stem}tuning.json')]
-        cmd += ['--namespace', self.namespace] if self.namespace else []
-        # Live: the controller and the recorder both subscribe to /step_injection.
-        cmd += (['--require-subscriber', '--min-subscribers', '2', '--wait-s', '20'] if publish
-                else ['--dry-run'])
-        result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, universal_newlines=True,
-                                preexec_fn=die_with_parent())
-        for line in result.stdout.splitlines():
-            say(f'    tuner: {line}')
-        if result.returncode != 0:
-            raise StackError(f'the tuner failed (exit {result.returncode})')
-        return json.loads((self.out_dir / f'{stem}tuning.json').read_text())
+        """The tuner on the bag of ``case`` (default (b)), in this process with the command's
+        own options and output (``qg_tuner.cli.run``): its ``--json`` rows, also in
+        ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``. ``publish``:
+        hand the result to the running controller (and the recorder) on /step_injection,
+        held there by this process's node."""
+        from qg_tuner import cli as tuner
+        argv = [str(self._bag(case)), '--scenario', str(self.scenario_path),
+                '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
+                '--json', str(self.out_dir / f'{stem}tuning.json')]
+        argv += ['--namespace', self.namespace] if self.namespace else []
+        argv += [] if publish else ['--dry-run']
+
+        def hold(rows: List[dict], source: str) -> int:
+            self.release_step_injection()
+            self.monitor.hold_step_injection(tuned_steps(rows), source)
+            return 0
+
+        code, rows = tuner.run(tuner.parse_args(argv), say=lambda line: say(f'    tuner: {line}'),
+                               warn=lambda line: say(f'    tuner: {line}'), publish=hold)
+        if code != 0:
+            raise StackError(f'the tuner failed (exit {code})')
+        return json.loads(json.dumps(rows))     # as the command's JSON file has them
 
     def _bag(self, case: str) -> Path:
         return self.bags.get(case) or self.extra_bags[case]
 
     def apply_tuned_step_live(self, case: str = 'conventional', stem: str = '') -> List[dict]:
-        """Case (c) (and the offset + step case): tune on the bag of ``case``, hand the step to
-        the running controller and check it took it; then keep it on /step_injection for a
-        controller started later. Returns the tuning."""
+        """A case with a step: tune on the bag of ``case``, hand the step to the running
+        controller and check it took it; it stays on /step_injection for a controller started
+        later. Returns the tuning."""
         from qg_controller.node import injection_parameter
         tuning = self.tune(publish=True, case=case, stem=stem)
         wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
@@ -212,8 +214,6 @@ class Stack:
             self.monitor.spin(0.1)
         say('    controller: tuned step applied live (' + ', '.join(
             f'{n} = {got[n]:.6g}' for n in names) + ')')
-        self.release_step_injection()
-        self.monitor.hold_step_injection(tuned_steps(tuning), str(self._bag(case)))
         return tuning
 
     def release_step_injection(self) -> None:
@@ -238,17 +238,16 @@ class Stack:
                                        comment='identification motion')
             bag = self.run_case('identification', 'none', scenario_path=ident, reported=False)
             table = self.out_dir / 'friction_table_identified.csv'
-            cmd = [sys.executable, '-m', 'qg_tuner.identify_cli', str(bag), '--out', str(table),
-                   '--scenario', str(ident), '--json',
-                   str(self.out_dir / 'identification.json'),
-                   '--encoder-topic', absolute_topic(ENCODER_TOPIC, self.namespace),
-                   '--current-topic', absolute_topic(CURRENT_COMMAND_TOPIC, self.namespace)]
-            result = subprocess.run(cmd, env=self.group.env, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, universal_newlines=True)
-            for line in result.stdout.splitlines():
-                say(f'    identify: {line}')
-            if result.returncode != 0:
-                raise StackError(f'the friction identification failed (exit {result.returncode})')
+            from qg_tuner import identify_cli
+            argv = [str(bag), '--out', str(table), '--scenario', str(ident), '--json',
+                    str(self.out_dir / 'identification.json'),
+                    '--encoder-topic', absolute_topic(ENCODER_TOPIC, self.namespace),
+                    '--current-topic', absolute_topic(CURRENT_COMMAND_TOPIC, self.namespace)]
+            code = identify_cli.run(identify_cli.parse_args(argv),
+                                    say=lambda line: say(f'    identify: {line}'),
+                                    warn=lambda line: say(f'    identify: {line}'))
+            if code != 0:
+                raise StackError(f'the friction identification failed (exit {code})')
         elif source == 'model':
             table = Path(self.scenario.controller.friction_table_file)
         else:

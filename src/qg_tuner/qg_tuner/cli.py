@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
@@ -179,7 +179,7 @@ def result_table(results: Dict[int, TuningResult]) -> str:
     return '\n'.join(lines)
 
 
-def publish(results: Dict[int, TuningResult], source: str, wait_s: float,
+def publish_results(results: Dict[int, TuningResult], source: str, wait_s: float,
             require_subscriber: bool, min_subscribers: int = 1,
             namespace: Optional[str] = None) -> int:
     """Publish on /step_injection (transient local) and wait until it is acknowledged."""
@@ -422,8 +422,18 @@ def _write_all(files: Dict[Path, object]) -> None:
         raise
 
 
-def main(argv: Optional[Sequence[str]] = None) -> None:
-    args = _parser().parse_args(argv)
+def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
+        warn: Optional[Callable[[str], None]] = None,
+        publish: Optional[Callable[[List[dict], str], int]] = None) -> Tuple[int, List[dict]]:
+    """The tuner as the command runs it, from its parsed options: read, tune, print, write the
+    files and, without --dry-run, publish. Returns (exit code, the JSON rows per direction).
+
+    ``say`` / ``warn`` get the output and the warnings, one line each (default: stdout,
+    stderr); ``publish(rows, source) -> exit code`` hands the result to a graph (default: a
+    node of this process on /step_injection, waiting for --min-subscribers). A user's mistake
+    is one ``error:`` line to ``warn`` and exit 2.
+    """
+    warn = warn or (lambda line: print(line, file=sys.stderr))
     try:
         _check_args(args)
         scenario = load_scenario(args.scenario or None)
@@ -441,21 +451,23 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
             loop_period_s=args.loop_period_s, hysteresis_m=args.hysteresis_m, pooling=args.pool,
             require_conventional=not args.any_mode))
     except (QgError, _Refused) as exc:   # a bad recording, scenario, design, option
-        print(f'error: {one_line(exc)}', file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        warn(f'error: {one_line(exc)}')
+        return EXIT_BAD_INPUT, []
     except (OSError, MemoryError) as exc:
-        print(f'error: {args.bag}: {one_line(exc)}', file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        warn(f'error: {args.bag}: {one_line(exc)}')
+        return EXIT_BAD_INPUT, []
     results = report.results
     source = str(args.bag)
-    print(f'tuned from {source} (scenario "{scenario.name}", e_us model {args.step_model}, '
-          f'eq. (10) over the {"inverse lobe" if args.eq10 == "lobe" else "whole window"})')
-    print(f'closed loop: {loop.describe()}')
+    say(f'tuned from {source} (scenario "{scenario.name}", e_us model {args.step_model}, '
+        f'eq. (10) over the {"inverse lobe" if args.eq10 == "lobe" else "whole window"})')
+    say(f'closed loop: {loop.describe()}')
     for line in report.lines:
-        print(line)
+        say(line)
     for line in report.warnings:
-        print(line, file=sys.stderr)
-    print(result_table(results))
+        warn(line)
+    for line in result_table(results).splitlines():
+        say(line)
+    rows = results_as_dicts(results, report)
 
     output = args.output if args.output is not None else (None if args.dry_run else DEFAULT_OUTPUT)
     files: Dict[Path, object] = {}
@@ -466,23 +478,34 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
                 f'{"+ to -" if d < 0 else "- to +"}: {report.other_form[d]}'
                 for d in sorted(report.other_form)])
     if args.json:
-        files[args.json] = json.dumps(results_as_dicts(results, report), indent=2) + '\n'
+        files[args.json] = json.dumps(rows, indent=2) + '\n'
     if args.figure:
         from .figures import tuning_figure
         files[args.figure] = lambda tmp: tuning_figure(results, tmp)
     try:
         _write_all(files)
     except (OSError, ValueError) as exc:
-        print(f'error: cannot write the result: {one_line(exc)}', file=sys.stderr)
-        sys.exit(EXIT_BAD_INPUT)
+        warn(f'error: cannot write the result: {one_line(exc)}')
+        return EXIT_BAD_INPUT, rows
     for path in files:
-        print(f'{"parameter file" if path == output else "json" if path == args.json else "figure"}'
-              f': {path}')
+        say(f'{"parameter file" if path == output else "json" if path == args.json else "figure"}'
+            f': {path}')
     if args.dry_run:
-        print('dry run: nothing published')
-        sys.exit(0)
-    sys.exit(publish(results, source, args.wait_s, args.require_subscriber,
-                     max(1, args.min_subscribers), args.namespace))
+        say('dry run: nothing published')
+        return 0, rows
+    if publish is not None:
+        return publish(rows, source), rows
+    return publish_results(results, source, args.wait_s, args.require_subscriber,
+                           max(1, args.min_subscribers), args.namespace), rows
+
+
+def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
+    """The command's options (a mistake: one error line, exit 2)."""
+    return _parser().parse_args(argv)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> None:
+    sys.exit(run(parse_args(argv))[0])
 
 
 if __name__ == '__main__':

@@ -32,7 +32,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
-from typing import List, Optional, Sequence, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -229,24 +229,23 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: str) -> None:
-    print(f'error: {message}', file=sys.stderr)
-    sys.exit(EXIT_USER_ERROR)
-
-
-def main(argv: Optional[Sequence[str]] = None) -> None:
-    args = _parser().parse_args(argv)
+def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
+        warn: Optional[Callable[[str], None]] = None) -> int:
+    """The identification as the command runs it, from its parsed options: its exit code.
+    ``say`` / ``warn``: the output and the error line (default stdout, stderr); a user's
+    mistake is one ``error:`` line and exit 2."""
+    warn = warn or (lambda line: print(line, file=sys.stderr))
     try:
         scenario = load_scenario(args.scenario or None, require_friction_table=False)
         if args.print_motion:
             motion = identification_motion(scenario)
-            print(f'identification motion for scenario "{scenario.name}": {motion.describe()}')
-            print('reference:   # run it with the controller in mode none, record '
-                  f'{ENCODER_TOPIC} and {CURRENT_COMMAND_TOPIC}')
-            print(f'  amplitude_m: {motion.amplitude_m!r}')
-            print(f'  frequency_hz: {motion.frequency_hz!r}')
-            print(f'  cycles: {motion.cycles}')
-            sys.exit(0)
+            say(f'identification motion for scenario "{scenario.name}": {motion.describe()}')
+            say('reference:   # run it with the controller in mode none, record '
+                f'{ENCODER_TOPIC} and {CURRENT_COMMAND_TOPIC}')
+            say(f'  amplitude_m: {motion.amplitude_m!r}')
+            say(f'  frequency_hz: {motion.frequency_hz!r}')
+            say(f'  cycles: {motion.cycles}')
+            return 0
         if args.recording is None:
             raise IdentificationError('give the recording (a bag, or a CSV trace with --csv)')
         if args.out is None:
@@ -263,22 +262,34 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
             if path is not None and not path.parent.resolve().is_dir():
                 raise IdentificationError(f'cannot write {path}: no folder {path.parent}')
     except QgError as exc:
-        _fail(one_line(exc))
+        warn(f'error: {one_line(exc)}')
+        return EXIT_USER_ERROR
     except (ValueError, OSError) as exc:     # e.g. an option out of range deep in numpy/scipy
-        _fail(one_line(exc))
+        warn(f'error: {one_line(exc)}')
+        return EXIT_USER_ERROR
     try:
         _write_outputs(result, scenario, args.out, args.figure, args.json)
     except OSError as exc:
-        _fail(f'cannot write the result: {exc.strerror or one_line(exc)}')
+        warn(f'error: cannot write the result: {exc.strerror or one_line(exc)}')
+        return EXIT_USER_ERROR
     for line in report_lines(result, scenario):
-        print(line)
-    print(f'table file: {args.out}' + (f'; figure: {args.figure}' if args.figure else '')
-          + (f'; JSON: {args.json}' if args.json else ''))
+        say(line)
+    say(f'table file: {args.out}' + (f'; figure: {args.figure}' if args.figure else '')
+        + (f'; JSON: {args.json}' if args.json else ''))
     nominal_tc = scenario.friction_model.coulomb_torque_nm
     if not math.isclose(result.coulomb_torque_nm, nominal_tc, rel_tol=0.05):
-        print(f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
-              f'the scenario\'s friction_model ({nominal_tc:g} N m)')
-    sys.exit(0)
+        say(f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
+            f'the scenario\'s friction_model ({nominal_tc:g} N m)')
+    return 0
+
+
+def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
+    """The command's options (a mistake: one error line, exit 2)."""
+    return _parser().parse_args(argv)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> None:
+    sys.exit(run(parse_args(argv)))
 
 
 if __name__ == '__main__':
