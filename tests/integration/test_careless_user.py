@@ -179,7 +179,7 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
     first = _start(['--cycles', '1', '--out', tmp_path / 'a', '--json', tmp_path / 'a.json',
                     '--namespace', 'ga'], env, tmp_path / 'a.log')
     try:
-        _wait_for(tmp_path / 'a.log', '(a) without', first)
+        _wait_for(tmp_path / 'a.log', '(a) none', first)
         refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b', '--namespace', 'ga'], env,
                             timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr
@@ -211,7 +211,7 @@ def test_a_second_graph_without_namespace_is_refused(tmp_path):
     env = ros_env(fresh_domain_id())
     first = _start(['--cycles', '1', '--out', tmp_path / 'a'], env, tmp_path / 'a.log')
     try:
-        _wait_for(tmp_path / 'a.log', '(a) without', first)
+        _wait_for(tmp_path / 'a.log', '(a) none', first)
         refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b'], env, timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr
         line = one_error_line(refused, 'already running on ROS_DOMAIN_ID=')

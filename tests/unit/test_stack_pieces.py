@@ -32,7 +32,7 @@ def test_every_publisher_waits_for_the_recorder_and_the_observers():
     assert plant['min_diagnostics_subscribers'] == '1'
     # The controller answers samples 0 .. steps - 1, the plant samples up to steps.
     assert controller['stop_after_steps'] == '1999' and plant['stop_after_steps'] == '2000'
-    assert params(config.recorder_args()) == {'output': '/tmp/bag', 'idle_timeout_s': '1.5'}
+    assert params(config.recorder_args()) == {'output': '/tmp/bag', 'idle_timeout_s': '0.25'}
 
 
 def test_without_recorder_or_observers_the_nodes_defaults_hold():

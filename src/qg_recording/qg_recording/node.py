@@ -200,10 +200,14 @@ class RecorderNode(Node):
 
 
 def _stop_on_signals(node: RecorderNode) -> RecorderNode:
-    """SIGINT/SIGTERM ask the node to stop; a second one ends the process the usual way."""
+    """SIGINT/SIGTERM ask the node to stop; a second signal ends the process the usual way (a
+    stop the node decided itself, its idle time, is not one)."""
+    signals = []
+
     def on_signal(signum, frame) -> None:
-        if node.session.stop_requested:
+        if signals:
             raise KeyboardInterrupt
+        signals.append(signum)
         node.session.request_stop()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, on_signal)

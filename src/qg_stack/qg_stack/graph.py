@@ -41,7 +41,10 @@ __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 
 PLANT_ON_SIGNAL = '--plant-on-signal'
 START_SIGNAL = signal.SIGUSR1
 EXIT_CODES_LINE = 'composed graph: exit codes'
-RECORDER_IDLE_S = 1.5          # the recorder ends this long [s] after the last message
+# The recorder ends this long [s] after its last message once every publisher of the graph has
+# left; a publisher leaves only once the recorder acknowledged all it sent, so nothing is in
+# flight then and only the recorder's own queue, taken every 10 ms, is left to empty.
+RECORDER_IDLE_S = 0.25
 EARLY_EXIT_GRACE_S = 10.0      # a lockstep plant without a controller waits for ever
 CONTROLLER_TIMEOUT_S = 30.0
 RECORDER_TIMEOUT_S = 60.0
