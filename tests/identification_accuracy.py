@@ -1,4 +1,4 @@
-"""Measure the friction identification (issue 13 item 3); prints the figures of the report.
+"""Measure the friction identification; prints the figures of the report.
 
     source ros2_ws/install/setup.bash && python tests/identification_accuracy.py [--sweep]
 

@@ -254,8 +254,13 @@ def test_a_node_started_alone_beside_one_of_its_name_is_refused(ros_processes, t
     env = dict(ros_processes.env)
     del env[CLAIMED_DOMAIN_ENV]                 # what a user's shell has: nobody claimed it
     args = ros_params(output=str(tmp_path / 'bag2')) if 'recording' in module else ()
-    second = subprocess.run([sys.executable, '-m', module, *args], env=env,
-                            capture_output=True, text=True, timeout=120)
+    try:
+        second = subprocess.run([sys.executable, '-m', module, *args], env=env,
+                                capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired as exc:
+        raise AssertionError(f'the second {module} did not refuse; first alive: '
+                             f'{first.alive()}\nfirst:\n{first.log()[-1500:]}\nsecond:\n'
+                             f'{(exc.stdout or b"")[-1500:]!r}') from None
     assert second.returncode == 2, second.stdout + second.stderr
     line = one_error_line(second, f'already running on ROS_DOMAIN_ID={ros_processes.domain_id}')
     assert f'(seen: {NODE_NAMES[module]})' in line, line

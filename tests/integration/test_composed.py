@@ -1,4 +1,4 @@
-"""The composed graph (issue 14): plant, controller and recorder in one process, one executor.
+"""The composed graph: plant, controller and recorder in one process, one executor.
 
 1. Bit-identity: on the default and on the experiment scenario the composed graph gives the
    numbers of the in-process cores, and its bag holds the same messages, byte for byte, as the

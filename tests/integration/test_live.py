@@ -1,4 +1,4 @@
-"""A live graph (issue 11): paced lockstep, the start handshake, clean stops, the real ros2 CLI.
+"""A live graph: paced lockstep, the start handshake, clean stops, the real ros2 CLI.
 
 1. Start handshake: a real-time and a paced-lockstep graph started N times: no alarm, no
    0 A command before the reference moves (the command of step 0 closes the loop first), no

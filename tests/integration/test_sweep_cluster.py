@@ -1,4 +1,4 @@
-"""The sweep on a Dask cluster (issue 14): the rows of a LocalCluster of 2 workers, and of a
+"""The sweep on a Dask cluster: the rows of a LocalCluster of 2 workers, and of a
 running scheduler given by its address, are those of the serial run, in the same order."""
 
 from __future__ import annotations

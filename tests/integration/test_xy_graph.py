@@ -1,4 +1,4 @@
-"""The XY stage as a node graph (issue 15): two axes, each its own plant and controller under
+"""The XY stage as a node graph: two axes, each its own plant and controller under
 /x and /y, one /clock, lockstep together, one recorder for one bag; and the controller's table of
 the injected step over the reversal acceleration, a parameter set live.
 

@@ -267,7 +267,7 @@ def test_msg_dir_source_tree_fallback():
     assert (find_msg_dir() / 'TrackingError.msg').is_file()
 
 
-# -- recordings the tuner used to refuse or misreport (issue 12) -------------------------------
+# -- recordings of other writers and layouts -------------------------------------------------
 def test_unreadable_folder_is_one_line(tmp_path, monkeypatch):
     import os
 

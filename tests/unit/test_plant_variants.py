@@ -1,4 +1,4 @@
-"""Plant variants (issue 7): each against an independent expectation, the rigid plant
+"""Plant variants: each against an independent expectation, the rigid plant
 unchanged bit for bit, and the experiment scenario end to end in process.
 
 The variants are made from paper_n2.yaml (the rigid stage with the n = 2 pre-rolling curve, the

@@ -1,4 +1,4 @@
-"""A friction-compensation time offset (issue: compensation time offset against the step)."""
+"""A friction-compensation time offset."""
 
 import math
 
