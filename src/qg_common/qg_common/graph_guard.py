@@ -21,7 +21,10 @@ __all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'CLAIMED_DOMAIN_ENV', 'graph_nod
 
 # The names of this project's nodes (qg_plant_sim, qg_controller, qg_tuner, qg_stack).
 PROJECT_NODES = ('plant', 'controller', 'recorder', 'run_stack', 'tuner')
-DISCOVERY_WAIT_S = 3.0     # discovery of a running graph on localhost, with margin for a loaded machine
+# Discovery of a running graph on localhost [s]. Fast DDS announces a new participant in a burst
+# and then every 3 s: a node whose burst was missed (seen when two start within a second) is
+# found at the next announcement, so the wait must outlast that period.
+DISCOVERY_WAIT_S = 4.0
 CLAIMED_DOMAIN_ENV = 'QG_CLAIMED_DOMAIN_ID'   # the domain id its launcher claimed for one graph
 
 
