@@ -24,7 +24,8 @@ from identification_data import (
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.friction_table import FrictionTable, load_table
 from qg_plant_sim.friction import directional_branch_torque_nm, reversal_branch_torque_nm
-from qg_recording.bag import BagError, join_by_step, read_motion_recording
+from qg_recording.axis_recording import join_by_step
+from qg_recording.bag import BagError, read_motion_recording
 from qg_recording.csv_reader import CsvColumns, read_csv_motion
 from qg_recording.errors import TraceError
 from qg_stack.closed_loop import scenario_friction_table, simulate

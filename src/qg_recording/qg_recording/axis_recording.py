@@ -29,7 +29,7 @@ import numpy as np
 from .errors import TraceError
 
 __all__ = ['TraceError', 'AxisRecording', 'GridTrace', 'on_grid', 'MIN_SAMPLES',
-           'describe_period', 'is_close_period']
+           'describe_period', 'is_close_period', 'values_at_steps', 'join_by_step']
 
 MIN_SAMPLES = 20              # fewer samples than this is no recording of a reversal
 _JITTER_FRACTION = 0.25       # a sample more than this fraction of Ts off the grid is irregular
@@ -166,6 +166,33 @@ class AxisRecording:
 
     def with_notes(self, *lines: str) -> 'AxisRecording':
         return replace(self, notes=self.notes + tuple(lines))
+
+
+def values_at_steps(wanted: np.ndarray, have: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (one row per step of ``have``) at the steps ``wanted`` [float]: NaN rows where
+    ``have`` lacks a step; a step that ``have`` repeats keeps its last value (a message sent
+    again replaces the one before)."""
+    have = np.asarray(have, dtype=np.int64)
+    values = np.asarray(values, dtype=float)
+    wanted = np.asarray(wanted, dtype=np.int64)
+    out = np.full((wanted.size,) + values.shape[1:], np.nan)
+    if have.size == 0:
+        return out
+    # np.unique on the reversed steps: the first of each there is the last here.
+    last = have.size - 1 - np.unique(have[::-1], return_index=True)[1]
+    keys, rows = have[last], values[last]
+    pos = np.clip(np.searchsorted(keys, wanted), 0, keys.size - 1)
+    hit = keys[pos] == wanted
+    out[hit] = rows[pos[hit]]
+    return out
+
+
+def join_by_step(*columns: Tuple[np.ndarray, np.ndarray]) -> Tuple[np.ndarray, List[np.ndarray]]:
+    """The steps of all ``columns`` ((steps, values) pairs), sorted, each once, and every
+    column's values at them (``values_at_steps``: NaN where a column lacks a step)."""
+    union = np.unique(np.concatenate([np.asarray(steps, dtype=np.int64) for steps, _ in columns]
+                                     or [np.zeros(0, dtype=np.int64)]))
+    return union, [values_at_steps(union, steps, values) for steps, values in columns]
 
 
 @dataclass(frozen=True, eq=False)

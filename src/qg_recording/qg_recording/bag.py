@@ -49,7 +49,7 @@ from qg_common.topics import CURRENT_COMMAND_TOPIC as _CURRENT_COMMAND
 from qg_common.topics import ENCODER_TOPIC as _ENCODER
 from qg_common.topics import absolute_topic
 
-from .axis_recording import AxisRecording
+from .axis_recording import AxisRecording, join_by_step, values_at_steps
 from .bag_types import CURRENT_COMMAND_TYPE, ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, qg_typestore
 from .errors import BagError, BagTypesError
 from .fast_read import gather_fields, raw_messages
@@ -57,8 +57,7 @@ from .fast_read import gather_fields, raw_messages
 __all__ = ['BagError', 'TRACKING_ERROR_TOPIC', 'ENCODER_TOPIC', 'CURRENT_COMMAND_TOPIC',
            'STORAGE_SUFFIXES', 'RECEIVE_TIME', 'PLANT_DIAGNOSTICS_TYPE', 'TopicFields',
            'resolve_bag_path', 'bag_topics', 'read_tracking_error', 'read_axis_recording',
-           'read_plant_diagnostics', 'with_plant_diagnostics', 'read_motion_recording',
-           'join_by_step']
+           'read_plant_diagnostics', 'with_plant_diagnostics', 'read_motion_recording']
 
 TRACKING_ERROR_TOPIC = '/tracking_error'
 ENCODER_TOPIC = absolute_topic(_ENCODER)                 # as the recorder names them in a bag
@@ -840,18 +839,8 @@ def read_plant_diagnostics(path: PathLike,
     return AxisRecording(
         t_s=np.asarray(starts), step=step, current_total_a=np.asarray(currents),
         friction_substeps_a=np.vstack(friction),
-        position_true_m=_by_step(step, step + 1, np.asarray(end_positions)),
+        position_true_m=values_at_steps(step, step + 1, np.asarray(end_positions)),
         time_source='header stamp', source=str(path), topic=topic)
-
-
-def _by_step(wanted: np.ndarray, have: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """values (rows keyed by the steps ``have``) at the steps ``wanted``; NaN rows where none."""
-    out = np.full((wanted.size,) + values.shape[1:], np.nan)
-    order = np.argsort(have, kind='stable')
-    pos = np.clip(np.searchsorted(have[order], wanted), 0, max(have.size - 1, 0))
-    hit = have[order][pos] == wanted
-    out[hit] = values[order][pos[hit]]
-    return out
 
 
 def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording) -> AxisRecording:
@@ -859,33 +848,13 @@ def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording)
     substep and true position, matched by step (NaN where the diagnostics lack a step)."""
     recording.require('step', purpose='matching the plant diagnostics')
     return replace(recording,
-                   friction_substeps_a=_by_step(recording.step, diagnostics.step,
+                   friction_substeps_a=values_at_steps(recording.step, diagnostics.step,
                                                 diagnostics.friction_substeps_a),
-                   position_true_m=_by_step(recording.step, diagnostics.step,
+                   position_true_m=values_at_steps(recording.step, diagnostics.step,
                                             diagnostics.position_true_m))
 
 
 # -- an identification run: the encoder and the commanded current, joined by step ---------
-def join_by_step(*columns: Tuple[np.ndarray, np.ndarray]) -> Tuple[np.ndarray, List[np.ndarray]]:
-    """The steps of all ``columns`` ((steps, values) pairs), sorted, each once, and every
-    column's values [float] at them: NaN where a column lacks a step. A step that a column
-    repeats keeps its last value (a message sent again replaces the one before)."""
-    last_of_each: List[Tuple[np.ndarray, np.ndarray]] = []
-    for steps, values in columns:
-        steps = np.asarray(steps, dtype=np.int64)
-        # np.unique on the reversed steps: the first of each there is the last here.
-        last = steps.size - 1 - np.unique(steps[::-1], return_index=True)[1]
-        last_of_each.append((steps[last], np.asarray(values, dtype=float)[last]))
-    union = np.unique(np.concatenate([steps for steps, _ in last_of_each]
-                                     or [np.zeros(0, dtype=np.int64)]))
-    joined = []
-    for steps, values in last_of_each:
-        at_union = np.full(union.size, np.nan)
-        at_union[np.searchsorted(union, steps)] = values
-        joined.append(at_union)
-    return union, joined
-
-
 def _motion_topic(reader: AnyReader, path: Path, topic: str, msgtype: str, value_field: str,
                   storage: Sequence[Path]) -> Dict[str, np.ndarray]:
     """step, value (``value_field``) and '_t_ns' (header stamp) of the messages of ``topic``;

@@ -168,18 +168,17 @@ class Stack:
         (self.bags if reported else self.extra_bags)[case] = bag
         return bag
 
-    def tune(self, publish: bool, case: str = 'conventional', stem: str = '') -> List[dict]:
+    def tune(self, case: str = 'conventional', stem: str = '') -> List[dict]:
         """The tuner on the bag of ``case`` (default (b)), in this process with the command's
         own options and output (``qg_tuner.cli.run``): its ``--json`` rows, also in
-        ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``. ``publish``:
-        hand the result to the running controller (and the recorder) on /step_injection,
-        held there by this process's node."""
+        ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``; the result
+        handed to the running controller (and the recorder) on /step_injection, held there by
+        this process's node."""
         from qg_tuner import cli as tuner
         argv = [str(self._bag(case)), '--scenario', str(self.scenario_path),
                 '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
                 '--json', str(self.out_dir / f'{stem}tuning.json')]
         argv += ['--namespace', self.namespace] if self.namespace else []
-        argv += [] if publish else ['--dry-run']
 
         def hold(rows: List[dict], source: str) -> int:
             self.release_step_injection()
@@ -190,7 +189,7 @@ class Stack:
                                warn=lambda line: say(f'    tuner: {line}'), publish=hold)
         if code != 0:
             raise StackError(f'the tuner failed (exit {code})')
-        return json.loads(json.dumps(rows))     # as the command's JSON file has them
+        return rows
 
     def _bag(self, case: str) -> Path:
         return self.bags.get(case) or self.extra_bags[case]
@@ -200,7 +199,7 @@ class Stack:
         controller and check it took it; it stays on /step_injection for a controller started
         later. Returns the tuning."""
         from qg_controller.node import injection_parameter
-        tuning = self.tune(publish=True, case=case, stem=stem)
+        tuning = self.tune(case=case, stem=stem)
         wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
                   for row in tuning for field in ('tau_s', 'g_s_a')}
         names = list(wanted)

@@ -52,8 +52,7 @@ from scipy.signal import savgol_filter
 
 from qg_common.errors import QgError
 from qg_common.scenario import Scenario
-from qg_recording.axis_recording import AxisRecording
-from qg_recording.bag import join_by_step
+from qg_recording.axis_recording import AxisRecording, join_by_step
 
 __all__ = [
     'IdentificationError', 'IdentificationMotion', 'identification_motion',
@@ -191,7 +190,7 @@ def recording_from_samples(encoder_steps: Sequence[int], encoder_position_m: Seq
                            sample_period_s: float, *, t0_s: float = 0.0,
                            source: str = 'the recording') -> AxisRecording:
     """The encoder samples and the current commands joined by their step (a command answers
-    the encoder sample of its step; ``qg_recording.bag.join_by_step``): one sample per step
+    the encoder sample of its step; ``qg_recording.axis_recording.join_by_step``): one sample per step
     either has, position_m or current_total_a NaN where the other lacks it; a repeated step
     keeps its last value. t_s = (k - k_first) Ts from ``t0_s``, the time of the first step."""
     enc_k = np.asarray(encoder_steps, dtype=np.int64)
