@@ -14,6 +14,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StepInjectionSet.msg"
   "msg/PlantDiagnostics.msg"
   "msg/PlantStatus.msg"
+  "msg/EpisodeStatus.msg"
+  "srv/StartEpisode.srv"
+  "srv/SplitBag.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

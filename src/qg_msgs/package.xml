@@ -3,7 +3,7 @@
 <package format="3">
   <name>qg_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the qg ball-screw stage node graph: encoder samples, current commands, tracking error, step-injection parameters and plant diagnostics.</description>
+  <description>Messages of the qg ball-screw stage node graph: encoder samples, current commands, tracking error, step-injection parameters, plant diagnostics, and the services and status of episodes on a graph that stays up.</description>
   <maintainer email="qg@example.com">qg developers</maintainer>
   <license>Apache-2.0</license>
 

@@ -18,8 +18,9 @@ def loop_qos(depth: int = PUBLISHER_DEPTH) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def latched_qos() -> QoSProfile:
-    """TRANSIENT_LOCAL depth 1: a late subscriber gets the last message (step-injection parameters)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """TRANSIENT_LOCAL depth 1: a late subscriber gets the last message (step-injection
+    parameters); a subscriber of several such publishers keeps ``depth`` messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

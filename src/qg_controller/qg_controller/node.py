@@ -4,7 +4,10 @@ Subscribes /encoder and /step_injection (transient local); publishes /current_co
 of the sample it answers) and /tracking_error (every part of the current). An adapter only: the
 control law is ``law``, which sample is answered ``sample_sequencing``, the parameters
 (``settings.PARAMETERS``) and their checks ``settings``, start, end and exit code
-``supervision``, the messages ``messages``.
+``supervision``, the messages ``messages``. With ``episodes`` true it serves episodes
+(``qg_common.episodes``): ``~/start_episode`` builds the law afresh from the episode's scenario
+and the live parameters (PID at rest, the reference from its start, no reversal seen) and
+answers samples 0 .. steps - 1; ``episode_status`` says each end; it runs until stopped.
 """
 
 from __future__ import annotations
@@ -20,10 +23,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.errors import QgError
 from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
+from qg_common.scenario import Scenario, load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
@@ -56,12 +62,12 @@ class ControllerNode(Node):
         refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
         log = self.get_logger()
-        table = parameter_table(self.scenario.controller.current_limit_a)
-        params = table.declare(self)
-        self.controller = controller_from_parameters(self.scenario, params)
-        self.settings = ControllerSettings(self.controller, table, params, log)
+        self.table = parameter_table(self.scenario.controller.current_limit_a)
+        params = self.table.declare(self)
+        self.settings = ControllerSettings(controller_from_parameters(self.scenario, params),
+                                           self.table, params, log)
         log.info(self.controller.design.describe())
-        self.add_pre_set_parameters_callback(table.coerce)
+        self.add_pre_set_parameters_callback(self.table.coerce)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos())
@@ -72,11 +78,11 @@ class ControllerNode(Node):
                                  raw=True)
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())
-        self.sequencer = SampleSequencer(self.scenario.sample_period_s)
         self.gate = StartGate(params['min_command_subscribers'], params['min_error_subscribers'],
                               params['wait_for_step_injection'], log)
-        self.monitor = RunMonitor(self.controller, params['stop_after_steps'], log)
-        self.last_command: Optional[bytes] = None   # the command of the last answered (CDR)
+        self._begin(self.scenario, params['stop_after_steps'])
+        self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
+                         else None)
         self.drops = DropReporter(log)
         self.notices = DropReporter(log)   # rate-limited warnings, not drops
         # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
@@ -85,8 +91,37 @@ class ControllerNode(Node):
         log.info(self.settings.describe())
 
     # What run_node reads: the end of the run and its exit code (qg_controller.supervision).
-    done = property(lambda self: self.monitor.done, doc='True once stop_after_steps was answered')
+    done = property(lambda self: self.episodes is None and self.monitor.done,
+                    doc='True once stop_after_steps was answered (serving episodes: never)')
     exit_code = property(lambda self: self.monitor.exit_code, doc='0, or 4: the alarm latched')
+    controller = property(lambda self: self.settings.controller, doc='the control law')
+
+    # -- episodes ----------------------------------------------------------------
+    def _begin(self, scenario: Scenario, stop_after_steps: int) -> None:
+        """The bookkeeping of a run from its first sample (the law is ``settings``')."""
+        self.sequencer = SampleSequencer(scenario.sample_period_s)
+        self.monitor = RunMonitor(self.controller, stop_after_steps, self.get_logger())
+        self.last_command: Optional[bytes] = None   # the command of the last answered (CDR)
+
+    def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
+        """The law built afresh from ``request``'s scenario and the live parameters."""
+        if request.steps == 1:
+            return 'steps must be 0 (until stopped) or at least 2'
+        try:
+            scenario = (load_scenario(request.scenario_file) if request.scenario_file
+                        else self.scenario)
+            if scenario.controller.current_limit_a != self.scenario.controller.current_limit_a:
+                return (f'the scenario\'s current limit {scenario.controller.current_limit_a:g} A '
+                        f'is not this controller\'s {self.scenario.controller.current_limit_a:g} '
+                        'A (the range of its step parameters)')
+            values = dict(self.settings.values)
+            settings = ControllerSettings(controller_from_parameters(scenario, values),
+                                          self.table, values, self.get_logger())
+        except QgError as exc:
+            return str(exc)
+        self.settings = settings
+        self._begin(scenario, max(request.steps - 1, 0))
+        return None
 
     # -- parameters --------------------------------------------------------------
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
@@ -114,9 +149,11 @@ class ControllerNode(Node):
 
     # -- loop --------------------------------------------------------------------
     def _on_sample(self, raw: bytes) -> None:
-        if self.monitor.done:
+        if self.monitor.done or (self.episodes is not None and not self.episodes.running):
             return
         sample = sample_from_cdr(raw)        # (sec, nanosec, step, position [m])
+        if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
+            return                           # the last episode's, taken after the reset
         # The readiness check is only needed (and only made) before the first answer.
         ready = self.sequencer.started or self.gate.ready(
             self.command_pub.get_subscription_count(), self.error_pub.get_subscription_count())
@@ -144,6 +181,9 @@ class ControllerNode(Node):
         self.last_command = command
         mode = self.monitor.answered(step, out)
         self.error_pub.publish(self.cdr.tracking_error(step, sec, nanosec, out, mode))
+        if self.monitor.done and self.episodes is not None:
+            self.episodes.finished(step + 1, self.monitor.exit_code,
+                                   f'answered samples 0 .. {step}')
 
     def ready_but_for_the_plant(self) -> bool:
         """Ready to answer the first sample but for the plant's own subscription to the

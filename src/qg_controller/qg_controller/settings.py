@@ -81,6 +81,10 @@ PARAMETERS = (
                   'released at the next reversal', read_only=True, choices=WAVEFORMS),
     ParameterSpec('stop_after_steps', 0, 'exit after answering this step (0: run until stopped)',
                   read_only=True, integer_range=(0, 2**62)),
+    ParameterSpec('episodes', False, 'serve episodes: answer no sample before a '
+                  '~/start_episode request, each from the initial state of its scenario with the '
+                  'live parameters, its end on episode_status, until stopped (stop_after_steps '
+                  'unused)', read_only=True),
     # A recorder must be matched before the first command, or it would miss it.
     *(ParameterSpec(f'min_{name}_subscribers', default, f'do not answer a sample before {topic} '
                     'has this many matched subscribers (the plant re-sends it)', read_only=True,

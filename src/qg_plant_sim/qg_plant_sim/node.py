@@ -6,6 +6,9 @@ messages ``qg_plant_sim.messages``; the parameters are ``PARAMETERS`` (all read-
 /encoder, /clock (unless ``publish_clock`` is false), /plant/diagnostics, plant/status (1 Hz of
 wall time); subscribes /current_command and ``other_axis_encoder_topic``. Exit codes: 0 after
 ``stop_after_steps`` or a signal; 2 a bad scenario or parameter; 3 controller lost (``exit``).
+With ``episodes`` true it serves episodes instead (``qg_common.episodes``): ``~/start_episode``
+resets the stage to the episode's scenario (a new simulator: friction memory, integrator state,
+encoder, step 0) and runs its steps; ``episode_status`` says each end; it runs until stopped.
 """
 
 from __future__ import annotations
@@ -15,12 +18,14 @@ if __name__ == '__main__':
     exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
-from typing import List
+from dataclasses import replace
+from typing import List, Optional
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from qg_common.errors import NodeConfigError
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.errors import NodeConfigError, QgError
 from qg_common.graph_guard import refuse_if_taken
 from qg_common.node_runner import (
     declare_scenario,
@@ -31,6 +36,7 @@ from qg_common.node_runner import (
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
+from qg_common.scenario import Scenario, load_scenario
 from qg_common.stamps import step_stamp
 from qg_common.topics import (
     AXIS_FRAME_ID,
@@ -62,6 +68,9 @@ PARAMETERS = (
                   'the wall clock, hold the last command', read_only=True, choices=MODES),
     ParameterSpec('stop_after_steps', 0, 'exit after this many control steps (0: run until '
                   'stopped)', read_only=True, integer_range=(0, 2**62)),
+    ParameterSpec('episodes', False, 'serve episodes: start none, run each ~/start_episode '
+                  'request from the initial state of its scenario, publish its end on '
+                  'episode_status, until stopped (stop_after_steps unused)', read_only=True),
     ParameterSpec('real_time_factor', 0.0, 'lockstep: simulated time per wall time at most '
                   '(0: as fast as possible; 1.0: paced to the wall clock)', read_only=True,
                   float_range=(0.0, 100.0)),
@@ -109,33 +118,52 @@ class PlantNode(Node):
         self.realtime_priority = params['realtime_priority']
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
-        self.sim = simulator_from_scenario(self.scenario)
-        plant = self.scenario.plant
-        self.sample_period_s = self.scenario.sample_period_s
-        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
-        self.cdr = PlantCdr(self.sample_period_s, self.sample_period_s / plant.substeps_per_sample,
-                            plant.torque_constant_nm_per_a)
         self._create_topics(other_axis)
         self._executor = None
-        settings = LoopSettings(
+        self.settings = LoopSettings(
             mode=params['mode'], stop_after_steps=params['stop_after_steps'],
             real_time_factor=params['real_time_factor'],
             realtime_warmup_steps=params['realtime_warmup_steps'],
             command_timeout_s=params['command_timeout_s'],
             on_controller_loss=params['on_controller_loss'],
             publish_diagnostics=params['publish_diagnostics'], other_axis=bool(other_axis))
-        io = PlantIo(publish_sample=self._publish_sample,
-                     publish_diagnostics=self._publish_diagnostics,
-                     publish_status=self._publish_status,
-                     subscriber_counts=self._subscriber_counts, spin_once=self._spin_once,
-                     stop_requested=stop_requested, before_realtime=self._before_realtime)
-        self.loop = PlantLoop(self.sim, settings, self.sample_period_s, io, self.get_logger())
+        self.io = PlantIo(publish_sample=self._publish_sample,
+                          publish_diagnostics=self._publish_diagnostics,
+                          publish_status=self._publish_status,
+                          subscriber_counts=self._subscriber_counts, spin_once=self._spin_once,
+                          stop_requested=stop_requested,
+                          before_realtime=self._before_realtime)
+        self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
+                         else None)
+        self._reset(self.scenario, self.settings)
+        plant = self.scenario.plant
         self.get_logger().info(
-            f'{settings.mode} plant ready: Ts = {self.sample_period_s * 1e3:g} ms, '
+            f'{self.settings.mode} plant ready: Ts = {self.sample_period_s * 1e3:g} ms, '
             f'{plant.substeps_per_sample} substeps, encoder {plant.encoder_resolution_m * 1e9:g} nm'
-            + (f', real-time factor {self.loop.target_rtf:g}' if settings.mode == 'lockstep'
-               else ''))
-        self.loop.try_start(self.loop.io.clock())
+            + (f', real-time factor {self.loop.target_rtf:g}' if self.settings.mode == 'lockstep'
+               else '') + ('; serving episodes (~/start_episode)' if self.episodes else ''))
+        if self.episodes is None:
+            self.loop.try_start(self.loop.io.clock())
+
+    def _reset(self, scenario: Scenario, settings: LoopSettings) -> None:
+        """A new simulator of ``scenario`` at its initial state, and a new loop around it."""
+        self.sim = simulator_from_scenario(scenario)
+        plant = scenario.plant
+        self.sample_period_s = scenario.sample_period_s
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
+        self.cdr = PlantCdr(self.sample_period_s, self.sample_period_s / plant.substeps_per_sample,
+                            plant.torque_constant_nm_per_a)
+        self.loop = PlantLoop(self.sim, settings, self.sample_period_s, self.io, self.get_logger())
+
+    def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
+        """The stage reset to ``request``'s scenario; its loop starts in ``run``."""
+        try:
+            scenario = (load_scenario(request.scenario_file) if request.scenario_file
+                        else self.scenario)
+            self._reset(scenario, replace(self.settings, stop_after_steps=request.steps))
+        except QgError as exc:
+            return str(exc)
+        return None
 
     def _create_topics(self, other_axis_topic: str) -> None:
         qos = loop_qos()
@@ -210,9 +238,24 @@ class PlantNode(Node):
         report_realtime_scheduling(self, self.realtime_priority, PLANT_CPU)
 
     def run(self, executor) -> int:
-        """The loop on ``executor`` until it ends; its exit code."""
+        """The loop on ``executor`` until it ends (with episodes: each episode's, until
+        stopped); its exit code."""
         self._executor = executor
-        return self.loop.run()
+        if self.episodes is None:
+            return self.loop.run()
+        while not stop_requested():
+            if not self.episodes.running:
+                executor.spin_once(timeout_sec=0.05)
+                continue
+            self.loop.try_start(self.io.clock())
+            code = self.loop.run()
+            if stop_requested():
+                break
+            self.episodes.finished(self.sim.step_index, code, self.loop.summary(),
+                                   self.loop.real_time_factor_of_run())
+            if code != 0:
+                return code      # on_controller_loss exit: as a plant without episodes
+        return self.loop.exit_code
 
     def summary(self) -> str:
         return self.loop.summary()

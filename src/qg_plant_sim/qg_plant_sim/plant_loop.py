@@ -249,6 +249,10 @@ class PlantLoop:
             return 0.0
         return (self.sim.step_index - mark[1]) * self.sample_period_s / (now - mark[0])
 
+    def real_time_factor_of_run(self) -> float:
+        """Simulated time per wall time since the loop closed."""
+        return self.real_time_factor(self._run_mark, self.io.clock())
+
     def _publish_status(self, now: float) -> None:
         step = self.sim.step_index
         self.io.publish_status(PlantStatusValues(
@@ -284,7 +288,7 @@ class PlantLoop:
         """The last line: ``real time: N steps, M missed deadlines, ...`` (or ``lockstep: ...``)."""
         what = 'real time' if self.mode == 'realtime' else 'lockstep'
         why = 'stopped by a signal' if self.io.stop_requested() and not self.done else 'done'
-        rtf = self.real_time_factor(self._run_mark, self.io.clock())
+        rtf = self.real_time_factor_of_run()
         return (f'{what}: {self.sim.step_index} steps, {self.missed_deadlines} missed deadlines, '
                 f'{self.dropped_commands} dropped commands, {self.command_timeouts} command '
                 f'timeouts, real-time factor {rtf:.3f} (target {self.target_rtf:g}); {why}')

@@ -7,6 +7,8 @@ Parameters: ``PARAMETERS`` (all read-only; ``ros2 param describe /recorder NAME`
 ``scenario_file``, checked at start like every node's. SIGINT or SIGTERM (through ``main``)
 ask it to stop: what DDS holds is written and the bag closed, so a bag on disk always opens.
 No transport profile of its own: one would bypass ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+``~/split_bag`` (``qg_msgs/srv/SplitBag``) closes the bag and records on into the next one it
+names: one bag per episode of a graph that stays up.
 """
 
 from __future__ import annotations
@@ -30,10 +32,12 @@ from qg_common.node_runner import declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
 from .bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
-from .recording_session import TAKE_PERIOD_S, RecordingSession, StopRules
+from .recording_session import TAKE_PERIOD_S, CatchUpTarget, RecordingSession, StopRules
 
-__all__ = ['PARAMETERS', 'RECORD_DEPTH', 'PolledReaders', 'RecorderNode', 'main', 'message_class',
-           'record_qos', 'to_bag_qos']
+__all__ = ['PARAMETERS', 'RECORD_DEPTH', 'SPLIT_BAG_SERVICE', 'PolledReaders', 'RecorderNode',
+           'main', 'message_class', 'record_qos', 'to_bag_qos']
+
+SPLIT_BAG_SERVICE = '~/split_bag'    # /recorder/split_bag
 
 # At 1 kHz, 10 s of backlog before anything is lost to a slow disk or a busy core.
 RECORD_DEPTH = 10000
@@ -116,6 +120,14 @@ class PolledReaders:
             return None
         return None if taken is None else taken[0]
 
+    def discard_waiting(self) -> int:
+        """Take and drop what every reader holds; the count."""
+        dropped = 0
+        for topic in self._takers:
+            while self.take(topic) is not None:
+                dropped += 1
+        return dropped
+
     def publisher_count(self, topic: str) -> int:
         return self._subscriptions[topic].get_publisher_count()
 
@@ -141,9 +153,11 @@ class RecorderNode(Node):
         except RecordingError as exc:
             raise NodeConfigError(f'parameter topics: {exc}') from None
         classes = {spec.name: message_class(spec.msgtype) for spec in specs}
+        self._specs = specs
+        self._rules = StopRules(params['stop_after_messages'], params['duration_s'],
+                                params['idle_timeout_s'])
         try:
-            bag = BagRecorder(Path(params['output']), specs, offered_qos=self._offered_qos,
-                              clock_ns=lambda: self.get_clock().now().nanoseconds)
+            bag = self._new_bag(Path(params['output']))
         except RecordingError as exc:
             raise NodeConfigError(str(exc)) from None
         self._polled: Dict[str, Subscription] = {}
@@ -161,14 +175,75 @@ class RecorderNode(Node):
         # wait set; destroy_node gives them back to be destroyed). Their matched events stay.
         for sub in self._polled.values():
             self._subscriptions.remove(sub)
-        self.session = RecordingSession(
-            bag, PolledReaders(self, self._polled), StopRules(
-                params['stop_after_messages'], params['duration_s'], params['idle_timeout_s']),
-            self.get_logger())
-        self.create_timer(TAKE_PERIOD_S, self.session.poll)
+        self._readers = PolledReaders(self, self._polled)
+        self.session = RecordingSession(bag, self._readers, self._rules, self.get_logger())
+        self._paused = False
+        self.create_timer(TAKE_PERIOD_S, self._poll)
+        from qg_msgs.srv import SplitBag
+        self.create_service(SplitBag, SPLIT_BAG_SERVICE, self._on_split)
         self.get_logger().info(
             f'recording {len(specs)} topics into {bag.path} (MCAP, metadata v9): '
             + ', '.join(spec.name for spec in specs))
+
+    def _new_bag(self, path: Path) -> BagRecorder:
+        return BagRecorder(path, self._specs, offered_qos=self._offered_qos,
+                           clock_ns=lambda: self.get_clock().now().nanoseconds)
+
+    def _on_split(self, request, response):
+        """Close the bag (what DDS holds written first) and record on into ``output``; no
+        output: record nothing until the next split names a bag."""
+        session = self.session
+        response.closed_bag = '' if self._paused else str(session.bag.path)
+        if session.failed or session.stop_requested:
+            response.success, response.message = False, 'the recorder is stopping'
+            return response
+        try:
+            bag = self._new_bag(Path(request.output)) if request.output else None
+        except RecordingError as exc:
+            response.success, response.message = False, str(exc)
+            self.get_logger().error(f'split refused: {exc}')
+            return response
+        if not self._paused:
+            summary = session.close(target=self._split_target(request))
+            response.report = summary.lines() if summary is not None else []
+            if session.exit_code != 0:   # the bag failed or mixes two graphs: the node ends
+                session.failed = True
+                if bag is not None:
+                    bag.close()
+                response.success = False
+                response.message = f'{session.bag.path} could not be finished cleanly'
+                return response
+        self._paused = bag is None
+        if bag is not None:
+            self.session = RecordingSession(bag, self._readers, self._rules, self.get_logger())
+        self.get_logger().info(f'bag {response.closed_bag or "(none)"} closed; '
+                               + (f'recording into {bag.path}' if bag else 'recording paused'))
+        response.success = True
+        response.message = f'recording into {bag.path}' if bag else 'recording paused'
+        return response
+
+    def _split_target(self, request) -> Optional[CatchUpTarget]:
+        """The request's last steps as the session's target (None: none named); /clock's
+        step as its tick (the stamp of that step)."""
+        if not request.topics:
+            return None
+        target: CatchUpTarget = {}
+        for topic, step in zip(request.topics, request.last_steps):
+            name = self.resolve_topic_name(topic)
+            stats = self.session.bag.stats(name) if name in self._polled else None
+            if stats is None:
+                continue
+            if stats.has_step:
+                target[name] = (int(step), None)
+            elif stats.ticks and stats.period_ns:
+                target[name] = (None, int(step) * stats.period_ns)
+        return target
+
+    def _poll(self) -> None:
+        if self._paused:      # nothing between two episodes belongs to a bag
+            self._readers.discard_waiting()
+        else:
+            self.session.poll()
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         """The subscription's callback; not called while the readers are polled."""

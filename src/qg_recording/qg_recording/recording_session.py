@@ -234,13 +234,14 @@ class RecordingSession:
                 return True
         return False
 
-    def _drain(self, wait_for_lagging: bool) -> int:
+    def _drain(self, wait_for_lagging: bool, target: Optional[CatchUpTarget] = None) -> int:
         """Take what DDS holds for every topic (nothing received is lost), and wait, at most
         ``DRAIN_LIMIT_S`` in all, for a lagging topic: its reliable writer re-sends what the
         reader missed, which can take a heartbeat period or more."""
         deadline = self._monotonic() + DRAIN_LIMIT_S
-        target = (catch_up_target([self.bag.stats(topic) for topic in self._streamed])
-                  if wait_for_lagging else {})
+        if target is None:
+            target = (catch_up_target([self.bag.stats(topic) for topic in self._streamed])
+                      if wait_for_lagging else {})
         taken = 0
         while self._monotonic() < deadline:
             burst = self.take_waiting(BATCH_LIMIT)
@@ -251,18 +252,21 @@ class RecordingSession:
                 self._sleep(DRAIN_WAIT_S)
         return taken
 
-    def close(self, wait_for_lagging: bool = True) -> Optional[BagSummary]:
+    def close(self, wait_for_lagging: bool = True,
+              target: Optional[CatchUpTarget] = None) -> Optional[BagSummary]:
         """Write what is left, finish the bag and log its summary; idempotent. None when the bag
         could not be finished (exit code 1).
 
         ``wait_for_lagging`` False: the publishers are in this process and stopped (a composed
-        graph), so what they sent is in the queues already; nothing is worth waiting for."""
+        graph), so what they sent is in the queues already; nothing is worth waiting for.
+        ``target``: the step (or stamp) each topic must reach, known to the caller (the end
+        of an episode, whose publishers stay), instead of the one guessed from the others."""
         if self.closed:
             return None
         self.closed = True
         drained = 0
         try:
-            drained = self._drain(wait_for_lagging)
+            drained = self._drain(wait_for_lagging, target)
         finally:
             try:
                 summary = self.bag.close()

@@ -50,19 +50,39 @@ class Monitor:
         self.injection_pub = None
         self.plant_status = None     # the last /plant/status (1 Hz), once watched
         self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched
+        self.episode_status: Dict[str, object] = {}   # node name -> its last EpisodeStatus
+        self._episode_sub = None
+        self._status_sub = None
 
     def watch_plant_status(self) -> None:
         """Subscribe the plant's 1 Hz /plant/status instead of the 1 kHz /clock (a /clock
         subscription costs this process ~20 % of a core on a graph kept running for hours)."""
         from qg_msgs.msg import PlantStatus
         from qg_plant_sim.node import PLANT_STATUS_TOPIC
+        if self._status_sub is not None:
+            return
 
         def on_status(msg) -> None:
             self.plant_status = msg
-        self.node.create_subscription(PlantStatus, PLANT_STATUS_TOPIC, on_status, 10)
+        self._status_sub = self.node.create_subscription(PlantStatus, PLANT_STATUS_TOPIC,
+                                                         on_status, 10)
         if self.clock_sub is not None:
             self.node.destroy_subscription(self.clock_sub)
             self.clock_sub = None
+
+    def watch_episode_status(self) -> None:
+        """Subscribe the nodes' latched episode_status (qg_common.episodes): the last of each
+        node in ``episode_status``, by its name (plant, controller)."""
+        if self._episode_sub is not None:
+            return
+        from qg_common.episodes import EPISODE_STATUS_TOPIC
+        from qg_common.qos import latched_qos
+        from qg_msgs.msg import EpisodeStatus
+
+        def on_status(msg) -> None:
+            self.episode_status[msg.node.rsplit('/', 1)[-1]] = msg
+        self._episode_sub = self.node.create_subscription(EpisodeStatus, EPISODE_STATUS_TOPIC,
+                                                          on_status, latched_qos(depth=10))
 
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9

@@ -26,13 +26,15 @@ __all__ = ['PreflightError', 'check_json', 'check_out', 'check_ros_env', 'check_
 MAX_DOMAIN_ID = 232            # Fast DDS: 7400 + 250 * domain + participant ports <= 65535
 DISCOVERY_RANGES = ('SUBNET', 'LOCALHOST', 'SYSTEM_DEFAULT')
 WALL_LIMIT_S = 30 * 60.0       # a longer run needs --yes
-# Measured on the 2-core machine (README): about 1.3x the simulated time per case in
-# lockstep with the recorder, plus about 8 s per case to start and stop its nodes; the
-# tuner about 10 s.
-CASES = 3
-CASE_OVERHEAD_S = 8.0
-LOCKSTEP_WALL_PER_SIM = 1.3
-TUNER_S = 10.0
+# Measured on the 2-core machine (python scripts/run_stack.py, one graph, idle): the case runs
+# (none, conventional, proposed, three time-offset trials, offset and step) and the 8 s
+# identification motion at 2.2-3.5x real time in lockstep, about 0.3 s per case between two
+# episodes; about 8 s once: the graph's start, the tuner, the identification, the figures.
+CASE_RUNS = 7
+CASE_OVERHEAD_S = 0.3
+LOCKSTEP_WALL_PER_SIM = 0.45
+IDENTIFICATION_SIM_S = 8.0
+FIXED_S = 8.0
 _NAMESPACE = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
 
 
@@ -143,10 +145,11 @@ def check_namespace(namespace: Optional[str]) -> Optional[str]:
 
 
 def estimate_wall_s(duration_s: float, realtime: bool) -> float:
-    """The wall time [s] of run_stack's three cases and the tuner for a reference of
+    """The wall time [s] of run_stack's cases, identification and tuning for a reference of
     ``duration_s`` simulated seconds (measured rates; real time: 1.0x)."""
     per_sim = 1.0 if realtime else LOCKSTEP_WALL_PER_SIM
-    return CASES * (CASE_OVERHEAD_S + per_sim * duration_s) + TUNER_S
+    return (FIXED_S + per_sim * IDENTIFICATION_SIM_S
+            + CASE_RUNS * (CASE_OVERHEAD_S + per_sim * duration_s))
 
 
 def _duration_text(seconds: float) -> str:
@@ -166,7 +169,7 @@ def check_wall_time(duration_s: float, realtime: bool, yes: bool,
     if estimate > limit_s and not yes:
         raise PreflightError(
             f'this run would take about {_duration_text(estimate)} of wall time '
-            f'({CASES} cases of {duration_s:g} s simulated), more than '
+            f'({CASE_RUNS} case runs of {duration_s:g} s simulated), more than '
             f'{_duration_text(limit_s)}: fewer --cycles, or add --yes to run it anyway')
     return estimate
 

@@ -210,6 +210,21 @@ def wait_until(predicate: Callable[[], object], timeout: float, interval: float 
     return predicate()
 
 
+def call_service(node, executor, srv_type, name: str, request, timeout_s: float = 10.0):
+    """The response of service ``name`` (relative: in ``node``'s namespace) to ``request``,
+    called from ``node`` spun by ``executor``; None when it is not there or does not answer
+    within ``timeout_s`` [s]."""
+    client = node.create_client(srv_type, name)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        return future.result() if future.done() else None
+    finally:
+        node.destroy_client(client)
+
+
 def get_node_parameters(node, executor, names, target: str = 'controller',
                         timeout_s: float = 10.0) -> Optional[dict]:
     """``names`` of the node ``target`` as Python values (as ``ros2 param get`` reads them),
@@ -217,14 +232,24 @@ def get_node_parameters(node, executor, names, target: str = 'controller',
     A relative ``target`` is in ``node``'s namespace (run_stack --namespace)."""
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
-    client = node.create_client(GetParameters, f'{target}/get_parameters')
-    try:
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            return None
-        future = client.call_async(GetParameters.Request(names=list(names)))
-        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        if not future.done():
-            return None
-        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
-    finally:
-        node.destroy_client(client)
+    result = call_service(node, executor, GetParameters, f'{target}/get_parameters',
+                          GetParameters.Request(names=list(names)), timeout_s)
+    if result is None:
+        return None
+    return {n: parameter_value_to_python(v) for n, v in zip(names, result.values)}
+
+
+def set_node_parameters(node, executor, values: dict, target: str = 'controller',
+                        timeout_s: float = 10.0) -> Optional[str]:
+    """Set ``values`` (name -> Python value) on ``target`` all at once (its
+    SetParametersAtomically service, as ``ros2 param set`` one by one): None when applied, else
+    the node's reason (or that it did not answer)."""
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.parameter import Parameter
+    request = SetParametersAtomically.Request(
+        parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()])
+    result = call_service(node, executor, SetParametersAtomically,
+                          f'{target}/set_parameters_atomically', request, timeout_s)
+    if result is None:
+        return f'{target} does not answer {target}/set_parameters_atomically'
+    return None if result.result.successful else result.result.reason

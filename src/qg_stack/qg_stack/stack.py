@@ -1,6 +1,7 @@
 """run_stack's graph and the case table on it (``GraphCases``, a ``qg_tuner.cases`` runner).
 
-Each case is one ``qg_stack.graph`` run, recorded to ``<out>/bags/<case>``; the tuner runs on
+The plant, the controller and the recorder are started once; each case is an episode on them
+(``qg_stack.episodes``), recorded to ``<out>/bags/<case>``; the tuner runs on
 the bag of the case a step is tuned from, in this process with the command's own options and
 output (``qg_tuner.cli.run``: no process to start), and its result goes to the controller
 already running in mode ``proposed`` on /step_injection, which it must apply live before the
@@ -26,8 +27,9 @@ from qg_recording.axis_recording import AxisRecording
 from qg_tuner.cases import Case
 
 from .closed_loop import default_steps
-from .graph import Graph, GraphConfig
-from .monitor import OBSERVED, Monitor
+from .episodes import EpisodeGraph
+from .graph import GraphConfig
+from .monitor import Monitor
 from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
 
@@ -78,36 +80,32 @@ def status_line(status) -> str:
 
 
 class Progress:
-    """The simulated time of a case about once a second, from the monitor's /clock."""
+    """The simulated time of a case about once a second, from the plant's 1 Hz /plant/status
+    (not the 1 kHz /clock: that subscription cost this process about 20 % of a core)."""
 
     def __init__(self, case: str, monitor: Monitor, duration_s: float) -> None:
         self.case, self.monitor, self.duration_s = case, monitor, duration_s
-        monitor.sim_time_s = 0.0
-        self.wall0 = self.last_print = time.monotonic()
-        self.sim0: Optional[float] = None
+        monitor.plant_status = None
+        self.last_print = time.monotonic()
 
     def __call__(self) -> None:
         self.monitor.spin(0.1)
-        now, sim = time.monotonic(), self.monitor.sim_time_s
-        if self.sim0 is None and sim > 0.0:
-            self.sim0, self.wall0 = sim, now       # the rate from the first step on
-        if now - self.last_print >= 1.0 and self.sim0 is not None and now - self.wall0 > 0.5:
-            rate = (sim - self.sim0) / max(now - self.wall0, 1e-9)
-            say(f'  [{self.case}] simulated {sim:6.3f} s of {self.duration_s:.3f} s '
-                f'({rate:.2f}x real time)')
+        status, now = self.monitor.plant_status, time.monotonic()
+        if status is not None and now - self.last_print >= 1.0:
+            say(f'  [{self.case}] simulated {status.sim_time_s:6.3f} s of {self.duration_s:.3f} s '
+                f'({status.real_time_factor:.2f}x real time)')
+            self.monitor.plant_status = None
             self.last_print = now
 
-    def done(self, period_s: float = 0.001) -> bool:
-        """The line of what really ran (the last /clock seen); False when the plant stopped
-        more than two samples short of the reference's end."""
-        sim = self.monitor.sim_time_s
-        complete = sim >= self.duration_s - 2.0 * period_s
-        rate = ((sim - self.sim0) / max(time.monotonic() - self.wall0, 1e-9)
-                if self.sim0 is not None else 0.0)
+    def done(self, simulated_s: float, real_time_factor: float, period_s: float = 0.001) -> bool:
+        """The line of what really ran (the plant's steps, its real-time factor over the
+        case); False when it stopped more than two samples short of the reference's end."""
+        complete = simulated_s >= self.duration_s - 2.0 * period_s
         if complete:
-            say(f'  [{self.case}] done: {sim:.3f} s simulated at {rate:.2f}x real time')
+            say(f'  [{self.case}] done: {simulated_s:.3f} s simulated at {real_time_factor:.2f}x '
+                'real time')
         else:
-            say(f'  [{self.case}] stopped early: {sim:.3f} s of {self.duration_s:.3f} s '
+            say(f'  [{self.case}] stopped early: {simulated_s:.3f} s of {self.duration_s:.3f} s '
                 'simulated')
         return complete
 
@@ -130,12 +128,14 @@ class Stack:
                                   namespace=namespace)
         os.environ.update({k: self.group.env[k] for k in ('ROS_DOMAIN_ID',
                                                          'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-        self.monitor = Monitor(namespace)
+        self.monitor = Monitor(namespace, watch_clock=False)
+        self.monitor.watch_plant_status()
         self.bags: Dict[str, Path] = {}
         self.extra_bags: Dict[str, Path] = {}      # identification, offset trials
         self.friction_table: Optional[dict] = None
         self.time_offset: Optional[dict] = None
         self.recorder_reports: Dict[str, List[str]] = {}
+        self.episodes: Optional[EpisodeGraph] = None     # the graph, once the first case starts
 
     def run_case(self, case: str, mode: str,
                  before_plant: Optional[Callable[[], object]] = None, *,
@@ -150,17 +150,21 @@ class Stack:
         bag = self.out_dir / 'bags' / case
         scenario_path = scenario_path or self.scenario_path
         scenario = load_scenario(scenario_path)
-        graph = Graph(GraphConfig(
-            steps=default_steps(scenario), mode=mode, scenario_file=scenario_path, bag=bag,
-            plant_mode='realtime' if self.realtime else 'lockstep', observers=OBSERVED,
-            controller_params=dict(controller_params or {}),
-            name_suffix=f'_{case}', composed=self.composed), self.group, self.monitor,
-            idle=self.monitor.idle)
+        steps = default_steps(scenario)
+        if self.episodes is None:
+            self.episodes = EpisodeGraph(GraphConfig(
+                steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
+                plant_mode='realtime' if self.realtime else 'lockstep',
+                composed=self.composed), self.group, self.monitor)
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
-        result = graph.run(before_plant=before_plant, idle=progress)
-        if not progress.done(self.scenario.sample_period_s):
-            raise StackError(f'the {case} case stopped at {self.monitor.sim_time_s:.3f} s of '
-                             f'{self.scenario.reference.duration_s:.3f} s simulated (the plant '
+        result = self.episodes.run_episode(case, scenario_path, steps, mode=mode, bag=bag,
+                                           controller_params=controller_params,
+                                           before_plant=before_plant, idle=progress)
+        plant = result.statuses['plant']
+        simulated_s = plant.steps * scenario.sample_period_s
+        if not progress.done(simulated_s, plant.real_time_factor, scenario.sample_period_s):
+            raise StackError(f'the {case} case stopped at {simulated_s:.3f} s of '
+                             f'{scenario.reference.duration_s:.3f} s simulated (the plant '
                              f'ended early); logs in {self.out_dir / "logs"}')
         self.recorder_reports[case] = result.recorder_report
         for line in result.recorder_report:
@@ -306,6 +310,7 @@ class Stack:
         at once with the last lines of its log. Returns 1 when a node exited, else runs until
         interrupted (or ``max_wall_s``, for tests).
         """
+        self.end_episodes()
         long_run = write_run_scenario(self.out_dir / 'scenario_keep_running.yaml',
                                       self.scenario_path, cycles=KEEP_RUNNING_CYCLES)
         # The proposed case's step on /step_injection (latched: the kept controller takes it
@@ -358,6 +363,12 @@ class Stack:
                 next_line += KEEP_RUNNING_STATUS_S
                 say('  ' + status_line(self.monitor.plant_status))
         return 0
+
+    def end_episodes(self) -> None:
+        """The graph of the cases stopped (its last bag closed), if it runs."""
+        if self.episodes is not None:
+            self.episodes.stop()
+            self.episodes = None
 
     def close(self) -> None:
         """Every node stopped, the monitor shut down; a second Ctrl-C does not interrupt it

@@ -1,0 +1,76 @@
+"""Episodes on one graph: plant, controller and recorder started once, each run an episode.
+
+Each episode must give exactly the numbers of a separate run, which are the in-process core's
+(tests/integration/test_controller_graph.py), whatever ran before it on the same nodes; its
+bag must be complete; the services refuse what they cannot do in one line, and the graph runs
+on after a refusal.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from qg_common.scenario import load_scenario  # noqa: E402
+from qg_recording.bag import read_tracking_error  # noqa: E402
+from qg_stack.closed_loop import simulate  # noqa: E402
+from qg_stack.episodes import EpisodeGraph, last_steps  # noqa: E402
+from qg_stack.graph import GraphConfig, GraphError  # noqa: E402
+from qg_stack.monitor import OBSERVED, Monitor  # noqa: E402
+
+STEPS = 700            # through the reversal at 0.5 s and 200 ms past it
+OFFSET_S = 0.0005      # a friction-table time offset, set through the parameters
+
+
+def test_last_steps_of_an_episode():
+    assert last_steps(700, 700) == {'encoder': 700, '/clock': 700, 'plant/diagnostics': 699,
+                                    'current_command': 699, 'tracking_error': 699}
+
+
+def test_episodes_equal_the_core_run_after_run_on_one_set_of_processes(ros_processes, tmp_path):
+    scenario = load_scenario()
+    bags = tmp_path / 'bags'
+    monitor = Monitor(domain_id=ros_processes.domain_id)
+    try:
+        graph = EpisodeGraph(GraphConfig(steps=STEPS, bag=bags / 'a', observers=OBSERVED),
+                             ros_processes, monitor)
+        # (name, mode, time offset): a case after another of other parameters, and again.
+        plan = [('a', 'conventional', 0.0), ('b', 'none', 0.0), ('c', 'conventional', OFFSET_S),
+                ('d', 'conventional', 0.0)]
+        for name, mode, offset_s in plan:
+            result = graph.run_episode(
+                name, Path(scenario.source_path), STEPS, mode=mode, bag=bags / name,
+                controller_params={'friction_table_time_offset_s': offset_s})
+            assert result.statuses['plant'].steps == STEPS
+            assert result.statuses['controller'].steps == STEPS
+            assert result.recorder_report[-1].endswith(' 0 missing'), result.recorder_report
+        # One process per node for all of them.
+        assert sorted(graph.processes()) == ['controller', 'plant', 'recorder']
+        assert len(ros_processes.processes) == 3
+
+        for name, mode, offset_s in plan:
+            recorded = read_tracking_error(bags / name)
+            core = simulate(scenario, mode, steps=STEPS, friction_table_time_offset_s=offset_s)
+            # Same cores from the same initial state: bit-identical, not merely close.
+            np.testing.assert_array_equal(recorded.error_m, core.error_m, err_msg=name)
+            np.testing.assert_array_equal(recorded.current_total_a, core.current_total_a,
+                                          err_msg=name)
+            assert set(recorded.modes) == {mode}
+
+        # Refusals are one line; the graph runs on.
+        with pytest.raises(GraphError, match='exists already'):
+            graph.split(bags / 'a')
+        graph.split(None)
+        with pytest.raises(GraphError, match=r'controller/start_episode: .*missing\.yaml'):
+            graph.run_episode('bad', tmp_path / 'missing.yaml', STEPS, mode='none', bag=bags / 'e')
+        result = graph.run_episode('f', Path(scenario.source_path), STEPS, mode='none',
+                                   bag=bags / 'f')
+        np.testing.assert_array_equal(read_tracking_error(bags / 'f').error_m,
+                                      simulate(scenario, 'none', steps=STEPS).error_m)
+        assert graph.stop() == {'plant': 0, 'controller': 0, 'recorder': 0}
+    finally:
+        monitor.close()
