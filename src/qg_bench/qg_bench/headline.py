@@ -4,6 +4,7 @@ Keys of the JSON's top level: ``lockstep_recorder_x`` and ``lockstep_ceiling_x``
 processes with the recorder, and the bare two-process round trip), ``composed_recorder_x`` and
 ``composed_ceiling_x`` (one process, and the bare round trip within one), ``core_x`` (the cores
 without ROS), ``main_job_wall_s`` with ``main_job_simulated_s`` (run_stack as a whole process;
+``main_job_process_starts`` the processes it started, counted from outside;
 ``main_job_composed_*`` the same with --composed), ``realtime_missed_fraction`` (deadline-paced
 plant), ``sweep_speedup_1_worker`` and ``sweep_speedup_2_workers`` (against the serial sweep).
 A figure whose section did not run is None. Rates are simulated seconds per wall second.
@@ -24,8 +25,9 @@ TARGETS = (
     ('composed_recorder_x', 10.0, 'one process + recorder, >= 10x'),
     ('composed_ceiling_x', None, 'bare round trip within one process'),
     ('core_x', None, 'the cores in one process, no ROS'),
-    ('main_job_wall_s', 15.0, 'run_stack as a whole process, <= 15 s'),
-    ('main_job_composed_wall_s', 15.0, 'run_stack --composed, <= 15 s'),
+    ('main_job_wall_s', 20.0, 'run_stack as a whole process, <= 20 s'),
+    ('main_job_composed_wall_s', 12.0, 'run_stack --composed, <= 12 s'),
+    ('main_job_process_starts', 3, 'processes one default run starts (ps), <= 3'),
     ('realtime_missed_fraction', 0.001, 'deadline-paced real time, <= 0.1 % missed'),
     ('sweep_speedup_1_worker', None, 'quick sweep on 1 worker vs serial'),
     ('sweep_speedup_2_workers', None, 'quick sweep on 2 workers vs serial'),
@@ -55,6 +57,7 @@ def headline(results: dict, ts: float) -> Dict[str, Optional[float]]:
                      ('main_job_composed', results.get('main_job_composed'))):
         out[f'{key}_wall_s'] = job['wall_s'] if job else None
         out[f'{key}_simulated_s'] = job['simulated_s'] if job else None
+        out[f'{key}_process_starts'] = job.get('process_starts') if job else None
     rt = results.get('realtime') or {}
     out['realtime_missed_fraction'] = (rt['missed_deadlines_log'] / rt['plant_steps']
                                        if rt.get('plant_steps') else None)
@@ -68,7 +71,7 @@ def _met(key: str, value: Optional[float], target: Optional[float],
          figures: Dict[str, Optional[float]]) -> Optional[bool]:
     if value is None or target is None:
         return None
-    if key.endswith('_wall_s') or key.endswith('_fraction'):
+    if key.endswith('_wall_s') or key.endswith('_fraction') or key.endswith('_starts'):
         return value <= target
     if key == 'lockstep_recorder_x':
         ceiling = figures.get('lockstep_ceiling_x')

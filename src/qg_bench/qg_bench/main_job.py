@@ -6,7 +6,8 @@ time splits into its phases: the set-up and preflight before its first line, the
 cases (identification, (a) .. (e), the tuning runs between them) from the line that announces it
 to the next, the report (table, figures) after the last case, and the exit after its last line.
 The simulated seconds it ran are the plants' own counts (``stopping after N steps`` in every
-plant's log of the run).
+plant's log of the run). The processes it started are counted from outside, as ``ps`` would:
+every process of its session seen while it runs (looked at every 0.1 s), by command.
 """
 
 from __future__ import annotations
@@ -15,17 +16,66 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import time
+from collections import Counter
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 from .runner import BenchError, BenchRunner
 from .text import progress
 
-__all__ = ['main_job', 'phases']
+__all__ = ['main_job', 'phases', 'session_processes', 'ProcessCounter']
 
 TIMEOUT_S = 1800.0
 _STOPPED = re.compile(r'stopping after (\d+) steps')
+PROCESS_LOOK_S = 0.1
+
+
+def session_processes(session_id: int) -> Dict[int, str]:
+    """The live processes of session ``session_id`` (its leader included): pid -> the
+    command (``python -m qg_plant_sim.node``: the module; else the program's name)."""
+    found = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / 'stat').read_text()
+            fields = stat.rsplit(')', 1)[1].split()
+            if int(fields[3]) != session_id:        # the session id, field 6 of stat
+                continue
+            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+        except (OSError, IndexError, ValueError):
+            continue
+        words = [a.decode(errors='replace') for a in argv if a]
+        module = words[words.index('-m') + 1] if '-m' in words[:-1] else None
+        # No command line: a zombie, not yet reaped; its name then (stat's comm).
+        comm = stat[stat.find('(') + 1:stat.rfind(')')]
+        found[int(entry.name)] = module or (Path(words[0]).name if words else comm)
+    return found
+
+
+class ProcessCounter:
+    """Every process of a session seen while it runs, looked at every ``PROCESS_LOOK_S``."""
+
+    def __init__(self, session_id: int) -> None:
+        self.session_id = session_id
+        self.seen: Dict[int, str] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            for pid, command in session_processes(self.session_id).items():
+                self.seen.setdefault(pid, command)    # a zombie keeps the name seen alive
+            self._stop.wait(PROCESS_LOOK_S)
+
+    def stop(self) -> Dict[str, int]:
+        """The processes started (the leader, run_stack itself, not counted), by command."""
+        self._stop.set()
+        self._thread.join()
+        return dict(Counter(cmd for pid, cmd in self.seen.items() if pid != self.session_id))
 
 
 def phases(lines: List[Tuple[float, str]], end_s: float) -> List[Tuple[str, float]]:
@@ -47,7 +97,7 @@ def phases(lines: List[Tuple[float, str]], end_s: float) -> List[Tuple[str, floa
 def simulated_seconds(log_dir: Path, ts: float) -> float:
     """Simulated seconds of every plant of the run [s] (plant_*.log, graph_*.log)."""
     steps = 0
-    for log in list(log_dir.glob('plant_*.log')) + list(log_dir.glob('graph_*.log')):
+    for log in list(log_dir.glob('plant*.log')) + list(log_dir.glob('graph*.log')):
         for line in log.read_text(errors='replace').splitlines():
             m = _STOPPED.search(line)
             if m:
@@ -72,6 +122,7 @@ def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) 
     with open(group.log_dir / f'{name}.log', 'w') as log:
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 universal_newlines=True, start_new_session=True)
+        counter = ProcessCounter(proc.pid)
         try:
             for line in proc.stdout:
                 lines.append((time.monotonic() - t0, line.rstrip('\n')))
@@ -81,6 +132,7 @@ def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) 
             if proc.poll() is None:
                 os.killpg(proc.pid, 9)
                 proc.wait()
+            started = counter.stop()
     wall = time.monotonic() - t0
     if code != 0:
         raise BenchError(f'{name}: run_stack exited with code {code}; log: '
@@ -89,4 +141,5 @@ def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) 
                                 + cmd[1 + len(program):]),
             'composed': composed, 'wall_s': wall,
             'simulated_s': simulated_seconds(out / 'logs', runner.ts),
+            'process_starts': sum(started.values()), 'processes': started,
             'phases': phases(lines, wall)}

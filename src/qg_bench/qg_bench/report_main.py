@@ -12,6 +12,9 @@ def print_main_job(res: dict) -> None:
     say(f'\n6. The main job as a whole process, from a warm set-up: {res["command"]}')
     say(f'   {res["wall_s"]:.1f} s wall for {res["simulated_s"]:.0f} s simulated '
         f'({res["simulated_s"] / res["wall_s"]:.2f} simulated s per wall s over the whole job)')
+    if 'process_starts' in res:
+        say(f'   {res["process_starts"]} processes started (counted from outside): ' + ', '.join(
+            f'{count} {cmd}' for cmd, count in sorted(res['processes'].items())))
     for name, seconds in res['phases']:
         say(f'   {seconds:7.1f} s  {name}')
 
