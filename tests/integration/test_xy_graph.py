@@ -48,10 +48,20 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
     circle = load_circle_scenarios()
     runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0)
     try:
+        # A circle of other parameters first, on the same nodes: episodes start afresh.
+        first = runner(circle, 'conventional', steps=STEPS // 2)
+        first_bag = runner.last_bag
         graph = runner(circle, 'proposed', step_injection_tables={'x': TABLE},
                        step_injections={'y': FIXED}, steps=STEPS)
+        started = len(ros_processes.processes)
     finally:
         runner.close()
+    assert started == 5, [p.name for p in ros_processes.processes]   # recorder, 2 x 2 nodes
+    conventional = simulate_circle(circle, 'conventional')
+    for axis in ('x', 'y'):
+        np.testing.assert_array_equal(first.axes[axis].error_m,
+                                      conventional.axes[axis].error_m[:STEPS // 2])
+    assert first_bag != runner.last_bag
     alone = simulate_circle(circle, 'proposed', step_injection_tables={'x': TABLE},
                             step_injections={'y': FIXED})
     for axis in ('x', 'y'):

@@ -25,18 +25,20 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional
 
+from qg_common.episodes import EPISODE_STATUS_TOPIC
 from qg_common.topics import (
     CLOCK_TOPIC,
     CURRENT_COMMAND_TOPIC,
     ENCODER_TOPIC,
     PLANT_DIAGNOSTICS_TOPIC,
     TRACKING_ERROR_TOPIC,
+    absolute_topic,
 )
 
 from .graph import Graph, GraphConfig, GraphError, GraphProcess, Launcher, exit_error
 from .processes import call_service, set_node_parameters
 
-__all__ = ['EpisodeGraph', 'EpisodeResult', 'EPISODE_TIMEOUT_S', 'last_steps']
+__all__ = ['EpisodeGraph', 'EpisodeResult', 'EPISODE_TIMEOUT_S', 'last_steps', 'split_bag']
 
 EPISODE_TIMEOUT_S = 600.0      # wall time an episode may take at most [s]
 SERVICE_TIMEOUT_S = 30.0       # a node's answer to a service call [s]
@@ -59,41 +61,87 @@ class EpisodeResult:
         self.recorder_report = recorder_report
 
 
+def split_bag(monitor, bag: Optional[Path], last_steps: Optional[Mapping[str, int]] = None,
+              service: str = 'recorder/split_bag') -> List[str]:
+    """The recorder's bag closed once it holds each topic of ``last_steps`` up to that step
+    (its report lines), and ``bag`` opened (None: none); GraphError when it refuses."""
+    from qg_msgs.srv import SplitBag
+    if bag is not None:
+        Path(bag).parent.mkdir(parents=True, exist_ok=True)
+    last_steps = dict(last_steps or {})
+    response = _call(monitor, SplitBag, service, SplitBag.Request(
+        output='' if bag is None else str(bag), topics=list(last_steps),
+        last_steps=[int(step) for step in last_steps.values()]))
+    return list(response.report)
+
+
+def _call(monitor, srv_type, name: str, request, check_alive: Callable[[], None] = lambda: None):
+    response = call_service(monitor.node, monitor.executor, srv_type, name, request,
+                            SERVICE_TIMEOUT_S)
+    if response is None:
+        check_alive()
+        raise GraphError(f'{name} did not answer in {SERVICE_TIMEOUT_S:.0f} s')
+    if not response.success:
+        raise GraphError(f'{name}: {response.message}')
+    return response
+
+
 class EpisodeGraph:
-    """The nodes of ``config`` started once (``config.bag``: the first episode's bag) on
-    ``launcher``'s processes, their episodes run from ``monitor`` (``qg_stack.monitor``)."""
+    """The nodes of ``config`` started once (``config.bag``: the first episode's bag; None:
+    no recorder) on ``launcher``'s processes, their episodes run from ``monitor``
+    (``qg_stack.monitor``). ``namespace``: the nodes' own (an axis of the XY graph, 'x'),
+    when the monitor is not in it; ``observer``: what counts the matches (default the
+    monitor; an axis' counts its own topics)."""
 
     def __init__(self, config: GraphConfig, launcher: Launcher, monitor,
-                 idle: Optional[Callable[[], object]] = None) -> None:
+                 idle: Optional[Callable[[], object]] = None,
+                 namespace: Optional[str] = None, observer=None) -> None:
         self.config = replace(
             config, recorder_idle_timeout_s=None,
             controller_params={**config.controller_params, 'episodes': True},
             plant_params={**config.plant_params, 'episodes': True})
         self.monitor = monitor
-        self.graph = Graph(self.config, launcher, monitor, idle=idle or monitor.idle)
+        self.graph = Graph(self.config, launcher, observer or monitor, idle=idle or monitor.idle)
+        self.namespace = namespace
         self.bag: Optional[Path] = None        # the bag the recorder writes now
         self.episode = 0
         self.started = False
 
+    def _name(self, name: str) -> str:
+        """A name of the graph's (``plant/start_episode``) as the monitor calls it."""
+        return absolute_topic(name, self.namespace) if self.namespace else name
+
+    def node_name(self, role: str) -> str:
+        """The full name of the node of ``role`` (``/plant``, ``/x/plant``)."""
+        if self.namespace:
+            return absolute_topic(role, self.namespace)
+        return (self.monitor.node.get_namespace().rstrip('/')) + '/' + role
+
     # -- the graph -------------------------------------------------------------------------
-    def start(self, timeout_s: float = 60.0) -> None:
+    def start(self, timeout_s: float = 60.0, wait: bool = True) -> None:
         """Recorder, controller and plant at once (a plant serving episodes runs nothing
         before the first, and each only once its subscribers are matched), until the
-        controller's /tracking_error is matched with its subscribers."""
+        controller's /tracking_error is matched with its subscribers (``wait`` False: the
+        caller waits, ``wait_started``)."""
         self.graph.start_controller()
         if not self.config.composed:       # composed: the plant's signal once the process is up
             self.graph.start_plant()
+        self.monitor.watch_episode_status(self._name(EPISODE_STATUS_TOPIC))
+        self.bag = self.config.bag
+        self.started = True
+        if wait:
+            self.wait_started(timeout_s)
+
+    def wait_started(self, timeout_s: float = 60.0) -> None:
         self.graph.wait_controller(timeout_s)
         if self.config.composed:
             self.graph.start_plant()
-        self.bag = self.config.bag
-        self.monitor.watch_episode_status()
-        self.started = True
 
     def processes(self) -> Dict[str, GraphProcess]:
         return self.graph.processes()
 
-    def _check_alive(self) -> None:
+    def check_alive(self) -> None:
+        """GraphError when a node of the graph exited."""
         for process in self.processes().values():
             error = exit_error(process)
             if error is not None:
@@ -103,28 +151,15 @@ class EpisodeGraph:
                                  f'episodes; log: {process.log_path}')
 
     def _call(self, srv_type, name: str, request):
-        response = call_service(self.monitor.node, self.monitor.executor, srv_type,
-                                name, request, SERVICE_TIMEOUT_S)
-        if response is None:
-            self._check_alive()
-            raise GraphError(f'{name} did not answer in {SERVICE_TIMEOUT_S:.0f} s')
-        if hasattr(response, 'success') and not response.success:
-            raise GraphError(f'{name}: {response.message}')
-        return response
+        return _call(self.monitor, srv_type, self._name(name), request, self.check_alive)
 
     def split(self, bag: Optional[Path], last_steps: Optional[Mapping[str, int]] = None
               ) -> List[str]:
         """The recorder's bag closed (its report lines) once it holds each topic of
         ``last_steps`` up to that step, and ``bag`` opened (None: none)."""
-        from qg_msgs.srv import SplitBag
-        if bag is not None:
-            Path(bag).parent.mkdir(parents=True, exist_ok=True)
-        last_steps = dict(last_steps or {})
-        response = self._call(SplitBag, 'recorder/split_bag', SplitBag.Request(
-            output='' if bag is None else str(bag), topics=list(last_steps),
-            last_steps=[int(step) for step in last_steps.values()]))
+        report = split_bag(self.monitor, bag, last_steps, self._name('recorder/split_bag'))
         self.bag = bag
-        return list(response.report)
+        return report
 
     # -- one episode -----------------------------------------------------------------------
     def run_episode(self, name: str, scenario_path: Path, steps: int, *, mode: str,
@@ -134,43 +169,66 @@ class EpisodeGraph:
         """One episode of ``steps`` control samples on ``scenario_path``, the controller in
         ``mode`` with ``controller_params``, recorded into ``bag``; GraphError if a node fails
         or refuses."""
-        from qg_msgs.srv import StartEpisode
         if not self.started:
             self.start()
         if self.graph.recorder is not None and bag != self.bag:
             self.split(bag)
-        self.episode += 1
-        params = {'mode': mode, 'friction_table_time_offset_s': 0.0,
-                  **dict(controller_params or {})}
-        reason = set_node_parameters(self.monitor.node, self.monitor.executor, params,
-                                     'controller', SERVICE_TIMEOUT_S)
-        if reason is not None:
-            self._check_alive()
-            raise GraphError(f'the controller refused the parameters of {name}: {reason}')
-        request = StartEpisode.Request(episode=self.episode, name=name,
-                                       scenario_file=str(scenario_path), steps=int(steps))
-        self._call(StartEpisode, 'controller/start_episode', request)
+        request = self.start_controller(name, scenario_path, steps, mode, controller_params)
         if before_plant is not None:
             before_plant()
-        self._call(StartEpisode, 'plant/start_episode', request)
-        statuses = self._wait_done(self.episode, idle or self.graph.idle)
-        for role, status in statuses.items():
-            if status.exit_code != 0:
-                raise GraphError(f'the {role} ended episode {name} with code {status.exit_code}: '
-                                 f'{status.message}')
+        self.start_plant(request)
+        statuses = self.wait_done(idle or self.graph.idle)
         report = (self.split(None, last_steps(statuses['plant'].steps, statuses['controller'].steps))
                   if self.graph.recorder is not None else [])
         return EpisodeResult(statuses, report)
 
-    def _wait_done(self, episode: int, idle: Callable[[], object]) -> Dict[str, object]:
+    def start_controller(self, name: str, scenario_path: Path, steps: int, mode: str,
+                         controller_params: Optional[Mapping[str, object]] = None):
+        """The next episode's parameters set on the controller (mode, friction-table time
+        offset 0 unless given, ``controller_params``), its law built afresh; the request."""
+        from qg_msgs.srv import StartEpisode
+        self.episode += 1
+        params = {'mode': mode, 'friction_table_time_offset_s': 0.0,
+                  **dict(controller_params or {})}
+        reason = set_node_parameters(self.monitor.node, self.monitor.executor, params,
+                                     self._name('controller'), SERVICE_TIMEOUT_S)
+        if reason is not None:
+            self.check_alive()
+            raise GraphError(f'the controller refused the parameters of {name}: {reason}')
+        request = StartEpisode.Request(episode=self.episode, name=name,
+                                       scenario_file=str(scenario_path), steps=int(steps))
+        self._call(StartEpisode, 'controller/start_episode', request)
+        return request
+
+    def start_plant(self, request) -> None:
+        """The plant reset to the episode's scenario and running it."""
+        from qg_msgs.srv import StartEpisode
+        self._call(StartEpisode, 'plant/start_episode', request)
+
+    def done(self) -> Optional[Dict[str, object]]:
+        """Both nodes' statuses of the current episode once both ended, else None;
+        GraphError when one ended it with an error."""
+        ended = {role: self.monitor.episode_status.get(self.node_name(role))
+                 for role in ('plant', 'controller')}
+        if not all(s is not None and s.episode == self.episode for s in ended.values()):
+            return None
+        for role, status in ended.items():
+            if status.exit_code != 0:
+                raise GraphError(f'the {role} ended episode {status.name} with code '
+                                 f'{status.exit_code}: {status.message}')
+        return ended
+
+    def wait_done(self, idle: Callable[[], object]) -> Dict[str, object]:
+        """Until ``done()``; GraphError when a node exits or after EPISODE_TIMEOUT_S."""
         deadline = time.monotonic() + EPISODE_TIMEOUT_S
         while True:
-            ended = {role: self.monitor.episode_status.get(role) for role in ('plant', 'controller')}
-            if all(s is not None and s.episode == episode for s in ended.values()):
+            ended = self.done()
+            if ended is not None:
                 return ended
-            self._check_alive()
+            self.check_alive()
             if time.monotonic() > deadline:
-                raise GraphError(f'episode {episode} did not end in {EPISODE_TIMEOUT_S:.0f} s')
+                raise GraphError(f'episode {self.episode} did not end in '
+                                 f'{EPISODE_TIMEOUT_S:.0f} s')
             idle()
 
     def stop(self) -> Dict[str, Optional[int]]:

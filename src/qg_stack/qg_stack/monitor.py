@@ -50,8 +50,8 @@ class Monitor:
         self.injection_pub = None
         self.plant_status = None     # the last /plant/status (1 Hz), once watched
         self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched
-        self.episode_status: Dict[str, object] = {}   # node name -> its last EpisodeStatus
-        self._episode_sub = None
+        self.episode_status: Dict[str, object] = {}   # node's full name -> its last EpisodeStatus
+        self._episode_subs: Dict[str, object] = {}
         self._status_sub = None
 
     def watch_plant_status(self) -> None:
@@ -70,19 +70,21 @@ class Monitor:
             self.node.destroy_subscription(self.clock_sub)
             self.clock_sub = None
 
-    def watch_episode_status(self) -> None:
-        """Subscribe the nodes' latched episode_status (qg_common.episodes): the last of each
-        node in ``episode_status``, by its name (plant, controller)."""
-        if self._episode_sub is not None:
-            return
+    def watch_episode_status(self, topic: Optional[str] = None) -> None:
+        """Subscribe a graph's latched episode_status (qg_common.episodes; ``topic``: another
+        than this node's own, e.g. an axis' ``/x/episode_status``): the last of each node in
+        ``episode_status``, by the node's full name (``/plant``, ``/x/plant``)."""
         from qg_common.episodes import EPISODE_STATUS_TOPIC
         from qg_common.qos import latched_qos
         from qg_msgs.msg import EpisodeStatus
+        topic = topic or EPISODE_STATUS_TOPIC
+        if topic in self._episode_subs:
+            return
 
         def on_status(msg) -> None:
-            self.episode_status[msg.node.rsplit('/', 1)[-1]] = msg
-        self._episode_sub = self.node.create_subscription(EpisodeStatus, EPISODE_STATUS_TOPIC,
-                                                          on_status, latched_qos(depth=10))
+            self.episode_status[msg.node] = msg
+        self._episode_subs[topic] = self.node.create_subscription(
+            EpisodeStatus, topic, on_status, latched_qos(depth=10))
 
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9

@@ -76,11 +76,13 @@ def ros_env(domain_id: Optional[int] = None, force_localhost: bool = True) -> Di
 
 
 def ros_params(**params: object) -> List[str]:
-    """``--ros-args -p name:=value ...`` (booleans as true / false)."""
+    """``--ros-args -p name:=value ...`` (booleans as true / false, '' as YAML's '')."""
     args = ['--ros-args']
     for name, value in params.items():
         if isinstance(value, bool):
             value = 'true' if value else 'false'
+        elif value == '':
+            value = "''"               # YAML's empty string: 'name:=' does not parse
         args += ['-p', f'{name}:={value}']
     return args
 

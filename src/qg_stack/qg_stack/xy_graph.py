@@ -15,11 +15,12 @@ of its own scenario: circle_x.yaml, circle_y.yaml) under its own namespace: ``/x
   (the axes do not interact in the plants), so the graph gives the numbers of
   ``qg_stack.circle.simulate_circle`` bit for bit.
 
-One recorder (``/recorder``) records every topic of both axes and /clock into one bag. The
-start order is the single-axis graph's, for both axes at once: the recorder and both
-controllers, then (once each controller's tracking_error is matched with the recorder) both
-plants; every publisher waits until the recorder, the other plant and the caller's observers
-are matched, so the bag is complete from step 0.
+One recorder (``/recorder``) records every topic of both axes and /clock, one bag per circle.
+The nodes start once, the recorder and both axes' controllers and plants at once; each circle
+is then an episode on them (``qg_stack.episodes``): the recorder's bag split, each axis'
+controller and plant reset to that axis' scenario of the circle; every publisher waits until
+the recorder, the other plant and the caller's observers are matched, so each bag is
+complete from step 0.
 
 ``CircleGraphRunner`` runs a circle through this graph with the arguments of
 ``simulate_circle`` and returns the same ``CircleRun`` (read back from the bag), so the study of
@@ -61,16 +62,8 @@ from .circle import (
     write_circle_scenarios,
 )
 from .closed_loop import default_simulator
-from .graph import (
-    Graph,
-    GraphConfig,
-    GraphError,
-    GraphProcess,
-    GraphResult,
-    exit_error,
-    finish_recorder,
-    recorder_args,
-)
+from .episodes import EpisodeGraph, last_steps, split_bag
+from .graph import GraphConfig, GraphError, GraphProcess, exit_error, recorder_args
 from .monitor import Monitor
 from .processes import ProcessGroup, with_namespace
 
@@ -152,31 +145,27 @@ class XYGraphConfig:
 
 @dataclass
 class XYGraphResult:
-    """How each axis' nodes ended (``qg_stack.graph.GraphResult``) and the recorder's report."""
+    """How one circle's episode ended: each axis' nodes' statuses and the recorder's report."""
 
-    axes: Dict[str, GraphResult]
-    recorder_exit_code: Optional[int]
+    axes: Dict[str, Dict[str, object]]
     recorder_report: List[str]
 
 
 class XYGraph:
-    """Start, run and end both axes and the recorder with ``group``'s processes; ``observer``
-    (a ``qg_stack.monitor.Monitor`` or a test's node) counts the matches and is idled between
-    checks."""
+    """Both axes and the one recorder, started once with ``group``'s processes; each circle an
+    episode on them (``qg_stack.episodes``: the recorder's bag split, each axis' controller
+    and plant reset to the circle's scenario of that axis). ``observer`` (a
+    ``qg_stack.monitor.Monitor``) calls the services and is idled between checks."""
 
-    def __init__(self, config: XYGraphConfig, group: ProcessGroup, observer,
-                 idle=None) -> None:
-        self.config = config
+    def __init__(self, group: ProcessGroup, observer, idle=None) -> None:
         self.group = group
         self.observer = observer
         self._idle = idle or observer.idle
         self.recorder: Optional[GraphProcess] = None
-        self.graphs = {axis: Graph(config.axis_config(axis), _AxisLauncher(group, axis),
-                                   _AxisObserver(observer, axis), idle=self._watched_idle)
-                       for axis in AXES}
+        self.axes: Dict[str, EpisodeGraph] = {}
 
     def _processes(self) -> List[GraphProcess]:
-        found = [self.recorder] + [p for g in self.graphs.values()
+        found = [self.recorder] + [p for g in self.axes.values()
                                    for p in g.processes().values()]
         return [p for p in found if p is not None]
 
@@ -189,28 +178,58 @@ class XYGraph:
             if error is not None:
                 raise error
 
-    def run(self, timeout_s: Optional[float] = None) -> XYGraphResult:
-        """The whole run; GraphError unless every node exited with code 0."""
-        c = self.config
-        Path(c.bag).parent.mkdir(parents=True, exist_ok=True)
+    def _start(self, config: XYGraphConfig) -> None:
+        """The recorder (into ``config.bag``), both controllers and both plants at once, until
+        each controller's tracking_error is matched with the recorder."""
+        Path(config.bag).parent.mkdir(parents=True, exist_ok=True)
         self.recorder = self.group.start('qg_recording.node', *recorder_args(
-            c.bag, topics=recorded_topics()), name=f'recorder{c.name_suffix}')
-        for graph in self.graphs.values():
-            graph.start_controller()
-        for graph in self.graphs.values():
-            graph.wait_controller()
-        for graph in self.graphs.values():
-            graph.start_plant()
-        for graph in self.graphs.values():
-            graph.wait_plant(timeout_s)
-        results = {axis: graph.finish() for axis, graph in self.graphs.items()}
-        for result in results.values():
-            result.check('plant', 'controller')
-        report = finish_recorder(self.recorder)
-        error = exit_error(self.recorder)
-        if error is not None:
-            raise error
-        return XYGraphResult(results, self.recorder.returncode, report)
+            config.bag, idle_timeout_s=None, topics=recorded_topics()), name='recorder')
+        self.axes = {axis: EpisodeGraph(config.axis_config(axis), _AxisLauncher(self.group, axis),
+                                        self.observer, idle=self._watched_idle, namespace=axis,
+                                        observer=_AxisObserver(self.observer, axis))
+                     for axis in AXES}
+        for graph in self.axes.values():
+            graph.start(wait=False)
+        for graph in self.axes.values():
+            graph.wait_started()
+
+    def run(self, config: XYGraphConfig, label: str,
+            timeout_s: Optional[float] = None) -> XYGraphResult:
+        """One circle of ``config`` as an episode recorded into ``config.bag``; GraphError
+        when a node fails or refuses."""
+        if self.recorder is None:
+            self._start(config)
+        else:
+            split_bag(self.observer, config.bag)
+        requests = {axis: graph.start_controller(label, config.scenario_files[axis], config.steps,
+                                                 config.mode, config.controller_params.get(axis))
+                    for axis, graph in self.axes.items()}
+        for axis, graph in self.axes.items():
+            graph.start_plant(requests[axis])
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            statuses = {axis: graph.done() for axis, graph in self.axes.items()}
+            if all(s is not None for s in statuses.values()):
+                break
+            for graph in self.axes.values():
+                graph.check_alive()
+            if deadline is not None and time.monotonic() > deadline:
+                raise GraphError(f'the circle {label} did not end in {timeout_s:.0f} s')
+            self._watched_idle()
+        ends: Dict[str, int] = {}
+        for axis, ended in statuses.items():
+            for topic, step in last_steps(ended['plant'].steps, ended['controller'].steps).items():
+                if topic != CLOCK_TOPIC:
+                    ends[absolute_topic(topic, axis)] = step
+                elif axis == CLOCK_AXIS:
+                    ends[topic] = step
+        return XYGraphResult(statuses, split_bag(self.observer, None, ends))
+
+    def stop(self) -> None:
+        for graph in self.axes.values():
+            graph.stop()
+        if self.recorder is not None and self.recorder.alive():
+            self.recorder.stop()
 
 
 def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: int) -> CircleRun:
@@ -257,9 +276,9 @@ def _step_parameters(injections: Optional[StepInjectionSet]) -> Dict[str, float]
 
 
 class CircleGraphRunner:
-    """``simulate_circle`` through the XY node graph: each call one graph run in a folder of
-    its own under ``out_dir`` (the axes' scenario files, the step tables, the bag, the
-    logs), returning the CircleRun read from the bag.
+    """``simulate_circle`` through the XY node graph: each call one episode of the graph
+    (started by the first) in a folder of its own under ``out_dir`` (the axes' scenario
+    files, the step tables, the bag), returning the CircleRun read from the bag.
 
     group None: the nodes run on this process' ROS_DOMAIN_ID (a person may watch with ``ros2
     topic echo /x/tracking_error``), their logs in ``out_dir/logs``; tests pass a group on a
@@ -281,6 +300,7 @@ class CircleGraphRunner:
         self.group = group
         # Only counting matches: no /clock subscription, no CPU taken from the graph.
         self.monitor = Monitor(domain_id=self.group.domain_id, watch_clock=False)
+        self.graph = XYGraph(self.group, self.monitor)     # started by the first circle
         self.timeout_s = timeout_s
         self._runs = itertools.count(1)
         self.last_bag: Optional[Path] = None
@@ -304,6 +324,7 @@ class CircleGraphRunner:
         params: Dict[str, Dict[str, object]] = {}
         for axis in AXES:
             params[axis] = _step_parameters((step_injections or {}).get(axis))
+            params[axis]['step_injection_table_file'] = ''     # none but this circle's
             table = (step_injection_tables or {}).get(axis)
             if table is not None:
                 path = save_step_injection_table(folder / f'step_injection_table_{axis}.csv',
@@ -317,10 +338,9 @@ class CircleGraphRunner:
             samples = min(samples, int(steps))
         bag = folder / 'bag'
         config = XYGraphConfig(steps=samples, scenario_files=files, bag=bag, mode=mode,
-                               controller_params=params,
-                               name_suffix=f'_{label}')
+                               controller_params=params)
         started = time.monotonic()
-        self.last_result = XYGraph(config, self.group, self.monitor).run(self.timeout_s)
+        self.last_result = self.graph.run(config, label, self.timeout_s)
         self.last_bag = bag
         self.last_wall_s = time.monotonic() - started
         return read_circle_run(bag, scenarios, mode, samples)
@@ -328,6 +348,7 @@ class CircleGraphRunner:
     def close(self) -> None:
         """Every node stopped, the monitor shut down."""
         try:
+            self.graph.stop()
             self.group.stop_all()
         finally:
             self.monitor.close()
