@@ -8,6 +8,7 @@ on after a refusal.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -72,5 +73,47 @@ def test_episodes_equal_the_core_run_after_run_on_one_set_of_processes(ros_proce
         np.testing.assert_array_equal(read_tracking_error(bags / 'f').error_m,
                                       simulate(scenario, 'none', steps=STEPS).error_m)
         assert graph.stop() == {'plant': 0, 'controller': 0, 'recorder': 0}
+    finally:
+        monitor.close()
+
+
+def test_episodes_by_hand_with_the_ros2_command_line(ros_processes, tmp_path):
+    """As a ROS user runs an episode: ros2 service call on each node, ros2 topic echo."""
+    from ros2cli import ros2, ros2_executable
+    ros2_executable()
+    env = ros_processes.env
+    scenario = load_scenario()
+    monitor = Monitor(domain_id=ros_processes.domain_id)
+    try:
+        graph = EpisodeGraph(GraphConfig(steps=STEPS, bag=tmp_path / 'a', observers=OBSERVED),
+                             ros_processes, monitor)
+        graph.start()
+        request = f'{{episode: 7, name: by_hand, steps: {STEPS}}}'
+        started = ros2(env, 'service', 'call', '/controller/start_episode',
+                       'qg_msgs/srv/StartEpisode', request, check=True)
+        assert 'success=True' in started.stdout, started.stdout
+        busy = ros2(env, 'service', 'call', '/controller/start_episode',
+                    'qg_msgs/srv/StartEpisode', '{episode: 8, steps: 10}', check=True)
+        assert 'success=False' in busy.stdout and 'still running' in busy.stdout, busy.stdout
+        ros2(env, 'service', 'call', '/plant/start_episode', 'qg_msgs/srv/StartEpisode', request,
+             check=True)
+
+        def ended() -> bool:
+            monitor.spin(0.1)
+            return all(getattr(monitor.episode_status.get(node), 'episode', None) == 7
+                       for node in ('/plant', '/controller'))
+        deadline = time.monotonic() + 60
+        while not ended():
+            assert time.monotonic() < deadline, monitor.episode_status
+        echoed = ros2(env, 'topic', 'echo', '/episode_status', 'qg_msgs/msg/EpisodeStatus',
+                      '--once', '--qos-durability', 'transient_local', '--qos-reliability',
+                      'reliable', check=True)
+        assert 'episode: 7' in echoed.stdout and 'done: true' in echoed.stdout, echoed.stdout
+        split = ros2(env, 'service', 'call', '/recorder/split_bag', 'qg_msgs/srv/SplitBag',
+                     f"{{output: '', topics: [encoder, tracking_error], "
+                     f"last_steps: [{STEPS}, {STEPS - 1}]}}", check=True)
+        assert 'success=True' in split.stdout and ' 0 missing' in split.stdout, split.stdout
+        np.testing.assert_array_equal(read_tracking_error(tmp_path / 'a').error_m,
+                                      simulate(scenario, 'conventional', steps=STEPS).error_m)
     finally:
         monitor.close()
