@@ -116,6 +116,7 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     offset_tuning = stack.out_dir / 'time_offset_tuning.json'
     if offset_tuning.exists():
         result['time_offset_and_step_tuning'] = json.loads(offset_tuning.read_text())
+    result['real_time_factors'] = dict(stack.real_time_factors)
     result['wall_time_s'] = time.monotonic() - started
     say(tuned_step_text(tuning))
     say(f'\nbags:    {stack.out_dir / "bags"}')

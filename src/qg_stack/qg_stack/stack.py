@@ -136,6 +136,7 @@ class Stack:
         self.time_offset: Optional[dict] = None
         self.recorder_reports: Dict[str, List[str]] = {}
         self.episodes: Optional[EpisodeGraph] = None     # the graph, once the first case starts
+        self.real_time_factors: Dict[str, float] = {}    # each case's, the plant's own count
 
     def run_case(self, case: str, mode: str,
                  before_plant: Optional[Callable[[], object]] = None, *,
@@ -167,6 +168,7 @@ class Stack:
                              f'{scenario.reference.duration_s:.3f} s simulated (the plant '
                              f'ended early); logs in {self.out_dir / "logs"}')
         self.recorder_reports[case] = result.recorder_report
+        self.real_time_factors[case] = plant.real_time_factor
         for line in result.recorder_report:
             say(f'    recorder: {line}')
         (self.bags if reported else self.extra_bags)[case] = bag
