@@ -270,7 +270,7 @@ def test_a_node_started_alone_beside_one_of_its_name_is_refused(ros_processes, t
 
 PHASES = {
     'checks': 'qg:',                       # printed once the checks passed, before any node
-    'case a': '[none] simulated',
+    'case a': '(a) none',                  # then 1 s: in the case's episode
     'tuner': 'tuning (tau_s',
     'case c': '(c) proposed',
 }
