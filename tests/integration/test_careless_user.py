@@ -22,6 +22,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from qg_bench.soak import child_pids  # noqa: E402
+from qg_recording.recording_session import DRAIN_LIMIT_S  # noqa: E402
 from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -276,6 +277,13 @@ PHASES = {
 }
 
 
+def _command_line(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()[:200]
+    except OSError:
+        return '(gone)'
+
+
 @pytest.mark.parametrize('phase', list(PHASES))
 def test_sigkill_of_run_stack_leaves_no_process(tmp_path, phase):
     out = tmp_path / 'run'
@@ -290,10 +298,12 @@ def test_sigkill_of_run_stack_leaves_no_process(tmp_path, phase):
         assert processes_mentioning(str(out)), 'nothing started yet'
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-        deadline = time.monotonic() + 5.0
+        # Each node gets SIGTERM as its parent dies; a recorder may then wait for a lagging
+        # topic at most DRAIN_LIMIT_S while its publisher is still seen (a loaded machine).
+        deadline = time.monotonic() + DRAIN_LIMIT_S + 5.0
         while processes_mentioning(str(out)) and time.monotonic() < deadline:
             time.sleep(0.1)
-        left = processes_mentioning(str(out))
+        left = {pid: _command_line(pid) for pid in processes_mentioning(str(out))}
         for pid in left:
             os.kill(pid, signal.SIGKILL)
         assert not left, f'left running after SIGKILL: {left}'
