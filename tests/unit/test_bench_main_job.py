@@ -5,21 +5,21 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from qg_bench.main_job import ProcessCounter, phases, session_processes
+from qg_bench.main_job import ProcessCounter, descendant_processes, phases
 
 
-def test_the_processes_of_a_session_are_counted_by_command_without_its_leader():
-    script = 'import subprocess, sys; [p.wait() for p in [subprocess.Popen(["sleep", "0.6"]) ' \
-             'for _ in range(2)] + [subprocess.Popen([sys.executable, "-m", "this"], ' \
-             'stdout=subprocess.DEVNULL)]]'
-    proc = subprocess.Popen([sys.executable, '-c', script], start_new_session=True)
+def test_the_processes_a_process_starts_are_counted_by_command_in_their_own_sessions_too():
+    script = 'import subprocess, sys; [p.wait() for p in [subprocess.Popen(["sleep", "0.6"], ' \
+             'start_new_session=True) for _ in range(2)] + [subprocess.Popen([sys.executable, ' \
+             '"-m", "this"], stdout=subprocess.DEVNULL)]]'
+    proc = subprocess.Popen([sys.executable, '-c', script])
     counter = ProcessCounter(proc.pid)
     proc.wait(timeout=30)
     started = counter.stop()
     # python -m this may end before a look: the two sleeps are there for 0.6 s each.
     assert started.get('sleep') == 2, started
     assert set(started) <= {'sleep', 'this', 'python3', 'python'}, started   # a zombie's name
-    assert session_processes(proc.pid) == {}          # all ended
+    assert descendant_processes(proc.pid) == {}          # all ended
 
 
 def test_phases_split_the_wall_time_at_the_lines_that_announce_them():

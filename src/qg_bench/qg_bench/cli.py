@@ -94,6 +94,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument('--skip-main-job', action='store_true',
                    help='no run of scripts/run_stack.py (section 6)')
     p.add_argument('--skip-sweep', action='store_true', help='no sweep runs (section 7)')
+    p.add_argument('--only-main-job', action='store_true',
+                   help='only the main job, as separate processes and composed (section 6)')
     p.add_argument('--profile', action='store_true',
                    help='also a lockstep run with py-spy record on the plant, controller and recorder '
                         '(py-spy must be installed in the venv)')
@@ -115,6 +117,11 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
                  results: Dict[str, object]) -> List[str]:
     """Every section, each printed once measured, into ``results``; the verdicts."""
     verdicts: List[str] = []
+    if args.only_main_job:
+        _main_jobs(runner, args, results)
+        figures = headline(results, runner.ts)
+        results.update(figures)
+        return verdicts + print_headline(figures, results['load_start'])
     progress('core loop')
     results['core'] = inprocess.core(runner.scenario(args.seconds), args.seconds)
     progress('per-message costs')
@@ -136,9 +143,7 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     verdicts += print_recorder(results['recorder'])
     print_memory(results)
     if not args.skip_main_job:
-        for key, composed in (('main_job', False), ('main_job_composed', True)):
-            results[key] = main_job(runner, args.repo, composed=composed)
-            print_main_job(results[key])
+        _main_jobs(runner, args, results)
     if not args.skip_sweep:
         results['sweep'] = sweep()
         print_sweep(results['sweep'])
@@ -146,6 +151,12 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     results.update(figures)
     verdicts += print_headline(figures, results['load_start'])
     return verdicts
+
+
+def _main_jobs(runner: BenchRunner, args: argparse.Namespace, results: Dict[str, object]) -> None:
+    for key, composed in (('main_job', False), ('main_job_composed', True)):
+        results[key] = main_job(runner, args.repo, composed=composed)
+        print_main_job(results[key])
 
 
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None,

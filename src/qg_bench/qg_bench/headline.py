@@ -86,6 +86,8 @@ def _value(key: str, value: Optional[float], figures: Dict[str, Optional[float]]
         return fmt(value, '.2f') + 'x'
     if key.endswith('_fraction'):
         return fmt(None if value is None else value * 100.0, '.3f') + ' %'
+    if key.endswith('_starts'):
+        return f'{value:.0f}'
     simulated = figures.get(key.replace('_wall_s', '_simulated_s'))
     return fmt(value, '.1f') + ' s' + (f' ({simulated:.0f} s simulated)' if simulated else '')
 

@@ -7,7 +7,7 @@ cases (identification, (a) .. (e), the tuning runs between them) from the line t
 to the next, the report (table, figures) after the last case, and the exit after its last line.
 The simulated seconds it ran are the plants' own counts (``stopping after N steps`` in every
 plant's log of the run). The processes it started are counted from outside, as ``ps`` would:
-every process of its session seen while it runs (looked at every 0.1 s), by command.
+every process descended from it seen while it runs (looked at every 0.1 s), by command.
 """
 
 from __future__ import annotations
@@ -25,41 +25,55 @@ from typing import Dict, List, Optional, Tuple
 from .runner import BenchError, BenchRunner
 from .text import progress
 
-__all__ = ['main_job', 'phases', 'session_processes', 'ProcessCounter']
+__all__ = ['main_job', 'phases', 'descendant_processes', 'ProcessCounter']
 
 TIMEOUT_S = 1800.0
 _STOPPED = re.compile(r'stopping after (\d+) steps')
 PROCESS_LOOK_S = 0.1
 
 
-def session_processes(session_id: int) -> Dict[int, str]:
-    """The live processes of session ``session_id`` (its leader included): pid -> the
-    command (``python -m qg_plant_sim.node``: the module; else the program's name)."""
-    found = {}
+def descendant_processes(root_pid: int) -> Dict[int, str]:
+    """The live processes descended from ``root_pid`` (not itself): pid -> the command
+    (``python -m qg_plant_sim.node``: the module; else the program's name). Each node runs in
+    a session of its own (so that a signal reaches its whole group), so the tree is followed
+    by parent pid."""
+    parents: Dict[int, int] = {}
+    stats: Dict[int, str] = {}
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit():
             continue
         try:
             stat = (entry / 'stat').read_text()
-            fields = stat.rsplit(')', 1)[1].split()
-            if int(fields[3]) != session_id:        # the session id, field 6 of stat
-                continue
-            argv = (entry / 'cmdline').read_bytes().split(b'\0')
+            parents[int(entry.name)] = int(stat.rsplit(')', 1)[1].split()[1])   # ppid, field 4
+            stats[int(entry.name)] = stat
         except (OSError, IndexError, ValueError):
+            continue
+    found = {}
+    for pid in parents:
+        ancestor, seen = parents.get(pid), 0
+        while ancestor not in (None, 0, 1, root_pid) and seen < 64:
+            ancestor, seen = parents.get(ancestor), seen + 1
+        if ancestor != root_pid:
+            continue
+        try:
+            argv = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
             continue
         words = [a.decode(errors='replace') for a in argv if a]
         module = words[words.index('-m') + 1] if '-m' in words[:-1] else None
         # No command line: a zombie, not yet reaped; its name then (stat's comm).
+        stat = stats[pid]
         comm = stat[stat.find('(') + 1:stat.rfind(')')]
-        found[int(entry.name)] = module or (Path(words[0]).name if words else comm)
+        found[pid] = module or (Path(words[0]).name if words else comm)
     return found
 
 
 class ProcessCounter:
-    """Every process of a session seen while it runs, looked at every ``PROCESS_LOOK_S``."""
+    """Every process descended from ``root_pid`` seen while it runs, looked at every
+    ``PROCESS_LOOK_S``."""
 
-    def __init__(self, session_id: int) -> None:
-        self.session_id = session_id
+    def __init__(self, root_pid: int) -> None:
+        self.root_pid = root_pid
         self.seen: Dict[int, str] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -67,15 +81,15 @@ class ProcessCounter:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            for pid, command in session_processes(self.session_id).items():
+            for pid, command in descendant_processes(self.root_pid).items():
                 self.seen.setdefault(pid, command)    # a zombie keeps the name seen alive
             self._stop.wait(PROCESS_LOOK_S)
 
     def stop(self) -> Dict[str, int]:
-        """The processes started (the leader, run_stack itself, not counted), by command."""
+        """The processes started, by command."""
         self._stop.set()
         self._thread.join()
-        return dict(Counter(cmd for pid, cmd in self.seen.items() if pid != self.session_id))
+        return dict(Counter(self.seen.values()))
 
 
 def phases(lines: List[Tuple[float, str]], end_s: float) -> List[Tuple[str, float]]:
