@@ -7,8 +7,9 @@ subscribers, the recorder and the caller's observers are matched. The run ends w
 plant has done ``steps`` samples; the controller ends one sample earlier (it answers samples
 0 .. steps - 1) and the recorder ends by itself once the graph has gone quiet.
 
-Used by run_stack (``qg_stack.stack``), the bench (``qg_bench.graph_run``) and the
-integration tests; the processes come from the caller's launcher (a
+Used by the bench (``qg_bench.graph_run``) and the integration tests as it is, and for its
+start by ``qg_stack.episodes`` (run_stack's and the circle test's one graph, whose nodes serve
+episodes instead of ending); the processes come from the caller's launcher (a
 ``qg_stack.processes.ProcessGroup``, or the bench's watched one).
 """
 

@@ -116,7 +116,7 @@ class Stack:
     def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False,
                  namespace: Optional[str] = None, composed: bool = False) -> None:
         self.namespace = namespace
-        self.composed = composed          # each case's nodes in one process (qg_stack.composed)
+        self.composed = composed          # the graph's nodes in one process (qg_stack.composed)
         self.out_dir = out_dir
         self.scenario_path = scenario_path
         self.realtime = realtime
@@ -386,9 +386,9 @@ class Stack:
 
 
 class GraphCases:
-    """The case table (``qg_tuner.cases``) on run_stack's graph: a case is a graph run recorded
+    """The case table (``qg_tuner.cases``) on run_stack's graph: a case is an episode recorded
     to ``bags/<case>``; a step is tuned on the bag of the case it is tuned from, by the tuner
-    command, and handed to the case's running controller live; the time offset comes from
+    command, and handed to the controller live before the episode's plant starts; the time offset comes from
     recorded trials, the chosen one being the time_offset case. ``tuning``: the tuner's rows
     of each case with a step."""
 
