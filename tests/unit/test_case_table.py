@@ -87,3 +87,70 @@ def test_a_tuning_that_fails_leaves_its_case_and_those_that_need_it_out():
     assert 'time_offset_and_step' in done.results
     with pytest.raises(TuningError):                      # not asked to leave out: it propagates
         run_cases(Recorder(several=False, fail_step='proposed'))
+
+
+class Reversal:
+    def __init__(self, t_s: float, glitch_m: float) -> None:
+        self.t_s, self.glitch_m = t_s, glitch_m
+
+
+class GlitchRunner(Recorder):
+    """Runs whose glitch grows with the step's scale as ``ratio(scale)`` times the
+    conventional one (1 um at 0.5 s and 1.0 s; the second reversal's the larger)."""
+
+    def __init__(self, ratio):
+        super().__init__(several=False)
+        self.ratio = ratio
+
+    def run(self, case, step, offset):
+        self.calls.append(('run', case.name, step, offset))
+        return (case.name, step[1] if isinstance(step, tuple) else 0.0)
+
+    def tune_step(self, case, tuned_on):
+        return (case.name, 1.0)
+
+    def reversals(self, result):
+        name, scale = result
+        grows = self.ratio(scale) if name == 'proposed_relaxed' else 1.0
+        return [Reversal(0.5, 1e-6 * (1 + 0.5 * (grows - 1))), Reversal(1.0, 1e-6 * grows)]
+
+    @staticmethod
+    def scaled_step(step, factor):
+        return (step[0], factor)
+
+
+def test_a_case_with_a_glitch_limit_is_scaled_back_until_its_glitch_is_within():
+    from qg_tuner.cases import MAX_GLITCH_CHECKS
+    runner = GlitchRunner(lambda scale: 1.0 + 0.12 * scale ** 2)    # +12 % at the tuned step
+    done = run_cases(runner)
+    checks = done.glitch_checks['proposed_relaxed']
+    assert checks[0].scale == 1.0 and checks[0].glitch_ratio == pytest.approx(1.12)
+    kept = checks[-1]
+    assert 1.025 <= kept.glitch_ratio <= 1.05, checks                # in the limit's upper half
+    assert kept.scale == pytest.approx(((kept.glitch_ratio - 1) / 0.12) ** 0.5)
+    assert done.results['proposed_relaxed'] == ('proposed_relaxed', kept.scale)
+    assert 2 <= len(checks) <= 1 + MAX_GLITCH_CHECKS
+    # The cases after it run as before, on their own steps.
+    assert list(done.results)[-2:] == ['time_offset', 'time_offset_and_step']
+
+
+def test_a_case_within_its_glitch_limit_runs_once_and_one_out_of_reach_keeps_its_best():
+    done = run_cases(GlitchRunner(lambda scale: 1.03))
+    assert [(c.scale, c.glitch_ratio) for c in done.glitch_checks['proposed_relaxed']] == \
+        [(1.0, pytest.approx(1.03))]
+    # A glitch 20 % up whatever the step: none within, the last run and its check say so.
+    done = run_cases(GlitchRunner(lambda scale: 1.2 if scale > 0 else 1.0))
+    checks = done.glitch_checks['proposed_relaxed']
+    assert all(c.glitch_ratio > 1.05 for c in checks) and len(checks) == 4
+
+
+def test_a_runner_that_cannot_check_the_glitch_leaves_the_case_out():
+    done = run_cases(Recorder(several=False))
+    assert 'proposed_relaxed' not in done.results
+    assert 'cannot check the glitch' in done.left_out['proposed_relaxed']
+
+
+def test_a_step_set_scales_its_currents_only():
+    from qg_controller.step_injection import StepInjection, StepInjectionSet
+    step = StepInjectionSet(StepInjection(0.008, 0.4), None).scaled(0.5)
+    assert step.to_positive == StepInjection(0.008, 0.2) and step.to_negative is None
