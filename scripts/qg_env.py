@@ -29,6 +29,9 @@ WORKSPACE = os.path.join(REPO, 'ros2_ws')
 SYSTEM_ROS = '/opt/ros/jazzy'
 READY_FLAG = 'QG_ENV_READY'
 WHEEL_PYTHON = (3, 11)
+# Requirements of one tool, installed into the venv only by the script that needs it
+# (``ensure_extra_requirements``): not part of the set-up every entry point checks.
+EXTRA_REQUIREMENTS = ('docs.txt',)
 
 
 class SetupError(RuntimeError):
@@ -114,7 +117,8 @@ def _ensure_venv():
     system = use_system_ros()
     requirements = os.path.join(REPO, 'requirements',
                                 'system-ros.txt' if system else 'ros-jazzy-wheels.txt')
-    wanted = _sha256_of_files(glob.glob(os.path.join(REPO, 'requirements', '*.txt')))
+    wanted = _sha256_of_files(path for path in glob.glob(os.path.join(REPO, 'requirements', '*.txt'))
+                              if os.path.basename(path) not in EXTRA_REQUIREMENTS)
     stamp = os.path.join(venv, '.qg-requirements.sha256')
     if os.path.exists(venv_python()) and _read(stamp) == wanted:
         return False
@@ -135,6 +139,26 @@ def _ensure_venv():
     if not system:
         _patch_wheel_cmake_exports()
         _write_venv_local_setup()
+    _write(stamp, wanted)
+    return True
+
+
+def ensure_extra_requirements(name):
+    """Install ``requirements/<name>`` (one of EXTRA_REQUIREMENTS) into the venv when it
+    changed; call it inside the environment, after ``ensure()``."""
+    requirements = os.path.join(REPO, 'requirements', name)
+    wanted = _sha256_of_files([requirements])
+    stamp = os.path.join(venv_dir(), '.qg-%s.sha256' % os.path.splitext(name)[0])
+    if _read(stamp) == wanted:
+        return False
+    _say('installing pinned packages from %s' % os.path.relpath(requirements, REPO))
+    try:
+        _run_logged([venv_python(), '-m', 'pip', 'install', '--disable-pip-version-check',
+                     '-r', requirements],
+                    os.path.join(venv_dir(), 'pip-install-%s.log' % os.path.splitext(name)[0]))
+    except (SetupError, OSError) as exc:
+        _say('error: %s' % exc)
+        sys.exit(2)
     _write(stamp, wanted)
     return True
 

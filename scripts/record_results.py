@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""Run the main job and keep its JSON summary, with its provenance, for the site's results.
+
+Usage: python scripts/record_results.py [run_stack options]
+
+Runs ``python scripts/run_stack.py --json ...`` into a scratch folder and writes
+``docs/results/data/main_job.json``: the summary (without the scratch paths of its bags and
+figures) and where it comes from (the command, the commit, the date, the machine and its load).
+The pages "The main job" and "Fidelity to the paper" render their tables from that file.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import qg_env  # noqa: E402
+
+OUT = os.path.join(qg_env.REPO, 'docs', 'results', 'data', 'main_job.json')
+
+
+def _git(*args):
+    import subprocess
+    return subprocess.check_output(['git', '-C', qg_env.REPO] + list(args), text=True).strip()
+
+
+def machine():
+    """The machine in one line: cores, CPU model, load average."""
+    model = ''
+    try:
+        with open('/proc/cpuinfo') as cpuinfo:
+            model = next((line.split(':', 1)[1].strip() for line in cpuinfo
+                          if line.startswith('model name')), '')
+    except OSError:
+        pass
+    load = ' '.join('%.2f' % v for v in os.getloadavg())
+    return '%d cores (%s), %s, load average %s' % (os.cpu_count(), model or 'unknown CPU',
+                                                   os.uname().machine, load)
+
+
+if __name__ == '__main__':
+    qg_env.ensure()
+
+    import datetime
+    import json
+    import subprocess
+    import tempfile
+
+    options = sys.argv[1:]
+    with tempfile.TemporaryDirectory() as scratch:
+        summary_path = os.path.join(scratch, 'summary.json')
+        command = ['python', 'scripts/run_stack.py', '--json', 'S.json'] + options
+        before = machine()
+        code = subprocess.call([sys.executable, os.path.join(qg_env.REPO, 'scripts', 'run_stack.py'),
+                                '--json', summary_path, '--out', os.path.join(scratch, 'run')]
+                               + options, cwd=qg_env.REPO)
+        if code != 0:
+            sys.stderr.write('error: run_stack exited with code %d; nothing written\n' % code)
+            sys.exit(code)
+        with open(summary_path) as handle:
+            summary = json.load(handle)
+    for key in ('bags', 'figures'):
+        summary.pop(key, None)
+    dirty = _git('status', '--porcelain', '--', 'src')
+    record = {
+        'provenance': {
+            'command': ' '.join(command),
+            'commit': _git('rev-parse', '--short', 'HEAD') + (' (src modified)' if dirty else ''),
+            'date': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'),
+            'machine': before,
+            'machine_at_end': machine(),
+        },
+        'summary': summary,
+    }
+    os.makedirs(os.path.dirname(OUT), exist_ok=True)
+    with open(OUT, 'w') as handle:
+        json.dump(record, handle, indent=2)
+        handle.write('\n')
+    print('written: %s' % os.path.relpath(OUT, qg_env.REPO))
