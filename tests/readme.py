@@ -1,4 +1,4 @@
-"""The README's shell blocks, for tests that run them exactly as printed."""
+"""The shell blocks of the documentation's pages, for tests that run them exactly as printed."""
 
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ from typing import List
 REPO = Path(__file__).resolve().parents[1]
 
 
-def readme_blocks(section: str) -> List[str]:
-    """The ```bash blocks under the heading ``section`` of README.md, up to the next heading
-    of its level or above (a ``#`` line inside a block is a shell comment, not a heading)."""
+def shell_blocks(page: str, section: str) -> List[str]:
+    """The ```bash blocks of the page ``page`` (a path from the repository's top, e.g.
+    ``docs/guides/recording.md``) under the heading ``section``, up to the next heading of its
+    level or above (a ``#`` line inside a block is a shell comment, not a heading)."""
     level = len(section) - len(section.lstrip('#'))
-    lines = (REPO / 'README.md').read_text().splitlines()
+    lines = (REPO / page).read_text().splitlines()
     starts = [i for i, line in enumerate(lines) if line.startswith(section)]
-    assert starts, f'no heading {section!r} in README.md'
+    assert starts, f'no heading {section!r} in {page}'
     blocks: List[str] = []
     current = None
     for line in lines[starts[0] + 1:]:
@@ -28,5 +29,5 @@ def readme_blocks(section: str) -> List[str]:
             current = None
         elif current is not None:
             current.append(line)
-    assert blocks, f'no bash block under {section!r}'
+    assert blocks, f'no bash block under {section!r} in {page}'
     return blocks

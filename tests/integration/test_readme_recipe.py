@@ -1,4 +1,5 @@
-"""The README's "Recording and re-tuning from a bag by hand", run exactly as printed."""
+"""The guide "Recording and re-tuning from a bag by hand" (docs/guides/recording.md), its block run
+exactly as printed."""
 
 from __future__ import annotations
 
@@ -12,17 +13,18 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from readme import REPO, readme_blocks  # noqa: E402
+from readme import REPO, shell_blocks  # noqa: E402
 
 from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-SECTION = '## Recording and re-tuning from a bag by hand'
+PAGE = 'docs/guides/recording.md'
+SECTION = '# Recording and re-tuning from a bag by hand'
 
 
-def test_the_readme_recipe_records_tunes_and_applies_the_step_live(tmp_path):
-    script = readme_blocks(SECTION)[0]
+def test_the_guides_recipe_records_tunes_and_applies_the_step_live(tmp_path):
+    script = shell_blocks(PAGE, SECTION)[0]
     (tmp_path / 'ros2_ws').symlink_to(REPO / 'ros2_ws')      # the recipe runs "in the repository"
     env = ros_env(fresh_domain_id())
     env.pop('QG_ENV_READY', None)

@@ -1,9 +1,10 @@
-"""The README's "Watching it, and changing it live", run exactly as printed, with the real ros2 CLI.
+"""The guide "Watching it, and changing it live" (docs/guides/watching.md), run exactly as printed,
+with the real ros2 CLI.
 
 Shell 1 runs the first block (``run_stack.py --keep-running``); shell 2 runs the second block's
 lines one by one as a user types them, the id run_stack printed in place of ``<id>``; a line
 that does not end by itself (``topic hz``, ``topic echo`` of a stream) gets the user's Ctrl-C
-after a few seconds. Each line's effect is checked: the rate, the node list the README names,
+after a few seconds. Each line's effect is checked: the rate, the node list the guide names,
 the inverse response back in mode conventional and gone in mode proposed (from /tracking_error
 at the next reversals), the refusal and its reason. Then Ctrl-C to shell 1: run_stack and
 every node it started end within 2 s (plus Python's start-up margin), no traceback.
@@ -26,7 +27,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from readme import REPO, readme_blocks  # noqa: E402
+from readme import REPO, shell_blocks  # noqa: E402
 from ros2cli import ros2_executable, run_interrupted  # noqa: E402
 
 from qg_bench.soak import child_pids  # noqa: E402
@@ -35,7 +36,8 @@ from qg_tuner.evaluation import DEFAULT_WINDOW_S, window_metrics  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-SECTION = '## Watching it, and changing it live'
+PAGE = 'docs/guides/watching.md'
+SECTION = '# Watching it, and changing it live'
 STREAMS_S = 15.0              # how long a line that streams runs before its Ctrl-C (start-up and
                               # discovery of the CLI take several seconds on a loaded machine)
 STOP_S = 2.0
@@ -70,9 +72,9 @@ def _first_step_in_mode(probe: GraphProbe, mode: str, after: int) -> int:
     return min(steps) if steps else -1
 
 
-def test_the_readme_watching_block_as_printed(tmp_path):
+def test_the_guides_watching_blocks_as_printed(tmp_path):
     ros2_executable()                               # installs ros2cli, or skips with the reason
-    run_block, watch_block = readme_blocks(SECTION)[:2]
+    run_block, watch_block = shell_blocks(PAGE, SECTION)[:2]
     run_line = run_block.strip().splitlines()[0]
     assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
     domain = fresh_domain_id()
@@ -80,7 +82,7 @@ def test_the_readme_watching_block_as_printed(tmp_path):
     env.pop('QG_ENV_READY', None)
     log_path = tmp_path / 'shell1.log'
     with open(log_path, 'w') as sink:
-        # In the repository, as the README says; its results go to runs/<time>, removed below.
+        # In the repository, as the guide says; its results go to runs/<time>, removed below.
         shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=REPO, env=env, stdout=sink,
                                   stderr=subprocess.STDOUT, start_new_session=True)
     probe = None
