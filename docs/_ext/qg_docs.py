@@ -32,24 +32,21 @@ from docutils import nodes
 from docutils.parsers.rst import directives
 from docutils.statemachine import StringList
 from qg_reference import (
-    JSON_SUMMARIES,
     MAIN_JOB_JSON,
-    SERVICES,
-    TOPICS,
     command_parser,
     interface_files,
+    json_keys_markdown,
     json_problems,
-    main_job_headline,
+    main_job_headline_markdown,
     main_job_reversals,
     main_job_summary,
-    md_cell,
     no_html,
     options_markdown,
     provenance_markdown,
     resolve,
-    service_name,
-    topic_name,
+    services_markdown,
     topic_problems,
+    topics_markdown,
 )
 from sphinx.util.docutils import SphinxDirective
 
@@ -93,18 +90,12 @@ class TopicsDirective(_MarkdownDirective):
         return topic_problems()
 
     def markdown(self):
-        lines = ['| topic | type | from | what |', '|---|---|---|---|']
-        for constant, msgtype, source, what in TOPICS:
-            lines.append(f'| `{topic_name(constant)}` | `{msgtype}` | {source} | {md_cell(what)} |')
-        return lines
+        return topics_markdown()
 
 
 class ServicesDirective(_MarkdownDirective):
     def markdown(self):
-        lines = ['| service | type | what it does |', '|---|---|---|']
-        for constant, srvtype, node_name, what in SERVICES:
-            lines.append(f'| `{service_name(constant, node_name)}` | `{srvtype}` | {md_cell(what)} |')
-        return lines
+        return services_markdown()
 
 
 class InterfacesDirective(_MarkdownDirective):
@@ -131,13 +122,7 @@ class JsonKeysDirective(_MarkdownDirective):
         return json_problems(self.arguments[0])
 
     def markdown(self):
-        lines = []
-        for level, sources, described in JSON_SUMMARIES[self.arguments[0]]:
-            lines += [f'**{level}** (written by ' + ', '.join(f'`{s}`' for s in sources) + ')', '',
-                      '| key | what |', '|---|---|']
-            lines += [f'| `{k}` | {md_cell(v)} |' for k, v in described.items()]
-            lines.append('')
-        return lines
+        return json_keys_markdown(self.arguments[0])
 
 
 class MainJobDirective(_MarkdownDirective):
@@ -148,15 +133,9 @@ class MainJobDirective(_MarkdownDirective):
     def markdown(self):
         self.env.note_dependency(str(MAIN_JOB_JSON))
         data = json.loads(MAIN_JOB_JSON.read_text())
-        what = self.arguments[0]
-        if what == 'headline':
-            h = main_job_headline(data)
-            return ['| | the paper (Section V-A) | this project |', '|---|---|---|',
-                    f'| tuned step | 0.1379 A at 9 ms (0.509 s) | {h["step"]} |',
-                    f'| inverse response | suppressed | {h["inverse"]} |',
-                    f'| quadrant glitch | not increased | {h["glitch"]}, unchanged |']
         return {'summary': main_job_summary, 'reversals': main_job_reversals,
-                'provenance': provenance_markdown}[what](data)
+                'provenance': provenance_markdown,
+                'headline': main_job_headline_markdown}[self.arguments[0]](data)
 
 
 def setup(app):

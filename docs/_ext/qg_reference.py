@@ -224,6 +224,24 @@ def topic_problems() -> List[str]:
     return problems
 
 
+def markdown_table(header: Sequence[str], rows) -> List[str]:
+    """A Markdown table: the header's cells, then one line per row of cells (Markdown text)."""
+    return (['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+            + ['| ' + ' | '.join(row) + ' |' for row in rows])
+
+
+def topics_markdown() -> List[str]:
+    return markdown_table(('topic', 'type', 'from', 'what'), (
+        (f'`{topic_name(constant)}`', f'`{msgtype}`', source, md_cell(what))
+        for constant, msgtype, source, what in TOPICS))
+
+
+def services_markdown() -> List[str]:
+    return markdown_table(('service', 'type', 'what it does'), (
+        (f'`{service_name(constant, node)}`', f'`{srvtype}`', md_cell(what))
+        for constant, srvtype, node, what in SERVICES))
+
+
 # -- commands ----------------------------------------------------------------------------------
 
 class _Captured(Exception):
@@ -359,6 +377,16 @@ def literal_keys(target: str) -> List[str]:
     return list(dict.fromkeys(keys))
 
 
+def json_keys_markdown(name: str) -> List[str]:
+    """Each level of the JSON summary ``name``: where it is written, its keys and what each is."""
+    lines: List[str] = []
+    for level, sources, described in JSON_SUMMARIES[name]:
+        lines += [f'**{level}** (written by ' + ', '.join(f'`{s}`' for s in sources) + ')', '']
+        lines += markdown_table(('key', 'what'), ((f'`{k}`', md_cell(v)) for k, v in described.items()))
+        lines.append('')
+    return lines
+
+
 def json_problems(name: str) -> List[str]:
     problems = []
     for level, sources, described in JSON_SUMMARIES[name]:
@@ -446,3 +474,10 @@ def main_job_headline(data: dict, reversal_s: float = 1.5) -> Dict[str, str]:
             'glitch': f'{proposed["glitch_um"]:.4f} um'}
 
 
+def main_job_headline_markdown(data: dict) -> List[str]:
+    """The paper's Section V-A beside the run's numbers."""
+    h = main_job_headline(data)
+    return markdown_table(('', 'the paper (Section V-A)', 'this project'), (
+        ('tuned step', '0.1379 A at 9 ms (0.509 s)', h['step']),
+        ('inverse response', 'suppressed', h['inverse']),
+        ('quadrant glitch', 'not increased', f'{h["glitch"]}, unchanged')))

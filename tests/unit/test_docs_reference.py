@@ -218,6 +218,18 @@ def test_the_pages_name_only_topics_the_graph_has():
     assert wrong == []
 
 
+# The guides' ```bash blocks and the tests that run them as printed (tests/readme.py).
+RUN_BLOCKS = {'docs/guides/recording.md': 1,      # tests/integration/test_readme_recipe.py
+              'docs/guides/watching.md': 2}       # tests/integration/test_readme_watching.py
+
+
+def test_every_bash_block_of_the_guides_is_run_by_a_test():
+    """A ```bash block runs as printed in a test; a block only shown is ```sh."""
+    found = {str(path.relative_to(REPO)): text.count('\n```bash\n') for path, text in pages()
+             if 'guides' in path.parts and '\n```bash\n' in text}
+    assert found == RUN_BLOCKS
+
+
 def test_the_readme_is_a_front_page():
     lines = (REPO / 'README.md').read_text().splitlines()
     assert len(lines) <= 150
