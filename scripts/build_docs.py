@@ -20,9 +20,11 @@ DEFAULT_OUT = os.path.join(DOCS, '_build', 'html')
 
 
 def sphinx_command(out, extra=()):
-    """The sphinx-build command line: the HTML site of docs/ into ``out``, warnings as errors."""
+    """The sphinx-build command line: the HTML site of docs/ into ``out``, warnings as errors,
+    every page read afresh (``-E``: the reference pages follow the code, which Sphinx does not
+    watch)."""
     doctrees = os.path.join(os.path.dirname(os.path.abspath(out)), 'doctrees')
-    return [sys.executable, '-m', 'sphinx', '-W', '--keep-going', '-q', '-b', 'html',
+    return [sys.executable, '-m', 'sphinx', '-W', '--keep-going', '-E', '-q', '-b', 'html',
             '-d', doctrees, DOCS, out] + list(extra)
 
 
