@@ -142,7 +142,7 @@ def test_away_from_the_tuning_feed_the_table_beats_the_fixed_step(summary):
 
 
 def test_the_time_offset_cases_on_the_circle(summary):
-    """Measured (README): the tuned offset (0.5 ms on both axes, the ZOH's half period) leaves
+    """Measured (docs/guides/circle.md): the tuned offset (0.5 ms on both axes, the ZOH's half period) leaves
     under a tenth of the conventional inverse response and glitch on every axis and feed; a step
     table tuned on top of its error leaves no more inverse response than the offset alone."""
     assert set(summary['time_offset_s']) == {'x', 'y'}

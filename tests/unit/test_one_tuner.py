@@ -44,7 +44,7 @@ def test_the_cli_and_the_sweep_tune_one_recording_to_one_step(tmp_path, scenario
 
 
 def test_the_sweep_nominal_case_is_the_default_step(scenario, conventional):
-    """run_stack's default flow tunes 9 ms and 0.1366 A (README, measured on the graph); the
+    """run_stack's default flow tunes 9 ms and 0.1366 A (docs/results/main-job.md, measured on the graph); the
     sweep's nominal row must give tau_s equal and g_s within 1 %."""
     base = yaml.safe_load(default_scenario_path().read_text())
     row = run_case(base, Mismatch('nominal', 'P_n', 1.0, {}, nominal=True), retune_above=20.0,

@@ -628,7 +628,7 @@ def test_experiment_scenario_unrelaxed_tuning_finds_no_solution(experiment):
     from qg_tuner.tuning import TuningError, tune_trace
     scenario, design, conventional = experiment
     metrics = _metrics(scenario, conventional)
-    model_inverse = 0.341e-6   # README: paper_n2, the plant equal to its model and table
+    model_inverse = 0.341e-6   # docs/guides/time-offset.md: paper_n2, the plant equal to its model and table
     for t in (1.0, 1.5):
         assert metrics[t].inverse_peak_m > 10.0 * model_inverse   # a clear inverse response
     for floor in (scenario.plant.encoder_resolution_m, 0.0):
