@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
 """Run the main job and keep its JSON summary, with its provenance, for the site's results.
 
-Usage: python scripts/record_results.py [run_stack options]
+Usage: python scripts/record_results.py [--name NAME] [run_stack options]
 
 Runs ``python scripts/run_stack.py --json ...`` into a scratch folder and writes
-``docs/results/data/main_job.json``: the summary (without the scratch paths of its bags and
-figures) and where it comes from (the command, the commit, the date, the machine and its load).
-The pages "The main job" and "Fidelity to the paper" render their tables from that file.
+``docs/results/data/NAME.json`` (default ``main_job``): the summary (without the scratch paths
+of its bags and figures) and where it comes from (the command, the commit, the date, the
+machine and its load). The site's result pages render their tables from these files:
+``main_job`` (the main job, fidelity) and ``experiment``, the stand-in of Section V-B:
+
+    python scripts/record_results.py
+    python scripts/record_results.py --name experiment \
+        --scenario src/qg_common/scenarios/experiment.yaml --friction-table model
 """
 import os
 import sys
@@ -14,7 +19,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import qg_env  # noqa: E402
 
-OUT = os.path.join(qg_env.REPO, 'docs', 'results', 'data', 'main_job.json')
+DATA = os.path.join(qg_env.REPO, 'docs', 'results', 'data')
 
 
 def _git(*args):
@@ -45,6 +50,10 @@ if __name__ == '__main__':
     import tempfile
 
     options = sys.argv[1:]
+    name = 'main_job'
+    if options[:1] == ['--name'] and len(options) > 1:
+        name, options = options[1], options[2:]
+    out = os.path.join(DATA, name + '.json')
     with tempfile.TemporaryDirectory() as scratch:
         summary_path = os.path.join(scratch, 'summary.json')
         command = ['python', 'scripts/run_stack.py', '--json', 'S.json'] + options
@@ -63,15 +72,17 @@ if __name__ == '__main__':
     record = {
         'provenance': {
             'command': ' '.join(command),
-            'commit': _git('rev-parse', '--short', 'HEAD') + (' (src modified)' if dirty else ''),
+            # the code measured: the last commit that changed src/ (or its uncommitted change)
+            'commit': _git('log', '-1', '--format=%h', '--', 'src') + (' (src modified)' if dirty else ''),
+            'regenerate': ' '.join(['python', 'scripts/record_results.py'] + sys.argv[1:]),
             'date': datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'),
             'machine': before,
             'machine_at_end': machine(),
         },
         'summary': summary,
     }
-    os.makedirs(os.path.dirname(OUT), exist_ok=True)
-    with open(OUT, 'w') as handle:
+    os.makedirs(DATA, exist_ok=True)
+    with open(out, 'w') as handle:
         json.dump(record, handle, indent=2)
         handle.write('\n')
-    print('written: %s' % os.path.relpath(OUT, qg_env.REPO))
+    print('written: %s' % os.path.relpath(out, qg_env.REPO))

@@ -15,9 +15,10 @@ Directives (each renders Markdown from the code and parses it in place):
     the command line: then the parser it builds is captured).
 ``{qg-json-keys} NAME``
     the keys of a JSON summary, read from the code that writes it (``JSON_SUMMARIES``).
-``{qg-main-job}``
-    the tables of the main job from a run's JSON (``docs/results/data/main_job.json``, written
-    by ``scripts/record_results.py``) with its provenance.
+``{qg-run} summary|reversals|provenance|headline``
+    the tables of one run of the main job from its JSON (option ``:data: NAME``:
+    ``docs/results/data/NAME.json``, default ``main_job``; written by
+    ``scripts/record_results.py``), with its provenance.
 
 A name in the code without its description in ``qg_reference``, or a description of a name the
 code does not have, is a build error (a warning, and ``-W`` fails the build).
@@ -32,7 +33,7 @@ from docutils import nodes
 from docutils.parsers.rst import directives
 from docutils.statemachine import StringList
 from qg_reference import (
-    MAIN_JOB_JSON,
+    RUNS,
     command_parser,
     interface_files,
     json_keys_markdown,
@@ -125,14 +126,16 @@ class JsonKeysDirective(_MarkdownDirective):
         return json_keys_markdown(self.arguments[0])
 
 
-class MainJobDirective(_MarkdownDirective):
-    """``{qg-main-job} summary|reversals|provenance|headline``"""
+class RunDirective(_MarkdownDirective):
+    """``{qg-run} summary|reversals|provenance|headline`` of ``:data: NAME`` (main_job)."""
 
     required_arguments = 1
+    option_spec = {'data': directives.unchanged}
 
     def markdown(self):
-        self.env.note_dependency(str(MAIN_JOB_JSON))
-        data = json.loads(MAIN_JOB_JSON.read_text())
+        path = RUNS / f'{self.options.get("data", "main_job")}.json'
+        self.env.note_dependency(str(path))
+        data = json.loads(path.read_text())
         return {'summary': main_job_summary, 'reversals': main_job_reversals,
                 'provenance': provenance_markdown,
                 'headline': main_job_headline_markdown}[self.arguments[0]](data)
@@ -145,5 +148,5 @@ def setup(app):
     app.add_directive('qg-interfaces', InterfacesDirective)
     app.add_directive('qg-options', OptionsDirective)
     app.add_directive('qg-json-keys', JsonKeysDirective)
-    app.add_directive('qg-main-job', MainJobDirective)
+    app.add_directive('qg-run', RunDirective)
     return {'parallel_read_safe': True, 'parallel_write_safe': True}

@@ -20,7 +20,7 @@ from typing import Callable, Dict, List, Sequence, Tuple
 
 REPO = Path(__file__).resolve().parents[2]
 MSGS = REPO / 'src' / 'qg_msgs'
-MAIN_JOB_JSON = REPO / 'docs' / 'results' / 'data' / 'main_job.json'
+RUNS = REPO / 'docs' / 'results' / 'data'      # one run's JSON each: scripts/record_results.py
 
 # -- the graph's topics and services ----------------------------------------------------------
 
@@ -405,16 +405,18 @@ def _ms(seconds: float) -> str:
 
 
 def _step(tuning: Sequence[dict]) -> str:
+    """The tuned step of the paper's reversal direction (-1), and its relaxation if any."""
     step = next(t for t in tuning if t['direction'] < 0)
-    return f'{step["g_s_a"]:.4f} A at {_ms(step["tau_s"])}'
+    relaxed = f' ({step["relaxation"]})' if step['relaxed'] else ''
+    return f'{step["g_s_a"]:.4f} A at {_ms(step["tau_s"])}{relaxed}'
 
 
 def provenance_markdown(data: dict) -> List[str]:
     prov, run = data['provenance'], data['summary']
     return [f'Measured with `{prov["command"]}` at commit `{prov["commit"]}` on {prov["date"]}, '
             f'{prov["machine"]} (at the end: {prov["machine_at_end"].rsplit(", ", 1)[-1]}); '
-            f'wall time {run["wall_time_s"]:.1f} s. To regenerate: `python '
-            'scripts/record_results.py`, then `python scripts/build_docs.py`.', '']
+            f'wall time {run["wall_time_s"]:.1f} s. To regenerate: `{prov["regenerate"]}`, then '
+            '`python scripts/build_docs.py`.', '']
 
 
 def _at(rows: Sequence[dict], reversal_s: float) -> dict:
