@@ -8,6 +8,7 @@ mention only parameters, options and topics the code has.
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from functools import lru_cache
@@ -142,6 +143,25 @@ def test_run_stack_s_json_keys_are_those_it_writes():
     assert list(top) == ['scenario', 'cases', 'tuning', 'bags', 'figures', 'recorder',
                          'steps_per_case', 'friction_table', 'time_offset_s', 'time_offset_trials',
                          'time_offset_and_step_tuning', 'real_time_factors', 'wall_time_s']
+
+
+@pytest.mark.parametrize('run', ['main_job', 'experiment'])
+def test_the_runs_behind_the_result_pages_are_run_stack_summaries(run):
+    """The committed JSON of each result page has run_stack's keys (its scratch paths left
+    out) and its provenance."""
+    data = json.loads((qg_reference.RUNS / f'{run}.json').read_text())
+    top = qg_reference.JSON_SUMMARIES['run_stack'][0][2]
+    assert set(data['summary']) == set(top) - {'bags', 'figures'}
+    assert set(data['provenance']) == {'command', 'commit', 'regenerate', 'date', 'machine',
+                                       'machine_at_end'}
+
+
+def test_the_headline_is_the_main_job_s():
+    data = json.loads((qg_reference.RUNS / 'main_job.json').read_text())
+    assert qg_reference.main_job_headline(data) == {
+        'step': '0.1366 A at 9 ms', 'inverse': '0.300 um -> 0.0007 um', 'glitch': '0.7132 um'}
+    assert '| tuned step | 0.1379 A at 9 ms (0.509 s) | 0.1366 A at 9 ms |' in \
+        qg_reference.main_job_headline_markdown(data)
 
 
 def test_a_json_key_the_code_does_not_write_is_found(monkeypatch):
