@@ -1,6 +1,16 @@
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
 package_name = 'qg_controller'
+
+
+def sibling(name):
+    """A qg package of the same source tree, by a direct reference: pip installs it from here
+    and never looks for a package of that name on PyPI. colcon (ament_python) reads setup.py
+    too, hence setup()'s metadata rather than PEP 621's."""
+    return f'{name} @ {(Path(__file__).resolve().parent.parent / name).as_uri()}'
+
 
 setup(
     name=package_name,
@@ -10,8 +20,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools'],
-    zip_safe=True,
+    python_requires='>=3.10',
+    install_requires=[sibling('qg_common'), 'numpy>=1.22', 'scipy>=1.8', 'control>=0.10'],
+    zip_safe=False,
     maintainer='qg developers',
     maintainer_email='qg@example.com',
     description='Feedforward, PID, friction compensation and injected step for the qg node graph.',

@@ -35,6 +35,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, fields, replace
+from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Optional, Tuple, Union
 
@@ -274,8 +275,22 @@ class Scenario:
         return replace(self, reference=reference)
 
 
+def _package_data_directory() -> Optional[Path]:
+    """qg_common's package data ``scenarios/`` (a pip or colcon install), or None."""
+    try:
+        folder = resources.files('qg_common') / 'scenarios'
+    except (ModuleNotFoundError, TypeError):
+        return None
+    return folder if isinstance(folder, Path) and (folder / 'default.yaml').is_file() else None
+
+
 def scenario_directory() -> Path:
-    """Folder of the scenario files: the installed share/ of qg_common, else the source tree."""
+    """Folder of the scenario files and of the friction tables they name: qg_common's package
+    data (importlib.resources; pip or colcon install), else its installed share/ (ament index),
+    else the source tree."""
+    bundled = _package_data_directory()
+    if bundled is not None:
+        return bundled
     try:
         from ament_index_python.packages import get_package_share_directory
         installed = Path(get_package_share_directory('qg_common')) / 'scenarios'

@@ -46,7 +46,7 @@ from .tune_recording import POOLING, TuneOptions, TuningReport, loop_from_scenar
 from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult
 
 __all__ = ['tune_bag', 'read_recording', 'parameter_file_text', 'result_table',
-           'results_as_dicts', 'main', 'DIRECTION_NAMES']
+           'results_as_dicts', 'ros_missing', 'main', 'DIRECTION_NAMES']
 
 EXIT_BAD_INPUT = 2
 EXIT_NO_SUBSCRIBER = 4
@@ -177,6 +177,19 @@ def result_table(results: Dict[int, TuningResult]) -> str:
     lines.append('e_p: eq. (4) prediction in the paper\'s frame (glitch negative, inverse response '
                  'positive; the - to + reversal mirrored); e_p max over the range of eq. (10)')
     return '\n'.join(lines)
+
+
+def ros_missing() -> Optional[str]:
+    """Why this Python cannot publish the step (None: it can): no rclpy, or no qg_msgs."""
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        return 'ROS 2 (rclpy) is not installed here'
+    try:
+        import qg_msgs.msg  # noqa: F401
+    except ImportError:
+        return 'the qg_msgs messages are not installed here (source ros2_ws/install/setup.bash)'
+    return None
 
 
 def publish_results(results: Dict[int, TuningResult], source: str, wait_s: float,
@@ -495,6 +508,10 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
         return 0, rows
     if publish is not None:
         return publish(rows, source), rows
+    missing = ros_missing()
+    if missing:
+        say(f'the step was not published: {missing}')
+        return 0, rows
     return publish_results(results, source, args.wait_s, args.require_subscriber,
                            max(1, args.min_subscribers), args.namespace), rows
 

@@ -1,0 +1,130 @@
+"""Conversions between the controller's core values and qg_msgs messages (the only place).
+
+The core (``law``, ``step_injection``) knows nothing of ROS; the node, the tuner and the
+stack convert through these functions. On the 1 kHz path the node reads the samples from their
+CDR bytes (``sample_from_cdr``) and publishes its messages as bytes (``ControllerCdr``, layouts
+built once: ``qg_common.cdr``): the ``*_msg`` objects serialized.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, List, Optional, Tuple
+
+from builtin_interfaces.msg import Time
+
+from qg_common.cdr import ENCAPSULATION, CdrError, StampedReader, Strings, stamped_layout, string_items
+from qg_common.topics import AXIS_FRAME_ID
+from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
+from qg_msgs.msg import StepInjection as StepInjectionMsg
+from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
+
+from .law import ControlOutput
+from .step_injection import StepInjection, StepInjectionError, TunedStepInjection
+
+__all__ = ['current_command_msg', 'tracking_error_msg', 'step_injection_set_msg',
+           'tuned_step_injections_from_msg', 'ControllerCdr', 'sample_from_cdr']
+
+
+def current_command_msg(step: int, stamp: Time, current_a: float) -> CurrentCommand:
+    """The command answering encoder sample ``step`` (stamped like that sample)."""
+    msg = CurrentCommand()
+    msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.step = step
+    msg.current_a = current_a
+    return msg
+
+
+def tracking_error_msg(step: int, stamp: Time, out: ControlOutput, mode: str) -> TrackingError:
+    """Every part of one sample of the control law, as /tracking_error shows it."""
+    msg = TrackingError()
+    msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.step = step
+    msg.reference_m = out.reference_m
+    msg.position_m = out.position_m
+    msg.error_m = out.error_m
+    msg.current_feedforward_a = out.current_feedforward_a
+    msg.current_feedback_a = out.current_feedback_a
+    msg.current_friction_compensation_a = out.current_friction_compensation_a
+    msg.current_step_injection_a = out.current_step_injection_a
+    msg.current_total_a = out.current_total_a
+    msg.current_limited = out.limited
+    msg.time_since_reversal_s = out.time_since_reversal_s
+    msg.reversal_direction = out.reversal_direction
+    msg.mode = mode
+    return msg
+
+
+def step_injection_set_msg(steps: Iterable[TunedStepInjection], source: str,
+                           stamp: Optional[Time] = None) -> StepInjectionSetMsg:
+    """/step_injection: one entry per direction, with the tuner's report (NaN: not predicted)."""
+    msg = StepInjectionSetMsg()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = AXIS_FRAME_ID
+    msg.source = source
+    for step in sorted(steps, key=lambda s: s.direction):
+        msg.injections.append(StepInjectionMsg(
+            reversal_direction=step.direction, tau_s=float(step.injection.tau_s),
+            g_s_a=float(step.injection.g_s_a), relaxed=bool(step.relaxed), method=step.method,
+            predicted_error_min_m=float(step.predicted_error_min_m),
+            predicted_error_max_m=float(step.predicted_error_max_m)))
+    return msg
+
+
+def tuned_step_injections_from_msg(msg: StepInjectionSetMsg) -> List[TunedStepInjection]:
+    """The entries of a /step_injection message; StepInjectionError (one line) for a bad one."""
+    steps = []
+    for entry in msg.injections:
+        if not (math.isfinite(entry.tau_s) and math.isfinite(entry.g_s_a)):
+            raise StepInjectionError(f'step injection for direction {entry.reversal_direction}: '
+                                     f'tau_s {entry.tau_s!r} and g_s_a {entry.g_s_a!r} must be finite')
+        steps.append(TunedStepInjection(
+            direction=int(entry.reversal_direction),
+            injection=StepInjection(float(entry.tau_s), float(entry.g_s_a)),
+            relaxed=bool(entry.relaxed), method=str(entry.method),
+            predicted_error_min_m=float(entry.predicted_error_min_m),
+            predicted_error_max_m=float(entry.predicted_error_max_m)))
+    return steps
+
+
+class ControllerCdr:
+    """The controller's two messages of a step as CDR bytes: ``current_command_msg`` and
+    ``tracking_error_msg`` serialized (tested); stamps as (sec, nanosec)."""
+
+    def __init__(self) -> None:
+        self._frame = string_items(AXIS_FRAME_ID)
+        self._command = stamped_layout(AXIS_FRAME_ID).add('Qd').struct()
+        # The mode's name is the last field: one layout per name.
+        self._tracking = Strings(lambda mode: stamped_layout(AXIS_FRAME_ID).add(
+            'Q' + 'd' * 8 + '?db').string(mode))
+
+    def command(self, step: int, sec: int, nanosec: int, current_a: float) -> bytes:
+        return ENCAPSULATION + self._command.pack(sec, nanosec, *self._frame, step, current_a)
+
+    def tracking_error(self, step: int, sec: int, nanosec: int, out: ControlOutput,
+                       mode: str) -> bytes:
+        layout, *mode_items = self._tracking.get(mode)
+        return ENCAPSULATION + layout.pack(
+            sec, nanosec, *self._frame, step, out.reference_m, out.position_m, out.error_m,
+            out.current_feedforward_a, out.current_feedback_a,
+            out.current_friction_compensation_a, out.current_step_injection_a,
+            out.current_total_a, out.limited, out.time_since_reversal_s, out.reversal_direction,
+            *mode_items)
+
+
+_SAMPLE = StampedReader('Qqdd')
+
+
+def sample_from_cdr(raw: bytes) -> Tuple[int, int, int, float]:
+    """(sec, nanosec, step, position [m]) of an /encoder message's bytes (any frame id; another
+    encoding decoded the ordinary way)."""
+    try:
+        sec, nanosec, step, _counts, position_m, _resolution = _SAMPLE.read(raw)
+    except CdrError:
+        from rclpy.serialization import deserialize_message
+        msg = deserialize_message(raw, EncoderSample)
+        return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.step, msg.position_m
+    return sec, nanosec, step, position_m

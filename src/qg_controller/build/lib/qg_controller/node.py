@@ -1,0 +1,200 @@
+"""The controller of Fig. 4 as a ROS 2 node: one current command per encoder sample.
+
+Subscribes /encoder and /step_injection (transient local); publishes /current_command (the step
+of the sample it answers) and /tracking_error (every part of the current). An adapter only: the
+control law is ``law``, which sample is answered ``sample_sequencing``, the parameters
+(``settings.PARAMETERS``) and their checks ``settings``, start, end and exit code
+``supervision``, the messages ``messages``. With ``episodes`` true it serves episodes
+(``qg_common.episodes``): ``~/start_episode`` builds the law afresh from the episode's scenario
+and the live parameters (PID at rest, the reference from its start, no reversal seen) and
+answers samples 0 .. steps - 1; ``episode_status`` says each end; it runs until stopped.
+"""
+
+from __future__ import annotations
+
+if __name__ == '__main__':
+    from qg_common.early_stop import exit_on_stop_during_imports
+    exit_on_stop_during_imports()       # before the seconds of rclpy's imports
+
+import sys
+from typing import Any, List, Optional
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.errors import QgError
+from qg_common.graph_guard import refuse_if_taken
+from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
+from qg_common.qos import latched_qos, loop_qos
+from qg_common.realtime import CONTROLLER_CPU
+from qg_common.scenario import Scenario, load_scenario
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
+from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
+from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
+
+from .errors import StepInjectionError
+from .law import ControllerError
+from .messages import ControllerCdr, sample_from_cdr, tuned_step_injections_from_msg
+from .sample_sequencing import SampleAction, SampleSequencer
+from .settings import (
+    DIRECTIONS,
+    PARAMETERS,
+    STEP_INJECTION_TABLE_FILE,
+    ControllerSettings,
+    controller_from_parameters,
+    injection_parameter,
+    parameter_table,
+    step_injection_changes,
+)
+from .supervision import RunMonitor, StartGate, step_injection_refused
+
+__all__ = ['DIRECTIONS', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerNode',
+           'injection_parameter', 'main', 'parameter_table']
+
+
+class ControllerNode(Node):
+    def __init__(self, **node_options: Any) -> None:
+        # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
+        # node of its one process its own parameters (qg_stack.composed).
+        super().__init__('controller', **node_options)
+        refuse_if_taken(self)        # started alone: not a second one of its name on the domain
+        self.scenario = declare_scenario(self)
+        log = self.get_logger()
+        self.table = parameter_table(self.scenario.controller.current_limit_a)
+        params = self.table.declare(self)
+        self.settings = ControllerSettings(controller_from_parameters(self.scenario, params),
+                                           self.table, params, log)
+        log.info(self.controller.design.describe())
+        self.add_pre_set_parameters_callback(self.table.coerce)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos())
+        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
+        self.cdr = ControllerCdr()
+        self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10),
+                                 raw=True)
+        self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
+                                 latched_qos())
+        self.gate = StartGate(params['min_command_subscribers'], params['min_error_subscribers'],
+                              params['wait_for_step_injection'], log)
+        self._begin(self.scenario, params['stop_after_steps'])
+        self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
+                         else None)
+        self.drops = DropReporter(log)
+        self.notices = DropReporter(log)   # rate-limited warnings, not drops
+        # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
+        self.deliver_before_exit = True
+        report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
+        log.info(self.settings.describe())
+
+    # What run_node reads: the end of the run and its exit code (qg_controller.supervision).
+    done = property(lambda self: self.episodes is None and self.monitor.done,
+                    doc='True once stop_after_steps was answered (serving episodes: never)')
+    exit_code = property(lambda self: self.monitor.exit_code, doc='0, or 4: the alarm latched')
+    controller = property(lambda self: self.settings.controller, doc='the control law')
+
+    # -- episodes ----------------------------------------------------------------
+    def _begin(self, scenario: Scenario, stop_after_steps: int) -> None:
+        """The bookkeeping of a run from its first sample (the law is ``settings``')."""
+        self.sequencer = SampleSequencer(scenario.sample_period_s)
+        self.monitor = RunMonitor(self.controller, stop_after_steps, self.get_logger())
+        self.last_command: Optional[bytes] = None   # the command of the last answered (CDR)
+
+    def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
+        """The law built afresh from ``request``'s scenario and the live parameters."""
+        if request.steps == 1:
+            return 'steps must be 0 (until stopped) or at least 2'
+        try:
+            scenario = (load_scenario(request.scenario_file) if request.scenario_file
+                        else self.scenario)
+            if scenario.controller.current_limit_a != self.scenario.controller.current_limit_a:
+                return (f'the scenario\'s current limit {scenario.controller.current_limit_a:g} A '
+                        f'is not this controller\'s {self.scenario.controller.current_limit_a:g} '
+                        'A (the range of its step parameters)')
+            values = dict(self.settings.values)
+            settings = ControllerSettings(controller_from_parameters(scenario, values),
+                                          self.table, values, self.get_logger())
+        except QgError as exc:
+            return str(exc)
+        self.settings = settings
+        self._begin(scenario, max(request.steps - 1, 0))
+        return None
+
+    # -- parameters --------------------------------------------------------------
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """rclpy has checked read-only, type and range by now; the settings check the rest."""
+        reason = self.settings.change(params)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _on_step_injection(self, msg: StepInjectionSetMsg) -> None:
+        """The tuner's result: applied through the parameters, so ``ros2 param get`` shows it."""
+        try:
+            changes = step_injection_changes(tuned_step_injections_from_msg(msg))
+        except StepInjectionError as exc:
+            self.get_logger().error(step_injection_refused(msg.source, str(exc)))
+            return
+        if not changes:
+            return
+        result = self.set_parameters_atomically([Parameter(name, value=value)
+                                                 for name, value in changes])
+        if not result.successful:
+            self.get_logger().error(step_injection_refused(msg.source, result.reason))
+            return
+        self.gate.applied_step_injection(msg.source, self.sequencer.last_step)
+
+    # -- loop --------------------------------------------------------------------
+    def _on_sample(self, raw: bytes) -> None:
+        if self.monitor.done or (self.episodes is not None and not self.episodes.running):
+            return
+        sample = sample_from_cdr(raw)        # (sec, nanosec, step, position [m])
+        if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
+            return                           # the last episode's, taken after the reset
+        # The readiness check is only needed (and only made) before the first answer.
+        ready = self.sequencer.started or self.gate.ready(
+            self.command_pub.get_subscription_count(), self.error_pub.get_subscription_count())
+        decision = self.sequencer.decide(sample[2], sample[3], ready)
+        if decision.runs_the_law:          # first: the path of (nearly) every sample
+            if decision.text is not None:   # joining, or resumed after a gap: rate-limited
+                self.notices.drop(decision.action.value, decision.text)
+            self._answer(*sample)
+        elif decision.action is SampleAction.REPEAT:
+            self.command_pub.publish(self.last_command)  # the plant re-sent it: answer again
+        elif decision.action is SampleAction.DROP:
+            self.drops.drop(decision.kind, decision.text)
+
+    def _answer(self, sec: int, nanosec: int, step: int, position_m: float) -> None:
+        """Run the law on the sample (stamped (sec, nanosec)), publish its command and its
+        tracking error, stamped like the sample."""
+        try:
+            out = self.controller.update(step, position_m)
+        except ControllerError as exc:
+            self.drops.drop('invalid', f'dropped encoder sample {step}: {exc}')
+            return
+        command = self.cdr.command(step, sec, nanosec, out.current_total_a)
+        self.command_pub.publish(command)
+        self.sequencer.answered(step, position_m)
+        self.last_command = command
+        mode = self.monitor.answered(step, out)
+        self.error_pub.publish(self.cdr.tracking_error(step, sec, nanosec, out, mode))
+        if self.monitor.done and self.episodes is not None:
+            self.episodes.finished(step + 1, self.monitor.exit_code,
+                                   f'answered samples 0 .. {step}')
+
+    def ready_but_for_the_plant(self) -> bool:
+        """Ready to answer the first sample but for the plant's own subscription to the
+        commands (StartGate); a composed graph creates its plant then (qg_stack.composed)."""
+        return self.gate.ready_but_for_the_plant(self.command_pub.get_subscription_count(),
+                                                 self.error_pub.get_subscription_count())
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(ControllerNode, args))
+
+
+if __name__ == '__main__':
+    main()
