@@ -57,9 +57,9 @@ def planted_run(e_us: np.ndarray, ts: float = 1e-3, cycles: int = 2,
 
 def write_axis_bag(path: Path, run: AxisRecording, *, bookkeeping: bool = True, mode: str = 'conventional',
                    t0_ns: int = 0, period_ns: int = 1_000_000, keep: Optional[np.ndarray] = None,
-                   msgtype: str = TRACKING_ERROR_TYPE, typestore=None) -> Path:
+                   msgtype: str = TRACKING_ERROR_TYPE, typestore=None, storage: str = 'mcap') -> Path:
     """A bag of /tracking_error written by rosbags' Writer; without bookkeeping only r, x, e and
-    the header stamp are filled in (a foreign writer)."""
+    the header stamp are filled in (a foreign writer). storage: 'mcap' or 'sqlite3'."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     ts = typestore or qg_typestore()
     Header, Time = ts.types['std_msgs/msg/Header'], ts.types['builtin_interfaces/msg/Time']
@@ -67,7 +67,8 @@ def write_axis_bag(path: Path, run: AxisRecording, *, bookkeeping: bool = True, 
     fields = {name for name in TrackingError.__dataclass_fields__}
     n = run.t_s.size
     indices = np.arange(n) if keep is None else np.flatnonzero(keep)
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+    plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
         connection = writer.add_connection('/tracking_error', msgtype, typestore=ts)
         for k in indices:
             ns = t0_ns + int(k) * period_ns

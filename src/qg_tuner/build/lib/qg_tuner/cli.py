@@ -14,7 +14,10 @@ are only cross-checked. Each reversal direction is tuned by the procedure of Fig
 and what averaging, encoder rounding and the other form of (10) do to g_s, writes a ROS
 parameter file the controller loads (``--ros-args --params-file FILE``, key ``/**``), and
 publishes the result on /step_injection (transient local) so that a running controller
-applies it at once. ``--dry-run`` publishes nothing and writes only the files named.
+applies it at once. ``--dry-run`` publishes nothing and writes only the files named;
+``--report FILE.html`` writes one self-contained HTML report (qg_tuner.html_report). Where
+rclpy (or qg_msgs) is not installed (a pip install without ROS) the parameter file is written
+and one line says the step was not published, exit 0.
 
 Exit codes: 0 done; 2 a bad recording, scenario or option (one line ``error: ...`` on stderr,
 nothing written or published); 4 ``--require-subscriber`` and fewer than ``--min-subscribers``
@@ -373,8 +376,12 @@ def _parser() -> argparse.ArgumentParser:
                    'repeated under controller: for readers of the older layout)')
     g.add_argument('--json', type=Path, help='also write the result as JSON')
     g.add_argument('--figure', type=Path, help='also save a figure like Fig. 7/9 (PNG)')
+    g.add_argument('--report', type=Path, metavar='FILE.html',
+                   help='also write one self-contained HTML report (figures embedded): what was '
+                   'read, the reversals, Fig. 7 / 9(c), the table, the parameter file\'s text')
     g.add_argument('--dry-run', action='store_true',
-                   help='publish nothing and write only the files named (--output, --json, --figure)')
+                   help='publish nothing and write only the files named (--output, --json, '
+                   '--figure, --report)')
     g.add_argument('--wait-s', type=float, default=5.0,
                    help='how long to wait for a controller to subscribe')
     g.add_argument('--require-subscriber', action='store_true',
@@ -400,7 +407,7 @@ def _check_args(args: argparse.Namespace) -> None:
             raise _Refused(f'--{name.replace("_", "-")} must be >= 0')
     if (args.error_field or args.position_field) and not args.reference_field:
         raise _Refused('--error-field / --position-field need --reference-field')
-    for path in (args.output, args.json, args.figure):
+    for path in (args.output, args.json, args.figure, args.report):
         if path is not None:
             parent = path.resolve().parent
             if not parent.is_dir():
@@ -409,6 +416,20 @@ def _check_args(args: argparse.Namespace) -> None:
                 raise _Refused(f'{path}: cannot write in {parent} (permission denied)')
             if path.is_dir():
                 raise _Refused(f'{path} is a folder, not a file')
+
+
+def _read_options(args: argparse.Namespace) -> List[str]:
+    """The reading options given (fields, columns, scales, sign), one line each."""
+    lines = []
+    for name in ('topic', 'namespace', 'reference_field', 'error_field', 'position_field',
+                 'time_field', 'length_scale', 'reference_scale', 'position_scale', 'error_scale',
+                 'time_scale', 'sample_period_s', 'csv_time_column', 'csv_reference_column',
+                 'csv_position_column', 'csv_error_column', 'csv_delimiter', 'csv_decimal'):
+        if getattr(args, name) is not None:
+            lines.append(f'--{name.replace("_", "-")} {getattr(args, name)}')
+    if args.error_sign != 1.0:
+        lines.append(f'--error-sign {args.error_sign:g} (the recording\'s error is x - r)')
+    return lines
 
 
 def _write_all(files: Dict[Path, object]) -> None:
@@ -471,38 +492,51 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
         return EXIT_BAD_INPUT, []
     results = report.results
     source = str(args.bag)
-    say(f'tuned from {source} (scenario "{scenario.name}", e_us model {args.step_model}, '
-        f'eq. (10) over the {"inverse lobe" if args.eq10 == "lobe" else "whole window"})')
-    say(f'closed loop: {loop.describe()}')
-    for line in report.lines:
+    printed: List[str] = []          # what the command says, for the HTML report too
+
+    def out(line: str) -> None:
+        printed.append(line)
         say(line)
+
+    out(f'tuned from {source} (scenario "{scenario.name}", e_us model {args.step_model}, '
+        f'eq. (10) over the {"inverse lobe" if args.eq10 == "lobe" else "whole window"})')
+    out(f'closed loop: {loop.describe()}')
+    for line in report.lines:
+        out(line)
     for line in report.warnings:
+        printed.append(line)
         warn(line)
     for line in result_table(results).splitlines():
-        say(line)
+        out(line)
     rows = results_as_dicts(results, report)
 
     output = args.output if args.output is not None else (None if args.dry_run else DEFAULT_OUTPUT)
     files: Dict[Path, object] = {}
+    parameters = parameter_file_text(
+        results, source, args.node,
+        comments=[f'closed loop: {loop.describe()}'] + [
+            f'{"+ to -" if d < 0 else "- to +"}: {report.other_form[d]}'
+            for d in sorted(report.other_form)])
     if output is not None:
-        files[output] = parameter_file_text(
-            results, source, args.node,
-            comments=[f'closed loop: {loop.describe()}'] + [
-                f'{"+ to -" if d < 0 else "- to +"}: {report.other_form[d]}'
-                for d in sorted(report.other_form)])
+        files[output] = parameters
     if args.json:
         files[args.json] = json.dumps(rows, indent=2) + '\n'
     if args.figure:
         from .figures import tuning_figure
         files[args.figure] = lambda tmp: tuning_figure(results, tmp)
+    if args.report:
+        from .html_report import tuning_report_html
+        files[args.report] = lambda tmp: tmp.write_text(tuning_report_html(
+            args.bag, trace, report, rows, printed, parameters, output, _read_options(args)))
     try:
         _write_all(files)
     except (OSError, ValueError) as exc:
         warn(f'error: cannot write the result: {one_line(exc)}')
         return EXIT_BAD_INPUT, rows
+    names = {output: 'parameter file', args.json: 'json', args.figure: 'figure',
+             args.report: 'report'}
     for path in files:
-        say(f'{"parameter file" if path == output else "json" if path == args.json else "figure"}'
-            f': {path}')
+        say(f'{names[path]}: {path}')
     if args.dry_run:
         say('dry run: nothing published')
         return 0, rows

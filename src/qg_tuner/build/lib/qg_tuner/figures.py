@@ -147,13 +147,16 @@ def friction_figure(cases: Dict[str, AxisRecording], reversal_s: float, path: Pa
     return _save(fig, path)
 
 
-def overview_figure(cases: Dict[str, AxisRecording], reversals_s: List[float], path: Path) -> Path:
-    """Fig. 6(a)-(b): the reference and the tracking error of each case over the whole run."""
+def overview_figure(cases: Dict[str, AxisRecording], reversals_s: List[float], path: Path,
+                    title: str = '') -> Path:
+    """Fig. 6(a)-(b): the reference and the tracking error of each case over the whole run,
+    the reversals at reversals_s [s] dashed."""
     fig, (ax_r, ax_e) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     first = next(iter(cases.values()))
     ax_r.plot(first.t_s, first.reference_m * 1e3, color='black')
     ax_r.set_ylabel('reference r [mm]')
-    ax_r.set_title('Position reference r = A (1 - cos 2πft) and the tracking error of each case')
+    ax_r.set_title(title or 'Position reference r = A (1 - cos 2πft) and the tracking error of '
+                   'each case')
     for name, case in cases.items():
         ax_e.plot(case.t_s, case.error_m * 1e6, **STYLES.get(name, dict(label=name)))
     for ax in (ax_r, ax_e):

@@ -1,7 +1,7 @@
 """qg identify: the controller's friction table from a recording of the identification motion.
 
     python -m qg_tuner.identify_cli BAG --out table.csv [--scenario FILE] [--figure PNG]
-                                    [--json PATH]
+                                    [--json PATH] [--report FILE.html]
     python -m qg_tuner.identify_cli TRACE.csv --csv [--csv-columns TIME,CURRENT,POSITION] ...
     python -m qg_tuner.identify_cli --print-motion [--scenario FILE]
     ros2 run qg_tuner identify ...                     (where ros2 exists)
@@ -165,9 +165,11 @@ def report_lines(result: IdentificationResult, scenario: Scenario) -> List[str]:
 
 
 def _write_outputs(result: IdentificationResult, scenario: Scenario, out: Path,
-                   figure: Optional[Path], json_path: Optional[Path]) -> None:
+                   figure: Optional[Path], json_path: Optional[Path],
+                   report: Optional[Callable[[str], str]] = None,
+                   report_path: Optional[Path] = None) -> None:
     """Every output to a temporary file beside it first, then all renamed: either all are
-    written or none."""
+    written or none. report(text of the table file) gives the HTML report's text."""
     provenance = result.provenance() + [
         f'scenario: {scenario.source_path or scenario.name}; nominal model K_T = '
         f'{scenario.nominal_model.torque_constant_nm_per_a!r} N m/A, J_n = '
@@ -184,7 +186,8 @@ def _write_outputs(result: IdentificationResult, scenario: Scenario, out: Path,
         return name
 
     try:
-        write_table_csv(temporary(out), result.displacement_m, result.torque_nm, provenance)
+        table = temporary(out)
+        write_table_csv(table, result.displacement_m, result.torque_nm, provenance)
         if json_path is not None:
             summary = result.summary()
             summary['table_file'] = str(out)
@@ -193,6 +196,8 @@ def _write_outputs(result: IdentificationResult, scenario: Scenario, out: Path,
             Path(temporary(json_path)).write_text(json.dumps(summary, indent=2) + '\n')
         if figure is not None:
             identification_figure(result, temporary(figure))
+        if report is not None and report_path is not None:
+            Path(temporary(report_path)).write_text(report(Path(table).read_text()))
         for name, final in pending:
             os.replace(name, final)
         pending.clear()
@@ -214,6 +219,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--scenario', default='', help='scenario file (default: the default scenario)')
     p.add_argument('--figure', type=Path, help='also plot the samples and the identified curve (PNG)')
     p.add_argument('--json', type=Path, help='also write the figures of the identification as JSON')
+    p.add_argument('--report', type=Path, metavar='FILE.html',
+                   help='also write one self-contained HTML report (figure embedded): what was '
+                   'read, the reversals, the identified curve and the table file\'s text')
     p.add_argument('--csv', action='store_true',
                    help='the recording is a CSV trace (time [s], current [A], position [m])')
     p.add_argument('--csv-columns', metavar='TIME,CURRENT,POSITION',
@@ -258,7 +266,7 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
             args.recording, csv=args.csv, csv_columns=args.csv_columns,
             encoder_topic=args.encoder_topic, current_topic=args.current_topic)
         result = identify_recording(recording, scenario, options)
-        for path in (args.out, args.figure, args.json):
+        for path in (args.out, args.figure, args.json, args.report):
             if path is not None and not path.parent.resolve().is_dir():
                 raise IdentificationError(f'cannot write {path}: no folder {path.parent}')
     except QgError as exc:
@@ -267,19 +275,30 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
     except (ValueError, OSError) as exc:     # e.g. an option out of range deep in numpy/scipy
         warn(f'error: {one_line(exc)}')
         return EXIT_USER_ERROR
+    lines = report_lines(result, scenario)
+    nominal_tc = scenario.friction_model.coulomb_torque_nm
+    tc_note = ([] if math.isclose(result.coulomb_torque_nm, nominal_tc, rel_tol=0.05) else [
+        f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
+        f'the scenario\'s friction_model ({nominal_tc:g} N m)'])
+
+    def report(table_text: str) -> str:
+        from .html_report import identification_report_html
+        return identification_report_html(
+            args.recording, recording, result, lines + tc_note, table_text, args.out,
+            lambda path: identification_figure(result, path))
+
     try:
-        _write_outputs(result, scenario, args.out, args.figure, args.json)
-    except OSError as exc:
-        warn(f'error: cannot write the result: {exc.strerror or one_line(exc)}')
+        _write_outputs(result, scenario, args.out, args.figure, args.json, report, args.report)
+    except (OSError, ValueError) as exc:
+        warn(f'error: cannot write the result: {getattr(exc, "strerror", None) or one_line(exc)}')
         return EXIT_USER_ERROR
-    for line in report_lines(result, scenario):
+    for line in lines:
         say(line)
     say(f'table file: {args.out}' + (f'; figure: {args.figure}' if args.figure else '')
-        + (f'; JSON: {args.json}' if args.json else ''))
-    nominal_tc = scenario.friction_model.coulomb_torque_nm
-    if not math.isclose(result.coulomb_torque_nm, nominal_tc, rel_tol=0.05):
-        say(f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
-            f'the scenario\'s friction_model ({nominal_tc:g} N m)')
+        + (f'; JSON: {args.json}' if args.json else '')
+        + (f'; report: {args.report}' if args.report else ''))
+    for line in tc_note:
+        say(line)
     return 0
 
 

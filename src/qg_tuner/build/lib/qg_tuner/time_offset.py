@@ -33,7 +33,9 @@ from .evaluation import ReversalMetrics, reversal_metrics
 from .tuning import split_reversals
 
 __all__ = ['OffsetTrial', 'OffsetTuning', 'LobeWindow', 'lobe_window', 'signed_lobe_measure',
-           'next_trial_offset', 'choose_offset', 'tune_time_offset']
+           'next_trial_offset', 'choose_offset', 'tune_time_offset', 'FIRST_TRIAL_FRACTION']
+
+FIRST_TRIAL_FRACTION = 0.5     # the first trial offset after the conventional run, in Ts (the ZOH's half)
 
 # A run's per-sample arrays as on /tracking_error: 't', 'e', 'tau', 'direction'.
 
@@ -131,7 +133,7 @@ def tune_time_offset(run: Callable[[float], AxisRecording], sample_period_s: flo
                            tuple(metrics))
 
     trials = [trial(0.0, base_trace)]
-    offset = 0.5 * sample_period_s
+    offset = FIRST_TRIAL_FRACTION * sample_period_s
     for _ in range(max_runs):
         if any(abs(t.offset_s - offset) < 1e-9 for t in trials):
             break
