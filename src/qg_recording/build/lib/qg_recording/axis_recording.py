@@ -34,6 +34,7 @@ __all__ = ['TraceError', 'AxisRecording', 'GridTrace', 'on_grid', 'MIN_SAMPLES',
 MIN_SAMPLES = 20              # fewer samples than this is no recording of a reversal
 _JITTER_FRACTION = 0.25       # a sample more than this fraction of Ts off the grid is irregular
 _SNAP_FRACTION = 1e-4         # a period this close to the expected one is the expected one
+_MAX_GRID_PER_SAMPLE = 100    # a grid this many times longer than the samples: a time far off
 
 _FLOAT_SIGNALS = ('reference_m', 'error_m', 'position_m', 'current_feedforward_a',
                   'current_feedback_a', 'current_friction_compensation_a',
@@ -308,6 +309,12 @@ def on_grid(trace: AxisRecording, *, expected_period_s: Optional[float] = None,
             raise TraceError(f'{where}: the times of the samples do not advance (give '
                              '--sample-period-s)')
         guess = float(np.median(positive))
+        span_periods = float(t[-1] - t[0]) / guess
+        if not span_periods <= _MAX_GRID_PER_SAMPLE * t.size:
+            raise TraceError(
+                f'{where}: the times span {float(t[-1] - t[0]):.6g} s, {span_periods:.3g} periods '
+                f'of {guess * 1e3:.6g} ms for {t.size} samples: some times are far off the '
+                'others (give --sample-period-s to take the samples as consecutive)')
         period, k = _fit_period(t, guess)
         source = f'{trace.time_source or "times"}'
         off = np.abs((t - t[0]) / period - k)

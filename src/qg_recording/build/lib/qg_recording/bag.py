@@ -249,8 +249,17 @@ def _open_error(path: Path, exc: BaseException) -> BagError:
     return BagError(f'{path}: cannot read the bag ({detail})')
 
 
-_READ_ERRORS = (AnyReaderError, ReaderError, SerdeError, TypesysError, sqlite3.Error, OSError,
-                KeyError, ValueError, TypeError, AssertionError, IndexError, EOFError)
+def _sqlite_errors() -> tuple:
+    """sqlite3's errors and apsw's (rosbags' SQLite3 storage reads with apsw)."""
+    try:
+        import apsw
+    except ImportError:
+        return (sqlite3.Error,)
+    return (sqlite3.Error, apsw.Error)
+
+
+_READ_ERRORS = (AnyReaderError, ReaderError, SerdeError, TypesysError, OSError, KeyError,
+                ValueError, TypeError, AssertionError, IndexError, EOFError) + _sqlite_errors()
 
 
 _LAZY = object()     # _OpenBag's default typestore: built only when the bag has no definitions

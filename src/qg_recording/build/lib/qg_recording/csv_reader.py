@@ -181,7 +181,17 @@ def _is_comment(row: List[str]) -> bool:
 
 def _pick(header: Optional[List[str]], given: Optional[str], role: str, n_columns: int,
           where: str) -> Optional[int]:
-    """Column index of a role: the given name or index, else a synonym in the header."""
+    """Column index of a role: the given name or index, else a synonym in the header; a header
+    name beyond the columns of the data rows is refused."""
+    index = _pick_in_header(header, given, role, n_columns, where)
+    if index is not None and index >= n_columns:
+        raise TraceError(f'{where}: the {role} column "{header[index].strip()}" is column '
+                         f'{index + 1} of the header, but the data rows have {n_columns}')
+    return index
+
+
+def _pick_in_header(header: Optional[List[str]], given: Optional[str], role: str,
+                    n_columns: int, where: str) -> Optional[int]:
     if given is not None:
         text = str(given).strip()
         if text.lstrip('-').isdigit():

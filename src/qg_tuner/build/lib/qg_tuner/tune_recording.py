@@ -283,8 +283,9 @@ def _is_quantized(x: np.ndarray, resolution_m: float) -> bool:
     finite = x[np.isfinite(x)]
     if resolution_m <= 0.0 or finite.size == 0:
         return False
-    counts = finite / resolution_m
-    off = np.abs(counts - np.rint(counts))
+    with np.errstate(over='ignore', invalid='ignore'):     # a huge position is off the grid
+        counts = finite / resolution_m
+        off = np.abs(counts - np.rint(counts))
     return float(np.mean(off <= _ON_GRID_COUNTS)) >= _QUANTIZED_FRACTION
 
 
