@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -62,11 +63,17 @@ def plain_venv(tmp_path_factory):
         pytest.skip(f'cannot make a venv here (python -m venv: {made.stdout.strip()[-300:]})')
     env = _clean_env(venv)
     python = venv / 'bin' / 'python'
+    # From a copy of the four source folders: pip builds in the folder it installs (build/,
+    # *.egg-info), and the checkout stays as it is.
+    copy = venv.parent / 'src'
+    for name in ('qg_common', 'qg_controller', 'qg_recording', 'qg_tuner'):
+        shutil.copytree(REPO / 'src' / name, copy / name,
+                        ignore=shutil.ignore_patterns('build', '*.egg-info', '__pycache__'))
     # --no-compile: no .pyc of numpy, scipy and matplotlib at install (a third of its time).
     install = subprocess.run(
         [str(python), '-m', 'pip', 'install', '--disable-pip-version-check', '--no-compile',
          '-c', str(REPO / 'requirements' / 'python.txt'), *PACKAGES],
-        cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        cwd=copy.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         universal_newlines=True, timeout=600)
     if install.returncode != 0:
         trouble = [word for word in NETWORK_TROUBLE if word in install.stdout]
