@@ -1,7 +1,8 @@
 """The tuner on a machine without ROS: a fresh venv (no system site packages, so no rclpy),
 ``pip install src/qg_common src/qg_controller src/qg_tuner`` (qg_recording comes with qg_tuner,
 by its direct reference to the source tree) at the pinned versions of requirements/python.txt,
-then ``tune`` on a CSV in SI units, a drive scope's export and a JointState bag, ``--report``,
+then ``tune`` on a CSV in SI units, a drive scope's export, a JointState bag and a bag of
+qg's /tracking_error (its definitions embedded), ``--report``,
 a parameter file written without publishing, and ``identify --report``. Each tunes as in the
 project's (ROS) environment; no traceback anywhere.
 
@@ -95,12 +96,16 @@ def in_venv(plain_venv, args: List[str], cwd: Path) -> subprocess.CompletedProce
 
 @pytest.fixture(scope='module')
 def recordings(tmp_path_factory):
-    """The conventional compensation's run as the three foreign recordings, with the options
-    that read them."""
+    """The conventional compensation's run as the three foreign recordings and as qg's own bag,
+    with the options that read them."""
+    from qg_recording.bag_writing import write_tracking_error_bag
     from qg_stack.closed_loop import simulate
-    run = simulate(load_scenario(), 'conventional')
+    scenario = load_scenario()
+    run = simulate(scenario, 'conventional')
     folder = tmp_path_factory.mktemp('recordings')
     return {'csv': [write_si_csv(folder / 'trace.csv', run)],
+            'qg bag': [write_tracking_error_bag(folder / 'qg', run, 'conventional',
+                                                scenario.sample_period_s)],
             'drive scope': [write_drive_scope_csv(folder / 'scope.txt', run), *DRIVE_SCOPE_OPTIONS],
             'bag': [write_joint_state_bag(folder / 'joint_states', run), *JOINT_STATE_OPTIONS]}
 
