@@ -77,10 +77,10 @@ def plain_venv(tmp_path_factory):
         cwd=copy.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         universal_newlines=True, timeout=600)
     if install.returncode != 0:
-        trouble = [word for word in NETWORK_TROUBLE if word in install.stdout]
+        trouble = [line.strip() for line in install.stdout.splitlines()
+                   if any(word in line for word in NETWORK_TROUBLE)]
         if trouble:
-            pytest.skip(f'pip cannot reach its index here ({trouble[0]}): '
-                        f'{install.stdout.strip().splitlines()[-1]}')
+            pytest.skip(f'pip cannot reach its index here: {trouble[0]}')
         pytest.fail(f'pip install failed:\n{install.stdout[-3000:]}')
     return venv, env
 
