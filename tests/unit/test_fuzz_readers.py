@@ -14,6 +14,7 @@ from typing import List, Tuple
 
 import numpy as np
 import pytest
+from foreign_recordings import JOINT_STATE_OPTIONS, write_joint_state_bag
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from recordings import trace_of_run, write_axis_bag
@@ -174,12 +175,15 @@ def test_damaged_traces_tune_or_fail_in_one_line(good_trace, mutations):
 
 @pytest.fixture(scope='module')
 def good_bags(tmp_path_factory, good_trace):
-    """The bytes of a bag of /tracking_error (r, x, e; rosbags' Writer), MCAP and SQLite3."""
+    """The bytes of small bags (rosbags' Writer): /tracking_error with r, x, e as MCAP
+    ('.mcap') and SQLite3 ('.db3'); /joint_states with the setpoint on /axis/setpoint ('js')."""
     folder = tmp_path_factory.mktemp('fuzz_bags')
     short = trace_of_run(good_trace, drop=np.arange(600, len(good_trace)))
-    return {f'.{suffix}': Bytes(next(write_axis_bag(folder / storage, short, bookkeeping=False,
-                                                    storage=storage).glob(f'*.{suffix}')).read_bytes())
+    bags = {f'.{suffix}': next(write_axis_bag(folder / storage, short, bookkeeping=False,
+                                              storage=storage).glob(f'*.{suffix}'))
             for storage, suffix in (('mcap', 'mcap'), ('sqlite3', 'db3'))}
+    bags['js'] = next(write_joint_state_bag(folder / 'js', short).glob('*.mcap'))
+    return {name: Bytes(path.read_bytes()) for name, path in bags.items()}
 
 
 class Bytes(bytes):
@@ -189,11 +193,18 @@ class Bytes(bytes):
         return f'<{len(self)} bytes>'
 
 
-def read_bag_file(suffix: str, data: bytes) -> None:
+BAGS = ['.mcap', '.db3', 'js']
+JOINT_STATES = TopicFields(topic='/joint_states', position='position[0]',
+                           reference='/axis/setpoint:data')
+
+
+def read_bag_file(kind: str, data: bytes) -> None:
+    """Every reader on ``data`` as a bare bag file (kind: a key of good_bags)."""
     with tempfile.TemporaryDirectory() as name:
-        path = Path(name) / f'bag{suffix}'
+        path = Path(name) / ('bag.mcap' if kind == 'js' else f'bag{kind}')
         path.write_bytes(data)
         read_or_qg_error(read_axis_recording, path, TopicFields(topic='/tracking_error'))
+        read_or_qg_error(read_axis_recording, path, JOINT_STATES)
         read_or_qg_error(read_motion_recording, path)
 
 
@@ -220,19 +231,21 @@ def damaged(data: bytes, cut: float, flips) -> bytes:
 
 
 @FUZZ
-@given(suffix=st.sampled_from(['.mcap', '.db3']), **DAMAGE)
-@example(suffix='.mcap', cut=1.0, flips=[])
-@example(suffix='.db3', cut=1.0, flips=[])
-def test_truncated_or_damaged_bags(good_bags, suffix, cut, flips):
-    read_bag_file(suffix, damaged(good_bags[suffix], cut, flips))
+@given(kind=st.sampled_from(BAGS), **DAMAGE)
+@example(kind='.mcap', cut=1.0, flips=[])
+@example(kind='.db3', cut=1.0, flips=[])
+@example(kind='js', cut=1.0, flips=[])
+def test_truncated_or_damaged_bags(good_bags, kind, cut, flips):
+    read_bag_file(kind, damaged(good_bags[kind], cut, flips))
 
 
 @FEW
-@given(suffix=st.sampled_from(['.mcap', '.db3']), **DAMAGE)
-def test_the_tuner_on_damaged_bags(good_bags, suffix, cut, flips):
+@given(kind=st.sampled_from(BAGS), **DAMAGE)
+def test_the_tuner_on_damaged_bags(good_bags, kind, cut, flips):
+    options = JOINT_STATE_OPTIONS if kind == 'js' else []
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
-        path = folder / f'bag{suffix}'
-        path.write_bytes(damaged(good_bags[suffix], cut, flips))
-        code, _, err = tune_in_process(path, folder)
+        path = folder / ('bag.mcap' if kind == 'js' else f'bag{kind}')
+        path.write_bytes(damaged(good_bags[kind], cut, flips))
+        code, _, err = tune_in_process(path, folder, *options)
         assert_result_or_one_error(code, err, folder, {path.name})

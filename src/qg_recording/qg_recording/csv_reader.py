@@ -71,6 +71,7 @@ _SYNONYMS = {
 # A motion trace without a header row: its first three columns.
 _MOTION_ORDER = ('time', 'current', 'position')
 _MOTION_OPTION = '--csv-columns TIME,CURRENT,POSITION'
+_MAX_MAGNITUDE = 1e100    # beyond any time [s], length [m] or current [A] in a trace
 _UNIT_IN_NAME = re.compile(r'^(.*?)[\s_]*[\[(]\s*([^\])]*?)\s*[\])]\s*$')
 
 
@@ -394,25 +395,27 @@ def _scaled_columns(table: np.ndarray, header: Optional[List[str]], picks: Dict[
                     ) -> Dict[str, np.ndarray]:
     """{role: its column, scaled} for the roles picked (t [s] the row number when no_time;
     lengths [m], the current [A]); error_sign applied. Raises TraceError on an empty or
-    non-finite cell in a column read."""
+    non-finite cell in a column read, or a value beyond any a drive records."""
     scaled: Dict[str, np.ndarray] = {}
     if no_time:
         scaled['time'] = np.arange(table.shape[0], dtype=float)
-    for role, index in picks.items():
-        if index is None:
-            continue
-        scaled[role] = table[:, index] * _column_scale(header, index, role,
-                                                       getattr(columns, f'{role}_scale'), notes,
-                                                       where)
+    with np.errstate(over='ignore', invalid='ignore'):      # a huge cell: refused below
+        for role, index in picks.items():
+            if index is None:
+                continue
+            scaled[role] = table[:, index] * _column_scale(
+                header, index, role, getattr(columns, f'{role}_scale'), notes, where)
     if 'error' in scaled:
         scaled['error'] = scaled['error'] * columns.error_sign
-    bad = np.zeros(table.shape[0], dtype=bool)
-    for i in [i for i in picks.values() if i is not None]:
-        bad |= ~np.isfinite(table[:, i])
-    if bad.any():
-        first = int(np.argmax(bad))
-        raise TraceError(f'{where}: {int(bad.sum())} row(s) with an empty or non-finite cell in '
-                         f'the columns read (first: data row {first + 1})')
+    for bad, what in ((lambda v: ~np.isfinite(v), 'an empty or non-finite cell'),
+                      (lambda v: np.abs(v) > _MAX_MAGNITUDE,
+                       f'a value beyond {_MAX_MAGNITUDE:g} (s, m, A)')):
+        rows = np.zeros(table.shape[0], dtype=bool)
+        for values in scaled.values():
+            rows |= bad(values)
+        if rows.any():
+            raise TraceError(f'{where}: {int(rows.sum())} row(s) with {what} in the columns '
+                             f'read (first: data row {int(np.argmax(rows)) + 1})')
     return scaled
 
 
