@@ -19,7 +19,9 @@ number are those of a separate run (tested against the in-process core, as separ
 
 from __future__ import annotations
 
+import os
 import signal
+import subprocess
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -232,12 +234,21 @@ class EpisodeGraph:
             idle()
 
     def stop(self) -> Dict[str, Optional[int]]:
-        """Every node asked to stop (SIGINT; the recorder closes an open bag); exit codes."""
-        codes = {}
-        for role in ('plant', 'controller', 'recorder'):
-            process = self.processes().get(role)
-            if process is not None and process.alive():
-                process.stop(signal.SIGINT, timeout=30)
-            if process is not None:
-                codes[role] = process.returncode
-        return codes
+        """Every node asked to stop at once (one SIGINT each; the recorder closes an open bag),
+        then waited for (SIGTERM and SIGKILL after 30 s); exit codes."""
+        processes = self.processes()
+        signalled = set()
+        for process in processes.values():
+            if process.alive() and process.pid not in signalled:   # composed: one process
+                signalled.add(process.pid)
+                try:
+                    os.killpg(process.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        for process in processes.values():
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                pass
+            process.stop(signal.SIGTERM, timeout=10)    # ended: only its log closed
+        return {role: process.returncode for role, process in processes.items()}
