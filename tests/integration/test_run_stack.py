@@ -70,7 +70,7 @@ def test_run_stack_end_to_end(tmp_path):
         assert p['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, p)
     # (11) relaxed and checked on its run: the glitch at most 5 % up at every reversal.
     relaxed = {r['t_s']: r for r in cases['proposed_relaxed']['reversals']}
-    checks = summary['proposed_relaxed_tuning']['glitch_checks']
+    checks = summary['checked_cases']['proposed_relaxed']['glitch_checks']
     assert checks and checks[-1]['glitch_ratio'] <= 1.05, checks
     for t, c in conventional.items():
         assert relaxed[t]['glitch_um'] <= 1.05 * c['glitch_um'], (t, c, relaxed[t])

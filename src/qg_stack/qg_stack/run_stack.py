@@ -121,8 +121,7 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     offset_tuning = stack.out_dir / 'time_offset_tuning.json'
     if offset_tuning.exists():
         result['time_offset_and_step_tuning'] = json.loads(offset_tuning.read_text())
-    for case, checked in stack.case_tuning.items():
-        result[f'{case}_tuning'] = checked      # proposed_relaxed_tuning: its rows and checks
+    result['checked_cases'] = dict(stack.case_tuning)
     result['real_time_factors'] = dict(stack.real_time_factors)
     result['wall_time_s'] = time.monotonic() - started
     say(tuned_step_text(tuning))
