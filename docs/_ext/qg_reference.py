@@ -86,9 +86,6 @@ JSON_SUMMARIES: Dict[str, Tuple[Tuple[str, Tuple[str, ...], Dict[str, str]], ...
             'time_offset_trials': 'the offsets tried and what each gave',
             'time_offset_and_step_tuning': 'the step tuned on the chosen offset\'s recording '
                                            '(case time_offset_and_step)',
-            'checked_cases': 'case with a glitch check (proposed_relaxed) -> `{"rows": the '
-                             'tuner\'s rows of its step, "glitch_checks": [{"scale", '
-                             '"glitch_ratio"}, ...]}`, one entry per run, the kept run last',
             'real_time_factors': 'case -> simulated time per wall time, as its plant counted it',
             'wall_time_s': 'wall time of the whole run [s]',
         }),

@@ -45,10 +45,9 @@ def test_run_stack_end_to_end(tmp_path):
     assert not processes_mentioning(str(out)), 'run_stack left processes behind'
 
     summary = json.loads(summary_path.read_text())
-    six = ('none', 'conventional', 'proposed', 'proposed_relaxed', 'time_offset',
-           'time_offset_and_step')
-    assert set(summary['cases']) == set(six)
-    for case in six:
+    five = ('none', 'conventional', 'proposed', 'time_offset', 'time_offset_and_step')
+    assert set(summary['cases']) == set(five)
+    for case in five:
         assert Path(summary['bags'][case], 'metadata.yaml').is_file()
     assert (out / 'bags' / 'identification' / 'metadata.yaml').is_file()
     table = summary['friction_table']
@@ -68,14 +67,6 @@ def test_run_stack_end_to_end(tmp_path):
         c, p = conventional[t], proposed[t]
         assert p['inverse_peak_um'] <= 0.1 * c['inverse_peak_um'], (t, c, p)
         assert p['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, p)
-    # (11) relaxed and checked on its run: the glitch at most 5 % up at every reversal.
-    relaxed = {r['t_s']: r for r in cases['proposed_relaxed']['reversals']}
-    checks = summary['checked_cases']['proposed_relaxed']['glitch_checks']
-    assert checks and checks[-1]['glitch_ratio'] <= 1.05, checks
-    for t, c in conventional.items():
-        assert relaxed[t]['glitch_um'] <= 1.05 * c['glitch_um'], (t, c, relaxed[t])
-        if t in later:
-            assert relaxed[t]['inverse_peak_um'] <= 0.1 * c['inverse_peak_um'], (t, relaxed[t])
     for r in cases['none']['reversals']:
         assert r['glitch_um'] > 10.0
     # The tuned offset's direction of effect on the default scenario (measured in process:

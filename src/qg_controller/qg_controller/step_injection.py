@@ -105,12 +105,6 @@ class StepInjectionSet:
     def for_direction(self, direction: int) -> Optional[StepInjection]:
         return self.to_positive if direction > 0 else self.to_negative
 
-    def scaled(self, factor: float) -> 'StepInjectionSet':
-        """Each direction's step with g_s times ``factor`` (tau_s kept)."""
-        def scale(step: Optional[StepInjection]) -> Optional[StepInjection]:
-            return None if step is None else StepInjection(step.tau_s, step.g_s_a * factor)
-        return StepInjectionSet(scale(self.to_positive), scale(self.to_negative))
-
     def with_direction(self, direction: int, injection: Optional[StepInjection]) -> 'StepInjectionSet':
         """A copy with the injection of ``direction`` replaced."""
         if direction > 0:

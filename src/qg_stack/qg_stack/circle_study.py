@@ -61,10 +61,7 @@ from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, sim
 __all__ = ['CASES', 'DIRECTIONS', 'CircleStudyError', 'StudyOptions', 'circle_at', 'case_metrics',
            'run_study', 'format_table']
 
-# Not the cases with a glitch check (proposed_relaxed): it scales one axis' step on that
-# axis' reversals, and this study's runs are circles of two axes.
-CASE_TABLE = tuple(case for case in cases_for(several_accelerations=True)
-                   if case.glitch_limit is None)
+CASE_TABLE = cases_for(several_accelerations=True)
 CASES = tuple(case.name for case in CASE_TABLE)
 _TUNED_FROM = ('conventional', 'time_offset')       # the cases whose error the tuner reads
 DIRECTIONS = ('ccw', 'cw')

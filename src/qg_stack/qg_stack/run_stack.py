@@ -97,12 +97,7 @@ def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
     the graph; returns the tuning of the paper's case (proposed)."""
     stack.identify_friction_table(friction_table)
     runner = GraphCases(stack)
-    done = run_table(runner)
-    # A case with a glitch check: its kept run, not necessarily its last.
-    stack.bags.update(done.results)
-    stack.case_tuning = {case: {'rows': rows, 'glitch_checks': [
-        {'scale': c.scale, 'glitch_ratio': c.glitch_ratio} for c in done.glitch_checks[case]]}
-        for case, rows in runner.tuning.items() if case in done.glitch_checks}
+    run_table(runner)
     return runner.tuning['proposed']
 
 
@@ -121,7 +116,6 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     offset_tuning = stack.out_dir / 'time_offset_tuning.json'
     if offset_tuning.exists():
         result['time_offset_and_step_tuning'] = json.loads(offset_tuning.read_text())
-    result['checked_cases'] = dict(stack.case_tuning)
     result['real_time_factors'] = dict(stack.real_time_factors)
     result['wall_time_s'] = time.monotonic() - started
     say(tuned_step_text(tuning))

@@ -16,7 +16,6 @@ import json
 import os
 import signal
 import time
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -34,7 +33,7 @@ from .monitor import Monitor
 from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
 
-__all__ = ['StackError', 'Stack', 'GraphCases', 'GraphStep', 'say', 'tuned_steps', 'bag_trace']
+__all__ = ['StackError', 'Stack', 'GraphCases', 'say', 'tuned_steps', 'bag_trace']
 
 KEEP_RUNNING_CYCLES = 100000   # the scenario schema's cap: about 28 h at 1 Hz
 KEEP_RUNNING_STATUS_S = 5.0     # wall time between two status lines of a kept graph
@@ -138,7 +137,6 @@ class Stack:
         self.recorder_reports: Dict[str, List[str]] = {}
         self.episodes: Optional[EpisodeGraph] = None     # the graph, once the first case starts
         self.real_time_factors: Dict[str, float] = {}    # each case's, the plant's own count
-        self.case_tuning: Dict[str, dict] = {}           # a checked case's rows and checks
 
     def run_case(self, case: str, mode: str,
                  before_plant: Optional[Callable[[], object]] = None, *,
@@ -176,8 +174,7 @@ class Stack:
         (self.bags if reported else self.extra_bags)[case] = bag
         return bag
 
-    def tune(self, case: str = 'conventional', stem: str = '',
-             relaxation: Optional[str] = None) -> List[dict]:
+    def tune(self, case: str = 'conventional', stem: str = '') -> List[dict]:
         """The tuner on the bag of ``case`` (default (b)), in this process with the command's
         own options and output (``qg_tuner.cli.run``): its ``--json`` rows, also in
         ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``; the result
@@ -188,7 +185,6 @@ class Stack:
                 '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
                 '--json', str(self.out_dir / f'{stem}tuning.json')]
         argv += ['--namespace', self.namespace] if self.namespace else []
-        argv += ['--relaxation', relaxation] if relaxation else []
 
         def hold(rows: List[dict], source: str) -> int:
             self.release_step_injection()
@@ -204,35 +200,12 @@ class Stack:
     def _bag(self, case: str) -> Path:
         return self.bags.get(case) or self.extra_bags[case]
 
-    def apply_tuned_step_live(self, case: str = 'conventional', stem: str = '',
-                              relaxation: Optional[str] = None) -> List[dict]:
-        """A case with a step: tune on the bag of ``case`` (with the tuner's ``relaxation``
-        first, then 'cutoff', then 'inverse', the first that finds a step), hand the step to
-        the running controller and check it took it; it stays on /step_injection for a
-        controller started later. Returns the tuning."""
-        # As the sweep's tuning: the paper's relaxation 'cutoff' first, 'inverse' where it
-        # finds no solution (a case's own relaxation before both).
-        relaxations = tuple(dict.fromkeys(r for r in (relaxation, 'cutoff', 'inverse') if r))
-        for i, tried in enumerate(relaxations):
-            try:
-                tuning = self.tune(case=case, stem=stem, relaxation=tried)
-                break
-            except StackError:
-                if i + 1 == len(relaxations):
-                    raise
-                say(f'    tuner: no step with the relaxation {tried}; trying {relaxations[i + 1]}')
-        self._wait_applied(tuning)
-        return tuning
-
-    def apply_step_live(self, rows: List[dict], source: str) -> None:
-        """The step of ``rows`` (the tuner's ``--json`` rows) on /step_injection, applied by
-        the running controller (checked)."""
-        self.release_step_injection()
-        self.monitor.hold_step_injection(tuned_steps(rows), source)
-        self._wait_applied(rows)
-
-    def _wait_applied(self, tuning: List[dict]) -> None:
+    def apply_tuned_step_live(self, case: str = 'conventional', stem: str = '') -> List[dict]:
+        """A case with a step: tune on the bag of ``case``, hand the step to the running
+        controller and check it took it; it stays on /step_injection for a controller started
+        later. Returns the tuning."""
         from qg_controller.node import injection_parameter
+        tuning = self.tune(case=case, stem=stem)
         wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
                   for row in tuning for field in ('tau_s', 'g_s_a')}
         names = list(wanted)
@@ -246,6 +219,7 @@ class Stack:
             self.monitor.spin(0.1)
         say('    controller: tuned step applied live (' + ', '.join(
             f'{n} = {got[n]:.6g}' for n in names) + ')')
+        return tuning
 
     def release_step_injection(self) -> None:
         """Stop holding a step on /step_injection (before a controller that must get another)."""
@@ -411,15 +385,6 @@ class Stack:
             signal.signal(signal.SIGTERM, previous[1])
 
 
-@dataclass(frozen=True)
-class GraphStep:
-    """A step of run_stack's cases: tuned on the bag of ``source`` when its case's episode
-    starts, its g_s times ``scale`` (a case's glitch check)."""
-
-    source: str
-    scale: float = 1.0
-
-
 class GraphCases:
     """The case table (``qg_tuner.cases``) on run_stack's graph: a case is an episode recorded
     to ``bags/<case>``; a step is tuned on the bag of the case it is tuned from, by the tuner
@@ -439,35 +404,16 @@ class GraphCases:
 
     @staticmethod
     def _stem(case: Case) -> str:
-        """The prefix of the tuner's files of ``case``: none for the paper's case, the case
-        its step is tuned from for one tuned from another (time_offset_), else its name."""
-        if case.name == 'proposed':
-            return ''
-        return f'{case.step_from}_' if case.step_from != 'conventional' else f'{case.name}_'
+        """The prefix of the tuner's files of ``case``: none for the paper's case."""
+        return '' if case.step_from == 'conventional' else f'{case.step_from}_'
 
-    def tune_step(self, case: Case, tuned_on: Path) -> GraphStep:
+    def tune_step(self, case: Case, tuned_on: Path) -> str:
         # Tuned once, when the case's controller is up: the tuner publishes to it (run).
-        say(f'\ntuning (tau_s, g_s) from the bag of {case.step_from}, for {case.name}'
-            + (f' (relaxation {case.relaxation})' if case.relaxation else ''))
-        return GraphStep(case.step_from)
+        say(f'\ntuning (tau_s, g_s) from the bag of {case.step_from}, for {case.name}')
+        return case.step_from
 
-    @staticmethod
-    def scaled_step(step: GraphStep, factor: float) -> GraphStep:
-        return replace(step, scale=factor)
-
-    def reversals(self, bag: Path) -> List[object]:
-        """The metrics of every reversal of a case's bag (its glitch check)."""
-        from qg_tuner.evaluation import reversal_metrics
-        return reversal_metrics(bag_trace(bag, self.stack.namespace),
-                                self.stack.scenario.sample_period_s)
-
-    def run(self, case: Case, step: Optional[GraphStep], offset_s: Optional[float]) -> Path:
-        scaled = step is not None and step.scale != 1.0
-        if scaled:
-            say(f'\n({case.name}) again with g_s scaled by {step.scale:.4g}: the glitch of '
-                'its last run was above its limit')
-        else:
-            self._heading(case)
+    def run(self, case: Case, step: Optional[str], offset_s: Optional[float]) -> Path:
+        self._heading(case)
         params = {} if offset_s is None else {'friction_table_time_offset_s': offset_s}
         before_plant = None
         if step is not None:
@@ -475,16 +421,9 @@ class GraphCases:
             self.stack.release_step_injection()     # one case's step is not the next one's
 
             def before_plant() -> None:
-                if case.name not in self.tuning:
-                    self.tuning[case.name] = self.stack.apply_tuned_step_live(
-                        step.source, self._stem(case), case.relaxation)
-                if scaled:
-                    self.stack.apply_step_live(
-                        [dict(row, g_s_a=row['g_s_a'] * step.scale)
-                         for row in self.tuning[case.name]], f'{case.name} scaled')
-        name = f'{case.name}_scaled_{step.scale:.4f}' if scaled else case.name
-        return self.stack.run_case(name, case.mode, before_plant=before_plant,
-                                   controller_params=params, reported=not scaled)
+                self.tuning[case.name] = self.stack.apply_tuned_step_live(step, self._stem(case))
+        return self.stack.run_case(case.name, case.mode, before_plant=before_plant,
+                                   controller_params=params)
 
     def tune_time_offset(self, conventional: Path) -> Tuple[float, Path]:
         say('\n(time offset) friction_table_time_offset_s tuned from recorded conventional runs')

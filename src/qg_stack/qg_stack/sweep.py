@@ -186,11 +186,6 @@ class Row:
     offset_step_g_s: float = math.nan
     offset_step_glitch: float = math.nan
     offset_step_inverse: float = math.nan
-    relaxed_tau_s: float = math.nan       # the case proposed_relaxed: its step as run last
-    relaxed_g_s: float = math.nan
-    relaxed_runs: int = 0                 # its runs, the glitch checks' included
-    relaxed_glitch: float = math.nan
-    relaxed_inverse: float = math.nan
 
     @staticmethod
     def _reduction(before: float, after: float) -> float:
@@ -261,18 +256,8 @@ class InProcessCases:
                         friction_table_time_offset_s=offset_s or 0.0)
 
     def tune_step(self, case: TableCase, tuned_on: AxisRecording) -> StepInjectionSet:
-        self.reports[case.name] = (
-            tune_step(self.scenario, tuned_on) if case.relaxation is None else tune_recording(
-                tuned_on, loop_from_scenario(self.scenario),
-                TuneOptions(relaxation=case.relaxation)))
+        self.reports[case.name] = tune_step(self.scenario, tuned_on)
         return injections_of(self.reports[case.name])
-
-    def reversals(self, run: AxisRecording) -> Tuple[ReversalMetrics, ...]:
-        return tuple(reversal_metrics(run, self.scenario.sample_period_s))
-
-    @staticmethod
-    def scaled_step(step: StepInjectionSet, factor: float) -> StepInjectionSet:
-        return step.scaled(factor)
 
     def tune_time_offset(self, conventional: AxisRecording) -> Tuple[float, AxisRecording]:
         runs: Dict[float, AxisRecording] = {0.0: conventional}
@@ -339,13 +324,6 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
         row.offset_step_tau_s, row.offset_step_g_s = step.tau_s, step.g_s_a
         both = at('time_offset_and_step')
         row.offset_step_glitch, row.offset_step_inverse = both.glitch_m, both.inverse_peak_m
-    if 'proposed_relaxed' in runs:
-        checks = done.glitch_checks['proposed_relaxed']
-        step = runner.reports['proposed_relaxed'].results[-1]
-        row.relaxed_tau_s, row.relaxed_g_s = step.tau_s, step.g_s_a * checks[-1].scale
-        row.relaxed_runs = len(checks)
-        relaxed = at('proposed_relaxed')
-        row.relaxed_glitch, row.relaxed_inverse = relaxed.glitch_m, relaxed.inverse_peak_m
     if row.conv_inverse > 2.0 * floor \
             and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:
         loop = retune_loop(lambda injections: simulate(scenario, 'proposed',

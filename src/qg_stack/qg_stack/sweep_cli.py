@@ -66,8 +66,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
                          file=sys.stderr, flush=True),
                      parallel=not args.serial, workers=args.workers, scheduler=args.scheduler)
     print(table(rows))
-    print('\nGlitch / inverse response [um]: conventional, the paper\'s step, time offset, '
-          'offset + step, (11) relaxed and checked (runs):\n' + offset_table(rows))
+    print('\nGlitch / inverse response [um]: conventional, step, time offset, offset + step:\n'
+          + offset_table(rows))
     args.out.mkdir(parents=True, exist_ok=True)
     figure(rows, args.out / 'sweep.png')
     (args.out / 'sweep.json').write_text(json.dumps(summary(rows), indent=1, default=float,

@@ -137,19 +137,13 @@ def summary(rows: List[Row]) -> List[dict]:
         'time_offset_and_step': {'tau_s': r.offset_step_tau_s, 'g_s_a': r.offset_step_g_s,
                                  'glitch_um': r.offset_step_glitch * 1e6,
                                  'inverse_um': r.offset_step_inverse * 1e6},
-        'proposed_relaxed': {'tau_s': r.relaxed_tau_s, 'g_s_a': r.relaxed_g_s,
-                             'runs': r.relaxed_runs, 'glitch_um': r.relaxed_glitch * 1e6,
-                             'inverse_um': r.relaxed_inverse * 1e6},
     } for r in rows]
 
 
 def offset_table(rows: List[Row]) -> str:
-    """The compensations side by side, glitch / inverse response [um] at the reversal at 1.5 s:
-    conventional, the paper's step, the time offset, the offset and a step, and the step with
-    (11) relaxed to a glitch 5 % above e_q, checked on its runs (its runs, checks included)."""
+    """Issue 17: glitch / inverse response [um] of conventional, step, offset, offset + step."""
     lines = [f'{"parameter":<14}{"value":>6}{"conv gl/inv":>15}{"step gl/inv":>15}'
-             f'{"offset [ms]":>12}{"offset gl/inv":>15}{"off+step gl/inv":>17}'
-             f'{"relaxed gl/inv":>16}{"runs":>5}']
+             f'{"offset [ms]":>12}{"offset gl/inv":>15}{"off+step gl/inv":>17}']
     for r in rows:
         def pair(g: float, i: float) -> str:
             return f'{_f(g * 1e6, ".3f", 7)}/{_f(i * 1e6, ".3f", 6).strip():<6}'
@@ -157,6 +151,5 @@ def offset_table(rows: List[Row]) -> str:
                      f'{pair(r.conv_glitch, r.conv_inverse):>15}'
                      f'{pair(r.prop_glitch, r.prop_inverse):>15}{_f(r.offset_s * 1e3, ".3f", 12)}'
                      f'{pair(r.offset_glitch, r.offset_inverse):>15}'
-                     f'{pair(r.offset_step_glitch, r.offset_step_inverse):>17}'
-                     f'{pair(r.relaxed_glitch, r.relaxed_inverse):>16}{r.relaxed_runs:>5d}')
+                     f'{pair(r.offset_step_glitch, r.offset_step_inverse):>17}')
     return '\n'.join(lines)
