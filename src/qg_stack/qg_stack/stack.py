@@ -174,7 +174,8 @@ class Stack:
         (self.bags if reported else self.extra_bags)[case] = bag
         return bag
 
-    def tune(self, case: str = 'conventional', stem: str = '') -> List[dict]:
+    def tune(self, case: str = 'conventional', stem: str = '',
+             relaxation: Optional[str] = None) -> List[dict]:
         """The tuner on the bag of ``case`` (default (b)), in this process with the command's
         own options and output (``qg_tuner.cli.run``): its ``--json`` rows, also in
         ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``; the result
@@ -185,6 +186,7 @@ class Stack:
                 '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
                 '--json', str(self.out_dir / f'{stem}tuning.json')]
         argv += ['--namespace', self.namespace] if self.namespace else []
+        argv += ['--relaxation', relaxation] if relaxation else []
 
         def hold(rows: List[dict], source: str) -> int:
             self.release_step_injection()
@@ -201,11 +203,16 @@ class Stack:
         return self.bags.get(case) or self.extra_bags[case]
 
     def apply_tuned_step_live(self, case: str = 'conventional', stem: str = '') -> List[dict]:
-        """A case with a step: tune on the bag of ``case``, hand the step to the running
+        """A case with a step: tune on the bag of ``case`` (the paper's relaxation 'cutoff',
+        'inverse' where it finds no step, as the sweep's tuning), hand the step to the running
         controller and check it took it; it stays on /step_injection for a controller started
         later. Returns the tuning."""
         from qg_controller.node import injection_parameter
-        tuning = self.tune(case=case, stem=stem)
+        try:
+            tuning = self.tune(case=case, stem=stem)
+        except StackError:
+            say('    tuner: no step with the relaxation cutoff; trying inverse')
+            tuning = self.tune(case=case, stem=stem, relaxation='inverse')
         wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
                   for row in tuning for field in ('tau_s', 'g_s_a')}
         names = list(wanted)
