@@ -19,8 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from .qos import latched_qos
-
 __all__ = ['EPISODE_STATUS_TOPIC', 'START_EPISODE_SERVICE', 'EpisodeRequest', 'EpisodeEndpoint']
 
 EPISODE_STATUS_TOPIC = 'episode_status'     # relative: a namespaced graph has its own
@@ -46,8 +44,12 @@ class EpisodeEndpoint:
     """
 
     def __init__(self, node, start: Callable[[EpisodeRequest], Optional[str]]) -> None:
+        # Here, not at the top: run_stack imports this module's names before its preflight
+        # checks RMW_IMPLEMENTATION, and rclpy exits (102) on an RMW that is not installed.
         from qg_msgs.msg import EpisodeStatus
         from qg_msgs.srv import StartEpisode
+
+        from .qos import latched_qos
         self._node = node
         self._start = start
         self._status_type = EpisodeStatus
