@@ -64,20 +64,23 @@ class EpisodeResult:
 
 
 def split_bag(monitor, bag: Optional[Path], last_steps: Optional[Mapping[str, int]] = None,
-              service: str = 'recorder/split_bag') -> List[str]:
+              service: str = 'recorder/split_bag',
+              check_alive: Callable[[], None] = lambda: None) -> List[str]:
     """The recorder's bag closed once it holds each topic of ``last_steps`` up to that step
-    (its report lines), and ``bag`` opened (None: none); GraphError when it refuses."""
+    (its report lines), and ``bag`` opened (None: none); GraphError when it refuses, or, by
+    ``check_alive``, when a node of the graph (the recorder, at a full disk) has exited."""
     from qg_msgs.srv import SplitBag
     if bag is not None:
         Path(bag).parent.mkdir(parents=True, exist_ok=True)
     last_steps = dict(last_steps or {})
     response = _call(monitor, SplitBag, service, SplitBag.Request(
         output='' if bag is None else str(bag), topics=list(last_steps),
-        last_steps=[int(step) for step in last_steps.values()]))
+        last_steps=[int(step) for step in last_steps.values()]), check_alive)
     return list(response.report)
 
 
 def _call(monitor, srv_type, name: str, request, check_alive: Callable[[], None] = lambda: None):
+    check_alive()              # a node that has exited is said at once, with its log's reason
     response = call_service(monitor.node, monitor.executor, srv_type, name, request,
                             SERVICE_TIMEOUT_S)
     if response is None:
@@ -159,7 +162,8 @@ class EpisodeGraph:
               ) -> List[str]:
         """The recorder's bag closed (its report lines) once it holds each topic of
         ``last_steps`` up to that step, and ``bag`` opened (None: none)."""
-        report = split_bag(self.monitor, bag, last_steps, self._name('recorder/split_bag'))
+        report = split_bag(self.monitor, bag, last_steps, self._name('recorder/split_bag'),
+                           self.check_alive)
         self.bag = bag
         return report
 

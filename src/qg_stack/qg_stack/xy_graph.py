@@ -173,6 +173,9 @@ class XYGraph:
         """Idle, and fail at once when any node of the graph failed: a lockstep axis whose
         partner stopped would otherwise wait for ever."""
         self._idle()
+        self._check_alive()
+
+    def _check_alive(self) -> None:
         for process in self._processes():
             error = exit_error(process)
             if error is not None:
@@ -200,7 +203,7 @@ class XYGraph:
         if self.recorder is None:
             self._start(config)
         else:
-            split_bag(self.observer, config.bag)
+            split_bag(self.observer, config.bag, check_alive=self._check_alive)
         requests = {axis: graph.start_controller(label, config.scenario_files[axis], config.steps,
                                                  config.mode, config.controller_params.get(axis))
                     for axis, graph in self.axes.items()}
@@ -223,7 +226,8 @@ class XYGraph:
                     ends[absolute_topic(topic, axis)] = step
                 elif axis == CLOCK_AXIS:
                     ends[topic] = step
-        return XYGraphResult(statuses, split_bag(self.observer, None, ends))
+        return XYGraphResult(statuses, split_bag(self.observer, None, ends,
+                                                 check_alive=self._check_alive))
 
     def stop(self) -> None:
         for graph in self.axes.values():
