@@ -179,6 +179,19 @@ def test_the_first_sample_waits_for_the_subscribers_and_the_step_injection():
         'step injection from tuner applied after step 1500']
 
 
+def test_a_gate_closed_for_long_says_once_what_it_waits_for():
+    log, now = Log(), [100.0]
+    gate = StartGate(2, 1, False, log, clock=lambda: now[0])
+    assert not gate.ready(1, 0)                      # the first sample: the wait starts
+    now[0] += 4.9
+    assert not gate.ready(1, 0) and log.lines == []
+    now[0] += 0.2
+    assert not gate.ready(1, 1) and not gate.ready(1, 1)
+    assert log.texts('warning') == ['not answering the plant\'s samples for 5.1 s: '
+                                    'current_command has 1 of 2 matched subscribers, '
+                                    'tracking_error 1 of 1']           # said once
+
+
 def test_without_requirements_the_gate_is_open():
     gate = StartGate(0, 0, False, Log())
     assert gate.ready(0, 0) and gate.ready_but_for_the_plant(0, 0)

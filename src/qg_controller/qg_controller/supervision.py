@@ -4,7 +4,8 @@ Start (:class:`StartGate`): the first sample is answered only once /current_comm
 ``min_command_subscribers`` matched subscribers (the plant and a recorder: a recorder matched
 late would miss the first commands), /tracking_error ``min_error_subscribers``, and, with
 ``wait_for_step_injection``, once a step injection from /step_injection was applied. Until
-then the sample is ignored (the plant re-sends it). Once answering, the gate is not consulted.
+then the sample is ignored (the plant re-sends it); a gate still closed ``SUBSCRIBER_WAIT_SAY_S``
+after the first sample says once what it waits for. Once answering, the gate is not consulted.
 
 Run (:class:`RunMonitor`): every command is within +-current_limit_a (the first clip and every
 1000th are logged). The first sample with |e| above the following-error limit stops the
@@ -17,7 +18,8 @@ scenario or parameter at start (``qg_common.node_runner``); 4 the following-erro
 
 from __future__ import annotations
 
-from typing import Optional
+import time
+from typing import Callable, Optional
 
 from qg_common.drop_reporter import Logger
 
@@ -27,6 +29,7 @@ __all__ = ['EXIT_FOLLOWING_ERROR', 'RunMonitor', 'StartGate', 'step_injection_re
 
 EXIT_FOLLOWING_ERROR = 4
 CLIP_LOG_EVERY = 1000
+SUBSCRIBER_WAIT_SAY_S = 5.0   # a closed gate says why after this long [s], once
 
 
 class StartGate:
@@ -34,18 +37,37 @@ class StartGate:
     said while it waits for a step injection, and the one of each step injection applied."""
 
     def __init__(self, min_command_subscribers: int, min_error_subscribers: int,
-                 wait_for_step_injection: bool, log: Logger) -> None:
+                 wait_for_step_injection: bool, log: Logger,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.min_command_subscribers = min_command_subscribers
         self.min_error_subscribers = min_error_subscribers
         self.wait_for_step_injection = wait_for_step_injection
         self.step_injection_applied = False
         self._log = log
         self._waiting_said = False
+        self._clock = clock
+        self._first_sample_s: Optional[float] = None
+        self._subscribers_said = False
 
     def ready(self, command_subscribers: int, error_subscribers: int) -> bool:
-        """Ready with these matched subscribers of /current_command and /tracking_error."""
-        return (command_subscribers >= self.min_command_subscribers
-                and self.ready_but_for_the_plant(command_subscribers, error_subscribers))
+        """Ready with these matched subscribers of /current_command and /tracking_error (a
+        sample is waiting: the plant sent it)."""
+        ready = (command_subscribers >= self.min_command_subscribers
+                 and self.ready_but_for_the_plant(command_subscribers, error_subscribers))
+        if not ready and not self._subscribers_said:
+            now = self._clock()
+            if self._first_sample_s is None:
+                self._first_sample_s = now
+            elif now - self._first_sample_s >= SUBSCRIBER_WAIT_SAY_S:
+                self._subscribers_said = True
+                self._log.warning(
+                    f'not answering the plant\'s samples for {now - self._first_sample_s:.1f} s: '
+                    f'current_command has {command_subscribers} of '
+                    f'{self.min_command_subscribers} matched subscribers, tracking_error '
+                    f'{error_subscribers} of {self.min_error_subscribers}'
+                    + (', no step injection applied yet' if self.wait_for_step_injection
+                       and not self.step_injection_applied else ''))
+        return ready
 
     def ready_but_for_the_plant(self, command_subscribers: int, error_subscribers: int) -> bool:
         """Ready but for the plant's own subscription to the commands: the other subscribers
