@@ -402,6 +402,30 @@ def test_close_waits_for_a_lagging_topic_while_its_publisher_is_there(tmp_path):
     assert clock.now_s < 100.0 + DRAIN_LIMIT_S
 
 
+def test_the_end_of_an_episode_is_waited_for_topic_by_topic(tmp_path):
+    # Every topic alike at step 59 when the close comes: no topic lags the others, but the
+    # episode's plant ran to step 60 (its last sample) and its controller answered 0 .. 59.
+    readers = FakeReaders({'/tracking_error': errors_raw(range(60)), '/encoder': encoder_raw(range(60)),
+                           '/clock': clock_raw(range(60))})
+    session, clock, _ = session_of(tmp_path, readers, topics=('/tracking_error', '/encoder', '/clock'))
+    session.poll()
+    target = session.target_at({'/tracking_error': 59, '/encoder': 60, '/clock': 60, '/other': 3})
+    assert target == {'/tracking_error': (59, None), '/encoder': (60, None),
+                      '/clock': (None, 60_000_000)}            # a topic not recorded left out
+    late = {'/encoder': encoder_raw([60]), '/clock': clock_raw([60])}
+
+    def resend():
+        if clock.now_s >= 100.05:
+            for topic, raws in late.items():
+                readers.queues[topic].extend(raws)
+            late.clear()
+    clock.on_sleep = resend
+    summary = session.close(target=target)
+    assert {t.topic: t.count for t in summary.topics} == {'/tracking_error': 60, '/encoder': 61,
+                                                         '/clock': 61}
+    assert clock.now_s < 100.0 + DRAIN_LIMIT_S
+
+
 def test_close_waits_no_longer_than_the_drain_limit_nor_for_publishers_gone(tmp_path):
     readers = FakeReaders({'/tracking_error': errors_raw(range(100)), '/encoder': encoder_raw(range(60))})
     session, clock, _ = session_of(tmp_path, readers)

@@ -32,7 +32,7 @@ from qg_common.node_runner import declare_scenario, run_node
 from qg_common.parameters import ParameterSpec, ParameterTable
 
 from .bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
-from .recording_session import TAKE_PERIOD_S, CatchUpTarget, RecordingSession, StopRules
+from .recording_session import TAKE_PERIOD_S, RecordingSession, StopRules
 
 __all__ = ['PARAMETERS', 'RECORD_DEPTH', 'SPLIT_BAG_SERVICE', 'PolledReaders', 'RecorderNode',
            'main', 'message_class', 'record_qos', 'to_bag_qos']
@@ -204,7 +204,9 @@ class RecorderNode(Node):
             self.get_logger().error(f'split refused: {exc}')
             return response
         if not self._paused:
-            summary = session.close(target=self._split_target(request))
+            named = {self.resolve_topic_name(topic): step
+                     for topic, step in zip(request.topics, request.last_steps)}
+            summary = session.close(target=session.target_at(named) if named else None)
             response.report = summary.lines() if summary is not None else []
             if session.exit_code != 0:   # the bag failed or mixes two graphs: the node ends
                 session.failed = True
@@ -221,23 +223,6 @@ class RecorderNode(Node):
         response.success = True
         response.message = f'recording into {bag.path}' if bag else 'recording paused'
         return response
-
-    def _split_target(self, request) -> Optional[CatchUpTarget]:
-        """The request's last steps as the session's target (None: none named); /clock's
-        step as its tick (the stamp of that step)."""
-        if not request.topics:
-            return None
-        target: CatchUpTarget = {}
-        for topic, step in zip(request.topics, request.last_steps):
-            name = self.resolve_topic_name(topic)
-            stats = self.session.bag.stats(name) if name in self._polled else None
-            if stats is None:
-                continue
-            if stats.has_step:
-                target[name] = (int(step), None)
-            elif stats.ticks and stats.period_ns:
-                target[name] = (None, int(step) * stats.period_ns)
-        return target
 
     def _poll(self) -> None:
         if self._paused:      # nothing between two episodes belongs to a bag

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterable, Optional, Protocol, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, Mapping, Optional, Protocol, Sequence, Tuple
 
 from .bag_recorder import BagRecorder, BagSummary, TopicStats
 from .errors import RecordingError
@@ -76,20 +76,27 @@ class StopRules:
     idle_timeout_s: float = 0.0      # wall clock without a streamed message, publishers gone [s]
 
 
+def _reaches(stats: TopicStats, step: int) -> Optional[Tuple[Optional[int], Optional[int]]]:
+    """What ``stats``' topic must reach to hold ``step``: the step itself, or for /clock the
+    tick of that step (step k at k times its tick period); None when that cannot be said."""
+    if stats.has_step:
+        return (step, None)
+    if stats.ticks and stats.period_ns:
+        return (None, step * stats.period_ns)
+    return None
+
+
 def catch_up_target(streamed: Sequence[TopicStats]) -> CatchUpTarget:
-    """Per streamed topic that has messages: the highest step any streamed topic reached (for
-    /clock, the tick of that step: step k at k times its tick period); what the graph had
-    published when the stop came."""
+    """Per streamed topic that has messages: the highest step any streamed topic reached; what
+    the graph had published when the stop came."""
     steps = [s.last_step for s in streamed if s.has_step and s.last_step is not None]
-    top_step = max(steps) if steps else None
+    if not steps:
+        return {}
     target: CatchUpTarget = {}
     for s in streamed:
-        if not s.count:
-            continue
-        if s.has_step:
-            target[s.topic] = (top_step, None)
-        elif s.ticks and s.period_ns and top_step is not None:
-            target[s.topic] = (None, max(s.last_ns, top_step * s.period_ns))
+        reach = _reaches(s, max(steps)) if s.count else None
+        if reach is not None:
+            target[s.topic] = (reach[0], None if reach[1] is None else max(s.last_ns, reach[1]))
     return target
 
 
@@ -251,6 +258,16 @@ class RecordingSession:
                     break
                 self._sleep(DRAIN_WAIT_S)
         return taken
+
+    def target_at(self, last_steps: Mapping[str, int]) -> CatchUpTarget:
+        """``last_steps`` (topic -> the last step the bag must hold, the end of an episode)
+        as a close's target; a topic this bag does not record is left out."""
+        target: CatchUpTarget = {}
+        for topic, step in last_steps.items():
+            reach = _reaches(self.bag.stats(topic), int(step)) if topic in self._topics else None
+            if reach is not None:
+                target[topic] = reach
+        return target
 
     def close(self, wait_for_lagging: bool = True,
               target: Optional[CatchUpTarget] = None) -> Optional[BagSummary]:

@@ -23,7 +23,7 @@ import os
 import signal
 import subprocess
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional
 
@@ -55,12 +55,12 @@ def last_steps(plant_steps: int, controller_steps: int) -> Dict[str, int]:
             CURRENT_COMMAND_TOPIC: controller_steps - 1, TRACKING_ERROR_TOPIC: controller_steps - 1}
 
 
+@dataclass(frozen=True)
 class EpisodeResult:
-    """How one episode ended: the steps each node did, and the recorder's report lines."""
+    """How one episode ended: each node's EpisodeStatus by role, and the recorder's report."""
 
-    def __init__(self, statuses: Dict[str, object], recorder_report: List[str]) -> None:
-        self.statuses = statuses
-        self.recorder_report = recorder_report
+    statuses: Dict[str, object]
+    recorder_report: List[str]
 
 
 def split_bag(monitor, bag: Optional[Path], last_steps: Optional[Mapping[str, int]] = None,
