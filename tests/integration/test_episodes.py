@@ -48,7 +48,9 @@ def test_episodes_equal_the_core_run_after_run_on_one_set_of_processes(ros_proce
                 controller_params={'friction_table_time_offset_s': offset_s})
             assert result.statuses['plant'].steps == STEPS
             assert result.statuses['controller'].steps == STEPS
-            assert result.recorder_report[-1].endswith(' 0 missing'), result.recorder_report
+            # Nothing lost; a sample the plant re-sent while a loaded controller was slow to
+            # answer step 0 is recorded again (', 2 repeated'), and the numbers stay the core's.
+            assert ', 0 missing' in result.recorder_report[-1], result.recorder_report
         # One process per node for all of them.
         assert sorted(graph.processes()) == ['controller', 'plant', 'recorder']
         assert len(ros_processes.processes) == 3
