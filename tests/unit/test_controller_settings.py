@@ -10,7 +10,9 @@ from qg_common.errors import NodeConfigError
 from qg_common.parameters import reference_table
 from qg_controller.law import ControlOutput
 from qg_controller.settings import (
+    LOCK_LIVE_CHANGES,
     PARAMETERS,
+    STEP_INJECTION_LIMIT,
     STEP_INJECTION_TABLE_FILE,
     ControllerSettings,
     controller_from_parameters,
@@ -150,6 +152,57 @@ def test_a_table_file_set_live_then_cleared(scenario, tmp_path):
     assert settings.change([Change(STEP_INJECTION_TABLE_FILE, '')]) is None
     assert settings.controller.step_injection_table is None
     assert log.texts('info')[-1] == 'step-injection table off: the fixed step_injection.* values apply'
+
+
+# -- who may move the axis ----------------------------------------------------------------------
+
+LIVE = [Change('mode', 'proposed'), Change(TAU_NEG, 0.01), Change(G_NEG, 0.2),
+        Change(STEP_INJECTION_TABLE_FILE, 'table.csv'), Change('friction_table_time_offset_s', 5e-4)]
+
+
+@pytest.mark.parametrize('change', LIVE, ids=lambda c: c.name)
+def test_a_locked_controller_refuses_every_live_change_with_the_reason_and_keeps_its_values(
+        scenario, change):
+    settings, log = _settings(scenario, **{LOCK_LIVE_CHANGES: True, TAU_NEG: 0.009, G_NEG: 0.1379})
+    before = dict(settings.values)
+    reason = settings.change([Change(TAU_POS, 0.0), change])   # the first, unchanged, passes
+    assert reason == (f'{change.name} not changed: this controller was started with '
+                      'lock_live_changes:=true (no live change of mode, step, step table or time '
+                      'offset, whoever asks); restart it to change it')
+    assert settings.values == before and settings.controller.mode == 'conventional'
+    assert settings.controller.step_injections.to_negative == StepInjection(0.009, 0.1379)
+    assert settings.controller.friction_table_time_offset_s == 0.0
+    assert settings.controller.step_injection_table is None and log.lines == []
+    assert settings.describe().endswith(', live changes locked')
+
+
+def test_a_locked_controller_takes_a_set_of_the_values_it_holds(scenario):
+    # The latched /step_injection it was started on, delivered again: no change, no refusal.
+    settings, _ = _settings(scenario, **{LOCK_LIVE_CHANGES: True, TAU_NEG: 0.009, G_NEG: 0.1379})
+    assert settings.change([Change(TAU_NEG, 0.009), Change(G_NEG, 0.1379)]) is None
+    assert settings.change([Change(G_NEG, 0.13790001)]) is not None
+
+
+def test_the_step_bound_is_tighter_than_the_current_limit_live_at_start_and_in_tables(
+        scenario, tmp_path):
+    assert parameter_table(20.0)[STEP_INJECTION_LIMIT].float_range == (0.0, 20.0)
+    settings, _ = _settings(scenario, **{STEP_INJECTION_LIMIT: 0.5, TAU_NEG: 0.009, G_NEG: 0.1379})
+    assert settings.step_limit_a == 0.5
+    assert 'current limit 20 A, |g_s| at most 0.5 A' in settings.describe()
+    assert settings.change([Change(G_NEG, 0.5)]) is None                 # the bound itself
+    assert settings.change([Change(G_POS, -0.6), Change('mode', 'proposed')]) == (
+        f'to_positive: |g_s| = 0.6 A exceeds {STEP_INJECTION_LIMIT} 0.5 A')
+    assert settings.controller.mode == 'conventional'
+    assert settings.controller.step_injections.to_positive is None
+    reason = settings.change([Change(STEP_INJECTION_TABLE_FILE, _table_file(tmp_path, g_s_a=0.7))])
+    assert reason.endswith(f'|g_s| = 0.7 A exceeds {STEP_INJECTION_LIMIT} 0.5 A')
+    with pytest.raises(NodeConfigError, match=f'parameter to_negative: .* exceeds {STEP_INJECTION_LIMIT}'):
+        _settings(scenario, **{STEP_INJECTION_LIMIT: 0.1, TAU_NEG: 0.009, G_NEG: 0.1379})
+    with pytest.raises(NodeConfigError, match=f'parameter {STEP_INJECTION_TABLE_FILE}: .*0.14 A'):
+        _settings(scenario, **{STEP_INJECTION_LIMIT: 0.1,
+                               STEP_INJECTION_TABLE_FILE: _table_file(tmp_path, name='t2.csv')})
+    unbounded, _ = _settings(scenario)           # 0: the current limit
+    assert unbounded.step_limit_a == 20.0
 
 
 def test_a_tuned_step_injection_becomes_the_parameters_of_its_direction():

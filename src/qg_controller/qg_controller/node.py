@@ -16,6 +16,7 @@ if __name__ == '__main__':
     from qg_common.early_stop import exit_on_stop_during_imports
     exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
+import os
 import sys
 from typing import Any, List, Optional
 
@@ -40,6 +41,7 @@ from .messages import ControllerCdr, sample_from_cdr, tuned_step_injections_from
 from .sample_sequencing import SampleAction, SampleSequencer
 from .settings import (
     DIRECTIONS,
+    LOCK_LIVE_CHANGES,
     PARAMETERS,
     STEP_INJECTION_TABLE_FILE,
     ControllerSettings,
@@ -107,6 +109,12 @@ class ControllerNode(Node):
         """The law built afresh from ``request``'s scenario and the live parameters."""
         if request.steps == 1:
             return 'steps must be 0 (until stopped) or at least 2'
+        own = self.get_parameter('scenario_file').value
+        if (self.settings.locked and request.scenario_file
+                and os.path.realpath(request.scenario_file) != os.path.realpath(own or '')):
+            # Another scenario is another motion and another table: a change like a parameter's.
+            return (f'scenario {request.scenario_file} refused: this controller was started with '
+                    f'{LOCK_LIVE_CHANGES}:=true; an episode runs on its own scenario only')
         try:
             scenario = (load_scenario(request.scenario_file) if request.scenario_file
                         else self.scenario)

@@ -7,7 +7,16 @@ as a whole by :meth:`ControllerSettings.change` and applied all or nothing: a re
 one-line reason and leaves the controller and every parameter as they were (the last good
 values). Reasons: a value outside its row (type, range, choices, NaN or inf), a step injection
 the controller cannot use, a step-injection table file that cannot be read or holds a bad point
-(the reason names the file and line) or a g_s above the current limit.
+(the reason names the file and line), a g_s above the current limit or above the tighter
+``step_injection_limit_a``, and any change at all on a controller started with
+``lock_live_changes:=true``.
+
+Who may move the axis: on a network every participant on the ROS domain can call every
+parameter service (DDS security, SROS2, is not available with the PyPI wheels: their Fast DDS is
+built without it). A controller beside a real drive is started with ``lock_live_changes:=true``
+(its mode, step, step table and time offset then stay those it was started with, whoever asks)
+and, where steps may still be tuned live, with a ``step_injection_limit_a`` well below the
+current limit (a step of up to the 20 A current limit at the next reversal is otherwise allowed).
 """
 
 from __future__ import annotations
@@ -34,7 +43,8 @@ from .step_injection import (
     validate_step_injection,
 )
 
-__all__ = ['DIRECTIONS', 'DIRECTION_NAMES', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE',
+__all__ = ['DIRECTIONS', 'DIRECTION_NAMES', 'LOCK_LIVE_CHANGES', 'PARAMETERS',
+           'STEP_INJECTION_LIMIT', 'STEP_INJECTION_TABLE_FILE',
            'ControllerSettings', 'NamedValue', 'controller_from_parameters', 'injection_parameter',
            'parameter_table', 'step_injection_changes']
 
@@ -43,6 +53,8 @@ DIRECTION_NAMES = {d: name for name, d in DIRECTIONS.items()}
 MAX_TAU_S = 10.0
 MAX_FOLLOWING_ERROR_LIMIT_M = 1.0
 STEP_INJECTION_TABLE_FILE = 'step_injection_table_file'
+LOCK_LIVE_CHANGES = 'lock_live_changes'
+STEP_INJECTION_LIMIT = 'step_injection_limit_a'
 
 
 def injection_parameter(direction_name: str, field: str) -> str:
@@ -76,6 +88,19 @@ PARAMETERS = (
     ParameterSpec('friction_table_time_offset_s', 0.0, 'read the friction table at the reference '
                   'of t + offset [s] (0: the paper\'s conventional compensation)',
                   float_range=(0.0, MAX_FRICTION_TABLE_TIME_OFFSET_S)),
+    # Who may move the axis (module docstring): both only at start, so that no one on the
+    # network can lift them with the same ros2 param set they guard against.
+    ParameterSpec(LOCK_LIVE_CHANGES, False, 'refuse every live change of mode, '
+                  'step_injection.*, step_injection_table_file and friction_table_time_offset_s '
+                  '(ros2 param set, /step_injection, set_parameters services) with a reason, and '
+                  'an episode on another scenario than its own: on a network any node on the '
+                  'domain may set parameters (no DDS security with the PyPI wheels)',
+                  read_only=True),
+    # Its range, [0, current_limit_a], is the scenario's: set by parameter_table.
+    ParameterSpec(STEP_INJECTION_LIMIT, 0.0, 'bound on |g_s| of every injected step (the fixed '
+                  'step_injection.* values and every point of a step table), at start and live, '
+                  'tighter than the current limit [A]; 0: the scenario\'s current_limit_a',
+                  read_only=True),
     ParameterSpec('step_waveform', 'square', 'square: each tau_s switches the injected level to '
                   '-d g_s/2 (no release step at the next reversal); step: Fig. 7 literally, '
                   'released at the next reversal', read_only=True, choices=WAVEFORMS),
@@ -105,10 +130,14 @@ PARAMETERS = (
 
 
 def parameter_table(current_limit_a: float) -> ParameterTable:
-    """PARAMETERS with |g_s| bounded by the scenario's current limit [A]."""
-    return ParameterTable(
-        replace(spec, float_range=(-current_limit_a, current_limit_a))
-        if spec.name.endswith('.g_s_a') else spec for spec in PARAMETERS)
+    """PARAMETERS with |g_s| and its tighter bound within the scenario's current limit [A]."""
+    def bounded(spec: ParameterSpec) -> ParameterSpec:
+        if spec.name.endswith('.g_s_a'):
+            return replace(spec, float_range=(-current_limit_a, current_limit_a))
+        if spec.name == STEP_INJECTION_LIMIT:
+            return replace(spec, float_range=(0.0, current_limit_a))
+        return spec
+    return ParameterTable(bounded(spec) for spec in PARAMETERS)
 
 
 def controller_from_parameters(scenario: Scenario, values: Mapping[str, Any]) -> Controller:
@@ -157,6 +186,9 @@ class ControllerSettings:
         self.table = table
         self.values: Dict[str, Any] = dict(values)
         self._log = log
+        reason = self._injections_reason({})
+        if reason is not None:
+            raise NodeConfigError(f'parameter {reason}')
         self._apply_injections()
         path = self.values[STEP_INJECTION_TABLE_FILE]
         step_table = self._step_injection_table(path)
@@ -164,16 +196,46 @@ class ControllerSettings:
             raise NodeConfigError(f'parameter {step_table}')
         self._apply_step_injection_table(step_table, path)
 
+    @property
+    def locked(self) -> bool:
+        """Started with lock_live_changes: no live change is taken."""
+        return bool(self.values.get(LOCK_LIVE_CHANGES, False))
+
+    @property
+    def step_limit_a(self) -> float:
+        """The bound on |g_s| [A]: step_injection_limit_a, or the current limit (0 / unset)."""
+        limit = float(self.values.get(STEP_INJECTION_LIMIT, 0.0) or 0.0)
+        return limit if limit > 0.0 else self.controller.current_limit_a
+
+    def _limit_name(self) -> str:
+        return (f'{STEP_INJECTION_LIMIT}' if self.step_limit_a < self.controller.current_limit_a
+                else 'the current limit')
+
     def describe(self) -> str:
-        """One line for the log: mode, current limit, following-error limit."""
+        """One line for the log: mode, current limit, step bound, following-error limit, lock."""
         limit_m = self.controller.following_error_limit_m
+        step = (f', |g_s| at most {self.step_limit_a:g} A'
+                if self.step_limit_a < self.controller.current_limit_a else '')
         return (f'mode {self.controller.mode}, current limit {self.controller.current_limit_a:g} '
-                'A, following-error limit ' + (f'{limit_m * 1e3:g} mm' if limit_m else 'off'))
+                f'A{step}, following-error limit ' + (f'{limit_m * 1e3:g} mm' if limit_m else 'off')
+                + (', live changes locked' if self.locked else ''))
+
+    def _lock_reason(self, params: Sequence[NamedValue]) -> Optional[str]:
+        """Why a locked controller refuses ``params`` (the first that changes a value), or
+        None: unlocked, or every value the one it holds (a latched /step_injection repeated)."""
+        if not self.locked:
+            return None
+        for p in params:
+            if p.name in self.table.specs and p.value != self.values.get(p.name):
+                return (f'{p.name} not changed: this controller was started with '
+                        f'{LOCK_LIVE_CHANGES}:=true (no live change of mode, step, step table '
+                        'or time offset, whoever asks); restart it to change it')
+        return None
 
     def change(self, params: Sequence[NamedValue]) -> Optional[str]:
         """Check the whole set ``params``; apply all of it and return None, or apply nothing and
         return the reason (one line). The pre-set step made an integer for a double a double."""
-        reason = self.table.reason(params)
+        reason = self._lock_reason(params) or self.table.reason(params)
         if reason is not None:
             return reason
         overrides = {p.name: float(p.value) for p in params if p.name.startswith('step_injection.')}
@@ -222,21 +284,21 @@ class ControllerSettings:
     def _injections_reason(self, overrides: Mapping[str, float]) -> Optional[str]:
         """Why the step injections with ``overrides`` applied are not usable, or None."""
         for name, (tau_s, g_s_a) in self._injections(overrides).items():
-            reason = validate_step_injection(tau_s, g_s_a, self.controller.current_limit_a)
+            reason = validate_step_injection(tau_s, g_s_a, self.step_limit_a, self._limit_name())
             if reason is not None:
                 return f'{name}: {reason}'
         return None
 
     def _step_injection_table(self, path: str) -> TableOrReason:
         """The table the file ``path`` holds (None for ''), or the one-line reason it is not
-        usable: unreadable, a bad point, a g_s above this controller's current limit."""
+        usable: unreadable, a bad point, a g_s above this controller's step bound."""
         if not path:
             return None
         try:
             step_table = load_step_injection_table(path)
         except StepInjectionError as exc:
             return f'{STEP_INJECTION_TABLE_FILE}: {exc}'
-        reason = step_table.check(self.controller.current_limit_a)
+        reason = step_table.check(self.step_limit_a, self._limit_name())
         return step_table if reason is None else f'{STEP_INJECTION_TABLE_FILE}: {path}: {reason}'
 
     def _apply_step_injection_table(self, step_table: Optional[StepInjectionTable], path: str) -> None:

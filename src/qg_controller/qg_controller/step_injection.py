@@ -62,8 +62,10 @@ WAVEFORMS = ('square', 'step')
 TIME_TOLERANCE_S = 1e-9
 
 
-def validate_step_injection(tau_s: float, g_s_a: float, current_limit_a: float) -> Optional[str]:
-    """None when (tau_s [s], g_s [A]) is usable under current_limit_a [A], else the reason."""
+def validate_step_injection(tau_s: float, g_s_a: float, current_limit_a: float,
+                            limit_name: str = 'the current limit') -> Optional[str]:
+    """None when (tau_s [s], g_s [A]) is usable under current_limit_a [A], else the reason
+    (``limit_name``: what the bound is, in the reason)."""
     for name, value in (('tau_s', tau_s), ('g_s', g_s_a)):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f'{name} must be a number, got {value!r}'
@@ -72,7 +74,7 @@ def validate_step_injection(tau_s: float, g_s_a: float, current_limit_a: float) 
     if tau_s < 0.0:
         return f'tau_s must be >= 0 s, got {tau_s!r}'
     if abs(g_s_a) > current_limit_a:
-        return f'|g_s| = {abs(g_s_a):.6g} A exceeds the current limit {current_limit_a:.6g} A'
+        return f'|g_s| = {abs(g_s_a):.6g} A exceeds {limit_name} {current_limit_a:.6g} A'
     return None
 
 
@@ -204,10 +206,10 @@ class StepInjectionTable:
         """(direction, acceleration, tau_s, g_s) of every point: -1 first, by acceleration."""
         return [(d,) + p for d in (-1, 1) for p in self._points[d]]
 
-    def check(self, current_limit_a: float) -> Optional[str]:
+    def check(self, current_limit_a: float, limit_name: str = 'the current limit') -> Optional[str]:
         """None when every g_s is within current_limit_a [A], else the reason."""
         for d, a, tau_s, g_s in self.rows():
-            reason = validate_step_injection(tau_s, g_s, current_limit_a)
+            reason = validate_step_injection(tau_s, g_s, current_limit_a, limit_name)
             if reason is not None:
                 return f'{"to_positive" if d > 0 else "to_negative"} at {a:.6g} m/s^2: {reason}'
         return None
