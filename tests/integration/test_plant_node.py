@@ -88,7 +88,10 @@ def test_plant_reports_lost_controller_and_exits(ros_processes):
     plant = ros_processes.start('qg_plant_sim.node', *ros_params(
         command_timeout_s=1.0, on_controller_loss='exit'))
     assert plant.wait(timeout=30) == 3
-    assert 'controller lost' in plant.log()
+    # None ever discovered: said so, with the settings and the likely causes, not 'lost'.
+    assert 'no controller discovered (no node publishes /current_command on ROS_DOMAIN_ID=' \
+        f'{ros_processes.domain_id} with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: LOCALHOST ' \
+        'finds nodes of this host only' in plant.log(), plant.log()
 
 
 def test_plant_rejects_bad_scenario_in_one_line(ros_processes, tmp_path):

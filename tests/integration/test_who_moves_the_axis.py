@@ -77,6 +77,9 @@ def test_ros2_param_set_cannot_move_a_locked_or_bounded_controller(ros_processes
         text = _refused(_param(env, 'set', '/bounded/controller',
                              'step_injection_limit_a', '20.0'))
         assert 'read-only' in text or 'read only' in text, text
+        # No plant on the domain: said once, with the discovery settings (a clear wait).
+        assert wait_until(lambda: 'no plant discovered in' in bounded.log(), 30.0), bounded.log()
+        assert 'no node publishes /encoder on ROS_DOMAIN_ID=' in bounded.log(), bounded.log()
     finally:
         ros2(env, 'daemon', 'stop', timeout=30)
     assert locked.alive() and bounded.alive()

@@ -20,7 +20,13 @@ from qg_controller.settings import (
     step_injection_changes,
 )
 from qg_controller.step_injection import StepInjection, StepInjectionTable, TunedStepInjection
-from qg_controller.supervision import EXIT_FOLLOWING_ERROR, RunMonitor, StartGate, step_injection_refused
+from qg_controller.supervision import (
+    EXIT_FOLLOWING_ERROR,
+    PeerWait,
+    RunMonitor,
+    StartGate,
+    step_injection_refused,
+)
 
 TAU_NEG, G_NEG = 'step_injection.to_negative.tau_s', 'step_injection.to_negative.g_s_a'
 TAU_POS, G_POS = 'step_injection.to_positive.tau_s', 'step_injection.to_positive.g_s_a'
@@ -295,3 +301,20 @@ def test_the_run_ends_at_stop_after_steps_with_exit_code_0(scenario):
     assert not monitor.done
     monitor.answered(3, _output())
     assert monitor.done and monitor.exit_code == 0
+
+
+def test_a_controller_without_a_plant_says_so_once_with_the_cause_and_when_one_is_found():
+    log = Log()
+    wait = PeerWait(100.0, 'on ROS_DOMAIN_ID=7 with ...', log)
+    wait.check(104.0, 0)
+    assert log.lines == []
+    wait.check(105.0, 0)
+    wait.check(106.0, 0)
+    assert log.texts('warning') == ['no plant discovered in 5.0 s (no node publishes /encoder on '
+                                    'ROS_DOMAIN_ID=7 with ...); waiting for one']
+    wait.check(107.5, 1)
+    assert log.texts('info') == ['plant discovered after 7.5 s (/encoder: 1 publisher(s))']
+    assert wait.done
+    quiet = PeerWait(0.0, '', Log())
+    quiet.check(1.0, 1)
+    assert quiet.done and quiet.log.lines == []

@@ -213,3 +213,47 @@ def test_loop_warm_up_counts_commands_in_a_row_within_a_period():
     assert warm_up.line(41) == ('deadlines from step 41: the last 3 commands each came within '
                                 '1 ms of their sample')
     assert LoopWarmUp(0, 1e-3).warm          # realtime_warmup_steps 0: deadlines at once
+
+
+# -- what the silence is, as far as discovery tells -------------------------------------------
+
+def test_a_plant_that_never_discovered_a_controller_says_so_with_the_likely_cause():
+    watchdog = started_watchdog()
+    watchdog.hint = 'on ROS_DOMAIN_ID=7 with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: ...'
+    assert watchdog.check(12.0, 0, started=True, peers=0).error == (
+        'no current command for step 0 in 2.0 s: no controller discovered (no node publishes '
+        '/current_command on ROS_DOMAIN_ID=7 with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: ...); '
+        'waiting for a new one')
+    before = Watchdog(1.0, 'exit', now_s=100.0)
+    missing = [SubscriberCount('/encoder', 0, 1)]
+    assert before.check(101.0, 0, started=False, subscribers=missing, peers=0).error.startswith(
+        'not every required subscriber matched (/encoder 0 of 1) in 1.0 s: no controller '
+        'discovered (no node publishes /current_command); exiting')
+
+
+def test_a_controller_that_left_the_graph_is_lost_and_said_so():
+    watchdog = started_watchdog()
+    assert watchdog.check(10.6, 7, started=True, peers=1) == RESEND
+    assert watchdog.check(12.0, 7, started=True, peers=0).error == (
+        'no current command for step 7 in 2.0 s: controller lost; waiting for a new one (its '
+        '/current_command publisher left the graph: stopped, or the link to its host is down)')
+    still_there = started_watchdog()
+    assert still_there.progress(10.0, 6) is None             # a command: a controller was there
+    assert still_there.check(12.1, 7, started=True, peers=1).error == (
+        'no current command for step 7 in 2.1 s: controller lost; waiting for a new one')
+
+
+def test_the_discovery_hint_names_the_settings_and_the_likely_causes():
+    from qg_common.graph_guard import discovery_hint
+    local = discovery_hint({'ROS_DOMAIN_ID': '7', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    assert local == ('on ROS_DOMAIN_ID=7 with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: LOCALHOST '
+                     'finds nodes of this host only: for one on another host set SUBNET or '
+                     'ROS_STATIC_PEERS=<its address> on both hosts; is it running, on the same '
+                     'ROS_DOMAIN_ID?; a firewall must let UDP 9150-9399 and multicast 239.255.0.1 '
+                     'through')
+    subnet = discovery_hint({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                             'ROS_STATIC_PEERS': '10.200.0.1'})
+    assert subnet.startswith('on ROS_DOMAIN_ID=0 with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, '
+                             'ROS_STATIC_PEERS=10.200.0.1: is it running')
+    assert 'LOCALHOST finds' not in subnet and 'UDP 7400-7649' in subnet
+    assert 'unset (SUBNET)' in discovery_hint({})

@@ -17,7 +17,7 @@ from typing import Callable, List, Optional, Sequence
 from .errors import NodeConfigError
 
 __all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'CLAIMED_DOMAIN_ENV', 'graph_nodes_seen', 'taken_message',
-           'refuse_if_taken', 'publishers_beyond', 'normalized_namespace']
+           'refuse_if_taken', 'publishers_beyond', 'normalized_namespace', 'discovery_hint']
 
 # The names of this project's nodes (qg_plant_sim, qg_controller, qg_tuner, qg_stack).
 PROJECT_NODES = ('plant', 'controller', 'recorder', 'run_stack', 'tuner')
@@ -86,3 +86,29 @@ def publishers_beyond(node, topic: str, expected: int = 1) -> Optional[str]:
     who = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos}))
     return (f'{count} publishers on {topic} where {expected} was expected ({who}): another '
             'graph on this ROS_DOMAIN_ID? use another ROS_DOMAIN_ID or run_stack --namespace')
+
+
+def discovery_hint(env=None) -> str:
+    """Why a peer may not be discovered, from the discovery settings in ``env`` (default the
+    process's environment), for a wait that has found none: 'on ROS_DOMAIN_ID=7 with
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: ...'. One line, no newline."""
+    import os
+    env = os.environ if env is None else env
+    raw = (env.get('ROS_DOMAIN_ID') or '0').strip()
+    scope = (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or '').strip()
+    peers = (env.get('ROS_STATIC_PEERS') or '').strip()
+    text = (f'on ROS_DOMAIN_ID={raw} with ROS_AUTOMATIC_DISCOVERY_RANGE='
+            + (scope or 'unset (SUBNET)') + (f', ROS_STATIC_PEERS={peers}' if peers else ''))
+    causes = ['is it running, on the same ROS_DOMAIN_ID?']
+    if scope == 'LOCALHOST' and not peers:
+        causes.insert(0, 'LOCALHOST finds nodes of this host only: for one on another host set '
+                         'SUBNET or ROS_STATIC_PEERS=<its address> on both hosts')
+    elif scope == 'OFF' and not peers:
+        causes.insert(0, 'OFF finds nothing without ROS_STATIC_PEERS')
+    try:
+        base = 7400 + 250 * int(raw)          # Fast DDS's ports of the domain
+        causes.append(f'a firewall must let UDP {base}-{base + 249} and multicast 239.255.0.1 '
+                      'through')
+    except ValueError:
+        pass
+    return text + ': ' + '; '.join(causes)

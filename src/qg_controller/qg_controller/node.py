@@ -18,15 +18,18 @@ if __name__ == '__main__':
 
 import os
 import sys
+import time
 from typing import Any, List, Optional
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import QgError
-from qg_common.graph_guard import refuse_if_taken
+from qg_common.graph_guard import discovery_hint, refuse_if_taken
 from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
@@ -50,7 +53,7 @@ from .settings import (
     parameter_table,
     step_injection_changes,
 )
-from .supervision import RunMonitor, StartGate, step_injection_refused
+from .supervision import PeerWait, RunMonitor, StartGate, step_injection_refused
 
 __all__ = ['DIRECTIONS', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerNode',
            'injection_parameter', 'main', 'parameter_table']
@@ -91,6 +94,10 @@ class ControllerNode(Node):
         self.deliver_before_exit = True
         report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
         log.info(self.settings.describe())
+        # Said once when no plant is discovered (another host, another range): wall time.
+        self.peer_wait = PeerWait(time.monotonic(), discovery_hint(), log)
+        self._peer_timer = self.create_timer(1.0, self._check_peers,
+                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     # What run_node reads: the end of the run and its exit code (qg_controller.supervision).
     done = property(lambda self: self.episodes is None and self.monitor.done,
@@ -130,6 +137,11 @@ class ControllerNode(Node):
         self.settings = settings
         self._begin(scenario, max(request.steps - 1, 0))
         return None
+
+    def _check_peers(self) -> None:
+        self.peer_wait.check(time.monotonic(), self.count_publishers(ENCODER_TOPIC))
+        if self.peer_wait.done:
+            self._peer_timer.cancel()
 
     # -- parameters --------------------------------------------------------------
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:

@@ -7,6 +7,11 @@ late would miss the first commands), /tracking_error ``min_error_subscribers``, 
 then the sample is ignored (the plant re-sends it); a gate still closed ``SUBSCRIBER_WAIT_SAY_S``
 after the first sample says once what it waits for. Once answering, the gate is not consulted.
 
+Peers (:class:`PeerWait`): a controller that has discovered no plant (no publisher of
+/encoder) ``NO_PEER_SAY_S`` after its start says so once, with the likely cause (the discovery
+range, the domain, a firewall: ``qg_common.graph_guard.discovery_hint``), and says when one is
+found after that.
+
 Run (:class:`RunMonitor`): every command is within +-current_limit_a (the first clip and every
 1000th are logged). The first sample with |e| above the following-error limit stops the
 motion (``qg_controller.law``: 0 A from then on, latched until the node restarts, like a servo
@@ -25,11 +30,38 @@ from qg_common.drop_reporter import Logger
 
 from .law import Controller, ControlOutput
 
-__all__ = ['EXIT_FOLLOWING_ERROR', 'RunMonitor', 'StartGate', 'step_injection_refused']
+__all__ = ['EXIT_FOLLOWING_ERROR', 'NO_PEER_SAY_S', 'PeerWait', 'RunMonitor', 'StartGate',
+           'step_injection_refused']
 
 EXIT_FOLLOWING_ERROR = 4
 CLIP_LOG_EVERY = 1000
 SUBSCRIBER_WAIT_SAY_S = 5.0   # a closed gate says why after this long [s], once
+NO_PEER_SAY_S = 5.0           # no plant discovered after this long [s]: said once
+
+
+class PeerWait:
+    """Whether a plant was discovered (publishers of /encoder), said once when it was not
+    ``say_after_s`` [s] after ``started_s`` and once when one is found after that; ``done``
+    once found (the node stops asking)."""
+
+    def __init__(self, started_s: float, hint: str, log: Logger,
+                 say_after_s: float = NO_PEER_SAY_S) -> None:
+        self.started_s, self.hint, self.log, self.say_after_s = started_s, hint, log, say_after_s
+        self.said = False
+        self.done = False
+
+    def check(self, now_s: float, plant_publishers: int) -> None:
+        if self.done:
+            return
+        if plant_publishers > 0:
+            self.done = True
+            if self.said:
+                self.log.info(f'plant discovered after {now_s - self.started_s:.1f} s '
+                              f'(/encoder: {plant_publishers} publisher(s))')
+        elif not self.said and now_s - self.started_s >= self.say_after_s:
+            self.said = True
+            self.log.warning(f'no plant discovered in {now_s - self.started_s:.1f} s (no node '
+                             f'publishes /encoder {self.hint}); waiting for one')
 
 
 class StartGate:

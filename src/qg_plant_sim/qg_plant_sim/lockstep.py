@@ -22,7 +22,11 @@ Watchdog (lockstep; ``waited``: wall time since the start or the last command ap
 * then, once: an error line ``no current command for step N in T s: controller lost; waiting
   for a new one`` (``...; exiting`` with ``on_controller_loss`` ``exit``: exit code 3), or
   before the start ``not every required subscriber matched (/encoder 0 of 1, ...) in T s: ...``;
-  with ``wait`` it goes on re-sending the sample at every check;
+  with ``wait`` it goes on re-sending the sample at every check. Given the publishers of
+  /current_command the plant has discovered (``peers``), the line says what it can: none ever
+  (``no controller discovered: ...`` with the likely cause, ``discovery_hint``: the discovery
+  range, the domain, a firewall), or one that has left the graph (``...; (its publisher left
+  the graph: stopped, or the link to its host is down)``);
 * the next command applied after that line: ``commands resumed at step N after T s``.
 
 Axes of one machine (lockstep): :class:`AxisBarrier` holds a plant at step N, its command in,
@@ -149,6 +153,8 @@ class Watchdog:
         self.resend_after_s = resend_after_s
         self.last_progress_s = now_s
         self.timeout_reported = False
+        self.peer_seen = False        # a publisher of /current_command was ever discovered
+        self.hint = ''                # the likely causes when none is (qg_common.graph_guard)
 
     def restart(self, now_s: float) -> None:
         """The plant started: time runs from now (a late start is no lost controller: the start
@@ -159,6 +165,7 @@ class Watchdog:
     def progress(self, now_s: float, step: int) -> Optional[str]:
         """A command of ``step`` was applied; the 'commands resumed' line after a report."""
         line = None
+        self.peer_seen = True
         if self.timeout_reported:
             line = f'commands resumed at step {step} after {now_s - self.last_progress_s:.1f} s'
             self.timeout_reported = False
@@ -166,9 +173,13 @@ class Watchdog:
         return line
 
     def check(self, now_s: float, step: int, started: bool,
-              subscribers: Sequence[SubscriberCount] = ()) -> WatchdogAction:
+              subscribers: Sequence[SubscriberCount] = (),
+              peers: Optional[int] = None) -> WatchdogAction:
         """One periodic check at plant step ``step``; ``subscribers`` name what is missing
-        before the start."""
+        before the start; ``peers``: the publishers of /current_command discovered now (None:
+        not known)."""
+        if peers:
+            self.peer_seen = True
         waited = now_s - self.last_progress_s
         if waited < self.command_timeout_s:
             return _RESEND if started and waited > self.resend_after_s else _NOTHING
@@ -179,10 +190,25 @@ class Watchdog:
                 'not every required subscriber matched (' + ', '.join(
                     f'{c.topic} {c.matched} of {c.required}' for c in subscribers) + ')')
         action = 'exiting' if self.exit_on_loss else 'waiting for a new one'
-        error = f'{what} in {waited:.1f} s: controller lost; {action}'
+        error = f'{what} in {waited:.1f} s: {self.loss(peers)}; {action}{self.loss_suffix(peers)}'
         if self.exit_on_loss:
             return WatchdogAction(error=error, exit_code=EXIT_CONTROLLER_LOST)
         return WatchdogAction(resend=started, error=error)
+
+
+    def loss(self, peers: Optional[int]) -> str:
+        """What the silence is, as far as discovery tells: 'controller lost', or that no
+        controller was ever discovered, with the likely cause."""
+        if peers == 0 and not self.peer_seen:
+            return ('no controller discovered (no node publishes /current_command'
+                    + (f' {self.hint}' if self.hint else '') + ')')
+        return 'controller lost'
+
+    def loss_suffix(self, peers: Optional[int]) -> str:
+        if peers == 0 and self.peer_seen:
+            return (' (its /current_command publisher left the graph: stopped, or the link to '
+                    'its host is down)')
+        return ''
 
 
 class AxisBarrier:

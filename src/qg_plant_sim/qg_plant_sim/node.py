@@ -26,7 +26,7 @@ from rosgraph_msgs.msg import Clock
 
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import NodeConfigError, QgError
-from qg_common.graph_guard import refuse_if_taken
+from qg_common.graph_guard import discovery_hint, refuse_if_taken
 from qg_common.node_runner import (
     declare_scenario,
     report_realtime_scheduling,
@@ -132,7 +132,9 @@ class PlantNode(Node):
                           publish_status=self._publish_status,
                           subscriber_counts=self._subscriber_counts, spin_once=self._spin_once,
                           stop_requested=stop_requested,
-                          before_realtime=self._before_realtime)
+                          before_realtime=self._before_realtime,
+                          command_publishers=lambda: self.count_publishers(CURRENT_COMMAND_TOPIC),
+                          discovery_hint=discovery_hint())
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
         self._reset(self.scenario, self.settings)

@@ -81,6 +81,10 @@ class PlantIo:
     spin_once: Callable[[float], None]
     stop_requested: Callable[[], bool]
     before_realtime: Callable[[], None] = lambda: None
+    # The publishers of /current_command discovered now (None: not known), and the likely
+    # causes when there is none (qg_common.graph_guard.discovery_hint): the watchdog's words.
+    command_publishers: Callable[[], Optional[int]] = lambda: None
+    discovery_hint: str = ''
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], None] = time.sleep
 
@@ -126,6 +130,7 @@ class PlantLoop:
         self.commands = CommandGate(realtime=self.mode == 'realtime')
         now = io.clock()
         self.watchdog = Watchdog(settings.command_timeout_s, settings.on_controller_loss, now)
+        self.watchdog.hint = io.discovery_hint
         self.started = False
         self.loop_closed = False       # the command of the first step arrived
         self.advance_on_command = False   # lockstep at full speed: step inside the callback
@@ -218,7 +223,8 @@ class PlantLoop:
             return
         started = self.try_start(now)
         action = self.watchdog.check(now, self.sim.step_index, started,
-                                     () if started else self.io.subscriber_counts())
+                                     () if started else self.io.subscriber_counts(),
+                                     self.io.command_publishers())
         if action.error is not None:
             self.log.error(action.error)
             if started:
@@ -237,8 +243,10 @@ class PlantLoop:
             self.command_timeouts += 1
             self.watchdog.timeout_reported = True
             self.watchdog.last_progress_s = self._last_command_s
+            peers = self.io.command_publishers()
             self.log.error(f'no current command for {waited:.1f} s at step {self.sim.step_index}: '
-                           'controller lost; current taken to 0 A until commands resume')
+                           f'{self.watchdog.loss(peers)}; current taken to 0 A until commands '
+                           f'resume{self.watchdog.loss_suffix(peers)}')
             if self.watchdog.exit_on_loss:
                 self.exit_code = EXIT_CONTROLLER_LOST
                 self.done = True
