@@ -151,7 +151,7 @@ class EpisodeGraph:
             error = exit_error(process)
             if error is not None:
                 raise error
-            if not process.alive():
+            if not process.alive() and not getattr(process, 'remote', False):
                 raise GraphError(f'{process.name} exited (code {process.returncode}) during the '
                                  f'episodes; log: {process.log_path}')
 
@@ -242,6 +242,8 @@ class EpisodeGraph:
         then waited for (SIGTERM and SIGKILL after 30 s); exit codes."""
         processes = self.processes()
         signalled = set()
+        processes = {role: p for role, p in processes.items()
+                     if not getattr(p, 'remote', False)}    # another host's: its side ends it
         for process in processes.values():
             if process.alive() and process.pid not in signalled:   # composed: one process
                 signalled.add(process.pid)

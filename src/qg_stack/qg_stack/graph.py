@@ -257,6 +257,8 @@ def _exited(name: str, code: Optional[int], log_path: Path) -> GraphError:
 def exit_error(process: GraphProcess) -> Optional[GraphError]:
     """The error of a process that has exited with a code other than 0 (with the last error
     line of its log), else None."""
+    if getattr(process, 'remote', False):   # on another host (qg_stack.roles): gone or not
+        return None if process.alive() else GraphError(process.gone_text())
     if process.alive() or process.returncode == 0:
         return None
     return _exited(process.name, process.returncode, process.log_path)

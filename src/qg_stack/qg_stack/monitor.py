@@ -24,9 +24,10 @@ class Monitor:
     """One rclpy node on a Context of its own, spun by the caller between checks."""
 
     def __init__(self, namespace: Optional[str] = None, domain_id: Optional[int] = None,
-                 watch_clock: bool = True) -> None:
+                 watch_clock: bool = True, name: str = 'run_stack') -> None:
         """namespace: the graph's (run_stack --namespace); domain_id: None, ROS_DOMAIN_ID;
-        watch_clock False: no /clock subscription (no progress; ~20 % of a core saved)."""
+        watch_clock False: no /clock subscription (no progress; ~20 % of a core saved);
+        name: the node's (run_stack's plant side: ``run_stack_plant``, qg_stack.roles)."""
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -41,7 +42,7 @@ class Monitor:
         rclpy.init(args=['run_stack', '--ros-args', *remaps] if remaps else None,
                    context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('run_stack', context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time_s = 0.0        # the last /clock [s]

@@ -14,8 +14,9 @@ import errno
 import os
 import re
 import sys
+import time
 from pathlib import Path
-from typing import Mapping, Optional
+from typing import List, Mapping, Optional
 
 from qg_common.errors import QgError
 
@@ -175,11 +176,18 @@ def check_wall_time(duration_s: float, realtime: bool, yes: bool,
 
 
 def check_domain_free(domain_id: int, namespace: Optional[str] = None,
-                      wait_s: Optional[float] = None) -> None:
-    """PreflightError when this project's nodes already run on the domain in ``namespace``."""
+                      wait_s: Optional[float] = None, roles=None) -> List[str]:
+    """PreflightError when this project's nodes already run on the domain in ``namespace``.
+
+    ``roles`` (``qg_stack.roles``; None: all): a side of a graph split across hosts accepts the
+    other side's nodes, one of each (returned, by full name), and refuses any other after the
+    whole wait: a node of its own roles, a second of a name (a second graph)."""
     import rclpy
 
     from qg_common.graph_guard import DISCOVERY_WAIT_S, graph_nodes_seen, taken_message
+
+    from .roles import ALL_ROLES, graph_nodes, refusal
+    split = roles is not None and roles != ALL_ROLES
     context = rclpy.context.Context()
     try:
         rclpy.init(context=context, domain_id=domain_id,
@@ -190,14 +198,23 @@ def check_domain_free(domain_id: int, namespace: Optional[str] = None,
     try:
         node = rclpy.create_node(f'qg_preflight_{os.getpid()}', context=context,
                                  namespace='/' + (namespace or ''))
+        wait_s = DISCOVERY_WAIT_S if wait_s is None else wait_s
         try:
-            found = graph_nodes_seen(node, wait_s=DISCOVERY_WAIT_S if wait_s is None else wait_s)
+            if split:       # the other side's nodes are expected: look for the whole wait
+                deadline = time.monotonic() + wait_s
+                while time.monotonic() < deadline:
+                    time.sleep(0.1)
+                found = graph_nodes(node, namespace)
+            else:
+                found = graph_nodes_seen(node, wait_s=wait_s)
         finally:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-    if found:
-        raise PreflightError(taken_message(found, domain_id, '/' + (namespace or '')))
+    refused = refusal(found, roles) if split else found
+    if refused:
+        raise PreflightError(taken_message(refused, domain_id, '/' + (namespace or '')))
+    return found
 
 
 def is_disk_full(exc: BaseException) -> bool:

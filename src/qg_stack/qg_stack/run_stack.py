@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import signal
 import sys
 import time
@@ -38,6 +39,7 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 from qg_common.errors import QgError, ScenarioError
+from qg_common.graph_guard import DISCOVERY_WAIT_S
 from qg_tuner.cases import run_cases as run_table
 
 from .graph import GraphError
@@ -49,6 +51,17 @@ from .preflight import (
     check_out,
     check_ros_env,
     check_wall_time,
+)
+from .roles import (
+    ALL_ROLES,
+    PEER_TIMEOUT_S,
+    PLANT_SIDE,
+    RolesError,
+    not_found_text,
+    parse_roles,
+    remote_roles,
+    serve_plant,
+    wait_for_nodes,
 )
 from .run_scenario import write_run_scenario
 from .stack import GraphCases, Stack, StackError, say
@@ -84,7 +97,31 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='put the whole graph under /NAME (two graphs on one ROS_DOMAIN_ID)')
     p.add_argument('--yes', action='store_true',
                    help='run even when the estimated wall time is over the limit')
+    p.add_argument('--roles', default=None, metavar='plant|controller,recorder',
+                   help='the roles this host runs (default: all three); the others are expected '
+                        'on the network: plant on the drive\'s host, controller,recorder on the '
+                        'coordinator (the tuner, the cases, the JSON and figures); give both sides '
+                        'the same ROS_DOMAIN_ID, --namespace (the graph id) and a discovery range '
+                        'that reaches the other host (SUBNET or ROS_STATIC_PEERS)')
+    p.add_argument('--discovery-wait', type=float, default=None, metavar='S',
+                   help='how long the check for another graph on the domain looks [s] (default '
+                        f'{DISCOVERY_WAIT_S:g}; longer on a slow network)')
+    p.add_argument('--peer-timeout', type=float, default=PEER_TIMEOUT_S, metavar='S',
+                   help='with --roles: how long to wait for the other side\'s nodes [s] (default '
+                        f'{PEER_TIMEOUT_S:g})')
     args = p.parse_args(argv)
+    try:
+        args.roles = parse_roles(args.roles)
+    except RolesError as exc:
+        p.error(str(exc))
+    if args.roles != ALL_ROLES and (args.composed or args.keep_running):
+        p.error('--roles: --composed and --keep-running run every role on this host')
+    if args.roles == PLANT_SIDE and args.json is not None:
+        p.error('--roles plant: the coordinator (--roles controller,recorder) writes the JSON')
+    for name in ('discovery_wait', 'peer_timeout'):
+        value = getattr(args, name)
+        if value is not None and not 0.0 <= value <= 3600.0:
+            p.error(f'--{name.replace("_", "-")} must be within [0, 3600] s, got {value:g}')
     if args.cycles is not None and args.cycles < 1:
         p.error('--cycles must be >= 1')
     if args.friction_table not in ('identified', 'model') and not Path(args.friction_table).is_file():
@@ -179,13 +216,17 @@ def preflight(args: argparse.Namespace, out_dir: Path) -> None:
     check_json(args.json)
     check_out(out_dir)
     domain = check_ros_env()
+    # Discovery as the nodes will have it: the user's range, LOCALHOST where none is set.
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'].strip():
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     args.namespace = check_namespace(args.namespace)
     import tempfile
     scenario = _load_scenario(args, Path(tempfile.mkdtemp(prefix='qg-preflight-')))
     estimate = check_wall_time(scenario.reference.duration_s, args.realtime, args.yes)
     args.estimate_s = estimate
     args.steps = int(round(scenario.reference.duration_s / scenario.sample_period_s))
-    check_domain_free(domain, args.namespace)
+    args.found = check_domain_free(domain, args.namespace, args.discovery_wait, args.roles)
 
 
 def _made_dirs(path: Path) -> List[Path]:
@@ -237,8 +278,19 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     # CI runner): every node must be stopped, and Python keeps an ignored SIGINT ignored.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     started = time.monotonic()
+    if args.roles != ALL_ROLES:
+        say(f'qg: roles {",".join(sorted(args.roles))} on this host; expected on the network: '
+            f'{", ".join(remote_roles(args.roles))}; found there already: '
+            f'{", ".join(args.found) or "none yet"}')
+    if args.roles == PLANT_SIDE:
+        try:
+            return serve_plant(out_dir, scenario_path, args.namespace, args.realtime, args.steps,
+                               say, args.peer_timeout)
+        except KeyboardInterrupt:
+            say('\ninterrupted: stopping the plant')
+            return EXIT_INTERRUPTED
     stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace,
-                  composed=args.composed)
+                  composed=args.composed, roles=args.roles)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
         f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}'
         f'{", composed in one process" if args.composed else ""}, '
@@ -246,6 +298,13 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         + (f', namespace /{args.namespace}' if args.namespace else '')
         + f'; about {args.estimate_s:.0f} s of wall time; results in {out_dir}')
     try:
+        if args.roles != ALL_ROLES:
+            missing = wait_for_nodes(stack.monitor.node, stack.monitor.spin, ['plant'],
+                                     args.namespace, args.peer_timeout)
+            if missing:
+                _error(not_found_text(missing, args.namespace, args.peer_timeout))
+                return EXIT_FAILED
+            say(f'found {stack.launcher.remote_name("plant")} on the network')
         report(stack, run_cases(stack, args.friction_table), started, args.json)
         if args.keep_running:
             return stack.keep_running()

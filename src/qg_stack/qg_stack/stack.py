@@ -114,7 +114,11 @@ class Stack:
     """The graph of one run_stack call: its processes, its monitor node, its bags."""
 
     def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False,
-                 namespace: Optional[str] = None, composed: bool = False) -> None:
+                 namespace: Optional[str] = None, composed: bool = False,
+                 roles=None) -> None:
+        """``roles``: those this host runs (``qg_stack.roles``; None: all); the others' nodes
+        are on another host, found on the network."""
+        from .roles import ALL_ROLES, RolesLauncher
         self.namespace = namespace
         self.composed = composed          # the graph's nodes in one process (qg_stack.composed)
         self.out_dir = out_dir
@@ -130,6 +134,8 @@ class Stack:
                                                          'ROS_AUTOMATIC_DISCOVERY_RANGE')})
         self.monitor = Monitor(namespace, watch_clock=False)
         self.monitor.watch_plant_status()
+        self.launcher = (self.group if roles is None or roles == ALL_ROLES
+                         else RolesLauncher(self.group, roles, self.monitor, namespace))
         self.bags: Dict[str, Path] = {}
         self.extra_bags: Dict[str, Path] = {}      # identification, offset trials
         self.friction_table: Optional[dict] = None
@@ -156,7 +162,7 @@ class Stack:
             self.episodes = EpisodeGraph(GraphConfig(
                 steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
                 plant_mode='realtime' if self.realtime else 'lockstep',
-                composed=self.composed), self.group, self.monitor)
+                composed=self.composed), self.launcher, self.monitor)
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = self.episodes.run_episode(case, scenario_path, steps, mode=mode, bag=bag,
                                            controller_params=controller_params,
