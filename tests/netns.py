@@ -91,6 +91,13 @@ class HostPair:
     def close(self) -> None:
         """Every process started here ended (SIGINT, SIGTERM, SIGKILL), any other left in the
         namespaces killed, both namespaces removed."""
+        self.end_processes()
+        for ns in self.ns.values():
+            _ip('netns', 'del', ns, check=False)
+
+    def end_processes(self) -> None:
+        """Every process started here ended (SIGINT, SIGTERM, SIGKILL), any other left in the
+        namespaces killed; the link up again (a test that failed during a cut)."""
         for proc in self.processes:
             for sig, wait_s in ((signal.SIGINT, 10), (signal.SIGTERM, 5), (signal.SIGKILL, 5)):
                 if proc.poll() is not None:
@@ -108,8 +115,10 @@ class HostPair:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        for ns in self.ns.values():
-            _ip('netns', 'del', ns, check=False)
+        try:
+            self.set_link(True)
+        except subprocess.CalledProcessError:
+            pass
 
 
 def host_pair_or_skip(tag: Optional[str] = None) -> HostPair:

@@ -246,6 +246,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     """run_stack; results in --out, else ``runs_dir`` (default ./runs) / <timestamp>."""
     args = parse_args(argv)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+    if args.roles == PLANT_SIDE:
+        stamp += '-plant'        # two sides on one file system (a shared folder) do not meet
     out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / stamp).absolute()
     try:
         preflight(args, out_dir)
@@ -281,7 +283,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     if args.roles != ALL_ROLES:
         say(f'qg: roles {",".join(sorted(args.roles))} on this host; expected on the network: '
             f'{", ".join(remote_roles(args.roles))}; found there already: '
-            f'{", ".join(args.found) or "none yet"}')
+            f'{", ".join(args.found) or "none yet"}; results in {out_dir}')
     if args.roles == PLANT_SIDE:
         try:
             return serve_plant(out_dir, scenario_path, args.namespace, args.realtime, args.steps,
