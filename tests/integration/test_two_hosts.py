@@ -282,3 +282,56 @@ def test_a_link_cut_in_the_paced_graph_is_reported_and_the_graph_recovers_by_its
     print(f'paced graph across the link, 30 s with a 2 s cut: {steps} steps, real-time factor '
           f'{summary.group(5)}, {summary.group(3)} dropped commands, {timeouts} command '
           f'timeout(s); held at step {lost.group(1)} for {resumed.group(2)} s')
+
+
+# -- the sweep's Dask cluster across the two hosts ---------------------------------------------
+
+SWEEP_CLIENT = '''
+import json, sys
+import yaml
+from dask.distributed import Client
+from qg_common.scenario import default_scenario_path
+from qg_stack.sweep import mismatches, run_sweep
+from qg_stack.sweep_report import summary
+address, picked = sys.argv[1], json.loads(sys.argv[2])
+with Client(address) as client:
+    client.wait_for_workers(2, timeout=120)
+    hosts = sorted({w['host'] for w in client.scheduler_info()['workers'].values()})
+base = yaml.safe_load(default_scenario_path().read_text())
+by_name = {(c.parameter, c.label): c for c in mismatches(base, quick=False)}
+rows = run_sweep(base, selected=[by_name[tuple(p)] for p in picked], time_offset=False,
+                 scheduler=address)
+print(json.dumps({'hosts': hosts, 'summary': json.dumps(summary(rows))}))
+'''
+SWEEP_PICKED = (('nominal', 'P_n'), ('J/J_n', '1.2'), ('f_ar [Hz]', '300'), ('noise [nm]', '3'))
+
+
+def test_the_sweeps_dask_cluster_across_the_two_hosts_gives_the_serial_rows(hosts, tmp_path):
+    """A scheduler on host A, a worker on each host, the client on host B: the rows of the
+    serial run, in its order (tests/integration/test_sweep_cluster.py: the same on one host)."""
+    pytest.importorskip('distributed')
+    import os
+
+    import yaml
+
+    from qg_common.scenario import default_scenario_path
+    from qg_stack.sweep import mismatches, run_sweep
+    from qg_stack.sweep_report import summary
+    env = dict(os.environ)
+    address = 'tcp://10.200.0.1:8786'          # a port of host A's own (its namespace)
+    dask = str(Path(sys.executable).parent / 'dask')
+    hosts.start('a', [dask, 'scheduler', '--host', '10.200.0.1', '--port', '8786',
+                      '--no-dashboard'], env, tmp_path / 'scheduler.log')
+    for host in 'ab':
+        hosts.start(host, [dask, 'worker', address, '--host', f'10.200.0.{1 if host == "a" else 2}',
+                           '--nthreads', '1', '--nworkers', '1', '--no-dashboard'],
+                    env, tmp_path / f'worker_{host}.log')
+    client = hosts.run('b', [sys.executable, '-c', SWEEP_CLIENT, address,
+                             json.dumps(SWEEP_PICKED)], env, timeout=600)
+    assert client.returncode == 0, client.stdout[-3000:] + (tmp_path / 'scheduler.log').read_text()[-2000:]
+    result = json.loads(client.stdout.strip().splitlines()[-1])
+    assert result['hosts'] == ['10.200.0.1', '10.200.0.2'], result['hosts']
+    base = yaml.safe_load(default_scenario_path().read_text())
+    by_name = {(c.parameter, c.label): c for c in mismatches(base, quick=False)}
+    serial = run_sweep(base, selected=[by_name[p] for p in SWEEP_PICKED], time_offset=False)
+    assert result['summary'] == json.dumps(summary(serial))
