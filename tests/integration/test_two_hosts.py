@@ -284,6 +284,58 @@ def test_a_link_cut_in_the_paced_graph_is_reported_and_the_graph_recovers_by_its
           f'timeout(s); held at step {lost.group(1)} for {resumed.group(2)} s')
 
 
+def test_a_link_cut_in_the_real_time_graph_takes_the_drive_to_0_a_until_commands_resume(
+        hosts, domain, tmp_path):
+    """run_stack --realtime --keep-running's plant (deadline-paced at 1 kHz of the wall clock)
+    across the link, cut for 2 s: after its command timeout (0.5 s here) the plant takes the
+    current to 0 A and says so (/plant/status: commanding false, a command timeout counted),
+    and takes commands again once the link is back. Missed deadlines printed, not asserted."""
+    from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
+    from qg_stack.processes import ros_params
+    from qg_stack.run_scenario import write_run_scenario
+    long_run = write_run_scenario(tmp_path / 'long.yaml', cycles=1000)
+    env = {**host_env(domain), CLAIMED_DOMAIN_ENV: str(domain)}
+    controller = hosts.start('b', [sys.executable, '-m', 'qg_controller.node', *ros_params(
+        scenario_file=str(long_run), mode='conventional')], env, tmp_path / 'controller.log')
+    plant = hosts.start('a', [sys.executable, '-m', 'qg_plant_sim.node', *ros_params(
+        scenario_file=str(long_run), mode='realtime', command_timeout_s=0.5)], env,
+        tmp_path / 'plant.log')
+    plant_log = tmp_path / 'plant.log'
+    wait_for_line(plant_log, 'deadlines from step', plant, 120)
+    time.sleep(3.0)
+    hosts.cut(2.0)
+    time.sleep(5.0)
+    assert controller.poll() is None, (tmp_path / 'controller.log').read_text()[-3000:]
+    import os
+    import signal
+    os.killpg(plant.pid, signal.SIGINT)
+    assert plant.wait(timeout=30) == 0, plant_log.read_text()[-3000:]
+    log = plant_log.read_text()
+    held = re.search(r'no current command for ([\d.]+) s at step (\d+): controller lost; current '
+                     r'taken to 0 A until commands resume', log)
+    resumed = re.search(r'commands resumed at step (\d+) after ([\d.]+) s', log)
+    assert held and resumed and int(resumed.group(1)) > int(held.group(2)), log[-3000:]
+    summary = re.search(r'real time: (\d+) steps, (\d+) missed deadlines, (\d+) dropped '
+                        r'commands, (\d+) command timeouts', log)
+    assert summary and int(summary.group(4)) >= 1, log[-3000:]
+    print(f'real-time graph across the link with a 2 s cut: {summary.group(1)} steps, '
+          f'{summary.group(2)} missed deadlines, {summary.group(3)} dropped commands; 0 A from '
+          f'step {held.group(2)}, commands again after {resumed.group(2)} s')
+
+
+def test_a_coordinator_that_finds_no_plant_says_so_with_the_likely_cause(tmp_path):
+    """The default LOCALHOST range and no plant side: one line naming what is missing, the
+    discovery settings and the likely causes; exit 1, nothing left running."""
+    env = ros_env(fresh_domain_id())
+    result = subprocess.run(RUN_STACK + ['--roles', 'controller,recorder', '--peer-timeout', '2',
+                                         '--discovery-wait', '1', '--out', str(tmp_path / 'b')],
+                            env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert re.search(r'error: no /plant discovered in 2 s on ROS_DOMAIN_ID=\d+ with '
+                     r'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: LOCALHOST finds nodes of this host '
+                     r'only', result.stderr), result.stderr
+
+
 # -- the sweep's Dask cluster across the two hosts ---------------------------------------------
 
 SWEEP_CLIENT = '''
