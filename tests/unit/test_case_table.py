@@ -12,11 +12,15 @@ def test_every_case_is_declared_once_after_the_case_its_step_is_tuned_from():
     names = [case.name for case in CASES]
     assert len(names) == len(set(names))
     for index, case in enumerate(CASES):
-        if case.step_from is not None:
-            assert case.step_from in names[:index], case.name
+        for before in (case.step_from, case.learned_from):
+            if before is not None:
+                assert before in names[:index], case.name
         assert STYLES[case.name]['label'], case.name
     assert case_named('proposed').step == 'fixed'       # the paper's: one step per direction
-    assert [c.name for c in cases_for(False)] == [n for n in names if n != 'proposed_table']
+    assert [c.name for c in cases_for(False)] == [
+        n for n in names if n not in ('proposed_table', 'proposed_learned')]
+    assert [c.name for c in cases_for(False, learns=True)] == [
+        n for n in names if n != 'proposed_table']
 
 
 @pytest.mark.parametrize('kwargs', [
@@ -24,6 +28,8 @@ def test_every_case_is_declared_once_after_the_case_its_step_is_tuned_from():
     dict(mode='proposed'),                                  # a step is needed
     dict(mode='conventional', step='fixed', step_from='conventional'),
     dict(mode='proposed', step='wobble', step_from='conventional'),
+    dict(mode='conventional', learned_from='proposed'),     # learning adds to a step
+    dict(mode='proposed', step='fixed', step_from='conventional', learned_from='proposed'),
 ])
 def test_an_inconsistent_case_is_refused(kwargs):
     with pytest.raises(ValueError):
@@ -87,3 +93,38 @@ def test_a_tuning_that_fails_leaves_its_case_and_those_that_need_it_out():
     assert 'time_offset_and_step' in done.results
     with pytest.raises(TuningError):                      # not asked to leave out: it propagates
         run_cases(Recorder(several=False, fail_step='proposed'))
+
+
+class Learner(Recorder):
+    """A runner that learns: the learned case starts from the paper's case's run and step."""
+
+    learns = True
+
+    def __init__(self, refuse: str = ''):
+        super().__init__(several=False)
+        self.refuse = refuse
+
+    def learn(self, case, step, start, conventional):
+        self.calls.append(('learn', case.name, step, start, conventional))
+        if self.refuse:
+            raise TuningError(self.refuse)
+        return f'learned from {start}'
+
+
+def test_a_learned_case_starts_from_the_run_and_step_of_its_case_after_the_others():
+    runner = Learner()
+    done = run_cases(runner)
+    assert list(done.results)[-1] == 'proposed_learned'
+    assert runner.calls[-1] == ('learn', 'proposed_learned', 'step from run conventional',
+                                'run proposed', 'run conventional')
+    assert done.results['proposed_learned'] == 'learned from run proposed'
+    assert 'proposed_learned' not in run_cases(Recorder(several=False)).results   # cannot learn
+
+
+def test_a_learned_case_is_left_out_with_its_reason_or_when_its_start_is():
+    done = run_cases(Learner(refuse='the step leaves 0.2 %'), leave_out_on=(TuningError,))
+    assert done.left_out['proposed_learned'] == 'the step leaves 0.2 %'
+    runner = Learner()
+    runner.fail_step = 'proposed'
+    done = run_cases(runner, leave_out_on=(TuningError,))
+    assert done.left_out['proposed_learned'] == 'proposed: no lobe'

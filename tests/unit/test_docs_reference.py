@@ -142,7 +142,8 @@ def test_run_stack_s_json_keys_are_those_it_writes():
     top = qg_reference.JSON_SUMMARIES['run_stack'][0][2]
     assert list(top) == ['scenario', 'cases', 'tuning', 'bags', 'figures', 'recorder',
                          'steps_per_case', 'friction_table', 'time_offset_s', 'time_offset_trials',
-                         'time_offset_and_step_tuning', 'real_time_factors', 'wall_time_s']
+                         'time_offset_and_step_tuning', 'real_time_factors', 'learning',
+                         'left_out', 'wall_time_s']
 
 
 @pytest.mark.parametrize('run', ['main_job', 'experiment'])

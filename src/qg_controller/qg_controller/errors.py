@@ -5,7 +5,7 @@ from __future__ import annotations
 from qg_common.errors import QgError
 
 __all__ = ['ControllerError', 'DesignError', 'FilterError', 'FrictionTableError',
-           'ReferenceSpecError', 'StepInjectionError']
+           'LearnedCorrectionError', 'ReferenceSpecError', 'StepInjectionError']
 
 
 class ControllerError(QgError, ValueError):
@@ -30,3 +30,7 @@ class ReferenceSpecError(QgError, ValueError):
 
 class StepInjectionError(QgError, ValueError):
     """An invalid step injection (the message says why)."""
+
+
+class LearnedCorrectionError(QgError, ValueError):
+    """An invalid learned correction, or a file that does not hold one (the message says why)."""

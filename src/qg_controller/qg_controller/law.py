@@ -12,6 +12,9 @@ At sample k (t = k Ts), with the encoder position x_k [m]:
                                                         (tau_s, g_s): fixed per direction, or
                                                         from a table over the reversal's
                                                         acceleration when one is set
+             - d w_d[tau / Ts]                          plus a learned correction when one is
+                                                        set (learned_correction; not after
+                                                        the start of motion)
     u      = clip(u_ff + u_fb + u_fric + u_step, +-current_limit_a)
     u      = 0 from the first sample with |e_k| > following_error_limit_m on (latched)
 
@@ -50,6 +53,7 @@ from .feedback import ParallelPid, parallel_pid
 from .feedforward import MultirateFeedforward
 from .following_error import FollowingErrorAlarm, validate_following_error_limit
 from .friction_table import FrictionTable
+from .learned_correction import LearnedCorrection, LearnedCorrectionError
 from .reference import Reference
 from .reference import from_scenario as reference_from_scenario
 from .step_injection import (
@@ -116,7 +120,8 @@ class Controller:
                  following_error_limit_m: float = 0.0,
                  friction_table_time_offset_s: float = 0.0,
                  step_injection_table: Optional[StepInjectionTable] = None,
-                 anti_windup: bool = True) -> None:
+                 anti_windup: bool = True,
+                 learned_correction: Optional[LearnedCorrection] = None) -> None:
         """mode in MODES. step_injections: used in mode 'proposed' (None: none yet).
         friction_table: None reads the file named by the scenario (controller.friction_table_file).
         step_waveform: 'square' or 'step', see qg_controller.step_injection.
@@ -129,7 +134,8 @@ class Controller:
         'proposed' instead of step_injections (see ``set_step_injection_table``).
         anti_windup: the PID's integrator stops while the current limit clips in the
         direction it integrates (conditional integration; False: the plain PID, for
-        comparison)."""
+        comparison). learned_correction: added to the step in mode 'proposed' (see
+        ``set_learned_correction``)."""
         if mode not in MODES:
             raise ControllerError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         reason = validate_following_error_limit(following_error_limit_m)
@@ -173,6 +179,9 @@ class Controller:
         self._table_injections = StepInjectionSet()
         if step_injection_table is not None:
             self.set_step_injection_table(step_injection_table)
+        self._learned: Optional[LearnedCorrection] = None
+        if learned_correction is not None:
+            self.set_learned_correction(learned_correction)
 
     # -- configuration ----------------------------------------------------------
     @property
@@ -221,6 +230,24 @@ class Controller:
                 raise StepInjectionError(reason)
         self._table = table
         self._table_key = None
+
+    @property
+    def learned_correction(self) -> Optional[LearnedCorrection]:
+        return self._learned
+
+    def set_learned_correction(self, correction: Optional[LearnedCorrection]) -> None:
+        """Add ``correction`` (qg_controller.learned_correction) after every reversal but the
+        start of motion, in mode 'proposed'; None removes it. Raises LearnedCorrectionError
+        (a ValueError) and keeps the last good one when it was learned at another sample
+        period or a current exceeds the current limit."""
+        if correction is not None:
+            if not isinstance(correction, LearnedCorrection):
+                raise LearnedCorrectionError(
+                    f'expected a LearnedCorrection, got {type(correction).__name__}')
+            reason = correction.check(self.current_limit_a, self.sample_period_s)
+            if reason is not None:
+                raise LearnedCorrectionError(reason)
+        self._learned = correction
 
     def _injections_of(self, rev) -> StepInjectionSet:
         """The table's injections at the acceleration of reversal ``rev`` (cached per reversal)."""
@@ -319,6 +346,8 @@ class Controller:
             if self._inject and (self.inject_at_start or not rev.is_start):
                 injections = self._injections if self._table is None else self._injections_of(rev)
                 u_step = injections.current_a(tau, direction, self.step_waveform, rev.is_start)
+                if self._learned is not None and not rev.is_start:
+                    u_step += self._learned.current_a(tau, direction)
         total = u_ff + u_fb + u_fric + u_step
         limit = self.current_limit_a
         limited = False

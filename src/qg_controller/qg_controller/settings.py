@@ -8,13 +8,14 @@ one-line reason and leaves the controller and every parameter as they were (the 
 values). Reasons: a value outside its row (type, range, choices, NaN or inf), a step injection
 the controller cannot use, a step-injection table file that cannot be read or holds a bad point
 (the reason names the file and line), a g_s above the current limit or above the tighter
-``step_injection_limit_a``, and any change at all on a controller started with
-``lock_live_changes:=true``.
+``step_injection_limit_a``, a learned-correction file that cannot be read, was learned at
+another sample period or exceeds the current limit, and any change at all on a controller
+started with ``lock_live_changes:=true``.
 
 Who may move the axis: on a network every participant on the ROS domain can call every
 parameter service (DDS security, SROS2, is not available with the PyPI wheels: their Fast DDS is
 built without it). A controller beside a real drive is started with ``lock_live_changes:=true``
-(its mode, step, step table and time offset then stay those it was started with, whoever asks)
+(its mode, step, step table, learned correction and time offset then stay those it was started with, whoever asks)
 and, where steps may still be tuned live, with a ``step_injection_limit_a`` well below the
 current limit (a step of up to the 20 A current limit at the next reversal is otherwise allowed).
 """
@@ -34,6 +35,7 @@ from qg_common.topics import CURRENT_COMMAND_TOPIC, TRACKING_ERROR_TOPIC
 from .errors import StepInjectionError
 from .following_error import DEFAULT_FOLLOWING_ERROR_LIMIT_M
 from .law import MAX_FRICTION_TABLE_TIME_OFFSET_S, MODES, Controller
+from .learned_correction import LearnedCorrection, LearnedCorrectionError, load_learned_correction
 from .step_injection import (
     WAVEFORMS,
     StepInjection,
@@ -43,8 +45,8 @@ from .step_injection import (
     validate_step_injection,
 )
 
-__all__ = ['DIRECTIONS', 'DIRECTION_NAMES', 'LOCK_LIVE_CHANGES', 'PARAMETERS',
-           'STEP_INJECTION_LIMIT', 'STEP_INJECTION_TABLE_FILE',
+__all__ = ['DIRECTIONS', 'DIRECTION_NAMES', 'LEARNED_CORRECTION_FILE', 'LOCK_LIVE_CHANGES',
+           'PARAMETERS', 'STEP_INJECTION_LIMIT', 'STEP_INJECTION_TABLE_FILE',
            'ControllerSettings', 'NamedValue', 'controller_from_parameters', 'injection_parameter',
            'parameter_table', 'step_injection_changes']
 
@@ -55,6 +57,7 @@ MAX_FOLLOWING_ERROR_LIMIT_M = 1.0
 STEP_INJECTION_TABLE_FILE = 'step_injection_table_file'
 LOCK_LIVE_CHANGES = 'lock_live_changes'
 STEP_INJECTION_LIMIT = 'step_injection_limit_a'
+LEARNED_CORRECTION_FILE = 'learned_correction_file'
 
 
 def injection_parameter(direction_name: str, field: str) -> str:
@@ -85,6 +88,11 @@ PARAMETERS = (
                   'direction over the reversal acceleration [m/s^2], read at each reversal from '
                   'the reference\'s acceleration (linear in a, held at the ends); empty: the '
                   'fixed step_injection.* values'),
+    # Iterative learning over repeats of the motion (qg_tuner.learning writes the file).
+    ParameterSpec(LEARNED_CORRECTION_FILE, '', 'CSV of a correction current [A] per reversal '
+                  'direction over the samples after a reversal, learned over repeats of the '
+                  'motion (qg_tuner.learning), added to the injected step in mode proposed; '
+                  'empty: none'),
     ParameterSpec('friction_table_time_offset_s', 0.0, 'read the friction table at the reference '
                   'of t + offset [s] (0: the paper\'s conventional compensation)',
                   float_range=(0.0, MAX_FRICTION_TABLE_TIME_OFFSET_S)),
@@ -195,6 +203,11 @@ class ControllerSettings:
         if isinstance(step_table, str):
             raise NodeConfigError(f'parameter {step_table}')
         self._apply_step_injection_table(step_table, path)
+        path = self.values[LEARNED_CORRECTION_FILE]
+        correction = self._learned_correction(path)
+        if isinstance(correction, str):
+            raise NodeConfigError(f'parameter {correction}')
+        self._apply_learned_correction(correction, path)
 
     @property
     def locked(self) -> bool:
@@ -228,8 +241,9 @@ class ControllerSettings:
         for p in params:
             if p.name in self.table.specs and p.value != self.values.get(p.name):
                 return (f'{p.name} not changed: this controller was started with '
-                        f'{LOCK_LIVE_CHANGES}:=true (no live change of mode, step, step table '
-                        'or time offset, whoever asks); restart it to change it')
+                        f'{LOCK_LIVE_CHANGES}:=true (no live change of mode, step, step table, '
+                        'learned correction or time offset, whoever asks); restart it to change '
+                        'it')
         return None
 
     def change(self, params: Sequence[NamedValue]) -> Optional[str]:
@@ -248,7 +262,15 @@ class ControllerSettings:
             step_table = self._step_injection_table(table_files[-1])   # read once, here
             if isinstance(step_table, str):
                 return step_table
+        correction_files = [p.value for p in params if p.name == LEARNED_CORRECTION_FILE]
+        correction: Union[LearnedCorrection, None, str] = None
+        if correction_files:
+            correction = self._learned_correction(correction_files[-1])
+            if isinstance(correction, str):
+                return correction
         # Every check passed: apply the whole set.
+        if correction_files:
+            self._apply_learned_correction(correction, correction_files[-1])
         if table_files:
             self._apply_step_injection_table(step_table, table_files[-1])
             if step_table is None:
@@ -309,3 +331,26 @@ class ControllerSettings:
             f'{DIRECTION_NAMES[d]} ' + ', '.join(f'{a:.4g} m/s^2 -> ({tau * 1e3:.4g} ms, '
                                                  f'{g:.4g} A)' for a, tau, g in step_table.points(d))
             for d in (-1, 1) if step_table.points(d)))
+
+    def _learned_correction(self, path: str) -> Union[LearnedCorrection, None, str]:
+        """The correction the file ``path`` holds (None for ''), or the one-line reason it is
+        not usable: unreadable, learned at another period, above the current limit."""
+        if not path:
+            return None
+        try:
+            correction = load_learned_correction(path)
+        except LearnedCorrectionError as exc:
+            return f'{LEARNED_CORRECTION_FILE}: {exc}'
+        reason = correction.check(self.controller.current_limit_a,
+                                  self.controller.sample_period_s)
+        return correction if reason is None else f'{LEARNED_CORRECTION_FILE}: {path}: {reason}'
+
+    def _apply_learned_correction(self, correction: Optional[LearnedCorrection], path: str) -> None:
+        self.controller.set_learned_correction(correction)   # checked by _learned_correction
+        if correction is None:
+            if path == '' and self.values.get(LEARNED_CORRECTION_FILE):
+                self._log.info('learned correction off')
+            return
+        self._log.info(f'learned correction {path}: ' + ', '.join(
+            f'{DIRECTION_NAMES[d]} {correction.waveform(d).size} samples' for d in (-1, 1))
+            + f', peak {correction.peak_a():.4g} A')

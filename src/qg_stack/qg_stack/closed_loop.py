@@ -14,6 +14,7 @@ import numpy as np
 from qg_common.scenario import Scenario
 from qg_controller.friction_table import FrictionTable
 from qg_controller.law import Controller
+from qg_controller.learned_correction import LearnedCorrection
 from qg_controller.step_injection import StepInjectionSet
 from qg_plant_sim.factory import simulator_from_scenario
 from qg_plant_sim.friction_table_writer import model_friction_table
@@ -50,7 +51,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
              friction_table: Optional[FrictionTable] = None,
              record_substeps: bool = False,
              step_waveform: str = 'square',
-             friction_table_time_offset_s: float = 0.0) -> AxisRecording:
+             friction_table_time_offset_s: float = 0.0,
+             learned_correction: Optional[LearnedCorrection] = None) -> AxisRecording:
     """Run ``steps`` samples (default: the reference's duration) of mode 'none' /
     'conventional' / 'proposed'; the AxisRecording of the run, sample k at t = k Ts:
 
@@ -61,6 +63,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     not report it), friction_a = friction_nm / K_T, and with record_substeps the friction at
     every substep (friction_substeps_a, shape (steps, N)).
 
+    learned_correction: added to the step in mode 'proposed' (qg_controller.learned_correction).
+
     simulator_factory(scenario) -> object with step(current_a), position_m,
     encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
     """
@@ -68,7 +72,8 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
         friction_table = scenario_friction_table(scenario)
     controller = Controller(scenario, mode, step_injections=step_injections,
                             friction_table=friction_table, step_waveform=step_waveform,
-                            friction_table_time_offset_s=friction_table_time_offset_s)
+                            friction_table_time_offset_s=friction_table_time_offset_s,
+                            learned_correction=learned_correction)
     plant = (simulator_factory or default_simulator)(scenario)
     n = default_steps(scenario) if steps is None else int(steps)
     if n < 0:

@@ -191,11 +191,12 @@ class EpisodeGraph:
     def start_controller(self, name: str, scenario_path: Path, steps: int, mode: str,
                          controller_params: Optional[Mapping[str, object]] = None):
         """The next episode's parameters set on the controller (mode, friction-table time
-        offset 0 unless given, ``controller_params``), its law built afresh; the request."""
+        offset 0 and no learned correction unless given, ``controller_params``), its law
+        built afresh; the request."""
         from qg_msgs.srv import StartEpisode
         self.episode += 1
         params = {'mode': mode, 'friction_table_time_offset_s': 0.0,
-                  **dict(controller_params or {})}
+                  'learned_correction_file': '', **dict(controller_params or {})}
         reason = set_node_parameters(self.monitor.node, self.monitor.executor, params,
                                      self._name('controller'), SERVICE_TIMEOUT_S)
         if reason is not None:

@@ -132,9 +132,10 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
 def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
     """The friction table (identified by default), then the case table (``qg_tuner.cases``) on
     the graph; returns the tuning of the paper's case (proposed)."""
+    from qg_tuner.errors import LearningError
     stack.identify_friction_table(friction_table)
     runner = GraphCases(stack)
-    run_table(runner)
+    stack.left_out = run_table(runner, leave_out_on=(LearningError,)).left_out
     return runner.tuning['proposed']
 
 
@@ -154,6 +155,8 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     if offset_tuning.exists():
         result['time_offset_and_step_tuning'] = json.loads(offset_tuning.read_text())
     result['real_time_factors'] = dict(stack.real_time_factors)
+    result['learning'] = dict(stack.learning)
+    result['left_out'] = dict(stack.left_out)
     result['wall_time_s'] = time.monotonic() - started
     say(tuned_step_text(tuning))
     say(f'\nbags:    {stack.out_dir / "bags"}')

@@ -12,6 +12,7 @@ recorded conventional runs at trial offsets.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -143,6 +144,8 @@ class Stack:
         self.recorder_reports: Dict[str, List[str]] = {}
         self.episodes: Optional[EpisodeGraph] = None     # the graph, once the first case starts
         self.real_time_factors: Dict[str, float] = {}    # each case's, the plant's own count
+        self.learning: Dict[str, dict] = {}              # a learned case's rounds (JSON)
+        self.left_out: Dict[str, str] = {}               # the cases not run, and why
 
     def run_case(self, case: str, mode: str,
                  before_plant: Optional[Callable[[], object]] = None, *,
@@ -406,10 +409,13 @@ class GraphCases:
     of each case with a step."""
 
     several_accelerations = False
+    learns = True
 
-    def __init__(self, stack: Stack) -> None:
+    def __init__(self, stack: Stack, learning_options=None) -> None:
+        from qg_tuner.learning import LearningOptions   # numpy and the tuner: not for --help
         self.stack = stack
         self.tuning: Dict[str, List[dict]] = {}
+        self.learning_options = learning_options or LearningOptions()
         self._letters = iter('abcdefghijklmnopqrstuvwxyz')
 
     def _heading(self, case: Case) -> None:
@@ -437,6 +443,63 @@ class GraphCases:
                 self.tuning[case.name] = self.stack.apply_tuned_step_live(step, self._stem(case))
         return self.stack.run_case(case.name, case.mode, before_plant=before_plant,
                                    controller_params=params)
+
+    def learn(self, case: Case, step: Optional[str], start: Path, conventional: Path) -> Path:
+        """The learning rounds (qg_tuner.learning) from the bag ``start`` of the paper's case:
+        each round an episode with that case's step and the correction learned so far
+        (``<out>/<case>_round_<n>.csv``, the controller's learned_correction_file), recorded
+        to ``bags/<case>_round_<n>``; the kept round's bag is the case's. LearningError (the
+        case left out) where the step leaves too little to learn."""
+        from qg_controller.design import design_from_scenario
+        from qg_controller.learned_correction import save_learned_correction
+        from qg_controller.node import injection_parameter
+        from qg_tuner.errors import LearningError
+        from qg_tuner.evaluation import reversal_metrics
+        from qg_tuner.learning import learn_correction, needs_learning
+        stack, options = self.stack, self.learning_options
+        scenario, ts = stack.scenario, stack.scenario.sample_period_s
+        conventional_metrics = reversal_metrics(bag_trace(conventional, stack.namespace), ts)
+        start_trace = bag_trace(start, stack.namespace)
+        reason = needs_learning(reversal_metrics(start_trace, ts), conventional_metrics,
+                                options.needed_above,
+                                2.0 * scenario.plant.encoder_resolution_m)
+        if reason is not None:
+            say(f'\n{case.name}: left out: {reason}')
+            raise LearningError(reason)
+        self._heading(case)
+        step_params = {injection_parameter(direction_name(row['direction']), field): row[field]
+                       for row in self.tuning[case.learned_from] for field in ('tau_s', 'g_s_a')}
+        rounds: List[Path] = []
+
+        def run(correction):
+            name = f'{case.name}_round_{len(rounds) + 1}'
+            path = save_learned_correction(
+                stack.out_dir / f'{name}.csv', correction,
+                comments=[f'learned by run_stack (qg_tuner.learning) for round {len(rounds) + 1}'
+                          f' of {case.name}, from bags/{case.learned_from if not rounds else rounds[-1].name}'])
+            say(f'  round {len(rounds) + 1}: learned_correction_file {path.name}, peak '
+                f'{correction.peak_a():.4g} A')
+            stack.release_step_injection()
+            rounds.append(stack.run_case(name, case.mode, reported=False, controller_params={
+                **step_params, 'learned_correction_file': str(path)}))
+            return rounds[-1], bag_trace(rounds[-1], stack.namespace)
+
+        result = learn_correction(run, start, start_trace, conventional_metrics,
+                                  design_from_scenario(scenario),
+                                  scenario.nominal_model, ts, scenario.controller.current_limit_a,
+                                  options, say=lambda line: say(f'    learning: {line}'))
+        best = result.best
+        say(f'    learning: kept round {best.index} of {len(result.rounds) - 1} '
+            f'({result.stop_reason})')
+        stack.learning[case.name] = {
+            'learned_from': case.learned_from, 'runs': result.runs, 'kept_round': best.index,
+            'stop_reason': result.stop_reason,
+            'correction_file': (str(stack.out_dir / f'{case.name}_round_{best.index}.csv')
+                                if best.index else None),
+            'options': dataclasses.asdict(options),
+            'rounds': [r.as_json() for r in result.rounds]}
+        stack.bags[case.name] = best.result
+        return best.result
 
     def tune_time_offset(self, conventional: Path) -> Tuple[float, Path]:
         say('\n(time offset) friction_table_time_offset_s tuned from recorded conventional runs')

@@ -48,7 +48,9 @@ from qg_plant_sim.plant_variants import linear_plant
 from qg_recording.axis_recording import AxisRecording
 from qg_tuner.cases import CASES, run_cases
 from qg_tuner.cases import Case as TableCase
+from qg_tuner.errors import LearningError
 from qg_tuner.evaluation import ReversalMetrics, reversal_metrics
+from qg_tuner.learning import LearningOptions, LearningResult, learn_correction, needs_learning
 from qg_tuner.retune import retune_loop
 from qg_tuner.time_offset import tune_time_offset
 from qg_tuner.tune_recording import TuneOptions, TuningReport, loop_from_scenario, tune_recording
@@ -186,6 +188,10 @@ class Row:
     offset_step_g_s: float = math.nan
     offset_step_glitch: float = math.nan
     offset_step_inverse: float = math.nan
+    learned_runs: Optional[int] = None    # the learned correction's runs beyond the paper's case
+    learned_glitch: float = math.nan
+    learned_inverse: float = math.nan
+    learned_note: str = ''
 
     @staticmethod
     def _reduction(before: float, after: float) -> float:
@@ -203,6 +209,14 @@ class Row:
     @property
     def final_reduction(self) -> float:
         return self._reduction(self.conv_inverse, self.final_inverse)
+
+    @property
+    def learned_reduction(self) -> float:
+        return self._reduction(self.conv_inverse, self.learned_inverse)
+
+    @property
+    def learned_glitch_change(self) -> float:
+        return (self.learned_glitch / self.conv_glitch - 1.0) * 100.0
 
     @property
     def final_glitch_change(self) -> float:
@@ -244,11 +258,15 @@ class InProcessCases:
     ``reports``: the tuning of each case with a step."""
 
     several_accelerations = False
+    learns = True
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario,
+                 learning_options: LearningOptions = LearningOptions()) -> None:
         self.scenario = scenario
         self.reports: Dict[str, TuningReport] = {}
         self.offset_s = math.nan
+        self.learning_options = learning_options
+        self.learning: Dict[str, LearningResult] = {}
 
     def run(self, case: TableCase, step: Optional[StepInjectionSet],
             offset_s: Optional[float]) -> AxisRecording:
@@ -258,6 +276,30 @@ class InProcessCases:
     def tune_step(self, case: TableCase, tuned_on: AxisRecording) -> StepInjectionSet:
         self.reports[case.name] = tune_step(self.scenario, tuned_on)
         return injections_of(self.reports[case.name])
+
+    def learn(self, case: TableCase, step: Optional[StepInjectionSet], start: AxisRecording,
+              conventional: AxisRecording) -> AxisRecording:
+        """The learning rounds (qg_tuner.learning) from the run ``start`` with ``step``; the
+        kept round's run. LearningError where the step leaves too little to learn."""
+        ts = self.scenario.sample_period_s
+        conventional_metrics = reversal_metrics(conventional, ts)
+        reason = needs_learning(reversal_metrics(start, ts), conventional_metrics,
+                                self.learning_options.needed_above,
+                                2.0 * self.scenario.plant.encoder_resolution_m)
+        if reason is not None:
+            raise LearningError(reason)
+
+        def run(correction):
+            recording = simulate(self.scenario, case.mode, step_injections=step,
+                                 learned_correction=correction)
+            return recording, recording
+
+        result = learn_correction(run, start, start, conventional_metrics,
+                                  design_from_scenario(self.scenario), self.scenario.nominal_model,
+                                  ts, self.scenario.controller.current_limit_a,
+                                  self.learning_options)
+        self.learning[case.name] = result
+        return result.best.result
 
     def tune_time_offset(self, conventional: AxisRecording) -> Tuple[float, AxisRecording]:
         runs: Dict[float, AxisRecording] = {0.0: conventional}
@@ -292,7 +334,7 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
     row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
     runner = InProcessCases(scenario)
-    done = run_cases(runner, sweep_cases(time_offset), leave_out_on=(TuningError,))
+    done = run_cases(runner, sweep_cases(time_offset), leave_out_on=(TuningError, LearningError))
     runs = done.results
 
     def at(case: str) -> Optional[ReversalMetrics]:
@@ -324,6 +366,12 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
         row.offset_step_tau_s, row.offset_step_g_s = step.tau_s, step.g_s_a
         both = at('time_offset_and_step')
         row.offset_step_glitch, row.offset_step_inverse = both.glitch_m, both.inverse_peak_m
+    if 'proposed_learned' in runs:
+        learned = at('proposed_learned')
+        row.learned_runs = runner.learning['proposed_learned'].runs
+        row.learned_glitch, row.learned_inverse = learned.glitch_m, learned.inverse_peak_m
+    else:
+        row.learned_note = done.left_out.get('proposed_learned', '')
     if row.conv_inverse > 2.0 * floor \
             and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:
         loop = retune_loop(lambda injections: simulate(scenario, 'proposed',

@@ -26,7 +26,7 @@ from qg_common.scenario import default_scenario_path
 
 from .cluster import default_workers
 from .sweep import run_sweep
-from .sweep_report import figure, offset_table, summary, table
+from .sweep_report import figure, methods_table, offset_table, summary, table
 
 __all__ = ['parse_args', 'main']
 
@@ -68,6 +68,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     print(table(rows))
     print('\nGlitch / inverse response [um]: conventional, step, time offset, offset + step:\n'
           + offset_table(rows))
+    print('\nThe methods side by side (inverse response left, its cut, the glitch\'s change, runs '
+          'after the conventional one):\n' + methods_table(rows))
     args.out.mkdir(parents=True, exist_ok=True)
     figure(rows, args.out / 'sweep.png')
     (args.out / 'sweep.json').write_text(json.dumps(summary(rows), indent=1, default=float,

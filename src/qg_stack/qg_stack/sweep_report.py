@@ -137,7 +137,40 @@ def summary(rows: List[Row]) -> List[dict]:
         'time_offset_and_step': {'tau_s': r.offset_step_tau_s, 'g_s_a': r.offset_step_g_s,
                                  'glitch_um': r.offset_step_glitch * 1e6,
                                  'inverse_um': r.offset_step_inverse * 1e6},
+        'proposed_learned': {'runs': r.learned_runs, 'glitch_um': r.learned_glitch * 1e6,
+                             'inverse_um': r.learned_inverse * 1e6,
+                             'inverse_reduction_pct': r.learned_reduction,
+                             'glitch_change_pct': r.learned_glitch_change,
+                             'left_out': r.learned_note},
     } for r in rows]
+
+
+def methods_table(rows: List[Row]) -> str:
+    """Each method against the conventional compensation at the evaluated reversal: the
+    inverse response left [um], its cut [%], the glitch's change [%] and the runs it needs
+    after the conventional one (the step 1; the re-tuning 1 + its rounds; the learned
+    correction 1 + its rounds; '-': not run, the learned case where the step leaves <= 20 %)."""
+    def cell(inverse: float, cut: float, glitch: float, runs: object) -> str:
+        return (f'{_f(inverse * 1e6, ".3f", 7)}{_f(cut, ".0f", 5)}{_f(glitch, "+.1f", 7)}'
+                f'{runs if runs is not None else "-":>5}')
+    head = (f'{"parameter":<14}{"value":>6}{"inv_c":>7}{"glitch_c":>9} |'
+            + ' |'.join(f'{name:^24}' for name in ("paper's step", 're-tuned step',
+                                                   'learned correction')))
+    units = (f'{"":<14}{"":>6}{"[um]":>7}{"[um]":>9} |'
+             + ' |'.join(f'{"inv":>7}{"cut":>5}{"dgl":>7}{"runs":>5}' for _ in range(3)))
+    lines = [head, units]
+    for r in rows:
+        conv = r.conv_glitch
+        lines.append(
+            f'{r.mismatch.parameter:<14}{r.mismatch.label:>6}{_f(r.conv_inverse * 1e6, ".3f", 7)}'
+            f'{_f(conv * 1e6, ".3f", 9)} |'
+            + cell(r.prop_inverse, r.reduction, r.glitch_change, 1) + ' |'
+            + (cell(r.final_inverse, r.final_reduction, r.final_glitch_change, 1 + r.rounds)
+               if r.rounds is not None else cell(math.nan, math.nan, math.nan, None)) + ' |'
+            + (cell(r.learned_inverse, r.learned_reduction, r.learned_glitch_change,
+                    1 + r.learned_runs)
+               if r.learned_runs is not None else cell(math.nan, math.nan, math.nan, None)))
+    return '\n'.join(lines)
 
 
 def offset_table(rows: List[Row]) -> str:

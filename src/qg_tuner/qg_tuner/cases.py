@@ -12,6 +12,11 @@ is a table of steps over the reversal acceleration, tuned on every acceleration 
 motions (on a motion of one acceleration, the single step of that acceleration). The time
 offset is tuned once, from trial runs of the conventional compensation
 (``qg_tuner.time_offset``), and used by every case that asks for it.
+
+A learned case (``learned_from``) takes the step of that case and its run as round 0 and
+learns a correction current over repeats of the motion (``qg_tuner.learning``); only runners
+with ``learns = True`` run it (a motion repeated unchanged: not the circle study's feeds), and
+they leave it out, with the reason, where the paper's step already leaves little.
 """
 
 from __future__ import annotations
@@ -31,7 +36,9 @@ class Case:
     of STEP_KINDS; step_from: the case whose recorded error e_c its step is tuned on.
     time_offset: the friction table read with the tuned time offset. several_accelerations:
     run only where the motions have more than one reversal acceleration (a table over one
-    acceleration is the fixed step). style: matplotlib keywords of its line (label included)."""
+    acceleration is the fixed step). learned_from: the case whose step and run a correction is
+    learned from, over repeats (qg_tuner.learning). style: matplotlib keywords of its line
+    (label included)."""
 
     name: str
     mode: str
@@ -40,6 +47,7 @@ class Case:
     step_from: Optional[str] = None
     time_offset: bool = False
     several_accelerations: bool = False
+    learned_from: Optional[str] = None
     description: str = ''
 
     def __post_init__(self) -> None:
@@ -49,7 +57,10 @@ class Case:
                 (self.step is not None and self.step not in STEP_KINDS):
             raise ValueError(f'case {self.name}: a step needs a kind of {STEP_KINDS} and the '
                              'case it is tuned from')
-        if (self.mode == 'proposed') != (self.step is not None):
+        if self.learned_from is not None and self.step is not None:
+            raise ValueError(f'case {self.name}: a learned case takes the step of its '
+                             'learned_from case')
+        if (self.mode == 'proposed') != (self.step is not None or self.learned_from is not None):
             raise ValueError(f'case {self.name}: mode proposed and a step go together')
 
 
@@ -78,6 +89,13 @@ CASES: Tuple[Case, ...] = (
               label='time offset + injected step'),
          step='per_acceleration', step_from='time_offset', time_offset=True,
          description="the time offset, and the paper's step tuned on its error"),
+    Case('proposed_learned', 'proposed',
+         dict(color='tab:orange', linestyle='-', linewidth=1.4,
+              label="paper's step + learned correction"),
+         learned_from='proposed',
+         description="the paper's step and a correction current learned over repeats of the "
+                     'motion (iterative learning, qg_tuner.learning), where the step leaves '
+                     'more than 20 % of the inverse response'),
 )
 
 STYLES: Dict[str, Mapping[str, Any]] = {case.name: case.style for case in CASES}
@@ -90,9 +108,12 @@ def case_named(name: str, cases: Iterable[Case] = CASES) -> Case:
     raise KeyError(f'no case {name!r} (cases: {", ".join(c.name for c in cases)})')
 
 
-def cases_for(several_accelerations: bool, cases: Sequence[Case] = CASES) -> Tuple[Case, ...]:
-    """The cases a runner whose motions have one (False) or several reversal accelerations runs."""
-    return tuple(c for c in cases if several_accelerations or not c.several_accelerations)
+def cases_for(several_accelerations: bool, cases: Sequence[Case] = CASES,
+              learns: bool = False) -> Tuple[Case, ...]:
+    """The cases a runner whose motions have one (False) or several reversal accelerations
+    runs; the learned ones only for a runner that ``learns``."""
+    return tuple(c for c in cases if (several_accelerations or not c.several_accelerations)
+                 and (learns or c.learned_from is None))
 
 
 class CaseRunner(Protocol):
@@ -110,6 +131,10 @@ class CaseRunner(Protocol):
     def tune_time_offset(self, conventional: Any) -> Tuple[Any, Optional[Any]]:
         """(offset, the result of the conventional case at that offset, if the tuning's trials
         ran it already; else None and the offset case is run)."""
+
+    # A runner with ``learns = True`` also has:
+    #   learn(case, step, start_result, conventional_result) -> result
+    # the learning rounds from ``start_result`` (the run of case.learned_from with ``step``).
 
 
 @dataclass
@@ -131,7 +156,19 @@ def run_cases(runner: CaseRunner, cases: Sequence[Case] = CASES,
     offset_run: Any = None
     offset_failure: Optional[str] = None
     tuned = False
-    for case in cases_for(runner.several_accelerations, cases):
+    steps: Dict[str, Any] = {}
+    for case in cases_for(runner.several_accelerations, cases, getattr(runner, 'learns', False)):
+        if case.learned_from is not None:
+            start = case.learned_from
+            if start not in out.results:
+                out.left_out[case.name] = f'{start}: {out.left_out.get(start, "not run")}'
+                continue
+            try:
+                out.results[case.name] = runner.learn(case, steps.get(start), out.results[start],
+                                                      out.results['conventional'])
+            except leave_out_on as exc:
+                out.left_out[case.name] = str(exc)
+            continue
         missing = case.step_from if case.step_from and case.step_from not in out.results else None
         if missing:
             out.left_out[case.name] = f'{missing}: {out.left_out.get(missing, "not run")}'
@@ -150,6 +187,7 @@ def run_cases(runner: CaseRunner, cases: Sequence[Case] = CASES,
         except leave_out_on as exc:
             out.left_out[case.name] = str(exc)
             continue
+        steps[case.name] = step
         if case.time_offset and case.step is None and offset_run is not None:
             out.results[case.name] = offset_run       # the chosen trial is this case's run
         else:

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from qg_common.errors import QgError
 
-__all__ = ['RetuneError', 'StepResponseError', 'TuningError']
+__all__ = ['LearningError', 'RetuneError', 'StepResponseError', 'TuningError']
+
+
+class LearningError(QgError, ValueError):
+    """No correction can be learned (no usable window, bad option)."""
 
 
 class RetuneError(QgError, ValueError):

@@ -4,8 +4,11 @@ Same definitions as the tuner (qg_tuner.tuning), in the mirrored frame
 e_m = -d e, so the glitch is negative and the inverse response positive for both directions:
 
 * glitch: -min e_m over the window, and its time after the reversal (tau_q);
-* inverse response: max e_m after tau_i, the first sample after tau_q with e_m >= 0 (0 when
-  the error never crosses zero, as without compensation), and its time after the reversal;
+* inverse response: max e_m after tau_i, the first sample with e_m >= 0 after the first dip
+  (the first sample below half the glitch), and its time after the reversal (0 when the
+  error never crosses zero, as without compensation). With one dip, tau_i is the first
+  zero crossing after tau_q; where a later dip is deeper than the first (a step too large
+  makes one), the glitch is that dip's and the lobe between the two still counts;
 * RMS of e over the window.
 
 Magnitudes are >= 0 and in metres here; callers convert. The start of motion is not a
@@ -58,10 +61,13 @@ def window_metrics(e_window: np.ndarray, direction: int, sample_period_s: float)
     e_m = -direction * e_window
     k_q = int(np.argmin(e_m))
     glitch = max(-float(e_m[k_q]), 0.0)
-    crossing = np.flatnonzero(e_m[k_q + 1:] >= 0.0)
+    # The lobe after the first dip, whatever comes later: where a later dip is the deepest
+    # (a step too large), k_q is that one and the lobe before it must still count.
+    k_first = int(np.flatnonzero(e_m <= 0.5 * e_m[k_q])[0]) if glitch > 0.0 else k_q
+    crossing = np.flatnonzero(e_m[k_first + 1:] >= 0.0)
     if crossing.size == 0:
         return glitch, k_q * sample_period_s, 0.0, float('nan')
-    k_i = k_q + 1 + int(crossing[0])
+    k_i = k_first + 1 + int(crossing[0])
     k_p = k_i + int(np.argmax(e_m[k_i:]))
     return glitch, k_q * sample_period_s, max(float(e_m[k_p]), 0.0), k_p * sample_period_s
 

@@ -1,0 +1,166 @@
+"""Norm-optimal iterative learning of a correction current (qg_tuner.learning)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from identification_data import identification_run
+from qg_common.scenario import load_scenario, scenario_directory
+from qg_controller.design import design_from_scenario
+from qg_controller.friction_table import FrictionTable
+from qg_controller.learned_correction import LearnedCorrection
+from qg_recording.axis_recording import AxisRecording
+from qg_stack.closed_loop import simulate
+from qg_stack.sweep import injections_of, tune_step
+from qg_tuner.errors import LearningError
+from qg_tuner.evaluation import reversal_metrics, window_metrics
+from qg_tuner.friction_identification import (
+    IdentificationModel,
+    IdentificationOptions,
+    identify_friction,
+    recording_from_samples,
+)
+from qg_tuner.learning import (
+    LearningOptions,
+    error_response_matrix,
+    learn_correction,
+    learning_update,
+    needs_learning,
+)
+from qg_tuner.step_response import unit_step_error
+
+TS = 1e-3
+
+
+@pytest.fixture(scope='module')
+def default_loop():
+    scenario = load_scenario(None)
+    return scenario, design_from_scenario(scenario)
+
+
+def test_the_lifted_response_is_the_pulse_response_of_the_step_response(default_loop):
+    scenario, design = default_loop
+    p = error_response_matrix(design, scenario.nominal_model, TS, 40, 60)
+    e_us = unit_step_error(design, scenario.nominal_model, TS, 60, model='sampled')
+    assert p.shape == (60, 40)
+    assert np.all(np.diag(p) == 0.0) and np.all(np.triu(p[:40]) == 0.0)   # causal, one sample late
+    assert np.allclose(p[:40].sum(axis=1), e_us[:40], rtol=0, atol=1e-15)  # pulses sum to a step
+    assert np.array_equal(p[5:45, 5], p[0:40, 0])                           # time invariant
+    assert np.all(p[1:6, 0] < 0.0)            # a positive current first makes e_m < 0 (eq. 9)
+
+
+def windows_recording(e_mirrored: np.ndarray, reversals: int = 3) -> AxisRecording:
+    """A recording whose every reversal window (alternating directions, 1 s apart) has the
+    mirrored error ``e_mirrored``, the start of motion before them."""
+    n = 1000
+    t = np.arange((reversals + 1) * n) * TS
+    tau = np.mod(t, 1.0)
+    direction = np.ones(t.size, dtype=np.int8)
+    error = np.zeros(t.size)
+    for r in range(1, reversals + 1):
+        d = -1 if r % 2 else 1
+        direction[r * n:(r + 1) * n] = d
+        error[r * n:r * n + e_mirrored.size] = -d * e_mirrored
+    return AxisRecording(t_s=t, error_m=error, time_since_reversal_s=tau,
+                         reversal_direction=direction, source='windows')
+
+
+def test_one_round_on_an_exact_model_removes_what_the_current_can_reach(default_loop):
+    """The textbook identity of norm-optimal ILC: with the plant its model and rho -> 0 the
+    update is the least-squares solution, and an error made by a waveform is cancelled."""
+    scenario, design = default_loop
+    p = error_response_matrix(design, scenario.nominal_model, TS, 50, 80)
+    made_by = 0.2 * np.sin(np.linspace(0, 3, 50))
+    error = p @ made_by
+    options = LearningOptions(regularization=1e-12, learn_window_s=0.05, observe_window_s=0.08)
+    c = learning_update(None, windows_recording(error), p, TS, 20.0, options)
+    for d in (-1, 1):
+        assert np.abs(p @ c.waveform(d) + error).max() < 1e-6 * np.abs(error).max()
+    assert np.allclose(c.waveform(-1), -made_by, atol=1e-5)
+
+
+def test_regularization_shortens_the_update_and_the_current_limit_bounds_it(default_loop):
+    scenario, design = default_loop
+    p = error_response_matrix(design, scenario.nominal_model, TS, 50, 80)
+    error = p @ np.ones(50)
+    # Tikhonov: the norm of the regularized least-squares solution falls as rho grows.
+    sizes = [np.linalg.norm(learning_update(None, windows_recording(error), p, TS, 20.0,
+                                            LearningOptions(regularization=rho, learn_window_s=0.05,
+                                                            observe_window_s=0.08)).waveform(1))
+             for rho in (1e-6, 1e-2, 1.0)]
+    assert sizes[0] > sizes[1] > sizes[2] > 0.0
+    clipped = learning_update(None, windows_recording(100 * error), p, TS, 0.5,
+                              LearningOptions(regularization=1e-6, learn_window_s=0.05,
+                                              observe_window_s=0.08))
+    assert clipped.peak_a() == pytest.approx(0.5)
+
+
+def test_bad_options_are_one_line():
+    for options, word in ((LearningOptions(gain=0.0), 'gain'),
+                          (LearningOptions(regularization=-1.0), 'regularization'),
+                          (LearningOptions(observe_window_s=0.01), 'observe_window_s'),
+                          (LearningOptions(rounds=0), 'rounds')):
+        with pytest.raises(LearningError, match=word):
+            options.check()
+
+
+def test_a_later_dip_deeper_than_the_glitch_does_not_hide_the_lobe_before_it():
+    """The metric the learning is judged on: a step too large makes a second dip; the lobe
+    between the dips is still the inverse response, the glitch the deeper dip."""
+    tau = np.arange(60)
+    e_m = (-1.30 * np.exp(-0.5 * ((tau - 8) / 2.5) ** 2) + 0.45 * np.exp(-0.5 * ((tau - 18) / 3) ** 2)
+           - 1.33 * np.exp(-0.5 * ((tau - 31) / 4) ** 2))
+    glitch, tau_q, inverse, tau_p = window_metrics(-(-1) * e_m, -1, TS)
+    assert glitch == pytest.approx(1.33, rel=0.01) and tau_q == pytest.approx(0.031)
+    assert inverse == pytest.approx(0.45, rel=0.02) and tau_p == pytest.approx(0.018)
+
+
+def test_learning_is_asked_only_where_the_step_leaves_much():
+    from qg_tuner.evaluation import ReversalMetrics
+
+    def m(inverse):
+        return [ReversalMetrics(0.5, -1, 1e-6, 0.008, inverse, 0.02, 1e-7)]
+    assert needs_learning(m(0.5e-6), m(1e-6), 0.2) is None
+    assert 'already leaves at most 10.0%' in needs_learning(m(0.1e-6), m(1e-6), 0.2)
+    assert 'no inverse response above 2 nm' in needs_learning(m(1e-9), m(1e-9), 0.2, 2e-9)
+
+
+@pytest.fixture(scope='module')
+def experiment_identified():
+    """The experiment stand-in with the friction table identified on it, as run_stack's
+    default flow does (the identification motion, mode none, then identify_friction)."""
+    scenario = load_scenario(scenario_directory() / 'experiment.yaml')
+    run = identification_run(scenario)
+    k = np.arange(run.t_s.size)
+    result = identify_friction(
+        recording_from_samples(k, run.position_m, k, run.current_total_a, TS, source='run'),
+        IdentificationModel.from_scenario(scenario), IdentificationOptions())
+    return scenario, FrictionTable(result.displacement_m, result.torque_nm)
+
+
+def test_on_the_experiment_stand_in_three_rounds_cut_the_inverse_response_by_80_percent(
+        experiment_identified):
+    """Issue 26's bar, in process: >= 80 % of the conventional inverse response removed at
+    every reversal with the glitch at most 5 % larger, in the rounds of the default options;
+    each round lowers the error (monotone on this plant)."""
+    scenario, table = experiment_identified
+    conventional = simulate(scenario, 'conventional', friction_table=table)
+    step = injections_of(tune_step(scenario, conventional))
+    proposed = simulate(scenario, 'proposed', step_injections=step, friction_table=table)
+    conv = reversal_metrics(conventional, TS)
+
+    def run(correction: LearnedCorrection):
+        recording = simulate(scenario, 'proposed', step_injections=step, friction_table=table,
+                             learned_correction=correction)
+        return recording, recording
+
+    result = learn_correction(run, proposed, proposed, conv, design_from_scenario(scenario),
+                              scenario.nominal_model, TS, scenario.controller.current_limit_a)
+    rms = [r.rms_m for r in result.rounds]
+    assert all(b < a for a, b in zip(rms, rms[1:]))
+    best = result.best
+    assert best.index == 3 and result.runs == 3
+    for before, after in zip(conv, best.metrics):
+        assert after.inverse_peak_m <= 0.2 * before.inverse_peak_m
+        assert after.glitch_m <= 1.05 * before.glitch_m
