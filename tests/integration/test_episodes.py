@@ -17,6 +17,8 @@ import pytest
 pytest.importorskip('rclpy')
 
 from qg_common.scenario import load_scenario  # noqa: E402
+from qg_controller.learned_correction import LearnedCorrection, save_learned_correction  # noqa: E402
+from qg_controller.step_injection import StepInjection, StepInjectionSet  # noqa: E402
 from qg_recording.bag import read_tracking_error  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
 from qg_stack.episodes import EpisodeGraph, last_steps  # noqa: E402
@@ -39,13 +41,31 @@ def test_episodes_equal_the_core_run_after_run_on_one_set_of_processes(ros_proce
     try:
         graph = EpisodeGraph(GraphConfig(steps=STEPS, bag=bags / 'a', observers=OBSERVED),
                              ros_processes, monitor)
-        # (name, mode, time offset): a case after another of other parameters, and again.
-        plan = [('a', 'conventional', 0.0), ('b', 'none', 0.0), ('c', 'conventional', OFFSET_S),
-                ('d', 'conventional', 0.0)]
-        for name, mode, offset_s in plan:
+        # A learned correction (qg_controller.learned_correction) on the paper's step, then the
+        # step alone: the episode's correction file must not leak into the next one.
+        ts = scenario.sample_period_s
+        correction = LearnedCorrection(ts, to_positive=tuple(0.3 * np.sin(np.arange(60) / 9)),
+                                       to_negative=tuple(0.2 * np.cos(np.arange(80) / 7)))
+        correction_file = save_learned_correction(tmp_path / 'learned.csv', correction)
+        step = StepInjectionSet(StepInjection(0.009, 0.1379), StepInjection(0.009, 0.1379))
+        step_params = {'step_injection.to_positive.tau_s': 0.009,
+                       'step_injection.to_positive.g_s_a': 0.1379,
+                       'step_injection.to_negative.tau_s': 0.009,
+                       'step_injection.to_negative.g_s_a': 0.1379}
+        # (name, mode, controller parameters, the core's arguments): a case after another of
+        # other parameters, and again.
+        plan = [('a', 'conventional', {}, {}),
+                ('b', 'none', {}, {}),
+                ('c', 'conventional', {'friction_table_time_offset_s': OFFSET_S},
+                 {'friction_table_time_offset_s': OFFSET_S}),
+                ('d', 'conventional', {}, {}),
+                ('l', 'proposed', {**step_params, 'learned_correction_file': str(correction_file)},
+                 {'step_injections': step, 'learned_correction': correction}),
+                ('s', 'proposed', step_params, {'step_injections': step})]
+        for name, mode, params, _ in plan:
             result = graph.run_episode(
                 name, Path(scenario.source_path), STEPS, mode=mode, bag=bags / name,
-                controller_params={'friction_table_time_offset_s': offset_s})
+                controller_params=params)
             assert result.statuses['plant'].steps == STEPS
             assert result.statuses['controller'].steps == STEPS
             # Nothing lost; a sample the plant re-sent while a loaded controller was slow to
@@ -55,14 +75,16 @@ def test_episodes_equal_the_core_run_after_run_on_one_set_of_processes(ros_proce
         assert sorted(graph.processes()) == ['controller', 'plant', 'recorder']
         assert len(ros_processes.processes) == 3
 
-        for name, mode, offset_s in plan:
+        for name, mode, _, core_args in plan:
             recorded = read_tracking_error(bags / name)
-            core = simulate(scenario, mode, steps=STEPS, friction_table_time_offset_s=offset_s)
+            core = simulate(scenario, mode, steps=STEPS, **core_args)
             # Same cores from the same initial state: bit-identical, not merely close.
             np.testing.assert_array_equal(recorded.error_m, core.error_m, err_msg=name)
             np.testing.assert_array_equal(recorded.current_total_a, core.current_total_a,
                                           err_msg=name)
             assert set(recorded.modes) == {mode}
+        learned = read_tracking_error(bags / 'l').current_step_injection_a
+        assert not np.array_equal(learned, read_tracking_error(bags / 's').current_step_injection_a)
 
         # Refusals are one line; the graph runs on.
         with pytest.raises(GraphError, match='exists already'):

@@ -14,7 +14,8 @@ from qg_stack.processes import ros_params, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-LOCKED = 'lock_live_changes:=true (no live change of mode, step, step table or time offset'
+LOCKED = ('lock_live_changes:=true (no live change of mode, step, step table, learned '
+          'correction or time offset')
 
 
 def _controller(group, namespace, **params):

@@ -9,7 +9,9 @@ import pytest
 from qg_common.errors import NodeConfigError
 from qg_common.parameters import reference_table
 from qg_controller.law import ControlOutput
+from qg_controller.learned_correction import LearnedCorrection, save_learned_correction
 from qg_controller.settings import (
+    LEARNED_CORRECTION_FILE,
     LOCK_LIVE_CHANGES,
     PARAMETERS,
     STEP_INJECTION_LIMIT,
@@ -209,6 +211,38 @@ def test_the_step_bound_is_tighter_than_the_current_limit_live_at_start_and_in_t
                                STEP_INJECTION_TABLE_FILE: _table_file(tmp_path, name='t2.csv')})
     unbounded, _ = _settings(scenario)           # 0: the current limit
     assert unbounded.step_limit_a == 20.0
+def test_a_learned_correction_file_set_live_refused_when_bad_and_cleared(scenario, tmp_path):
+    settings, log = _settings(scenario)
+    good = save_learned_correction(tmp_path / 'good.csv', LearnedCorrection(
+        scenario.sample_period_s, to_positive=(0.1, 0.2), to_negative=(0.3, 0.1)))
+    assert settings.change([Change(LEARNED_CORRECTION_FILE, str(good))]) is None
+    assert settings.controller.learned_correction.to_negative == (0.3, 0.1)
+    assert log.texts('info')[-1].startswith(f'learned correction {good}: to_negative 2 samples')
+    # Above the current limit, or learned at another period: refused, the last good kept.
+    big = save_learned_correction(tmp_path / 'big.csv', LearnedCorrection(
+        scenario.sample_period_s, to_positive=(25.0, 0.0)))
+    reason = settings.change([Change('mode', 'proposed'), Change(LEARNED_CORRECTION_FILE, str(big))])
+    assert reason == (f'{LEARNED_CORRECTION_FILE}: {big}: |current| = 25 A exceeds the current '
+                      'limit 20 A')
+    slow = save_learned_correction(tmp_path / 'slow.csv', LearnedCorrection(2e-3, (0.1, 0.1)))
+    assert 'learned at Ts = 0.002 s' in settings.change([Change(LEARNED_CORRECTION_FILE, str(slow))])
+    missing = tmp_path / 'x.csv'
+    assert settings.change([Change(LEARNED_CORRECTION_FILE, str(missing))]) == (
+        f'{LEARNED_CORRECTION_FILE}: cannot read learned correction {missing}: No such file or '
+        'directory')
+    assert settings.controller.mode == 'conventional'
+    assert settings.controller.learned_correction.to_negative == (0.3, 0.1)
+    assert settings.change([Change(LEARNED_CORRECTION_FILE, '')]) is None
+    assert settings.controller.learned_correction is None
+    assert log.texts('info')[-1] == 'learned correction off'
+
+
+def test_a_start_learned_correction_file_that_is_bad_ends_the_start_with_its_reason(scenario,
+                                                                                    tmp_path):
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('direction,tau_s,current_a\n+1,0.0,x\n', encoding='utf-8')
+    with pytest.raises(NodeConfigError, match=f'parameter {LEARNED_CORRECTION_FILE}: .*not a number'):
+        _settings(scenario, **{LEARNED_CORRECTION_FILE: str(bad)})
 
 
 def test_a_tuned_step_injection_becomes_the_parameters_of_its_direction():
