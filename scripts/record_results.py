@@ -2,6 +2,7 @@
 """Run the main job and keep its JSON summary, with its provenance, for the site's results.
 
 Usage: python scripts/record_results.py [--name NAME] [run_stack options]
+       python scripts/record_results.py --study
 
 Runs ``python scripts/run_stack.py --json ...`` into a scratch folder and writes
 ``docs/results/data/NAME.json`` (default ``main_job``): the summary (without the scratch paths
@@ -12,6 +13,9 @@ machine and its load). The site's result pages render their tables from these fi
     python scripts/record_results.py
     python scripts/record_results.py --name experiment \
         --scenario src/qg_common/scenarios/experiment.yaml --friction-table model
+
+``--study``: the learning study instead (``scripts/learning_study.py``, in process), its
+numbers to ``docs/results/data/learning.json`` and its figure to ``docs/learning_experiment.png``.
 """
 import os
 import sys
@@ -51,18 +55,29 @@ if __name__ == '__main__':
 
     options = sys.argv[1:]
     name = 'main_job'
+    study = options[:1] == ['--study']
+    if study:
+        name, options = 'learning', options[1:]
     if options[:1] == ['--name'] and len(options) > 1:
         name, options = options[1], options[2:]
     out = os.path.join(DATA, name + '.json')
     with tempfile.TemporaryDirectory() as scratch:
         summary_path = os.path.join(scratch, 'summary.json')
-        command = ['python', 'scripts/run_stack.py', '--json', 'S.json'] + options
+        if study:
+            figure = os.path.join('docs', 'learning_experiment.png')
+            command = ['python', 'scripts/learning_study.py', '--json', 'S.json', '--figure',
+                       figure] + options
+            argv = [os.path.join(qg_env.REPO, 'scripts', 'learning_study.py'), '--json',
+                    summary_path, '--figure', os.path.join(qg_env.REPO, figure)] + options
+        else:
+            command = ['python', 'scripts/run_stack.py', '--json', 'S.json'] + options
+            argv = [os.path.join(qg_env.REPO, 'scripts', 'run_stack.py'), '--json', summary_path,
+                    '--out', os.path.join(scratch, 'run')] + options
         before = machine()
-        code = subprocess.call([sys.executable, os.path.join(qg_env.REPO, 'scripts', 'run_stack.py'),
-                                '--json', summary_path, '--out', os.path.join(scratch, 'run')]
-                               + options, cwd=qg_env.REPO)
+        code = subprocess.call([sys.executable] + argv, cwd=qg_env.REPO)
         if code != 0:
-            sys.stderr.write('error: run_stack exited with code %d; nothing written\n' % code)
+            sys.stderr.write('error: %s exited with code %d; nothing written\n'
+                             % (command[1], code))
             sys.exit(code)
         with open(summary_path) as handle:
             summary = json.load(handle)

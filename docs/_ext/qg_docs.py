@@ -15,10 +15,13 @@ Directives (each renders Markdown from the code and parses it in place):
     the command line: then the parser it builds is captured).
 ``{qg-json-keys} NAME``
     the keys of a JSON summary, read from the code that writes it (``JSON_SUMMARIES``).
-``{qg-run} summary|reversals|provenance|headline``
+``{qg-run} summary|reversals|provenance|headline|methods``
     the tables of one run of the main job from its JSON (option ``:data: NAME``:
     ``docs/results/data/NAME.json``, default ``main_job``; written by
-    ``scripts/record_results.py``), with its provenance.
+    ``scripts/record_results.py``), with its provenance;
+    ``learning-steps|learning-rounds|learning-sweep`` with ``:data: learning``: the learning
+    study's tables (``scripts/learning_study.py``, recorded by ``scripts/record_results.py
+    --study``).
 
 A name in the code without its description in ``qg_reference``, or a description of a name the
 code does not have, is a build error (a warning, and ``-W`` fails the build).
@@ -38,7 +41,11 @@ from qg_reference import (
     interface_files,
     json_keys_markdown,
     json_problems,
+    learning_rounds,
+    learning_steps,
+    learning_sweep,
     main_job_headline_markdown,
+    main_job_methods,
     main_job_reversals,
     main_job_summary,
     no_html,
@@ -127,7 +134,7 @@ class JsonKeysDirective(_MarkdownDirective):
 
 
 class RunDirective(_MarkdownDirective):
-    """``{qg-run} summary|reversals|provenance|headline`` of ``:data: NAME`` (main_job)."""
+    """``{qg-run} TABLE`` of ``:data: NAME`` (main_job); the module docstring's tables."""
 
     required_arguments = 1
     option_spec = {'data': directives.unchanged}
@@ -137,8 +144,10 @@ class RunDirective(_MarkdownDirective):
         self.env.note_dependency(str(path))
         data = json.loads(path.read_text())
         return {'summary': main_job_summary, 'reversals': main_job_reversals,
-                'provenance': provenance_markdown,
-                'headline': main_job_headline_markdown}[self.arguments[0]](data)
+                'provenance': provenance_markdown, 'methods': main_job_methods,
+                'headline': main_job_headline_markdown, 'learning-steps': learning_steps,
+                'learning-rounds': learning_rounds,
+                'learning-sweep': learning_sweep}[self.arguments[0]](data)
 
 
 def setup(app):

@@ -470,6 +470,94 @@ def main_job_reversals(data: dict) -> List[str]:
     return lines
 
 
+def _runs_after_conventional(run: dict, case: str) -> str:
+    """The runs of the graph a case needs after the conventional one (its own included)."""
+    trials = len([t for t in run.get('time_offset_trials', []) if t['offset_s'] > 0])
+    learning = run.get('learning', {}).get(case)
+    if learning is not None:
+        return f'{1 + learning["runs"]} (the step\'s run + {learning["runs"]} rounds)'
+    return {'none': '-', 'conventional': '-', 'proposed': '1',
+            'time_offset': f'{trials} (trials)' if trials else '0 (the offset 0 is the '
+                                                                'conventional run)',
+            'time_offset_and_step': f'{trials + 1}'}.get(case, '?')
+
+
+METHOD_PARAMETERS = {
+    'none': '', 'conventional': 'the friction table',
+    'proposed': '(tau_s, g_s) per direction',
+    'time_offset': 'friction_table_time_offset_s',
+    'time_offset_and_step': 'the offset and (tau_s, g_s) per direction',
+    'proposed_learned': '(tau_s, g_s) and a current per sample of 150 ms per direction '
+                        '(learned_correction_file); the nominal model P_n, as the step',
+}
+
+
+def main_job_methods(data: dict) -> List[str]:
+    """Each case against the conventional one at every reversal: the worst inverse response
+    left and its cut, the largest glitch change, the runs and parameters it needs."""
+    run = data['summary']
+    conv = {r['t_s']: r for r in run['cases']['conventional']['reversals']}
+    lines = ['| case | runs after the conventional one | what it sets | inverse left, worst '
+             'reversal [um] | smallest cut [%] | largest glitch change [%] |',
+             '|---|---|---|---|---|---|']
+    for case, rows in run['cases'].items():
+        if case == 'none':
+            continue
+        worst = max(r['inverse_peak_um'] for r in rows['reversals'])
+        cuts = [100.0 * (1.0 - r['inverse_peak_um'] / conv[r['t_s']]['inverse_peak_um'])
+                for r in rows['reversals']]
+        glitch = [100.0 * (r['glitch_um'] / conv[r['t_s']]['glitch_um'] - 1.0)
+                  for r in rows['reversals']]
+        lines.append(f'| {case} | {_runs_after_conventional(run, case)} | '
+                     f'{METHOD_PARAMETERS.get(case, "")} | {worst:.4f} | {min(cuts):.1f} | '
+                     f'{max(glitch):+.1f} |')
+    for case, why in run.get('left_out', {}).items():
+        lines.append(f'| {case} | not run | {why} | | | |')
+    return lines
+
+
+def learning_steps(data: dict) -> List[str]:
+    """The learning study's single steps (qg_stack.learning_study): eq. (4) and measured."""
+    conv = data['conventional']
+    lines = [f'Reversal at {data["reversal_s"]:g} s; conventional: glitch '
+             f'{conv["glitch_um"]:.4f} um, inverse response {conv["inverse_um"]:.4f} um.', '',
+             '| single step | chosen by | tau_s [ms] | g_s [A] | inverse left, eq. (4) [um] | '
+             'measured glitch [um] | measured inverse [um] |', '|---|---|---|---|---|---|---|']
+    lines += [f'| {v["name"]} | {v["how"]} | {v["tau_ms"]:.0f} | {v["g_s_a"]:.4f} | '
+              f'{v["predicted_inverse_um"]:.4f} | {v["glitch_um"]:.4f} | {v["inverse_um"]:.4f} |'
+              for v in data['single_steps']]
+    return lines
+
+
+def learning_rounds(data: dict) -> List[str]:
+    """The learning study's rounds, at every reversal."""
+    lines = ['| round | RMS over 300 ms [um] | peak current [A] | glitch [um] (per reversal) | '
+             'inverse [um] (per reversal) |', '|---|---|---|---|---|']
+    for r in data['learning']['rounds']:
+        glitch = ', '.join(f'{m["glitch_um"]:.4f}' for m in r['reversals'])
+        inverse = ', '.join(f'{m["inverse_peak_um"]:.4f}' for m in r['reversals'])
+        lines.append(f'| {r["round"]} | {r["rms_um"]:.4f} | {r["peak_current_a"]:.3f} | '
+                     f'{glitch} | {inverse} |')
+    return lines
+
+
+def learning_sweep(data: dict) -> List[str]:
+    """The sweep's hardest rows, every method: inverse left (cut, glitch change, runs)."""
+    names = ["paper's step", 're-tuned step', 'time offset', 'learned correction']
+    lines = ['| row | conventional inverse [um] | ' + ' | '.join(names) + ' |',
+             '|---|---|' + '---|' * len(names)]
+    for row in data['sweep_rows']:
+        cells = []
+        for name in names:
+            m = row['methods'].get(name)
+            cells.append('not run' if m is None else
+                         f'{m["inverse_um"]:.3f} um ({m["inverse_cut_pct"]:.0f} %), glitch '
+                         f'{m["glitch_change_pct"]:+.1f} %, runs {m["runs"] or "2-3 trials"}')
+        lines.append(f'| {row["parameter"]} = {row["value"]} | '
+                     f'{row["conventional"]["inverse_um"]:.3f} | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
 def main_job_headline(data: dict, reversal_s: float = 1.5) -> Dict[str, str]:
     """The project's side of the headline: the tuned step, the inverse response before and
     after, the glitch (text, as the tables print them)."""

@@ -313,8 +313,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--figure', type=Path, default=None, help='draw the three panels here (PNG)')
     p.add_argument('--json', type=Path, default=None, help='write the numbers here')
     args = p.parse_args(argv)
+    import time
+    started = time.monotonic()
     data = study(args.scenario, say=print)
     out = summary(data)
+    out['wall_time_s'] = time.monotonic() - started
     conv = out['conventional']
     print(f'\nreversal at {EVALUATED_REVERSAL_S:g} s: conventional glitch {conv["glitch_um"]:.4f} um, '
           f'inverse {conv["inverse_um"]:.4f} um')
