@@ -518,19 +518,21 @@ def main_job_methods(data: dict) -> List[str]:
 
 def learning_steps(data: dict) -> List[str]:
     """The learning study's single steps (qg_stack.learning_study): eq. (4) and measured."""
+    data = data['summary']
     conv = data['conventional']
     lines = [f'Reversal at {data["reversal_s"]:g} s; conventional: glitch '
              f'{conv["glitch_um"]:.4f} um, inverse response {conv["inverse_um"]:.4f} um.', '',
              '| single step | chosen by | tau_s [ms] | g_s [A] | inverse left, eq. (4) [um] | '
              'measured glitch [um] | measured inverse [um] |', '|---|---|---|---|---|---|---|']
     lines += [f'| {v["name"]} | {v["how"]} | {v["tau_ms"]:.0f} | {v["g_s_a"]:.4f} | '
-              f'{v["predicted_inverse_um"]:.4f} | {v["glitch_um"]:.4f} | {v["inverse_um"]:.4f} |'
-              for v in data['single_steps']]
+              + ('-' if v['predicted_inverse_um'] is None else f'{v["predicted_inverse_um"]:.4f}')
+              + f' | {v["glitch_um"]:.4f} | {v["inverse_um"]:.4f} |' for v in data['single_steps']]
     return lines
 
 
 def learning_rounds(data: dict) -> List[str]:
     """The learning study's rounds, at every reversal."""
+    data = data['summary']
     lines = ['| round | RMS over 300 ms [um] | peak current [A] | glitch [um] (per reversal) | '
              'inverse [um] (per reversal) |', '|---|---|---|---|---|']
     for r in data['learning']['rounds']:
@@ -543,6 +545,7 @@ def learning_rounds(data: dict) -> List[str]:
 
 def learning_sweep(data: dict) -> List[str]:
     """The sweep's hardest rows, every method: inverse left (cut, glitch change, runs)."""
+    data = data['summary']
     names = ["paper's step", 're-tuned step', 'time offset', 'learned correction']
     lines = ['| row | conventional inverse [um] | ' + ' | '.join(names) + ' |',
              '|---|---|' + '---|' * len(names)]

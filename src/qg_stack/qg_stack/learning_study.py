@@ -125,6 +125,7 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
                                 TuneOptions(relaxation=relaxation))
         r = report.results[-1]
         results[relaxation] = r
+        results[f'{relaxation}_all'] = report.results
         run = measured(StepInjectionSet(r.step_injection(), report.results[1].step_injection()))
         m = _metrics_at(run, ts)
         variants.append(StepVariant(name, how, r.tau_s, r.g_s_a, r.e_p_mirrored_m,
@@ -139,6 +140,19 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
     m = _metrics_at(measured(StepInjectionSet(ls_step, ls_step)), ts)
     variants.append(StepVariant('least squares', 'the best single step of any size and time, '
                                 'no bound', tau_ls, g_ls, e_p_ls, m.glitch_m, m.inverse_peak_m))
+
+    say('the re-tuning loop from the paper\'s step (qg_tuner.retune, relaxation inverse, as '
+        'the sweep)')
+    from qg_tuner.retune import retune_loop
+    loop = retune_loop(lambda injections: measured(injections), conventional, results['cutoff_all'],
+                       design_from_scenario(scenario), scenario.nominal_model, ts,
+                       relaxation='inverse', noise_floor_m=scenario.plant.encoder_resolution_m)
+    best_step = loop.best.steps[-1].injection
+    at = next(m for m in loop.best.metrics if abs(m.t_s - EVALUATED_REVERSAL_S) < 0.5 * ts)
+    variants.append(StepVariant('re-tuned step', f're-tuned on the measured e_p, '
+                                f'{loop.rounds_used} round(s) kept ({loop.stop_reason})',
+                                best_step.tau_s, best_step.g_s_a,
+                                np.full(e_c.size, np.nan), at.glitch_m, at.inverse_peak_m))
 
     say('learning a correction over repeats from the paper\'s step (qg_tuner.learning)')
     result = learn_correction(lambda c: (measured(paper_step, c),) * 2, paper_run, paper_run,
@@ -217,8 +231,8 @@ def summary(data: Dict[str, object]) -> Dict[str, object]:
         'cutoff_s': data['cutoff_s'],
         'single_steps': [{
             'name': v.name, 'how': v.how, 'tau_ms': v.tau_s * 1e3, 'g_s_a': v.g_s_a,
-            'predicted_inverse_um': max(float(v.predicted_m[int(round(v.tau_s / ts)):].max()), 0.0) * 1e6,
-            'predicted_min_um': float(v.predicted_m.min()) * 1e6,
+            'predicted_inverse_um': (max(float(v.predicted_m[int(round(v.tau_s / ts)):].max()), 0.0)
+                                     * 1e6 if np.all(np.isfinite(v.predicted_m)) else None),
             'glitch_um': v.glitch_m * 1e6, 'inverse_um': v.inverse_m * 1e6} for v in data['variants']],
         'sweep_rows': [_row_methods(r) for r in data['sweep_rows']],
         'learning': {'runs': learning.runs, 'kept_round': learning.best.index,
@@ -244,7 +258,8 @@ def figure(data: Dict[str, object], path: Path) -> Path:
     ax.plot(tau_ms[end], data['e_c'][end] * 1e6, drawstyle='steps-post',
             **dict(STYLES['conventional'], label='e_c: conventional (measured, mirrored mean)'))
     colours = ('tab:blue', 'tab:green', 'tab:purple')
-    for v, colour in zip(data['variants'], colours):
+    for v, colour in zip([v for v in data['variants'] if np.all(np.isfinite(v.predicted_m))],
+                         colours):
         ax.plot(tau_ms[end], v.predicted_m[end] * 1e6, color=colour, drawstyle='steps-post',
                 label=f'e_p, {v.name}: {v.g_s_a:.3f} A at {v.tau_s * 1e3:.0f} ms '
                       f'(measured inverse {v.inverse_m * 1e6:.2f} um)')
@@ -324,7 +339,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f'{"single step":<16}{"tau_s":>7}{"g_s":>8}{"e_p inverse":>12}{"glitch":>9}{"inverse":>9}'
           f'\n{"":<16}{"[ms]":>7}{"[A]":>8}{"pred. [um]":>12}{"[um]":>9}{"[um]":>9}')
     for v in out['single_steps']:
-        print(f'{v["name"]:<16}{v["tau_ms"]:>7.0f}{v["g_s_a"]:>8.4f}{v["predicted_inverse_um"]:>12.4f}'
+        predicted = v['predicted_inverse_um']
+        print(f'{v["name"]:<16}{v["tau_ms"]:>7.0f}{v["g_s_a"]:>8.4f}'
+              f'{"-" if predicted is None else f"{predicted:.4f}":>12}'
               f'{v["glitch_um"]:>9.4f}{v["inverse_um"]:>9.4f}')
     for r in out['learning']['rounds']:
         m = next(x for x in r['reversals'] if abs(x['t_s'] - EVALUATED_REVERSAL_S) < 1e-6)
