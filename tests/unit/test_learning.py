@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from identification_data import identification_run
+
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.design import design_from_scenario
 from qg_controller.friction_table import FrictionTable
@@ -109,9 +109,11 @@ def test_a_later_dip_deeper_than_the_glitch_does_not_hide_the_lobe_before_it():
     """The metric the learning is judged on: a step too large makes a second dip; the lobe
     between the dips is still the inverse response, the glitch the deeper dip."""
     tau = np.arange(60)
-    e_m = (-1.30 * np.exp(-0.5 * ((tau - 8) / 2.5) ** 2) + 0.45 * np.exp(-0.5 * ((tau - 18) / 3) ** 2)
+    e_m = (-1.30 * np.exp(-0.5 * ((tau - 8) / 2.5) ** 2)
+           + 0.45 * np.exp(-0.5 * ((tau - 18) / 3) ** 2)
            - 1.33 * np.exp(-0.5 * ((tau - 31) / 4) ** 2))
-    glitch, tau_q, inverse, tau_p = window_metrics(-(-1) * e_m, -1, TS)
+    # At the paper's reversal (d = -1) e = e_m.
+    glitch, tau_q, inverse, tau_p = window_metrics(e_m, -1, TS)
     assert glitch == pytest.approx(1.33, rel=0.01) and tau_q == pytest.approx(0.031)
     assert inverse == pytest.approx(0.45, rel=0.02) and tau_p == pytest.approx(0.018)
 

@@ -99,8 +99,8 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
     from qg_common.scenario import load_scenario, scenario_directory
     from qg_controller.design import design_from_scenario
     from qg_controller.step_injection import StepInjection, StepInjectionSet
-    from qg_tuner.learning import learn_correction
     from qg_tuner.evaluation import reversal_metrics
+    from qg_tuner.learning import learn_correction
     from qg_tuner.tune_recording import TuneOptions, loop_from_scenario, tune_recording
 
     from .closed_loop import simulate

@@ -412,7 +412,7 @@ class GraphCases:
     learns = True
 
     def __init__(self, stack: Stack, learning_options=None) -> None:
-        from qg_tuner.learning import LearningOptions   # numpy and the tuner: not for --help
+        from qg_tuner.learning import LearningOptions  # numpy and the tuner: not for --help
         self.stack = stack
         self.tuning: Dict[str, List[dict]] = {}
         self.learning_options = learning_options or LearningOptions()
@@ -473,10 +473,11 @@ class GraphCases:
 
         def run(correction):
             name = f'{case.name}_round_{len(rounds) + 1}'
+            source = rounds[-1].name if rounds else case.learned_from
             path = save_learned_correction(
                 stack.out_dir / f'{name}.csv', correction,
                 comments=[f'learned by run_stack (qg_tuner.learning) for round {len(rounds) + 1}'
-                          f' of {case.name}, from bags/{case.learned_from if not rounds else rounds[-1].name}'])
+                          f' of {case.name}, from bags/{source}'])
             say(f'  round {len(rounds) + 1}: learned_correction_file {path.name}, peak '
                 f'{correction.peak_a():.4g} A')
             stack.release_step_injection()

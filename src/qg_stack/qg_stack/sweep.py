@@ -261,11 +261,11 @@ class InProcessCases:
     learns = True
 
     def __init__(self, scenario: Scenario,
-                 learning_options: LearningOptions = LearningOptions()) -> None:
+                 learning_options: Optional[LearningOptions] = None) -> None:
         self.scenario = scenario
         self.reports: Dict[str, TuningReport] = {}
         self.offset_s = math.nan
-        self.learning_options = learning_options
+        self.learning_options = learning_options or LearningOptions()
         self.learning: Dict[str, LearningResult] = {}
 
     def run(self, case: TableCase, step: Optional[StepInjectionSet],
