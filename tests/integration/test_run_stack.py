@@ -47,6 +47,11 @@ def test_run_stack_end_to_end(tmp_path):
     summary = json.loads(summary_path.read_text())
     five = ('none', 'conventional', 'proposed', 'time_offset', 'time_offset_and_step')
     assert set(summary['cases']) == set(five)
+    # The paper's step leaves 0.2 % here: the learned case is left out, saying why, and no
+    # learning episode runs.
+    assert summary['learning'] == {}
+    assert 'already leaves at most' in summary['left_out']['proposed_learned']
+    assert not (out / 'bags' / 'proposed_learned_round_1').exists()
     for case in five:
         assert Path(summary['bags'][case], 'metadata.yaml').is_file()
     assert (out / 'bags' / 'identification' / 'metadata.yaml').is_file()
