@@ -109,3 +109,67 @@ def test_console_script_takes_the_same_options():
     installed = Path(get_package_prefix('qg_stack')) / 'lib' / 'qg_stack' / 'run_stack'
     assert options([str(installed)]) == options([sys.executable,
                                                  str(REPO / 'scripts' / 'run_stack.py')])
+
+
+def test_run_stack_learns_where_the_step_falls_short_as_the_core_does(tmp_path):
+    """The experiment stand-in with a table identified on it (in process, as the default flow
+    identifies it on the graph), one cycle: the learned case runs its rounds as episodes, each
+    round's numbers and correction file are the in-process learning's bit for bit, and the
+    kept round is the case's bag."""
+    import numpy as np
+
+    from qg_common.scenario import load_scenario, scenario_directory
+    from qg_controller.design import design_from_scenario
+    from qg_controller.friction_table import save_csv
+    from qg_controller.learned_correction import load_learned_correction
+    from qg_controller.step_injection import StepInjection, StepInjectionSet
+    from qg_recording.bag import read_tracking_error
+    from qg_stack.closed_loop import simulate
+    from qg_stack.learning_study import identified_friction_table
+    from qg_tuner.evaluation import reversal_metrics
+    from qg_tuner.learning import learn_correction
+
+    experiment = scenario_directory() / 'experiment.yaml'
+    table_path = tmp_path / 'identified.csv'
+    save_csv(identified_friction_table(load_scenario(experiment)), table_path,
+             ['identified in process on the experiment stand-in'])
+    out, summary_path = tmp_path / 'run', tmp_path / 'summary.json'
+    env = ros_env(fresh_domain_id())
+    result = subprocess.run(
+        [sys.executable, str(REPO / 'scripts' / 'run_stack.py'), '--scenario', str(experiment),
+         '--cycles', '1', '--friction-table', str(table_path), '--out', str(out),
+         '--json', str(summary_path)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True,
+        timeout=1500)
+    assert result.returncode == 0, result.stdout[-4000:]
+    summary = json.loads(summary_path.read_text())
+    learning = summary['learning']['proposed_learned']
+    assert learning['runs'] == 3 and summary['left_out'] == {}, learning
+    kept = learning['kept_round']
+    assert summary['bags']['proposed_learned'].endswith(f'proposed_learned_round_{kept}')
+
+    # The same learning in process, from the same conventional and proposed runs.
+    scenario = load_scenario(out / 'scenario_cases.yaml')
+    ts = scenario.sample_period_s
+    conventional = read_tracking_error(Path(summary['bags']['conventional']))
+    proposed = read_tracking_error(Path(summary['bags']['proposed']))
+    tuned = {row['direction']: StepInjection(row['tau_s'], row['g_s_a'])
+             for row in summary['tuning']}
+    step = StepInjectionSet(tuned.get(1), tuned.get(-1))
+    np.testing.assert_array_equal(proposed.error_m,
+                                  simulate(scenario, 'proposed', step_injections=step).error_m)
+
+    def run(correction):
+        recording = simulate(scenario, 'proposed', step_injections=step,
+                             learned_correction=correction)
+        return recording, recording
+
+    core = learn_correction(run, proposed, proposed, reversal_metrics(conventional, ts),
+                            design_from_scenario(scenario), scenario.nominal_model, ts,
+                            scenario.controller.current_limit_a)
+    assert [r.as_json() for r in core.rounds] == learning['rounds']
+    for index in range(1, 4):
+        graph = read_tracking_error(out / 'bags' / f'proposed_learned_round_{index}')
+        np.testing.assert_array_equal(graph.error_m, core.rounds[index].result.error_m)
+        assert load_learned_correction(out / f'proposed_learned_round_{index}.csv') == \
+            core.rounds[index].correction
