@@ -40,13 +40,14 @@ COMMANDS = {'scripts/run_stack.py': 'qg_stack.run_stack:parse_args',
             'scripts/sweep.py': 'qg_stack.sweep_cli:parse_args',
             'scripts/bench.py': 'qg_bench.cli:parse_args',
             'scripts/calibrate_friction.py': 'calibrate_friction:main',
+            'scripts/learning_study.py': 'qg_stack.learning_study:main',
             'qg_recording.reindex': 'qg_recording.reindex:main'}
 # Options of other programs the pages use: ROS 2's command line, Sphinx, pytest, the
 # composed process's sections, the soak script (its parser is inside its __main__ block),
-# the pingpong benchmark.
+# the pingpong benchmark, record_results.py (no parser: --name, --study).
 OTHER_OPTIONS = {'--ros-args', '--params-file', '--once', '--no-daemon', '--spin-time',
                  '--keep-going', '--node', '--minutes', '--messages', '--spin', '--count',
-                 '--depth', '--warmup', '--help'}
+                 '--depth', '--warmup', '--help', '--study'}
 # Names with a slash in the pages that are not topics of the graph: nodes, namespaces, an
 # example of a foreign topic, Gazebo's service, the benchmark's topics, a folder.
 NOT_TOPICS = {'/plant', '/controller', '/recorder', '/run_stack', '/axis/state', '/other_topic',
