@@ -165,7 +165,8 @@ def test_a_table_file_set_live_then_cleared(scenario, tmp_path):
 # -- who may move the axis ----------------------------------------------------------------------
 
 LIVE = [Change('mode', 'proposed'), Change(TAU_NEG, 0.01), Change(G_NEG, 0.2),
-        Change(STEP_INJECTION_TABLE_FILE, 'table.csv'), Change('friction_table_time_offset_s', 5e-4)]
+        Change(STEP_INJECTION_TABLE_FILE, 'table.csv'), Change('friction_table_time_offset_s', 5e-4),
+        Change(LEARNED_CORRECTION_FILE, 'learned.csv')]
 
 
 @pytest.mark.parametrize('change', LIVE, ids=lambda c: c.name)
@@ -175,8 +176,8 @@ def test_a_locked_controller_refuses_every_live_change_with_the_reason_and_keeps
     before = dict(settings.values)
     reason = settings.change([Change(TAU_POS, 0.0), change])   # the first, unchanged, passes
     assert reason == (f'{change.name} not changed: this controller was started with '
-                      'lock_live_changes:=true (no live change of mode, step, step table or time '
-                      'offset, whoever asks); restart it to change it')
+                      'lock_live_changes:=true (no live change of mode, step, step table, learned '
+                      'correction or time offset, whoever asks); restart it to change it')
     assert settings.values == before and settings.controller.mode == 'conventional'
     assert settings.controller.step_injections.to_negative == StepInjection(0.009, 0.1379)
     assert settings.controller.friction_table_time_offset_s == 0.0

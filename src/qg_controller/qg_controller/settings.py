@@ -15,8 +15,8 @@ started with ``lock_live_changes:=true``.
 Who may move the axis: on a network every participant on the ROS domain can call every
 parameter service (DDS security, SROS2, is not available with the PyPI wheels: their Fast DDS is
 built without it). A controller beside a real drive is started with ``lock_live_changes:=true``
-(its mode, step, step table, learned correction and time offset then stay those it was started with, whoever asks)
-and, where steps may still be tuned live, with a ``step_injection_limit_a`` well below the
+(its mode, step, step table, learned correction and time offset then stay those it was started
+with, whoever asks) and, where steps may still be tuned live, with a ``step_injection_limit_a`` well below the
 current limit (a step of up to the 20 A current limit at the next reversal is otherwise allowed).
 """
 
