@@ -30,7 +30,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from qg_common.csv_rows import data_rows
+from qg_common.csv_rows import data_rows, write_rows
 from qg_common.text_file import read_text
 
 from .errors import LearnedCorrectionError
@@ -148,12 +148,7 @@ def load_learned_correction(path: PathLike) -> LearnedCorrection:
 def save_learned_correction(path: PathLike, correction: LearnedCorrection,
                             comments: Sequence[str] = ()) -> Path:
     """Write a correction file (CSV, full float precision); comments become ``#`` lines."""
-    path = Path(path)
-    lines = [f'# {c}' for text in comments for c in str(text).splitlines()]
-    lines.append(CORRECTION_CSV_HEADER)
     ts = correction.sample_period_s
-    for direction in (-1, 1):
-        lines += [f'{direction:+d},{n * ts!r},{v!r}'
-                  for n, v in enumerate(correction.waveform(direction).tolist())]
-    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    return path
+    return write_rows(path, CORRECTION_CSV_HEADER, (
+        f'{direction:+d},{n * ts!r},{v!r}' for direction in (-1, 1)
+        for n, v in enumerate(correction.waveform(direction).tolist())), comments)

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
-from qg_common.csv_rows import data_rows
+from qg_common.csv_rows import data_rows, write_rows
 from qg_common.text_file import read_text
 
 from .errors import StepInjectionError
@@ -274,9 +274,5 @@ def load_step_injection_table(path: PathLike) -> StepInjectionTable:
 def save_step_injection_table(path: PathLike, table: StepInjectionTable,
                               comments: Sequence[str] = ()) -> Path:
     """Write a table file (CSV, full float precision); comments become ``#`` lines."""
-    path = Path(path)
-    lines = [f'# {c}' for text in comments for c in str(text).splitlines()]
-    lines.append(TABLE_CSV_HEADER)
-    lines += [f'{d:+d},{a!r},{tau_s!r},{g_s!r}' for d, a, tau_s, g_s in table.rows()]
-    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
-    return path
+    return write_rows(path, TABLE_CSV_HEADER, (f'{d:+d},{a!r},{tau_s!r},{g_s!r}'
+                                               for d, a, tau_s, g_s in table.rows()), comments)

@@ -202,9 +202,12 @@ class Row:
     def reduction(self) -> float:
         return self._reduction(self.conv_inverse, self.prop_inverse)
 
+    def _glitch_change(self, glitch: float) -> float:
+        return (glitch / self.conv_glitch - 1.0) * 100.0
+
     @property
     def glitch_change(self) -> float:
-        return (self.prop_glitch / self.conv_glitch - 1.0) * 100.0
+        return self._glitch_change(self.prop_glitch)
 
     @property
     def final_reduction(self) -> float:
@@ -216,11 +219,11 @@ class Row:
 
     @property
     def learned_glitch_change(self) -> float:
-        return (self.learned_glitch / self.conv_glitch - 1.0) * 100.0
+        return self._glitch_change(self.learned_glitch)
 
     @property
     def final_glitch_change(self) -> float:
-        return (self.final_glitch / self.conv_glitch - 1.0) * 100.0
+        return self._glitch_change(self.final_glitch)
 
 
 def at_reversal(scenario: Scenario, trace: AxisRecording, t_s: float):
