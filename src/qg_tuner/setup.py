@@ -34,6 +34,7 @@ setup(
         'console_scripts': [
             'tune = qg_tuner.cli:main',
             'identify = qg_tuner.identify_cli:main',
+            'learn = qg_tuner.learn_cli:main',
         ],
     },
 )
