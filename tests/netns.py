@@ -71,8 +71,12 @@ class HostPair:
         return subprocess.CompletedProcess(cmd, proc.returncode, out, None)
 
     def set_link(self, up: bool) -> None:
-        """The link down or up at host A's end (as a cable pulled and put back)."""
+        """The link down or up at host A's end (as a cable pulled and put back). The kernel
+        removes the multicast route of a link that goes down; a host's network configuration
+        puts it back with the link, and so does this (DDS discovery needs it)."""
         _ip('-n', self.ns['a'], 'link', 'set', self.link['a'], 'up' if up else 'down')
+        if up:
+            _ip('-n', self.ns['a'], 'route', 'replace', '224.0.0.0/4', 'dev', self.link['a'])
 
     def cut(self, seconds: float) -> None:
         self.set_link(False)

@@ -186,6 +186,11 @@ def test_the_guides_two_hosts_blocks_give_the_one_host_run_and_a_second_graph_is
             line.split(';')[0] for line in side.splitlines()}, side
         text = coordinator_log.read_text()
         assert 'roles controller,recorder on this host; expected on the network: plant' in text
+        # The plant read each episode's scenario from the request, not from the coordinator's
+        # folder (which another host would not have).
+        plant_log = (made[1] / 'logs' / 'plant.log').read_text()
+        assert re.search(r'episode 1 \(identification\): 8000 steps, scenario \S+ \(sent as '
+                         r'text\)', plant_log), plant_log[-3000:]
 
         one_dir, one = one_host
         two = json.loads(json_path.read_text())
@@ -221,9 +226,13 @@ def test_a_link_cut_for_2_s_mid_case_and_back_resumes_with_the_uncut_numbers(
                                                 str(tmp_path / 'b'), '--json',
                                                 str(tmp_path / 'cut.json')],
                               env, coordinator_log)
-    # The identification case: 8 s simulated, the longest lockstep case; cut 1 s into it.
-    wait_for_line(coordinator_log, '(identification) mode none', coordinator, 120)
-    time.sleep(1.0)
+    # The identification case (8 s simulated, the longest lockstep case), once it runs: cut.
+    deadline = time.monotonic() + 180
+    while not re.search(r'\[identification\] simulated +(0\.[3-9]|[1-9])',
+                        coordinator_log.read_text()):
+        assert coordinator.poll() is None and time.monotonic() < deadline, \
+            coordinator_log.read_text()[-3000:]
+        time.sleep(0.02)
     cut_at = time.monotonic()
     hosts.cut(2.0)
     print(f'link down {time.monotonic() - cut_at:.2f} s')

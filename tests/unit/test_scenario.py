@@ -89,3 +89,19 @@ def test_not_utf8_is_one_line(tmp_path):
 
 def test_scenario_error_is_a_qg_error():
     assert issubclass(ScenarioError, QgError) and issubclass(ScenarioError, ValueError)
+
+
+def test_a_scenario_sent_as_text_needs_not_its_friction_table_here():
+    # An episode's scenario from another host (StartEpisode's scenario_yaml): the table it
+    # names is the controller's, on that host; the plant reads the rest.
+    from qg_common.scenario import default_scenario_path, load_scenario, scenario_from_text
+    text = default_scenario_path().read_text().replace(
+        'friction_table_file:', 'friction_table_file: /elsewhere/table.csv  #', 1)
+    scenario = scenario_from_text(text, '/on/the/other/host/scenario_cases.yaml')
+    assert scenario.controller.friction_table_file == '/elsewhere/table.csv'
+    assert scenario.reference == load_scenario().reference
+    assert scenario.plant == load_scenario().plant
+    with pytest.raises(ScenarioError, match='^/x.yaml: not valid YAML'):
+        scenario_from_text('a: [', '/x.yaml')
+    with pytest.raises(ScenarioError, match='^/x.yaml: a scenario must be a YAML mapping'):
+        scenario_from_text('- 1', '/x.yaml')

@@ -33,6 +33,7 @@ class EpisodeRequest:
     name: str
     scenario_file: str
     steps: int
+    scenario_yaml: str = ''     # the scenario's text (a node on another host), else ''
 
 
 class EpisodeEndpoint:
@@ -60,7 +61,7 @@ class EpisodeEndpoint:
 
     def _on_request(self, request, response):
         episode = EpisodeRequest(int(request.episode), request.name, request.scenario_file,
-                                 int(request.steps))
+                                 int(request.steps), request.scenario_yaml)
         if self.running:
             reason = (f'episode {self.current.episode} ({self.current.name}) is still running'
                       if self.current is not None else 'an episode is still running')
@@ -72,7 +73,8 @@ class EpisodeEndpoint:
             self._node.get_logger().info(
                 f'episode {episode.episode} ({episode.name or "unnamed"}): '
                 + (f'{episode.steps} steps' if episode.steps else 'until stopped')
-                + (f', scenario {episode.scenario_file}' if episode.scenario_file else ''))
+                + (f', scenario {episode.scenario_file}' if episode.scenario_file else '')
+                + (' (sent as text)' if episode.scenario_yaml else ''))
         else:
             response.success, response.message = False, reason
             self._node.get_logger().error(f'episode {episode.episode} refused: {reason}')

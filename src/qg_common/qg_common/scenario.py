@@ -47,7 +47,7 @@ from .text_file import read_text
 __all__ = [
     'ScenarioError', 'NominalModel', 'DEFAULT_FRICTION_MODEL', 'FrictionParams', 'TwoInertiaParams',
     'PlantParams', 'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
-    'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'load_scenario',
+    'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'load_scenario', 'scenario_from_text',
     'default_scenario_path', 'scenario_directory',
 ]
 
@@ -721,6 +721,20 @@ def load_scenario(path: Union[str, Path, None] = None, *,
     if not isinstance(data, Mapping):
         raise ScenarioError(f'{resolved}: a scenario must be a YAML mapping')
     return _from_mapping(data, str(resolved), resolved.parent, require_friction_table)
+
+
+def scenario_from_text(text: str, where: str) -> Scenario:
+    """A scenario from its YAML ``text`` (sent by another host: ``where`` names it in the
+    messages); the friction table it names need not exist here (the controller's, not the
+    plant's). ScenarioError with a one-line message on any problem."""
+    try:
+        data = read_scenario_yaml(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{where}: not valid YAML ({exc.__class__.__name__})') from None
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f'{where}: a scenario must be a YAML mapping')
+    return _from_mapping(data, where, Path(where).parent if where else scenario_directory(),
+                         require_friction_table=False)
 
 
 def scenario_from_mapping(data: Mapping[str, Any],

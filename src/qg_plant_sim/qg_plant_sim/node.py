@@ -36,7 +36,7 @@ from qg_common.node_runner import (
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
-from qg_common.scenario import Scenario, load_scenario
+from qg_common.scenario import Scenario, load_scenario, scenario_from_text
 from qg_common.stamps import step_stamp
 from qg_common.topics import (
     AXIS_FRAME_ID,
@@ -160,8 +160,12 @@ class PlantNode(Node):
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The stage reset to ``request``'s scenario; its loop starts in ``run``."""
         try:
-            scenario = (load_scenario(request.scenario_file) if request.scenario_file
-                        else self.scenario)
+            if request.scenario_yaml:       # from another host: its file is not here
+                scenario = scenario_from_text(request.scenario_yaml,
+                                              request.scenario_file or '<start_episode>')
+            else:
+                scenario = (load_scenario(request.scenario_file) if request.scenario_file
+                            else self.scenario)
             self._reset(scenario, replace(self.settings, stop_after_steps=request.steps))
         except QgError as exc:
             return str(exc)

@@ -111,6 +111,9 @@ class EpisodeGraph:
         self.bag: Optional[Path] = None        # the bag the recorder writes now
         self.episode = 0
         self.started = False
+        # The plant on another host (qg_stack.roles) reads the episode's scenario from the
+        # request's text: its files are on this host.
+        self.send_scenario_text = False
 
     def _name(self, name: str) -> str:
         """A name of the graph's (``plant/start_episode``) as the monitor calls it."""
@@ -210,6 +213,8 @@ class EpisodeGraph:
     def start_plant(self, request) -> None:
         """The plant reset to the episode's scenario and running it."""
         from qg_msgs.srv import StartEpisode
+        if self.send_scenario_text and request.scenario_file:
+            request.scenario_yaml = Path(request.scenario_file).read_text()
         self._call(StartEpisode, 'plant/start_episode', request)
 
     def done(self) -> Optional[Dict[str, object]]:

@@ -166,6 +166,7 @@ class Stack:
                 steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
                 plant_mode='realtime' if self.realtime else 'lockstep',
                 composed=self.composed), self.launcher, self.monitor)
+            self.episodes.send_scenario_text = self.launcher is not self.group
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = self.episodes.run_episode(case, scenario_path, steps, mode=mode, bag=bag,
                                            controller_params=controller_params,
