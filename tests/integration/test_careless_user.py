@@ -175,26 +175,42 @@ def _cases(summary_path: Path) -> dict:
 
 
 def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
+    """One graph in /, a second run there refused (the first runs on undisturbed); one in
+    /gc beside it runs, a second run in /gc refused; both give a lone run's numbers."""
     domain = fresh_domain_id()
     env = ros_env(domain)
-    first = _start(['--cycles', '1', '--out', tmp_path / 'a', '--json', tmp_path / 'a.json',
-                    '--namespace', 'ga'], env, tmp_path / 'a.log')
+    first = _start(['--cycles', '1', '--out', tmp_path / 'a', '--json', tmp_path / 'a.json'],
+                   env, tmp_path / 'a.log')
+    second = None
     try:
         _wait_for(tmp_path / 'a.log', '(a) none', first)
-        refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b', '--namespace', 'ga'], env,
+        # The second, in /gc, starts while the first runs its cases.
+        second = _start(['--cycles', '1', '--out', tmp_path / 'c', '--json', tmp_path / 'c.json',
+                         '--namespace', 'gc'], env, tmp_path / 'c.log')
+        refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b'], env, timeout=120)
+        assert refused.returncode == 2, refused.stdout + refused.stderr
+        line = one_error_line(refused, 'already running on ROS_DOMAIN_ID=')
+        assert 'in namespace / (seen: /' in line, line
+        assert any(f'/{n}' in line for n in ('run_stack', 'controller', 'recorder', 'plant'))
+        assert not (tmp_path / 'b').exists()
+        # The first runs on undisturbed (that it then ends as a lone run would, numbers and
+        # all, is checked below).
+        log = (tmp_path / 'a.log').read_text()
+        assert first.poll() is None and 'Traceback' not in log, log
+        assert not [line for line in log.splitlines() if line.startswith('error:')], log
+        _wait_for(tmp_path / 'c.log', '(a) none', second)
+        refused = run_stack(['--cycles', '1', '--out', tmp_path / 'd', '--namespace', 'gc'], env,
                             timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr
         line = one_error_line(refused, 'already running')
-        assert '(seen: /ga/' in line and '--namespace' in line
-        assert not (tmp_path / 'b').exists()
-        second = run_stack(['--cycles', '1', '--out', tmp_path / 'c', '--json',
-                            tmp_path / 'c.json', '--namespace', 'gc'], env, timeout=300)
-        assert second.returncode == 0, second.stdout + second.stderr
+        assert '(seen: /gc/' in line and '--namespace' in line
+        assert not (tmp_path / 'd').exists()
+        assert second.wait(timeout=300) == 0, (tmp_path / 'c.log').read_text()
         assert first.wait(timeout=300) == 0, (tmp_path / 'a.log').read_text()
     finally:
-        if first.poll() is None:
-            first.send_signal(signal.SIGTERM)
-            first.wait(timeout=60)
+        for stack in (first, second):
+            if stack is not None:
+                _stop_with_every_node(stack)
     for attempt in range(3):       # another user's graph on a fresh domain is refused too
         lone = run_stack(['--cycles', '1', '--out', tmp_path / f'lone{attempt}', '--json',
                           tmp_path / 'lone.json'], ros_env(fresh_domain_id()), timeout=300)
@@ -205,25 +221,8 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
     assert _cases(tmp_path / 'c.json') == _cases(tmp_path / 'lone.json')
     # No cross-talk: no foreign publisher seen (a plant's own re-sent sample, while a loaded
     # controller starts, is counted as repeated and is no cross-talk; the numbers above match).
-    assert 'another graph' not in (tmp_path / 'a.log').read_text() + second.stdout + second.stderr
-
-
-def test_a_second_graph_without_namespace_is_refused(tmp_path):
-    env = ros_env(fresh_domain_id())
-    first = _start(['--cycles', '1', '--out', tmp_path / 'a'], env, tmp_path / 'a.log')
-    try:
-        _wait_for(tmp_path / 'a.log', '(a) none', first)
-        refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b'], env, timeout=120)
-        assert refused.returncode == 2, refused.stdout + refused.stderr
-        line = one_error_line(refused, 'already running on ROS_DOMAIN_ID=')
-        assert any(f'/{n}' in line for n in ('run_stack', 'controller', 'recorder', 'plant'))
-        # The first runs on undisturbed (that it then ends as a lone run would, numbers and
-        # all, test_two_graphs_on_one_domain_and_namespaces checks).
-        log = (tmp_path / 'a.log').read_text()
-        assert first.poll() is None and 'Traceback' not in log, log
-        assert not [line for line in log.splitlines() if line.startswith('error:')], log
-    finally:
-        _stop_with_every_node(first)
+    assert 'another graph' not in ((tmp_path / 'a.log').read_text()
+                                   + (tmp_path / 'c.log').read_text())
 
 
 def _stop_with_every_node(stack) -> None:

@@ -7,17 +7,31 @@ do the same in its constructor (``refuse_if_taken``) and a node that expects one
 a topic can ask ``publishers_beyond``. A launcher that has claimed the domain for one graph
 (qg_stack.processes: run_stack after its own look, a test on a domain of its own) says so in
 its children's environment (``CLAIMED_DOMAIN_ENV``), and they skip the wait.
+
+Names claimed on this host (``claim_names``): every node of this project, and run_stack,
+binds an abstract Unix socket named after its domain, namespace and name for as long as it
+lives, so a second one of a name is refused at once, whatever DDS has discovered yet. The
+kernel releases it however the process ends (SIGKILL included). Abstract sockets belong to a
+network namespace, as the loopback does: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (and
+no ``ROS_STATIC_PEERS``) every graph a node could exchange messages with is in that namespace,
+so the claims are the whole look (``claims_cover_discovery``) and nobody waits for DDS; with
+another range a graph on another host is looked for on DDS as well.
 """
 
 from __future__ import annotations
 
+import errno
+import hashlib
+import os
+import socket
 import time
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from .errors import NodeConfigError
 
 __all__ = ['PROJECT_NODES', 'DISCOVERY_WAIT_S', 'CLAIMED_DOMAIN_ENV', 'graph_nodes_seen', 'taken_message',
-           'refuse_if_taken', 'publishers_beyond', 'normalized_namespace', 'discovery_hint']
+           'refuse_if_taken', 'publishers_beyond', 'normalized_namespace', 'discovery_hint',
+           'claim_names', 'claims_cover_discovery', 'full_name']
 
 # The names of this project's nodes (qg_plant_sim, qg_controller, qg_tuner, qg_stack).
 PROJECT_NODES = ('plant', 'controller', 'recorder', 'run_stack', 'tuner')
@@ -32,6 +46,54 @@ def normalized_namespace(namespace: Optional[str]) -> str:
     """'' / None -> '/'; 'a' -> '/a'; '/a/' -> '/a'."""
     text = (namespace or '').strip().strip('/')
     return '/' + text if text else '/'
+
+
+def full_name(namespace: Optional[str], name: str) -> str:
+    """'/ns/name' ('/name' in the root namespace)."""
+    return f'{normalized_namespace(namespace).rstrip("/")}/{name}'
+
+
+def _claim_address(domain_id: int, namespace: Optional[str], name: str) -> bytes:
+    """The abstract socket address of node ``name`` in ``namespace`` on ``domain_id`` (Linux
+    caps it at 107 bytes: a long namespace is hashed)."""
+    text = f'qg-node/{int(domain_id)}{full_name(namespace, name)}'
+    if len(text) > 100:
+        text = 'qg-node/' + hashlib.sha1(text.encode()).hexdigest()
+    return b'\0' + text.encode()
+
+
+def claim_names(domain_id: int, namespace: Optional[str], names: Sequence[str]
+                ) -> Tuple[Dict[str, socket.socket], List[str]]:
+    """Bind each of ``names`` in ``namespace`` on ``domain_id`` on this host: (the claims
+    held, name -> its socket, which holds it until closed or the process ends; the full names
+    of those another process holds). Where the system has no abstract sockets (not Linux),
+    nothing is held and nothing is found."""
+    held: Dict[str, socket.socket] = {}
+    taken: List[str] = []
+    for name in names:
+        try:
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        except (AttributeError, OSError):
+            break
+        try:
+            sock.bind(_claim_address(domain_id, namespace, name))
+        except OSError as exc:
+            sock.close()
+            if exc.errno == errno.EADDRINUSE:
+                taken.append(full_name(namespace, name))
+                continue
+            break                              # no abstract namespace here: DDS only
+        held[name] = sock
+    return held, taken
+
+
+def claims_cover_discovery(env: Mapping[str, str] = os.environ) -> bool:
+    """True when discovery reaches this host's loopback only (LOCALHOST, no static peers, or
+    the old ROS_LOCALHOST_ONLY=1): then the claims see every graph DDS could reach."""
+    if env.get('ROS_STATIC_PEERS', '').strip():
+        return False
+    scope = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip()
+    return scope == 'LOCALHOST' or (not scope and env.get('ROS_LOCALHOST_ONLY', '') == '1')
 
 
 def graph_nodes_seen(node, namespace: Optional[str] = None, wait_s: float = DISCOVERY_WAIT_S,
@@ -65,11 +127,16 @@ def taken_message(found: Sequence[str], domain_id: object, namespace: str) -> st
 
 def refuse_if_taken(node, wait_s: float = DISCOVERY_WAIT_S) -> None:
     """In a node's constructor: NodeConfigError when another node of the same name runs in
-    the same namespace on this domain (a second plant, controller or recorder). Skipped when
-    the launcher claimed this domain (``CLAIMED_DOMAIN_ENV``)."""
-    import os
-    domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
-    if os.environ.get(CLAIMED_DOMAIN_ENV) == domain:
+    the same namespace on this domain (a second plant, controller or recorder). The node's
+    name is claimed on this host first (``claim_names``; held as ``node.qg_name_claim`` for
+    its life); the look on DDS is skipped when the claim covers discovery (LOCALHOST) or the
+    launcher claimed this domain (``CLAIMED_DOMAIN_ENV``)."""
+    domain = node.context.get_domain_id()
+    held, taken = claim_names(domain, node.get_namespace(), (node.get_name(),))
+    if taken:
+        raise NodeConfigError(taken_message(taken, domain, node.get_namespace()))
+    node.qg_name_claim = held.get(node.get_name())
+    if os.environ.get(CLAIMED_DOMAIN_ENV) == str(domain) or claims_cover_discovery():
         return
     found = graph_nodes_seen(node, wait_s=wait_s, names=(node.get_name(),))
     if found:

@@ -16,7 +16,7 @@ import re
 import sys
 import time
 from pathlib import Path
-from typing import List, Mapping, Optional
+from typing import Dict, List, Mapping, Optional, Tuple
 
 from qg_common.errors import QgError
 
@@ -175,45 +175,82 @@ def check_wall_time(duration_s: float, realtime: bool, yes: bool,
     return estimate
 
 
+_held_claims: Dict[Tuple[int, str, str], object] = {}   # (domain, namespace, name) -> claim
+
+
 def check_domain_free(domain_id: int, namespace: Optional[str] = None,
-                      wait_s: Optional[float] = None, roles=None) -> List[str]:
+                      wait_s: Optional[float] = None, roles=None,
+                      env: Mapping[str, str] = os.environ) -> List[str]:
     """PreflightError when this project's nodes already run on the domain in ``namespace``.
 
-    ``roles`` (``qg_stack.roles``; None: all): a side of a graph split across hosts accepts the
-    other side's nodes, one of each (returned, by full name), and refuses any other after the
-    whole wait: a node of its own roles, a second of a name (a second graph)."""
+    First the names claimed on this host (``qg_common.graph_guard.claim_names``: every node of
+    this project holds its own): one taken is refused at once. This side's own node's name
+    (``run_stack``, the plant side's ``run_stack_plant``) is then held by this process until it
+    ends (a second one is refused by it). With discovery on the loopback only
+    (``claims_cover_discovery``) and the whole graph on this host that is the whole look;
+    otherwise DDS is looked at for ``wait_s`` (default ``DISCOVERY_WAIT_S``) as well: a graph of
+    another host.
+
+    ``roles`` (``qg_stack.roles``; None: all): a side of a graph split across hosts claims only
+    its own roles' names, accepts the other side's nodes, one of each (returned, by full name),
+    and refuses any other after the whole wait: a node of its own roles, a second of a name (a
+    second graph)."""
     import rclpy
 
-    from qg_common.graph_guard import DISCOVERY_WAIT_S, graph_nodes_seen, taken_message
+    from qg_common.graph_guard import (
+        DISCOVERY_WAIT_S,
+        PROJECT_NODES,
+        claim_names,
+        claims_cover_discovery,
+        graph_nodes_seen,
+        taken_message,
+    )
 
-    from .roles import ALL_ROLES, graph_nodes, refusal
+    from .roles import ALL_ROLES, NODE_OF_ROLE, graph_nodes, own_node, refusal
     split = roles is not None and roles != ALL_ROLES
-    context = rclpy.context.Context()
+    own_name = own_node(roles) if split else 'run_stack'
+    names = ([NODE_OF_ROLE[r] for r in sorted(roles)] + [own_name] if split
+             else list(PROJECT_NODES))
+    key = (domain_id, namespace or '', own_name)
+    names = [n for n in names if not (n == own_name and key in _held_claims)]  # held already
+    held, taken = claim_names(domain_id, namespace, names)
+    found: List[str] = []
     try:
-        rclpy.init(context=context, domain_id=domain_id,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - the middleware refused: say so in one line
-        raise PreflightError(f'ROS 2 cannot start on ROS_DOMAIN_ID={domain_id}: '
-                             f'{" ".join(str(exc).split())}') from None
-    try:
-        node = rclpy.create_node(f'qg_preflight_{os.getpid()}', context=context,
-                                 namespace='/' + (namespace or ''))
-        wait_s = DISCOVERY_WAIT_S if wait_s is None else wait_s
+        if taken:
+            raise PreflightError(taken_message(taken, domain_id, '/' + (namespace or '')))
+        context = rclpy.context.Context()
         try:
-            if split:       # the other side's nodes are expected: look for the whole wait
-                deadline = time.monotonic() + wait_s
-                while time.monotonic() < deadline:
-                    time.sleep(0.1)
-                found = graph_nodes(node, namespace)
-            else:
-                found = graph_nodes_seen(node, wait_s=wait_s)
+            rclpy.init(context=context, domain_id=domain_id,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: BLE001 - the middleware refused: say so in one line
+            raise PreflightError(f'ROS 2 cannot start on ROS_DOMAIN_ID={domain_id}: '
+                                 f'{" ".join(str(exc).split())}') from None
+        try:
+            if split or not claims_cover_discovery(env):
+                node = rclpy.create_node(f'qg_preflight_{os.getpid()}', context=context,
+                                         namespace='/' + (namespace or ''))
+                wait_s = DISCOVERY_WAIT_S if wait_s is None else wait_s
+                try:
+                    if split:   # the other side's nodes are expected: look for the whole wait
+                        deadline = time.monotonic() + wait_s
+                        while time.monotonic() < deadline:
+                            time.sleep(0.1)
+                        found = graph_nodes(node, namespace)
+                    else:
+                        found = graph_nodes_seen(node, wait_s=wait_s)
+                finally:
+                    node.destroy_node()
         finally:
-            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        refused = refusal(found, roles) if split else found
+        if refused:
+            raise PreflightError(taken_message(refused, domain_id, '/' + (namespace or '')))
     finally:
-        rclpy.try_shutdown(context=context)
-    refused = refusal(found, roles) if split else found
-    if refused:
-        raise PreflightError(taken_message(refused, domain_id, '/' + (namespace or '')))
+        own = held.pop(own_name, None)
+        for claim in held.values():        # the graph's nodes claim their own names
+            claim.close()
+    if own is not None:
+        _held_claims[key] = own
     return found
 
 

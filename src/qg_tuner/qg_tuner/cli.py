@@ -201,12 +201,17 @@ def publish_results(results: Dict[int, TuningResult], source: str, wait_s: float
     """Publish on /step_injection (transient local) and wait until it is acknowledged."""
     import rclpy
 
+    from qg_common.graph_guard import claim_names
     from qg_common.qos import latched_qos
     from qg_common.topics import STEP_INJECTION_TOPIC
     from qg_msgs.msg import StepInjection, StepInjectionSet
 
     rclpy.init()
     node = rclpy.create_node('tuner', namespace=namespace_prefix(namespace) or None)
+    # While it publishes, its name is claimed on this host as every node's of the project (a
+    # run_stack starting meanwhile sees a graph there); taken by another tuner: it publishes all
+    # the same (a tuner is meant to reach a running graph).
+    claims, _ = claim_names(node.context.get_domain_id(), node.get_namespace(), ('tuner',))
     try:
         pub = node.create_publisher(StepInjectionSet, STEP_INJECTION_TOPIC, latched_qos())
         msg = StepInjectionSet()
@@ -232,6 +237,8 @@ def publish_results(results: Dict[int, TuningResult], source: str, wait_s: float
               file=sys.stderr)
         return EXIT_NO_SUBSCRIBER if require_subscriber else 0
     finally:
+        for claim in claims.values():
+            claim.close()
         node.destroy_node()
         rclpy.try_shutdown()
 
