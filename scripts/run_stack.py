@@ -21,6 +21,6 @@ if __name__ == '__main__':
 
     from pathlib import Path
 
-    from qg_stack.run_stack import main
+    from qg_stack.run_stack import console_main
 
-    sys.exit(main(runs_dir=Path(qg_env.REPO) / 'runs'))
+    console_main(runs_dir=Path(qg_env.REPO) / 'runs')

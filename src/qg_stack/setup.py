@@ -20,7 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'run_stack = qg_stack.run_stack:main',
+            'run_stack = qg_stack.run_stack:console_main',
             'sweep = qg_stack.sweep_cli:main',
         ],
     },

@@ -183,8 +183,10 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
                    env, tmp_path / 'a.log')
     second = None
     try:
-        _wait_for(tmp_path / 'a.log', '(a) none', first)
-        # The second, in /gc, starts while the first runs its cases.
+        # From its first episode on (the graph's nodes starting, its name held since its
+        # checks), with its cases still ahead: it runs on while the lines below run.
+        _wait_for(tmp_path / 'a.log', '(identification)', first)
+        # The second, in /gc, starts while the first runs.
         second = _start(['--cycles', '1', '--out', tmp_path / 'c', '--json', tmp_path / 'c.json',
                          '--namespace', 'gc'], env, tmp_path / 'c.log')
         refused = run_stack(['--cycles', '1', '--out', tmp_path / 'b'], env, timeout=120)
@@ -198,7 +200,7 @@ def test_two_graphs_on_one_domain_and_namespaces(tmp_path):
         log = (tmp_path / 'a.log').read_text()
         assert first.poll() is None and 'Traceback' not in log, log
         assert not [line for line in log.splitlines() if line.startswith('error:')], log
-        _wait_for(tmp_path / 'c.log', '(a) none', second)
+        _wait_for(tmp_path / 'c.log', '(identification)', second)
         refused = run_stack(['--cycles', '1', '--out', tmp_path / 'd', '--namespace', 'gc'], env,
                             timeout=120)
         assert refused.returncode == 2, refused.stdout + refused.stderr

@@ -1,4 +1,4 @@
-"""A live graph: paced lockstep, the start handshake, clean stops, the real ros2 CLI.
+"""A live graph: paced lockstep, the start handshake, clean stops.
 
 1. Start handshake: a real-time and a paced-lockstep graph started N times: no alarm, no
    0 A command before the reference moves (the command of step 0 closes the loop first), no
@@ -8,7 +8,8 @@
    deadline; /plant/status reports the achieved factor.
 3. Clean stops: SIGINT and SIGTERM to each node in each mode end it within 2 s with exit code
    0, its summary line, no traceback; the plant 20 times in a loop.
-4. The real ros2 command line against a paced graph (skips where ../shared/vendor is absent).
+(The real ros2 command line against a paced graph is test_readme_watching's: the guide's lines
+against run_stack's kept graph, a paced one.)
 """
 
 from __future__ import annotations
@@ -219,40 +220,3 @@ def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
         print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s')
     finally:
         probe.close()
-
-
-def test_ros2_cli_against_a_paced_graph(ros_processes, long_run):
-    from ros2cli import ros2, ros2_executable, ros2_interrupted
-    ros2_executable()
-    env = ros_processes.env
-    controller, plant = start_graph(ros_processes, long_run, 'paced')
-    probe = LiveProbe(ros_processes.domain_id)
-    try:
-        # With the type named, ros2 topic echo need not discover it first (a loaded machine).
-        assert probe.spin_until(lambda: len(probe.errors) >= 100, 60.0), plant.log()[-2000:]
-        out = ros2(env, 'topic', 'echo', '/tracking_error', 'qg_msgs/msg/TrackingError', '--once',
-                   timeout=60, check=True)
-        assert 'error_m' in out.stdout and 'mode: proposed' in out.stdout, out.stdout
-        hz = ros2_interrupted(env, 15.0, 'topic', 'hz', '/tracking_error', '--window', '500')
-        rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz.stdout)]
-        # Paced at real-time factor 1: never faster. ros2 topic hz is a third busy process (a
-        # core of its own in Python at 1 kHz): on 2 cores the graph's factor was seen at
-        # 0.67-1.02 while it measured, and a loaded CI host stalled it 2.9 s once, which drags
-        # hz's running average to 56/s; so here only that it streams at a rate of a 1 kHz
-        # topic at some point and never above it; the factor itself is
-        # test_paced_lockstep_holds_the_wall_clock's and the soak's.
-        assert rates and max(rates) >= 100.0 and all(r <= 1100 for r in rates), hz.stdout
-        nodes = ros2(env, 'node', 'list', '--no-daemon', '--spin-time', '5', check=True)
-        assert sorted(nodes.stdout.split()) == ['/controller', '/graph_probe', '/plant'], nodes.stdout
-        ok = ros2(env, 'param', 'set', '/controller', 'mode', 'conventional', check=True)
-        assert 'Set parameter successful' in ok.stdout, ok.stdout
-        bad = ros2(env, 'param', 'set', '/controller', 'step_injection.to_negative.tau_s', '-1')
-        assert re.search(r'Set(ting)? parameter failed', bad.stdout + bad.stderr), bad.stdout + bad.stderr
-        assert 'range' in (bad.stdout + bad.stderr).lower() or 'tau_s' in bad.stdout, bad.stdout
-        bad = ros2(env, 'param', 'set', '/controller', 'mode', 'fast')
-        assert re.search(r'Set(ting)? parameter failed', bad.stdout + bad.stderr), bad.stdout
-        got = ros2(env, 'param', 'get', '/controller', 'mode', check=True)
-        assert 'conventional' in got.stdout, got.stdout
-    finally:
-        probe.close()
-        ros2(env, 'daemon', 'stop', timeout=30)

@@ -6,7 +6,9 @@ lines one by one as a user types them, the id run_stack printed in place of ``<i
 that does not end by itself (``topic hz``, ``topic echo`` of a stream) gets the user's Ctrl-C
 after a few seconds. Each line's effect is checked: the rate, the node list the guide names,
 the inverse response back in mode conventional and gone in mode proposed (from /tracking_error
-at the next reversals), the refusal and its reason. Then Ctrl-C to shell 1: run_stack and
+at the next reversals), the refusal and its reason, and beyond the guide a mode that does not
+exist refused (this is also the test of the real ros2 CLI against a paced graph: the kept graph
+is one). Then Ctrl-C to shell 1: run_stack and
 every node it started end within 2 s (plus Python's start-up margin), no traceback.
 """
 
@@ -177,6 +179,11 @@ def test_the_guides_watching_blocks_as_printed(tmp_path):
         got = _shell('ros2 param get /controller step_injection.to_negative.tau_s', prefix, REPO,
                      user_env, 120.0).stdout
         assert float(got.split('value is:')[1]) > 0.0, got         # the last good value kept
+        # Beyond the guide's lines: a mode that does not exist, refused, the mode kept.
+        bad = _shell('ros2 param set /controller mode fast', prefix, REPO, user_env, 120.0).stdout
+        assert re.search(r'Set(ting)? parameter failed', bad) and 'mode' in bad, bad
+        got = _shell('ros2 param get /controller mode', prefix, REPO, user_env, 120.0).stdout
+        assert 'proposed' in got, got
 
         # Ctrl-C in shell 1: everything it started ends.
         children = child_pids(shell1.pid)

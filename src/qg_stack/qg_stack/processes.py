@@ -216,15 +216,21 @@ def call_service(node, executor, srv_type, name: str, request, timeout_s: float 
     """The response of service ``name`` (relative: in ``node``'s namespace) to ``request``,
     called from ``node`` spun by ``executor``; None when it is not there or does not answer
     within ``timeout_s`` [s]."""
-    client = node.create_client(srv_type, name)
-    try:
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            return None
-        future = client.call_async(request)
-        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-        return future.result() if future.done() else None
-    finally:
-        node.destroy_client(client)
+    # One client per service, kept on the node: a new one must first be matched with the
+    # server on DDS (discovery of its two endpoints), each time, and run_stack calls the same
+    # few services in every episode.
+    clients = node.__dict__.setdefault('_qg_service_clients', {})
+    client = clients.get((srv_type, name))
+    if client is None:
+        client = clients[(srv_type, name)] = node.create_client(srv_type, name)
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        return None
+    future = client.call_async(request)
+    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+    if not future.done():
+        client.remove_pending_request(future)     # a late answer is not the next call's
+        return None
+    return future.result()
 
 
 def get_node_parameters(node, executor, names, target: str = 'controller',

@@ -68,7 +68,7 @@ from .stack import GraphCases, Stack, StackError, say
 from .stack_figures import draw_figures
 from .stack_report import metrics_text, read_cases, summary, tuned_step_text
 
-__all__ = ['parse_args', 'run_cases', 'report', 'main']
+__all__ = ['parse_args', 'run_cases', 'report', 'main', 'console_main']
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -241,6 +241,19 @@ def _made_dirs(path: Path) -> List[Path]:
     return made
 
 
+def _preload_figures() -> None:
+    """matplotlib (about 0.8 s of imports) in a thread of its own while the graph runs: this
+    process mostly waits on the nodes then, and the figures are drawn at the end."""
+    import threading
+
+    def load() -> None:
+        try:
+            import qg_tuner.figures  # noqa: F401 - loaded for later
+        except Exception:  # noqa: BLE001 - the report imports it again and says what fails
+            pass
+    threading.Thread(target=load, name='preload figures', daemon=True).start()
+
+
 def _error(text: str) -> None:
     print(f'error: {" ".join(text.split())}', file=sys.stderr)
 
@@ -294,6 +307,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         except KeyboardInterrupt:
             say('\ninterrupted: stopping the plant')
             return EXIT_INTERRUPTED
+    _preload_figures()
     stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace,
                   composed=args.composed, roles=args.roles)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
@@ -325,3 +339,16 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
         return EXIT_FAILED
     finally:
         stack.close()
+
+
+def console_main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> None:
+    """``main``, then the process ends at once with its exit code (scripts/run_stack.py and
+    ``ros2 run qg_stack run_stack``): every node is stopped, every file written and closed and
+    the ROS context shut down by then, and the interpreter's own teardown of the DDS library's
+    objects took about a second more (the bench's exit phase)."""
+    import os
+    code = main(argv, runs_dir)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+

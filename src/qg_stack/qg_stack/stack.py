@@ -395,6 +395,7 @@ class Stack:
         previous = (signal.signal(signal.SIGINT, signal.SIG_IGN),
                     signal.signal(signal.SIGTERM, signal.SIG_IGN))
         try:
+            self.end_episodes()            # its nodes signalled at once, not one after another
             self.group.stop_all()
             self.monitor.close()
         finally:
