@@ -114,6 +114,7 @@ class EpisodeGraph:
         # The plant on another host (qg_stack.roles) reads the episode's scenario from the
         # request's text: its files are on this host.
         self.send_scenario_text = False
+        self.waited = False          # the nodes were waited for (``wait_started``)
 
     def _name(self, name: str) -> str:
         """A name of the graph's (``plant/start_episode``) as the monitor calls it."""
@@ -144,6 +145,7 @@ class EpisodeGraph:
         self.graph.wait_controller(timeout_s)
         if self.config.composed:
             self.graph.start_plant()
+        self.waited = True
 
     def processes(self) -> Dict[str, GraphProcess]:
         return self.graph.processes()
@@ -180,6 +182,8 @@ class EpisodeGraph:
         or refuses."""
         if not self.started:
             self.start()
+        elif not self.waited:        # started early (``start(wait=False)``): up by now
+            self.wait_started()
         if self.graph.recorder is not None and bag != self.bag:
             self.split(bag)
         request = self.start_controller(name, scenario_path, steps, mode, controller_params)

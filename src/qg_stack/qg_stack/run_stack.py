@@ -133,6 +133,10 @@ def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
     """The friction table (identified by default), then the case table (``qg_tuner.cases``) on
     the graph; returns the tuning of the paper's case (proposed)."""
     from qg_tuner.errors import LearningError
+    from qg_tuner.cases import CASES
+    first = ('identification', 'none') if friction_table == 'identified' else (CASES[0].name,
+                                                                              CASES[0].mode)
+    stack.start_graph(*first)
     stack.identify_friction_table(friction_table)
     runner = GraphCases(stack)
     stack.left_out = run_table(runner, leave_out_on=(LearningError,)).left_out

@@ -147,6 +147,23 @@ class Stack:
         self.learning: Dict[str, dict] = {}              # a learned case's rounds (JSON)
         self.left_out: Dict[str, str] = {}               # the cases not run, and why
 
+    def _episode_graph(self, steps: int, mode: str, bag: Path) -> EpisodeGraph:
+        episodes = EpisodeGraph(GraphConfig(
+            steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
+            plant_mode='realtime' if self.realtime else 'lockstep',
+            composed=self.composed), self.launcher, self.monitor)
+        episodes.send_scenario_text = self.launcher is not self.group
+        return episodes
+
+    def start_graph(self, first_case: str, mode: str) -> None:
+        """The graph's processes started now, not waited for (the first episode waits): their
+        start-up, imports and discovery, runs while this process prepares the first case
+        (its own imports: the identification, the tuner)."""
+        if self.episodes is None:
+            self.episodes = self._episode_graph(self.steps, mode,
+                                                self.out_dir / 'bags' / first_case)
+            self.episodes.start(wait=False)
+
     def run_case(self, case: str, mode: str,
                  before_plant: Optional[Callable[[], object]] = None, *,
                  scenario_path: Optional[Path] = None,
@@ -162,11 +179,7 @@ class Stack:
         scenario = load_scenario(scenario_path)
         steps = default_steps(scenario)
         if self.episodes is None:
-            self.episodes = EpisodeGraph(GraphConfig(
-                steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
-                plant_mode='realtime' if self.realtime else 'lockstep',
-                composed=self.composed), self.launcher, self.monitor)
-            self.episodes.send_scenario_text = self.launcher is not self.group
+            self.episodes = self._episode_graph(steps, mode, bag)
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = self.episodes.run_episode(case, scenario_path, steps, mode=mode, bag=bag,
                                            controller_params=controller_params,
