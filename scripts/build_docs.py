@@ -22,10 +22,10 @@ DEFAULT_OUT = os.path.join(DOCS, '_build', 'html')
 def sphinx_command(out, extra=()):
     """The sphinx-build command line: the HTML site of docs/ into ``out``, warnings as errors,
     every page read afresh (``-E``: the reference pages follow the code, which Sphinx does not
-    watch)."""
+    watch), on every core (``-j auto``: the project's extensions are parallel-safe)."""
     doctrees = os.path.join(os.path.dirname(os.path.abspath(out)), 'doctrees')
-    return [sys.executable, '-m', 'sphinx', '-W', '--keep-going', '-E', '-q', '-b', 'html',
-            '-d', doctrees, DOCS, out] + list(extra)
+    return [sys.executable, '-m', 'sphinx', '-W', '--keep-going', '-E', '-q', '-j', 'auto',
+            '-b', 'html', '-d', doctrees, DOCS, out] + list(extra)
 
 
 if __name__ == '__main__':

@@ -82,7 +82,7 @@ def split_bag(monitor, bag: Optional[Path], last_steps: Optional[Mapping[str, in
 def _call(monitor, srv_type, name: str, request, check_alive: Callable[[], None] = lambda: None):
     check_alive()              # a node that has exited is said at once, with its log's reason
     response = call_service(monitor.node, monitor.executor, srv_type, name, request,
-                            SERVICE_TIMEOUT_S)
+                            SERVICE_TIMEOUT_S, check=check_alive)
     if response is None:
         check_alive()
         raise GraphError(f'{name} did not answer in {SERVICE_TIMEOUT_S:.0f} s')

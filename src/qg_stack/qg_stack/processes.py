@@ -212,10 +212,15 @@ def wait_until(predicate: Callable[[], object], timeout: float, interval: float 
     return predicate()
 
 
-def call_service(node, executor, srv_type, name: str, request, timeout_s: float = 10.0):
+SERVICE_SLICE_S = 0.25     # a call looks at ``check`` this often while it waits [s]
+
+
+def call_service(node, executor, srv_type, name: str, request, timeout_s: float = 10.0,
+                 check: Optional[Callable[[], None]] = None):
     """The response of service ``name`` (relative: in ``node``'s namespace) to ``request``,
     called from ``node`` spun by ``executor``; None when it is not there or does not answer
-    within ``timeout_s`` [s]."""
+    within ``timeout_s`` [s]. ``check()`` is called every SERVICE_SLICE_S while it waits and
+    may raise (a node of the graph has exited: it will never answer)."""
     # One client per service, kept on the node: a new one must first be matched with the
     # server on DDS (discovery of its two endpoints), each time, and run_stack calls the same
     # few services in every episode.
@@ -223,14 +228,25 @@ def call_service(node, executor, srv_type, name: str, request, timeout_s: float 
     client = clients.get((srv_type, name))
     if client is None:
         client = clients[(srv_type, name)] = node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=timeout_s):
-        return None
+    deadline = time.monotonic() + timeout_s
+    while not client.wait_for_service(timeout_sec=min(SERVICE_SLICE_S, timeout_s)):
+        if check is not None:
+            check()
+        if time.monotonic() >= deadline:
+            return None
     future = client.call_async(request)
-    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-    if not future.done():
-        client.remove_pending_request(future)     # a late answer is not the next call's
-        return None
-    return future.result()
+    try:
+        while not future.done():
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                break
+            executor.spin_until_future_complete(future, timeout_sec=min(SERVICE_SLICE_S, left))
+            if not future.done() and check is not None:
+                check()
+    finally:
+        if not future.done():
+            client.remove_pending_request(future)     # a late answer is not the next call's
+    return future.result() if future.done() else None
 
 
 def get_node_parameters(node, executor, names, target: str = 'controller',
