@@ -141,3 +141,4 @@ def test_episodes_by_hand_with_the_ros2_command_line(ros_processes, tmp_path):
                                       simulate(scenario, 'conventional', steps=STEPS).error_m)
     finally:
         monitor.close()
+        ros2(env, 'daemon', 'stop', timeout=30)     # the daemon the calls above started
