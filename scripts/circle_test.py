@@ -5,7 +5,7 @@
                                   [--radius-mm R] [--directions ccw cw] [--turns N]
                                   [--tuning-feed MM_MIN] [--out DIR] [--json PATH]
                                   [--no-figures] [--quick] [--x-scenario FILE] [--y-scenario FILE]
-                                  [--graph]
+                                  [--graph [--composed]]
 
 Per feed and direction, the X and Y axes (scenarios circle_x.yaml, circle_y.yaml: each its own
 stage, friction and controller) run a circle with the cases none, conventional,
@@ -23,7 +23,8 @@ qg_stack.circle_study (qg_stack.circle, qg_tuner.acceleration_table, qg_tuner.ci
 With --graph every run goes through the XY node graph instead (qg_stack.xy_graph: /x/plant,
 /x/controller, /y/plant, /y/controller as processes on one /clock, lockstep, recorded to one
 bag per run in --out/graph/NNN_F<feed>_<direction>_<mode>/bag), on this shell's
-ROS_DOMAIN_ID; the numbers are those of the in-process run, bit for bit.
+ROS_DOMAIN_ID; the numbers are those of the in-process run, bit for bit. --composed: each
+axis' controller and plant in one process (three processes in all).
 """
 
 import os
@@ -77,6 +78,9 @@ def _parser() -> argparse.ArgumentParser:
                    help='run every case through the XY node graph (processes, one bag per run; '
                         'several seconds per run): e.g. --graph --feeds 3000 --check-feeds '
                         '--directions ccw')
+    p.add_argument('--composed', action='store_true',
+                   help='with --graph: each axis\' controller and plant in one process (three '
+                        'processes instead of five; the same topics, bags and numbers)')
     return p
 
 
@@ -94,7 +98,7 @@ def main(argv=None) -> int:
     try:
         if args.graph:
             from qg_stack.xy_graph import CircleGraphRunner
-            runner = CircleGraphRunner(out / 'graph')
+            runner = CircleGraphRunner(out / 'graph', composed=args.composed)
             say(f'through the XY node graph on ROS_DOMAIN_ID={runner.group.domain_id}: bags '
                 f'and logs in {out / "graph"}')
         options = StudyOptions(

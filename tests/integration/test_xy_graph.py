@@ -44,9 +44,12 @@ RECORDED = ('reference_m', 'position_true_m', 'position_m', 'error_m', 'current_
             'current_total_a', 'time_since_reversal_s', 'current_limited', 'reversal_direction')
 
 
-def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_path):
+@pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed_axes'])
+def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_path, composed):
+    """Five processes (recorder, each axis' controller and plant), or with composed axes
+    three (recorder, each axis' controller and plant in one): the same numbers and bag."""
     circle = load_circle_scenarios()
-    runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0)
+    runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0, composed=composed)
     try:
         # A circle of other parameters first, on the same nodes: episodes start afresh.
         first = runner(circle, 'conventional', steps=STEPS // 2)
@@ -56,7 +59,7 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
         started = len(ros_processes.processes)
     finally:
         runner.close()
-    assert started == 5, [p.name for p in ros_processes.processes]   # recorder, 2 x 2 nodes
+    assert started == (3 if composed else 5), [p.name for p in ros_processes.processes]
     conventional = simulate_circle(circle, 'conventional')
     for axis in ('x', 'y'):
         np.testing.assert_array_equal(first.axes[axis].error_m,
@@ -86,10 +89,11 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
     np.testing.assert_array_equal(x.t_s, y.t_s)
     # Every node of each axis under its namespace, the clock published by the X plant only.
     logs = {p.name: p.log() for p in ros_processes.processes}
-    assert any('[x.plant]' in text for name, text in logs.items() if name.startswith('plant')
+    plants, controllers = ('graph', 'graph') if composed else ('plant', 'controller')
+    assert any('[x.plant]' in text for name, text in logs.items() if name.startswith(plants)
                and name.endswith('_x'))
     assert any('[y.controller]' in text for name, text in logs.items()
-               if name.startswith('controller') and name.endswith('_y'))
+               if name.startswith(controllers) and name.endswith('_y'))
 
 
 def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes, tmp_path):

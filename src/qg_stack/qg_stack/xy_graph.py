@@ -16,6 +16,9 @@ of its own scenario: circle_x.yaml, circle_y.yaml) under its own namespace: ``/x
   ``qg_stack.circle.simulate_circle`` bit for bit.
 
 One recorder (``/recorder``) records every topic of both axes and /clock, one bag per circle.
+``composed``: each axis' controller and plant are one process (``qg_stack.composed``, the
+plant's loop running that process's executor), three processes in all instead of five; the
+same topics, bags and numbers.
 The nodes start once, the recorder and both axes' controllers and plants at once; each circle
 is then an episode on them (``qg_stack.episodes``): the recorder's bag split, each axis'
 controller and plant reset to that axis' scenario of the circle; every publisher waits until
@@ -124,6 +127,7 @@ class XYGraphConfig:
     real_time_factor: float = 0.0
     observers: Mapping[str, int] = field(default_factory=dict)
     name_suffix: str = ''
+    composed: bool = False     # each axis' controller and plant in one process of its own
 
     def axis_config(self, axis: str) -> GraphConfig:
         """The single-axis graph of ``axis``, its publishers waiting for the recorder, the
@@ -140,7 +144,7 @@ class XYGraphConfig:
             plant_params={'publish_clock': axis == CLOCK_AXIS,
                           'other_axis_encoder_topic': absolute_topic(ENCODER_TOPIC, _other(axis)),
                           'real_time_factor': float(self.real_time_factor)},
-            name_suffix=f'{self.name_suffix}_{axis}')
+            name_suffix=f'{self.name_suffix}_{axis}', composed=self.composed)
 
 
 @dataclass
@@ -290,8 +294,9 @@ class CircleGraphRunner:
     """
 
     def __init__(self, out_dir: Path, group: Optional[ProcessGroup] = None,
-                 timeout_s: Optional[float] = None) -> None:
+                 timeout_s: Optional[float] = None, composed: bool = False) -> None:
         self.out_dir = Path(out_dir)
+        self.composed = composed   # each axis' two nodes in one process (qg_stack.composed)
         if group is None:
             from .preflight import check_domain_free
             domain = int(os.environ.get('ROS_DOMAIN_ID', '0') or '0')
@@ -342,7 +347,7 @@ class CircleGraphRunner:
             samples = min(samples, int(steps))
         bag = folder / 'bag'
         config = XYGraphConfig(steps=samples, scenario_files=files, bag=bag, mode=mode,
-                               controller_params=params)
+                               controller_params=params, composed=self.composed)
         started = time.monotonic()
         self.last_result = self.graph.run(config, label, self.timeout_s)
         self.last_bag = bag
