@@ -132,8 +132,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
 def run_cases(stack: Stack, friction_table: str = 'identified') -> List[dict]:
     """The friction table (identified by default), then the case table (``qg_tuner.cases``) on
     the graph; returns the tuning of the paper's case (proposed)."""
-    from qg_tuner.errors import LearningError
     from qg_tuner.cases import CASES
+    from qg_tuner.errors import LearningError
     first = ('identification', 'none') if friction_table == 'identified' else (CASES[0].name,
                                                                               CASES[0].mode)
     stack.start_graph(*first)
