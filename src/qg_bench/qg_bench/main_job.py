@@ -82,7 +82,10 @@ class ProcessCounter:
     def _run(self) -> None:
         while not self._stop.is_set():
             for pid, command in descendant_processes(self.root_pid).items():
-                self.seen.setdefault(pid, command)    # a zombie keeps the name seen alive
+                # A zombie keeps the name seen alive; a module's name wins over the program's
+                # (a child seen between its fork and its exec still has its parent's command).
+                if pid not in self.seen or ('.' in command and '.' not in self.seen[pid]):
+                    self.seen[pid] = command
             self._stop.wait(PROCESS_LOOK_S)
 
     def stop(self) -> Dict[str, int]:
