@@ -216,11 +216,15 @@ SERVICE_SLICE_S = 0.25     # a call looks at ``check`` this often while it waits
 
 
 def call_service(node, executor, srv_type, name: str, request, timeout_s: float = 10.0,
-                 check: Optional[Callable[[], None]] = None):
+                 check: Optional[Callable[[], None]] = None,
+                 resend_after_s: Optional[float] = None):
     """The response of service ``name`` (relative: in ``node``'s namespace) to ``request``,
     called from ``node`` spun by ``executor``; None when it is not there or does not answer
     within ``timeout_s`` [s]. ``check()`` is called every SERVICE_SLICE_S while it waits and
-    may raise (a node of the graph has exited: it will never answer)."""
+    may raise (a node of the graph has exited: it will never answer). ``resend_after_s``: for
+    a request that may be served twice (a read), send it again after that long without an
+    answer: Fast DDS drops a response when the client's response reader is not yet matched
+    100 ms after the request (rmw_fastrtps #467), and the client then waits for ever."""
     # One client per service, kept on the node: a new one must first be matched with the
     # server on DDS (discovery of its two endpoints), each time, and run_stack calls the same
     # few services in every episode.
@@ -235,6 +239,7 @@ def call_service(node, executor, srv_type, name: str, request, timeout_s: float 
         if time.monotonic() >= deadline:
             return None
     future = client.call_async(request)
+    sent = time.monotonic()
     try:
         while not future.done():
             left = deadline - time.monotonic()
@@ -243,10 +248,19 @@ def call_service(node, executor, srv_type, name: str, request, timeout_s: float 
             executor.spin_until_future_complete(future, timeout_sec=min(SERVICE_SLICE_S, left))
             if not future.done() and check is not None:
                 check()
+            if not future.done() and resend_after_s is not None \
+                    and time.monotonic() - sent >= resend_after_s:
+                client.remove_pending_request(future)
+                future = client.call_async(request)
+                sent = time.monotonic()
     finally:
         if not future.done():
             client.remove_pending_request(future)     # a late answer is not the next call's
     return future.result() if future.done() else None
+
+
+# A read asked again after this long without an answer (call_service's resend_after_s).
+READ_RESEND_S = 2.0
 
 
 def get_node_parameters(node, executor, names, target: str = 'controller',
@@ -257,7 +271,8 @@ def get_node_parameters(node, executor, names, target: str = 'controller',
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
     result = call_service(node, executor, GetParameters, f'{target}/get_parameters',
-                          GetParameters.Request(names=list(names)), timeout_s)
+                          GetParameters.Request(names=list(names)), timeout_s,
+                          resend_after_s=READ_RESEND_S)
     if result is None:
         return None
     return {n: parameter_value_to_python(v) for n, v in zip(names, result.values)}
