@@ -272,12 +272,7 @@ def test_a_link_cut_in_the_paced_graph_is_reported_and_the_graph_recovers_by_its
     time.sleep(12.0)
     hosts.cut(2.0)
     time.sleep(max(0.0, 30.0 - (time.monotonic() - started)))
-    assert controller.poll() is None, (tmp_path / 'controller.log').read_text()[-3000:]
-    import os
-    import signal
-    os.killpg(plant.pid, signal.SIGINT)
-    assert plant.wait(timeout=30) == 0, plant_log.read_text()[-3000:]
-    log = plant_log.read_text()
+    log = _interrupted_plant_log(controller, plant, plant_log, tmp_path / 'controller.log')
     lost = re.search(r'no current command for step (\d+) in [\d.]+ s: controller lost; waiting '
                      r'for a new one', log)
     resumed = re.search(r'commands resumed at step (\d+) after ([\d.]+) s', log)
@@ -291,6 +286,16 @@ def test_a_link_cut_in_the_paced_graph_is_reported_and_the_graph_recovers_by_its
     print(f'paced graph across the link, 30 s with a 2 s cut: {steps} steps, real-time factor '
           f'{summary.group(5)}, {summary.group(3)} dropped commands, {timeouts} command '
           f'timeout(s); held at step {lost.group(1)} for {resumed.group(2)} s')
+
+
+def _interrupted_plant_log(controller, plant, plant_log: Path, controller_log: Path) -> str:
+    """The controller still running, the plant interrupted (SIGINT, exit 0): its log."""
+    import os
+    import signal
+    assert controller.poll() is None, controller_log.read_text()[-3000:]
+    os.killpg(plant.pid, signal.SIGINT)
+    assert plant.wait(timeout=30) == 0, plant_log.read_text()[-3000:]
+    return plant_log.read_text()
 
 
 def test_a_link_cut_in_the_real_time_graph_takes_the_drive_to_0_a_until_commands_resume(
@@ -314,12 +319,7 @@ def test_a_link_cut_in_the_real_time_graph_takes_the_drive_to_0_a_until_commands
     time.sleep(3.0)
     hosts.cut(2.0)
     time.sleep(5.0)
-    assert controller.poll() is None, (tmp_path / 'controller.log').read_text()[-3000:]
-    import os
-    import signal
-    os.killpg(plant.pid, signal.SIGINT)
-    assert plant.wait(timeout=30) == 0, plant_log.read_text()[-3000:]
-    log = plant_log.read_text()
+    log = _interrupted_plant_log(controller, plant, plant_log, tmp_path / 'controller.log')
     held = re.search(r'no current command for ([\d.]+) s at step (\d+): controller lost; current '
                      r'taken to 0 A until commands resume', log)
     resumed = re.search(r'commands resumed at step (\d+) after ([\d.]+) s', log)

@@ -713,27 +713,27 @@ def load_scenario(path: Union[str, Path, None] = None, *,
     Raises ScenarioError with a one-line message on any problem.
     """
     resolved = Path(path) if path else default_scenario_path()
-    text = read_text(resolved, 'scenario file', ScenarioError)
-    try:
-        data = read_scenario_yaml(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{resolved}: not valid YAML ({exc.__class__.__name__})') from None
-    if not isinstance(data, Mapping):
-        raise ScenarioError(f'{resolved}: a scenario must be a YAML mapping')
+    data = _yaml_mapping(read_text(resolved, 'scenario file', ScenarioError), str(resolved))
     return _from_mapping(data, str(resolved), resolved.parent, require_friction_table)
 
 
-def scenario_from_text(text: str, where: str) -> Scenario:
-    """A scenario from its YAML ``text`` (sent by another host: ``where`` names it in the
-    messages); the friction table it names need not exist here (the controller's, not the
-    plant's). ScenarioError with a one-line message on any problem."""
+def _yaml_mapping(text: str, where: str) -> Mapping[str, Any]:
+    """The YAML mapping of a scenario's ``text``; ScenarioError naming ``where`` otherwise."""
     try:
         data = read_scenario_yaml(text)
     except yaml.YAMLError as exc:
         raise ScenarioError(f'{where}: not valid YAML ({exc.__class__.__name__})') from None
     if not isinstance(data, Mapping):
         raise ScenarioError(f'{where}: a scenario must be a YAML mapping')
-    return _from_mapping(data, where, Path(where).parent if where else scenario_directory(),
+    return data
+
+
+def scenario_from_text(text: str, where: str) -> Scenario:
+    """A scenario from its YAML ``text`` (sent by another host: ``where`` names it in the
+    messages); the friction table it names need not exist here (the controller's, not the
+    plant's). ScenarioError with a one-line message on any problem."""
+    return _from_mapping(_yaml_mapping(text, where), where,
+                         Path(where).parent if where else scenario_directory(),
                          require_friction_table=False)
 
 
