@@ -126,7 +126,6 @@ def test_run_stack_learns_where_the_step_falls_short_as_the_core_does(tmp_path):
     from qg_recording.bag import read_tracking_error
     from qg_stack.closed_loop import simulate
     from qg_stack.learning_study import identified_friction_table
-    from qg_tuner.evaluation import reversal_metrics
     from qg_tuner.learning import learn_correction
 
     experiment = scenario_directory() / 'experiment.yaml'
@@ -164,7 +163,7 @@ def test_run_stack_learns_where_the_step_falls_short_as_the_core_does(tmp_path):
                              learned_correction=correction)
         return recording, recording
 
-    core = learn_correction(run, proposed, proposed, reversal_metrics(conventional, ts),
+    core = learn_correction(run, proposed, proposed, conventional,
                             design_from_scenario(scenario), scenario.nominal_model, ts,
                             scenario.controller.current_limit_a)
     assert [r.as_json() for r in core.rounds] == learning['rounds']

@@ -118,6 +118,20 @@ def test_a_later_dip_deeper_than_the_glitch_does_not_hide_the_lobe_before_it():
     assert inverse == pytest.approx(0.45, rel=0.02) and tau_p == pytest.approx(0.018)
 
 
+def test_learning_refuses_where_the_step_leaves_little(default_loop):
+    """On the default scenario the paper's step leaves 0.2 %: no round is run."""
+    scenario, design = default_loop
+    from qg_stack.closed_loop import simulate as run_core
+    conventional = run_core(scenario, 'conventional')
+    step = injections_of(tune_step(scenario, conventional))
+    proposed = run_core(scenario, 'proposed', step_injections=step)
+    runs = []
+    with pytest.raises(LearningError, match='already leaves at most'):
+        learn_correction(lambda c: runs.append(c), proposed, proposed, conventional, design,
+                         scenario.nominal_model, TS, scenario.controller.current_limit_a)
+    assert runs == []
+
+
 def test_learning_is_asked_only_where_the_step_leaves_much():
     from qg_tuner.evaluation import ReversalMetrics
 
@@ -157,7 +171,7 @@ def test_on_the_experiment_stand_in_three_rounds_cut_the_inverse_response_by_80_
                              learned_correction=correction)
         return recording, recording
 
-    result = learn_correction(run, proposed, proposed, conv, design_from_scenario(scenario),
+    result = learn_correction(run, proposed, proposed, conventional, design_from_scenario(scenario),
                               scenario.nominal_model, TS, scenario.controller.current_limit_a)
     rms = [r.rms_m for r in result.rounds]
     assert all(b < a for a, b in zip(rms, rms[1:]))

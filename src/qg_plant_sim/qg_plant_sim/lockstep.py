@@ -195,7 +195,6 @@ class Watchdog:
             return WatchdogAction(error=error, exit_code=EXIT_CONTROLLER_LOST)
         return WatchdogAction(resend=started, error=error)
 
-
     def loss(self, peers: Optional[int]) -> str:
         """What the silence is, as far as discovery tells: 'controller lost', or that no
         controller was ever discovered, with the likely cause."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
@@ -42,7 +43,7 @@ class StepVariant:
     how: str
     tau_s: float
     g_s_a: float
-    predicted_m: np.ndarray
+    predicted_m: Optional[np.ndarray]     # None: not predicted (a step of measured rounds)
     glitch_m: float = float('nan')
     inverse_m: float = float('nan')
 
@@ -99,11 +100,11 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
     from qg_common.scenario import load_scenario, scenario_directory
     from qg_controller.design import design_from_scenario
     from qg_controller.step_injection import StepInjection, StepInjectionSet
-    from qg_tuner.evaluation import reversal_metrics
     from qg_tuner.learning import learn_correction
     from qg_tuner.tune_recording import TuneOptions, loop_from_scenario, tune_recording
 
     from .closed_loop import simulate
+    from .sweep import injections_of
 
     scenario = load_scenario(scenario_path or scenario_directory() / 'experiment.yaml')
     ts = scenario.sample_period_s
@@ -117,23 +118,19 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
                         learned_correction=correction)
 
     variants: List[StepVariant] = []
-    results = {}
+    reports = {}
     for relaxation, name, how in (
             ('cutoff', "paper's step", 'Fig. 8, e_c after a cut-off ignored (the paper, V-B)'),
             ('inverse', 'bound (11)', 'the smallest inverse response bound (11) allows')):
-        report = tune_recording(conventional, loop_from_scenario(scenario),
-                                TuneOptions(relaxation=relaxation))
+        reports[relaxation] = report = tune_recording(conventional, loop_from_scenario(scenario),
+                                                      TuneOptions(relaxation=relaxation))
         r = report.results[-1]
-        results[relaxation] = r
-        results[f'{relaxation}_all'] = report.results
-        run = measured(StepInjectionSet(r.step_injection(), report.results[1].step_injection()))
-        m = _metrics_at(run, ts)
+        m = _metrics_at(measured(injections_of(report)), ts)
         variants.append(StepVariant(name, how, r.tau_s, r.g_s_a, r.e_p_mirrored_m,
                                     m.glitch_m, m.inverse_peak_m))
-        if relaxation == 'cutoff':
-            paper_run, paper_step = run, StepInjectionSet(r.step_injection(),
-                                                          report.results[1].step_injection())
-    cutoff = results['cutoff']
+    paper_step = injections_of(reports['cutoff'])
+    paper_run = measured(paper_step)
+    cutoff = reports['cutoff'].results[-1]
     e_c = cutoff.e_c_mirrored_m
     tau_ls, g_ls, e_p_ls = best_single_step(e_c, cutoff.e_us_m_per_a, ts)
     ls_step = StepInjection(tau_ls, g_ls)
@@ -144,7 +141,7 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
     say('the re-tuning loop from the paper\'s step (qg_tuner.retune, relaxation inverse, as '
         'the sweep)')
     from qg_tuner.retune import retune_loop
-    loop = retune_loop(lambda injections: measured(injections), conventional, results['cutoff_all'],
+    loop = retune_loop(measured, conventional, reports['cutoff'].results,
                        design_from_scenario(scenario), scenario.nominal_model, ts,
                        relaxation='inverse', noise_floor_m=scenario.plant.encoder_resolution_m)
     best_step = loop.best.steps[-1].injection
@@ -152,11 +149,11 @@ def study(scenario_path: Optional[Path] = None, say=lambda line: None) -> Dict[s
     variants.append(StepVariant('re-tuned step', f're-tuned on the measured e_p, '
                                 f'{loop.rounds_used} round(s) kept ({loop.stop_reason})',
                                 best_step.tau_s, best_step.g_s_a,
-                                np.full(e_c.size, np.nan), at.glitch_m, at.inverse_peak_m))
+                                None, at.glitch_m, at.inverse_peak_m))
 
     say('learning a correction over repeats from the paper\'s step (qg_tuner.learning)')
     result = learn_correction(lambda c: (measured(paper_step, c),) * 2, paper_run, paper_run,
-                              reversal_metrics(conventional, ts), design_from_scenario(scenario),
+                              conventional, design_from_scenario(scenario),
                               scenario.nominal_model, ts, scenario.controller.current_limit_a,
                               say=lambda line: say(f'  {line}'))
     say('the sweep\'s hardest rows (qg_stack.sweep.run_case), every method')
@@ -184,33 +181,32 @@ def sweep_rows(selected=SWEEP_ROWS):
     return [run_case(base, m, retune_above=20.0, retune_relaxation='inverse') for m in chosen]
 
 
-def _method(inverse_m: float, glitch_m: float, conv, runs) -> dict:
+def _method(inverse_m: float, glitch_m: float, cut_pct: float, glitch_change_pct: float,
+            runs) -> dict:
     return {'inverse_um': inverse_m * 1e6, 'glitch_um': glitch_m * 1e6, 'runs': runs,
-            'inverse_cut_pct': (1.0 - inverse_m / conv.inverse_m) * 100.0,
-            'glitch_change_pct': (glitch_m / conv.glitch_m - 1.0) * 100.0}
-
-
-class _Conv:
-    def __init__(self, glitch_m: float, inverse_m: float) -> None:
-        self.glitch_m, self.inverse_m = glitch_m, inverse_m
+            'inverse_cut_pct': cut_pct, 'glitch_change_pct': glitch_change_pct}
 
 
 def _row_methods(r) -> dict:
     """One sweep row: each method's inverse, cut, glitch change and runs after the
     conventional run (NaN-free: a method not run is left out)."""
-    conv = _Conv(r.conv_glitch, r.conv_inverse)
+    methods = {"paper's step": _method(r.prop_inverse, r.prop_glitch, r.reduction,
+                                       r.glitch_change, 1)}
+    if r.rounds is not None:
+        methods['re-tuned step'] = _method(r.final_inverse, r.final_glitch, r.final_reduction,
+                                           r.final_glitch_change, 1 + r.rounds)
+    if np.isfinite(r.offset_inverse):
+        methods['time offset'] = _method(r.offset_inverse, r.offset_glitch,
+                                         r.reduction_of(r.offset_inverse),
+                                         r.glitch_change_of(r.offset_glitch), None)
+    if r.learned_runs is not None:
+        methods['learned correction'] = _method(r.learned_inverse, r.learned_glitch,
+                                                r.learned_reduction, r.learned_glitch_change,
+                                                1 + r.learned_runs)
     out = {'parameter': r.mismatch.parameter, 'value': r.mismatch.label,
            'conventional': {'glitch_um': r.conv_glitch * 1e6, 'inverse_um': r.conv_inverse * 1e6},
-           'methods': {"paper's step": _method(r.prop_inverse, r.prop_glitch, conv, 1)}}
-    if r.rounds is not None:
-        out['methods']['re-tuned step'] = _method(r.final_inverse, r.final_glitch, conv,
-                                                  1 + r.rounds)
-    if np.isfinite(r.offset_inverse):
-        out['methods']['time offset'] = _method(r.offset_inverse, r.offset_glitch, conv, None)
-    if r.learned_runs is not None:
-        out['methods']['learned correction'] = _method(r.learned_inverse, r.learned_glitch, conv,
-                                                       1 + r.learned_runs)
-    else:
+           'methods': methods}
+    if r.learned_runs is None:
         out['learned_left_out'] = r.learned_note
     return out
 
@@ -231,8 +227,8 @@ def summary(data: Dict[str, object]) -> Dict[str, object]:
         'cutoff_s': data['cutoff_s'],
         'single_steps': [{
             'name': v.name, 'how': v.how, 'tau_ms': v.tau_s * 1e3, 'g_s_a': v.g_s_a,
-            'predicted_inverse_um': (max(float(v.predicted_m[int(round(v.tau_s / ts)):].max()), 0.0)
-                                     * 1e6 if np.all(np.isfinite(v.predicted_m)) else None),
+            'predicted_inverse_um': None if v.predicted_m is None else max(
+                float(v.predicted_m[int(round(v.tau_s / ts)):].max()), 0.0) * 1e6,
             'glitch_um': v.glitch_m * 1e6, 'inverse_um': v.inverse_m * 1e6} for v in data['variants']],
         'sweep_rows': [_row_methods(r) for r in data['sweep_rows']],
         'learning': {'runs': learning.runs, 'kept_round': learning.best.index,
@@ -258,8 +254,7 @@ def figure(data: Dict[str, object], path: Path) -> Path:
     ax.plot(tau_ms[end], data['e_c'][end] * 1e6, drawstyle='steps-post',
             **dict(STYLES['conventional'], label='e_c: conventional (measured, mirrored mean)'))
     colours = ('tab:blue', 'tab:green', 'tab:purple')
-    for v, colour in zip([v for v in data['variants'] if np.all(np.isfinite(v.predicted_m))],
-                         colours):
+    for v, colour in zip([v for v in data['variants'] if v.predicted_m is not None], colours):
         ax.plot(tau_ms[end], v.predicted_m[end] * 1e6, color=colour, drawstyle='steps-post',
                 label=f'e_p, {v.name}: {v.g_s_a:.3f} A at {v.tau_s * 1e3:.0f} ms '
                       f'(measured inverse {v.inverse_m * 1e6:.2f} um)')
@@ -329,8 +324,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--json', type=Path, default=None, help='write the numbers here')
     args = p.parse_args(argv)
     import time
+
+    from qg_common.errors import QgError, one_line
     started = time.monotonic()
-    data = study(args.scenario, say=print)
+    try:
+        data = study(args.scenario, say=print)
+    except QgError as exc:           # a scenario the step already serves: no learning
+        print(f'error: {one_line(exc)}', file=sys.stderr)
+        return 2
     out = summary(data)
     out['wall_time_s'] = time.monotonic() - started
     conv = out['conventional']

@@ -59,6 +59,13 @@ def direction_name(direction: int) -> str:
     return 'to_positive' if direction > 0 else 'to_negative'
 
 
+def step_parameters(rows: List[dict]) -> Dict[str, float]:
+    """The controller's step_injection.* parameters of the tuner's ``--json`` rows."""
+    from qg_controller.settings import injection_parameter
+    return {injection_parameter(direction_name(row['direction']), field): row[field]
+            for row in rows for field in ('tau_s', 'g_s_a')}
+
+
 def tuned_steps(rows: List[dict]) -> List[TunedStepInjection]:
     """The tuner's ``--json`` rows as the steps /step_injection carries (as the tuner
     publishes them: its method with the relaxation, the predicted e_p bounds)."""
@@ -230,14 +237,12 @@ class Stack:
         'inverse' where it finds no step, as the sweep's tuning), hand the step to the running
         controller and check it took it; it stays on /step_injection for a controller started
         later. Returns the tuning."""
-        from qg_controller.node import injection_parameter
         try:
             tuning = self.tune(case=case, stem=stem)
         except StackError:
             say('    tuner: no step with the relaxation cutoff; trying inverse')
             tuning = self.tune(case=case, stem=stem, relaxation='inverse')
-        wanted = {injection_parameter(direction_name(row['direction']), field): row[field]
-                  for row in tuning for field in ('tau_s', 'g_s_a')}
+        wanted = step_parameters(tuning)
         names = list(wanted)
         deadline = time.monotonic() + 10.0
         while True:
@@ -467,23 +472,11 @@ class GraphCases:
         case left out) where the step leaves too little to learn."""
         from qg_controller.design import design_from_scenario
         from qg_controller.learned_correction import save_learned_correction
-        from qg_controller.node import injection_parameter
         from qg_tuner.errors import LearningError
-        from qg_tuner.evaluation import reversal_metrics
-        from qg_tuner.learning import learn_correction, needs_learning
+        from qg_tuner.learning import learn_correction
         stack, options = self.stack, self.learning_options
         scenario, ts = stack.scenario, stack.scenario.sample_period_s
-        conventional_metrics = reversal_metrics(bag_trace(conventional, stack.namespace), ts)
-        start_trace = bag_trace(start, stack.namespace)
-        reason = needs_learning(reversal_metrics(start_trace, ts), conventional_metrics,
-                                options.needed_above,
-                                2.0 * scenario.plant.encoder_resolution_m)
-        if reason is not None:
-            say(f'\n{case.name}: left out: {reason}')
-            raise LearningError(reason)
-        self._heading(case)
-        step_params = {injection_parameter(direction_name(row['direction']), field): row[field]
-                       for row in self.tuning[case.learned_from] for field in ('tau_s', 'g_s_a')}
+        step_params = step_parameters(self.tuning[case.learned_from])
         rounds: List[Path] = []
 
         def run(correction):
@@ -500,10 +493,22 @@ class GraphCases:
                 **step_params, 'learned_correction_file': str(path)}))
             return rounds[-1], bag_trace(rounds[-1], stack.namespace)
 
-        result = learn_correction(run, start, start_trace, conventional_metrics,
-                                  design_from_scenario(scenario),
-                                  scenario.nominal_model, ts, scenario.controller.current_limit_a,
-                                  options, say=lambda line: say(f'    learning: {line}'))
+        unheaded = [case]      # the heading once learning starts (not for a case left out)
+
+        def said(line: str) -> None:
+            if unheaded:
+                self._heading(unheaded.pop())
+            say(f'    learning: {line}')
+
+        try:
+            result = learn_correction(
+                run, start, bag_trace(start, stack.namespace),
+                bag_trace(conventional, stack.namespace), design_from_scenario(scenario),
+                scenario.nominal_model, ts, scenario.controller.current_limit_a, options,
+                floor_m=2.0 * scenario.plant.encoder_resolution_m, say=said)
+        except LearningError as exc:
+            say(f'\n{case.name}: left out: {exc}')
+            raise
         best = result.best
         say(f'    learning: kept round {best.index} of {len(result.rounds) - 1} '
             f'({result.stop_reason})')

@@ -50,7 +50,7 @@ from qg_tuner.cases import CASES, run_cases
 from qg_tuner.cases import Case as TableCase
 from qg_tuner.errors import LearningError
 from qg_tuner.evaluation import ReversalMetrics, reversal_metrics
-from qg_tuner.learning import LearningOptions, LearningResult, learn_correction, needs_learning
+from qg_tuner.learning import LearningOptions, LearningResult, learn_correction
 from qg_tuner.retune import retune_loop
 from qg_tuner.time_offset import tune_time_offset
 from qg_tuner.tune_recording import TuneOptions, TuningReport, loop_from_scenario, tune_recording
@@ -200,30 +200,35 @@ class Row:
 
     @property
     def reduction(self) -> float:
-        return self._reduction(self.conv_inverse, self.prop_inverse)
+        return self.reduction_of(self.prop_inverse)
 
-    def _glitch_change(self, glitch: float) -> float:
+    def reduction_of(self, inverse: float) -> float:
+        """The cut [%] of the conventional inverse response that leaves ``inverse`` [m]."""
+        return self._reduction(self.conv_inverse, inverse)
+
+    def glitch_change_of(self, glitch: float) -> float:
+        """The change [%] of the conventional glitch to ``glitch`` [m]."""
         return (glitch / self.conv_glitch - 1.0) * 100.0
 
     @property
     def glitch_change(self) -> float:
-        return self._glitch_change(self.prop_glitch)
+        return self.glitch_change_of(self.prop_glitch)
 
     @property
     def final_reduction(self) -> float:
-        return self._reduction(self.conv_inverse, self.final_inverse)
+        return self.reduction_of(self.final_inverse)
 
     @property
     def learned_reduction(self) -> float:
-        return self._reduction(self.conv_inverse, self.learned_inverse)
+        return self.reduction_of(self.learned_inverse)
 
     @property
     def learned_glitch_change(self) -> float:
-        return self._glitch_change(self.learned_glitch)
+        return self.glitch_change_of(self.learned_glitch)
 
     @property
     def final_glitch_change(self) -> float:
-        return self._glitch_change(self.final_glitch)
+        return self.glitch_change_of(self.final_glitch)
 
 
 def at_reversal(scenario: Scenario, trace: AxisRecording, t_s: float):
@@ -285,22 +290,17 @@ class InProcessCases:
         """The learning rounds (qg_tuner.learning) from the run ``start`` with ``step``; the
         kept round's run. LearningError where the step leaves too little to learn."""
         ts = self.scenario.sample_period_s
-        conventional_metrics = reversal_metrics(conventional, ts)
-        reason = needs_learning(reversal_metrics(start, ts), conventional_metrics,
-                                self.learning_options.needed_above,
-                                2.0 * self.scenario.plant.encoder_resolution_m)
-        if reason is not None:
-            raise LearningError(reason)
 
         def run(correction):
             recording = simulate(self.scenario, case.mode, step_injections=step,
                                  learned_correction=correction)
             return recording, recording
 
-        result = learn_correction(run, start, start, conventional_metrics,
+        result = learn_correction(run, start, start, conventional,
                                   design_from_scenario(self.scenario), self.scenario.nominal_model,
                                   ts, self.scenario.controller.current_limit_a,
-                                  self.learning_options)
+                                  self.learning_options,
+                                  floor_m=2.0 * self.scenario.plant.encoder_resolution_m)
         self.learning[case.name] = result
         return result.best.result
 

@@ -227,16 +227,24 @@ Runner = Callable[[LearnedCorrection], Tuple[object, AxisRecording]]
 
 
 def learn_correction(run: Runner, step_result: object, step_recording: AxisRecording,
-                     conventional: Sequence[ReversalMetrics], design: PidDesign,
+                     conventional_recording: AxisRecording, design: PidDesign,
                      nominal_model: NominalModel, sample_period_s: float,
                      current_limit_a: float, options: LearningOptions = LearningOptions(),
+                     floor_m: float = 0.0,
                      say: Callable[[str], object] = lambda line: None) -> LearningResult:
     """Learning rounds from the run with the paper's step (``step_result``, its recording):
     ``run(correction)`` runs the motion again with the step and ``correction`` and returns
-    (its result, its recording). ``conventional``: the conventional case's metrics (the glitch
-    bound). Stops after ``options.rounds`` runs, or earlier when a round made the error larger
-    than the best so far by more than 10 % (the model no longer predicts the plant)."""
+    (its result, its recording). ``conventional_recording``: the conventional case's run (the
+    glitch bound, and whether learning is needed: ``needs_learning`` with ``floor_m`` [m],
+    LearningError with its reason where it is not). Stops after ``options.rounds`` runs, or
+    earlier when a round made the error larger than the best so far by more than 10 % (the
+    model no longer predicts the plant)."""
     options.check()
+    conventional = reversal_metrics(conventional_recording, sample_period_s)
+    reason = needs_learning(reversal_metrics(step_recording, sample_period_s), conventional,
+                            options.needed_above, floor_m)
+    if reason is not None:
+        raise LearningError(reason)
     n_learn = _samples(options.learn_window_s, sample_period_s)
     n_observe = _samples(options.observe_window_s, sample_period_s)
     response = error_response_matrix(design, nominal_model, sample_period_s, n_learn, n_observe,
