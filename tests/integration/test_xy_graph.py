@@ -46,8 +46,8 @@ RECORDED = ('reference_m', 'position_true_m', 'position_m', 'error_m', 'current_
 
 @pytest.mark.parametrize('composed', [False, True], ids=['processes', 'composed_axes'])
 def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_path, composed):
-    """Five processes (recorder, each axis' controller and plant), or with composed axes
-    three (recorder, each axis' controller and plant in one): the same numbers and bag."""
+    """Five processes (recorder, each axis' controller and plant), or composed one (every
+    node, both plants' loops on one executor): the same numbers and bag."""
     circle = load_circle_scenarios()
     runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0, composed=composed)
     try:
@@ -59,7 +59,7 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
         started = len(ros_processes.processes)
     finally:
         runner.close()
-    assert started == (3 if composed else 5), [p.name for p in ros_processes.processes]
+    assert started == (1 if composed else 5), [p.name for p in ros_processes.processes]
     conventional = simulate_circle(circle, 'conventional')
     for axis in ('x', 'y'):
         np.testing.assert_array_equal(first.axes[axis].error_m,
@@ -89,11 +89,11 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
     np.testing.assert_array_equal(x.t_s, y.t_s)
     # Every node of each axis under its namespace, the clock published by the X plant only.
     logs = {p.name: p.log() for p in ros_processes.processes}
-    plants, controllers = ('graph', 'graph') if composed else ('plant', 'controller')
-    assert any('[x.plant]' in text for name, text in logs.items() if name.startswith(plants)
-               and name.endswith('_x'))
-    assert any('[y.controller]' in text for name, text in logs.items()
-               if name.startswith(controllers) and name.endswith('_y'))
+    if composed:
+        assert '[x.plant]' in logs['graph'] and '[y.controller]' in logs['graph']
+        assert 'x.plant=0' in logs['graph'] and 'y.plant=0' in logs['graph']
+    else:
+        assert '[x.plant]' in logs['plant_x'] and '[y.controller]' in logs['controller_y']
 
 
 def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes, tmp_path):

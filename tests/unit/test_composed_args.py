@@ -15,10 +15,11 @@ from qg_stack.processes import with_namespace  # noqa: E402
 def test_each_node_gets_its_own_section_and_the_namespace_is_every_nodes():
     config = GraphConfig(steps=100, bag=Path('/tmp/bag'), plant_mode='realtime')
     args = with_namespace(config.composed_args(plant_on_signal=True), 'cell_2')
-    common, own, on_signal = split_sections(args)
+    common, sections, on_signal = split_sections(args)
+    own = dict(sections)
     assert on_signal
     assert common[0] == '--ros-args' and '__ns:=/cell_2' in common and common[-1] == '--'
-    assert list(own) == ['recorder', 'controller', 'plant']
+    assert [role for role, _ in sections] == ['recorder', 'controller', 'plant']
     assert own['plant'] == config.plant_args() and 'mode:=realtime' in own['plant']
     assert own['controller'] == config.controller_args()
     assert 'stop_after_steps:=99' in own['controller'] and 'stop_after_steps:=100' in own['plant']
@@ -26,13 +27,28 @@ def test_each_node_gets_its_own_section_and_the_namespace_is_every_nodes():
 
 
 def test_without_a_bag_there_is_no_recorder_and_the_plant_does_not_wait():
-    common, own, on_signal = split_sections(GraphConfig(steps=5).composed_args())
-    assert list(own) == ['controller', 'plant'] and not on_signal
+    common, sections, on_signal = split_sections(GraphConfig(steps=5).composed_args())
+    assert [role for role, _ in sections] == ['controller', 'plant'] and not on_signal
     assert PLANT_ON_SIGNAL not in common
 
 
+def test_the_axes_of_an_xy_stage_each_have_their_controller_and_plant_in_order():
+    args = ['--ros-args', '--', '--node', 'recorder', '-p', 'r:=1']
+    for axis in ('x', 'y'):
+        args += ['--node', 'controller', '--ros-args', '-r', f'__ns:=/{axis}',
+                 '--node', 'plant', '--ros-args', '-r', f'__ns:=/{axis}']
+    common, sections, _ = split_sections(args)
+    assert common == ['--ros-args', '--']
+    assert [role for role, _ in sections] == ['recorder', 'controller', 'plant', 'controller',
+                                              'plant']
+    assert sections[3][1] == ['--ros-args', '-r', '__ns:=/y']
+
+
 @pytest.mark.parametrize('args', [['--node', 'plant'], ['--node', 'tuner', '--node', 'plant'],
-                                  ['--node']])
+                                  ['--node'],
+                                  ['--node', 'controller', '--node', 'plant', '--node', 'plant'],
+                                  ['--node', 'recorder', '--node', 'recorder',
+                                   '--node', 'controller', '--node', 'plant']])
 def test_a_graph_without_controller_or_with_an_unknown_node_is_refused(args):
     with pytest.raises(SystemExit):
         split_sections(args)
@@ -62,5 +78,14 @@ def test_each_role_has_its_own_exit_code_and_log_lines():
     assert 'lockstep' in views['plant'].log() and 'following' not in views['plant'].log()
     assert 'following error' in views['controller'].log()
     assert EXIT_CODES_LINE in views['recorder'].log()
+    # Several plants in one process: each by its name in the graph.
+    xy = FinishedProcess(0, '[INFO] [1.5] [x.plant]: lockstep: 10 steps\n'
+                            '[INFO] [1.5] [y.plant]: lockstep: 12 steps\n'
+                            f'{EXIT_CODES_LINE} recorder=0 x.controller=0 y.controller=3 '
+                            'x.plant=0 y.plant=0\n')
+    assert RoleView(xy, 'y.controller').returncode == 3
+    assert RoleView(xy, 'x.plant').returncode == 0
+    assert '10 steps' in RoleView(xy, 'x.plant').log()
+    assert '12 steps' not in RoleView(xy, 'x.plant').log()
     # An error at start: no exit codes line, every role has the process's code.
     assert RoleView(FinishedProcess(2, 'error: bad scenario\n'), 'plant').returncode == 2

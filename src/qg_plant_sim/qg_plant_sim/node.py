@@ -50,7 +50,16 @@ from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantSt
 from .factory import simulator_from_scenario
 from .lockstep import MODES, ON_CONTROLLER_LOSS, WARMUP_MAX_S, SubscriberCount, Watchdog
 from .messages import PlantCdr, command_from_cdr
-from .plant_loop import MAX_LAG_S, STATUS_PERIOD_S, LoopSettings, PlantIo, PlantLoop, PlantStatusValues
+from .plant_loop import (
+    MAX_LAG_S,
+    STATUS_PERIOD_S,
+    LoopSettings,
+    LoopSteps,
+    PlantIo,
+    PlantLoop,
+    PlantStatusValues,
+    drive,
+)
 
 __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'STATUS_PERIOD_S', 'MAX_LAG_S', 'PlantNode', 'main']
 
@@ -247,14 +256,19 @@ class PlantNode(Node):
         """The loop on ``executor`` until it ends (with episodes: each episode's, until
         stopped); its exit code."""
         self._executor = executor
+        return drive(self.steps(), self._spin_once)
+
+    def steps(self) -> LoopSteps:
+        """``run`` as a generator (``plant_loop.LoopSteps``) for an executor that drives
+        several plants (qg_stack.composed); it spins nothing itself."""
         if self.episodes is None:
-            return self.loop.run()
+            return (yield from self.loop.steps())
         while not stop_requested():
             if not self.episodes.running:
-                executor.spin_once(timeout_sec=0.05)
+                yield 0.05
                 continue
             self.loop.try_start(self.io.clock())
-            code = self.loop.run()
+            code = yield from self.loop.steps()
             if stop_requested():
                 break
             self.episodes.finished(self.sim.step_index, code, self.loop.summary(),

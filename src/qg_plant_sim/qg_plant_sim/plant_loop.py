@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Callable, List, Optional, Protocol, Tuple
+from typing import Callable, Generator, List, Optional, Protocol, Tuple
 
 from qg_common.drop_reporter import DropReporter, Logger
 
@@ -36,10 +36,27 @@ from .lockstep import (
 )
 
 __all__ = ['STATUS_PERIOD_S', 'MAX_LAG_S', 'SteppedPlant', 'LoopSettings', 'PlantIo', 'PlantStatusValues',
-           'PlantLoop']
+           'PlantLoop', 'LoopSteps', 'drive']
 
 STATUS_PERIOD_S = 1.0        # wall time between two status reports [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
+
+
+# A loop as a generator: it yields where it would take in messages (the longest wait [s]) and
+# returns its exit code, so that one executor can drive several loops in turn (two plants of
+# one XY stage in one process, qg_stack.composed); ``drive`` runs one on its own.
+LoopSteps = Generator[float, None, int]
+
+
+def drive(steps: LoopSteps, spin_once: Callable[[float], None]) -> int:
+    """Run ``steps`` to its end, ``spin_once(timeout_s)`` at each of its waits; its exit code."""
+    try:
+        timeout_s = next(steps)
+        while True:
+            spin_once(timeout_s)
+            timeout_s = next(steps)
+    except StopIteration as end:
+        return end.value
 
 
 class SteppedPlant(Protocol):
@@ -280,15 +297,19 @@ class PlantLoop:
 
     def run(self) -> int:
         """The handshake, then the mode's loop; the summary line however it ended."""
-        self._close_the_loop()
+        return drive(self.steps(), self.io.spin_once)
+
+    def steps(self) -> LoopSteps:
+        """``run`` as a generator (``LoopSteps``): it yields where ``run`` takes in messages."""
+        yield from self._close_the_loop()
         if not self._stopping():
             if self.mode == 'realtime':
                 self.io.before_realtime()
-                self._run_realtime()
+                yield from self._run_realtime()
             elif self.target_rtf > 0.0:
-                self._run_paced()
+                yield from self._run_paced()
             else:
-                self._run_lockstep()
+                yield from self._run_lockstep()
         self.log.info(self.summary())
         return self.exit_code
 
@@ -301,14 +322,14 @@ class PlantLoop:
                 f'{self.dropped_commands} dropped commands, {self.command_timeouts} command '
                 f'timeouts, real-time factor {rtf:.3f} (target {self.target_rtf:g}); {why}')
 
-    def _close_the_loop(self) -> None:
+    def _close_the_loop(self) -> Generator[float, None, None]:
         """Sample 0 out (re-sent), until the command of the first step arrived."""
         first = self.sim.step_index
         while not self._stopping():
             self.housekeeping(self.io.clock())
             if self.started and self.commands.has_command_for(first):
                 break
-            self.io.spin_once(0.02)
+            yield 0.02
         self.loop_closed = True
         now = self.io.clock()
         self._run_mark = self._status_mark = (now, first)
@@ -316,17 +337,18 @@ class PlantLoop:
         if not self._stopping():
             self.log.info(f'loop closed: the command of step {first} arrived; the clock runs')
 
-    def _run_lockstep(self) -> None:
+    def _run_lockstep(self) -> Generator[float, None, None]:
         """As fast as possible: the command's callback runs the period."""
         if self._may_advance():
             self._advance(self.commands.held_current_a)   # the first step, its command is in
         self.advance_on_command = True
         while not self._stopping():
-            self.io.spin_once(0.05)
+            yield 0.05
             self.housekeeping(self.io.clock())
         self.advance_on_command = False
 
-    def _run_paced(self, until: Callable[[], bool] = lambda: False) -> None:
+    def _run_paced(self, until: Callable[[], bool] = lambda: False
+                   ) -> Generator[float, None, None]:
         """Lockstep, each step no earlier than its wall-clock deadline (never a missed one)."""
         clock = self.io.clock
         period = self.sample_period_s / self.target_rtf
@@ -341,26 +363,26 @@ class PlantLoop:
                 self._advance(self.commands.held_current_a)
                 deadline += period
             else:
-                self.io.spin_once(0.05)
+                yield 0.05
             self.housekeeping(clock())
 
-    def _warm_up(self) -> None:
+    def _warm_up(self) -> Generator[float, None, None]:
         """Real time, first: paced lockstep until the loop is warm, at most WARMUP_MAX_S or
         until the controller is lost."""
         warm_up = self.warm_up
         clock = self.io.clock
         if not warm_up.warm:
             give_up_s = clock() + WARMUP_MAX_S
-            self._run_paced(until=lambda: (
+            yield from self._run_paced(until=lambda: (
                 warm_up.warm or not self.commanding or clock() > give_up_s))
             if not self._stopping():
                 (self.log.info if warm_up.warm else self.log.warning)(
                     warm_up.line(self.sim.step_index))
         self.warm_up = None
 
-    def _run_realtime(self) -> None:
+    def _run_realtime(self) -> Generator[float, None, None]:
         """Sleep to absolute deadlines (no drift); between them, take in commands."""
-        self._warm_up()
+        yield from self._warm_up()
         clock = self.io.clock
         period = self.sample_period_s
         next_deadline = clock() + period
@@ -372,7 +394,7 @@ class PlantLoop:
                 if self.commands.has_command_for(self.sim.step_index):
                     self.io.sleep(remaining)  # the command is in: sleeping costs less than waiting
                     break
-                self.io.spin_once(remaining)
+                yield remaining
             if not self.commands.has_command_for(self.sim.step_index):
                 self.missed_deadlines += 1  # hold the last good command (ZOH)
             self._advance(self.commands.held_current_a if self.commanding else 0.0)

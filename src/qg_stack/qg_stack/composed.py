@@ -2,7 +2,7 @@
 
     python -m qg_stack.composed [--plant-on-signal] [--ros-args EVERY NODE'S ... --] \\
         [--node recorder --ros-args ...] --node controller --ros-args ... \\
-        --node plant --ros-args ...
+        --node plant --ros-args ... [--node controller ... --node plant ...]
 
 Each ``--node ROLE`` section holds that node's own arguments (rclpy ``cli_args``: its
 parameters, as ``ros2 component load -p`` gives a component its own); the ``--ros-args``
@@ -10,6 +10,11 @@ before the first section apply to every node (a namespace's remaps). The node cl
 of the separate processes, with the same topics, QoS and parameters, so the bag is the same and
 so are the numbers (bit-identical, tested). Only the transport changes: Fast DDS delivers
 within the process instead of through shared memory.
+
+Several controllers and plants (the axes of an XY stage, each pair under its own namespace in
+its own sections): the plants' loops run in turn on the one executor (``PlantNode.steps``),
+which they share with every other node; each of them in lockstep at full speed (a wait of one
+loop, its paced sleep or real-time deadline, would hold every other node of the process).
 
 Order, as ``qg_stack.graph`` keeps it between processes: the recorder and the controller
 first; the plant once the controller is ready to answer but for the plant itself (the recorder
@@ -40,22 +45,26 @@ import signal
 import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from qg_common.errors import NodeConfigError
 from qg_common.node_runner import run_node, stop_requested
 
 from .graph import EXIT_CODES_LINE, PLANT_ON_SIGNAL, START_SIGNAL
 
-__all__ = ['ROLES', 'ComposedGraph', 'split_sections', 'main']
+__all__ = ['ROLES', 'ComposedGraph', 'Section', 'split_sections', 'run_plants', 'main']
 
 ROLES = ('recorder', 'controller', 'plant')     # the order of creation
 WAIT_SLICE_S = 0.02       # executor slice while the controller and recorder come up [s]
 SETTLE_SPINS = 3          # executor slices after the plant's end: the last messages taken
 
+Section = Tuple[str, List[str]]       # (role, that node's own arguments)
 
-def split_sections(argv: Sequence[str]) -> Tuple[List[str], Dict[str, List[str]], bool]:
-    """(every node's arguments, each role's own arguments, plant on signal) from ``argv``."""
+
+def split_sections(argv: Sequence[str]) -> Tuple[List[str], List[Section], bool]:
+    """(every node's arguments, each node's section in order, plant on signal) from ``argv``;
+    SystemExit (one line) unless there is at most one recorder and as many plants as
+    controllers, at least one."""
     common: List[str] = []
-    own: Dict[str, List[str]] = {}
-    role: Optional[str] = None
+    sections: List[Section] = []
     on_signal = False
     args = list(argv)
     while args:
@@ -63,56 +72,107 @@ def split_sections(argv: Sequence[str]) -> Tuple[List[str], Dict[str, List[str]]
         if arg == '--node':
             if not args or args[0] not in ROLES:
                 raise SystemExit(f'error: --node needs one of {", ".join(ROLES)}')
-            role = args.pop(0)
-            own[role] = []
-        elif arg == PLANT_ON_SIGNAL and role is None:
+            sections.append((args.pop(0), []))
+        elif arg == PLANT_ON_SIGNAL and not sections:
             on_signal = True
-        elif role is None:
+        elif not sections:
             common.append(arg)
         else:
-            own[role].append(arg)
+            sections[-1][1].append(arg)
+    roles = [role for role, _ in sections]
     for needed in ('controller', 'plant'):
-        if needed not in own:
+        if needed not in roles:
             raise SystemExit(f'error: a composed graph needs --node {needed}')
-    return common, own, on_signal
+    if roles.count('controller') != roles.count('plant') or roles.count('recorder') > 1:
+        raise SystemExit('error: a composed graph has one plant per controller and at most one '
+                         f'recorder, got {", ".join(roles)}')
+    return common, sections, on_signal
+
+
+def run_plants(executor, plants: Sequence) -> Dict[object, int]:
+    """Each plant's loop (``PlantNode.steps``) to its end on the one ``executor``: a spin,
+    then each loop in turn, as each would between two of its own spins; exit codes."""
+    from qg_plant_sim.plant_loop import drive
+    if len(plants) == 1:
+        return {plants[0]: drive(plants[0].steps(), lambda t: executor.spin_once(timeout_sec=t))}
+    waits, codes = {}, {}
+    for plant in plants:
+        steps = plant.steps()
+        try:
+            waits[plant] = (steps, next(steps))
+        except StopIteration as end:
+            codes[plant] = end.value
+    while waits:
+        executor.spin_once(timeout_sec=min(wait for _, wait in waits.values()))
+        for plant, (steps, _) in list(waits.items()):
+            try:
+                waits[plant] = (steps, next(steps))
+            except StopIteration as end:
+                codes[plant] = end.value
+                del waits[plant]
+    return codes
 
 
 class ComposedGraph:
     """The nodes of one process; ``run(executor)`` is ``qg_common.node_runner.run_node``'s
     loop, ``nodes`` what it adds to the executor and ends (the plant joins later)."""
 
-    def __init__(self, own_args: Dict[str, List[str]], plant_on_signal: bool) -> None:
+    def __init__(self, sections: Sequence[Section], plant_on_signal: bool) -> None:
         from qg_controller.node import ControllerNode
         from qg_recording.node import RecorderNode
-        self.own_args = own_args
+        self.plant_args = [args for role, args in sections if role == 'plant']
         self.start_signal_seen = not plant_on_signal
         if plant_on_signal:
             signal.signal(START_SIGNAL, self._on_start_signal)
-        self.recorder = (RecorderNode(cli_args=own_args['recorder'])
-                         if 'recorder' in own_args else None)
+        recorder = [args for role, args in sections if role == 'recorder']
+        self.recorder = RecorderNode(cli_args=recorder[0]) if recorder else None
+        self.controllers: List = []
         try:
-            self.controller = ControllerNode(cli_args=own_args['controller'])
+            for role, args in sections:
+                if role == 'controller':
+                    self.controllers.append(ControllerNode(cli_args=args))
         except BaseException:
+            for controller in self.controllers:
+                controller.destroy_node()
             if self.recorder is not None:     # its bag closed, as the recorder's own process
                 self.recorder.close()
                 self.recorder.destroy_node()
             raise
-        self.plant = None
-        self.nodes = [n for n in (self.recorder, self.controller) if n is not None]
+        self.plants: List = []
+        self.nodes = [n for n in (self.recorder, *self.controllers) if n is not None]
         # Delivered to the caller's observers before the end, whatever the exit code.
         self.deliver_before_exit = True
+
+    @property
+    def controller(self):
+        return self.controllers[0]
+
+    @property
+    def plant(self):
+        return self.plants[0] if self.plants else None
 
     def _on_start_signal(self, signum, frame) -> None:
         self.start_signal_seen = True
 
     def _plant_may_start(self) -> bool:
-        return self.start_signal_seen and self.controller.ready_but_for_the_plant()
+        return self.start_signal_seen and all(c.ready_but_for_the_plant()
+                                              for c in self.controllers)
 
     @property
     def exit_codes(self) -> Dict[str, int]:
-        members = {'recorder': self.recorder, 'controller': self.controller, 'plant': self.plant}
-        return {role: int(getattr(node, 'exit_code', 0) or 0)
-                for role, node in members.items() if node is not None}
+        """Each node's exit code by its role, or, where the process holds several of a role,
+        by its name in the graph (``x.plant``: the plant of namespace /x)."""
+        members = [('recorder', self.recorder)] + [('controller', c) for c in self.controllers] \
+            + [('plant', p) for p in self.plants]
+        several = len(self.controllers) > 1
+        codes = {}
+        for role, node in members:
+            if node is None:
+                continue
+            namespace = node.get_namespace().strip('/').replace('/', '.')
+            key = f'{namespace}.{role}' if several and role != 'recorder' and namespace else role
+            codes[key] = int(getattr(node, 'exit_code', 0) or 0)
+        return codes
 
     @property
     def exit_code(self) -> int:
@@ -124,10 +184,20 @@ class ComposedGraph:
             if stop_requested():
                 return self.exit_code
             executor.spin_once(timeout_sec=WAIT_SLICE_S)
-        self.plant = PlantNode(cli_args=self.own_args['plant'])
-        self.nodes.append(self.plant)
-        executor.add_node(self.plant)
-        self.plant.run(executor)
+        for args in self.plant_args:
+            plant = PlantNode(cli_args=args)
+            self.plants.append(plant)
+            self.nodes.append(plant)
+            executor.add_node(plant)
+        if len(self.plants) > 1:
+            for plant in self.plants:
+                if plant.settings.mode != 'lockstep' or plant.settings.real_time_factor > 0.0:
+                    raise NodeConfigError(
+                        'the plants of several axes in one process run in lockstep at full '
+                        f'speed (real_time_factor 0); {plant.get_fully_qualified_name()} has mode '
+                        f'{plant.settings.mode}, real_time_factor '
+                        f'{plant.settings.real_time_factor:g}')
+        run_plants(executor, self.plants)
         for _ in range(SETTLE_SPINS):
             executor.spin_once(timeout_sec=0.0)
         return self.exit_code
@@ -142,8 +212,8 @@ class ComposedGraph:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    common, own, on_signal = split_sections(argv)
-    return run_node(lambda: ComposedGraph(own, on_signal), ['qg_stack.composed', *common])
+    common, sections, on_signal = split_sections(argv)
+    return run_node(lambda: ComposedGraph(sections, on_signal), ['qg_stack.composed', *common])
 
 
 if __name__ == '__main__':

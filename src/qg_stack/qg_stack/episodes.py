@@ -141,6 +141,15 @@ class EpisodeGraph:
         if wait:
             self.wait_started(timeout_s)
 
+    def adopt(self, process: GraphProcess) -> None:
+        """As ``start(wait=False)``, its controller and plant being nodes of ``process``, a
+        composed process the caller started with other nodes (the XY graph's one process:
+        both axes' nodes and the recorder)."""
+        self.graph.adopt(process, f'{self.namespace}.' if self.namespace else '')
+        self.monitor.watch_episode_status(self._name(EPISODE_STATUS_TOPIC))
+        self.bag = self.config.bag
+        self.started = True
+
     def wait_started(self, timeout_s: float = 60.0) -> None:
         self.graph.wait_controller(timeout_s)
         if self.config.composed:

@@ -81,7 +81,8 @@ class RoleView:
     """One node of a composed graph's process as a ``GraphProcess`` of its own: the process's
     life, signals and log file, and the node's exit code from the process's last line
     (``EXIT_CODES_LINE``; the process's own code when that line is missing: an error at start,
-    a kill)."""
+    a kill). ``role``: 'plant', or where the process holds several plants, the node's name in
+    the graph ('x.plant')."""
 
     def __init__(self, process: GraphProcess, role: str) -> None:
         self.process = process
@@ -120,7 +121,7 @@ class RoleView:
         kept = []
         for line in self.process.log().splitlines(keepends=True):
             logger = _LOGGER.match(line)
-            if logger is None or logger.group(1).rsplit('.', 1)[-1] == self.role:
+            if logger is None or self.role in (logger.group(1), logger.group(1).rsplit('.', 1)[-1]):
                 kept.append(line)
         return ''.join(kept)
 
@@ -280,6 +281,7 @@ class Graph:
         self.controller: Optional[GraphProcess] = None
         self.plant: Optional[GraphProcess] = None
         self.plant_stopped_early = False
+        self.role_prefix = ''          # of its nodes' roles in a process it shares ('x.')
 
     # -- phases ---------------------------------------------------------------------------
     def start(self, before_plant: Optional[Callable[[], object]] = None,
@@ -310,6 +312,13 @@ class Graph:
         self.controller = self.launcher.start('qg_controller.node', *c.controller_args(),
                                               name=f'controller{c.name_suffix}')
 
+    def adopt(self, process: GraphProcess, role_prefix: str) -> None:
+        """Its controller and plant (held until ``start_plant``) are nodes of a composed
+        process the caller started with other nodes (the XY graph's one process); their
+        roles there ``role_prefix`` + 'controller' / 'plant'."""
+        self.role_prefix = role_prefix
+        self.controller = RoleView(process, role_prefix + 'controller')
+
     def wait_controller(self, timeout_s: float = 60.0) -> None:
         """Until the controller's /tracking_error is matched with its subscribers."""
         wanted = self.config.min_subscribers(TRACKING_ERROR_TOPIC)
@@ -322,7 +331,7 @@ class Graph:
         """The plant process (composed: the signal that starts the held plant)."""
         if self.config.composed:
             os.kill(self.controller.pid, START_SIGNAL)
-            self.plant = RoleView(self.controller.process, 'plant')
+            self.plant = RoleView(self.controller.process, self.role_prefix + 'plant')
             return
         self.plant = self.launcher.start('qg_plant_sim.node', *self.config.plant_args(),
                                          name=f'plant{self.config.name_suffix}')

@@ -16,9 +16,9 @@ of its own scenario: circle_x.yaml, circle_y.yaml) under its own namespace: ``/x
   ``qg_stack.circle.simulate_circle`` bit for bit.
 
 One recorder (``/recorder``) records every topic of both axes and /clock, one bag per circle.
-``composed``: each axis' controller and plant are one process (``qg_stack.composed``, the
-plant's loop running that process's executor), three processes in all instead of five; the
-same topics, bags and numbers.
+``composed``: the whole graph, the recorder and both axes' controllers and plants, is one
+process (``qg_stack.composed``: the two plants' loops run in turn on its one executor, the
+axes meet within the process), instead of five; the same topics, bags and numbers.
 The nodes start once, the recorder and both axes' controllers and plants at once; each circle
 is then an episode on them (``qg_stack.episodes``): the recorder's bag split, each axis'
 controller and plant reset to that axis' scenario of the circle; every publisher waits until
@@ -66,7 +66,15 @@ from .circle import (
 )
 from .closed_loop import default_simulator
 from .episodes import EpisodeGraph, last_steps, split_bag
-from .graph import GraphConfig, GraphError, GraphProcess, exit_error, recorder_args
+from .graph import (
+    PLANT_ON_SIGNAL,
+    GraphConfig,
+    GraphError,
+    GraphProcess,
+    RoleView,
+    exit_error,
+    recorder_args,
+)
 from .monitor import Monitor
 from .processes import ProcessGroup, with_namespace
 
@@ -127,7 +135,7 @@ class XYGraphConfig:
     real_time_factor: float = 0.0
     observers: Mapping[str, int] = field(default_factory=dict)
     name_suffix: str = ''
-    composed: bool = False     # each axis' controller and plant in one process of its own
+    composed: bool = False     # every node of the graph in one process (qg_stack.composed)
 
     def axis_config(self, axis: str) -> GraphConfig:
         """The single-axis graph of ``axis``, its publishers waiting for the recorder, the
@@ -189,14 +197,26 @@ class XYGraph:
         """The recorder (into ``config.bag``), both controllers and both plants at once, until
         each controller's tracking_error is matched with the recorder."""
         Path(config.bag).parent.mkdir(parents=True, exist_ok=True)
-        self.recorder = self.group.start('qg_recording.node', *recorder_args(
-            config.bag, idle_timeout_s=None, topics=recorded_topics()), name='recorder')
+        recording = recorder_args(config.bag, idle_timeout_s=None, topics=recorded_topics())
         self.axes = {axis: EpisodeGraph(config.axis_config(axis), _AxisLauncher(self.group, axis),
                                         self.observer, idle=self._watched_idle, namespace=axis,
                                         observer=_AxisObserver(self.observer, axis))
                      for axis in AXES}
-        for graph in self.axes.values():
-            graph.start(wait=False)
+        if config.composed:
+            args = [PLANT_ON_SIGNAL, '--ros-args', '--', '--node', 'recorder', *recording]
+            for axis, graph in self.axes.items():
+                args += ['--node', 'controller',
+                         *with_namespace(graph.config.controller_args(), axis, own_clock=False),
+                         '--node', 'plant',
+                         *with_namespace(graph.config.plant_args(), axis, own_clock=False)]
+            process = self.group.start('qg_stack.composed', *args, name='graph')
+            self.recorder = RoleView(process, 'recorder')
+            for graph in self.axes.values():
+                graph.adopt(process)
+        else:
+            self.recorder = self.group.start('qg_recording.node', *recording, name='recorder')
+            for graph in self.axes.values():
+                graph.start(wait=False)
         for graph in self.axes.values():
             graph.wait_started()
 
