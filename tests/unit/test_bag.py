@@ -425,3 +425,63 @@ def test_header_stamps_not_filled_in_fall_back_to_receive_times(tmp_path):
     trace = read_axis_recording(write_bag(tmp_path / 'bag', msgs))
     assert trace.time_source == 'bag receive time'
     assert trace.t_s.tolist() == pytest.approx([k * 1e-3 for k in range(40)])
+
+
+# -- gathered with numpy, as decoded ----------------------------------------------------
+def _diagnostics(k: int, substeps: int):
+    ts = qg_typestore()
+    header = ts.types['std_msgs/msg/Header'](
+        stamp=ts.types['builtin_interfaces/msg/Time'](sec=k // 1000, nanosec=(k % 1000) * 1_000_000),
+        frame_id='x_axis')
+    return ts.types['qg_msgs/msg/PlantDiagnostics'](
+        header=header, step=k, substep_period_s=1e-5, current_a=0.01 * k,
+        friction_torque_nm=np.array([1e-3 * math.sin(k + i / 7.0) for i in range(substeps)]),
+        position_m=1e-7 * k, velocity_mps=1e-4, torque_constant_nm_per_a=0.3, missed_deadlines=0)
+
+
+def _equal_recordings(a: AxisRecording, b: AxisRecording) -> None:
+    from dataclasses import fields
+    for f in fields(AxisRecording):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert x.dtype == y.dtype and x.shape == y.shape, f.name
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+        else:
+            assert x == y, f.name
+
+
+def test_the_columns_gathered_with_numpy_are_those_decoded_message_by_message(tmp_path,
+                                                                               monkeypatch):
+    """read_tracking_error and read_plant_diagnostics take the vectorized path on a bag of
+    one layout (qg_recording.fast_read) and give exactly what decoding each message gives;
+    diagnostics without the substep friction read as friction_substeps_a None."""
+    import qg_recording.bag as bag_module
+    from qg_recording.bag import read_graph_topics, read_plant_diagnostics
+    msgs = [tracking_error(k, mode=('conventional', 'proposed')[k // 700 % 2]) for k in range(1500)]
+    errors = write_messages(tmp_path / 'errors', msgs)
+    full = write_messages(tmp_path / 'full', [_diagnostics(k, 100) for k in range(300)],
+                          topic='/plant/diagnostics', msgtype='qg_msgs/msg/PlantDiagnostics')
+    empty = write_messages(tmp_path / 'empty', [_diagnostics(k, 0) for k in range(300)],
+                           topic='/plant/diagnostics', msgtype='qg_msgs/msg/PlantDiagnostics')
+    taken = []
+    for name in ('_fast_tracking_columns', '_fast_diagnostics'):
+        real = getattr(bag_module, name)
+        monkeypatch.setattr(bag_module, name,
+                            lambda *a, real=real: taken.append(real(*a) is not None) or real(*a))
+    gathered = (read_tracking_error(errors), read_plant_diagnostics(full),
+                read_plant_diagnostics(empty))
+    assert taken == [True, True, True]
+    for name in ('_fast_tracking_columns', '_fast_diagnostics'):
+        monkeypatch.setattr(bag_module, name, lambda *a: None)
+    decoded = (read_tracking_error(errors), read_plant_diagnostics(full),
+               read_plant_diagnostics(empty))
+    for a, b in zip(gathered, decoded):
+        _equal_recordings(a, b)
+    assert_trace_equals(gathered[0], msgs)
+    assert gathered[1].friction_substeps_a.shape == (300, 100)
+    assert gathered[2].friction_substeps_a is None
+    np.testing.assert_array_equal(gathered[2].position_true_m[1:], 1e-7 * np.arange(299))
+    # Several topics of one bag, opened once: the same.
+    traces, diagnostics = read_graph_topics(errors, ['/tracking_error'], ['/plant/diagnostics'])
+    _equal_recordings(traces['/tracking_error'], decoded[0])
+    assert diagnostics == {'/plant/diagnostics': None}

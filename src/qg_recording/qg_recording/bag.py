@@ -57,7 +57,8 @@ from .fast_read import gather_fields, raw_messages
 __all__ = ['BagError', 'TRACKING_ERROR_TOPIC', 'ENCODER_TOPIC', 'CURRENT_COMMAND_TOPIC',
            'STORAGE_SUFFIXES', 'RECEIVE_TIME', 'PLANT_DIAGNOSTICS_TYPE', 'TopicFields',
            'resolve_bag_path', 'bag_topics', 'read_tracking_error', 'read_axis_recording',
-           'read_plant_diagnostics', 'with_plant_diagnostics', 'read_motion_recording']
+           'read_plant_diagnostics', 'read_graph_topics', 'with_plant_diagnostics',
+           'read_motion_recording']
 
 TRACKING_ERROR_TOPIC = '/tracking_error'
 ENCODER_TOPIC = absolute_topic(_ENCODER)                 # as the recorder names them in a bag
@@ -365,41 +366,76 @@ def read_tracking_error(path: PathLike, topic: str = TRACKING_ERROR_TOPIC) -> Ax
     """
     path = Path(path)
     with _OpenBag(path, _default_typestore()) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        if not connections:
-            raise BagError(f'{path}: no topic {topic} in the bag ({_describe_topics(reader)})')
-        wrong = sorted({c.msgtype for c in connections if c.msgtype != TRACKING_ERROR_TYPE})
-        if wrong:
-            raise BagError(f'{path}: {topic} carries {", ".join(wrong)}, not {TRACKING_ERROR_TYPE}')
-        store = _typestore_for(reader, connections, path)
-        columns: Dict[str, list] = {name: [] for name in (
-            'step', 't_s', *_FLOAT_FIELDS, 'current_limited', 'reversal_direction', 'mode')}
-        store_fields = {name for name, _ in store.fielddefs[TRACKING_ERROR_TYPE][1]}
-        essential = {'header', 'reference_m', 'position_m', 'error_m'} - store_fields
-        if essential:
-            raise BagError(f'{path}: the {topic} messages lack field(s) '
-                           f'{", ".join(sorted(essential))} of {TRACKING_ERROR_TYPE}')
-        # An older TrackingError may lack a field: 0 / False / '' then (reported by the tuner).
-        floats = [(name, name in store_fields) for name in _FLOAT_FIELDS]
-        has_step = 'step' in store_fields
-        has_limited = 'current_limited' in store_fields
-        has_direction = 'reversal_direction' in store_fields
-        has_mode = 'mode' in store_fields
-        for msg in _decoded(reader, connections, path, store, TRACKING_ERROR_TYPE, topic):
-            stamp = msg.header.stamp
-            columns['step'].append(int(msg.step) if has_step else 0)
-            columns['t_s'].append((stamp.sec * 1_000_000_000 + stamp.nanosec) / 1e9)
-            for name, present in floats:
-                columns[name].append(float(getattr(msg, name)) if present else 0.0)
-            columns['current_limited'].append(bool(msg.current_limited) if has_limited else False)
-            columns['reversal_direction'].append(int(msg.reversal_direction) if has_direction
-                                                 else 0)
-            columns['mode'].append(str(msg.mode) if has_mode else '')
-    if not columns['step']:
+        return _tracking_error_in(reader, path, topic)
+
+
+def _tracking_error_in(reader: AnyReader, path: Path, topic: str) -> AxisRecording:
+    connections = [c for c in reader.connections if c.topic == topic]
+    if not connections:
+        raise BagError(f'{path}: no topic {topic} in the bag ({_describe_topics(reader)})')
+    wrong = sorted({c.msgtype for c in connections if c.msgtype != TRACKING_ERROR_TYPE})
+    if wrong:
+        raise BagError(f'{path}: {topic} carries {", ".join(wrong)}, not {TRACKING_ERROR_TYPE}')
+    store = _typestore_for(reader, connections, path)
+    columns: Dict[str, list] = {name: [] for name in (
+        'step', 't_s', *_FLOAT_FIELDS, 'current_limited', 'reversal_direction', 'mode')}
+    store_fields = {name for name, _ in store.fielddefs[TRACKING_ERROR_TYPE][1]}
+    essential = {'header', 'reference_m', 'position_m', 'error_m'} - store_fields
+    if essential:
+        raise BagError(f'{path}: the {topic} messages lack field(s) '
+                       f'{", ".join(sorted(essential))} of {TRACKING_ERROR_TYPE}')
+    # An older TrackingError may lack a field: 0 / False / '' then (reported by the tuner).
+    floats = [(name, name in store_fields) for name in _FLOAT_FIELDS]
+    has_step = 'step' in store_fields
+    has_limited = 'current_limited' in store_fields
+    has_direction = 'reversal_direction' in store_fields
+    has_mode = 'mode' in store_fields
+    fast = _fast_tracking_columns(path, topic, connections, store, store_fields)
+    if fast is not None:
+        columns = fast
+    for msg in ([] if fast is not None else
+                _decoded(reader, connections, path, store, TRACKING_ERROR_TYPE, topic)):
+        stamp = msg.header.stamp
+        columns['step'].append(int(msg.step) if has_step else 0)
+        columns['t_s'].append((stamp.sec * 1_000_000_000 + stamp.nanosec) / 1e9)
+        for name, present in floats:
+            columns[name].append(float(getattr(msg, name)) if present else 0.0)
+        columns['current_limited'].append(bool(msg.current_limited) if has_limited else False)
+        columns['reversal_direction'].append(int(msg.reversal_direction) if has_direction
+                                             else 0)
+        columns['mode'].append(str(msg.mode) if has_mode else '')
+    if not len(columns['step']):
         raise BagError(f'{path}: {topic} has no messages')
     trace = _build_trace(columns, str(path), topic)
     _check_finite(trace, path)
     return trace
+
+
+def _fast_tracking_columns(path: Path, topic: str, connections: List[Connection], store: Typestore,
+                           store_fields: set) -> Optional[Dict[str, np.ndarray]]:
+    """read_tracking_error's columns gathered with numpy (``qg_recording.fast_read``: the same
+    values as decoding each message), or None where that does not apply; a field the bag's
+    TrackingError lacks is 0 / False / '' as when decoding."""
+    present = [name for name in ('step', *_FLOAT_FIELDS, 'current_limited', 'reversal_direction',
+                                 'mode') if name in store_fields]
+    try:
+        fast = _fast_columns(_storage_files(path), topic, connections, store, TRACKING_ERROR_TYPE,
+                             {'_t_ns': 'header.stamp', **{name: name for name in present}}, None)
+    except _READ_ERRORS:
+        return None          # decoded one by one, which says what is wrong
+    if fast is None:
+        return None
+    got, _ = fast
+    n = len(got['_t_ns'])
+    defaults = {'step': 0, 'current_limited': False, 'reversal_direction': 0, 'mode': ''}
+    columns = {name: (got[name] if name in got else np.full(n, defaults.get(name, 0.0),
+                                                          dtype=object if name == 'mode' else None))
+               for name in ('step', *_FLOAT_FIELDS, 'current_limited', 'reversal_direction',
+                            'mode')}
+    columns['t_s'] = np.asarray(got['_t_ns'], dtype=np.int64) / 1e9
+    columns['step'] = np.asarray(columns['step'], dtype=np.int64)
+    columns['mode'] = [str(mode) for mode in columns['mode']]
+    return columns
 
 
 def _build_trace(columns: Dict[str, list], source: str, topic: str) -> AxisRecording:
@@ -828,37 +864,95 @@ def read_plant_diagnostics(path: PathLike,
     period before; NaN at a sample whose previous period was not recorded)."""
     path = Path(path)
     with _OpenBag(path, _default_typestore()) as reader:
-        connections = [c for c in reader.connections
-                       if c.topic == topic and c.msgtype == PLANT_DIAGNOSTICS_TYPE]
-        if not connections:
-            return None
-        store = (reader.typestore if PLANT_DIAGNOSTICS_TYPE in reader.typestore.fielddefs
-                 else _default_typestore())
-        steps, starts, currents, friction, end_positions = [], [], [], [], []
-        for msg in _decoded(reader, connections, path, store, PLANT_DIAGNOSTICS_TYPE, topic):
-            steps.append(int(msg.step))
-            starts.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9)
-            currents.append(float(msg.current_a))
-            end_positions.append(float(msg.position_m))
-            friction.append(np.asarray(msg.friction_torque_nm, dtype=float)
-                            / msg.torque_constant_nm_per_a)
+        return _diagnostics_in(reader, path, topic)
+
+
+def _diagnostics_in(reader: AnyReader, path: Path, topic: str) -> Optional[AxisRecording]:
+    connections = [c for c in reader.connections
+                   if c.topic == topic and c.msgtype == PLANT_DIAGNOSTICS_TYPE]
+    if not connections:
+        return None
+    store = (reader.typestore if PLANT_DIAGNOSTICS_TYPE in reader.typestore.fielddefs
+             else _default_typestore())
+    fast = _fast_diagnostics(path, topic, connections, store)
+    if fast is not None:
+        return fast
+    steps, starts, currents, friction, end_positions = [], [], [], [], []
+    for msg in _decoded(reader, connections, path, store, PLANT_DIAGNOSTICS_TYPE, topic):
+        steps.append(int(msg.step))
+        starts.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) / 1e9)
+        currents.append(float(msg.current_a))
+        end_positions.append(float(msg.position_m))
+        friction.append(np.asarray(msg.friction_torque_nm, dtype=float)
+                        / msg.torque_constant_nm_per_a)
     if not steps:
         return None
-    step = np.asarray(steps, dtype=np.int64)
+    return _diagnostics_recording(path, topic, steps, starts, currents,
+                                  np.vstack(friction) if friction[0].size else None,
+                                  end_positions)
+
+
+def read_graph_topics(path: PathLike, tracking_error_topics: Sequence[str],
+                      diagnostics_topics: Sequence[str] = ()
+                      ) -> Tuple[Dict[str, AxisRecording], Dict[str, Optional[AxisRecording]]]:
+    """``read_tracking_error`` and ``read_plant_diagnostics`` of several topics of one bag,
+    opened once (an open parses the bag's metadata: 0.1-0.3 s here), by topic.
+
+    Raises:
+        BagError: one line, as those two.
+    """
+    path = Path(path)
+    with _OpenBag(path, _default_typestore()) as reader:
+        return ({topic: _tracking_error_in(reader, path, topic) for topic in tracking_error_topics},
+                {topic: _diagnostics_in(reader, path, topic) for topic in diagnostics_topics})
+
+
+def _diagnostics_recording(path: Path, topic: str, step: np.ndarray, t_s: np.ndarray,
+                           current_a: np.ndarray, friction_substeps_a: np.ndarray,
+                           end_position_m: np.ndarray) -> AxisRecording:
+    step = np.asarray(step, dtype=np.int64)
     return AxisRecording(
-        t_s=np.asarray(starts), step=step, current_total_a=np.asarray(currents),
-        friction_substeps_a=np.vstack(friction),
-        position_true_m=values_at_steps(step, step + 1, np.asarray(end_positions)),
+        t_s=np.asarray(t_s), step=step, current_total_a=np.asarray(current_a),
+        friction_substeps_a=friction_substeps_a,
+        position_true_m=values_at_steps(step, step + 1, np.asarray(end_position_m)),
         time_source='header stamp', source=str(path), topic=topic)
+
+
+def _fast_diagnostics(path: Path, topic: str, connections: List[Connection],
+                      store: Optional[Typestore]) -> Optional[AxisRecording]:
+    """read_plant_diagnostics gathered with numpy (``qg_recording.fast_read``: the values of
+    decoding each message), or None where that does not apply (then decoded one by one)."""
+    if store is None:
+        return None
+    try:
+        raw = raw_messages(_storage_files(path), topic)
+        if raw is None or not len(raw) or len(raw) != sum(int(c.msgcount) for c in connections):
+            return None
+        substeps = len(store.deserialize_cdr(raw.message(0), PLANT_DIAGNOSTICS_TYPE)
+                       .friction_torque_nm)
+        friction_paths = [f'friction_torque_nm[{i}]' for i in range(substeps)]
+        got = gather_fields(store, PLANT_DIAGNOSTICS_TYPE, raw, [
+            'step', 'header.stamp', 'current_a', 'position_m', 'torque_constant_nm_per_a',
+            *friction_paths])
+    except _READ_ERRORS:
+        return None
+    if got is None:
+        return None
+    friction = np.column_stack([got[p] for p in friction_paths]) if friction_paths else None
+    return _diagnostics_recording(
+        path, topic, got['step'], got['header.stamp'] / 1e9, got['current_a'],
+        None if friction is None else friction / got['torque_constant_nm_per_a'][:, None],
+        got['position_m'])
 
 
 def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording) -> AxisRecording:
     """``recording`` (of the controller, with steps) with the simulator's friction at every
     substep and true position, matched by step (NaN where the diagnostics lack a step)."""
     recording.require('step', purpose='matching the plant diagnostics')
+    friction = diagnostics.friction_substeps_a      # None: the plant sent none
     return replace(recording,
-                   friction_substeps_a=values_at_steps(recording.step, diagnostics.step,
-                                                diagnostics.friction_substeps_a),
+                   friction_substeps_a=None if friction is None else values_at_steps(
+                       recording.step, diagnostics.step, friction),
                    position_true_m=values_at_steps(recording.step, diagnostics.step,
                                             diagnostics.position_true_m))
 

@@ -22,13 +22,15 @@ def read_cases(bags: Mapping[str, Path], sample_period_s: float, namespace: Opti
     """Each case's trace (for the figures) and metrics per reversal, from its bag (the
     graph's topics under ``namespace``, run_stack --namespace)."""
     from qg_common.topics import PLANT_DIAGNOSTICS_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
-    from qg_recording.bag import read_plant_diagnostics, read_tracking_error, with_plant_diagnostics
+    from qg_recording.bag import read_graph_topics, with_plant_diagnostics
     from qg_tuner.evaluation import reversal_metrics
 
     traces, metrics = {}, {}
+    tracking_topic = absolute_topic(TRACKING_ERROR_TOPIC, namespace)
+    diagnostics_topic = absolute_topic(PLANT_DIAGNOSTICS_TOPIC, namespace)
     for case, bag in bags.items():
-        trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, namespace))
-        diag = read_plant_diagnostics(bag, absolute_topic(PLANT_DIAGNOSTICS_TOPIC, namespace))
+        read, diagnostics = read_graph_topics(bag, [tracking_topic], [diagnostics_topic])
+        trace, diag = read[tracking_topic], diagnostics[diagnostics_topic]
         traces[case] = trace if diag is None else with_plant_diagnostics(trace, diag)
         metrics[case] = reversal_metrics(trace, sample_period_s)
     return traces, metrics

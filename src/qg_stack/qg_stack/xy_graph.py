@@ -265,11 +265,14 @@ def read_circle_run(bag: Path, scenarios: CircleScenarios, mode: str, samples: i
     tracking_error (reference, encoder, error, every current, tau, direction) and, for the
     true path a ballbar sees, its plant/diagnostics (the true position at the end of each
     period; at sample 0 the plant's initial position). GraphError when steps are missing."""
-    from qg_recording.bag import read_plant_diagnostics, read_tracking_error, with_plant_diagnostics
+    from qg_recording.bag import read_graph_topics, with_plant_diagnostics
+    traces, diagnostics = read_graph_topics(
+        bag, [absolute_topic(TRACKING_ERROR_TOPIC, axis) for axis in AXES],
+        [absolute_topic(PLANT_DIAGNOSTICS_TOPIC, axis) for axis in AXES])
     axes = {}
     for axis in AXES:
-        trace = read_tracking_error(bag, absolute_topic(TRACKING_ERROR_TOPIC, axis))
-        diag = read_plant_diagnostics(bag, absolute_topic(PLANT_DIAGNOSTICS_TOPIC, axis))
+        trace = traces[absolute_topic(TRACKING_ERROR_TOPIC, axis)]
+        diag = diagnostics[absolute_topic(PLANT_DIAGNOSTICS_TOPIC, axis)]
         steps = np.arange(samples)
         if diag is None or not (np.array_equal(trace.step[:samples], steps)
                                 and np.array_equal(diag.step[:samples - 1], steps[:-1])):
