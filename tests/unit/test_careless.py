@@ -218,11 +218,12 @@ def test_a_nearly_full_disk_stops_the_bag_while_it_can_close(tmp_path, monkeypat
     bag = BagRecorder(tmp_path / 'bag', [TopicSpec('/clock', CLOCK_TYPE)])
     monkeypatch.setattr(bag, 'free_bytes', lambda: 10_000)
     monkeypatch.setattr('qg_recording.bag_recorder.CHUNK_EVERY_S', 0.0)
+    from qg_recording.bag_recorder import CHECK_EVERY
     from qg_recording.errors import RecordingError
     with pytest.raises(RecordingError, match='is full'):
-        for k in range(10):
+        for k in range(3 * CHECK_EVERY):
             bag.write('/clock', clock_raw(k * 10**6))
     bag.close()
     from rosbags.highlevel import AnyReader
     with AnyReader([tmp_path / 'bag']) as reader:
-        assert reader.message_count == 1
+        assert reader.message_count == CHECK_EVERY       # stopped at the first look

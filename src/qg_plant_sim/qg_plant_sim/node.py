@@ -49,7 +49,7 @@ from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantSt
 
 from .factory import simulator_from_scenario
 from .lockstep import MODES, ON_CONTROLLER_LOSS, WARMUP_MAX_S, SubscriberCount, Watchdog
-from .messages import PlantCdr, command_from_cdr
+from .messages import PlantCdr, command_from_cdr, encoder_step_from_cdr
 from .plant_loop import (
     MAX_LAG_S,
     STATUS_PERIOD_S,
@@ -192,7 +192,7 @@ class PlantNode(Node):
                                  loop_qos(10), raw=True)
         if other_axis_topic:
             self.create_subscription(EncoderSample, other_axis_topic, self._on_other_axis_sample,
-                                     loop_qos(10))
+                                     loop_qos(10), raw=True)
         self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
                                      PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
 
@@ -217,8 +217,8 @@ class PlantNode(Node):
     def _on_command(self, raw: bytes) -> None:
         self.loop.on_command(*command_from_cdr(raw))
 
-    def _on_other_axis_sample(self, msg: EncoderSample) -> None:
-        self.loop.on_other_axis_sample(msg.step)
+    def _on_other_axis_sample(self, raw: bytes) -> None:
+        self.loop.on_other_axis_sample(encoder_step_from_cdr(raw))
 
     # -- the loop's outside ------------------------------------------------------
     def _subscriber_counts(self) -> List[SubscriberCount]:

@@ -68,6 +68,7 @@ OTHER_CLOCK_NS = 3600 * 1_000_000_000   # a stamp this far from the bag's time i
 PENDING_LIMIT = 10000                    # messages held at most before the bag's clock is known
 CHUNK_EVERY_S = 1.0                      # a chunk is closed (and flushed) about this often [s]
 CHUNK_BYTES = 512 * 1024                 # ... or once it holds this much
+CHECK_EVERY = 16                         # messages between two looks at the chunk's age and size
 RESERVE_BYTES = 256 * 1024               # kept free on the bag's disk to close it readable
 
 
@@ -367,6 +368,7 @@ class BagRecorder:
         self._open = True
         self._summary: Optional[BagSummary] = None
         self._last_chunk = time.monotonic()
+        self._unchecked = 0            # messages written since the last look (_every_second)
         self._largest_chunk = 0
         # Space kept on the disk for closing the bag (last chunk, summary, metadata.yaml)
         # when another writer fills it; given back at close or at the first write error.
@@ -428,7 +430,12 @@ class BagRecorder:
 
     def _every_second(self) -> None:
         """A chunk closed about every second; a disk about to fill stops the bag in time,
-        while it can still be closed readable."""
+        while it can still be closed readable. Looked at every CHECK_EVERY messages only (the
+        clock and the chunk's size cost as much as writing a small message)."""
+        self._unchecked += 1
+        if self._unchecked < CHECK_EVERY:
+            return
+        self._unchecked = 0
         now = time.monotonic()
         if now - self._last_chunk < CHUNK_EVERY_S and self._chunk_size() < CHUNK_BYTES:
             return
