@@ -159,3 +159,32 @@ def test_the_time_offset_cases_on_the_circle(summary):
         assert offset_inv[key] < 0.1 * conv_inv[key], key
         assert offset_glitch[key] < 0.1 * conv_glitch[key], key
         assert both_inv[key] <= offset_inv[key] + ENCODER_M * 1e6, key
+
+
+def test_both_axes_search_their_offsets_in_shared_runs_as_each_would_alone():
+    """The circle's time-offset trials: one run holds both axes' next trial (an axis' error
+    depends on its own offset only), so the search takes half the runs and finds, trial for
+    trial, what each axis' search alone finds; the run at offset 0 is the conventional case's."""
+    from qg_stack.circle import load_circle_scenarios, simulate_circle
+    from qg_stack.circle_study import TUNING_WINDOW_S, _tune_offsets, circle_at
+    from qg_tuner.time_offset import tune_time_offset
+    circle = circle_at(load_circle_scenarios(), 25e-3, 3.0, 'ccw', 2, 22.5)
+    ts = circle.x.sample_period_s
+    conventional = simulate_circle(circle, 'conventional', settle_s=TUNING_WINDOW_S)
+    runs = []
+
+    def runner(*args, **kwargs):
+        runs.append(dict(kwargs['friction_table_time_offsets_s']))
+        return simulate_circle(*args, **kwargs)
+
+    shared = _tune_offsets(circle, TUNING_WINDOW_S, runner, conventional.axes, lambda _: None)
+    for axis in ('x', 'y'):
+        alone = tune_time_offset(
+            lambda offset_s, axis=axis: simulate_circle(
+                circle, 'conventional', settle_s=TUNING_WINDOW_S,
+                friction_table_time_offsets_s={axis: offset_s}).axes[axis], ts)
+        assert shared[axis].offset_s == alone.offset_s
+        assert [(t.offset_s, t.measure_m, t.glitch_m, t.inverse_m) for t in shared[axis].trials] \
+            == [(t.offset_s, t.measure_m, t.glitch_m, t.inverse_m) for t in alone.trials]
+    assert len(runs) == max(len(t.trials) for t in shared.values()) - 1 >= 2
+    assert set(runs[0]) == {'x', 'y'}

@@ -44,6 +44,7 @@ from qg_controller.step_injection import (
     StepInjectionTable,
     save_step_injection_table,
 )
+from qg_recording.axis_recording import AxisRecording
 from qg_tuner.acceleration_table import RecordingAtAcceleration, TablePoint, tune_acceleration_table
 from qg_tuner.cases import Case, cases_for, run_cases
 from qg_tuner.circular_test import (
@@ -53,7 +54,7 @@ from qg_tuner.circular_test import (
     reversal_error_figure,
 )
 from qg_tuner.evaluation import DEFAULT_WINDOW_S
-from qg_tuner.time_offset import tune_time_offset
+from qg_tuner.time_offset import OffsetSearch
 from qg_tuner.tune_recording import TuneOptions, loop_from_scenario
 
 from .circle import AXES, CircleRun, CircleScenarios, load_circle_scenarios, simulate_circle
@@ -349,9 +350,11 @@ class CircleCases:
 
     def tune_time_offset(self, conventional) -> Tuple[Dict[str, float], None]:
         options = self.options
+        at = (options.tuning_feed_m_per_min, options.directions[0])
         self.offsets = _tune_offsets(
-            self.circles[(options.tuning_feed_m_per_min, options.directions[0])],
-            options.tuning_window_s, options.runner or simulate_circle, self.log)
+            self.circles[at], options.tuning_window_s, options.runner or simulate_circle,
+            {axis: trace.recording for axis, trace in
+             self.reduced[(*at, 'conventional')].traces.items()}, self.log)
         self.chosen_offsets = {axis: tuning.offset_s for axis, tuning in self.offsets.items()}
         return self.chosen_offsets, None
 
@@ -418,18 +421,25 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
 
 
 def _tune_offsets(circle: CircleScenarios, settle_s: float, runner: Callable[..., CircleRun],
-                  log: Callable[[str], None]) -> dict:
-    """{axis: OffsetTuning}: qg_tuner.time_offset on each axis' error of conventional runs of
-    ``circle`` (by ``runner``, as simulate_circle) at trial offsets of that axis (the other
-    axis at 0)."""
-    tunings = {}
-    for axis in AXES:
-        def run(offset_s: float, axis: str = axis):
-            result = runner(circle, 'conventional', settle_s=settle_s,
-                            friction_table_time_offsets_s={axis: offset_s})
-            return result.axes[axis]
-        tunings[axis] = tune_time_offset(run, circle.x.sample_period_s)
-        log(f'  {axis} axis: {tunings[axis].describe()}')
+                  conventional: Dict[str, AxisRecording], log: Callable[[str], None]) -> dict:
+    """{axis: OffsetTuning}: qg_tuner.time_offset on each axis' error, from ``conventional``
+    (each axis' run of ``circle`` at offset 0) and conventional runs of ``circle`` (by
+    ``runner``, as simulate_circle) at trial offsets. Both axes' searches share the runs: a
+    run holds each axis' next trial (an axis whose search is done at 0), since an axis' error
+    depends on its own offset only (the axes do not interact in the plants)."""
+    searches = {axis: OffsetSearch(conventional[axis], circle.x.sample_period_s) for axis in AXES}
+    while True:
+        offsets = {axis: search.next_offset() for axis, search in searches.items()}
+        trials = {axis: offset for axis, offset in offsets.items() if offset is not None}
+        if not trials:
+            break
+        result = runner(circle, 'conventional', settle_s=settle_s,
+                        friction_table_time_offsets_s=trials)
+        for axis in trials:
+            searches[axis].add(result.axes[axis])
+    tunings = {axis: search.result() for axis, search in searches.items()}
+    for axis, tuning in tunings.items():
+        log(f'  {axis} axis: {tuning.describe()}')
     return tunings
 
 

@@ -52,6 +52,7 @@ class Monitor:
         self.plant_status = None     # the last /plant/status (1 Hz), once watched
         self.tracking_alarm = None   # the first /tracking_error with current_limited, once watched
         self.episode_status: Dict[str, object] = {}   # node's full name -> its last EpisodeStatus
+        self._news = False             # an episode status arrived during the last spin
         self._episode_subs: Dict[str, object] = {}
         self._status_sub = None
 
@@ -84,20 +85,24 @@ class Monitor:
 
         def on_status(msg) -> None:
             self.episode_status[msg.node] = msg
+            self._news = True
         self._episode_subs[topic] = self.node.create_subscription(
             EpisodeStatus, topic, on_status, latched_qos(depth=10))
 
     def _on_clock(self, msg) -> None:
         self.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
 
-    def spin(self, seconds: float) -> None:
-        """Take and handle what arrives for ``seconds`` [s]."""
+    def spin(self, seconds: float, until_news: bool = False) -> None:
+        """Take and handle what arrives for ``seconds`` [s] (``until_news``: or until an
+        episode's end arrived)."""
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        self._news = False
+        while time.monotonic() < deadline and not (until_news and self._news):
             self.executor.spin_once(timeout_sec=max(0.0, min(0.05, deadline - time.monotonic())))
 
     def idle(self) -> None:
-        self.spin(0.05)
+        """50 ms of what arrives, less when an episode's end arrives (the caller looks)."""
+        self.spin(0.05, until_news=True)
 
     def count(self, topic: str, publishers: bool) -> int:
         return (self.node.count_publishers(topic) if publishers

@@ -33,7 +33,8 @@ from .evaluation import ReversalMetrics, reversal_metrics
 from .tuning import split_reversals
 
 __all__ = ['OffsetTrial', 'OffsetTuning', 'LobeWindow', 'lobe_window', 'signed_lobe_measure',
-           'next_trial_offset', 'choose_offset', 'tune_time_offset', 'FIRST_TRIAL_FRACTION']
+           'next_trial_offset', 'choose_offset', 'OffsetSearch', 'tune_time_offset',
+           'FIRST_TRIAL_FRACTION']
 
 FIRST_TRIAL_FRACTION = 0.5     # the first trial offset after the conventional run, in Ts (the ZOH's half)
 
@@ -115,6 +116,50 @@ def choose_offset(trials: Sequence[OffsetTrial], glitch_tolerance: float = 0.0) 
     return min(allowed, key=lambda t: (t.inverse_m, t.offset_s)).offset_s
 
 
+class OffsetSearch:
+    """The procedure of the module docstring one run at a time: ``next_offset()`` is the
+    offset to record next (None: done), ``add(trace)`` takes that run, ``result()`` the
+    tuning. The caller records the runs, so searches of several axes can share them: the
+    axes of one circle each search their own offset in the same runs (each axis' error
+    depends on its own loop only)."""
+
+    def __init__(self, conventional: AxisRecording, sample_period_s: float, max_runs: int = 3,
+                 glitch_tolerance: float = 0.0) -> None:
+        if max_runs < 1:
+            raise TuningError(f'max_runs must be >= 1, got {max_runs}')
+        self.sample_period_s = sample_period_s
+        self.max_runs = max_runs
+        self.glitch_tolerance = glitch_tolerance
+        self.window = lobe_window(conventional, sample_period_s)
+        self.trials: List[OffsetTrial] = [self._trial(0.0, conventional)]
+        self._offset = FIRST_TRIAL_FRACTION * sample_period_s
+
+    def _trial(self, offset_s: float, trace: AxisRecording) -> OffsetTrial:
+        metrics = _metrics(trace, self.sample_period_s)
+        return OffsetTrial(offset_s, signed_lobe_measure(trace, self.window, self.sample_period_s),
+                           max(m.glitch_m for m in metrics), max(m.inverse_peak_m for m in metrics),
+                           tuple(metrics))
+
+    def next_offset(self) -> Optional[float]:
+        """The offset of the next run [s]; None once ``max_runs`` ran or it was run already."""
+        if len(self.trials) > self.max_runs or any(abs(t.offset_s - self._offset) < 1e-9
+                                                   for t in self.trials):
+            return None
+        return self._offset
+
+    def add(self, trace: AxisRecording) -> None:
+        """The run recorded at ``next_offset()``."""
+        offset = self.next_offset()
+        if offset is None:
+            raise TuningError('the time-offset search is done: no run to add')
+        self.trials.append(self._trial(offset, trace))
+        self._offset = next_trial_offset(self.trials, self.sample_period_s)
+
+    def result(self) -> OffsetTuning:
+        return OffsetTuning(choose_offset(self.trials, self.glitch_tolerance), tuple(self.trials),
+                            self.trials[0])
+
+
 def tune_time_offset(run: Callable[[float], AxisRecording], sample_period_s: float,
                      conventional: Optional[AxisRecording] = None, max_runs: int = 3,
                      glitch_tolerance: float = 0.0) -> OffsetTuning:
@@ -123,20 +168,10 @@ def tune_time_offset(run: Callable[[float], AxisRecording], sample_period_s: flo
     run at offset 0 when it was recorded already (it does not count in ``max_runs``)."""
     if max_runs < 1:
         raise TuningError(f'max_runs must be >= 1, got {max_runs}')
-    base_trace = run(0.0) if conventional is None else conventional
-    window = lobe_window(base_trace, sample_period_s)
-
-    def trial(offset_s: float, trace: AxisRecording) -> OffsetTrial:
-        metrics = _metrics(trace, sample_period_s)
-        return OffsetTrial(offset_s, signed_lobe_measure(trace, window, sample_period_s),
-                           max(m.glitch_m for m in metrics), max(m.inverse_peak_m for m in metrics),
-                           tuple(metrics))
-
-    trials = [trial(0.0, base_trace)]
-    offset = FIRST_TRIAL_FRACTION * sample_period_s
-    for _ in range(max_runs):
-        if any(abs(t.offset_s - offset) < 1e-9 for t in trials):
-            break
-        trials.append(trial(offset, run(offset)))
-        offset = next_trial_offset(trials, sample_period_s)
-    return OffsetTuning(choose_offset(trials, glitch_tolerance), tuple(trials), trials[0])
+    search = OffsetSearch(run(0.0) if conventional is None else conventional, sample_period_s,
+                          max_runs, glitch_tolerance)
+    while True:
+        offset = search.next_offset()
+        if offset is None:
+            return search.result()
+        search.add(run(offset))
