@@ -5,7 +5,7 @@
                                   [--radius-mm R] [--directions ccw cw] [--turns N]
                                   [--tuning-feed MM_MIN] [--out DIR] [--json PATH]
                                   [--no-figures] [--quick] [--x-scenario FILE] [--y-scenario FILE]
-                                  [--graph [--composed]]
+                                  [--graph [--processes]]
 
 Per feed and direction, the X and Y axes (scenarios circle_x.yaml, circle_y.yaml: each its own
 stage, friction and controller) run a circle with the cases none, conventional,
@@ -21,10 +21,12 @@ and the error around the reversals in --out (default runs/circle/<time>), and wi
 qg_stack.circle_study (qg_stack.circle, qg_tuner.acceleration_table, qg_tuner.circular_test).
 
 With --graph every run goes through the XY node graph instead (qg_stack.xy_graph: /x/plant,
-/x/controller, /y/plant, /y/controller as processes on one /clock, lockstep, recorded to one
+/x/controller, /y/plant, /y/controller and the recorder on one /clock, lockstep, recorded to one
 bag per run in --out/graph/NNN_F<feed>_<direction>_<mode>/bag), on this shell's
-ROS_DOMAIN_ID; the numbers are those of the in-process run, bit for bit. --composed: each
-axis' controller and plant in one process (three processes in all).
+ROS_DOMAIN_ID; the numbers are those of the in-process run, bit for bit. The graph's nodes are
+one process (qg_stack.composed, as a CNC runs every axis' servo loop in one task: the two
+plants meet at every step); --processes: each node its own process (five), the same topics,
+bags and numbers, slower (the axes meet across processes at each step).
 """
 
 import os
@@ -75,12 +77,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
     p.add_argument('--quiet', action='store_true', help='no progress lines')
     p.add_argument('--graph', action='store_true',
-                   help='run every case through the XY node graph (processes, one bag per run; '
-                        'several seconds per run): e.g. --graph --feeds 3000 --check-feeds '
-                        '--directions ccw')
-    p.add_argument('--composed', action='store_true',
-                   help='with --graph: each axis\' controller and plant in one process (three '
-                        'processes instead of five; the same topics, bags and numbers)')
+                   help='run every case through the XY node graph (its nodes in one process, '
+                        'one bag per run; seconds per run): e.g. --graph --feeds 3000 '
+                        '--check-feeds --directions ccw')
+    p.add_argument('--processes', action='store_true',
+                   help='with --graph: each node its own process (five instead of one; the same '
+                        'topics, bags and numbers)')
     return p
 
 
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
     try:
         if args.graph:
             from qg_stack.xy_graph import CircleGraphRunner
-            runner = CircleGraphRunner(out / 'graph', composed=args.composed)
+            runner = CircleGraphRunner(out / 'graph', composed=not args.processes)
             say(f'through the XY node graph on ROS_DOMAIN_ID={runner.group.domain_id}: bags '
                 f'and logs in {out / "graph"}')
         options = StudyOptions(
