@@ -29,3 +29,21 @@ def test_phases_split_the_wall_time_at_the_lines_that_announce_them():
                                   ('start: monitor node, first line', 1.0), ('(a) none', 3.0),
                                   ('report: table, figures, tuned step', 1.0),
                                   ('exit: every node ended, the monitor shut down', 1.0)]
+
+
+def test_a_whole_process_is_run_with_its_lines_stamped_and_a_failure_is_one_error(tmp_path):
+    import pytest
+
+    from qg_bench.headline import headline
+    from qg_bench.main_job import run_stamped
+    from qg_bench.runner import BenchError
+    script = 'import time; print("one", flush=True); time.sleep(0.3); print("two")'
+    lines, wall, _ = run_stamped('job', [sys.executable, '-c', script], {}, tmp_path / 'job.log')
+    assert [text for _, text in lines] == ['one', 'two']
+    assert 0.3 <= lines[1][0] - lines[0][0] <= wall
+    assert (tmp_path / 'job.log').read_text().split()[1::2] == ['one', 'two']
+    with pytest.raises(BenchError, match='exited with code 3'):
+        run_stamped('bad', [sys.executable, '-c', 'raise SystemExit(3)'], {}, tmp_path / 'b.log')
+    # The circular test's wall times are headline keys.
+    figures = headline({'circle_graph': {'wall_s': 51.0}}, 1e-3)
+    assert figures['circle_graph_wall_s'] == 51.0 and figures['circle_graph_processes_wall_s'] is None

@@ -23,6 +23,8 @@ Prints, with the machine's core count and load at start and end:
   6. every process's peak resident memory (VmHWM of /proc/PID/status, sampled until it exits);
   the main job, ``scripts/run_stack.py`` and ``--composed``, each as a whole process from a
      warm set-up, with the simulated seconds it ran and its phases (qg_bench.main_job);
+  6b. the circular test on the XY node graph, ``scripts/circle_test.py --graph --quick`` (its
+     nodes in one process) and with ``--processes`` (five), each as a whole process;
   7. the quick sweep serially and on a Dask LocalCluster of 1 and 2 workers (qg_bench.sweep_section);
   and the headline figures, from this run (qg_bench.headline; the JSON's top level).
 Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
@@ -61,9 +63,9 @@ from qg_stack.graph import GraphError
 
 from . import graph_sections, inprocess
 from .headline import headline, print_headline
-from .main_job import main_job
+from .main_job import circle_graph, main_job
 from .report_lockstep import print_core, print_costs, print_lockstep
-from .report_main import print_main_job, print_sweep
+from .report_main import print_circle_graph, print_main_job, print_sweep
 from .report_realtime import print_realtime, print_realtime_tricks, print_recorder
 from .report_tuner import print_memory, print_tuner
 from .runner import BenchError, BenchRunner
@@ -96,6 +98,11 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p.add_argument('--skip-sweep', action='store_true', help='no sweep runs (section 7)')
     p.add_argument('--only-main-job', action='store_true',
                    help='only the main job, as separate processes and composed (section 6)')
+    p.add_argument('--skip-circle', action='store_true',
+                   help='no run of scripts/circle_test.py --graph --quick (section 6b)')
+    p.add_argument('--only-circle', action='store_true',
+                   help='only the circular test on the XY graph, in one process and in five '
+                        '(section 6b)')
     p.add_argument('--profile', action='store_true',
                    help='also a lockstep run with py-spy record on the plant, controller and recorder '
                         '(py-spy must be installed in the venv)')
@@ -117,8 +124,8 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
                  results: Dict[str, object]) -> List[str]:
     """Every section, each printed once measured, into ``results``; the verdicts."""
     verdicts: List[str] = []
-    if args.only_main_job:
-        _main_jobs(runner, args, results)
+    if args.only_main_job or args.only_circle:
+        (_main_jobs if args.only_main_job else _circle_graphs)(runner, args, results)
         figures = headline(results, runner.ts)
         results.update(figures)
         return verdicts + print_headline(figures, results['load_start'])
@@ -144,6 +151,8 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     print_memory(results)
     if not args.skip_main_job:
         _main_jobs(runner, args, results)
+    if not args.skip_circle:
+        _circle_graphs(runner, args, results)
     if not args.skip_sweep:
         results['sweep'] = sweep()
         print_sweep(results['sweep'])
@@ -157,6 +166,17 @@ def _main_jobs(runner: BenchRunner, args: argparse.Namespace, results: Dict[str,
     for key, composed in (('main_job', False), ('main_job_composed', True)):
         results[key] = main_job(runner, args.repo, composed=composed)
         print_main_job(results[key])
+
+
+def _circle_graphs(runner: BenchRunner, args: argparse.Namespace,
+                   results: Dict[str, object]) -> None:
+    if args.repo is None:
+        say('\n6b. The circular test on the XY graph: skipped (scripts/circle_test.py is a '
+            'checkout\'s script)')
+        return
+    for key, processes in (('circle_graph', False), ('circle_graph_processes', True)):
+        results[key] = circle_graph(runner, args.repo, processes=processes)
+        print_circle_graph(results[key])
 
 
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None,

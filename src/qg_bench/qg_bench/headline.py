@@ -5,7 +5,9 @@ processes with the recorder, and the bare two-process round trip), ``composed_re
 ``composed_ceiling_x`` (one process, and the bare round trip within one), ``core_x`` (the cores
 without ROS), ``main_job_wall_s`` with ``main_job_simulated_s`` (run_stack as a whole process;
 ``main_job_process_starts`` the processes it started, counted from outside;
-``main_job_composed_*`` the same with --composed), ``realtime_missed_fraction`` (deadline-paced
+``main_job_composed_*`` the same with --composed), ``circle_graph_wall_s`` and
+``circle_graph_processes_wall_s`` (``circle_test.py --graph --quick``, its nodes in one process
+and with --processes in five), ``realtime_missed_fraction`` (deadline-paced
 plant), ``sweep_speedup_1_worker`` and ``sweep_speedup_2_workers`` (against the serial sweep).
 A figure whose section did not run is None. Rates are simulated seconds per wall second.
 """
@@ -28,6 +30,8 @@ TARGETS = (
     ('main_job_wall_s', 20.0, 'run_stack as a whole process, <= 20 s'),
     ('main_job_composed_wall_s', 12.0, 'run_stack --composed, <= 12 s'),
     ('main_job_process_starts', 3, 'processes one default run starts (ps), <= 3'),
+    ('circle_graph_wall_s', 60.0, 'circle_test.py --graph --quick (one process), <= 60 s'),
+    ('circle_graph_processes_wall_s', None, 'the same with --processes (five)'),
     ('realtime_missed_fraction', 0.001, 'deadline-paced real time, <= 0.1 % missed'),
     ('sweep_speedup_1_worker', None, 'quick sweep on 1 worker vs serial'),
     ('sweep_speedup_2_workers', None, 'quick sweep on 2 workers vs serial'),
@@ -58,6 +62,9 @@ def headline(results: dict, ts: float) -> Dict[str, Optional[float]]:
         out[f'{key}_wall_s'] = job['wall_s'] if job else None
         out[f'{key}_simulated_s'] = job['simulated_s'] if job else None
         out[f'{key}_process_starts'] = job.get('process_starts') if job else None
+    for key in ('circle_graph', 'circle_graph_processes'):
+        job = results.get(key)
+        out[f'{key}_wall_s'] = job['wall_s'] if job else None
     rt = results.get('realtime') or {}
     out['realtime_missed_fraction'] = (rt['missed_deadlines_log'] / rt['plant_steps']
                                        if rt.get('plant_steps') else None)

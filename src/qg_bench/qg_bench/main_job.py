@@ -25,7 +25,8 @@ from typing import Dict, List, Optional, Tuple
 from .runner import BenchError, BenchRunner
 from .text import progress
 
-__all__ = ['main_job', 'phases', 'descendant_processes', 'ProcessCounter']
+__all__ = ['main_job', 'circle_graph', 'phases', 'descendant_processes', 'ProcessCounter',
+           'run_stamped']
 
 TIMEOUT_S = 1800.0
 _STOPPED = re.compile(r'stopping after (\d+) steps')
@@ -122,21 +123,15 @@ def simulated_seconds(log_dir: Path, ts: float) -> float:
     return steps * ts
 
 
-def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) -> dict:
-    """run_stack (``--composed``) as a process: wall time, phases, simulated seconds.
-    ``repo``: the checkout whose ``scripts/run_stack.py`` a user runs (None: the installed
-    ``qg_stack.run_stack``, without the set-up check)."""
-    name = 'main_job' + ('_composed' if composed else '')
-    group = runner.new_group(name)
-    out = runner.out_dir / name
-    program = [str(repo / 'scripts' / 'run_stack.py')] if repo else ['-m', 'qg_stack.run_stack']
-    cmd = [sys.executable, *program, '--out', str(out), '--json', str(out) + '.json']
-    cmd += ['--composed'] if composed else []
+def run_stamped(name: str, cmd: List[str], env: Dict[str, str], log_path: Path
+                ) -> Tuple[List[Tuple[float, str]], float, Dict[str, int]]:
+    """``cmd`` as a whole process, each line it prints stamped (seconds since its start) into
+    ``log_path``: (its lines, its wall time [s], the processes it started by command);
+    BenchError when it exits non-zero."""
     progress(f'{name}: {" ".join(cmd[1:])}')
-    env = dict(group.env)
     t0 = time.monotonic()
     lines: List[Tuple[float, str]] = []
-    with open(group.log_dir / f'{name}.log', 'w') as log:
+    with open(log_path, 'w') as log:
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 universal_newlines=True, start_new_session=True)
         counter = ProcessCounter(proc.pid)
@@ -150,13 +145,47 @@ def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) 
                 os.killpg(proc.pid, 9)
                 proc.wait()
             started = counter.stop()
-    wall = time.monotonic() - t0
     if code != 0:
-        raise BenchError(f'{name}: run_stack exited with code {code}; log: '
-                         f'{group.log_dir / f"{name}.log"}')
+        raise BenchError(f'{name}: {Path(cmd[1]).name} exited with code {code}; log: {log_path}')
+    return lines, time.monotonic() - t0, started
+
+
+def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) -> dict:
+    """run_stack (``--composed``) as a process: wall time, phases, simulated seconds.
+    ``repo``: the checkout whose ``scripts/run_stack.py`` a user runs (None: the installed
+    ``qg_stack.run_stack``, without the set-up check)."""
+    name = 'main_job' + ('_composed' if composed else '')
+    group = runner.new_group(name)
+    out = runner.out_dir / name
+    program = [str(repo / 'scripts' / 'run_stack.py')] if repo else ['-m', 'qg_stack.run_stack']
+    cmd = [sys.executable, *program, '--out', str(out), '--json', str(out) + '.json']
+    cmd += ['--composed'] if composed else []
+    lines, wall, started = run_stamped(name, cmd, dict(group.env), group.log_dir / f'{name}.log')
     return {'command': ' '.join(['python', 'scripts/run_stack.py' if repo else '-m qg_stack.run_stack']
                                 + cmd[1 + len(program):]),
             'composed': composed, 'wall_s': wall,
             'simulated_s': simulated_seconds(out / 'logs', runner.ts),
             'process_starts': sum(started.values()), 'processes': started,
             'phases': phases(lines, wall)}
+
+
+def circle_graph(runner: BenchRunner, repo: Path, processes: bool = False) -> dict:
+    """``scripts/circle_test.py --graph --quick`` (``--processes``: five node processes) as a
+    process: wall time, the simulated seconds of the X axis' plant (the Y axis runs the same
+    steps), the processes it started."""
+    name = 'circle_graph' + ('_processes' if processes else '')
+    group = runner.new_group(name)
+    out = runner.out_dir / name
+    cmd = [sys.executable, str(repo / 'scripts' / 'circle_test.py'), '--graph', '--quick',
+           '--quiet', '--out', str(out), '--json', str(out) + '.json']
+    cmd += ['--processes'] if processes else []
+    _, wall, started = run_stamped(name, cmd, dict(group.env), group.log_dir / f'{name}.log')
+    steps = 0
+    for log in (out / 'graph' / 'logs').glob('*.log'):
+        for line in log.read_text(errors='replace').splitlines():
+            m = _STOPPED.search(line)
+            if m and '[x.plant]' in line:
+                steps += int(m.group(1))
+    return {'command': ' '.join(['python', 'scripts/circle_test.py'] + cmd[2:]),
+            'processes_option': processes, 'wall_s': wall, 'simulated_s': steps * runner.ts,
+            'process_starts': sum(started.values()), 'processes': started}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .text import fmt, say
 
-__all__ = ['print_main_job', 'print_sweep']
+__all__ = ['print_main_job', 'print_circle_graph', 'print_sweep']
 
 
 def print_main_job(res: dict) -> None:
@@ -17,6 +17,15 @@ def print_main_job(res: dict) -> None:
             f'{count} {cmd}' for cmd, count in sorted(res['processes'].items())))
     for name, seconds in res['phases']:
         say(f'   {seconds:7.1f} s  {name}')
+
+
+def print_circle_graph(res: dict) -> None:
+    """Section 6b: the circular test on the XY node graph as a whole process."""
+    say(f'\n6b. The circular test on the XY node graph, from a warm set-up: {res["command"]}')
+    say(f'   {res["wall_s"]:.1f} s wall for {res["simulated_s"]:.1f} s simulated of each axis '
+        f'({res["simulated_s"] / res["wall_s"]:.2f} simulated s per wall s over the whole job); '
+        f'{res["process_starts"]} processes started: ' + ', '.join(
+            f'{count} {cmd}' for cmd, count in sorted(res['processes'].items())))
 
 
 def print_sweep(res: dict) -> None:
