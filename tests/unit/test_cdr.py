@@ -61,6 +61,28 @@ def test_plant_messages_are_the_serialized_objects(sim):
                             plant_diagnostics_msg(state, step, stamp, 1e-5, -2.5, 0.715, 7))
 
 
+def test_diagnostics_without_the_friction_array_are_the_serialized_objects(sim):
+    """friction_substeps false: the same message with an empty friction_torque_nm, 800 bytes
+    shorter, which rclpy and rosbags (the bag readers) decode to the same fields."""
+    from qg_recording.bag import PLANT_DIAGNOSTICS_TYPE
+    from qg_recording.bag_types import qg_typestore
+    full, bare = PlantCdr(TS, 1e-5, 0.715), PlantCdr(TS, 1e-5, 0.715, friction_substeps=False)
+    for step in STEPS:
+        stamp = step_stamp(step, TS)
+        raw = bare.diagnostics(sim, step, -2.5, 7)
+        msg = plant_diagnostics_msg(sim, step, stamp, 1e-5, -2.5, 0.715, 7, friction_substeps=False)
+        assert len(msg.friction_torque_nm) == 0
+        assert_same_message(raw, msg)
+        assert len(full.diagnostics(sim, step, -2.5, 7)) - len(raw) == 8 * 100
+        read = qg_typestore().deserialize_cdr(raw, PLANT_DIAGNOSTICS_TYPE)
+        assert len(read.friction_torque_nm) == 0
+        assert (read.header.stamp.sec, read.header.stamp.nanosec, read.header.frame_id) == (
+            stamp.sec, stamp.nanosec, 'x_axis')
+        for name in ('step', 'substep_period_s', 'current_a', 'position_m', 'velocity_mps',
+                     'torque_constant_nm_per_a', 'missed_deadlines'):
+            assert getattr(read, name) == getattr(msg, name), name
+
+
 @pytest.mark.parametrize('mode', ['none', 'conventional', 'proposed', 'stopped', ''])
 def test_controller_messages_are_the_serialized_objects(mode):
     cdr = ControllerCdr()

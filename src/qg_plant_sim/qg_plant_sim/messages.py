@@ -67,17 +67,18 @@ def clock_msg(stamp: Time) -> Clock:
 
 def plant_diagnostics_msg(sim: SimulatorState, period_step: int, stamp: Time,
                           substep_period_s: float, current_a: float,
-                          torque_constant_nm_per_a: float, missed_deadlines: int
-                          ) -> PlantDiagnostics:
+                          torque_constant_nm_per_a: float, missed_deadlines: int,
+                          friction_substeps: bool = True) -> PlantDiagnostics:
     """/plant/diagnostics of the period ``period_step`` just run with ``current_a`` [A] held:
-    the true friction at each substep of ``substep_period_s`` [s] and the true state at its end."""
+    the true friction at each substep of ``substep_period_s`` [s] (``friction_substeps``
+    false: none, an empty array) and the true state at its end."""
     msg = PlantDiagnostics()
     msg.header.stamp = stamp
     msg.header.frame_id = AXIS_FRAME_ID
     msg.step = period_step
     msg.substep_period_s = substep_period_s
     msg.current_a = current_a
-    msg.friction_torque_nm = sim.last_period_friction_nm
+    msg.friction_torque_nm = sim.last_period_friction_nm if friction_substeps else []
     msg.position_m = sim.position_m
     msg.velocity_mps = sim.velocity_mps
     msg.torque_constant_nm_per_a = torque_constant_nm_per_a
@@ -87,15 +88,18 @@ def plant_diagnostics_msg(sim: SimulatorState, period_step: int, stamp: Time,
 
 class PlantCdr:
     """The plant's three messages of a step as CDR bytes: the messages ``encoder_sample_msg``,
-    ``clock_msg`` and ``plant_diagnostics_msg`` serialized (tested)."""
+    ``clock_msg`` and ``plant_diagnostics_msg`` serialized (tested). ``friction_substeps``
+    false: the diagnostics without the friction at each substep (an empty array), for
+    whoever needs only the true state: 800 bytes less per period to send, record and read."""
 
     def __init__(self, sample_period_s: float, substep_period_s: float,
-                 torque_constant_nm_per_a: float) -> None:
+                 torque_constant_nm_per_a: float, friction_substeps: bool = True) -> None:
         self._period_ns = int(round(sample_period_s * 1e9))   # as qg_common.stamps.step_stamp
         self._frame = string_items(AXIS_FRAME_ID)
         self._encoder = stamped_layout(AXIS_FRAME_ID).add('Qqdd').struct()
         self._clock = Layout().add('iI').struct()
         self._diagnostics: Dict[int, object] = {}   # by the number of substeps
+        self._friction_substeps = friction_substeps
         self._substep_period_s = substep_period_s
         self._torque_constant = torque_constant_nm_per_a
 
@@ -114,7 +118,7 @@ class PlantCdr:
 
     def diagnostics(self, sim: SimulatorState, period_step: int, current_a: float,
                     missed_deadlines: int) -> bytes:
-        friction = sim.last_period_friction_nm
+        friction = sim.last_period_friction_nm if self._friction_substeps else ()
         layout = self._diagnostics.get(len(friction))
         if layout is None:
             layout = self._diagnostics[len(friction)] = stamped_layout(AXIS_FRAME_ID).add(

@@ -94,6 +94,9 @@ PARAMETERS = (
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
     ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
                   read_only=True),
+    ParameterSpec('diagnostics_friction_substeps', True, 'fill /plant/diagnostics\' '
+                  'friction_torque_nm, the true friction at each substep (false: empty, the '
+                  'true state only; an episode\'s request may choose otherwise)', read_only=True),
     ParameterSpec('realtime_priority', 0, 'real time: SCHED_FIFO priority of every thread '
                   f'of the process, on CPU {PLANT_CPU} (0: none, the default; refused by the '
                   f'system: none, said once; {REALTIME_PRIORITY} measured, qg_common.realtime)',
@@ -124,6 +127,7 @@ class PlantNode(Node):
             raise NodeConfigError('parameter other_axis_encoder_topic needs mode lockstep (in '
                                   'real time the wall clock is the axes\' common time)')
         self.publish_clock = params['publish_clock']
+        self.friction_substeps = params['diagnostics_friction_substeps']
         self.realtime_priority = params['realtime_priority']
         self.min_subscribers = {topic: params[f'min_{name}_subscribers']
                                 for name, topic, _ in _MIN_SUBSCRIBERS}
@@ -146,7 +150,7 @@ class PlantNode(Node):
                           discovery_hint=discovery_hint())
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
-        self._reset(self.scenario, self.settings)
+        self._reset(self.scenario, self.settings, self.friction_substeps)
         plant = self.scenario.plant
         self.get_logger().info(
             f'{self.settings.mode} plant ready: Ts = {self.sample_period_s * 1e3:g} ms, '
@@ -156,14 +160,15 @@ class PlantNode(Node):
         if self.episodes is None:
             self.loop.try_start(self.loop.io.clock())
 
-    def _reset(self, scenario: Scenario, settings: LoopSettings) -> None:
-        """A new simulator of ``scenario`` at its initial state, and a new loop around it."""
+    def _reset(self, scenario: Scenario, settings: LoopSettings, friction_substeps: bool) -> None:
+        """A new simulator of ``scenario`` at its initial state, and a new loop around it;
+        ``friction_substeps``: the diagnostics carry the friction at each substep."""
         self.sim = simulator_from_scenario(scenario)
         plant = scenario.plant
         self.sample_period_s = scenario.sample_period_s
         # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
         self.cdr = PlantCdr(self.sample_period_s, self.sample_period_s / plant.substeps_per_sample,
-                            plant.torque_constant_nm_per_a)
+                            plant.torque_constant_nm_per_a, friction_substeps)
         self.loop = PlantLoop(self.sim, settings, self.sample_period_s, self.io, self.get_logger())
 
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
@@ -175,7 +180,8 @@ class PlantNode(Node):
             else:
                 scenario = (load_scenario(request.scenario_file) if request.scenario_file
                             else self.scenario)
-            self._reset(scenario, replace(self.settings, stop_after_steps=request.steps))
+            self._reset(scenario, replace(self.settings, stop_after_steps=request.steps),
+                        self.friction_substeps)
         except QgError as exc:
             return str(exc)
         return None
