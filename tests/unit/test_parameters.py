@@ -311,3 +311,30 @@ def test_plant_takes_an_integer_timeout_and_refuses_an_unknown_loss_policy(defau
     default_context('on_controller_loss:=retry')
     with pytest.raises(NodeConfigError, match='on_controller_loss must be one of wait, exit'):
         PlantNode()
+
+
+def test_plant_diagnostics_friction_substeps_from_its_parameter_and_each_episode(default_context):
+    """diagnostics_friction_substeps false: the diagnostics without the friction array; an
+    episode's request chooses for itself, or leaves it to the parameter."""
+    from rclpy.serialization import deserialize_message
+
+    from qg_common.episodes import EpisodeRequest
+    from qg_msgs.msg import PlantDiagnostics
+    from qg_plant_sim.node import PARAMETERS, PlantNode
+    assert {p.name: p.default for p in PARAMETERS}['diagnostics_friction_substeps'] is True
+    default_context('diagnostics_friction_substeps:=false', 'episodes:=true')
+    node = PlantNode()
+
+    def substeps() -> int:      # in the diagnostics the plant publishes now
+        raw = node.cdr.diagnostics(node.sim, 0, 0.0, 0)
+        return len(deserialize_message(raw, PlantDiagnostics).friction_torque_nm)
+
+    try:
+        assert substeps() == 0
+        (refused,) = node.set_parameters([Parameter('diagnostics_friction_substeps', value=True)])
+        assert not refused.successful and 'read-only' in refused.reason
+        for asked, expected in ((True, 100), (None, 0), (False, 0), (True, 100)):
+            assert node._start_episode(EpisodeRequest(1, 'e', '', 10, friction_substeps=asked)) is None
+            assert substeps() == expected, asked
+    finally:
+        node.destroy_node()

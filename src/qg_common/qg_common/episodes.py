@@ -11,15 +11,19 @@ the episode's bag: waiting for the reliable acknowledgements instead took up to 
 3 s heartbeat period per publisher).
 
 :class:`EpisodeEndpoint` is that service and that status for one node; what an episode is to
-the node, it says itself through ``start(request) -> reason or None``.
+the node, it says itself through ``start(request) -> reason or None``. A request's
+``friction_substeps`` (the plant's diagnostics with the friction at each substep or without)
+is ``friction_substeps_field(True / False / None)`` on the caller's side, a bool or None (the
+plant's parameter) in ``EpisodeRequest``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Dict, Optional
 
-__all__ = ['EPISODE_STATUS_TOPIC', 'START_EPISODE_SERVICE', 'EpisodeRequest', 'EpisodeEndpoint']
+__all__ = ['EPISODE_STATUS_TOPIC', 'START_EPISODE_SERVICE', 'EpisodeRequest', 'EpisodeEndpoint',
+           'friction_substeps_field']
 
 EPISODE_STATUS_TOPIC = 'episode_status'     # relative: a namespaced graph has its own
 START_EPISODE_SERVICE = '~/start_episode'   # /plant/start_episode, /controller/start_episode
@@ -34,6 +38,24 @@ class EpisodeRequest:
     scenario_file: str
     steps: int
     scenario_yaml: str = ''     # the scenario's text (a node on another host), else ''
+    friction_substeps: Optional[bool] = None   # the diagnostics' friction array; None: as set
+
+
+_ASKS = {None: "the plant's parameter", True: 'on', False: 'off'}
+
+
+def _friction_substeps_choices() -> Dict[int, Optional[bool]]:
+    """StartEpisode's friction_substeps constants and what each asks."""
+    from qg_msgs.srv import StartEpisode  # here: as in EpisodeEndpoint
+    request = StartEpisode.Request
+    return {request.FRICTION_SUBSTEPS_DEFAULT: None, request.FRICTION_SUBSTEPS_ON: True,
+            request.FRICTION_SUBSTEPS_OFF: False}
+
+
+def friction_substeps_field(on: Optional[bool]) -> int:
+    """The request's friction_substeps asking for the friction array (True), for none (False)
+    or for the plant's parameter's choice (None)."""
+    return next(value for value, asks in _friction_substeps_choices().items() if asks is on)
 
 
 class EpisodeEndpoint:
@@ -60,9 +82,14 @@ class EpisodeEndpoint:
         self.running = False
 
     def _on_request(self, request, response):
+        choices = _friction_substeps_choices()
         episode = EpisodeRequest(int(request.episode), request.name, request.scenario_file,
-                                 int(request.steps), request.scenario_yaml)
-        if self.running:
+                                 int(request.steps), request.scenario_yaml,
+                                 choices.get(int(request.friction_substeps)))
+        if int(request.friction_substeps) not in choices:
+            reason = (f'friction_substeps {request.friction_substeps} is none of '
+                      + ', '.join(f'{value} ({_ASKS[asks]})' for value, asks in choices.items()))
+        elif self.running:
             reason = (f'episode {self.current.episode} ({self.current.name}) is still running'
                       if self.current is not None else 'an episode is still running')
         else:

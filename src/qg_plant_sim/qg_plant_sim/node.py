@@ -8,7 +8,9 @@ wall time); subscribes /current_command and ``other_axis_encoder_topic``. Exit c
 ``stop_after_steps`` or a signal; 2 a bad scenario or parameter; 3 controller lost (``exit``).
 With ``episodes`` true it serves episodes instead (``qg_common.episodes``): ``~/start_episode``
 resets the stage to the episode's scenario (a new simulator: friction memory, integrator state,
-encoder, step 0) and runs its steps; ``episode_status`` says each end; it runs until stopped.
+encoder, step 0) and runs its steps, its diagnostics with or without the friction at each
+substep as the request asks (else as ``diagnostics_friction_substeps``); ``episode_status``
+says each end; it runs until stopped.
 """
 
 from __future__ import annotations
@@ -180,8 +182,10 @@ class PlantNode(Node):
             else:
                 scenario = (load_scenario(request.scenario_file) if request.scenario_file
                             else self.scenario)
+            friction_substeps = (self.friction_substeps if request.friction_substeps is None
+                                 else request.friction_substeps)
             self._reset(scenario, replace(self.settings, stop_after_steps=request.steps),
-                        self.friction_substeps)
+                        friction_substeps)
         except QgError as exc:
             return str(exc)
         return None
