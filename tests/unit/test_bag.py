@@ -425,3 +425,50 @@ def test_header_stamps_not_filled_in_fall_back_to_receive_times(tmp_path):
     trace = read_axis_recording(write_bag(tmp_path / 'bag', msgs))
     assert trace.time_source == 'bag receive time'
     assert trace.t_s.tolist() == pytest.approx([k * 1e-3 for k in range(40)])
+
+
+# -- the plant's diagnostics -------------------------------------------------------------
+def plant_diagnostics(k: int, substeps: int):
+    """The PlantDiagnostics of period k, with ``substeps`` friction values (0: an empty array,
+    as a plant asked for the true state alone publishes it)."""
+    from qg_recording.bag import PLANT_DIAGNOSTICS_TYPE
+    ts = qg_typestore()
+    header = ts.types['std_msgs/msg/Header'](
+        stamp=ts.types['builtin_interfaces/msg/Time'](sec=0, nanosec=k * 1_000_000), frame_id='x_axis')
+    return ts.types[PLANT_DIAGNOSTICS_TYPE](
+        header=header, step=k, substep_period_s=1e-5, current_a=0.1 * k,
+        friction_torque_nm=np.full(substeps, 0.05 * k), position_m=1e-6 * k + 1e-9,
+        velocity_mps=1e-3 * k, torque_constant_nm_per_a=0.5, missed_deadlines=0)
+
+
+def write_diagnostics(path: Path, msgs) -> Path:
+    from qg_recording.bag import PLANT_DIAGNOSTICS_TYPE
+    return write_messages(path, msgs, topic='/plant/diagnostics', msgtype=PLANT_DIAGNOSTICS_TYPE)
+
+
+def test_plant_diagnostics_without_the_friction_array(tmp_path):
+    """Empty arrays: no friction (None, not an (n, 0) array), the true position as ever, and
+    a recording joined with them has none either."""
+    from qg_recording.bag import read_plant_diagnostics, with_plant_diagnostics
+    msgs = [plant_diagnostics(k, 0) for k in range(50)]
+    diag = read_plant_diagnostics(write_diagnostics(tmp_path / 'bag', msgs))
+    assert diag.friction_substeps_a is None
+    assert diag.step.tolist() == list(range(50))
+    assert diag.current_total_a.tolist() == [m.current_a for m in msgs]
+    assert math.isnan(diag.position_true_m[0])
+    assert diag.position_true_m[1:].tolist() == [m.position_m for m in msgs[:-1]]
+    trace = AxisRecording(t_s=np.arange(60) * 1e-3, step=np.arange(60))
+    joined = with_plant_diagnostics(trace, diag)
+    assert joined.friction_substeps_a is None
+    assert joined.position_true_m[1:50].tolist() == [m.position_m for m in msgs[:-1]]
+    assert np.isnan(joined.position_true_m[50:]).all()
+
+
+def test_plant_diagnostics_with_and_without_the_friction_array(tmp_path):
+    """A bag of periods with the array and periods without: NaN rows for those without."""
+    from qg_recording.bag import read_plant_diagnostics
+    msgs = [plant_diagnostics(k, 0 if k % 2 else 100) for k in range(20)]
+    friction = read_plant_diagnostics(write_diagnostics(tmp_path / 'bag', msgs)).friction_substeps_a
+    assert friction.shape == (20, 100)
+    assert np.isnan(friction[1::2]).all()
+    assert friction[::2, 0].tolist() == [0.05 * k / 0.5 for k in range(0, 20, 2)]

@@ -823,9 +823,11 @@ def read_plant_diagnostics(path: PathLike,
                            topic: str = '/plant/diagnostics') -> Optional[AxisRecording]:
     """What only the simulator knows, from its diagnostics in the bag (None when the bag has
     none, as a real machine's): per control period, its step, start t_s [s] and current [A],
-    the true friction at every substep as current (friction_substeps_a = T_rf / K_T [A]), and
-    position_true_m at each sample [m] (the true position the plant reported at the end of the
-    period before; NaN at a sample whose previous period was not recorded)."""
+    the true friction at every substep as current (friction_substeps_a = T_rf / K_T [A];
+    None when no message carries it, the plant asked for the true state alone; NaN rows for
+    the messages without it among others with it), and position_true_m at each sample [m]
+    (the true position the plant reported at the end of the period before; NaN at a sample
+    whose previous period was not recorded)."""
     path = Path(path)
     with _OpenBag(path, _default_typestore()) as reader:
         connections = [c for c in reader.connections
@@ -845,20 +847,24 @@ def read_plant_diagnostics(path: PathLike,
     if not steps:
         return None
     step = np.asarray(steps, dtype=np.int64)
+    substeps = max(len(row) for row in friction)
     return AxisRecording(
         t_s=np.asarray(starts), step=step, current_total_a=np.asarray(currents),
-        friction_substeps_a=np.vstack(friction),
+        friction_substeps_a=np.vstack([row if len(row) else np.full(substeps, np.nan)
+                                       for row in friction]) if substeps else None,
         position_true_m=values_at_steps(step, step + 1, np.asarray(end_positions)),
         time_source='header stamp', source=str(path), topic=topic)
 
 
 def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording) -> AxisRecording:
     """``recording`` (of the controller, with steps) with the simulator's friction at every
-    substep and true position, matched by step (NaN where the diagnostics lack a step)."""
+    substep (None where the diagnostics have none) and true position, matched by step (NaN
+    where the diagnostics lack a step)."""
     recording.require('step', purpose='matching the plant diagnostics')
+    friction = diagnostics.friction_substeps_a
     return replace(recording,
-                   friction_substeps_a=values_at_steps(recording.step, diagnostics.step,
-                                                diagnostics.friction_substeps_a),
+                   friction_substeps_a=None if friction is None else values_at_steps(
+                       recording.step, diagnostics.step, friction),
                    position_true_m=values_at_steps(recording.step, diagnostics.step,
                                             diagnostics.position_true_m))
 
