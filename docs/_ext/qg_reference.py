@@ -36,7 +36,11 @@ TOPICS: Tuple[Tuple[str, str, str, str], ...] = (
      'r, x, e = r - x and each part of the current (feedforward, feedback, friction '
      'compensation, injected step, total)'),
     ('qg_common.topics.PLANT_DIAGNOSTICS_TOPIC', 'qg_msgs/msg/PlantDiagnostics', 'plant',
-     'the true friction at each 10 us substep of the period'),
+     'the true state at the end of the period (position, velocity) and the true friction at '
+     'each 10 us substep; that array only in the episodes that draw Fig. 6 (run_stack\'s '
+     'none, conventional, proposed), empty in the others (identification, time-offset '
+     'trials, the other cases) and in the circular test (StartEpisode `friction_substeps`; '
+     'outside episodes the parameter `diagnostics_friction_substeps`, default filled)'),
     ('qg_common.topics.STEP_INJECTION_TOPIC', 'qg_msgs/msg/StepInjectionSet', 'tuner, run_stack',
      '(tau_s, g_s) per reversal direction; transient local, so a controller started later '
      'gets the last one'),
@@ -51,7 +55,8 @@ TOPICS: Tuple[Tuple[str, str, str, str], ...] = (
 SERVICES: Tuple[Tuple[str, str, str, str], ...] = (
     ('qg_common.episodes.START_EPISODE_SERVICE', 'qg_msgs/srv/StartEpisode', 'plant',
      'with episodes:=true: a new simulator of the episode\'s scenario at its initial state '
-     '(friction memory, integrator, encoder, step 0), then `steps` periods; refused while an '
+     '(friction memory, integrator, encoder, step 0), then `steps` periods, its diagnostics '
+     'with or without the friction at each substep (`friction_substeps`); refused while an '
      'episode runs'),
     ('qg_common.episodes.START_EPISODE_SERVICE', 'qg_msgs/srv/StartEpisode', 'controller',
      'with episodes:=true: the law built afresh from the episode\'s scenario and the live '

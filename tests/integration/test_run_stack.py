@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
@@ -60,6 +61,19 @@ def test_run_stack_end_to_end(tmp_path):
     assert 0.0 <= table['max_error_fraction_of_tc'] < 0.05, table   # identified within 5 % of Tc
     assert 0.0 <= summary['time_offset_s'] <= 0.01
     assert summary['figures'] and all(Path(f).is_file() for f in summary['figures'])
+    assert any(Path(f).name.startswith('friction_') for f in summary['figures'])   # Fig. 6
+    # The friction at each substep only in the episodes Fig. 6 draws; the true position in all.
+    from qg_recording.bag import read_plant_diagnostics
+    for case in ('none', 'conventional', 'proposed'):
+        friction = read_plant_diagnostics(summary['bags'][case]).friction_substeps_a
+        assert friction.shape[1] == 100 and np.isfinite(friction).all(), case
+    trials = sorted((out / 'bags').glob('time_offset_trial_*'))
+    assert trials
+    for bag in [out / 'bags' / 'identification', trials[0],
+                Path(summary['bags']['time_offset_and_step'])]:
+        diagnostics = read_plant_diagnostics(bag)
+        assert diagnostics.friction_substeps_a is None, bag
+        assert np.isfinite(diagnostics.position_true_m[1:]).all(), bag
     assert {row['direction'] for row in summary['tuning']} == {1, -1}
 
     cases = summary['cases']

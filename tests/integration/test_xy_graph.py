@@ -24,7 +24,7 @@ from qg_controller.step_injection import (  # noqa: E402
     StepInjectionTable,
     save_step_injection_table,
 )
-from qg_recording.bag import bag_topics, read_tracking_error  # noqa: E402
+from qg_recording.bag import bag_topics, read_plant_diagnostics, read_tracking_error  # noqa: E402
 from qg_stack.circle import load_circle_scenarios, simulate_circle  # noqa: E402
 from qg_stack.xy_graph import CircleGraphRunner, recorded_topics  # noqa: E402
 
@@ -87,6 +87,10 @@ def test_the_xy_graph_equals_two_axes_in_process_bit_for_bit(ros_processes, tmp_
     # One simulated time: the axes' samples carry the same stamps.
     x, y = (read_tracking_error(bag, f'/{axis}/tracking_error') for axis in ('x', 'y'))
     np.testing.assert_array_equal(x.t_s, y.t_s)
+    # The true position (the ballbar's path, above), not the friction at each substep.
+    for axis in ('x', 'y'):
+        diagnostics = read_plant_diagnostics(bag, f'/{axis}/plant/diagnostics')
+        assert diagnostics.friction_substeps_a is None and len(diagnostics) == STEPS
     # Every node of each axis under its namespace, the clock published by the X plant only.
     logs = {p.name: p.log() for p in ros_processes.processes}
     if composed:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional
 
-from qg_common.episodes import EPISODE_STATUS_TOPIC
+from qg_common.episodes import EPISODE_STATUS_TOPIC, friction_substeps_field
 from qg_common.topics import (
     CLOCK_TOPIC,
     CURRENT_COMMAND_TOPIC,
@@ -185,17 +185,20 @@ class EpisodeGraph:
     def run_episode(self, name: str, scenario_path: Path, steps: int, *, mode: str,
                     bag: Optional[Path], controller_params: Optional[Mapping[str, object]] = None,
                     before_plant: Optional[Callable[[], object]] = None,
-                    idle: Optional[Callable[[], object]] = None) -> EpisodeResult:
+                    idle: Optional[Callable[[], object]] = None,
+                    friction_substeps: Optional[bool] = None) -> EpisodeResult:
         """One episode of ``steps`` control samples on ``scenario_path``, the controller in
-        ``mode`` with ``controller_params``, recorded into ``bag``; GraphError if a node fails
-        or refuses."""
+        ``mode`` with ``controller_params``, recorded into ``bag``; ``friction_substeps``: the
+        plant's diagnostics with the friction at each substep or without (None: as its
+        parameter says); GraphError if a node fails or refuses."""
         if not self.started:
             self.start()
         elif not self.waited:        # started early (``start(wait=False)``): up by now
             self.wait_started()
         if self.graph.recorder is not None and bag != self.bag:
             self.split(bag)
-        request = self.start_controller(name, scenario_path, steps, mode, controller_params)
+        request = self.start_controller(name, scenario_path, steps, mode, controller_params,
+                                        friction_substeps)
         if before_plant is not None:
             before_plant()
         self.start_plant(request)
@@ -205,10 +208,12 @@ class EpisodeGraph:
         return EpisodeResult(statuses, report)
 
     def start_controller(self, name: str, scenario_path: Path, steps: int, mode: str,
-                         controller_params: Optional[Mapping[str, object]] = None):
+                         controller_params: Optional[Mapping[str, object]] = None,
+                         friction_substeps: Optional[bool] = None):
         """The next episode's parameters set on the controller (mode, friction-table time
         offset 0 and no learned correction unless given, ``controller_params``), its law
-        built afresh; the request."""
+        built afresh; the request (the plant's too: ``friction_substeps`` as in
+        ``run_episode``)."""
         from qg_msgs.srv import StartEpisode
         self.episode += 1
         params = {'mode': mode, 'friction_table_time_offset_s': 0.0,
@@ -219,7 +224,8 @@ class EpisodeGraph:
             self.check_alive()
             raise GraphError(f'the controller refused the parameters of {name}: {reason}')
         request = StartEpisode.Request(episode=self.episode, name=name,
-                                       scenario_file=str(scenario_path), steps=int(steps))
+                                       scenario_file=str(scenario_path), steps=int(steps),
+                                       friction_substeps=friction_substeps_field(friction_substeps))
         self._call(StartEpisode, 'controller/start_episode', request)
         return request
 

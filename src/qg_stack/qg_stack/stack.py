@@ -33,6 +33,7 @@ from .graph import GraphConfig
 from .monitor import Monitor
 from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
+from .stack_figures import FRICTION_CASES
 
 __all__ = ['StackError', 'Stack', 'GraphCases', 'say', 'tuned_steps', 'bag_trace']
 
@@ -180,7 +181,9 @@ class Stack:
         recorder are up. ``scenario_path``: another scenario than the cases' (the
         identification motion); ``controller_params``: extra controller parameters (the
         friction-table time offset); ``reported``: the case is one of the report's (its bag
-        in ``bags``), else in ``extra_bags``. GraphError if a node fails."""
+        in ``bags``), else in ``extra_bags``. The plant's diagnostics carry the friction at
+        each substep only for the cases of Fig. 6 (``FRICTION_CASES``); the others' the true
+        state alone. GraphError if a node fails."""
         bag = self.out_dir / 'bags' / case
         scenario_path = scenario_path or self.scenario_path
         scenario = load_scenario(scenario_path)
@@ -190,7 +193,8 @@ class Stack:
         progress = Progress(case, self.monitor, scenario.reference.duration_s)
         result = self.episodes.run_episode(case, scenario_path, steps, mode=mode, bag=bag,
                                            controller_params=controller_params,
-                                           before_plant=before_plant, idle=progress)
+                                           before_plant=before_plant, idle=progress,
+                                           friction_substeps=case in FRICTION_CASES)
         plant = result.statuses['plant']
         simulated_s = plant.steps * scenario.sample_period_s
         if not progress.done(simulated_s, plant.real_time_factor, scenario.sample_period_s):

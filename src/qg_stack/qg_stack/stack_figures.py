@@ -13,7 +13,7 @@ from qg_common.scenario import Scenario
 from qg_recording.axis_recording import AxisRecording
 from qg_tuner.evaluation import ReversalMetrics
 
-__all__ = ['draw_figures', 'MAX_FIGURES']
+__all__ = ['draw_figures', 'MAX_FIGURES', 'FRICTION_CASES']
 
 MAX_FIGURES = 7
 FRICTION_CASES = ('none', 'conventional', 'proposed')

@@ -228,8 +228,11 @@ class XYGraph:
             self._start(config)
         else:
             split_bag(self.observer, config.bag, check_alive=self._check_alive)
+        # The ballbar path needs the true position of each period, never the friction at
+        # each substep: the diagnostics without it (a fraction of the bytes to send and record).
         requests = {axis: graph.start_controller(label, config.scenario_files[axis], config.steps,
-                                                 config.mode, config.controller_params.get(axis))
+                                                 config.mode, config.controller_params.get(axis),
+                                                 friction_substeps=False)
                     for axis, graph in self.axes.items()}
         for axis, graph in self.axes.items():
             graph.start_plant(requests[axis])
