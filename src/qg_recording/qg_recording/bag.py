@@ -859,9 +859,11 @@ def read_plant_diagnostics(path: PathLike,
                            topic: str = '/plant/diagnostics') -> Optional[AxisRecording]:
     """What only the simulator knows, from its diagnostics in the bag (None when the bag has
     none, as a real machine's): per control period, its step, start t_s [s] and current [A],
-    the true friction at every substep as current (friction_substeps_a = T_rf / K_T [A]), and
-    position_true_m at each sample [m] (the true position the plant reported at the end of the
-    period before; NaN at a sample whose previous period was not recorded)."""
+    the true friction at every substep as current (friction_substeps_a = T_rf / K_T [A];
+    None when no message carries it, the plant asked for the true state alone; NaN rows for
+    the messages without it among others with it), and position_true_m at each sample [m]
+    (the true position the plant reported at the end of the period before; NaN at a sample
+    whose previous period was not recorded)."""
     path = Path(path)
     with _OpenBag(path, _default_typestore()) as reader:
         return _diagnostics_in(reader, path, topic)
@@ -887,9 +889,11 @@ def _diagnostics_in(reader: AnyReader, path: Path, topic: str) -> Optional[AxisR
                         / msg.torque_constant_nm_per_a)
     if not steps:
         return None
-    return _diagnostics_recording(path, topic, steps, starts, currents,
-                                  np.vstack(friction) if friction[0].size else None,
-                                  end_positions)
+    substeps = max(len(row) for row in friction)
+    return _diagnostics_recording(
+        path, topic, steps, starts, currents,
+        np.vstack([row if len(row) else np.full(substeps, np.nan) for row in friction])
+        if substeps else None, end_positions)
 
 
 def read_graph_topics(path: PathLike, tracking_error_topics: Sequence[str],
@@ -947,7 +951,8 @@ def _fast_diagnostics(path: Path, topic: str, connections: List[Connection],
 
 def with_plant_diagnostics(recording: AxisRecording, diagnostics: AxisRecording) -> AxisRecording:
     """``recording`` (of the controller, with steps) with the simulator's friction at every
-    substep and true position, matched by step (NaN where the diagnostics lack a step)."""
+    substep (None where the diagnostics have none) and true position, matched by step (NaN
+    where the diagnostics lack a step)."""
     recording.require('step', purpose='matching the plant diagnostics')
     friction = diagnostics.friction_substeps_a      # None: the plant sent none
     return replace(recording,
