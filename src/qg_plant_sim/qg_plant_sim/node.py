@@ -94,8 +94,8 @@ PARAMETERS = (
                   read_only=True, float_range=(0.1, 3600.0)),
     ParameterSpec('on_controller_loss', 'wait', 'after command_timeout_s: wait for a new '
                   'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
-    ParameterSpec('publish_diagnostics', True, 'publish the true friction of each period',
-                  read_only=True),
+    ParameterSpec('publish_diagnostics', True, 'publish /plant/diagnostics, the true state of '
+                  'each period (its friction: diagnostics_friction_substeps)', read_only=True),
     ParameterSpec('diagnostics_friction_substeps', True, 'fill /plant/diagnostics\' '
                   'friction_torque_nm, the true friction at each substep (false: empty, the '
                   'true state only; an episode\'s request may choose otherwise)', read_only=True),
