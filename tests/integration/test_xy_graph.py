@@ -146,3 +146,25 @@ def test_the_table_parameter_is_applied_live_and_a_bad_one_refused(ros_processes
     np.testing.assert_array_equal(u, alone.axes['x'].current_step_injection_a[:steps])
     assert np.abs(u).max() > 0.05
 
+
+
+def test_a_composed_xy_graph_refuses_paced_plants_in_one_line(ros_processes, tmp_path):
+    """Both plants in one process run in lockstep at full speed: a paced one would hold the
+    other axis in its sleeps, so the process refuses it with the reason, exit 2."""
+    from qg_stack.circle import write_circle_scenarios
+    from qg_stack.graph import GraphError
+    from qg_stack.monitor import Monitor
+    from qg_stack.xy_graph import XYGraph, XYGraphConfig
+    monitor = Monitor(domain_id=ros_processes.domain_id, watch_clock=False)
+    graph = XYGraph(ros_processes, monitor)
+    files = write_circle_scenarios(load_circle_scenarios(), tmp_path / 'scenarios')
+    config = XYGraphConfig(steps=100, scenario_files=files, bag=tmp_path / 'bag',
+                           real_time_factor=1.0, composed=True)
+    try:
+        with pytest.raises(GraphError, match='lockstep at full speed') as raised:
+            graph.run(config, 'paced', timeout_s=60.0)
+    finally:
+        graph.stop()
+        monitor.close()
+    assert '\n' not in str(raised.value)
+    assert [p.returncode for p in ros_processes.processes] == [2]

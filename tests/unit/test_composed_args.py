@@ -89,3 +89,39 @@ def test_each_role_has_its_own_exit_code_and_log_lines():
     assert '12 steps' not in RoleView(xy, 'x.plant').log()
     # An error at start: no exit codes line, every role has the process's code.
     assert RoleView(FinishedProcess(2, 'error: bad scenario\n'), 'plant').returncode == 2
+
+
+class SpinRecorder:
+    """An executor that records the waits it was asked for."""
+
+    def __init__(self) -> None:
+        self.waits = []
+
+    def spin_once(self, timeout_sec):
+        self.waits.append(timeout_sec)
+
+
+class LoopOf:
+    """A plant whose loop waits ``waits`` in turn, then returns ``code``; ``trace`` the order."""
+
+    def __init__(self, name, waits, code, trace) -> None:
+        self.name, self.waits, self.code, self.trace = name, waits, code, trace
+
+    def steps(self):
+        for wait in self.waits:
+            self.trace.append(self.name)
+            yield wait
+        return self.code
+
+
+def test_several_plants_loops_run_in_turn_on_one_executor_each_to_its_end():
+    from qg_stack.composed import run_plants
+    trace, executor = [], SpinRecorder()
+    x, y = LoopOf('x', [0.05, 0.05, 0.05], 0, trace), LoopOf('y', [0.02], 3, trace)
+    codes = run_plants(executor, [x, y])
+    assert codes == {x: 0, y: 3}
+    # one spin per turn, as long as the shortest wait asked; each loop resumed after each spin
+    assert executor.waits == [0.02, 0.05, 0.05]
+    assert trace == ['x', 'y', 'x', 'x']
+    one, alone = SpinRecorder(), LoopOf('x', [0.05, 0.02], 0, [])
+    assert run_plants(one, [alone]) == {alone: 0} and one.waits == [0.05, 0.02]

@@ -139,6 +139,7 @@ class ComposedGraph:
                 self.recorder.destroy_node()
             raise
         self.plants: List = []
+        self.refused = False     # refused at start: every node has the process's code, 2
         self.nodes = [n for n in (self.recorder, *self.controllers) if n is not None]
         # Delivered to the caller's observers before the end, whatever the exit code.
         self.deliver_before_exit = True
@@ -192,6 +193,8 @@ class ComposedGraph:
         if len(self.plants) > 1:
             for plant in self.plants:
                 if plant.settings.mode != 'lockstep' or plant.settings.real_time_factor > 0.0:
+                    self.refused = True
+                    self.deliver_before_exit = False     # nothing ran: nothing to deliver
                     raise NodeConfigError(
                         'the plants of several axes in one process run in lockstep at full '
                         f'speed (real_time_factor 0); {plant.get_fully_qualified_name()} has mode '
@@ -206,6 +209,8 @@ class ComposedGraph:
         """The recorder's bag closed (what DDS holds taken first); the exit codes line."""
         if self.recorder is not None:
             self.recorder.close(wait_for_lagging=False)   # its publishers: this process's, stopped
+        if self.refused:
+            return
         print(f'{EXIT_CODES_LINE} ' + ' '.join(f'{role}={code}' for role, code in
                                                self.exit_codes.items()), flush=True)
 

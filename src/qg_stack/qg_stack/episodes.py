@@ -219,7 +219,8 @@ class EpisodeGraph:
         params = {'mode': mode, 'friction_table_time_offset_s': 0.0,
                   'learned_correction_file': '', **dict(controller_params or {})}
         reason = set_node_parameters(self.monitor.node, self.monitor.executor, params,
-                                     self._name('controller'), SERVICE_TIMEOUT_S)
+                                     self._name('controller'), SERVICE_TIMEOUT_S,
+                                     check=self.check_alive)
         if reason is not None:
             self.check_alive()
             raise GraphError(f'the controller refused the parameters of {name}: {reason}')

@@ -279,16 +279,18 @@ def get_node_parameters(node, executor, names, target: str = 'controller',
 
 
 def set_node_parameters(node, executor, values: dict, target: str = 'controller',
-                        timeout_s: float = 10.0) -> Optional[str]:
+                        timeout_s: float = 10.0,
+                        check: Optional[Callable[[], None]] = None) -> Optional[str]:
     """Set ``values`` (name -> Python value) on ``target`` all at once (its
     SetParametersAtomically service, as ``ros2 param set`` one by one): None when applied, else
-    the node's reason (or that it did not answer)."""
+    the node's reason (or that it did not answer). ``check``: as ``call_service``'s (raises
+    at once when the node has exited)."""
     from rcl_interfaces.srv import SetParametersAtomically
     from rclpy.parameter import Parameter
     request = SetParametersAtomically.Request(
         parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()])
     result = call_service(node, executor, SetParametersAtomically,
-                          f'{target}/set_parameters_atomically', request, timeout_s)
+                          f'{target}/set_parameters_atomically', request, timeout_s, check=check)
     if result is None:
         return f'{target} does not answer {target}/set_parameters_atomically'
     return None if result.result.successful else result.result.reason
