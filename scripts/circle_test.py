@@ -88,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
+    from qg_stack.circle import load_circle_scenarios
     from qg_stack.circle_study import StudyOptions, format_table, run_study
 
     args = _parser().parse_args(argv)
@@ -98,22 +99,25 @@ def main(argv=None) -> int:
     say = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
     runner = None
     try:
-        if args.graph:
-            from qg_stack.xy_graph import CircleGraphRunner
-            runner = CircleGraphRunner(out / 'graph', composed=not args.processes)
-            say(f'through the XY node graph on ROS_DOMAIN_ID={runner.group.domain_id}: bags '
-                f'and logs in {out / "graph"}')
+        # The options checked before any node starts: a mistake is said at once.
         options = StudyOptions(
             radius_m=args.radius_mm * 1e-3, feeds_m_per_min=[f / 1000.0 for f in args.feeds],
             check_feeds_m_per_min=[f / 1000.0 for f in args.check_feeds or []],
             directions=args.directions, turns=args.turns, lead_arc_deg=args.lead_arc_deg,
             tuning_feed_m_per_min=None if args.tuning_feed is None else args.tuning_feed / 1000.0,
             out_dir=out, figures=not args.no_figures, x_scenario=args.x_scenario,
-            y_scenario=args.y_scenario, runner=runner)
+            y_scenario=args.y_scenario)
+        base = load_circle_scenarios(args.x_scenario, args.y_scenario)
+        if args.graph:
+            from qg_stack.xy_graph import CircleGraphRunner
+            runner = options.runner = CircleGraphRunner(out / 'graph',
+                                                        composed=not args.processes)
+            say(f'through the XY node graph on ROS_DOMAIN_ID={runner.group.domain_id}: bags '
+                f'and logs in {out / "graph"}')
         say(f'qg circle test: R = {args.radius_mm:g} mm, feeds {args.feeds} mm/min '
             f'(check {args.check_feeds or []}), {" and ".join(args.directions)}, '
             f'{args.turns} turn(s); output in {out}')
-        summary = run_study(options, log=say)
+        summary = run_study(options, base=base, log=say)
     except QgError as exc:
         sys.stderr.write(f'error: {one_line(exc)}\n')
         return EXIT_USER_ERROR

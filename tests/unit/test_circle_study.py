@@ -188,3 +188,15 @@ def test_both_axes_search_their_offsets_in_shared_runs_as_each_would_alone():
             == [(t.offset_s, t.measure_m, t.glitch_m, t.inverse_m) for t in alone.trials]
     assert len(runs) == max(len(t.trials) for t in shared.values()) - 1 >= 2
     assert set(runs[0]) == {'x', 'y'}
+
+
+@pytest.mark.parametrize('bad', [['--feeds', '-5'], ['--x-scenario', '/no/such/circle_x.yaml']],
+                         ids=['feed', 'scenario'])
+def test_a_mistake_with_graph_is_one_line_before_any_node_starts(tmp_path, bad):
+    done = subprocess.run([sys.executable, str(REPO / 'scripts' / 'circle_test.py'), '--graph',
+                           '--quick', '--out', str(tmp_path), *bad],
+                          capture_output=True, text=True, timeout=120, env=dict(os.environ))
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error: '), done.stderr
+    assert 'node graph' not in done.stdout and not (tmp_path / 'graph').exists()
