@@ -22,6 +22,7 @@ pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
+from stop_time import STOP_S, assert_stopped_in_time  # noqa: E402
 
 from qg_common.scenario import default_scenario_path, load_scenario  # noqa: E402
 from qg_controller.step_injection import StepInjection, StepInjectionSet  # noqa: E402
@@ -32,7 +33,6 @@ from qg_stack.run_scenario import write_run_scenario  # noqa: E402
 pytestmark = pytest.mark.integration
 
 STEPS = 700                    # through the reversal at 0.5 s and 200 ms past it
-STOP_S = 2.0
 EXPERIMENT = default_scenario_path().parent / 'experiment.yaml'
 INJECTION = (0.008, 2.1)       # (tau_s [s], g_s [A]) at the reversal to negative velocity
 INJECTION_NAMES = ['step_injection.to_negative.tau_s', 'step_injection.to_negative.g_s_a']
@@ -124,7 +124,7 @@ def test_sigint_ends_the_composed_graph_within_2_s(ros_processes, tmp_path):
         probe.close()
     log = process.log()
     assert code == 0, log[-3000:]
-    assert took <= STOP_S, f'took {took:.2f} s'
+    assert_stopped_in_time(took, 'the composed graph')
     assert 'Traceback' not in log and 'RCLError' not in log, log[-3000:]
     assert 'stopped by a signal' in log, log[-3000:]           # the plant's summary line
     assert '/tracking_error: recorded' in log, log[-3000:]     # the recorder's summary

@@ -17,8 +17,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
-import sys
 import time
 import warnings
 
@@ -27,6 +25,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
+from stop_time import STOP_S, assert_stopped_in_time  # noqa: E402
 
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_msgs.msg import PlantStatus  # noqa: E402
@@ -37,7 +36,6 @@ from qg_stack.run_scenario import write_run_scenario  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-STOP_S = 2.0                 # a node's stop on a signal, on a machine not loaded by others
 STARTS = 3                   # starts per mode in the handshake test
 PLANT_STOPS = 20             # the loop test of the plant's clean stop
 DEADLINES_FROM = re.compile(r'deadlines from step (\d+)')
@@ -68,17 +66,6 @@ def start_graph(group, scenario_file, plant_mode, **controller_args):
     return controller, plant
 
 
-def bare_rclpy_process_s() -> float:
-    """Wall time of a process that starts rclpy and a node with a publisher, and ends them
-    [s]: the part of a node's stop the machine's load stretches."""
-    script = ('import rclpy; from std_msgs.msg import String; rclpy.init(); '
-              'node = rclpy.create_node("bare_stop_margin"); node.create_publisher(String, '
-              '"bare_stop_margin", 10); node.destroy_node(); rclpy.shutdown()')
-    started = time.monotonic()
-    subprocess.run([sys.executable, '-c', script], check=True, timeout=60)
-    return time.monotonic() - started
-
-
 def before_loop_closed(errors) -> bool:
     """The alarm or the limit within the first 20 steps: the start, not the machine's load."""
     return any((m.mode == 'stopped' or m.current_limited) and m.step < 20 for m in errors)
@@ -94,12 +81,7 @@ def assert_clean_stop(process, sig, what, codes=(0,)):
     took = time.monotonic() - started
     log = process.log()
     assert code in codes, f'{what}: exit {code}\n{log[-3000:]}'
-    if took > STOP_S:
-        # A loaded machine (the suite's other worker, other work): beyond STOP_S only by what a
-        # bare rclpy process takes to start and end on it right now.
-        margin = bare_rclpy_process_s()
-        assert took <= STOP_S + margin, f'{what}: took {took:.2f} s (a bare rclpy process: ' \
-                                        f'{margin:.2f} s)'
+    assert_stopped_in_time(took, what)
     assert 'Traceback' not in log and 'RCLError' not in log, f'{what}\n{log[-3000:]}'
     return took, log
 
