@@ -11,7 +11,7 @@ pytest.importorskip('qg_msgs')
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
-from qg_common.cdr import CdrError, read_header  # noqa: E402
+from qg_common.cdr import CdrError, encoder_sample_from_cdr, read_header  # noqa: E402
 from qg_common.stamps import step_stamp  # noqa: E402
 from qg_controller.law import ControlOutput  # noqa: E402
 from qg_controller.messages import (  # noqa: E402
@@ -27,7 +27,6 @@ from qg_plant_sim.messages import (  # noqa: E402
     clock_msg,
     command_from_cdr,
     encoder_sample_msg,
-    encoder_step_from_cdr,
     plant_diagnostics_msg,
 )
 
@@ -103,7 +102,7 @@ def test_samples_and_commands_are_read_whatever_the_frame_id(frame_id):
     sample.header.stamp = step_stamp(42, TS)
     sample.header.frame_id = frame_id
     assert sample_from_cdr(serialize_message(sample)) == (0, 42_000_000, 42, -7e-9)
-    assert encoder_step_from_cdr(serialize_message(sample)) == 42     # the other axis' plant
+    assert encoder_sample_from_cdr(serialize_message(sample))[2] == 42   # another axis' plant
     command = current_command_msg(42, step_stamp(42, TS), -1.25)
     command.header.frame_id = frame_id
     assert command_from_cdr(serialize_message(command)) == (42, -1.25)

@@ -23,7 +23,7 @@ import struct
 from typing import Dict, Tuple
 
 __all__ = ['CdrError', 'ENCAPSULATION', 'Layout', 'stamped_layout', 'string_items',
-           'read_header', 'StampedReader', 'Strings']
+           'read_header', 'StampedReader', 'Strings', 'encoder_sample_from_cdr']
 
 ENCAPSULATION = b'\x00\x01\x00\x00'     # CDR_LE, no options
 _HEADER = struct.Struct('<iII')          # sec, nanosec, frame_id length (with its NUL)
@@ -121,3 +121,20 @@ class Strings:
         if found is None:
             found = self._cache[text] = (self._build(text).struct(), *string_items(text))
         return found
+
+
+_ENCODER_SAMPLE = StampedReader('Qqdd')
+
+
+def encoder_sample_from_cdr(raw: bytes) -> Tuple[int, int, int, float]:
+    """(sec, nanosec, step, position [m]) of an /encoder message's bytes (any frame id; another
+    encoding decoded the ordinary way): what the controller and another axis' plant read."""
+    try:
+        sec, nanosec, step, _counts, position_m, _resolution = _ENCODER_SAMPLE.read(raw)
+    except CdrError:
+        from rclpy.serialization import deserialize_message
+
+        from qg_msgs.msg import EncoderSample
+        msg = deserialize_message(raw, EncoderSample)
+        return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.step, msg.position_m
+    return sec, nanosec, step, position_m

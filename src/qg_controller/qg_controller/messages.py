@@ -9,13 +9,19 @@ built once: ``qg_common.cdr``): the ``*_msg`` objects serialized.
 from __future__ import annotations
 
 import math
-from typing import Iterable, List, Optional, Tuple
+from typing import Iterable, List, Optional
 
 from builtin_interfaces.msg import Time
 
-from qg_common.cdr import ENCAPSULATION, CdrError, StampedReader, Strings, stamped_layout, string_items
+from qg_common.cdr import (
+    ENCAPSULATION,
+    Strings,
+    encoder_sample_from_cdr,
+    stamped_layout,
+    string_items,
+)
 from qg_common.topics import AXIS_FRAME_ID
-from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
+from qg_msgs.msg import CurrentCommand, TrackingError
 from qg_msgs.msg import StepInjection as StepInjectionMsg
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 
@@ -115,16 +121,5 @@ class ControllerCdr:
             *mode_items)
 
 
-_SAMPLE = StampedReader('Qqdd')
-
-
-def sample_from_cdr(raw: bytes) -> Tuple[int, int, int, float]:
-    """(sec, nanosec, step, position [m]) of an /encoder message's bytes (any frame id; another
-    encoding decoded the ordinary way)."""
-    try:
-        sec, nanosec, step, _counts, position_m, _resolution = _SAMPLE.read(raw)
-    except CdrError:
-        from rclpy.serialization import deserialize_message
-        msg = deserialize_message(raw, EncoderSample)
-        return msg.header.stamp.sec, msg.header.stamp.nanosec, msg.step, msg.position_m
-    return sec, nanosec, step, position_m
+# The encoder's bytes, read as another axis' plant reads them.
+sample_from_cdr = encoder_sample_from_cdr

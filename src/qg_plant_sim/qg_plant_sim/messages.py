@@ -20,7 +20,7 @@ from qg_common.topics import AXIS_FRAME_ID
 from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics
 
 __all__ = ['SimulatorState', 'encoder_sample_msg', 'clock_msg', 'plant_diagnostics_msg',
-           'PlantCdr', 'command_from_cdr', 'encoder_step_from_cdr']
+           'PlantCdr', 'command_from_cdr']
 
 
 class SimulatorState(Protocol):
@@ -130,7 +130,6 @@ class PlantCdr:
 
 
 _COMMAND = StampedReader('Qd')
-_ENCODER_STEP = StampedReader('Q')
 
 
 def command_from_cdr(raw: bytes) -> Tuple[int, float]:
@@ -142,13 +141,3 @@ def command_from_cdr(raw: bytes) -> Tuple[int, float]:
         from rclpy.serialization import deserialize_message
         msg = deserialize_message(raw, CurrentCommand)
         return msg.step, msg.current_a
-
-
-def encoder_step_from_cdr(raw: bytes) -> int:
-    """The step of an /encoder message's bytes (the other axis' sample, at 1 kHz: not
-    decoded into an object; another encoding decoded the ordinary way)."""
-    try:
-        return _ENCODER_STEP.read(raw)[2]
-    except CdrError:
-        from rclpy.serialization import deserialize_message
-        return deserialize_message(raw, EncoderSample).step

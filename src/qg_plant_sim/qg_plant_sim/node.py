@@ -26,6 +26,7 @@ from typing import List, Optional
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from qg_common.cdr import encoder_sample_from_cdr
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import NodeConfigError, QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
@@ -51,7 +52,7 @@ from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantSt
 
 from .factory import simulator_from_scenario
 from .lockstep import MODES, ON_CONTROLLER_LOSS, WARMUP_MAX_S, SubscriberCount, Watchdog
-from .messages import PlantCdr, command_from_cdr, encoder_step_from_cdr
+from .messages import PlantCdr, command_from_cdr
 from .plant_loop import (
     MAX_LAG_S,
     STATUS_PERIOD_S,
@@ -228,7 +229,7 @@ class PlantNode(Node):
         self.loop.on_command(*command_from_cdr(raw))
 
     def _on_other_axis_sample(self, raw: bytes) -> None:
-        self.loop.on_other_axis_sample(encoder_step_from_cdr(raw))
+        self.loop.on_other_axis_sample(encoder_sample_from_cdr(raw)[2])
 
     # -- the loop's outside ------------------------------------------------------
     def _subscriber_counts(self) -> List[SubscriberCount]:
