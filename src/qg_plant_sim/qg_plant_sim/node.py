@@ -116,7 +116,14 @@ PARAMETERS = (
 
 
 class PlantNode(Node):
-    """The plant: parameters and topics around a PlantLoop of the scenario's simulator."""
+    """The plant: parameters and topics around a PlantLoop of the scenario's simulator.
+
+    Another stage (another simulator, e.g. ``qg_mujoco``) is a subclass that adds its
+    parameters to ``parameters`` and builds its simulator in ``make_simulator``: the loop,
+    the topics, the episodes and the exit codes are this class's.
+    """
+
+    parameters = PARAMETERS
 
     def __init__(self, **node_options) -> None:
         # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
@@ -124,7 +131,7 @@ class PlantNode(Node):
         super().__init__('plant', **node_options)
         refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
-        params = ParameterTable(PARAMETERS).declare(self)
+        self.params = params = ParameterTable(self.parameters).declare(self)
         other_axis = params['other_axis_encoder_topic']
         if other_axis and params['mode'] != 'lockstep':
             raise NodeConfigError('parameter other_axis_encoder_topic needs mode lockstep (in '
@@ -166,13 +173,18 @@ class PlantNode(Node):
     def _reset(self, scenario: Scenario, settings: LoopSettings, friction_substeps: bool) -> None:
         """A new simulator of ``scenario`` at its initial state, and a new loop around it;
         ``friction_substeps``: the diagnostics carry the friction at each substep."""
-        self.sim = simulator_from_scenario(scenario)
+        self.sim = self.make_simulator(scenario)
         plant = scenario.plant
         self.sample_period_s = scenario.sample_period_s
         # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
         self.cdr = PlantCdr(self.sample_period_s, self.sample_period_s / plant.substeps_per_sample,
                             plant.torque_constant_nm_per_a, friction_substeps)
         self.loop = PlantLoop(self.sim, settings, self.sample_period_s, self.io, self.get_logger())
+
+    def make_simulator(self, scenario: Scenario):
+        """A fresh stage of ``scenario`` at rest (``qg_plant_sim.stepping.StageStepper``'s
+        interface); a NodeConfigError (one line) for one that cannot be built."""
+        return simulator_from_scenario(scenario)
 
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The stage reset to ``request``'s scenario; its loop starts in ``run``."""
