@@ -41,6 +41,19 @@ TOPICS: Tuple[Tuple[str, str, str, str], ...] = (
      'none, conventional, proposed), empty in the others (identification, time-offset '
      'trials, the other cases) and in the circular test (StartEpisode `friction_substeps`; '
      'outside episodes the parameter `diagnostics_friction_substeps`, default filled)'),
+    ('qg_common.topics.JOINT_STATES_TOPIC', 'sensor_msgs/msg/JointState', 'plant (unless '
+     'publish_joint_states is false; the topic: joint_state_topic)', 'the stage as a joint, '
+     'stamped t = k Ts: position (the encoder\'s, m; or rad = x / R with joint_type revolute), '
+     'velocity, effort (the applied command in command_unit); the controller\'s samples with '
+     'state_interface joint_state'),
+    ('qg_common.topics.EFFORT_COMMANDS_TOPIC', 'std_msgs/msg/Float64MultiArray', 'controller '
+     '(command_interface float64_multi_array; the topic: command_topic)', 'a '
+     'forward_command_controller\'s commands: one value per command_joints, the stage\'s in '
+     'command_unit, the others 0; no stamp (a lockstep plant takes it for the step it waits at)'),
+    ('qg_common.topics.JOINT_COMMANDS_TOPIC', 'sensor_msgs/msg/JointState', 'controller '
+     '(command_interface joint_state; the topic: command_topic)', 'the topic-based system '
+     'interface\'s command: effort per command_joints in command_unit, stamped as the sample '
+     'it answers (its step)'),
     ('qg_common.topics.STEP_INJECTION_TOPIC', 'qg_msgs/msg/StepInjectionSet', 'tuner, run_stack',
      '(tau_s, g_s) per reversal direction; transient local, so a controller started later '
      'gets the last one'),

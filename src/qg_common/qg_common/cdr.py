@@ -52,6 +52,8 @@ class Layout:
     def array(self, code: str, count: int) -> 'Layout':
         """A sequence of ``count`` primitives: its uint32 count, then the elements (aligned)."""
         self.add('I')
+        if count == 0:       # no element, no alignment (an empty sequence is its count alone)
+            return self
         size = struct.calcsize(code)
         pad = -self.offset % size
         self.format += (f'{pad}x' if pad else '') + f'{count}{code}'

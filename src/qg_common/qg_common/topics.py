@@ -15,6 +15,11 @@ TRACKING_ERROR_TOPIC = 'tracking_error'
 STEP_INJECTION_TOPIC = 'step_injection'
 PLANT_DIAGNOSTICS_TOPIC = 'plant/diagnostics'
 CLOCK_TOPIC = '/clock'
+# ros2_control's names (qg_common.joint_interface): joint_state_broadcaster's states, an effort
+# forward_command_controller's commands, the topic-based system interface's command topic.
+JOINT_STATES_TOPIC = 'joint_states'
+EFFORT_COMMANDS_TOPIC = 'effort_controller/commands'
+JOINT_COMMANDS_TOPIC = 'joint_commands'
 
 # The frame every stamped message of one axis names.
 AXIS_FRAME_ID = 'x_axis'

@@ -9,9 +9,12 @@ built once: ``qg_common.cdr``): the ``*_msg`` objects serialized.
 from __future__ import annotations
 
 import math
-from typing import Iterable, List, Optional
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, List, Mapping, Optional, Tuple
 
 from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from qg_common.cdr import (
     ENCAPSULATION,
@@ -20,8 +23,18 @@ from qg_common.cdr import (
     stamped_layout,
     string_items,
 )
-from qg_common.topics import AXIS_FRAME_ID
-from qg_msgs.msg import CurrentCommand, TrackingError
+from qg_common.joint_cdr import Float64ArrayWriter, JointStateWriter, joint_state_from_cdr
+from qg_common.joint_interface import (
+    JointLookupError,
+    JointSlot,
+    JointView,
+    command_layout,
+    default_command_topic,
+    step_of_stamp,
+)
+from qg_common.scenario import Scenario
+from qg_common.topics import AXIS_FRAME_ID, ENCODER_TOPIC
+from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
 from qg_msgs.msg import StepInjection as StepInjectionMsg
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 
@@ -29,7 +42,8 @@ from .law import ControlOutput
 from .step_injection import StepInjection, StepInjectionError, TunedStepInjection
 
 __all__ = ['current_command_msg', 'tracking_error_msg', 'step_injection_set_msg',
-           'tuned_step_injections_from_msg', 'ControllerCdr', 'sample_from_cdr']
+           'tuned_step_injections_from_msg', 'ControllerCdr', 'sample_from_cdr', 'Sample',
+           'LoopEndpoints', 'loop_endpoints']
 
 
 def current_command_msg(step: int, stamp: Time, current_a: float) -> CurrentCommand:
@@ -123,3 +137,75 @@ class ControllerCdr:
 
 # The encoder's bytes, read as another axis' plant reads them.
 sample_from_cdr = encoder_sample_from_cdr
+
+
+# (sec, nanosec, step, position [m]) of one sample, as the controller takes it.
+Sample = Tuple[int, int, int, float]
+
+
+class JointStateSamples:
+    """The samples of a sensor_msgs/JointState stream: ``joint_name``'s position, seen as
+    ``view``, its step from the stamp (``qg_common.joint_interface``); JointLookupError or
+    CdrError for a message without it."""
+
+    def __init__(self, joint_name: str, view: JointView, sample_period_s: float) -> None:
+        self._slot = JointSlot(joint_name)
+        self._to_axis = view.to_axis
+        self._period_ns = int(round(sample_period_s * 1e9))
+
+    def __call__(self, raw: bytes) -> Sample:
+        sec, nanosec, names, position, _velocity, _effort = joint_state_from_cdr(raw)
+        index = self._slot.index(names)
+        if index >= len(position):
+            raise JointLookupError(f'a JointState of {len(names)} joints and {len(position)} '
+                                   'positions')
+        return (sec, nanosec, step_of_stamp(sec, nanosec, self._period_ns),
+                self._to_axis(position[index]))
+
+
+@dataclass(frozen=True)
+class LoopEndpoints:
+    """The loop's two topics as the parameters choose them: the samples in (``read_sample``:
+    raw bytes to a Sample) and the commands out (``command(step, sec, nanosec, current_a)``:
+    raw bytes)."""
+
+    state_type: type
+    state_topic: str
+    read_sample: Callable[[bytes], Sample]
+    command_type: type
+    command_topic: str
+    command: Callable[[int, int, int, float], bytes]
+
+
+def loop_endpoints(scenario: Scenario, values: Mapping[str, Any],
+                   cdr: ControllerCdr) -> LoopEndpoints:
+    """The endpoints of the node's parameter ``values`` (state_interface, command_interface
+    and theirs: ``qg_common.joint_interface``); NodeConfigError (one line) for a joint_name
+    not among command_joints."""
+    plant = scenario.plant
+    if values['state_interface'] == 'joint_state':
+        view = JointView(values['joint_type'], plant.lead_m_per_rad)
+        state: Tuple[type, str, Callable[[bytes], Sample]] = (
+            JointState, values['joint_state_topic'],
+            JointStateSamples(values['joint_name'], view, scenario.sample_period_s))
+    else:
+        state = (EncoderSample, ENCODER_TOPIC, sample_from_cdr)
+    interface = values['command_interface']
+    topic = values['command_topic'] or default_command_topic(interface)
+    if interface == 'current_command':
+        return LoopEndpoints(*state, CurrentCommand, topic, cdr.command)
+    layout = command_layout(values, plant.torque_constant_nm_per_a, plant.lead_m_per_rad)
+    zeros = [0.0] * len(layout.names)
+    index, from_current = layout.index, layout.unit.from_current
+
+    def values_of(current_a: float) -> List[float]:
+        out = list(zeros)
+        out[index] = from_current(current_a)
+        return out
+    if interface == 'float64_multi_array':
+        array = Float64ArrayWriter(len(zeros))
+        return LoopEndpoints(*state, Float64MultiArray, topic,
+                             lambda step, sec, nanosec, current_a: array.pack(values_of(current_a)))
+    joint_state = JointStateWriter(AXIS_FRAME_ID, layout.names, fields=('effort',))
+    return LoopEndpoints(*state, JointState, topic, lambda step, sec, nanosec, current_a:
+                         joint_state.pack(sec, nanosec, *values_of(current_a)))

@@ -1,7 +1,9 @@
 """The controller of Fig. 4 as a ROS 2 node: one current command per encoder sample.
 
 Subscribes /encoder and /step_injection (transient local); publishes /current_command (the step
-of the sample it answers) and /tracking_error (every part of the current). An adapter only: the
+of the sample it answers) and /tracking_error (every part of the current); or, by parameters,
+ROS's standard joint interfaces instead of /encoder and /current_command (a JointState in, a
+Float64MultiArray or JointState out: ``qg_common.joint_interface``). An adapter only: the
 control law is ``law``, which sample is answered ``sample_sequencing``, the parameters
 (``settings.PARAMETERS``) and their checks ``settings``, start, end and exit code
 ``supervision``, the messages ``messages``. With ``episodes`` true it serves episodes
@@ -27,6 +29,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from qg_common.cdr import CdrError
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
@@ -34,13 +37,13 @@ from qg_common.node_runner import DropReporter, declare_scenario, report_realtim
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
 from qg_common.scenario import Scenario, load_scenario
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
-from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
+from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
+from qg_msgs.msg import TrackingError
 
 from .errors import StepInjectionError
 from .law import ControllerError
-from .messages import ControllerCdr, sample_from_cdr, tuned_step_injections_from_msg
+from .messages import ControllerCdr, loop_endpoints, tuned_step_injections_from_msg
 from .sample_sequencing import SampleAction, SampleSequencer
 from .settings import (
     DIRECTIONS,
@@ -75,11 +78,12 @@ class ControllerNode(Node):
         self.add_pre_set_parameters_callback(self.table.coerce)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.command_pub = self.create_publisher(CurrentCommand, CURRENT_COMMAND_TOPIC, loop_qos())
-        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
         # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
         self.cdr = ControllerCdr()
-        self.create_subscription(EncoderSample, ENCODER_TOPIC, self._on_sample, loop_qos(10),
+        self.loop_io = io = loop_endpoints(self.scenario, params, self.cdr)
+        self.command_pub = self.create_publisher(io.command_type, io.command_topic, loop_qos())
+        self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
+        self.create_subscription(io.state_type, io.state_topic, self._on_sample, loop_qos(10),
                                  raw=True)
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())
@@ -139,7 +143,7 @@ class ControllerNode(Node):
         return None
 
     def _check_peers(self) -> None:
-        self.peer_wait.check(time.monotonic(), self.count_publishers(ENCODER_TOPIC))
+        self.peer_wait.check(time.monotonic(), self.count_publishers(self.loop_io.state_topic))
         if self.peer_wait.done:
             self._peer_timer.cancel()
 
@@ -171,7 +175,11 @@ class ControllerNode(Node):
     def _on_sample(self, raw: bytes) -> None:
         if self.monitor.done or (self.episodes is not None and not self.episodes.running):
             return
-        sample = sample_from_cdr(raw)        # (sec, nanosec, step, position [m])
+        try:
+            sample = self.loop_io.read_sample(raw)     # (sec, nanosec, step, position [m])
+        except (QgError, CdrError) as exc:             # a JointState without the joint
+            self.drops.drop('malformed', f'dropped a sample: {exc}')
+            return
         if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
             return                           # the last episode's, taken after the reset
         # The readiness check is only needed (and only made) before the first answer.
@@ -195,7 +203,7 @@ class ControllerNode(Node):
         except ControllerError as exc:
             self.drops.drop('invalid', f'dropped encoder sample {step}: {exc}')
             return
-        command = self.cdr.command(step, sec, nanosec, out.current_total_a)
+        command = self.loop_io.command(step, sec, nanosec, out.current_total_a)
         self.command_pub.publish(command)
         self.sequencer.answered(step, position_m)
         self.last_command = command

@@ -27,6 +27,7 @@ from typing import Any, Dict, Iterable, Iterator, List, Mapping, Optional, Proto
 
 from qg_common.drop_reporter import Logger
 from qg_common.errors import NodeConfigError
+from qg_common.joint_interface import COMMAND_PARAMETERS, STATE_PARAMETERS
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.realtime import CONTROLLER_CPU, MAX_PRIORITY
 from qg_common.scenario import Scenario
@@ -134,6 +135,8 @@ PARAMETERS = (
     ParameterSpec('realtime_priority', 0, 'for a real-time plant: SCHED_FIFO priority of every '
                   f'thread of the process, on CPU {CONTROLLER_CPU} (0: none; refused by the '
                   'system: none, said once)', read_only=True, integer_range=(0, MAX_PRIORITY)),
+    # ROS's standard joint interfaces instead of /encoder and /current_command.
+    *STATE_PARAMETERS, *COMMAND_PARAMETERS,
 )
 
 

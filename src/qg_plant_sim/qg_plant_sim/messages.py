@@ -10,17 +10,32 @@ as objects (the reference of the tests, and for whoever wants objects).
 
 from __future__ import annotations
 
-from typing import Dict, Protocol, Sequence, Tuple
+from typing import Any, Callable, Dict, Mapping, Protocol, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from qg_common.cdr import ENCAPSULATION, CdrError, Layout, StampedReader, stamped_layout, string_items
+from qg_common.joint_cdr import JointStateWriter, float64_array_from_cdr, joint_state_from_cdr
+from qg_common.joint_interface import (
+    CommandUnit,
+    JointLookupError,
+    JointSlot,
+    JointView,
+    command_layout,
+    default_command_topic,
+    step_of_stamp,
+)
+from qg_common.scenario import Scenario
+from qg_common.stamps import step_stamp
 from qg_common.topics import AXIS_FRAME_ID
-from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics
+from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantStatus
 
 __all__ = ['SimulatorState', 'encoder_sample_msg', 'clock_msg', 'plant_diagnostics_msg',
-           'PlantCdr', 'command_from_cdr']
+           'PlantCdr', 'command_from_cdr', 'CommandIn', 'command_in', 'JointStatesOut',
+           'plant_status_msg']
 
 
 class SimulatorState(Protocol):
@@ -141,3 +156,85 @@ def command_from_cdr(raw: bytes) -> Tuple[int, float]:
         from rclpy.serialization import deserialize_message
         msg = deserialize_message(raw, CurrentCommand)
         return msg.step, msg.current_a
+
+
+class CommandIn:
+    """The command topic as the parameters choose it (``qg_common.joint_interface``):
+    ``read(raw, at_step)`` gives (step, current [A]) of a message's bytes, the plant at
+    ``at_step``; CdrError or JointLookupError for one it cannot use.
+
+    A Float64MultiArray has no stamp: it is taken as the command of ``at_step``, the step
+    whose sample the plant published last (in lockstep the first command after sample k is
+    step k's; a controller's answer to a re-sent sample would count for the next step). A
+    JointState command's step is its stamp's, judged as a CurrentCommand's step."""
+
+    def __init__(self, msg_type: type, topic: str,
+                 read: Callable[[bytes, int], Tuple[int, float]]) -> None:
+        self.msg_type = msg_type
+        self.topic = topic
+        self.read = read
+
+
+def command_in(scenario: Scenario, values: Mapping[str, Any]) -> CommandIn:
+    """The plant's command input of its parameter ``values``; NodeConfigError (one line)
+    for a joint_name not among command_joints."""
+    interface = values['command_interface']
+    topic = values['command_topic'] or default_command_topic(interface)
+    if interface == 'current_command':
+        return CommandIn(CurrentCommand, topic, lambda raw, at_step: command_from_cdr(raw))
+    plant = scenario.plant
+    layout = command_layout(values, plant.torque_constant_nm_per_a, plant.lead_m_per_rad)
+    index, count, to_current = layout.index, len(layout.names), layout.unit.to_current
+    if interface == 'float64_multi_array':
+        def read_array(raw: bytes, at_step: int) -> Tuple[int, float]:
+            data = float64_array_from_cdr(raw)
+            if len(data) != count:
+                raise JointLookupError(f'a command of {len(data)} values for {count} joints')
+            return at_step, to_current(data[index])
+        return CommandIn(Float64MultiArray, topic, read_array)
+    slot = JointSlot(layout.names[index])
+    period_ns = int(round(scenario.sample_period_s * 1e9))
+
+    def read_joint_state(raw: bytes, at_step: int) -> Tuple[int, float]:
+        sec, nanosec, names, _position, _velocity, effort = joint_state_from_cdr(raw)
+        at = slot.index(names)
+        if at >= len(effort):
+            raise JointLookupError(f'a command of {len(names)} joints and {len(effort)} efforts')
+        return step_of_stamp(sec, nanosec, period_ns), to_current(effort[at])
+    return CommandIn(JointState, topic, read_joint_state)
+
+
+class JointStatesOut:
+    """joint_states of the simulator's current step as CDR bytes: ``joint_name``'s position
+    (the encoder's), the true velocity (both seen as ``joint_type``) and the applied command
+    as effort in ``command_unit``, stamped t = k Ts in the axis' frame."""
+
+    def __init__(self, scenario: Scenario, values: Mapping[str, Any]) -> None:
+        plant = scenario.plant
+        self.topic = values['joint_state_topic']
+        self._view = JointView(values['joint_type'], plant.lead_m_per_rad)
+        self._unit = CommandUnit(values['command_unit'], plant.torque_constant_nm_per_a,
+                                 plant.lead_m_per_rad)
+        self._writer = JointStateWriter(AXIS_FRAME_ID, (values['joint_name'],))
+        self._period_ns = int(round(scenario.sample_period_s * 1e9))
+
+    def pack(self, sim: SimulatorState, current_a: float) -> bytes:
+        to_joint = self._view.to_joint
+        return self._writer.pack(*divmod(sim.step_index * self._period_ns, 1_000_000_000),
+                                 to_joint(sim.encoder_position_m), to_joint(sim.velocity_mps),
+                                 self._unit.from_current(current_a))
+
+
+_STATUS_FIELDS = ('mode', 'step', 'sim_time_s', 'target_real_time_factor', 'real_time_factor',
+                  'real_time_factor_run', 'missed_deadlines', 'command_timeouts',
+                  'dropped_commands', 'commanding')
+
+
+def plant_status_msg(values: Any, sample_period_s: float) -> PlantStatus:
+    """plant/status of one report (``plant_loop.PlantStatusValues``)."""
+    msg = PlantStatus()
+    msg.header.stamp = step_stamp(values.step, sample_period_s)
+    msg.header.frame_id = AXIS_FRAME_ID
+    for name in _STATUS_FIELDS:
+        setattr(msg, name, getattr(values, name))
+    return msg

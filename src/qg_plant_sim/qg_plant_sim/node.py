@@ -2,10 +2,13 @@
 
 An adapter: the loop (handshake, lockstep, paced lockstep, real time, watchdog, status) is
 ``qg_plant_sim.plant_loop.PlantLoop``, the rules of a command ``qg_plant_sim.lockstep``, the
-messages ``qg_plant_sim.messages``; the parameters are ``PARAMETERS`` (all read-only). Topics:
-/encoder, /clock (unless ``publish_clock`` is false), /plant/diagnostics, plant/status (1 Hz of
-wall time); subscribes /current_command and ``other_axis_encoder_topic``. Exit codes: 0 after
-``stop_after_steps`` or a signal; 2 a bad scenario or parameter; 3 controller lost (``exit``).
+messages ``qg_plant_sim.messages``; the parameters are ``PARAMETERS`` (all read-only,
+``node_parameters``). Topics: /encoder (unless ``publish_encoder`` is false), joint_states
+(sensor_msgs/JointState, unless ``publish_joint_states`` is false), /clock (unless
+``publish_clock`` is false), /plant/diagnostics, plant/status (1 Hz of wall time); subscribes
+/current_command (or the command of ``command_interface``: ``qg_common.joint_interface``) and
+``other_axis_encoder_topic``. Exit codes: 0 after ``stop_after_steps`` or a signal; 2 a bad
+scenario or parameter; 3 controller lost (``exit``).
 With ``episodes`` true it serves episodes instead (``qg_common.episodes``): ``~/start_episode``
 resets the stage to the episode's scenario (a new simulator: friction memory, integrator state,
 encoder, step 0) and runs its steps, its diagnostics with or without the friction at each
@@ -25,34 +28,24 @@ from typing import List, Optional
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
-from qg_common.cdr import encoder_sample_from_cdr
+from qg_common.cdr import CdrError, encoder_sample_from_cdr
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
-from qg_common.errors import NodeConfigError, QgError
+from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
-from qg_common.node_runner import (
-    declare_scenario,
-    report_realtime_scheduling,
-    run_node,
-    stop_requested,
-)
-from qg_common.parameters import ParameterSpec, ParameterTable
+from qg_common.node_runner import declare_scenario, report_realtime_scheduling, run_node, stop_requested
+from qg_common.parameters import ParameterTable
 from qg_common.qos import loop_qos
-from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
+from qg_common.realtime import PLANT_CPU
 from qg_common.scenario import Scenario, load_scenario, scenario_from_text
-from qg_common.stamps import step_stamp
-from qg_common.topics import (
-    AXIS_FRAME_ID,
-    CLOCK_TOPIC,
-    CURRENT_COMMAND_TOPIC,
-    ENCODER_TOPIC,
-    PLANT_DIAGNOSTICS_TOPIC,
-)
-from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantStatus
+from qg_common.topics import CLOCK_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC
+from qg_msgs.msg import EncoderSample, PlantDiagnostics, PlantStatus
 
 from .factory import simulator_from_scenario
-from .lockstep import MODES, ON_CONTROLLER_LOSS, WARMUP_MAX_S, SubscriberCount, Watchdog
-from .messages import PlantCdr, command_from_cdr
+from .lockstep import SubscriberCount
+from .messages import JointStatesOut, PlantCdr, command_in, plant_status_msg
+from .node_parameters import MIN_SUBSCRIBERS, PARAMETERS, loop_settings
 from .plant_loop import (
     MAX_LAG_S,
     STATUS_PERIOD_S,
@@ -68,51 +61,6 @@ __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'STATUS_PERIOD_S', 'MAX_LAG_S', '
 
 # Relative, as the graph's topics: a namespaced plant (an axis of an XY stage) has its own.
 PLANT_STATUS_TOPIC = 'plant/status'
-
-# (parameter name part, topic, default): a recorder must be matched before step 0, or it
-# would miss the first samples.
-_MIN_SUBSCRIBERS = (('encoder', ENCODER_TOPIC, 1), ('clock', CLOCK_TOPIC, 0),
-                    ('diagnostics', PLANT_DIAGNOSTICS_TOPIC, 0))
-
-# Every parameter of the plant; all read-only (set on the command line).
-PARAMETERS = (
-    ParameterSpec('mode', 'lockstep', 'lockstep: advance on each command; realtime: paced by '
-                  'the wall clock, hold the last command', read_only=True, choices=MODES),
-    ParameterSpec('stop_after_steps', 0, 'exit after this many control steps (0: run until '
-                  'stopped)', read_only=True, integer_range=(0, 2**62)),
-    ParameterSpec('episodes', False, 'serve episodes: start none, run each ~/start_episode '
-                  'request from the initial state of its scenario, publish its end on '
-                  'episode_status, until stopped (stop_after_steps unused)', read_only=True),
-    ParameterSpec('real_time_factor', 0.0, 'lockstep: simulated time per wall time at most '
-                  '(0: as fast as possible; 1.0: paced to the wall clock)', read_only=True,
-                  float_range=(0.0, 100.0)),
-    ParameterSpec('realtime_warmup_steps', 50, 'real time: paced lockstep until this many '
-                  'commands in a row came within one period of their sample (at most '
-                  f'{WARMUP_MAX_S:g} s), then deadlines (0: deadlines from the first command)',
-                  read_only=True, integer_range=(0, 100000)),
-    ParameterSpec('command_timeout_s', 5.0, 'wall time without a command before the plant '
-                  'reports a lost controller (real time: and takes the current to 0 A) [s]',
-                  read_only=True, float_range=(0.1, 3600.0)),
-    ParameterSpec('on_controller_loss', 'wait', 'after command_timeout_s: wait for a new '
-                  'controller, or exit non-zero', read_only=True, choices=ON_CONTROLLER_LOSS),
-    ParameterSpec('publish_diagnostics', True, 'publish /plant/diagnostics, the true state of '
-                  'each period (its friction: diagnostics_friction_substeps)', read_only=True),
-    ParameterSpec('diagnostics_friction_substeps', True, 'fill /plant/diagnostics\' '
-                  'friction_torque_nm, the true friction at each substep (false: empty, the '
-                  'true state only; an episode\'s request may choose otherwise)', read_only=True),
-    ParameterSpec('realtime_priority', 0, 'real time: SCHED_FIFO priority of every thread '
-                  f'of the process, on CPU {PLANT_CPU} (0: none, the default; refused by the '
-                  f'system: none, said once; {REALTIME_PRIORITY} measured, qg_common.realtime)',
-                  read_only=True, integer_range=(0, MAX_PRIORITY)),
-    ParameterSpec('publish_clock', True, 'publish /clock (false: another axis\' plant of the '
-                  'same machine publishes the one clock)', read_only=True),
-    ParameterSpec('other_axis_encoder_topic', '', 'lockstep: the encoder topic of the other '
-                  'axis\' plant of one machine; the period of step k runs only once it sampled '
-                  'step k (empty: no other axis)', read_only=True),
-    *(ParameterSpec(f'min_{name}_subscribers', default, f'do not start before {topic} has this '
-                    'many matched subscribers', read_only=True, integer_range=(0, 100))
-      for name, topic, default in _MIN_SUBSCRIBERS),
-)
 
 
 class PlantNode(Node):
@@ -132,31 +80,20 @@ class PlantNode(Node):
         refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
         self.params = params = ParameterTable(self.parameters).declare(self)
-        other_axis = params['other_axis_encoder_topic']
-        if other_axis and params['mode'] != 'lockstep':
-            raise NodeConfigError('parameter other_axis_encoder_topic needs mode lockstep (in '
-                                  'real time the wall clock is the axes\' common time)')
+        self.settings = loop_settings(params)
         self.publish_clock = params['publish_clock']
         self.friction_substeps = params['diagnostics_friction_substeps']
         self.realtime_priority = params['realtime_priority']
-        self.min_subscribers = {topic: params[f'min_{name}_subscribers']
-                                for name, topic, _ in _MIN_SUBSCRIBERS}
-        self._create_topics(other_axis)
+        self.command_in = command_in(self.scenario, params)
+        self._create_topics(params['other_axis_encoder_topic'])
         self._executor = None
-        self.settings = LoopSettings(
-            mode=params['mode'], stop_after_steps=params['stop_after_steps'],
-            real_time_factor=params['real_time_factor'],
-            realtime_warmup_steps=params['realtime_warmup_steps'],
-            command_timeout_s=params['command_timeout_s'],
-            on_controller_loss=params['on_controller_loss'],
-            publish_diagnostics=params['publish_diagnostics'], other_axis=bool(other_axis))
         self.io = PlantIo(publish_sample=self._publish_sample,
                           publish_diagnostics=self._publish_diagnostics,
                           publish_status=self._publish_status,
                           subscriber_counts=self._subscriber_counts, spin_once=self._spin_once,
                           stop_requested=stop_requested,
                           before_realtime=self._before_realtime,
-                          command_publishers=lambda: self.count_publishers(CURRENT_COMMAND_TOPIC),
+                          command_publishers=lambda: self.count_publishers(self.command_in.topic),
                           discovery_hint=discovery_hint())
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
@@ -174,6 +111,8 @@ class PlantNode(Node):
         """A new simulator of ``scenario`` at its initial state, and a new loop around it;
         ``friction_substeps``: the diagnostics carry the friction at each substep."""
         self.sim = self.make_simulator(scenario)
+        self.command_in = command_in(scenario, self.params)      # its K_T and lead
+        self.joint_states = JointStatesOut(scenario, self.params)
         plant = scenario.plant
         self.sample_period_s = scenario.sample_period_s
         # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
@@ -204,53 +143,59 @@ class PlantNode(Node):
         return None
 
     def _create_topics(self, other_axis_topic: str) -> None:
-        qos = loop_qos()
-        self.encoder_pub = self.create_publisher(EncoderSample, ENCODER_TOPIC, qos)
+        qos, params = loop_qos(), self.params
+        self.encoder_pub = (self.create_publisher(EncoderSample, ENCODER_TOPIC, qos)
+                            if params['publish_encoder'] else None)
+        self.joint_pub = (self.create_publisher(JointState, params['joint_state_topic'], qos)
+                          if params['publish_joint_states'] else None)
         # No publisher at all without the clock: one /clock per graph, one publisher on it.
         self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos) if self.publish_clock
                           else None)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
-        self.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, self._on_command,
-                                 loop_qos(10), raw=True)
+        self.create_subscription(self.command_in.msg_type, self.command_in.topic,
+                                 self._on_command, loop_qos(10), raw=True)
         if other_axis_topic:
             self.create_subscription(EncoderSample, other_axis_topic, self._on_other_axis_sample,
                                      loop_qos(10), raw=True)
-        self._publishers_by_topic = {ENCODER_TOPIC: self.encoder_pub, CLOCK_TOPIC: self.clock_pub,
-                                     PLANT_DIAGNOSTICS_TOPIC: self.diag_pub}
+        # What the start waits for: (topic, publisher, subscribers required) by name.
+        publishers = {'encoder': self.encoder_pub, 'clock': self.clock_pub,
+                      'diagnostics': self.diag_pub, 'joint_state': self.joint_pub}
+        self.min_subscribers = [
+            (params['joint_state_topic'] if name == 'joint_state' else topic, publishers[name],
+             params[f'min_{name}_subscribers'])
+            for name, topic, _ in MIN_SUBSCRIBERS if publishers[name] is not None]
 
-    # -- the loop's state, as the node's -----------------------------------------
-    @property
-    def done(self) -> bool:
-        return self.loop.done
-
-    @property
-    def exit_code(self) -> int:
-        return self.loop.exit_code
-
-    @property
-    def watchdog(self) -> Watchdog:
-        return self.loop.watchdog
-
-    @property
-    def dropped_commands(self) -> int:
-        return self.loop.dropped_commands
+    # -- the loop's state, as the node's (what run_node and the tests read) -------
+    done = property(lambda self: self.loop.done)
+    exit_code = property(lambda self: self.loop.exit_code)
+    watchdog = property(lambda self: self.loop.watchdog)
+    dropped_commands = property(lambda self: self.loop.dropped_commands)
 
     # -- messages in: converted, given to the loop ------------------------------
     def _on_command(self, raw: bytes) -> None:
-        self.loop.on_command(*command_from_cdr(raw))
+        try:
+            command = self.command_in.read(raw, self.sim.step_index)   # (step, current [A])
+        except (CdrError, QgError) as exc:          # a JointState without the joint
+            self.loop.drops.drop('malformed', f'dropped a command: {exc}')
+            return
+        self.loop.on_command(*command)
 
     def _on_other_axis_sample(self, raw: bytes) -> None:
         self.loop.on_other_axis_sample(encoder_sample_from_cdr(raw)[2])
 
     # -- the loop's outside ------------------------------------------------------
     def _subscriber_counts(self) -> List[SubscriberCount]:
-        return [SubscriberCount(topic, self._publishers_by_topic[topic].get_subscription_count(),
-                                required) for topic, required in self.min_subscribers.items()
-                if self._publishers_by_topic[topic] is not None]
+        return [SubscriberCount(topic, publisher.get_subscription_count(), required)
+                for topic, publisher, required in self.min_subscribers]
 
     def _publish_sample(self) -> None:
-        self.encoder_pub.publish(self.cdr.encoder_sample(self.sim))
+        if self.encoder_pub is not None:
+            self.encoder_pub.publish(self.cdr.encoder_sample(self.sim))
+        if self.joint_pub is not None:      # effort: the command applied over the last period
+            loop = self.loop
+            self.joint_pub.publish(self.joint_states.pack(
+                self.sim, loop.commands.held_current_a if loop.commanding else 0.0))
         if self.clock_pub is not None:
             self.clock_pub.publish(self.cdr.clock(self.sim.step_index))
 
@@ -260,14 +205,7 @@ class PlantNode(Node):
                                                    missed_deadlines))
 
     def _publish_status(self, values: PlantStatusValues) -> None:
-        msg = PlantStatus()
-        msg.header.stamp = step_stamp(values.step, self.sample_period_s)
-        msg.header.frame_id = AXIS_FRAME_ID
-        for name in ('mode', 'step', 'sim_time_s', 'target_real_time_factor', 'real_time_factor',
-                     'real_time_factor_run', 'missed_deadlines', 'command_timeouts',
-                     'dropped_commands', 'commanding'):
-            setattr(msg, name, getattr(values, name))
-        self.status_pub.publish(msg)
+        self.status_pub.publish(plant_status_msg(values, self.sample_period_s))
 
     def _spin_once(self, timeout_s: float) -> None:
         self._executor.spin_once(timeout_sec=timeout_s)
