@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
+import subprocess
 from pathlib import Path
-from typing import List
+from typing import List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -31,3 +35,23 @@ def shell_blocks(page: str, section: str) -> List[str]:
             current.append(line)
     assert blocks, f'no bash block under {section!r} in {page}'
     return blocks
+
+
+def run_in_repository(script: str, folder: Path, timeout_s: float) -> Tuple[int, str]:
+    """(exit code, output) of ``script`` run by ``bash -e`` in ``folder`` as "in the
+    repository" (its ros2_ws linked there), on a domain of its own; every process it started
+    is killed at its end."""
+    from qg_stack.processes import fresh_domain_id, ros_env
+    (folder / 'ros2_ws').symlink_to(REPO / 'ros2_ws')
+    env = ros_env(fresh_domain_id())
+    env.pop('QG_ENV_READY', None)
+    log = folder / 'block.log'
+    with open(log, 'w') as sink:
+        shell = subprocess.Popen(['bash', '-e', '-c', script], cwd=folder, env=env,
+                                 stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            code = shell.wait(timeout=timeout_s)
+        finally:
+            with contextlib.suppress(ProcessLookupError):   # every node the block started
+                os.killpg(shell.pid, signal.SIGKILL)
+    return code, log.read_text()

@@ -12,18 +12,13 @@ run end to end.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import signal
-import subprocess
-
 import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from readme import REPO, shell_blocks  # noqa: E402
+from readme import run_in_repository, shell_blocks  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from qg_common.joint_interface import CommandUnit, JointView  # noqa: E402
@@ -31,7 +26,6 @@ from qg_common.qos import loop_qos  # noqa: E402
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -174,21 +168,8 @@ def test_the_guides_block_as_printed(tmp_path):
     """docs/guides/joint-interfaces.md's block: both nodes on the standard interfaces only end
     by themselves (the plant with code 0, the block's ``wait`` returns once the controller
     ended), no error line (the controller's following-error alarm, a lost controller)."""
-    script = shell_blocks('docs/guides/joint-interfaces.md', '# An axis brought up with')[0]
-    (tmp_path / 'ros2_ws').symlink_to(REPO / 'ros2_ws')      # the block runs "in the repository"
-    env = ros_env(fresh_domain_id())
-    env.pop('QG_ENV_READY', None)
-    log = tmp_path / 'block.log'
-    with open(log, 'w') as sink:
-        shell = subprocess.Popen(['bash', '-e', '-c', script], cwd=tmp_path,
-                                 env=env, stdout=sink, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-        try:
-            code = shell.wait(timeout=200)
-        finally:
-            with contextlib.suppress(ProcessLookupError):   # every node the block started
-                os.killpg(shell.pid, signal.SIGKILL)
-    out = log.read_text()
+    code, out = run_in_repository(shell_blocks('docs/guides/joint-interfaces.md',
+                                                '# An axis brought up with')[0], tmp_path, 200)
     assert code == 0, out
     assert 'Traceback' not in out and '[ERROR]' not in out and '[WARN]' not in out, out
     assert 'stopping after 2000 steps (missed deadlines: 0, dropped commands: 0)' in out, out
