@@ -14,9 +14,10 @@ import struct
 from typing import Sequence, Tuple
 
 from .cdr import ENCAPSULATION, CdrError, Layout, read_header, stamped_layout, string_items
+from .joint_interface import JointLookupError, JointSlot, step_of_stamp
 
 __all__ = ['JointStateWriter', 'Float64ArrayWriter', 'JointStateFields', 'joint_state_from_cdr',
-           'float64_array_from_cdr']
+           'float64_array_from_cdr', 'JointStateReader']
 
 _U32 = struct.Struct('<I')
 
@@ -153,3 +154,30 @@ def float64_array_from_cdr(raw: bytes) -> Tuple[float, ...]:
     except (struct.error, UnicodeDecodeError) as exc:
         raise CdrError(f'not a Float64MultiArray: {exc}') from None
     return data
+
+
+_FIELDS = {'position': 3, 'velocity': 4, 'effort': 5}
+
+
+class JointStateReader:
+    """One joint's ``field`` (position, velocity or effort) of the JointStates of a stream,
+    with the step of their stamps (``qg_common.joint_interface``: the joint by name, empty:
+    the message's only one)."""
+
+    def __init__(self, joint_name: str, field: str, sample_period_s: float) -> None:
+        self._slot = JointSlot(joint_name)
+        self._field = _FIELDS[field]
+        self._what = field
+        self._period_ns = int(round(sample_period_s * 1e9))
+
+    def read(self, raw: bytes) -> Tuple[int, int, int, float]:
+        """(sec, nanosec, step, value) of a message's bytes; CdrError or JointLookupError
+        (one line) for one without the joint or its value."""
+        fields = joint_state_from_cdr(raw)
+        names, values = fields[2], fields[self._field]
+        index = self._slot.index(names)
+        if index >= len(values):
+            raise JointLookupError(f'a JointState of {len(names)} joints and {len(values)} '
+                                   f'{self._what} values')
+        sec, nanosec = fields[0], fields[1]
+        return sec, nanosec, step_of_stamp(sec, nanosec, self._period_ns), values[index]

@@ -23,15 +23,8 @@ from qg_common.cdr import (
     stamped_layout,
     string_items,
 )
-from qg_common.joint_cdr import Float64ArrayWriter, JointStateWriter, joint_state_from_cdr
-from qg_common.joint_interface import (
-    JointLookupError,
-    JointSlot,
-    JointView,
-    command_layout,
-    default_command_topic,
-    step_of_stamp,
-)
+from qg_common.joint_cdr import Float64ArrayWriter, JointStateReader, JointStateWriter
+from qg_common.joint_interface import JointView, command_layout, default_command_topic
 from qg_common.scenario import Scenario
 from qg_common.topics import AXIS_FRAME_ID, ENCODER_TOPIC
 from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
@@ -149,18 +142,12 @@ class JointStateSamples:
     CdrError for a message without it."""
 
     def __init__(self, joint_name: str, view: JointView, sample_period_s: float) -> None:
-        self._slot = JointSlot(joint_name)
+        self._read = JointStateReader(joint_name, 'position', sample_period_s).read
         self._to_axis = view.to_axis
-        self._period_ns = int(round(sample_period_s * 1e9))
 
     def __call__(self, raw: bytes) -> Sample:
-        sec, nanosec, names, position, _velocity, _effort = joint_state_from_cdr(raw)
-        index = self._slot.index(names)
-        if index >= len(position):
-            raise JointLookupError(f'a JointState of {len(names)} joints and {len(position)} '
-                                   'positions')
-        return (sec, nanosec, step_of_stamp(sec, nanosec, self._period_ns),
-                self._to_axis(position[index]))
+        sec, nanosec, step, position = self._read(raw)
+        return sec, nanosec, step, self._to_axis(position)
 
 
 @dataclass(frozen=True)

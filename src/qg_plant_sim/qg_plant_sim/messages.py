@@ -18,15 +18,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from qg_common.cdr import ENCAPSULATION, CdrError, Layout, StampedReader, stamped_layout, string_items
-from qg_common.joint_cdr import JointStateWriter, float64_array_from_cdr, joint_state_from_cdr
+from qg_common.joint_cdr import JointStateReader, JointStateWriter, float64_array_from_cdr
 from qg_common.joint_interface import (
     CommandUnit,
     JointLookupError,
-    JointSlot,
     JointView,
     command_layout,
     default_command_topic,
-    step_of_stamp,
 )
 from qg_common.scenario import Scenario
 from qg_common.stamps import step_stamp
@@ -192,15 +190,11 @@ def command_in(scenario: Scenario, values: Mapping[str, Any]) -> CommandIn:
                 raise JointLookupError(f'a command of {len(data)} values for {count} joints')
             return at_step, to_current(data[index])
         return CommandIn(Float64MultiArray, topic, read_array)
-    slot = JointSlot(layout.names[index])
-    period_ns = int(round(scenario.sample_period_s * 1e9))
+    read_effort = JointStateReader(layout.names[index], 'effort', scenario.sample_period_s).read
 
     def read_joint_state(raw: bytes, at_step: int) -> Tuple[int, float]:
-        sec, nanosec, names, _position, _velocity, effort = joint_state_from_cdr(raw)
-        at = slot.index(names)
-        if at >= len(effort):
-            raise JointLookupError(f'a command of {len(names)} joints and {len(effort)} efforts')
-        return step_of_stamp(sec, nanosec, period_ns), to_current(effort[at])
+        _sec, _nanosec, step, effort = read_effort(raw)
+        return step, to_current(effort)
     return CommandIn(JointState, topic, read_joint_state)
 
 
