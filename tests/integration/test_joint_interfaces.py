@@ -12,6 +12,8 @@ run end to end.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -173,3 +175,55 @@ def test_the_guides_block_as_printed(tmp_path):
     assert code == 0, out
     assert 'Traceback' not in out and '[ERROR]' not in out and '[WARN]' not in out, out
     assert 'stopping after 2000 steps (missed deadlines: 0, dropped commands: 0)' in out, out
+
+
+def test_joint_states_without_the_joint_or_with_nan_are_dropped_not_a_crash(ros_processes):
+    """A controller on JointState in: a message without its joint, one with the joint twice
+    and one with a NaN position are dropped with its warnings; the next good sample is
+    answered."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+
+    from qg_common.stamps import step_stamp
+    from qg_stack.processes import ros_params, wait_until
+    controller = ros_processes.start('qg_controller.node', *ros_params(
+        state_interface='joint_state', command_interface='float64_multi_array'))
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=ros_processes.domain_id)
+    node = rclpy.create_node('joint_state_source', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    commands = []
+    node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                             lambda m: commands.append(list(m.data)), loop_qos(100))
+    pub = node.create_publisher(JointState, 'joint_states', loop_qos(100))
+
+    def send(step, names, position):
+        msg = JointState(name=list(names), position=list(position))
+        msg.header.stamp = step_stamp(step, 1e-3)
+        pub.publish(msg)
+
+    def spin_until(predicate, timeout):
+        return wait_until(lambda: (executor.spin_once(timeout_sec=0.02), predicate())[1],
+                          timeout, interval=0.0)
+    try:
+        # Sample 0 until the controller discovered this node and answered it.
+        assert spin_until(lambda: (send(0, ['x_axis'], [0.0]), commands)[1], 60.0), \
+            controller.log()
+        send(1, ['y'], [0.0])
+        send(1, ['x_axis', 'x_axis'], [0.0, 0.0])
+        send(1, ['x_axis'], [float('nan')])
+        answered = len(commands)
+        send(1, ['x_axis'], [1e-9])
+        assert spin_until(lambda: len(commands) > answered, 30.0), controller.log()
+        assert spin_until(lambda: 'non-finite' in controller.log(), 10.0), controller.log()
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert controller.alive(), controller.log()
+    log = controller.log()
+    assert "dropped a sample: a message without joint 'x_axis' (joints: y)" in log, log
+    assert "dropped a sample: a message 2 times with joint 'x_axis'" in log, log
+    assert 'dropped a non-finite encoder sample at step 1' in log, log
+    assert all(len(c) == 1 and math.isfinite(c[0]) for c in commands), commands
