@@ -284,3 +284,22 @@ def test_a_joint_state_without_the_joint_is_refused(scenario):
         io.read_sample(serialize_message(joint_state(3, ('x_axis',))))
     nan = io.read_sample(serialize_message(joint_state(3, ('x_axis',), position=[math.nan])))
     assert math.isnan(nan[3])      # the SampleSequencer drops it as non-finite
+
+
+def test_the_waits_name_the_topics_of_the_interfaces():
+    """A plant or a controller that discovers no peer names the topic it listens to."""
+    from qg_controller.supervision import PeerWait
+    from qg_plant_sim.lockstep import Watchdog
+
+    class Log:
+        lines = []
+
+        def __getattr__(self, level):
+            return self.lines.append
+    watchdog = Watchdog(1.0, 'wait', 0.0)
+    watchdog.command_topic = '/effort_controller/commands'
+    error = watchdog.check(2.0, 0, started=True, peers=0).error
+    assert 'no node publishes /effort_controller/commands' in error, error
+    wait = PeerWait(0.0, '', Log(), say_after_s=1.0, topic='/joint_states')
+    wait.check(2.0, 0)
+    assert 'no node publishes /joint_states' in Log.lines[-1], Log.lines

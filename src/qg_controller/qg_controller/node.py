@@ -99,7 +99,8 @@ class ControllerNode(Node):
         report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
         log.info(self.settings.describe())
         # Said once when no plant is discovered (another host, another range): wall time.
-        self.peer_wait = PeerWait(time.monotonic(), discovery_hint(), log)
+        self.peer_wait = PeerWait(time.monotonic(), discovery_hint(), log,
+                                  topic='/' + io.state_topic.lstrip('/'))
         self._peer_timer = self.create_timer(1.0, self._check_peers,
                                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
 

@@ -40,13 +40,14 @@ NO_PEER_SAY_S = 5.0           # no plant discovered after this long [s]: said on
 
 
 class PeerWait:
-    """Whether a plant was discovered (publishers of /encoder), said once when it was not
-    ``say_after_s`` [s] after ``started_s`` and once when one is found after that; ``done``
-    once found (the node stops asking)."""
+    """Whether a plant was discovered (publishers of its samples' ``topic``, /encoder or the
+    JointStates), said once when it was not ``say_after_s`` [s] after ``started_s`` and once
+    when one is found after that; ``done`` once found (the node stops asking)."""
 
     def __init__(self, started_s: float, hint: str, log: Logger,
-                 say_after_s: float = NO_PEER_SAY_S) -> None:
+                 say_after_s: float = NO_PEER_SAY_S, topic: str = '/encoder') -> None:
         self.started_s, self.hint, self.log, self.say_after_s = started_s, hint, log, say_after_s
+        self.topic = topic
         self.said = False
         self.done = False
 
@@ -57,11 +58,11 @@ class PeerWait:
             self.done = True
             if self.said:
                 self.log.info(f'plant discovered after {now_s - self.started_s:.1f} s '
-                              f'(/encoder: {plant_publishers} publisher(s))')
+                              f'({self.topic}: {plant_publishers} publisher(s))')
         elif not self.said and now_s - self.started_s >= self.say_after_s:
             self.said = True
             self.log.warning(f'no plant discovered in {now_s - self.started_s:.1f} s (no node '
-                             f'publishes /encoder {self.hint}); waiting for one')
+                             f'publishes {self.topic} {self.hint}); waiting for one')
 
 
 class StartGate:

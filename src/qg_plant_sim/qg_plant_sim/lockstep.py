@@ -155,6 +155,7 @@ class Watchdog:
         self.timeout_reported = False
         self.peer_seen = False        # a publisher of /current_command was ever discovered
         self.hint = ''                # the likely causes when none is (qg_common.graph_guard)
+        self.command_topic = '/current_command'   # or the joint interface's command topic
 
     def restart(self, now_s: float) -> None:
         """The plant started: time runs from now (a late start is no lost controller: the start
@@ -199,13 +200,13 @@ class Watchdog:
         """What the silence is, as far as discovery tells: 'controller lost', or that no
         controller was ever discovered, with the likely cause."""
         if peers == 0 and not self.peer_seen:
-            return ('no controller discovered (no node publishes /current_command'
+            return (f'no controller discovered (no node publishes {self.command_topic}'
                     + (f' {self.hint}' if self.hint else '') + ')')
         return 'controller lost'
 
     def loss_suffix(self, peers: Optional[int]) -> str:
         if peers == 0 and self.peer_seen:
-            return (' (its /current_command publisher left the graph: stopped, or the link to '
+            return (f' (its {self.command_topic} publisher left the graph: stopped, or the link to '
                     'its host is down)')
         return ''
 

@@ -91,10 +91,10 @@ class PlantNode(Node):
                           publish_diagnostics=self._publish_diagnostics,
                           publish_status=self._publish_status,
                           subscriber_counts=self._subscriber_counts, spin_once=self._spin_once,
-                          stop_requested=stop_requested,
-                          before_realtime=self._before_realtime,
+                          stop_requested=stop_requested, before_realtime=self._before_realtime,
                           command_publishers=lambda: self.count_publishers(self.command_in.topic),
-                          discovery_hint=discovery_hint())
+                          discovery_hint=discovery_hint(),
+                          command_topic='/' + self.command_in.topic.lstrip('/'))
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
         self._reset(self.scenario, self.settings, self.friction_substeps)

@@ -102,6 +102,7 @@ class PlantIo:
     # causes when there is none (qg_common.graph_guard.discovery_hint): the watchdog's words.
     command_publishers: Callable[[], Optional[int]] = lambda: None
     discovery_hint: str = ''
+    command_topic: str = '/current_command'
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], None] = time.sleep
 
@@ -148,6 +149,7 @@ class PlantLoop:
         now = io.clock()
         self.watchdog = Watchdog(settings.command_timeout_s, settings.on_controller_loss, now)
         self.watchdog.hint = io.discovery_hint
+        self.watchdog.command_topic = io.command_topic
         self.started = False
         self.loop_closed = False       # the command of the first step arrived
         self.advance_on_command = False   # lockstep at full speed: step inside the callback
