@@ -140,6 +140,7 @@ class ControllerNode(Node):
         except QgError as exc:
             return str(exc)
         self.settings = settings
+        self.loop_io = loop_endpoints(scenario, values, self.cdr)   # its lead and K_T
         self._begin(scenario, max(request.steps - 1, 0))
         return None
 
