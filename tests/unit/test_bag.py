@@ -271,7 +271,7 @@ def test_msg_dir_source_tree_fallback():
 def test_unreadable_folder_is_one_line(tmp_path, monkeypatch):
     import os
 
-    import qg_recording.bag as bag_module
+    import qg_recording.bag_open as bag_module
     bag = write_bag(tmp_path / 'bag', [tracking_error(k) for k in range(20)])
     real_access = os.access
     monkeypatch.setattr(bag_module.os, 'access',
@@ -455,7 +455,8 @@ def test_the_columns_gathered_with_numpy_are_those_decoded_message_by_message(tm
     """read_tracking_error and read_plant_diagnostics take the vectorized path on a bag of
     one layout (qg_recording.fast_read) and give exactly what decoding each message gives;
     diagnostics without the substep friction read as friction_substeps_a None."""
-    import qg_recording.bag as bag_module
+    import qg_recording.bag_diagnostics as bag_diagnostics
+    import qg_recording.bag_tracking as bag_tracking
     from qg_recording.bag import read_graph_topics, read_plant_diagnostics
     msgs = [tracking_error(k, mode=('conventional', 'proposed')[k // 700 % 2]) for k in range(1500)]
     errors = write_messages(tmp_path / 'errors', msgs)
@@ -464,15 +465,17 @@ def test_the_columns_gathered_with_numpy_are_those_decoded_message_by_message(tm
     empty = write_messages(tmp_path / 'empty', [_diagnostics(k, 0) for k in range(300)],
                            topic='/plant/diagnostics', msgtype='qg_msgs/msg/PlantDiagnostics')
     taken = []
-    for name in ('_fast_tracking_columns', '_fast_diagnostics'):
-        real = getattr(bag_module, name)
-        monkeypatch.setattr(bag_module, name,
+    for module, name in ((bag_tracking, '_fast_tracking_columns'),
+                         (bag_diagnostics, '_fast_diagnostics')):
+        real = getattr(module, name)
+        monkeypatch.setattr(module, name,
                             lambda *a, real=real: taken.append(real(*a) is not None) or real(*a))
     gathered = (read_tracking_error(errors), read_plant_diagnostics(full),
                 read_plant_diagnostics(empty))
     assert taken == [True, True, True]
-    for name in ('_fast_tracking_columns', '_fast_diagnostics'):
-        monkeypatch.setattr(bag_module, name, lambda *a: None)
+    for module, name in ((bag_tracking, '_fast_tracking_columns'),
+                         (bag_diagnostics, '_fast_diagnostics')):
+        monkeypatch.setattr(module, name, lambda *a: None)
     decoded = (read_tracking_error(errors), read_plant_diagnostics(full),
                read_plant_diagnostics(empty))
     for a, b in zip(gathered, decoded):

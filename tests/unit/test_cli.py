@@ -168,7 +168,7 @@ def test_bad_inputs_are_one_line_and_write_nothing(tmp_path, good_bag, conventio
 
 
 def test_unreadable_folder(tmp_path, good_bag, capsys, monkeypatch):
-    import qg_recording.bag as bag_module
+    import qg_recording.bag_open as bag_module
     real = os.access
     monkeypatch.setattr(bag_module.os, 'access',
                         lambda p, mode: False if Path(p) == good_bag else real(p, mode))

@@ -9,7 +9,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin
 from test_bag import tracking_error
 
-import qg_recording.bag as bag_module
+import qg_recording.field_path as field_path
 from qg_recording.bag import TopicFields, read_axis_recording
 from qg_recording.bag_types import ENCODER_SAMPLE_TYPE, TRACKING_ERROR_TYPE, find_msg_dir, qg_typestore
 from qg_recording.bag_writing import write_messages as write_bag
@@ -20,7 +20,7 @@ ARRAYS = ('t_s', 'reference_m', 'error_m', 'position_m', 'step', 'time_since_rev
 
 
 def slow(path, fields=None, monkeypatch=None):
-    monkeypatch.setattr(bag_module, '_fast_columns', lambda *a, **k: None)
+    monkeypatch.setattr(field_path, '_fast_columns', lambda *a, **k: None)
     try:
         return read_axis_recording(path, fields)
     finally:
