@@ -417,21 +417,3 @@ def test_a_60_s_trace_tunes_every_complete_reversal(scenario, design, model):
                              noise_floor_m=scenario.plant.encoder_resolution_m)
         assert results[-1].n_reversals + results[1].n_reversals == 119
         assert not results[-1].relaxed and not results[1].relaxed
-
-
-def test_short_gaps_are_filled_inside_a_window_only(conventional):
-    """A real-time recording misses a sample now and then: filled, and the result unchanged."""
-    from qg_tuner.tuning import fill_short_gaps
-    n = conventional.t_s.size
-    keep = np.ones(n, dtype=bool)
-    keep[[700, 1201, 1202]] = False            # inside windows: filled
-    keep[1450:1460] = False                    # 10 missing: left, that window is not used
-    step = np.arange(n)[keep]
-    filled = fill_short_gaps(step, conventional.time_since_reversal_s[keep], conventional.error_m[keep],
-                             conventional.reversal_direction[keep], conventional.t_s[keep], TS)
-    assert filled.n_filled == 3 and filled.n_gaps_left == 1
-    assert filled.e.size == n - 10
-    whole = np.concatenate((np.arange(1450), np.arange(1460, n)))
-    np.testing.assert_allclose(filled.tau, conventional.time_since_reversal_s[whole], atol=1e-12)
-    i = int(np.flatnonzero(whole == 700)[0])
-    assert filled.e[i] == pytest.approx(0.5 * (conventional.error_m[699] + conventional.error_m[701]))

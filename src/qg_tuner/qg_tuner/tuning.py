@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -56,8 +56,7 @@ from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
 __all__ = ['TuningError', 'RELAXATIONS', 'EQ10_FORMS', 'ReversalFeatures', 'reversal_features',
            'lobe_end_index', 'feature_indices', 'predict_error', 'TuningResult', 'tune_direction',
-           'tune_mirrored',
-           'TraceWindows', 'split_reversals', 'tune_trace', 'FilledTrace', 'fill_short_gaps']
+           'tune_mirrored', 'TraceWindows', 'split_reversals', 'tune_trace']
 
 RELAXATIONS = ('cutoff', 'inverse', 'glitch', 'none')
 EQ10_FORMS = ('lobe', 'window')
@@ -368,20 +367,15 @@ def tune_mirrored(e_m: np.ndarray, e_us: np.ndarray, direction: int, sample_peri
                   step_model: str = 'continuous', relaxation: str = 'cutoff',
                   glitch_tolerance: float = 0.05, noise_floor_m: float = 0.0,
                   rounding_m: float = 0.0, eq10: str = 'lobe',
-                  n_reversals: int = 1, require_lobe_end: bool = False) -> TuningResult:
+                  n_reversals: int = 1) -> TuningResult:
     """Fig. 8 on one mirrored window e_m = -direction e_c [m] (tau = k Ts from the reversal),
     with e_us [m/A] on the same grid (at least as long). The result's arrays are in the
-    original sign of ``direction``. Raises TuningError (no glitch, no zero-cross, no solution;
-    with require_lobe_end, a lobe that has not returned below the floor by the window's end).
+    original sign of ``direction``. Raises TuningError (no glitch, no zero-cross, no solution).
     The lobe's end is reported as NaN when it runs to the window's end."""
     e_m = np.asarray(e_m, dtype=float)
     n = e_m.size
     k_q, e_q, k_i = feature_indices(e_m)
     lobe_end = lobe_end_index(e_m, k_i, noise_floor_m)
-    if eq10 == 'lobe' and lobe_end is None and require_lobe_end:
-        raise TuningError(f'the inverse lobe after tau_i = {k_i * sample_period_s:.4g} s has '
-                          f'not returned below the noise floor {noise_floor_m * 1e9:g} nm by '
-                          f'the end of the window ({n * sample_period_s:.4g} s)')
     # A lobe that never returns below the floor (a noiseless tail) runs to the window's end.
     stop = lobe_end if (eq10 == 'lobe' and lobe_end is not None) else n
     k_s, g_s, relaxed, label = _solve(e_m, e_us, k_q, e_q, k_i, stop, relaxation,
@@ -404,8 +398,8 @@ def tune_mirrored(e_m: np.ndarray, e_us: np.ndarray, direction: int, sample_peri
         e_us_m_per_a=arrays[3])
 
 
-def _tune_window(tau: np.ndarray, e_c: np.ndarray, direction: int, e_us: np.ndarray,
-                 sample_period_s: float, step_model: str, relaxation: str,
+def _tune_window(e_c: np.ndarray, direction: int, e_us: np.ndarray, sample_period_s: float,
+                 step_model: str, relaxation: str,
                  glitch_tolerance: float, noise_floor_m: float, n_reversals: int,
                  eq10: str = 'lobe', rounding_m: float = 0.0) -> TuningResult:
     return tune_mirrored(-direction * np.asarray(e_c, dtype=float), e_us, direction,
@@ -458,194 +452,11 @@ def tune_direction(tau: np.ndarray, e_c: np.ndarray, direction: int, design: Pid
     if tau.size and np.max(np.abs(tau - grid)) > _GRID_FRACTION * sample_period_s:
         raise TuningError('tau must be the grid k Ts from the reversal (k = 0, 1, ...)')
     e_us = _unit_step(design, nominal_model, sample_period_s, max(tau.size, 1), step_model)
-    return _tune_window(grid, e_c, direction, e_us, sample_period_s, step_model, relaxation,
+    return _tune_window(e_c, direction, e_us, sample_period_s, step_model, relaxation,
                         glitch_tolerance, noise_floor_m, n_reversals, eq10, rounding_m)
 
 
-# -- whole traces ----------------------------------------------------------------------------
+# The whole-trace entries (the controller's bookkeeping) live in trace_windows, which uses the
+# procedure above; importable from here as before.
+from .trace_windows import TraceWindows, split_reversals, tune_trace  # noqa: E402
 
-@dataclass(frozen=True, eq=False)
-class TraceWindows:
-    """The complete reversal windows of a trace: first sample index and direction of each,
-    n_samples per window (all cut to it), and what was left out and why (counts)."""
-
-    starts: np.ndarray
-    directions: np.ndarray
-    n_samples: int
-    n_start_of_motion: int
-    n_incomplete: int
-    n_no_direction: int
-
-
-def split_reversals(tau: np.ndarray, direction: np.ndarray, sample_period_s: float, *,
-                    t: Optional[np.ndarray] = None, is_start: Optional[np.ndarray] = None,
-                    window_s: Optional[float] = None) -> TraceWindows:
-    """Cut a trace into reversal windows, as the controller publishes it on /tracking_error.
-
-    tau [s] (time since the last reversal) and direction (+1 / -1, 0: none yet) per sample. A
-    window starts at the first sample and wherever tau falls back or the direction changes,
-    and ends before the next start. Left out:
-
-    * the start of motion (not a reversal of the paper): the window whose first sample has
-      is_start true, when is_start (bool per sample) is given; otherwise the window beginning
-      at the first sample of the trace when its direction is +1, its tau is ~0 and (if t [s]
-      per sample is given) t is ~0 there;
-    * windows with direction 0;
-    * incomplete windows: not starting at tau ~0 (the recording began after the reversal), with
-      a missing sample (tau off the grid k Ts), or shorter than needed. Needed is
-      round(window_s / Ts) when window_s [s] is given, else the shortest window that another
-      reversal closes (so only the last, open window can be dropped for length); with no
-      closed window at all, the single window is used whole.
-    """
-    tau = np.asarray(tau, dtype=float).reshape(-1)
-    direction = np.asarray(direction).reshape(-1)
-    n_total = tau.size
-    if direction.size != n_total:
-        raise TuningError(f'tau has {n_total} samples, direction {direction.size}')
-    if n_total == 0:
-        raise TuningError('empty trace')
-    if not np.all(np.isfinite(tau)):
-        raise TuningError('tau must be finite')
-    half = 0.5 * sample_period_s
-
-    starts = np.concatenate(([0], np.flatnonzero((np.diff(tau) < -half)
-                                                  | (np.diff(direction) != 0)) + 1))
-    ends = np.append(starts[1:], n_total)
-    lengths = ends - starts
-    closed = np.arange(starts.size) < starts.size - 1
-    dirs = direction[starts].astype(int)
-
-    # Missing samples: inside a window, tau must be (k - start) Ts.
-    window_of = np.repeat(np.arange(starts.size), lengths)
-    offset = np.arange(n_total) - starts[window_of]
-    off_grid = np.abs(tau - tau[starts][window_of] - offset * sample_period_s) > half
-    gap = np.add.reduceat(off_grid.astype(np.int64), starts) > 0
-    late = tau[starts] > half
-
-    if is_start is not None:
-        flags = np.asarray(is_start, dtype=bool).reshape(-1)
-        if flags.size != n_total:
-            raise TuningError(f'tau has {n_total} samples, is_start {flags.size}')
-        start_of_motion = flags[starts]
-    else:
-        at_zero = t is None or abs(float(np.asarray(t, dtype=float).reshape(-1)[0])) < half
-        start_of_motion = np.zeros(starts.size, dtype=bool)
-        start_of_motion[0] = bool(dirs[0] == 1 and not late[0] and at_zero)
-
-    no_direction = ~np.isin(dirs, (1, -1))
-    candidate = ~start_of_motion & ~no_direction & ~gap & ~late
-    if window_s is not None:
-        if not (math.isfinite(window_s) and window_s > 0.0):
-            raise TuningError(f'window_s must be finite and > 0, got {window_s!r}')
-        needed = int(round(window_s / sample_period_s))
-    elif np.any(candidate & closed):
-        needed = int(lengths[candidate & closed].min())
-    elif np.any(candidate):
-        needed = int(lengths[candidate].max())
-    else:
-        needed = 0
-    complete = candidate & (lengths >= max(needed, 1))
-    return TraceWindows(starts=starts[complete], directions=dirs[complete], n_samples=needed,
-                        n_start_of_motion=int(start_of_motion.sum()),
-                        n_incomplete=int((~start_of_motion & ~no_direction & ~complete).sum()),
-                        n_no_direction=int(no_direction.sum()))
-
-
-def tune_trace(tau: np.ndarray, e: np.ndarray, direction: np.ndarray, design: PidDesign,
-               nominal_model: NominalModel, sample_period_s: float, *,
-               t: Optional[np.ndarray] = None, is_start: Optional[np.ndarray] = None,
-               window_s: Optional[float] = None, step_model: str = 'continuous',
-               relaxation: str = 'cutoff', glitch_tolerance: float = 0.05,
-               noise_floor_m: float = 0.0, eq10: str = 'lobe',
-               rounding_m: float = 0.0) -> Dict[int, TuningResult]:
-    """Tune each reversal direction once from a whole recorded trace of the conventional mode.
-
-    tau [s], e [m] (original sign, e = r - x) and direction (+1 / -1 / 0) per sample, as on
-    /tracking_error. The complete windows (split_reversals: t, is_start and window_s go there)
-    of each direction are aligned on the Ts grid and averaged into one e_c, then tuned by
-    tune_direction (other options as there). Returns {direction: TuningResult} for the
-    directions that have a complete window; raises TuningError when none has.
-
-    This is the bookkeeping-based entry (the controller's tau and direction per sample); a
-    recording of any axis is tuned from its reference by qg_tuner.tune_recording.
-    """
-    _check_options(step_model, relaxation, glitch_tolerance, noise_floor_m, eq10, rounding_m)
-    e = np.asarray(e, dtype=float).reshape(-1)
-    tau = np.asarray(tau, dtype=float).reshape(-1)
-    if e.size != tau.size:
-        raise TuningError(f'tau has {tau.size} samples, e {e.size}')
-    if not np.all(np.isfinite(e)):
-        raise TuningError('e must be finite')
-    windows = split_reversals(tau, direction, sample_period_s, t=t, is_start=is_start,
-                              window_s=window_s)
-    if windows.starts.size == 0:
-        raise TuningError(f'no complete reversal window in the trace ({windows.n_incomplete} '
-                          f'incomplete, {windows.n_start_of_motion} start of motion)')
-    n = windows.n_samples
-    e_us = _unit_step(design, nominal_model, sample_period_s, n, step_model)
-    grid = np.arange(n) * sample_period_s
-    stacked = e[windows.starts[:, None] + np.arange(n)[None, :]]
-    results: Dict[int, TuningResult] = {}
-    for d in (-1, 1):
-        rows = windows.directions == d
-        if not rows.any():
-            continue
-        try:
-            results[d] = _tune_window(grid, stacked[rows].mean(axis=0), d, e_us,
-                                      sample_period_s, step_model, relaxation,
-                                      glitch_tolerance, noise_floor_m, int(rows.sum()),
-                                      eq10, rounding_m)
-        except TuningError as exc:
-            raise TuningError(f'direction {d:+d}: {exc}') from None
-    return results
-
-
-@dataclass(frozen=True, eq=False)
-class FilledTrace:
-    """A trace on the dense step grid, short gaps filled (see fill_short_gaps)."""
-
-    tau: np.ndarray
-    e: np.ndarray
-    direction: np.ndarray
-    t: np.ndarray
-    n_filled: int
-    n_gaps_left: int
-
-
-def fill_short_gaps(step: np.ndarray, tau: np.ndarray, e: np.ndarray, direction: np.ndarray,
-                    t: np.ndarray, sample_period_s: float, max_gap: int = 3) -> FilledTrace:
-    """Fill gaps of at most ``max_gap`` missing steps by linear interpolation of e.
-
-    A real-time recording can miss a sample now and then (a controller that answered late);
-    without this, every reversal window with one missing sample would be left out. A gap is
-    filled only inside one reversal window (same direction on both sides, tau advancing by
-    exactly one Ts per missing step); longer gaps are left, and their windows stay incomplete.
-    Arrays per recorded sample; step: the control step k of each.
-    """
-    step = np.asarray(step, dtype=np.int64)
-    order = np.argsort(step, kind='stable')
-    step, tau, e, direction, t = (np.asarray(a)[order] for a in (step, tau, e, direction, t))
-    keep = np.concatenate(([True], np.diff(step) > 0))      # repeated steps: first one
-    step, tau, e, direction, t = (a[keep] for a in (step, tau, e, direction, t))
-    jumps = np.diff(step) - 1
-    fill_tau, fill_e, fill_dir, fill_t = [], [], [], []
-    n_left = 0
-    for i in np.flatnonzero(jumps > 0):
-        missing = int(jumps[i])
-        consistent = (direction[i] == direction[i + 1] and abs(
-            tau[i + 1] - tau[i] - (missing + 1) * sample_period_s) < 0.5 * sample_period_s)
-        if missing > max_gap or not consistent:
-            n_left += 1
-            continue
-        frac = np.arange(1, missing + 1) / (missing + 1)
-        fill_tau.append(tau[i] + frac * (tau[i + 1] - tau[i]))
-        fill_e.append(e[i] + frac * (e[i + 1] - e[i]))
-        fill_t.append(t[i] + frac * (t[i + 1] - t[i]))
-        fill_dir.append(np.full(missing, direction[i]))
-    if not fill_tau:
-        return FilledTrace(tau, e, direction, t, 0, n_left)
-    merged_t = np.concatenate([t] + fill_t)
-    order = np.argsort(merged_t, kind='stable')
-    return FilledTrace(np.concatenate([tau] + fill_tau)[order], np.concatenate([e] + fill_e)[order],
-                       np.concatenate([direction] + fill_dir)[order], merged_t[order],
-                       int(sum(a.size for a in fill_e)), n_left)
