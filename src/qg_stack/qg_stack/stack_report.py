@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Tuple
 
+from qg_common.directions import direction_label
 from qg_common.scenario import Scenario
 from qg_recording.axis_recording import AxisRecording
 from qg_tuner.evaluation import ReversalMetrics, metrics_table
@@ -65,7 +66,7 @@ def tuned_step_text(tuning: List[dict]) -> str:
     lines = ['\nTuned step per reversal direction (the paper: 0.1379 A at 9 ms in simulation, '
              'Section V-A; 1.73 A at 5 ms on the real stage, Section V-B):']
     for row in tuning:
-        lines.append(f'  {"+ to -" if row["direction"] < 0 else "- to +"}: tau_s = '
+        lines.append(f'  {direction_label(row["direction"])}: tau_s = '
                      f'{row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A, relaxed: '
                      f'{row["relaxation"] if row["relaxed"] else "no"}')
     return '\n'.join(lines)

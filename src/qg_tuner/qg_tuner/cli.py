@@ -36,6 +36,7 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
+from qg_common.directions import direction_label
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
 from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
@@ -170,7 +171,7 @@ def result_table(results: Dict[int, TuningResult]) -> str:
              f'{"[um]":>9}')
     lines = [header, units]
     for row in results_as_dicts(results):
-        name = ('+ to -' if row['direction'] < 0 else '- to +') + f' (x{row["n_reversals"]})'
+        name = direction_label(row['direction']) + f' (x{row["n_reversals"]})'
         relaxed = row['relaxation'] if row['relaxed'] else 'no'
         lines.append(
             f'{name:<14}{row["tau_q_s"] * 1e3:>7.4g}'
@@ -522,7 +523,7 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
     parameters = parameter_file_text(
         results, source, args.node,
         comments=[f'closed loop: {loop.describe()}'] + [
-            f'{"+ to -" if d < 0 else "- to +"}: {report.other_form[d]}'
+            f'{direction_label(d)}: {report.other_form[d]}'
             for d in sorted(report.other_form)])
     if output is not None:
         files[output] = parameters

@@ -13,6 +13,7 @@ from typing import Dict, List, Optional, Tuple
 import matplotlib
 import numpy as np
 
+from qg_common.directions import direction_label
 from qg_recording.axis_recording import AxisRecording
 
 from .cases import STYLES
@@ -216,7 +217,8 @@ def tuning_figure(results: Dict[int, object], path: Path, title: str = '',
         if np.isfinite(r.lobe_end_s):
             ax.axvspan(r.tau_i_s * 1e3, r.lobe_end_s * 1e3, color='tab:orange', alpha=0.08,
                        label=f'inverse lobe: eq. (10) over τ_i..{r.lobe_end_s * 1e3:.4g} ms')
-        names = ' and '.join('+ to -' if d < 0 else '- to + (mirrored)' for d in sorted(directions))
+        names = ' and '.join(direction_label(d) + ('' if d < 0 else ' (mirrored)')
+                             for d in sorted(directions))
         ax.set_title(title or f'Tuned step, reversal {names} ({r.n_reversals} window(s) averaged)\n'
                      f'τ_q = {r.tau_q_s * 1e3:.4g} ms, e_q = {r.e_q_m * 1e6:.4g} µm, '
                      f'τ_i = {r.tau_i_s * 1e3:.4g} ms, τ_s = {r.tau_s * 1e3:.4g} ms, '

@@ -19,6 +19,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from qg_common.directions import direction_label
 from qg_recording.axis_recording import AxisRecording
 
 from .evaluation import window_metrics
@@ -32,10 +33,6 @@ _STYLE = ('body{font-family:sans-serif;max-width:62em;margin:2em auto;padding:0 
           'padding:2px 8px;text-align:right}th{background:#eee}.l{text-align:left}'
           'pre{background:#f5f5f5;padding:.6em;overflow-x:auto}img{max-width:100%}'
           'figcaption{font-size:90%;color:#555}')
-
-
-def _direction_name(direction: int) -> str:
-    return '+ to -' if direction < 0 else '- to +'
 
 
 class HtmlReport:
@@ -133,7 +130,7 @@ def _averaging_rounding_other_form(page: HtmlReport, report: TuningReport) -> No
                  if w.used and (w.direction == direction or report.pooled_directions)
                  and np.isfinite(w.g_s_alone_a)]
         spread = f'{min(alone):.5f} .. {max(alone):.5f}' if alone else '-'
-        rows.append([_direction_name(direction), len(alone), spread, _amperes(result.g_s_a),
+        rows.append([direction_label(direction), len(alone), spread, _amperes(result.g_s_a),
                      _amperes(report.g_s_as_recorded_a.get(direction)),
                      report.other_form.get(direction, '-')])
     page.table(['reversal', 'windows', 'g_s of each window alone [A]', 'g_s averaged [A]',
@@ -162,7 +159,7 @@ def _time_offset(page: HtmlReport, report: TuningReport) -> None:
         return
     page.table(['reversal at [s]', 'reversal', 'glitch [um]', 'at [ms]', 'inverse response [um]',
                 'at [ms]'],
-               [[f'{w.t_s:.6g}', _direction_name(w.direction), _um(g), _ms(tq), _um(inv), _ms(tp)]
+               [[f'{w.t_s:.6g}', direction_label(w.direction), _um(g), _ms(tq), _um(inv), _ms(tp)]
                 for w, (g, tq, inv, tp) in measured])
     if max(m[2] for _, m in measured) <= 0.0:
         page.paragraph('The recording shows no inverse response: there is no time offset to tune.')
@@ -189,7 +186,7 @@ def tuning_report_html(source: Path, trace: AxisRecording, report: TuningReport,
     from .figures import tuning_figure
     page = HtmlReport(f'qg tune: the injected step from {Path(source).name}')
     page.paragraph('Tuned: ' + '; '.join(
-        f'{_direction_name(int(r["direction"]))}: tau_s = {_ms(r["tau_s"])} ms, '
+        f'{direction_label(int(r["direction"]))}: tau_s = {_ms(r["tau_s"])} ms, '
         f'g_s = {_amperes(r["g_s_a"])} A' for r in rows) + '.')
     _what_was_read(page, source, trace, report.sample_period_s,
                    'lengths in m (after the scales given), e = r - x; time in s', read_options)
@@ -198,7 +195,7 @@ def tuning_report_html(source: Path, trace: AxisRecording, report: TuningReport,
     page.heading('The reversals found on the trace')
     page.table(['#', 'at t [s]', 'reversal', 'samples', 'closed by the next', 'used',
                 'g_s of this window alone [A]', 'why not used'],
-               [[n + 1, f'{w.t_s:.6g}', _direction_name(w.direction),
+               [[n + 1, f'{w.t_s:.6g}', direction_label(w.direction),
                  w.length, 'yes' if w.closed else 'no', 'yes' if w.used else 'no',
                  _amperes(w.g_s_alone_a), w.reason or '']
                 for n, w in enumerate(report.windows)])
@@ -211,7 +208,7 @@ def tuning_report_html(source: Path, trace: AxisRecording, report: TuningReport,
     page.heading('The tuned step per direction')
     page.table(['reversal', 'windows', 'tau_q [ms]', 'e_q [um]', 'tau_i [ms]', 'tau_s [ms]',
                 'g_s [A]', 'e_p min [um]', 'e_p max [um]', 'relaxed', 'eq. (10)'],
-               [[_direction_name(int(r['direction'])), r['n_reversals'], _ms(r['tau_q_s']),
+               [[direction_label(int(r['direction'])), r['n_reversals'], _ms(r['tau_q_s']),
                  _um(r['e_q_m']), _ms(r['tau_i_s']), _ms(r['tau_s']), _amperes(r['g_s_a']),
                  _um(r['e_p_min_m']), _um(r['e_p_max_m']),
                  r['relaxation'] if r['relaxed'] else 'no', r['eq10']] for r in rows])
