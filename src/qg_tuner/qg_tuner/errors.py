@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from qg_common.errors import QgError
 
-__all__ = ['LearningError', 'RetuneError', 'StepResponseError', 'TuningError']
+__all__ = ['IdentificationError', 'LearningError', 'RetuneError', 'StepResponseError', 'TuningError']
 
 
 class LearningError(QgError, ValueError):
@@ -21,3 +21,7 @@ class StepResponseError(QgError, ValueError):
 
 class TuningError(QgError, ValueError):
     """No usable tuning (no glitch, no zero-cross, no solution, bad input)."""
+
+
+class IdentificationError(QgError, ValueError):
+    """The recording cannot give a friction table (too short, no reversal, ...); one line."""

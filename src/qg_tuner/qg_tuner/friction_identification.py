@@ -37,7 +37,10 @@ Sign conventions (the README's): friction opposes motion, J theta'' + D theta' =
 the table is for a reversal to +x, from about -Tc at d = 0 to +Tc.
 
 Pure numerics (numpy, scipy): no rclpy, nothing of the simulator. Every problem with the data
-is an :class:`IdentificationError` with one line a user can act on.
+is an :class:`IdentificationError` with one line a user can act on. The motion's design is
+``identification_motion``, the recording put on the control grid ``control_grid``, the generic
+numerics (smoother, turning points, local regression) ``numerics``; this module holds the
+identification itself (its model, options, result and procedure) and re-exports the rest.
 """
 
 from __future__ import annotations
@@ -45,236 +48,27 @@ from __future__ import annotations
 import datetime
 import math
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
-from scipy.signal import savgol_filter
 
-from qg_common.errors import QgError
 from qg_common.scenario import Scenario
-from qg_recording.axis_recording import AxisRecording, join_by_step
+from qg_recording.axis_recording import AxisRecording
+
+from .control_grid import PERIOD_TOLERANCE, on_control_grid, recording_from_samples
+from .errors import IdentificationError
+from .identification_motion import IdentificationMotion, identification_motion, motion_figures
+from .notes import Notes
+from .numerics import local_quadratic, refine_extremum, smooth, turning_points
 
 __all__ = [
     'IdentificationError', 'IdentificationMotion', 'identification_motion',
     'recording_from_samples', 'IdentificationModel', 'IdentificationOptions', 'Reversal',
     'BranchSamples', 'IdentificationResult', 'identify_friction', 'local_quadratic',
-    'DIRECTION_NAMES', 'PERIOD_TOLERANCE',
+    'DIRECTION_NAMES', 'PERIOD_TOLERANCE', 'motion_figures',
 ]
 
 DIRECTION_NAMES = {1: 'to +x', -1: 'to -x'}
-# The sample period of the data must be the model's within this fraction.
-PERIOD_TOLERANCE = 0.01
-# More samples than this between the first and the last step is not one recording.
-_MAX_GRID_SAMPLES = 100_000_000
-
-
-class IdentificationError(QgError, ValueError):
-    """The recording cannot give a friction table (too short, no reversal, ...); one line."""
-
-
-# -- the motion ------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class IdentificationMotion:
-    """The reference of the identification run, r = A (1 - cos 2 pi f t) over ``cycles``.
-
-    The figures of merit of the motion for the scenario's nominal model (at the reversal,
-    where the friction is identified): the inertia torque J_n a / R (a = A (2 pi f)^2 the
-    acceleration at the reversal), the viscous torque D_n v / R at the end of the pre-rolling
-    region (v = sqrt(2 d_pr a)) and at the peak velocity A 2 pi f, the samples taken while the
-    stage crosses the pre-rolling region, the run time, and the reversals per direction.
-    """
-
-    amplitude_m: float
-    frequency_hz: float
-    cycles: int
-    inertia_torque_nm: float = math.nan
-    viscous_torque_pre_rolling_nm: float = math.nan
-    viscous_torque_peak_nm: float = math.nan
-    samples_over_pre_rolling: float = math.nan
-    coulomb_torque_nm: float = math.nan
-
-    @property
-    def duration_s(self) -> float:
-        return self.cycles / self.frequency_hz
-
-    @property
-    def reversals_per_direction(self) -> Dict[int, int]:
-        """Reversals of the cosine: m = 1 .. 2 cycles - 1, odd m to -x (cycles), even to +x."""
-        return {1: self.cycles - 1, -1: self.cycles}
-
-    def as_reference(self) -> Dict[str, object]:
-        """The reference fields, for ``scenario.with_reference(**motion.as_reference())``."""
-        return {'amplitude_m': self.amplitude_m, 'frequency_hz': self.frequency_hz,
-                'cycles': self.cycles}
-
-    def apply(self, scenario: Scenario) -> Scenario:
-        """``scenario`` with this motion as its reference (any scenario: the plant is kept)."""
-        return scenario.with_reference(**self.as_reference())
-
-    def describe(self) -> str:
-        text = (f'r = A (1 - cos 2 pi f t), A = {self.amplitude_m * 1e6:.4g} um, '
-                f'f = {self.frequency_hz:.4g} Hz, {self.cycles} cycles ({self.duration_s:.4g} s, '
-                f'reversals {self.reversals_per_direction[1]} to +x, '
-                f'{self.reversals_per_direction[-1]} to -x)')
-        if math.isfinite(self.inertia_torque_nm) and self.coulomb_torque_nm > 0.0:
-            tc = self.coulomb_torque_nm
-            text += (f'; at the reversal J_n a / R = {self.inertia_torque_nm / tc:.2%} of Tc, '
-                     f'D_n v / R = {self.viscous_torque_pre_rolling_nm / tc:.2%} of Tc at the end '
-                     f'of pre-rolling ({self.viscous_torque_peak_nm / tc:.2%} at peak velocity), '
-                     f'{self.samples_over_pre_rolling:.0f} samples over pre-rolling')
-        return text
-
-
-def _round_down(value: float, digits: int = 2) -> float:
-    """``value`` > 0 rounded down to ``digits`` significant digits (0.503 -> 0.5)."""
-    exponent = math.floor(math.log10(value)) - digits + 1
-    scale = 10.0 ** exponent
-    return math.floor(value / scale + 1e-9) * scale
-
-
-def motion_figures(scenario: Scenario, amplitude_m: float, frequency_hz: float,
-                   cycles: int) -> IdentificationMotion:
-    """The motion and its figures of merit for the scenario's nominal model."""
-    nominal = scenario.nominal_model
-    width = scenario.friction_model.pre_rolling_displacement_m
-    omega = 2.0 * math.pi * frequency_hz
-    accel = amplitude_m * omega ** 2
-    v_pre_rolling = math.sqrt(2.0 * width * accel)
-    return IdentificationMotion(
-        amplitude_m=amplitude_m, frequency_hz=frequency_hz, cycles=int(cycles),
-        inertia_torque_nm=nominal.inertia_kgm2 * accel / nominal.lead_m_per_rad,
-        viscous_torque_pre_rolling_nm=(nominal.viscosity_nms_per_rad * v_pre_rolling
-                                       / nominal.lead_m_per_rad),
-        viscous_torque_peak_nm=(nominal.viscosity_nms_per_rad * amplitude_m * omega
-                                / nominal.lead_m_per_rad),
-        samples_over_pre_rolling=math.sqrt(2.0 * width / accel) / scenario.sample_period_s,
-        coulomb_torque_nm=scenario.friction_model.coulomb_torque_nm)
-
-
-def identification_motion(scenario: Scenario, *, samples_over_pre_rolling: float = 200.0,
-                          stroke_widths: float = 10.0, repeats: int = 3) -> IdentificationMotion:
-    """The motion for identifying the friction of ``scenario``'s axis (apply it with ``.apply``).
-
-    * stroke 2A = ``stroke_widths`` x the nominal pre-rolling width (10 x 10 um = 100 um): the
-      stage reverses from the rolling region, and the plateau is seen over several widths;
-    * the acceleration at the reversal a = A (2 pi f)^2 such that the stage takes
-      ``samples_over_pre_rolling`` samples to cross the pre-rolling region from the reversal
-      (d = a t^2 / 2): a = 2 d_pr / (N Ts)^2; f is then rounded down to two significant digits
-      (0.503 -> 0.5 Hz at Ts = 1 ms). With the paper's constants the inertia torque at the
-      reversal is 0.1 % of Tc and the viscous torque 0.2 %: errors of 20 % in J_n or D_n
-      cost less than 0.05 % of Tc (the paper's 5 mm, 1 Hz motion: 46 % and 60 %, 10 samples);
-    * ``repeats`` reversals to +x (cycles = repeats + 1; one more to -x).
-    """
-    if not samples_over_pre_rolling > 0.0 or not stroke_widths > 2.0:
-        raise IdentificationError('identification motion: samples_over_pre_rolling must be > 0 '
-                                  'and stroke_widths > 2')
-    if int(repeats) < 1:
-        raise IdentificationError(f'identification motion: repeats must be >= 1, got {repeats!r}')
-    width = scenario.friction_model.pre_rolling_displacement_m
-    amplitude = 0.5 * stroke_widths * width
-    accel = 2.0 * width / (samples_over_pre_rolling * scenario.sample_period_s) ** 2
-    frequency = _round_down(math.sqrt(accel / amplitude) / (2.0 * math.pi))
-    return motion_figures(scenario, amplitude, frequency, int(repeats) + 1)
-
-
-# -- the recording ---------------------------------------------------------------------------
-def _check_finite(name: str, values: np.ndarray, source: str) -> None:
-    bad = ~np.isfinite(values)
-    if bad.any():
-        raise IdentificationError(f'{source}: {int(bad.sum())} {name} value(s) are NaN or infinite '
-                                  f'(first at sample {int(np.argmax(bad))})')
-
-
-def recording_from_samples(encoder_steps: Sequence[int], encoder_position_m: Sequence[float],
-                           command_steps: Sequence[int], command_current_a: Sequence[float],
-                           sample_period_s: float, *, t0_s: float = 0.0,
-                           source: str = 'the recording') -> AxisRecording:
-    """The encoder samples and the current commands joined by their step (a command answers
-    the encoder sample of its step; ``qg_recording.axis_recording.join_by_step``): one sample per step
-    either has, position_m or current_total_a NaN where the other lacks it; a repeated step
-    keeps its last value. t_s = (k - k_first) Ts from ``t0_s``, the time of the first step."""
-    enc_k = np.asarray(encoder_steps, dtype=np.int64)
-    cmd_k = np.asarray(command_steps, dtype=np.int64)
-    enc_x = np.asarray(encoder_position_m, dtype=float)
-    cmd_i = np.asarray(command_current_a, dtype=float)
-    if enc_k.size == 0 or cmd_k.size == 0:
-        raise IdentificationError(f'{source}: no {"encoder" if enc_k.size == 0 else "current"} '
-                                  'samples')
-    _check_finite('encoder position', enc_x, source)
-    _check_finite('current', cmd_i, source)
-    steps, (position, current) = join_by_step((enc_k, enc_x), (cmd_k, cmd_i))
-    return AxisRecording(t_s=(steps - steps[0]) * float(sample_period_s), step=steps,
-                         position_m=position, current_total_a=current, time_origin_s=float(t0_s),
-                         time_source='step x sample period', source=source)
-
-
-def _check_period(period_s: float, sample_period_s: float, source: str) -> None:
-    """A recording of another axis or rate is refused."""
-    if abs(period_s - sample_period_s) > PERIOD_TOLERANCE * sample_period_s:
-        raise IdentificationError(f'{source}: the samples are {period_s:.6g} s apart, the '
-                                  f'scenario\'s sample period is {sample_period_s:g} s')
-
-
-def _period_of_steps(steps: np.ndarray, times: np.ndarray) -> Optional[float]:
-    """The time per step [s] (median), or None when the times do not advance (a single
-    sample, or stamps not filled in: the steps alone place the samples then)."""
-    order = np.argsort(steps, kind='stable')
-    dk = np.diff(steps[order]).astype(float)
-    dt = np.diff(times[order])
-    ok = (dk > 0) & np.isfinite(dt)
-    if not ok.any() or not np.any(dt[ok] != 0.0):
-        return None
-    return float(np.median(dt[ok] / dk[ok]))
-
-
-def _grid_steps(recording: AxisRecording, sample_period_s: float, source: str) -> np.ndarray:
-    """Each sample's index k on the control grid (k = 0 at the first): its step when the
-    recording has steps (the times then only check the period), else its time / Ts."""
-    t = np.asarray(recording.t_s, dtype=float)
-    if recording.step is not None:
-        k = recording.step - recording.step.min()
-        period = _period_of_steps(k, t)
-        if period is not None:
-            _check_period(period, sample_period_s, source)
-        return k
-    _check_finite('time', t, source)
-    if np.any(np.diff(t) <= 0.0):
-        raise IdentificationError(f'{source}: the time column does not increase')
-    # The spacing itself: steps rounded from the times would follow any rate.
-    if t.size > 1:
-        _check_period(float(np.median(np.diff(t))), sample_period_s, source)
-    k_float = (t - t[0]) / sample_period_s
-    k = np.round(k_float).astype(np.int64)
-    if np.max(np.abs(k_float - k)) > 0.25:
-        raise IdentificationError(f'{source}: the samples are not on a grid of the sample period '
-                                  f'{sample_period_s:g} s (irregular sampling)')
-    return k
-
-
-def _on_control_grid(recording: AxisRecording, sample_period_s: float, source: str
-                     ) -> Tuple[float, np.ndarray, np.ndarray]:
-    """(t0 [s], position [m], current [A]) on the control grid t_k = t0 + k Ts, k = 0 .. n-1:
-    position[k] the encoder at t_k, current[k] the current held over [t_k, t_k + Ts); NaN
-    where the recording has no sample."""
-    lacking = [name for name in ('position_m', 'current_total_a')
-               if getattr(recording, name) is None]
-    if lacking:
-        raise IdentificationError(f'{source}: no {" and no ".join(lacking)} (the identification '
-                                  'needs the encoder position and the commanded current)')
-    if len(recording) == 0:
-        raise IdentificationError(f'{source}: no samples')
-    k = _grid_steps(recording, sample_period_s, source)
-    n = int(k.max()) + 1
-    if n > _MAX_GRID_SAMPLES:
-        raise IdentificationError(f'{source}: steps span {n} samples: not one recording')
-    position = np.full(n, np.nan)
-    current = np.full(n, np.nan)
-    position[k] = recording.position_m
-    current[k] = recording.current_total_a
-    t0_s = recording.time_origin_s + float(recording.t_s[int(np.argmin(k))])
-    return t0_s, position, current
-
-
 # -- the model and the options ---------------------------------------------------------------
 @dataclass(frozen=True)
 class IdentificationModel:
@@ -462,133 +256,38 @@ class IdentificationResult:
         return lines
 
 
-# -- numerics --------------------------------------------------------------------------------
-def _contiguous_runs(valid: np.ndarray) -> List[Tuple[int, int]]:
-    """[(start, stop), ...] of the runs of True in ``valid``."""
-    padded = np.concatenate(([False], valid, [False]))
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
-
-
-def _smooth(position: np.ndarray, window: int, order: int,
-            period: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Smoothed position and velocity at the samples (NaN where a run of recorded samples
-    is shorter than the window, and over the half window at each end of a run)."""
-    xs = np.full(position.shape, np.nan)
-    vs = np.full(position.shape, np.nan)
-    for start, stop in _contiguous_runs(np.isfinite(position)):
-        if stop - start < window:
-            continue
-        chunk = position[start:stop]
-        # Relative to the first sample: the filter's arithmetic is then at the nm scale.
-        offset = chunk[0]
-        xs[start:stop] = savgol_filter(chunk - offset, window, order) + offset
-        vs[start:stop] = savgol_filter(chunk, window, order, deriv=1, delta=period)
-        # The filter's edges extrapolate a polynomial: not measured, dropped.
-        half = window // 2
-        for a in (xs, vs):
-            a[start:start + half] = np.nan
-            a[stop - half:stop] = np.nan
-    return xs, vs
-
-
-def _turning_points(x: np.ndarray, hysteresis: float) -> List[int]:
-    """Indices of the extrema of ``x`` (NaN skipped) from which the motion retreats by more
-    than ``hysteresis``; the start and end of the data are not extrema."""
-    idx = np.flatnonzero(np.isfinite(x))
-    if idx.size == 0:
-        return []
-    points: List[int] = []
-    direction = 0
-    anchor = idx[0]          # start, or the running extremum
-    lo = hi = idx[0]
-    for k in idx[1:]:
-        v = x[k]
-        if direction == 0:
-            if v > x[hi]:
-                hi = k
-            if v < x[lo]:
-                lo = k
-            if x[hi] - x[lo] > hysteresis:
-                # The first move from rest: its start is not a reversal.
-                direction = 1 if hi > lo else -1
-                anchor = hi if direction > 0 else lo
-            continue
-        if direction > 0:
-            if v >= x[anchor]:
-                anchor = k
-            elif x[anchor] - v > hysteresis:
-                points.append(int(anchor))
-                direction, anchor = -1, k
-        else:
-            if v <= x[anchor]:
-                anchor = k
-            elif v - x[anchor] > hysteresis:
-                points.append(int(anchor))
-                direction, anchor = 1, k
-    return points
-
-
-def _refine_extremum(x: np.ndarray, k: int) -> Tuple[float, float]:
-    """(sub-sample index, value) of the extremum of the parabola through x[k-1 .. k+1]."""
-    if k <= 0 or k >= x.size - 1 or not np.isfinite(x[k - 1:k + 2]).all():
-        return float(k), float(x[k])
-    a, b, c = x[k - 1], x[k], x[k + 1]
-    curvature = a - 2.0 * b + c
-    if curvature == 0.0:
-        return float(k), float(b)
-    shift = 0.5 * (a - c) / curvature
-    shift = min(max(shift, -0.5), 0.5)
-    return k + shift, float(b - 0.25 * (a - c) * shift)
-
-
-def local_quadratic(x: np.ndarray, y: np.ndarray, grid: np.ndarray, min_samples: int,
-                    min_bandwidth: float) -> Tuple[np.ndarray, np.ndarray]:
-    """Local quadratic regression of y(x) at each grid point (tricube weights).
-
-    The bandwidth at a point is the distance to its ``min_samples``-th nearest sample, at
-    least ``min_bandwidth``. Unbiased for a curve that is quadratic over the bandwidth (the
-    steep start of a pre-rolling branch is not flattened, as a bin average would). Returns
-    (estimate, standard error) per grid point, NaN where fewer than 4 samples fall inside.
-    """
-    order = np.argsort(x, kind='stable')
-    xs = np.asarray(x, dtype=float)[order]
-    ys = np.asarray(y, dtype=float)[order]
-    est = np.full(grid.shape, np.nan)
-    err = np.full(grid.shape, np.nan)
-    n = xs.size
-    if n < 4:
-        return est, err
-    k = min(int(min_samples), n)
-    for j, g in enumerate(np.asarray(grid, dtype=float)):
-        # The k nearest samples lie among the 2k sorted samples around g.
-        centre = int(np.searchsorted(xs, g))
-        lo = max(0, min(centre - k, n - 2 * k))
-        dist = np.partition(np.abs(xs[lo:lo + 2 * k] - g), k - 1)[k - 1]
-        h = max(float(dist) * 1.0001, min_bandwidth)
-        a = int(np.searchsorted(xs, g - h, side='left'))
-        b = int(np.searchsorted(xs, g + h, side='right'))
-        if b - a < 4:
-            continue
-        u = (xs[a:b] - g) / h
-        w = (1.0 - np.abs(u) ** 3) ** 3
-        design = np.stack([np.ones_like(u), u, u * u])          # 3 x m
-        normal = (design * w) @ design.T
-        try:
-            inverse = np.linalg.inv(normal)
-        except np.linalg.LinAlgError:
-            continue
-        coef = inverse @ ((design * w) @ ys[a:b])
-        resid = ys[a:b] - coef @ design
-        dof = max(float(w.sum()) - 3.0, 1.0)
-        sigma2 = float(np.sum(w * resid ** 2)) / dof
-        sandwich = inverse @ ((design * w * w) @ design.T) @ inverse
-        est[j] = coef[0]
-        err[j] = math.sqrt(max(sigma2 * float(sandwich[0, 0]), 0.0))
-    return est, err
-
-
 # -- the identification ----------------------------------------------------------------------
+class _Branch(NamedTuple):
+    """A used reversal's branch: the reversal's index among all, its sub-sample index, the
+    sub-sample index where the branch ends (the next reversal's), its direction, and the
+    position of the reversal [m]."""
+
+    index: int
+    k_sub: float
+    next_sub: float
+    direction: int
+    x_rev_m: float
+
+
+class _MotionReversals(NamedTuple):
+    """Every reversal of the measured motion, the used ones' branches, the typical stroke [m]
+    and the minimum travel [m] a used reversal has before and after it."""
+
+    reversals: List[Reversal]
+    used: List[_Branch]
+    typical_stroke_m: float
+    min_travel_m: float
+
+
+class _Plateau(NamedTuple):
+    """The friction's plateau: level Tc [N m], the tail it is taken from (mask on the grid),
+    and the grid index of the pre-rolling width."""
+
+    level_nm: float
+    tail: np.ndarray
+    width_index: int
+
+
 @dataclass(frozen=True, eq=False)
 class _PeriodTorque:
     """Per control period k = [t_k, t_k+1] (n - 1 of them): mid-point position [m], the J_n and
@@ -635,25 +334,24 @@ def _period_torque(current_a: np.ndarray, model: IdentificationModel, xs: np.nda
 
 
 def _reversals(t0_s: float, xs: np.ndarray, ts: float, options: IdentificationOptions,
-               source: str):
+               source: str) -> _MotionReversals:
     """The reversals of the measured motion xs [m] on the grid t0_s + k ts [s], each used or
-    not (too little travel before or after it): (reversals, used ranges (index, sub-sample
-    index, the next one's, direction, position [m]), typical stroke [m], minimum travel [m])."""
-    turning = _turning_points(xs, options.reversal_hysteresis_m)
+    not (too little travel before or after it)."""
+    turning = turning_points(xs, options.reversal_hysteresis_m)
     if not turning:
         raise IdentificationError(
             f'{source}: no velocity reversal in the recording (the motion must go back and '
             f'forth by more than {options.reversal_hysteresis_m * 1e6:g} um)')
     finite_idx = np.flatnonzero(np.isfinite(xs))
     first_k, last_k = int(finite_idx[0]), int(finite_idx[-1])
-    refined = [_refine_extremum(xs, k) for k in turning]
+    refined = [refine_extremum(xs, k) for k in turning]
     positions = [first_k] + turning + [last_k]
     values = [float(xs[first_k])] + [v for _, v in refined] + [float(xs[last_k])]
     travels = np.abs(np.diff(values))
     typical = float(np.median(travels[1:-1])) if len(turning) >= 2 else float(np.max(travels))
     min_travel = options.min_travel_fraction * typical
     reversals: List[Reversal] = []
-    used_ranges: List[Tuple[int, float, float, int, float]] = []
+    used_ranges: List[_Branch] = []
     for j in range(len(turning)):
         k_sub, x_rev = refined[j]
         before, after = float(travels[j]), float(travels[j + 1])
@@ -669,11 +367,11 @@ def _reversals(t0_s: float, xs: np.ndarray, ts: float, options: IdentificationOp
                                   position_m=x_rev, direction=direction, travel_before_m=before,
                                   travel_after_m=after, used=not reason, reason=reason))
         if not reason:
-            used_ranges.append((j, k_sub, next_sub, direction, x_rev))
-    return reversals, used_ranges, typical, min_travel
+            used_ranges.append(_Branch(j, k_sub, next_sub, direction, x_rev))
+    return _MotionReversals(reversals, used_ranges, typical, min_travel)
 
 
-def _check_repeats(reversals: List[Reversal], used_ranges: list, min_travel: float,
+def _check_repeats(reversals: List[Reversal], used_ranges: List[_Branch], min_travel: float,
                    options: IdentificationOptions, source: str) -> None:
     """Refuses a recording without options.min_repeats usable reversals in each direction."""
     counts = {1: 0, -1: 0}
@@ -690,12 +388,12 @@ def _check_repeats(reversals: List[Reversal], used_ranges: list, min_travel: flo
                 f'{DIRECTION_NAMES[direction]}, need {options.min_repeats} (run more cycles)')
 
 
-def _analysed_displacement(reversals: List[Reversal], used_ranges: list, typical: float,
+def _analysed_displacement(reversals: List[Reversal], used_ranges: List[_Branch], typical: float,
                            model: IdentificationModel, options: IdentificationOptions,
                            source: str) -> float:
     """The displacement analysed after each reversal, d_max [m]: given, else 0.9 of the
     shortest travel after a used reversal (at most analysis_widths nominal widths)."""
-    travel_used = min(min(reversals[j].travel_after_m for j, *_ in used_ranges), typical)
+    travel_used = min(min(reversals[b.index].travel_after_m for b in used_ranges), typical)
     if options.max_displacement_m is not None:
         d_max = float(options.max_displacement_m)
     else:
@@ -708,7 +406,8 @@ def _analysed_displacement(reversals: List[Reversal], used_ranges: list, typical
     return d_max
 
 
-def _branch_samples(used_ranges: list, periods: _PeriodTorque, d_max: float, n: int) -> BranchSamples:
+def _branch_samples(used_ranges: List[_Branch], periods: _PeriodTorque, d_max: float,
+                    n: int) -> BranchSamples:
     """Branch samples: periods that start at or after the reversal and end before the next,
     up to d_max [m] from it, mirrored to a reversal to +x. n: samples in the recording."""
     k_period = np.arange(n - 1, dtype=float)
@@ -753,10 +452,9 @@ def _direction_curves(samples: BranchSamples, grid: np.ndarray, options: Identif
 
 
 def _plateau(grid: np.ndarray, curve: np.ndarray, curve_err: np.ndarray, d_max: float,
-             options: IdentificationOptions, source: str, notes: List[str]
-             ) -> Tuple[float, np.ndarray, int]:
-    """The plateau: (its level Tc [N m] from the tail, the tail's mask, the index on the grid
-    of the pre-rolling width: where the curve stays within tolerance of the level)."""
+             options: IdentificationOptions, source: str, notes: Notes) -> _Plateau:
+    """The plateau: its level Tc from the tail, the tail's mask, and the index on the grid of
+    the pre-rolling width (where the curve stays within tolerance of the level)."""
     tail = grid >= 0.5 * d_max
     t_sat = float(np.mean(curve[tail]))
     if not t_sat > 0.0:
@@ -785,9 +483,9 @@ def _plateau(grid: np.ndarray, curve: np.ndarray, curve_err: np.ndarray, d_max: 
             'inertia torque removed is large)')
     rise = np.polyfit(grid[tail], curve[tail], 1)[0] * (grid[tail][-1] - grid[tail][0])
     if abs(rise) > 0.05 * t_sat:
-        notes.append(f'the plateau is not flat: it changes by {rise:+.3g} N m over '
+        notes.say(f'the plateau is not flat: it changes by {rise:+.3g} N m over '
                      f'{grid[tail][0] * 1e6:.3g}..{grid[tail][-1] * 1e6:.3g} um (viscosity D_n?)')
-    return t_sat, tail, width_index
+    return _Plateau(t_sat, tail, width_index)
 
 
 def _table(grid: np.ndarray, curve: np.ndarray, width_index: int,
@@ -818,7 +516,7 @@ def _fit_figures(samples: BranchSamples, table_d: np.ndarray, table_t: np.ndarra
 
 
 def _model_terms(samples: BranchSamples, width_m: float, t_sat: float,
-                 notes: List[str]) -> Tuple[float, float]:
+                 notes: Notes) -> Tuple[float, float]:
     """The largest inertia and viscous torques removed [N m] over the pre-rolling width
     width_m [m]; a note when one exceeds 10 % of Tc."""
     pre = samples.displacement_m <= width_m
@@ -827,7 +525,7 @@ def _model_terms(samples: BranchSamples, width_m: float, t_sat: float,
     for name, value in (('inertia J_n theta\'\'', max_inertia),
                         ('viscous D_n theta\'', max_viscous)):
         if value > 0.1 * t_sat:
-            notes.append(f'the {name} torque removed reaches {value / t_sat:.0%} of Tc: the table '
+            notes.say(f'the {name} torque removed reaches {value / t_sat:.0%} of Tc: the table '
                          'depends on the nominal model (use a slower motion)')
     return max_inertia, max_viscous
 
@@ -844,14 +542,14 @@ def identify_friction(recording: AxisRecording, model: IdentificationModel,
     """
     options = options or IdentificationOptions()
     source = recording.source or 'the recording'
-    t0_s, position_m, current_a = _on_control_grid(recording, model.sample_period_s, source)
+    t0_s, position_m, current_a = on_control_grid(recording, model.sample_period_s, source)
     window, order = _smoother(position_m, current_a, options, source)
-    notes: List[str] = []
+    notes = Notes()
     missing_samples = int(np.count_nonzero(np.isnan(position_m) | np.isnan(current_a)))
     if missing_samples:
-        notes.append(f'{missing_samples} sample(s) missing (position or current): the '
+        notes.say(f'{missing_samples} sample(s) missing (position or current): the '
                      'periods around them are not used')
-    xs, vs = _smooth(position_m, window, order, model.sample_period_s)
+    xs, vs = smooth(position_m, window, order, model.sample_period_s)
     periods = _period_torque(current_a, model, xs, vs)
     reversals, used_ranges, typical, min_travel = _reversals(t0_s, xs, model.sample_period_s,
                                                              options, source)
@@ -875,4 +573,4 @@ def identify_friction(recording: AxisRecording, model: IdentificationModel,
         source=source, stroke_m=typical,
         reversal_interval_s=(float(np.median(np.diff([r.time_s for r in reversals])))
                              if len(reversals) >= 2 else math.nan),
-        peak_speed_m_per_s=float(np.nanmax(np.abs(vs))), notes=tuple(notes))
+        peak_speed_m_per_s=float(np.nanmax(np.abs(vs))), notes=tuple(notes.lines))
