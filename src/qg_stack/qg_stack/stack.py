@@ -2,11 +2,11 @@
 
 The plant, the controller and the recorder are started once; each case is an episode on them
 (``qg_stack.episodes``), recorded to ``<out>/bags/<case>``; the tuner runs on
-the bag of the case a step is tuned from, in this process with the command's own options and
-output (``qg_tuner.cli.run``: no process to start), and its result goes to the controller
+the bag of the case a step is tuned from, in this process as a function with the command's
+own output (``qg_tuner.tuner.tune``: no process to start), and its result goes to the controller
 already running in mode ``proposed`` on /step_injection, which it must apply live before the
 plant starts (checked through the controller's parameters); the friction identification
-runs in this process too (``qg_tuner.identify_cli.run``); the time offset is tuned from
+runs in this process too (``qg_tuner.identify_cli.identify``); the time offset is tuned from
 recorded conventional runs at trial offsets.
 """
 
@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Tuple
 
-from qg_common.errors import QgError
+from qg_common.errors import QgError, one_line
 from qg_common.scenario import load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
@@ -210,28 +210,29 @@ class Stack:
 
     def tune(self, case: str = 'conventional', stem: str = '',
              relaxation: Optional[str] = None) -> List[dict]:
-        """The tuner on the bag of ``case`` (default (b)), in this process with the command's
-        own options and output (``qg_tuner.cli.run``): its ``--json`` rows, also in
+        """The tuner on the bag of ``case`` (default (b)), in this process
+        (``qg_tuner.tuner.tune``, as the command runs it): its JSON rows, also in
         ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``; the result
         handed to the running controller (and the recorder) on /step_injection, held there by
         this process's node."""
-        from qg_tuner import cli as tuner
-        argv = [str(self._bag(case)), '--scenario', str(self.scenario_path),
-                '--output', str(self.out_dir / f'{stem}step_injection.yaml'),
-                '--json', str(self.out_dir / f'{stem}tuning.json')]
-        argv += ['--namespace', self.namespace] if self.namespace else []
-        argv += ['--relaxation', relaxation] if relaxation else []
+        from qg_tuner.tune_options import TuneOptions
+        from qg_tuner.tuner import ReadOptions, TunerFiles, TunerOptions, tune
+        options = TunerOptions(scenario=str(self.scenario_path),
+                               reading=ReadOptions(namespace=self.namespace or None),
+                               tuning=TuneOptions(relaxation=relaxation or 'cutoff'))
+        files = TunerFiles(parameters=self.out_dir / f'{stem}step_injection.yaml',
+                           json=self.out_dir / f'{stem}tuning.json')
+        def tuner_say(line: str) -> None:
+            say(f'    tuner: {line}')
 
-        def hold(rows: List[dict], source: str) -> int:
-            self.release_step_injection()
-            self.monitor.hold_step_injection(tuned_steps(rows), source)
-            return 0
-
-        code, rows = tuner.run(tuner.parse_args(argv), say=lambda line: say(f'    tuner: {line}'),
-                               warn=lambda line: say(f'    tuner: {line}'), publish=hold)
-        if code != 0:
-            raise StackError(f'the tuner failed (exit {code})')
-        return rows
+        try:
+            run = tune(self._bag(case), options, files=files, say=tuner_say, warn=tuner_say)
+        except (QgError, OSError) as exc:
+            tuner_say(f'error: {one_line(exc)}')
+            raise StackError('the tuner failed (exit 2)') from None
+        self.release_step_injection()
+        self.monitor.hold_step_injection(tuned_steps(run.rows), run.source)
+        return run.rows
 
     def _bag(self, case: str) -> Path:
         return self.bags.get(case) or self.extra_bags[case]
@@ -282,16 +283,17 @@ class Stack:
                                        comment='identification motion')
             bag = self.run_case('identification', 'none', scenario_path=ident, reported=False)
             table = self.out_dir / 'friction_table_identified.csv'
-            from qg_tuner import identify_cli
-            argv = [str(bag), '--out', str(table), '--scenario', str(ident), '--json',
-                    str(self.out_dir / 'identification.json'),
-                    '--encoder-topic', absolute_topic(ENCODER_TOPIC, self.namespace),
-                    '--current-topic', absolute_topic(CURRENT_COMMAND_TOPIC, self.namespace)]
-            code = identify_cli.run(identify_cli.parse_args(argv),
-                                    say=lambda line: say(f'    identify: {line}'),
-                                    warn=lambda line: say(f'    identify: {line}'))
-            if code != 0:
-                raise StackError(f'the friction identification failed (exit {code})')
+            from qg_tuner.identify_cli import IdentifyFiles, identify
+            try:
+                identify(bag, IdentifyFiles(table=table,
+                                            json=self.out_dir / 'identification.json'),
+                         scenario=ident,
+                         encoder_topic=absolute_topic(ENCODER_TOPIC, self.namespace),
+                         current_topic=absolute_topic(CURRENT_COMMAND_TOPIC, self.namespace),
+                         say=lambda line: say(f'    identify: {line}'))
+            except (QgError, ValueError, OSError) as exc:
+                say(f'    identify: error: {one_line(exc)}')
+                raise StackError('the friction identification failed (exit 2)') from None
         elif source == 'model':
             table = Path(self.scenario.controller.friction_table_file)
         else:

@@ -22,226 +22,43 @@ and one line says the step was not published, exit 0.
 Exit codes: 0 done; 2 a bad recording, scenario or option (one line ``error: ...`` on stderr,
 nothing written or published); 4 ``--require-subscriber`` and fewer than ``--min-subscribers``
 subscribed in time.
+This module is the command line only: its options become the typed options of
+``qg_tuner.tuner.tune`` (the tuner as a function, which run_stack calls too); the rows and the
+table are ``qg_tuner.tuner_rows``, the publishing ``qg_tuner.publish``.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import sys
-import tempfile
-import time
 from pathlib import Path
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple
 
-from qg_common.directions import direction_label
 from qg_common.errors import QgError, one_line
-from qg_common.scenario import Scenario, load_scenario
-from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
-from qg_common.topics import absolute_topic, namespace_prefix
-from qg_recording.bag import RECEIVE_TIME, TopicFields, read_axis_recording
-from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import RECEIVE_TIME
 
+from . import tuner
+from .checks import check_numbers
 from .parameter_file import DIRECTION_NAMES, parameter_file_text
+from .publish import EXIT_NO_SUBSCRIBER, publish_results, ros_missing
 from .step_response import STEP_MODELS
-from .tune_recording import POOLING, TuneOptions, TuningReport, loop_from_scenario, tune_recording
-from .tuning import EQ10_FORMS, RELAXATIONS, TuningResult
+from .tune_options import POOLING, TuneOptions
+from .tuner import LoopOverrides, ReadOptions, TunerFiles, TunerOptions, tune_bag
+from .tuner_rows import result_table, results_as_dicts
+from .tuning import EQ10_FORMS, RELAXATIONS
 
 __all__ = ['tune_bag', 'read_recording', 'parameter_file_text', 'result_table',
-           'results_as_dicts', 'ros_missing', 'main', 'DIRECTION_NAMES']
+           'results_as_dicts', 'ros_missing', 'main', 'DIRECTION_NAMES', 'EXIT_NO_SUBSCRIBER',
+           'options_from_args']
 
 EXIT_BAD_INPUT = 2
-EXIT_NO_SUBSCRIBER = 4
 DEFAULT_OUTPUT = Path('step_injection.yaml')
 
 
 class _Refused(Exception):
     """A bad option: one line, exit 2."""
-
-
-# -- reading ---------------------------------------------------------------------------------
-
-def _scale(text, what: str) -> Optional[float]:
-    try:
-        return parse_scale(text, what)
-    except QgError as exc:
-        raise _Refused(str(exc)) from None
-
-
-def read_recording(path: Path, args: Optional[argparse.Namespace] = None):
-    """The AxisRecording of a bag or a CSV trace, as the command-line options say."""
-    args = args or _parser().parse_args([str(path)])
-    length = _scale(args.length_scale, '--length-scale')
-    scales = {name: _scale(getattr(args, f'{name}_scale'), f'--{name}-scale') or length
-              for name in ('reference', 'position', 'error')}
-    time_scale = _scale(args.time_scale, '--time-scale')
-    if looks_like_csv(path) or args.csv:
-        columns = CsvColumns(
-            time=args.csv_time_column, reference=args.csv_reference_column,
-            position=args.csv_position_column, error=args.csv_error_column,
-            delimiter=args.csv_delimiter, decimal=args.csv_decimal,
-            skip_rows=args.csv_skip_rows, time_scale=time_scale,
-            reference_scale=scales['reference'], position_scale=scales['position'],
-            error_scale=scales['error'], error_sign=args.error_sign)
-        return read_csv_trace(path, columns)
-    fields = TopicFields(
-        topic=args.topic or absolute_topic(TRACKING_ERROR, getattr(args, 'namespace', None)),
-        reference=args.reference_field, error=args.error_field,
-        position=args.position_field, time=args.time_field,
-        reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
-        error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
-        error_sign=args.error_sign)
-    return read_axis_recording(path, fields)
-
-
-def tune_bag(bag: Path, scenario: Scenario, *, topic: str = '/tracking_error',
-             step_model: str = 'continuous', relaxation: str = 'cutoff',
-             glitch_tolerance: float = 0.05, noise_floor_m: Optional[float] = None,
-             window_s: Optional[float] = None, max_gap_samples: int = 3, eq10: str = 'lobe',
-             report=print) -> Dict[int, TuningResult]:
-    """Read a bag's /tracking_error (or ``topic``) and tune every reversal direction it holds.
-
-    The defaults of the command line (noise floor None: one encoder count on a quantized
-    trace). report(line) gets the tuner's lines. Raises BagError, TraceError or TuningError.
-    """
-    trace = read_axis_recording(bag, TopicFields(topic=topic))
-    loop = loop_from_scenario(scenario)
-    result = tune_recording(trace, loop, TuneOptions(
-        step_model=step_model, relaxation=relaxation, glitch_tolerance=glitch_tolerance,
-        noise_floor_m=noise_floor_m, window_s=window_s, max_gap_samples=max_gap_samples,
-        eq10=eq10))
-    for line in result.lines + result.warnings:
-        report(line)
-    return result.results
-
-
-# -- output ----------------------------------------------------------------------------------
-
-def _finite(value: float) -> Optional[float]:
-    return float(value) if value is not None and math.isfinite(value) else None
-
-
-def results_as_dicts(results: Dict[int, TuningResult],
-                     report: Optional[TuningReport] = None) -> List[dict]:
-    """Plain numbers per direction (for JSON and the parameter file's comments).
-
-    predicted_error_min_m / _max_m: e_p of eq. (4) over the window in the original sign
-    (e = r - x); e_p_min_m / e_p_max_m: in the paper's frame (glitch negative): the predicted
-    glitch, and the inverse response left over the range eq. (10) used.
-    """
-    rows = []
-    for direction in sorted(results, reverse=True):
-        r = results[direction]
-        row = {
-            'direction': direction, 'tau_q_s': r.tau_q_s, 'e_q_m': r.e_q_m, 'tau_i_s': r.tau_i_s,
-            'tau_s': r.tau_s, 'g_s_a': r.g_s_a, 'relaxed': r.relaxed, 'relaxation': r.relaxation,
-            'method': r.method, 'predicted_error_min_m': float(r.e_p_m.min()),
-            'predicted_error_max_m': float(r.e_p_m.max()), 'n_reversals': r.n_reversals,
-            'e_p_min_m': r.e_p_min_m, 'e_p_max_m': r.e_p_max_m, 'eq10': r.eq10,
-            'lobe_end_s': _finite(r.lobe_end_s), 'noise_floor_m': r.noise_floor_m,
-            'rounding_m': r.rounding_m, 'step_model': r.step_model,
-        }
-        if report is not None:
-            windows = [w for w in report.windows if w.used and
-                       (w.direction == direction or report.pooled_directions)]
-            row.update({
-                'sample_period_s': report.sample_period_s,
-                'pooled_directions': report.pooled_directions,
-                'reversal_times_s': [w.t_s for w in windows],
-                'g_s_windows_a': [_finite(w.g_s_alone_a) for w in windows],
-                'g_s_as_recorded_a': _finite(report.g_s_as_recorded_a.get(direction)),
-                'other_form': report.other_form.get(direction, ''),
-                'quantized': report.quantized, 'resolution_m': report.resolution_m,
-                'noise_estimate_m': report.noise_estimate_m,
-                'time_origin_s': report.time_origin_s,
-                'warnings': list(report.warnings),
-            })
-        rows.append(row)
-    return rows
-
-
-def result_table(results: Dict[int, TuningResult]) -> str:
-    """One row per direction; e_p in the paper's frame (the glitch negative, the
-    inverse response positive, at both reversals)."""
-    header = (f'{"reversal":<14}{"tau_q":>7}{"e_q":>9}{"tau_i":>7}{"tau_s":>7}{"g_s":>9}'
-              f'{"e_p min":>9}{"e_p max":>9}  relaxed')
-    units = (f'{"":<14}{"[ms]":>7}{"[um]":>9}{"[ms]":>7}{"[ms]":>7}{"[A]":>9}{"[um]":>9}'
-             f'{"[um]":>9}')
-    lines = [header, units]
-    for row in results_as_dicts(results):
-        name = direction_label(row['direction']) + f' (x{row["n_reversals"]})'
-        relaxed = row['relaxation'] if row['relaxed'] else 'no'
-        lines.append(
-            f'{name:<14}{row["tau_q_s"] * 1e3:>7.4g}'
-            f'{row["e_q_m"] * 1e6:>9.4f}{row["tau_i_s"] * 1e3:>7.4g}{row["tau_s"] * 1e3:>7.4g}'
-            f'{row["g_s_a"]:>9.5f}{row["e_p_min_m"] * 1e6:>9.4f}{row["e_p_max_m"] * 1e6:>9.4f}'
-            f'  {relaxed}')
-    lines.append('e_p: eq. (4) prediction in the paper\'s frame (glitch negative, inverse response '
-                 'positive; the - to + reversal mirrored); e_p max over the range of eq. (10)')
-    return '\n'.join(lines)
-
-
-def ros_missing() -> Optional[str]:
-    """Why this Python cannot publish the step (None: it can): no rclpy, or no qg_msgs."""
-    try:
-        import rclpy  # noqa: F401
-    except ImportError:
-        return 'ROS 2 (rclpy) is not installed here'
-    try:
-        import qg_msgs.msg  # noqa: F401
-    except ImportError:
-        return 'the qg_msgs messages are not installed here (source ros2_ws/install/setup.bash)'
-    return None
-
-
-def publish_results(results: Dict[int, TuningResult], source: str, wait_s: float,
-            require_subscriber: bool, min_subscribers: int = 1,
-            namespace: Optional[str] = None) -> int:
-    """Publish on /step_injection (transient local) and wait until it is acknowledged."""
-    import rclpy
-
-    from qg_common.graph_guard import claim_names
-    from qg_common.qos import latched_qos
-    from qg_common.topics import STEP_INJECTION_TOPIC
-    from qg_msgs.msg import StepInjection, StepInjectionSet
-
-    rclpy.init()
-    node = rclpy.create_node('tuner', namespace=namespace_prefix(namespace) or None)
-    # While it publishes, its name is claimed on this host as every node's of the project (a
-    # run_stack starting meanwhile sees a graph there); taken by another tuner: it publishes all
-    # the same (a tuner is meant to reach a running graph).
-    claims, _ = claim_names(node.context.get_domain_id(), node.get_namespace(), ('tuner',))
-    try:
-        pub = node.create_publisher(StepInjectionSet, STEP_INJECTION_TOPIC, latched_qos())
-        msg = StepInjectionSet()
-        msg.header.stamp = node.get_clock().now().to_msg()
-        msg.source = source
-        for direction, r in sorted(results.items()):
-            msg.injections.append(StepInjection(
-                reversal_direction=direction, tau_s=float(r.tau_s), g_s_a=float(r.g_s_a),
-                relaxed=bool(r.relaxed), method=f'{r.method}; relaxation: {r.relaxation}',
-                predicted_error_min_m=float(r.e_p_m.min()),
-                predicted_error_max_m=float(r.e_p_m.max())))
-        deadline = time.monotonic() + wait_s
-        while pub.get_subscription_count() < min_subscribers and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        subscribers = pub.get_subscription_count()
-        pub.publish(msg)
-        if subscribers >= min_subscribers:
-            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=max(wait_s, 1.0)))
-            print(f'published on {pub.topic_name} to {subscribers} subscriber(s)')
-            return 0
-        print(f'{subscribers} of {min_subscribers} subscriber(s) on {pub.topic_name} within '
-              f'{wait_s:g} s: perhaps nothing applied live (load the parameter file instead)',
-              file=sys.stderr)
-        return EXIT_NO_SUBSCRIBER if require_subscriber else 0
-    finally:
-        for claim in claims.values():
-            claim.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -400,16 +217,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _check_args(args: argparse.Namespace) -> None:
-    for name in ('glitch_tolerance', 'noise_floor_m', 'window_s', 'wait_s', 'bandwidth_hz',
-                 'inertia', 'torque_constant', 'lead', 'viscosity', 'loop_period_s',
-                 'resolution_m', 'sample_period_s', 'hysteresis_m'):
-        value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and value >= 0.0):
-            raise _Refused(f'--{name.replace("_", "-")} must be a finite number >= 0')
-    for name in ('bandwidth_hz', 'inertia', 'torque_constant', 'lead', 'loop_period_s',
-                 'sample_period_s', 'window_s'):
-        if getattr(args, name) == 0.0:
-            raise _Refused(f'--{name.replace("_", "-")} must be > 0')
+    check_numbers({name: getattr(args, name) for name in (
+        'glitch_tolerance', 'noise_floor_m', 'window_s', 'wait_s', 'bandwidth_hz', 'inertia',
+        'torque_constant', 'lead', 'viscosity', 'loop_period_s', 'resolution_m', 'sample_period_s',
+        'hysteresis_m')}, positive=('bandwidth_hz', 'inertia', 'torque_constant', 'lead',
+                                    'loop_period_s', 'sample_period_s', 'window_s'),
+        refuse=lambda name, what, value: _Refused(f'--{name.replace("_", "-")} {what}'))
     for name in ('max_gap_samples', 'csv_skip_rows', 'min_subscribers'):
         if getattr(args, name) < 0:
             raise _Refused(f'--{name.replace("_", "-")} must be >= 0')
@@ -426,49 +239,43 @@ def _check_args(args: argparse.Namespace) -> None:
                 raise _Refused(f'{path} is a folder, not a file')
 
 
-def _read_options(args: argparse.Namespace) -> List[str]:
-    """The reading options given (fields, columns, scales, sign), one line each."""
-    lines = []
-    for name in ('topic', 'namespace', 'reference_field', 'error_field', 'position_field',
-                 'time_field', 'length_scale', 'reference_scale', 'position_scale', 'error_scale',
-                 'time_scale', 'sample_period_s', 'csv_time_column', 'csv_reference_column',
-                 'csv_position_column', 'csv_error_column', 'csv_delimiter', 'csv_decimal'):
-        if getattr(args, name) is not None:
-            lines.append(f'--{name.replace("_", "-")} {getattr(args, name)}')
-    if args.error_sign != 1.0:
-        lines.append(f'--error-sign {args.error_sign:g} (the recording\'s error is x - r)')
-    return lines
+def options_from_args(args: argparse.Namespace) -> Tuple[TunerOptions, TunerFiles]:
+    """The tuner's typed options and files from the command's parsed options."""
+    reading = ReadOptions(**{name: getattr(args, name) for name in (
+        'topic', 'namespace', 'reference_field', 'error_field', 'position_field', 'time_field',
+        'length_scale', 'reference_scale', 'position_scale', 'error_scale', 'time_scale',
+        'error_sign', 'csv', 'csv_time_column', 'csv_reference_column', 'csv_position_column',
+        'csv_error_column', 'csv_delimiter', 'csv_decimal', 'csv_skip_rows')})
+    loop = LoopOverrides(
+        bandwidth_hz=args.bandwidth_hz, inertia_kgm2=args.inertia,
+        torque_constant_nm_per_a=args.torque_constant, lead_m_per_rad=args.lead,
+        viscosity_nms_per_rad=args.viscosity, loop_period_s=args.loop_period_s,
+        encoder_resolution_m=args.resolution_m)
+    tuning = TuneOptions(
+        step_model=args.step_model, relaxation=args.relaxation,
+        glitch_tolerance=args.glitch_tolerance, eq10=args.eq10, noise_floor_m=args.noise_floor_m,
+        rounding=args.rounding, window_s=args.window_s, max_gap_samples=args.max_gap_samples,
+        sample_period_s=args.sample_period_s, loop_period_s=args.loop_period_s,
+        hysteresis_m=args.hysteresis_m, pooling=args.pool,
+        require_conventional=not args.any_mode)
+    output = args.output if args.output is not None else (None if args.dry_run else DEFAULT_OUTPUT)
+    return (TunerOptions(scenario=args.scenario, reading=reading, loop=loop, tuning=tuning),
+            TunerFiles(parameters=output, node=args.node, json=args.json, figure=args.figure,
+                       report=args.report))
 
 
-def _write_all(files: Dict[Path, object]) -> None:
-    """Write every file or none: each to a temporary file next to it, then all renamed."""
-    done: List[tuple] = []
-    try:
-        for path, content in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix=path.suffix,
-                                       dir=str(path.resolve().parent))
-            os.close(fd)
-            done.append((Path(tmp), path))
-            if callable(content):
-                content(Path(tmp))
-            else:
-                Path(tmp).write_text(content)
-        for tmp, path in done:
-            os.replace(tmp, path)
-    except BaseException:
-        for tmp, _ in done:
-            try:
-                tmp.unlink()
-            except OSError:
-                pass
-        raise
+def read_recording(path: Path, args: Optional[argparse.Namespace] = None) -> AxisRecording:
+    """The AxisRecording of a bag or a CSV trace, as the command-line options say."""
+    args = args or _parser().parse_args([str(path)])
+    return tuner.read_recording(path, options_from_args(args)[0].reading)
 
 
 def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
         warn: Optional[Callable[[str], None]] = None,
         publish: Optional[Callable[[List[dict], str], int]] = None) -> Tuple[int, List[dict]]:
-    """The tuner as the command runs it, from its parsed options: read, tune, print, write the
-    files and, without --dry-run, publish. Returns (exit code, the JSON rows per direction).
+    """The tuner as the command runs it, from its parsed options: ``qg_tuner.tuner.tune``
+    (read, tune, print, write the files) and, without --dry-run, publish. Returns (exit code,
+    the JSON rows per direction).
 
     ``say`` / ``warn`` get the output and the warnings, one line each (default: stdout,
     stderr); ``publish(rows, source) -> exit code`` hands the result to a graph (default: a
@@ -478,83 +285,25 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
     warn = warn or (lambda line: print(line, file=sys.stderr))
     try:
         _check_args(args)
-        scenario = load_scenario(args.scenario or None)
-        loop = loop_from_scenario(
-            scenario, lead_m_per_rad=args.lead, torque_constant_nm_per_a=args.torque_constant,
-            inertia_kgm2=args.inertia, viscosity_nms_per_rad=args.viscosity,
-            bandwidth_hz=args.bandwidth_hz, sample_period_s=args.loop_period_s,
-            encoder_resolution_m=args.resolution_m)
-        trace = read_recording(args.bag, args)
-        report = tune_recording(trace, loop, TuneOptions(
-            step_model=args.step_model, relaxation=args.relaxation,
-            glitch_tolerance=args.glitch_tolerance, eq10=args.eq10,
-            noise_floor_m=args.noise_floor_m, rounding=args.rounding, window_s=args.window_s,
-            max_gap_samples=args.max_gap_samples, sample_period_s=args.sample_period_s,
-            loop_period_s=args.loop_period_s, hysteresis_m=args.hysteresis_m, pooling=args.pool,
-            require_conventional=not args.any_mode))
-    except (QgError, _Refused) as exc:   # a bad recording, scenario, design, option
+        options, files = options_from_args(args)
+        result = tuner.tune(args.bag, options, files=files, say=say, warn=warn)
+    except (QgError, _Refused) as exc:   # a bad recording, scenario, design, option; unwritable
         warn(f'error: {one_line(exc)}')
         return EXIT_BAD_INPUT, []
     except (OSError, MemoryError) as exc:
         warn(f'error: {args.bag}: {one_line(exc)}')
         return EXIT_BAD_INPUT, []
-    results = report.results
-    source = str(args.bag)
-    printed: List[str] = []          # what the command says, for the HTML report too
-
-    def out(line: str) -> None:
-        printed.append(line)
-        say(line)
-
-    out(f'tuned from {source} (scenario "{scenario.name}", e_us model {args.step_model}, '
-        f'eq. (10) over the {"inverse lobe" if args.eq10 == "lobe" else "whole window"})')
-    out(f'closed loop: {loop.describe()}')
-    for line in report.lines:
-        out(line)
-    for line in report.warnings:
-        printed.append(line)
-        warn(line)
-    for line in result_table(results).splitlines():
-        out(line)
-    rows = results_as_dicts(results, report)
-
-    output = args.output if args.output is not None else (None if args.dry_run else DEFAULT_OUTPUT)
-    files: Dict[Path, object] = {}
-    parameters = parameter_file_text(
-        results, source, args.node,
-        comments=[f'closed loop: {loop.describe()}'] + [
-            f'{direction_label(d)}: {report.other_form[d]}'
-            for d in sorted(report.other_form)])
-    if output is not None:
-        files[output] = parameters
-    if args.json:
-        files[args.json] = json.dumps(rows, indent=2) + '\n'
-    if args.figure:
-        from .figures import tuning_figure
-        files[args.figure] = lambda tmp: tuning_figure(results, tmp)
-    if args.report:
-        from .html_report import tuning_report_html
-        files[args.report] = lambda tmp: tmp.write_text(tuning_report_html(
-            args.bag, trace, report, rows, printed, parameters, output, _read_options(args)))
-    try:
-        _write_all(files)
-    except (OSError, ValueError) as exc:
-        warn(f'error: cannot write the result: {one_line(exc)}')
-        return EXIT_BAD_INPUT, rows
-    names = {output: 'parameter file', args.json: 'json', args.figure: 'figure',
-             args.report: 'report'}
-    for path in files:
-        say(f'{names[path]}: {path}')
+    rows = result.rows
     if args.dry_run:
         say('dry run: nothing published')
         return 0, rows
     if publish is not None:
-        return publish(rows, source), rows
+        return publish(rows, result.source), rows
     missing = ros_missing()
     if missing:
         say(f'the step was not published: {missing}')
         return 0, rows
-    return publish_results(results, source, args.wait_s, args.require_subscriber,
+    return publish_results(result.results, result.source, args.wait_s, args.require_subscriber,
                            max(1, args.min_subscribers), args.namespace), rows
 
 

@@ -28,14 +28,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 
+from qg_common.atomic_files import Content, write_all
 from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
 from qg_common.friction_table_file import write_table_csv
 from qg_common.scenario import Scenario, load_scenario
@@ -53,7 +53,7 @@ from .friction_identification import (
 )
 
 __all__ = ['read_identification_recording', 'identify_recording', 'identification_figure',
-           'report_lines', 'main']
+           'report_lines', 'IdentifyFiles', 'IdentifyWriteError', 'identify', 'main']
 
 
 # -- reading ---------------------------------------------------------------------------------
@@ -164,49 +164,93 @@ def report_lines(result: IdentificationResult, scenario: Scenario) -> List[str]:
     return lines
 
 
-def _write_outputs(result: IdentificationResult, scenario: Scenario, out: Path,
-                   figure: Optional[Path], json_path: Optional[Path],
-                   report: Optional[Callable[[str], str]] = None,
-                   report_path: Optional[Path] = None) -> None:
-    """Every output to a temporary file beside it first, then all renamed: either all are
-    written or none. report(text of the table file) gives the HTML report's text."""
+class IdentifyWriteError(IdentificationError):
+    """The identification's files could not be written (nothing was)."""
+
+
+@dataclass(frozen=True)
+class IdentifyFiles:
+    """What to write: the table file the controller reads, and (None: not written) a figure
+    (PNG), the JSON summary, the HTML report."""
+
+    table: Path
+    figure: Optional[Path] = None
+    json: Optional[Path] = None
+    report: Optional[Path] = None
+
+
+def _write_outputs(result: IdentificationResult, scenario: Scenario, files: IdentifyFiles,
+                   report: Optional[Callable[[str], str]] = None) -> None:
+    """Every output written, or none (qg_common.atomic_files). report(text of the table file)
+    gives the HTML report's text."""
     provenance = result.provenance() + [
         f'scenario: {scenario.source_path or scenario.name}; nominal model K_T = '
         f'{scenario.nominal_model.torque_constant_nm_per_a!r} N m/A, J_n = '
         f'{scenario.nominal_model.inertia_kgm2!r} kg m2, D_n = '
         f'{scenario.nominal_model.viscosity_nms_per_rad!r} N m s/rad, R = '
         f'{scenario.nominal_model.lead_m_per_rad!r} m/rad, Ts = {scenario.sample_period_s!r} s']
-    pending: List[Tuple[str, Path]] = []
+    table: List[Path] = []
 
-    def temporary(final: Path) -> str:
-        handle, name = tempfile.mkstemp(prefix=f'.{final.name}.', suffix=final.suffix or '.tmp',
-                                        dir=str(final.parent if str(final.parent) else '.'))
-        os.close(handle)
-        pending.append((name, final))
-        return name
+    def write_table(tmp: Path) -> None:
+        write_table_csv(tmp, result.displacement_m, result.torque_nm, provenance)
+        table.append(tmp)
 
+    contents: Dict[Path, Content] = {files.table: write_table}
+    if files.json is not None:
+        summary = result.summary()
+        summary['table_file'] = str(files.table)
+        summary['table'] = {'displacement_m': result.displacement_m.tolist(),
+                            'torque_nm': result.torque_nm.tolist()}
+        contents[files.json] = json.dumps(summary, indent=2) + '\n'
+    if files.figure is not None:
+        contents[files.figure] = lambda tmp: identification_figure(result, tmp)
+    if report is not None and files.report is not None:
+        contents[files.report] = lambda tmp: tmp.write_text(report(table[0].read_text()))
     try:
-        table = temporary(out)
-        write_table_csv(table, result.displacement_m, result.torque_nm, provenance)
-        if json_path is not None:
-            summary = result.summary()
-            summary['table_file'] = str(out)
-            summary['table'] = {'displacement_m': result.displacement_m.tolist(),
-                                'torque_nm': result.torque_nm.tolist()}
-            Path(temporary(json_path)).write_text(json.dumps(summary, indent=2) + '\n')
-        if figure is not None:
-            identification_figure(result, temporary(figure))
-        if report is not None and report_path is not None:
-            Path(temporary(report_path)).write_text(report(Path(table).read_text()))
-        for name, final in pending:
-            os.replace(name, final)
-        pending.clear()
-    finally:
-        for name, _ in pending:
-            try:
-                os.unlink(name)
-            except OSError:
-                pass
+        write_all(contents)
+    except (OSError, ValueError) as exc:
+        raise IdentifyWriteError('cannot write the result: '
+                                 f'{getattr(exc, "strerror", None) or one_line(exc)}') from None
+
+
+def identify(recording: Path, files: IdentifyFiles, *, scenario: Union[Scenario, str, Path] = '',
+             options: Optional[IdentificationOptions] = None, csv: bool = False,
+             csv_columns: Optional[str] = None, encoder_topic: str = ENCODER_TOPIC,
+             current_topic: str = CURRENT_COMMAND_TOPIC,
+             say: Callable[[str], None] = print) -> IdentificationResult:
+    """The identification as a function: read ``recording`` (a bag's encoder and current
+    command topics, or a CSV trace), identify the table with the scenario's nominal model,
+    write ``files`` (all or none) and say what was found, one line each. Raises a QgError
+    (one line), or ValueError / OSError from deep in the numerics or the file system."""
+    loaded = (scenario if isinstance(scenario, Scenario)
+              else load_scenario(scenario or None, require_friction_table=False))
+    data = read_identification_recording(recording, csv=csv, csv_columns=csv_columns,
+                                         encoder_topic=encoder_topic, current_topic=current_topic)
+    result = identify_recording(data, loaded, options)
+    for path in (files.table, files.figure, files.json, files.report):
+        if path is not None and not path.parent.resolve().is_dir():
+            raise IdentificationError(f'cannot write {path}: no folder {path.parent}')
+    lines = report_lines(result, loaded)
+    nominal_tc = loaded.friction_model.coulomb_torque_nm
+    tc_note = ([] if math.isclose(result.coulomb_torque_nm, nominal_tc, rel_tol=0.05) else [
+        f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
+        f'the scenario\'s friction_model ({nominal_tc:g} N m)'])
+
+    def report(table_text: str) -> str:
+        from .html_report import identification_report_html
+        return identification_report_html(
+            recording, data, result, lines + tc_note, table_text, files.table,
+            lambda path: identification_figure(result, path))
+
+    _write_outputs(result, loaded, files, report)
+    for line in lines:
+        say(line)
+    say(f'table file: {files.table}' + (f'; figure: {files.figure}' if files.figure else '')
+        + (f'; JSON: {files.json}' if files.json else '')
+        + (f'; report: {files.report}' if files.report else ''))
+    for line in tc_note:
+        say(line)
+    return result
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -239,9 +283,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
         warn: Optional[Callable[[str], None]] = None) -> int:
-    """The identification as the command runs it, from its parsed options: its exit code.
-    ``say`` / ``warn``: the output and the error line (default stdout, stderr); a user's
-    mistake is one ``error:`` line and exit 2."""
+    """The identification as the command runs it, from its parsed options (``identify``): its
+    exit code. ``say`` / ``warn``: the output and the error line (default stdout, stderr); a
+    user's mistake is one ``error:`` line and exit 2."""
     warn = warn or (lambda line: print(line, file=sys.stderr))
     try:
         scenario = load_scenario(args.scenario or None, require_friction_table=False)
@@ -260,45 +304,15 @@ def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,
             raise IdentificationError('give the table file to write: --out table.csv')
         if args.min_repeats < 1:
             raise IdentificationError('--min-repeats must be >= 1')
-        options = IdentificationOptions(min_repeats=args.min_repeats,
-                                        smoother_window=args.smoother_window)
-        recording = read_identification_recording(
-            args.recording, csv=args.csv, csv_columns=args.csv_columns,
-            encoder_topic=args.encoder_topic, current_topic=args.current_topic)
-        result = identify_recording(recording, scenario, options)
-        for path in (args.out, args.figure, args.json, args.report):
-            if path is not None and not path.parent.resolve().is_dir():
-                raise IdentificationError(f'cannot write {path}: no folder {path.parent}')
-    except QgError as exc:
+        identify(args.recording, IdentifyFiles(table=args.out, figure=args.figure,
+                                               json=args.json, report=args.report),
+                 scenario=scenario, options=IdentificationOptions(
+                     min_repeats=args.min_repeats, smoother_window=args.smoother_window),
+                 csv=args.csv, csv_columns=args.csv_columns, encoder_topic=args.encoder_topic,
+                 current_topic=args.current_topic, say=say)
+    except (QgError, ValueError, OSError) as exc:   # e.g. an option out of range in numpy/scipy
         warn(f'error: {one_line(exc)}')
         return EXIT_USER_ERROR
-    except (ValueError, OSError) as exc:     # e.g. an option out of range deep in numpy/scipy
-        warn(f'error: {one_line(exc)}')
-        return EXIT_USER_ERROR
-    lines = report_lines(result, scenario)
-    nominal_tc = scenario.friction_model.coulomb_torque_nm
-    tc_note = ([] if math.isclose(result.coulomb_torque_nm, nominal_tc, rel_tol=0.05) else [
-        f'the identified Tc differs by {result.coulomb_torque_nm / nominal_tc - 1:+.1%} from '
-        f'the scenario\'s friction_model ({nominal_tc:g} N m)'])
-
-    def report(table_text: str) -> str:
-        from .html_report import identification_report_html
-        return identification_report_html(
-            args.recording, recording, result, lines + tc_note, table_text, args.out,
-            lambda path: identification_figure(result, path))
-
-    try:
-        _write_outputs(result, scenario, args.out, args.figure, args.json, report, args.report)
-    except (OSError, ValueError) as exc:
-        warn(f'error: cannot write the result: {getattr(exc, "strerror", None) or one_line(exc)}')
-        return EXIT_USER_ERROR
-    for line in lines:
-        say(line)
-    say(f'table file: {args.out}' + (f'; figure: {args.figure}' if args.figure else '')
-        + (f'; JSON: {args.json}' if args.json else '')
-        + (f'; report: {args.report}' if args.report else ''))
-    for line in tc_note:
-        say(line)
     return 0
 
 

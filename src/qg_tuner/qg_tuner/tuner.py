@@ -1,0 +1,274 @@
+"""The tuner called as a function (no rclpy): a recording and typed options in, the rows and the
+report out, the files named written (all or none). ``qg tune`` (``qg_tuner.cli``) parses its
+command line into these options and calls ``tune``; run_stack (``qg_stack.stack``) calls it
+directly, with no command line in between.
+
+    run = tune(Path('bags/conventional'), TunerOptions(scenario='my.yaml'),
+               files=TunerFiles(parameters=Path('step_injection.yaml')))
+    run.rows, run.report          # the JSON rows per direction, the TuningReport
+
+``tune`` says what it found through ``say`` / ``warn`` (one line each), as the command prints
+it. A bad recording, scenario or option raises a QgError with one line (``TunerWriteError``
+when the files cannot be written); an unreadable file an OSError.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Tuple, Union
+
+from qg_common.atomic_files import Content, write_all
+from qg_common.directions import direction_label
+from qg_common.errors import QgError, one_line
+from qg_common.scenario import Scenario, load_scenario
+from qg_common.topics import TRACKING_ERROR_TOPIC, absolute_topic
+from qg_recording.axis_recording import AxisRecording
+from qg_recording.bag import TopicFields, read_axis_recording
+from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
+
+from .loop_model import LoopModel, loop_from_scenario
+from .parameter_file import parameter_file_text
+from .tune_options import TuneOptions
+from .tune_recording import TuningReport, tune_recording
+from .tuner_rows import result_table, results_as_dicts
+from .tuning import TuningResult
+
+__all__ = ['ReadOptions', 'LoopOverrides', 'TunerOptions', 'TunerFiles', 'TunerRun',
+           'TunerWriteError', 'read_recording', 'tune', 'tune_bag']
+
+Scale = Union[str, float, None]
+
+
+class TunerWriteError(QgError):
+    """The tuner's files could not be written (nothing was)."""
+
+
+@dataclass(frozen=True)
+class ReadOptions:
+    """How to read the recording (the command's reading options; None: the default).
+
+    A bag: its topic (default /tracking_error, under ``namespace``), field paths of r, e or x
+    and t (``qg_recording.bag.TopicFields``). A CSV trace (``csv``, or a .csv .tsv .txt
+    file): its columns, delimiter, decimal mark, rows to skip. Scales: metres per unit of
+    every length (``length_scale``) or of one, seconds per unit of time, as a number or a
+    unit ('mm', 'ms'); error_sign -1 for a recording whose error is x - r.
+    """
+
+    topic: Optional[str] = None
+    namespace: Optional[str] = None
+    reference_field: Optional[str] = None
+    error_field: Optional[str] = None
+    position_field: Optional[str] = None
+    time_field: Optional[str] = None
+    length_scale: Scale = None
+    reference_scale: Scale = None
+    position_scale: Scale = None
+    error_scale: Scale = None
+    time_scale: Scale = None
+    error_sign: float = 1.0
+    csv: bool = False
+    csv_time_column: Optional[str] = None
+    csv_reference_column: Optional[str] = None
+    csv_position_column: Optional[str] = None
+    csv_error_column: Optional[str] = None
+    csv_delimiter: Optional[str] = None
+    csv_decimal: Optional[str] = None
+    csv_skip_rows: int = 0
+
+    def given(self, sample_period_s: Optional[float] = None) -> List[str]:
+        """The reading options given, one line each as the command spells them."""
+        lines = []
+        values = {name: getattr(self, name) for name in (
+            'topic', 'namespace', 'reference_field', 'error_field', 'position_field', 'time_field',
+            'length_scale', 'reference_scale', 'position_scale', 'error_scale', 'time_scale')}
+        values['sample_period_s'] = sample_period_s
+        values.update({name: getattr(self, name) for name in (
+            'csv_time_column', 'csv_reference_column', 'csv_position_column', 'csv_error_column',
+            'csv_delimiter', 'csv_decimal')})
+        for name, value in values.items():
+            if value is not None:
+                lines.append(f'--{name.replace("_", "-")} {value}')
+        if self.error_sign != 1.0:
+            lines.append(f'--error-sign {self.error_sign:g} (the recording\'s error is x - r)')
+        return lines
+
+
+@dataclass(frozen=True)
+class LoopOverrides:
+    """Values of the closed loop of eq. (9) that replace the scenario's (None: the scenario's)."""
+
+    bandwidth_hz: Optional[float] = None
+    inertia_kgm2: Optional[float] = None
+    torque_constant_nm_per_a: Optional[float] = None
+    lead_m_per_rad: Optional[float] = None
+    viscosity_nms_per_rad: Optional[float] = None
+    loop_period_s: Optional[float] = None
+    encoder_resolution_m: Optional[float] = None
+
+    def loop(self, scenario: Scenario) -> LoopModel:
+        return loop_from_scenario(
+            scenario, lead_m_per_rad=self.lead_m_per_rad,
+            torque_constant_nm_per_a=self.torque_constant_nm_per_a,
+            inertia_kgm2=self.inertia_kgm2, viscosity_nms_per_rad=self.viscosity_nms_per_rad,
+            bandwidth_hz=self.bandwidth_hz, sample_period_s=self.loop_period_s,
+            encoder_resolution_m=self.encoder_resolution_m)
+
+
+@dataclass(frozen=True)
+class TunerOptions:
+    """Everything the tuner takes besides the recording: the scenario file ('' the default
+    scenario), how to read the recording, the loop's overrides, how to tune."""
+
+    scenario: Union[str, Path] = ''
+    reading: ReadOptions = field(default_factory=ReadOptions)
+    loop: LoopOverrides = field(default_factory=LoopOverrides)
+    tuning: TuneOptions = field(default_factory=TuneOptions)
+
+
+@dataclass(frozen=True)
+class TunerFiles:
+    """The files to write (None: not written): the ROS parameter file the controller loads
+    (with its node key, None: ``/**``), the JSON rows, a figure like Fig. 7/9 (PNG), the HTML
+    report."""
+
+    parameters: Optional[Path] = None
+    node: Optional[str] = None
+    json: Optional[Path] = None
+    figure: Optional[Path] = None
+    report: Optional[Path] = None
+
+
+@dataclass(frozen=True, eq=False)
+class TunerRun:
+    """One tuning: where from, the scenario and loop, the recording, the report, the JSON rows
+    per direction, the parameter file's text and what was said (the warnings too)."""
+
+    source: str
+    scenario: Scenario
+    loop: LoopModel
+    trace: AxisRecording
+    report: TuningReport
+    rows: List[dict]
+    parameters: str
+    said: Tuple[str, ...]
+
+    @property
+    def results(self) -> Dict[int, TuningResult]:
+        return self.report.results
+
+
+def read_recording(path: Path, reading: Optional[ReadOptions] = None) -> AxisRecording:
+    """The AxisRecording of a bag or a CSV trace, as ``reading`` says (QgError: one line)."""
+    reading = reading or ReadOptions()
+    length = parse_scale(reading.length_scale, '--length-scale')
+    scales = {name: parse_scale(getattr(reading, f'{name}_scale'), f'--{name}-scale') or length
+              for name in ('reference', 'position', 'error')}
+    time_scale = parse_scale(reading.time_scale, '--time-scale')
+    if looks_like_csv(path) or reading.csv:
+        return read_csv_trace(path, CsvColumns(
+            time=reading.csv_time_column, reference=reading.csv_reference_column,
+            position=reading.csv_position_column, error=reading.csv_error_column,
+            delimiter=reading.csv_delimiter, decimal=reading.csv_decimal,
+            skip_rows=reading.csv_skip_rows, time_scale=time_scale,
+            reference_scale=scales['reference'], position_scale=scales['position'],
+            error_scale=scales['error'], error_sign=reading.error_sign))
+    return read_axis_recording(path, TopicFields(
+        topic=reading.topic or absolute_topic(TRACKING_ERROR_TOPIC, reading.namespace),
+        reference=reading.reference_field, error=reading.error_field,
+        position=reading.position_field, time=reading.time_field,
+        reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
+        error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
+        error_sign=reading.error_sign))
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def tune(recording: Path, options: Optional[TunerOptions] = None, *,
+         files: Optional[TunerFiles] = None, say: Callable[[str], None] = print,
+         warn: Callable[[str], None] = _stderr) -> TunerRun:
+    """Read ``recording``, tune it (``tune_recording``), say what was found (``say`` the
+    lines, ``warn`` the warnings), write ``files`` (all or none) and name each written."""
+    options = options or TunerOptions()
+    files = files or TunerFiles()
+    scenario = load_scenario(options.scenario or None)
+    loop = options.loop.loop(scenario)
+    trace = read_recording(recording, options.reading)
+    report = tune_recording(trace, loop, options.tuning)
+    source = str(recording)
+    tuning = options.tuning
+    said: List[str] = []          # what the command says, for the HTML report too
+
+    def out(line: str) -> None:
+        said.append(line)
+        say(line)
+
+    out(f'tuned from {source} (scenario "{scenario.name}", e_us model {tuning.step_model}, '
+        f'eq. (10) over the {"inverse lobe" if tuning.eq10 == "lobe" else "whole window"})')
+    out(f'closed loop: {loop.describe()}')
+    for line in report.lines:
+        out(line)
+    for line in report.warnings:
+        said.append(line)
+        warn(line)
+    for line in result_table(report.results).splitlines():
+        out(line)
+    rows = results_as_dicts(report.results, report)
+    parameters = parameter_file_text(
+        report.results, source, files.node,
+        comments=[f'closed loop: {loop.describe()}'] + [
+            f'{direction_label(d)}: {report.other_form[d]}' for d in sorted(report.other_form)])
+    run = TunerRun(source=source, scenario=scenario, loop=loop, trace=trace, report=report,
+                   rows=rows, parameters=parameters, said=tuple(said))
+    written = _write_files(run, recording, options, files)
+    names = {files.parameters: 'parameter file', files.json: 'json', files.figure: 'figure',
+             files.report: 'report'}
+    for path in written:
+        say(f'{names[path]}: {path}')
+    return run
+
+
+def _write_files(run: TunerRun, recording: Path, options: TunerOptions,
+                 files: TunerFiles) -> List[Path]:
+    contents: Dict[Path, Content] = {}
+    if files.parameters is not None:
+        contents[files.parameters] = run.parameters
+    if files.json:
+        contents[files.json] = json.dumps(run.rows, indent=2) + '\n'
+    if files.figure:
+        from .figures import tuning_figure
+        contents[files.figure] = lambda tmp: tuning_figure(run.results, tmp)
+    if files.report:
+        from .html_report import tuning_report_html
+        contents[files.report] = lambda tmp: tmp.write_text(tuning_report_html(
+            recording, run.trace, run.report, run.rows, list(run.said), run.parameters,
+            files.parameters, options.reading.given(options.tuning.sample_period_s)))
+    try:
+        write_all(contents)
+    except (OSError, ValueError) as exc:
+        raise TunerWriteError(f'cannot write the result: {one_line(exc)}') from None
+    return list(contents)
+
+
+def tune_bag(bag: Path, scenario: Scenario, *, topic: str = '/tracking_error',
+             step_model: str = 'continuous', relaxation: str = 'cutoff',
+             glitch_tolerance: float = 0.05, noise_floor_m: Optional[float] = None,
+             window_s: Optional[float] = None, max_gap_samples: int = 3, eq10: str = 'lobe',
+             report=print) -> Dict[int, TuningResult]:
+    """Read a bag's /tracking_error (or ``topic``) and tune every reversal direction it holds.
+
+    The defaults of the command line (noise floor None: one encoder count on a quantized
+    trace). report(line) gets the tuner's lines. Raises BagError, TraceError or TuningError.
+    """
+    trace = read_axis_recording(bag, TopicFields(topic=topic))
+    result = tune_recording(trace, loop_from_scenario(scenario), TuneOptions(
+        step_model=step_model, relaxation=relaxation, glitch_tolerance=glitch_tolerance,
+        noise_floor_m=noise_floor_m, window_s=window_s, max_gap_samples=max_gap_samples,
+        eq10=eq10))
+    for line in result.lines + result.warnings:
+        report(line)
+    return result.results
