@@ -22,8 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Dict, Optional
 
+from .scenario import Scenario, load_scenario, scenario_from_text
+
 __all__ = ['EPISODE_STATUS_TOPIC', 'START_EPISODE_SERVICE', 'EpisodeRequest', 'EpisodeEndpoint',
-           'friction_substeps_field']
+           'episode_scenario', 'friction_substeps_field']
 
 EPISODE_STATUS_TOPIC = 'episode_status'     # relative: a namespaced graph has its own
 START_EPISODE_SERVICE = '~/start_episode'   # /plant/start_episode, /controller/start_episode
@@ -39,6 +41,15 @@ class EpisodeRequest:
     steps: int
     scenario_yaml: str = ''     # the scenario's text (a node on another host), else ''
     friction_substeps: Optional[bool] = None   # the diagnostics' friction array; None: as set
+
+
+def episode_scenario(request: EpisodeRequest, own: Scenario) -> Scenario:
+    """The scenario an episode runs, one rule for the plant and the controller: the text sent
+    with the request (to a node on another host, where the file is not), else the file it
+    names, else the node's own. ScenarioError (one line) for a bad one."""
+    if request.scenario_yaml:
+        return scenario_from_text(request.scenario_yaml, request.scenario_file or '<start_episode>')
+    return load_scenario(request.scenario_file) if request.scenario_file else own
 
 
 _ASKS = {None: "the plant's parameter", True: 'on', False: 'off'}

@@ -27,13 +27,13 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest, episode_scenario
 from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
 from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
-from qg_common.scenario import Scenario, load_scenario
+from qg_common.scenario import Scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 from qg_msgs.msg import CurrentCommand, EncoderSample, TrackingError
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
@@ -123,8 +123,7 @@ class ControllerNode(Node):
             return (f'scenario {request.scenario_file} refused: this controller was started with '
                     f'{LOCK_LIVE_CHANGES}:=true; an episode runs on its own scenario only')
         try:
-            scenario = (load_scenario(request.scenario_file) if request.scenario_file
-                        else self.scenario)
+            scenario = episode_scenario(request, self.scenario)
             if scenario.controller.current_limit_a != self.scenario.controller.current_limit_a:
                 return (f'the scenario\'s current limit {scenario.controller.current_limit_a:g} A '
                         f'is not this controller\'s {self.scenario.controller.current_limit_a:g} '

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from qg_common.cdr import encoder_sample_from_cdr
-from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest, episode_scenario
 from qg_common.errors import NodeConfigError, QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
 from qg_common.node_runner import (
@@ -39,7 +39,7 @@ from qg_common.node_runner import (
 from qg_common.parameters import ParameterSpec, ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
-from qg_common.scenario import Scenario, load_scenario, scenario_from_text
+from qg_common.scenario import Scenario
 from qg_common.stamps import step_stamp
 from qg_common.topics import (
     AXIS_FRAME_ID,
@@ -189,12 +189,7 @@ class PlantNode(Node):
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The stage reset to ``request``'s scenario; its loop starts in ``run``."""
         try:
-            if request.scenario_yaml:       # from another host: its file is not here
-                scenario = scenario_from_text(request.scenario_yaml,
-                                              request.scenario_file or '<start_episode>')
-            else:
-                scenario = (load_scenario(request.scenario_file) if request.scenario_file
-                            else self.scenario)
+            scenario = episode_scenario(request, self.scenario)
             friction_substeps = (self.friction_substeps if request.friction_substeps is None
                                  else request.friction_substeps)
             self._reset(scenario, replace(self.settings, stop_after_steps=request.steps),

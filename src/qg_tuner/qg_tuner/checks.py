@@ -7,14 +7,21 @@ from __future__ import annotations
 import math
 from typing import Callable, Collection, Mapping, Optional
 
+from .errors import TuningError
+
 __all__ = ['check_numbers']
 
 
-def check_numbers(values: Mapping[str, Optional[float]], positive: Collection[str],
-                  refuse: Callable[[str, str, float], Exception]) -> None:
-    """Raise ``refuse(name, what, value)`` for the first value (None: not given) that is not
-    a finite number >= 0, then for the first of ``positive`` that is 0; ``what`` is 'must be
-    a finite number >= 0' or 'must be > 0'."""
+def _tuning_error(name: str, what: str, value: float) -> Exception:
+    return TuningError(f'{name} {what}, got {value!r}')
+
+
+def check_numbers(values: Mapping[str, Optional[float]], positive: Collection[str] = (),
+                  refuse: Callable[[str, str, float], Exception] = _tuning_error) -> None:
+    """Raise ``refuse(name, what, value)`` (default a TuningError naming the field and the
+    value) for the first value (None: not given) that is not a finite number >= 0, then for
+    the first of ``positive`` that is 0; ``what`` is 'must be a finite number >= 0' or 'must
+    be > 0'."""
     for name, value in values.items():
         if value is not None and not (math.isfinite(value) and value >= 0.0):
             raise refuse(name, 'must be a finite number >= 0', value)

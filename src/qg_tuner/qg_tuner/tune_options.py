@@ -60,5 +60,4 @@ class TuneOptions:
             raise TuningError(f'window_start must be one of {", ".join(WINDOW_STARTS)}')
         check_numbers({name: getattr(self, name) for name in (
             'glitch_tolerance', 'noise_floor_m', 'window_s', 'sample_period_s', 'loop_period_s',
-            'hysteresis_m')}, positive=('window_s', 'sample_period_s', 'loop_period_s'),
-            refuse=lambda name, what, value: TuningError(f'{name} {what}, got {value!r}'))
+            'hysteresis_m')}, positive=('window_s', 'sample_period_s', 'loop_period_s'))

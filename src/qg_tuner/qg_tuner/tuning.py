@@ -51,6 +51,7 @@ from qg_common.scenario import NominalModel
 from qg_controller.design import PidDesign
 from qg_controller.step_injection import StepInjection
 
+from .checks import check_numbers
 from .errors import TuningError
 from .step_response import STEP_MODELS, StepResponseError, unit_step_error
 
@@ -336,12 +337,8 @@ def _check_options(step_model: str, relaxation: str, glitch_tolerance: float,
         raise TuningError(f'relaxation must be one of {", ".join(RELAXATIONS)}, got {relaxation!r}')
     if eq10 not in EQ10_FORMS:
         raise TuningError(f'eq10 must be one of {", ".join(EQ10_FORMS)}, got {eq10!r}')
-    if not (math.isfinite(glitch_tolerance) and glitch_tolerance >= 0.0):
-        raise TuningError(f'glitch_tolerance must be finite and >= 0, got {glitch_tolerance!r}')
-    if not (math.isfinite(noise_floor_m) and noise_floor_m >= 0.0):
-        raise TuningError(f'noise_floor_m must be finite and >= 0, got {noise_floor_m!r}')
-    if not (math.isfinite(rounding_m) and rounding_m >= 0.0):
-        raise TuningError(f'rounding_m must be finite and >= 0, got {rounding_m!r}')
+    check_numbers(dict(glitch_tolerance=glitch_tolerance, noise_floor_m=noise_floor_m,
+                       rounding_m=rounding_m))
 
 
 def _unit_step(design: PidDesign, nominal_model: NominalModel, sample_period_s: float,
