@@ -52,29 +52,15 @@ from .scenario_sections import (
     _reference,
     _section,
 )
-from .scenario_types import (
-    CIRCLE_AXES,
-    CIRCLE_DIRECTIONS,
-    DEFAULT_FRICTION_MODEL,
-    REFERENCE_SHAPES,
-    SAMPLE_PERIOD_RANGE_S,
-    CircleReferenceParams,
-    ControllerParams,
-    FrictionParams,
-    NominalModel,
-    PlantParams,
-    ReferenceParams,
-    Scenario,
-    TwoInertiaParams,
-)
+
+# The schema, importable from here as before (scenario_types' __all__).
+from .scenario_types import *  # noqa: F403
+from .scenario_types import SAMPLE_PERIOD_RANGE_S, Scenario
+from .scenario_types import __all__ as _SCHEMA
 from .text_file import read_text
 
-__all__ = [
-    'ScenarioError', 'NominalModel', 'DEFAULT_FRICTION_MODEL', 'FrictionParams', 'TwoInertiaParams',
-    'PlantParams', 'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
-    'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'load_scenario', 'scenario_from_text',
-    'default_scenario_path', 'scenario_directory',
-]
+__all__ = list(_SCHEMA) + ['load_scenario', 'scenario_from_text', 'scenario_from_mapping',
+                           'read_scenario_yaml', 'default_scenario_path', 'scenario_directory']
 
 
 

@@ -11,6 +11,14 @@ from typing import Any, Optional, Tuple, Union
 
 from .errors import ScenarioError
 
+__all__ = [
+    'ScenarioError', 'NominalModel', 'DEFAULT_FRICTION_MODEL', 'FrictionParams', 'TwoInertiaParams',
+    'PlantParams', 'ControllerParams', 'ReferenceParams', 'CircleReferenceParams', 'REFERENCE_SHAPES',
+    'CIRCLE_DIRECTIONS', 'CIRCLE_AXES', 'Scenario', 'check_circle', 'MAX_TURNS',
+    'CIRCLE_RADIUS_RANGE_M', 'MAX_FEED_M_PER_MIN', 'MAX_LEAD_ARC_RAD', 'SAMPLE_PERIOD_RANGE_S',
+    'MAX_SUBSTEPS_PER_SAMPLE', 'MAX_CYCLES',
+]
+
 MAX_TURNS = 10000                       # hours of simulated motion at any usable feed
 CIRCLE_RADIUS_RANGE_M = (1e-4, 10.0)    # a grid encoder's 0.1 mm to the longest ballbar
 MAX_FEED_M_PER_MIN = 200.0              # far above any machine tool's rapid traverse

@@ -22,7 +22,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import load_scenario
-from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, absolute_topic
+from qg_common.topics import CURRENT_COMMAND_TOPIC, ENCODER_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
 from qg_controller.step_injection import StepInjection, TunedStepInjection
 from qg_recording.axis_recording import AxisRecording
 from qg_tuner.cases import Case
@@ -215,13 +215,16 @@ class Stack:
         ``<stem>tuning.json``, the parameter file ``<stem>step_injection.yaml``; the result
         handed to the running controller (and the recorder) on /step_injection, held there by
         this process's node."""
+        from qg_recording.bag import TopicFields
         from qg_tuner.tune_options import TuneOptions
         from qg_tuner.tuner import ReadOptions, TunerFiles, TunerOptions, tune
+        topic = absolute_topic(TRACKING_ERROR_TOPIC, self.namespace or None)
         options = TunerOptions(scenario=str(self.scenario_path),
-                               reading=ReadOptions(namespace=self.namespace or None),
+                               reading=ReadOptions(bag=TopicFields(topic=topic)),
                                tuning=TuneOptions(relaxation=relaxation or 'cutoff'))
         files = TunerFiles(parameters=self.out_dir / f'{stem}step_injection.yaml',
                            json=self.out_dir / f'{stem}tuning.json')
+
         def tuner_say(line: str) -> None:
             say(f'    tuner: {line}')
 

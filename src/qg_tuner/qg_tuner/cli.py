@@ -36,8 +36,11 @@ from pathlib import Path
 from typing import Callable, List, Optional, Sequence, Tuple
 
 from qg_common.errors import QgError, one_line
+from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
+from qg_common.topics import absolute_topic
 from qg_recording.axis_recording import AxisRecording
-from qg_recording.bag import RECEIVE_TIME
+from qg_recording.bag import RECEIVE_TIME, TopicFields
+from qg_recording.csv_reader import CsvColumns, parse_scale
 
 from . import tuner
 from .checks import check_numbers
@@ -239,13 +242,47 @@ def _check_args(args: argparse.Namespace) -> None:
                 raise _Refused(f'{path} is a folder, not a file')
 
 
+def _read_options(args: argparse.Namespace) -> List[str]:
+    """The reading options given (fields, columns, scales, sign), one line each."""
+    lines = []
+    for name in ('topic', 'namespace', 'reference_field', 'error_field', 'position_field',
+                 'time_field', 'length_scale', 'reference_scale', 'position_scale', 'error_scale',
+                 'time_scale', 'sample_period_s', 'csv_time_column', 'csv_reference_column',
+                 'csv_position_column', 'csv_error_column', 'csv_delimiter', 'csv_decimal'):
+        if getattr(args, name) is not None:
+            lines.append(f'--{name.replace("_", "-")} {getattr(args, name)}')
+    if args.error_sign != 1.0:
+        lines.append(f'--error-sign {args.error_sign:g} (the recording\'s error is x - r)')
+    return lines
+
+
+def _reading(args: argparse.Namespace) -> ReadOptions:
+    """How to read RECORDING; a bad scale: QgError (one line)."""
+    length = parse_scale(args.length_scale, '--length-scale')
+    scales = {name: parse_scale(getattr(args, f'{name}_scale'), f'--{name}-scale') or length
+              for name in ('reference', 'position', 'error')}
+    time_scale = parse_scale(args.time_scale, '--time-scale')
+    columns = CsvColumns(
+        time=args.csv_time_column, reference=args.csv_reference_column,
+        position=args.csv_position_column, error=args.csv_error_column,
+        delimiter=args.csv_delimiter, decimal=args.csv_decimal,
+        skip_rows=args.csv_skip_rows, time_scale=time_scale,
+        reference_scale=scales['reference'], position_scale=scales['position'],
+        error_scale=scales['error'], error_sign=args.error_sign)
+    fields = TopicFields(
+        topic=args.topic or absolute_topic(TRACKING_ERROR, getattr(args, 'namespace', None)),
+        reference=args.reference_field, error=args.error_field,
+        position=args.position_field, time=args.time_field,
+        reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
+        error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
+        error_sign=args.error_sign)
+    return ReadOptions(bag=fields, columns=columns, csv=args.csv, given=tuple(_read_options(args)))
+
+
 def options_from_args(args: argparse.Namespace) -> Tuple[TunerOptions, TunerFiles]:
-    """The tuner's typed options and files from the command's parsed options."""
-    reading = ReadOptions(**{name: getattr(args, name) for name in (
-        'topic', 'namespace', 'reference_field', 'error_field', 'position_field', 'time_field',
-        'length_scale', 'reference_scale', 'position_scale', 'error_scale', 'time_scale',
-        'error_sign', 'csv', 'csv_time_column', 'csv_reference_column', 'csv_position_column',
-        'csv_error_column', 'csv_delimiter', 'csv_decimal', 'csv_skip_rows')})
+    """The tuner's typed options and files from the command's parsed options (QgError: a bad
+    scale, one line)."""
+    reading = _reading(args)
     loop = LoopOverrides(
         bandwidth_hz=args.bandwidth_hz, inertia_kgm2=args.inertia,
         torque_constant_nm_per_a=args.torque_constant, lead_m_per_rad=args.lead,

@@ -24,10 +24,9 @@ from qg_common.atomic_files import Content, write_all
 from qg_common.directions import direction_label
 from qg_common.errors import QgError, one_line
 from qg_common.scenario import Scenario, load_scenario
-from qg_common.topics import TRACKING_ERROR_TOPIC, absolute_topic
 from qg_recording.axis_recording import AxisRecording
 from qg_recording.bag import TopicFields, read_axis_recording
-from qg_recording.csv_reader import CsvColumns, looks_like_csv, parse_scale, read_csv_trace
+from qg_recording.csv_reader import CsvColumns, looks_like_csv, read_csv_trace
 
 from .loop_model import LoopModel, loop_from_scenario
 from .parameter_file import parameter_file_text
@@ -39,61 +38,21 @@ from .tuning import TuningResult
 __all__ = ['ReadOptions', 'LoopOverrides', 'TunerOptions', 'TunerFiles', 'TunerRun',
            'TunerWriteError', 'read_recording', 'tune', 'tune_bag']
 
-Scale = Union[str, float, None]
-
-
 class TunerWriteError(QgError):
     """The tuner's files could not be written (nothing was)."""
 
 
 @dataclass(frozen=True)
 class ReadOptions:
-    """How to read the recording (the command's reading options; None: the default).
+    """How to read the recording: a bag by ``bag`` (topic and field paths, scales, sign;
+    ``qg_recording.bag.TopicFields``), a CSV trace (``csv``, or a .csv .tsv .txt file) by
+    ``columns`` (``qg_recording.csv_reader.CsvColumns``); ``given``: the reading options as the
+    command line gave them, for the HTML report."""
 
-    A bag: its topic (default /tracking_error, under ``namespace``), field paths of r, e or x
-    and t (``qg_recording.bag.TopicFields``). A CSV trace (``csv``, or a .csv .tsv .txt
-    file): its columns, delimiter, decimal mark, rows to skip. Scales: metres per unit of
-    every length (``length_scale``) or of one, seconds per unit of time, as a number or a
-    unit ('mm', 'ms'); error_sign -1 for a recording whose error is x - r.
-    """
-
-    topic: Optional[str] = None
-    namespace: Optional[str] = None
-    reference_field: Optional[str] = None
-    error_field: Optional[str] = None
-    position_field: Optional[str] = None
-    time_field: Optional[str] = None
-    length_scale: Scale = None
-    reference_scale: Scale = None
-    position_scale: Scale = None
-    error_scale: Scale = None
-    time_scale: Scale = None
-    error_sign: float = 1.0
+    bag: TopicFields = field(default_factory=TopicFields)
+    columns: CsvColumns = field(default_factory=CsvColumns)
     csv: bool = False
-    csv_time_column: Optional[str] = None
-    csv_reference_column: Optional[str] = None
-    csv_position_column: Optional[str] = None
-    csv_error_column: Optional[str] = None
-    csv_delimiter: Optional[str] = None
-    csv_decimal: Optional[str] = None
-    csv_skip_rows: int = 0
-
-    def given(self, sample_period_s: Optional[float] = None) -> List[str]:
-        """The reading options given, one line each as the command spells them."""
-        lines = []
-        values = {name: getattr(self, name) for name in (
-            'topic', 'namespace', 'reference_field', 'error_field', 'position_field', 'time_field',
-            'length_scale', 'reference_scale', 'position_scale', 'error_scale', 'time_scale')}
-        values['sample_period_s'] = sample_period_s
-        values.update({name: getattr(self, name) for name in (
-            'csv_time_column', 'csv_reference_column', 'csv_position_column', 'csv_error_column',
-            'csv_delimiter', 'csv_decimal')})
-        for name, value in values.items():
-            if value is not None:
-                lines.append(f'--{name.replace("_", "-")} {value}')
-        if self.error_sign != 1.0:
-            lines.append(f'--error-sign {self.error_sign:g} (the recording\'s error is x - r)')
-        return lines
+    given: Tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -163,25 +122,9 @@ class TunerRun:
 def read_recording(path: Path, reading: Optional[ReadOptions] = None) -> AxisRecording:
     """The AxisRecording of a bag or a CSV trace, as ``reading`` says (QgError: one line)."""
     reading = reading or ReadOptions()
-    length = parse_scale(reading.length_scale, '--length-scale')
-    scales = {name: parse_scale(getattr(reading, f'{name}_scale'), f'--{name}-scale') or length
-              for name in ('reference', 'position', 'error')}
-    time_scale = parse_scale(reading.time_scale, '--time-scale')
     if looks_like_csv(path) or reading.csv:
-        return read_csv_trace(path, CsvColumns(
-            time=reading.csv_time_column, reference=reading.csv_reference_column,
-            position=reading.csv_position_column, error=reading.csv_error_column,
-            delimiter=reading.csv_delimiter, decimal=reading.csv_decimal,
-            skip_rows=reading.csv_skip_rows, time_scale=time_scale,
-            reference_scale=scales['reference'], position_scale=scales['position'],
-            error_scale=scales['error'], error_sign=reading.error_sign))
-    return read_axis_recording(path, TopicFields(
-        topic=reading.topic or absolute_topic(TRACKING_ERROR_TOPIC, reading.namespace),
-        reference=reading.reference_field, error=reading.error_field,
-        position=reading.position_field, time=reading.time_field,
-        reference_scale=scales['reference'] or 1.0, position_scale=scales['position'] or 1.0,
-        error_scale=scales['error'] or 1.0, time_scale=time_scale or 1.0,
-        error_sign=reading.error_sign))
+        return read_csv_trace(path, reading.columns)
+    return read_axis_recording(path, reading.bag)
 
 
 def _stderr(line: str) -> None:
@@ -246,7 +189,7 @@ def _write_files(run: TunerRun, recording: Path, options: TunerOptions,
         from .html_report import tuning_report_html
         contents[files.report] = lambda tmp: tmp.write_text(tuning_report_html(
             recording, run.trace, run.report, run.rows, list(run.said), run.parameters,
-            files.parameters, options.reading.given(options.tuning.sample_period_s)))
+            files.parameters, list(options.reading.given)))
     try:
         write_all(contents)
     except (OSError, ValueError) as exc:
