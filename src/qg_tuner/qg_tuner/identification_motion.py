@@ -31,6 +31,7 @@ class IdentificationMotion:
     amplitude_m: float
     frequency_hz: float
     cycles: int
+    # What it gives at the stage (motion_figures), NaN where not computed.
     inertia_torque_nm: float = math.nan
     viscous_torque_pre_rolling_nm: float = math.nan
     viscous_torque_peak_nm: float = math.nan

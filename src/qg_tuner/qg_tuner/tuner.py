@@ -59,11 +59,14 @@ class ReadOptions:
 class LoopOverrides:
     """Values of the closed loop of eq. (9) that replace the scenario's (None: the scenario's)."""
 
+    # the pole-placement PID's quadruple pole at -2 pi bandwidth_hz
     bandwidth_hz: Optional[float] = None
+    # the nominal plant P_n = R K_T / (J_n s^2 + D_n s)
     inertia_kgm2: Optional[float] = None
     torque_constant_nm_per_a: Optional[float] = None
     lead_m_per_rad: Optional[float] = None
     viscosity_nms_per_rad: Optional[float] = None
+    # the period the loop ran at (data at another one refused), the encoder's count
     loop_period_s: Optional[float] = None
     encoder_resolution_m: Optional[float] = None
 
