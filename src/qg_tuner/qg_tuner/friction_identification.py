@@ -52,13 +52,13 @@ from typing import Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
+from qg_common.notes import Notes
 from qg_common.scenario import Scenario
 from qg_recording.axis_recording import AxisRecording
 
 from .control_grid import PERIOD_TOLERANCE, on_control_grid, recording_from_samples
 from .errors import IdentificationError
 from .identification_motion import IdentificationMotion, identification_motion, motion_figures
-from .notes import Notes
 from .numerics import local_quadratic, refine_extremum, smooth, turning_points
 
 __all__ = [

@@ -10,9 +10,9 @@ from typing import Dict, List, NamedTuple, Optional, Tuple
 import numpy as np
 
 from qg_common.directions import direction_label
+from qg_common.notes import Notes
 
 from .errors import TuningError
-from .notes import Notes
 from .tune_options import TuneOptions
 from .tune_prepare import EncoderNoise
 from .tune_windows import Window

@@ -10,11 +10,11 @@ from typing import List, Tuple
 
 import numpy as np
 
+from qg_common.notes import Notes
 from qg_recording.axis_recording import AxisRecording, GridTrace, describe_period, is_close_period, on_grid
 
 from .errors import TuningError
 from .loop_model import LoopModel
-from .notes import Notes
 from .tune_options import TuneOptions
 
 __all__ = ['EncoderNoise', 'mode_filter', 'sample_grid', 'check_loop_period', 'encoder_noise']

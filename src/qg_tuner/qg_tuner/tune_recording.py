@@ -46,12 +46,12 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from qg_common.notes import Notes
 from qg_recording.axis_recording import AxisRecording, GridTrace, describe_period, is_close_period
 from qg_recording.errors import TraceError
 
 from .errors import TuningError
 from .loop_model import LoopModel, loop_from_scenario
-from .notes import Notes
 from .reversals import ReversalScan
 from .step_response import StepResponseError, unit_step_error
 from .tune_options import POOLING, WINDOW_STARTS, TuneOptions

@@ -11,10 +11,10 @@ from typing import Dict, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
+from qg_common.notes import Notes
 from qg_recording.axis_recording import AxisRecording, GridTrace
 
 from .errors import TuningError
-from .notes import Notes
 from .reversals import ReversalScan, cross_check, find_reversals
 from .tune_options import TuneOptions
 from .tuning import feature_indices, lobe_end_index

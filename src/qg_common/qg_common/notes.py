@@ -1,6 +1,7 @@
-"""What a procedure says as it goes, collected by one small object instead of ``lines`` and
-``warnings`` lists handed down as output parameters: ``say`` a line, ``warn`` a warning (its
-text starts with 'warning:'), ``note`` either by that prefix."""
+"""What a procedure (the tuner, the identification, a bag reader) says as it goes, collected
+by one small object instead of ``lines`` and ``warnings`` lists handed down as output
+parameters: ``say`` a line, ``warn`` a warning (its text starts with 'warning:'), ``note``
+either by that prefix."""
 
 from __future__ import annotations
 
