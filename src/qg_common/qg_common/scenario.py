@@ -63,7 +63,6 @@ __all__ = list(_SCHEMA) + ['load_scenario', 'scenario_from_text', 'scenario_from
                            'read_scenario_yaml', 'default_scenario_path', 'scenario_directory']
 
 
-
 def _package_data_directory() -> Optional[Path]:
     """qg_common's package data ``scenarios/`` (a pip or colcon install), or None."""
     try:

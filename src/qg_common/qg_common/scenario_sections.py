@@ -296,7 +296,6 @@ def _cosine_reference(section: Mapping[str, Any], where: str) -> ReferenceParams
     )
 
 
-
 def _circle_reference(section: Mapping[str, Any], where: str) -> CircleReferenceParams:
     _check_keys(section, _CIRCLE_KEYS, where)
     lead_in = _number(section, 'lead_in_s', where, positive=True)
@@ -316,7 +315,6 @@ def _reference(section: Mapping[str, Any],
     if shape == 'circle':
         return _circle_reference(section, where)
     return _cosine_reference(section, where)
-
 
 
 def _nominal(section: Mapping[str, Any], where: str) -> NominalModel:

@@ -103,7 +103,6 @@ class TwoInertiaParams:
     motor_side_friction_fraction: float = 0.0
 
 
-
 @dataclass(frozen=True)
 class PlantParams:
     """The simulated stage. Defaults to the nominal model where the file is silent."""
@@ -250,7 +249,6 @@ class Scenario:
         if isinstance(reference, CircleReferenceParams):
             check_circle(reference, f'{self.source_path or self.name}: reference')
         return replace(self, reference=reference)
-
 
 
 def check_circle(params: CircleReferenceParams, where: str) -> CircleReferenceParams:

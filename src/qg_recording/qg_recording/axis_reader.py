@@ -59,7 +59,6 @@ class TopicFields:
 _TRACKING_ERROR_FIELDS = {'reference': 'reference_m', 'error': 'error_m', 'position': 'position_m'}
 
 
-
 def _split_field(text: Optional[str], main: str) -> Tuple[str, Optional[str]]:
     """'/topic:path' -> ('/topic', 'path'); 'path' -> (main, 'path')."""
     if text is None:

@@ -45,6 +45,8 @@ def _one_line(text: object) -> str:
 
 # -- opening a bag ---------------------------------------------------------------------
 MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
 def _check_readable(path: Path) -> None:
     """BagError when the path (a file, or a folder to list) cannot be read."""
     wanted = os.R_OK | (os.X_OK if path.is_dir() else 0)
@@ -315,7 +317,6 @@ def _decoded(reader: AnyReader, connections: List[Connection], path: Path, store
         except Exception as exc:  # noqa: BLE001 - any decoding failure is a corrupt message
             raise BagError(f'{path}: message {index} of {topic} cannot be decoded '
                            f'({_one_line(exc) or type(exc).__name__})') from None
-
 
 
 def _topic_connections(reader: AnyReader, topic: str, path: Path) -> Tuple[List[Connection], str]:

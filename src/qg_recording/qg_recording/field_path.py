@@ -90,7 +90,6 @@ _NUMERIC = {'float64', 'float32', 'int8', 'int16', 'int32', 'int64', 'uint8', 'u
             'uint32', 'uint64', 'bool', 'byte', 'char'}
 
 
-
 def _fast_columns(storage_files: Sequence[Path], topic: str, connections: List[Connection],
                   store: Typestore, msgtype: str, specs: Dict[str, str],
                   time_path: Optional[str]) -> Optional[Tuple[Dict[str, np.ndarray], list]]:

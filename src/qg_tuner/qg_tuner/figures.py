@@ -25,7 +25,6 @@ __all__ = ['STYLES', 'error_figure', 'friction_figure', 'overview_figure',
            'tuning_figure', 'compensation_figure']
 
 
-
 def _substeps(case: AxisRecording) -> Tuple[np.ndarray, np.ndarray]:
     """The true friction at every substep [A] and its times [s], flattened (NaN rows out)."""
     friction = case.friction_substeps_a

@@ -69,6 +69,8 @@ __all__ = [
 ]
 
 DIRECTION_NAMES = {1: 'to +x', -1: 'to -x'}
+
+
 # -- the model and the options ---------------------------------------------------------------
 @dataclass(frozen=True)
 class IdentificationModel:

@@ -38,6 +38,7 @@ from .tuning import TuningResult
 __all__ = ['ReadOptions', 'LoopOverrides', 'TunerOptions', 'TunerFiles', 'TunerRun',
            'TunerWriteError', 'read_recording', 'tune', 'tune_bag']
 
+
 class TunerWriteError(QgError):
     """The tuner's files could not be written (nothing was)."""
 
