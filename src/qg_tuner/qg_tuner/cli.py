@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Callable, List, Optional, Sequence, Tuple
 
 from qg_common.errors import QgError, one_line
+from qg_common.scenario import load_scenario
 from qg_common.topics import TRACKING_ERROR_TOPIC as TRACKING_ERROR
 from qg_common.topics import absolute_topic
 from qg_recording.axis_recording import AxisRecording
@@ -44,11 +45,12 @@ from qg_recording.csv_reader import CsvColumns, parse_scale
 
 from . import tuner
 from .checks import check_numbers
+from .loop_model import loop_from_scenario
 from .parameter_file import DIRECTION_NAMES, parameter_file_text
 from .publish import EXIT_NO_SUBSCRIBER, publish_results, ros_missing
 from .step_response import STEP_MODELS
 from .tune_options import POOLING, TuneOptions
-from .tuner import LoopOverrides, ReadOptions, TunerFiles, TunerOptions, tune_bag
+from .tuner import ReadOptions, TunerFiles, TunerOptions, tune_bag
 from .tuner_rows import result_table, results_as_dicts
 from .tuning import EQ10_FORMS, RELAXATIONS
 
@@ -280,13 +282,14 @@ def _reading(args: argparse.Namespace) -> ReadOptions:
 
 
 def options_from_args(args: argparse.Namespace) -> Tuple[TunerOptions, TunerFiles]:
-    """The tuner's typed options and files from the command's parsed options (QgError: a bad
-    scale, one line)."""
-    reading = _reading(args)
-    loop = LoopOverrides(
-        bandwidth_hz=args.bandwidth_hz, inertia_kgm2=args.inertia,
-        torque_constant_nm_per_a=args.torque_constant, lead_m_per_rad=args.lead,
-        viscosity_nms_per_rad=args.viscosity, loop_period_s=args.loop_period_s,
+    """The tuner's typed options and files from the command's parsed options: the scenario
+    read and the loop of eq. (9) with the values given (in this order: a bad scenario is said
+    before a bad loop, a bad loop before a bad scale; QgError, one line)."""
+    scenario = load_scenario(args.scenario or None)
+    loop = loop_from_scenario(
+        scenario, lead_m_per_rad=args.lead, torque_constant_nm_per_a=args.torque_constant,
+        inertia_kgm2=args.inertia, viscosity_nms_per_rad=args.viscosity,
+        bandwidth_hz=args.bandwidth_hz, sample_period_s=args.loop_period_s,
         encoder_resolution_m=args.resolution_m)
     tuning = TuneOptions(
         step_model=args.step_model, relaxation=args.relaxation,
@@ -296,7 +299,7 @@ def options_from_args(args: argparse.Namespace) -> Tuple[TunerOptions, TunerFile
         hysteresis_m=args.hysteresis_m, pooling=args.pool,
         require_conventional=not args.any_mode)
     output = args.output if args.output is not None else (None if args.dry_run else DEFAULT_OUTPUT)
-    return (TunerOptions(scenario=args.scenario, reading=reading, loop=loop, tuning=tuning),
+    return (TunerOptions(scenario=scenario, loop=loop, reading=_reading(args), tuning=tuning),
             TunerFiles(parameters=output, node=args.node, json=args.json, figure=args.figure,
                        report=args.report))
 
@@ -304,7 +307,7 @@ def options_from_args(args: argparse.Namespace) -> Tuple[TunerOptions, TunerFile
 def read_recording(path: Path, args: Optional[argparse.Namespace] = None) -> AxisRecording:
     """The AxisRecording of a bag or a CSV trace, as the command-line options say."""
     args = args or _parser().parse_args([str(path)])
-    return tuner.read_recording(path, options_from_args(args)[0].reading)
+    return tuner.read_recording(path, _reading(args))
 
 
 def run(args: argparse.Namespace, *, say: Callable[[str], None] = print,

@@ -35,7 +35,7 @@ from .tune_recording import TuningReport, tune_recording
 from .tuner_rows import result_table, results_as_dicts
 from .tuning import TuningResult
 
-__all__ = ['ReadOptions', 'LoopOverrides', 'TunerOptions', 'TunerFiles', 'TunerRun',
+__all__ = ['ReadOptions', 'TunerOptions', 'TunerFiles', 'TunerRun',
            'TunerWriteError', 'read_recording', 'tune', 'tune_bag']
 
 
@@ -57,37 +57,14 @@ class ReadOptions:
 
 
 @dataclass(frozen=True)
-class LoopOverrides:
-    """Values of the closed loop of eq. (9) that replace the scenario's (None: the scenario's)."""
-
-    # the pole-placement PID's quadruple pole at -2 pi bandwidth_hz
-    bandwidth_hz: Optional[float] = None
-    # the nominal plant P_n = R K_T / (J_n s^2 + D_n s)
-    inertia_kgm2: Optional[float] = None
-    torque_constant_nm_per_a: Optional[float] = None
-    lead_m_per_rad: Optional[float] = None
-    viscosity_nms_per_rad: Optional[float] = None
-    # the period the loop ran at (data at another one refused), the encoder's count
-    loop_period_s: Optional[float] = None
-    encoder_resolution_m: Optional[float] = None
-
-    def loop(self, scenario: Scenario) -> LoopModel:
-        return loop_from_scenario(
-            scenario, lead_m_per_rad=self.lead_m_per_rad,
-            torque_constant_nm_per_a=self.torque_constant_nm_per_a,
-            inertia_kgm2=self.inertia_kgm2, viscosity_nms_per_rad=self.viscosity_nms_per_rad,
-            bandwidth_hz=self.bandwidth_hz, sample_period_s=self.loop_period_s,
-            encoder_resolution_m=self.encoder_resolution_m)
-
-
-@dataclass(frozen=True)
 class TunerOptions:
-    """Everything the tuner takes besides the recording: the scenario file ('' the default
-    scenario), how to read the recording, the loop's overrides, how to tune."""
+    """Everything the tuner takes besides the recording: the scenario (a file, '' the default
+    scenario, or one already read), the closed loop of eq. (9) (None: the scenario's;
+    ``loop_from_scenario`` with any value replaced), how to read the recording, how to tune."""
 
-    scenario: Union[str, Path] = ''
+    scenario: Union[Scenario, str, Path] = ''
+    loop: Optional[LoopModel] = None
     reading: ReadOptions = field(default_factory=ReadOptions)
-    loop: LoopOverrides = field(default_factory=LoopOverrides)
     tuning: TuneOptions = field(default_factory=TuneOptions)
 
 
@@ -142,8 +119,9 @@ def tune(recording: Path, options: Optional[TunerOptions] = None, *,
     lines, ``warn`` the warnings), write ``files`` (all or none) and name each written."""
     options = options or TunerOptions()
     files = files or TunerFiles()
-    scenario = load_scenario(options.scenario or None)
-    loop = options.loop.loop(scenario)
+    scenario = (options.scenario if isinstance(options.scenario, Scenario)
+                else load_scenario(options.scenario or None))
+    loop = options.loop or loop_from_scenario(scenario)
     trace = read_recording(recording, options.reading)
     report = tune_recording(trace, loop, options.tuning)
     source = str(recording)
