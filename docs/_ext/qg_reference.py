@@ -121,7 +121,7 @@ JSON_SUMMARIES: Dict[str, Tuple[Tuple[str, Tuple[str, ...], Dict[str, str]], ...
         }),
     ),
     'tuner': (
-        ('one row per direction', ('qg_tuner.cli:results_as_dicts',), {
+        ('one row per direction', ('qg_tuner.tuner_rows:results_as_dicts',), {
             'direction': 'the reversal direction',
             'tau_q_s': 'time of the glitch [s]', 'e_q_m': 'the glitch e_q [m]',
             'tau_i_s': 'start of the inverse response [s]', 'tau_s': 'the step\'s time [s]',

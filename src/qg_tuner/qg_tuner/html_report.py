@@ -181,7 +181,7 @@ def tuning_report_html(source: Path, trace: AxisRecording, report: TuningReport,
                        read_options: Sequence[str] = ()) -> str:
     """The report of ``tune``: what was read, the reversals, Fig. 7 / 9(c), the table per
     direction, averaging / rounding / the other form of (10), the parameter file's text and the
-    time-offset alternative. rows: ``qg_tuner.cli.results_as_dicts``; printed: the command's
+    time-offset alternative. rows: ``qg_tuner.tuner_rows.results_as_dicts``; printed: the command's
     output lines; parameter_file: where the text was written (None: not written)."""
     from .figures import tuning_figure
     page = HtmlReport(f'qg tune: the injected step from {Path(source).name}')
