@@ -31,14 +31,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from qg_common.cdr import CdrError, encoder_sample_from_cdr
-from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
+from qg_common.episodes import EpisodeEndpoint, EpisodeRequest, episode_scenario
 from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
 from qg_common.node_runner import declare_scenario, report_realtime_scheduling, run_node, stop_requested
 from qg_common.parameters import ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.realtime import PLANT_CPU
-from qg_common.scenario import Scenario, load_scenario, scenario_from_text
+from qg_common.scenario import Scenario
 from qg_common.topics import CLOCK_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC
 from qg_msgs.msg import EncoderSample, PlantDiagnostics, PlantStatus
 
@@ -128,12 +128,7 @@ class PlantNode(Node):
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The stage reset to ``request``'s scenario; its loop starts in ``run``."""
         try:
-            if request.scenario_yaml:       # from another host: its file is not here
-                scenario = scenario_from_text(request.scenario_yaml,
-                                              request.scenario_file or '<start_episode>')
-            else:
-                scenario = (load_scenario(request.scenario_file) if request.scenario_file
-                            else self.scenario)
+            scenario = episode_scenario(request, self.scenario)
             friction_substeps = (self.friction_substeps if request.friction_substeps is None
                                  else request.friction_substeps)
             self._reset(scenario, replace(self.settings, stop_after_steps=request.steps),
