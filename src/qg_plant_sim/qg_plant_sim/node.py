@@ -161,10 +161,10 @@ class PlantNode(Node):
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
         self._reset(self.scenario, self.settings, self.friction_substeps)
-        plant = self.scenario.plant
         self.get_logger().info(
             f'{self.settings.mode} plant ready: Ts = {self.sample_period_s * 1e3:g} ms, '
-            f'{plant.substeps_per_sample} substeps, encoder {plant.encoder_resolution_m * 1e9:g} nm'
+            f'{self.sim.substeps_per_sample} substeps, '
+            f'encoder {self.sim.encoder_resolution_m * 1e9:g} nm'
             + (f', real-time factor {self.loop.target_rtf:g}' if self.settings.mode == 'lockstep'
                else '') + ('; serving episodes (~/start_episode)' if self.episodes else ''))
         if self.episodes is None:
@@ -174,11 +174,12 @@ class PlantNode(Node):
         """A new simulator of ``scenario`` at its initial state, and a new loop around it;
         ``friction_substeps``: the diagnostics carry the friction at each substep."""
         self.sim = self.make_simulator(scenario)
-        plant = scenario.plant
         self.sample_period_s = scenario.sample_period_s
-        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
-        self.cdr = PlantCdr(self.sample_period_s, self.sample_period_s / plant.substeps_per_sample,
-                            plant.torque_constant_nm_per_a, friction_substeps)
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why); the
+        # substeps the simulator's own (another stage's, e.g. MuJoCo's timestep).
+        self.cdr = PlantCdr(self.sample_period_s,
+                            self.sample_period_s / self.sim.substeps_per_sample,
+                            scenario.plant.torque_constant_nm_per_a, friction_substeps)
         self.loop = PlantLoop(self.sim, settings, self.sample_period_s, self.io, self.get_logger())
 
     def make_simulator(self, scenario: Scenario):
