@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[2]
 API = REPO / 'docs' / 'reference' / 'api'
 
 # The packages in the order of their dependencies, with one line each (their package.xml's).
-PACKAGES = ('qg_common', 'qg_plant_sim', 'qg_controller', 'qg_recording', 'qg_tuner',
+PACKAGES = ('qg_common', 'qg_plant_sim', 'qg_mujoco', 'qg_controller', 'qg_recording', 'qg_tuner',
             'qg_stack', 'qg_bench')
 
 

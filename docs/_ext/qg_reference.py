@@ -84,9 +84,12 @@ JSON_SUMMARIES: Dict[str, Tuple[Tuple[str, Tuple[str, ...], Dict[str, str]], ...
             'figures': 'the figure files written',
             'recorder': 'case -> the recorder\'s lines (`recorded N of N published ...`)',
             'steps_per_case': 'control steps of each case',
+            'plant': 'which plant ran: `name` (qg_plant_sim or mujoco), `model_file` (MuJoCo\'s '
+                     'MJCF file, else null), `joint`, `actuator` and a `note`: on MuJoCo the '
+                     'model file is the plant and the scenario the controller\'s nominal model',
             'friction_table': 'which table the cases used (identified, model or a file) and, for '
-                              'a simulated plant, its largest deviation from the plant\'s true '
-                              'branch over 0..10 um (`max_error_fraction_of_tc`)',
+                              'qg_plant_sim\'s stage, its largest deviation from the plant\'s true '
+                              'branch over 0..10 um (`max_error_fraction_of_tc`; null on MuJoCo)',
             'time_offset_s': 'the tuned friction-table time offset [s] (null without one)',
             'time_offset_trials': 'the offsets tried and what each gave',
             'time_offset_and_step_tuning': 'the step tuned on the chosen offset\'s recording '
@@ -451,7 +454,7 @@ def main_job_summary(data: dict, reversal_s: float = 1.5) -> List[str]:
         lines.append(f'| {case} | {tuned.get(case, "")} | {r["glitch_um"]:.4f} | '
                      f'{r["inverse_peak_um"]:.4f} |')
     table = run.get('friction_table') or {}
-    if isinstance(table, dict) and 'max_error_fraction_of_tc' in table:
+    if isinstance(table, dict) and table.get('max_error_fraction_of_tc') is not None:
         lines += ['', f'The friction table: {table.get("source")}, at most '
                   f'{100 * table["max_error_fraction_of_tc"]:.2f} % of Tc from the plant\'s '
                   'true branch over 0..10 um.']

@@ -13,6 +13,7 @@
   <exec_depend>qg_msgs</exec_depend>
   <exec_depend>qg_common</exec_depend>
   <exec_depend>qg_plant_sim</exec_depend>
+  <exec_depend>qg_mujoco</exec_depend>
   <exec_depend>qg_controller</exec_depend>
   <exec_depend>qg_recording</exec_depend>
   <exec_depend>qg_tuner</exec_depend>

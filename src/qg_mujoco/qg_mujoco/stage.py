@@ -49,6 +49,15 @@ _JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_FREE): 'free', int(mujoco.mjtJoint.mjJ
                 _SLIDE: 'slide', _HINGE: 'hinge'}
 
 
+# MuJoCo's last warning text: kept here (its error names it), not appended to a MUJOCO_LOG.TXT
+# in the user's folder, MuJoCo's default.
+_last_warning = ['']
+
+
+def _keep_warning(text: str) -> None:
+    _last_warning[0] = ' '.join(str(text).split())
+
+
 class MujocoStageError(QgError, ValueError):
     """The MJCF file cannot be a stage (missing, invalid, ambiguous) or the model blew up."""
 
@@ -168,6 +177,7 @@ class MujocoStage:
         """``model``: the compiled ``model_file`` when the caller has it (not loaded again)."""
         if not encoder_resolution_m > 0.0:
             raise MujocoStageError(f'encoder_resolution_m must be > 0, got {encoder_resolution_m!r}')
+        mujoco.set_mju_user_warning(_keep_warning)
         self.model_file = str(model_file)
         self.model = model if model is not None else load_model(model_file)
         self.axis = map_axis(self.model, joint, actuator,
@@ -243,8 +253,8 @@ class MujocoStage:
             if d.warning[getattr(mujoco.mjtWarning, name)].number:
                 raise MujocoStageError(
                     f'the MuJoCo model {self.model_file} blew up at step {self._step_index} '
-                    f'({name[len("mjWARN_"):].lower()}: non-finite or huge state; a stiffer '
-                    'element than its timestep resolves, or a command it cannot take)')
+                    f'(MuJoCo: {_last_warning[0] or name}; an element stiffer than its '
+                    'timestep resolves, or a command it cannot take)')
         x = d.qpos[self.axis.qpos]
         if not math.isfinite(x):
             raise MujocoStageError(f'the MuJoCo model {self.model_file} blew up at step '

@@ -154,6 +154,9 @@ class GraphConfig:
     observers: Mapping[str, int] = field(default_factory=dict)
     controller_params: Mapping[str, object] = field(default_factory=dict)
     plant_params: Mapping[str, object] = field(default_factory=dict)
+    # The plant node's module (qg_stack.plants: qg_plant_sim's, or qg_mujoco's with its
+    # model_file in plant_params).
+    plant_module: str = 'qg_plant_sim.node'
     name_suffix: str = ''
     composed: bool = False         # the nodes in one process on one executor (qg_stack.composed)
 
@@ -333,7 +336,7 @@ class Graph:
             os.kill(self.controller.pid, START_SIGNAL)
             self.plant = RoleView(self.controller.process, self.role_prefix + 'plant')
             return
-        self.plant = self.launcher.start('qg_plant_sim.node', *self.config.plant_args(),
+        self.plant = self.launcher.start(self.config.plant_module, *self.config.plant_args(),
                                          name=f'plant{self.config.name_suffix}')
 
     def wait_plant(self, timeout_s: Optional[float] = None,

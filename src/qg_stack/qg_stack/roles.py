@@ -170,7 +170,7 @@ class RolesLauncher:
     """A ``qg_stack.graph.Launcher``: this side's roles started by ``group`` (a ProcessGroup),
     the others a :class:`RemoteNode` each."""
 
-    MODULE_ROLES: Dict[str, str] = {'qg_plant_sim.node': 'plant',
+    MODULE_ROLES: Dict[str, str] = {'qg_plant_sim.node': 'plant', 'qg_mujoco.node': 'plant',
                                     'qg_controller.node': 'controller',
                                     'qg_recording.node': 'recorder'}
 
@@ -194,11 +194,12 @@ class RolesLauncher:
 
 def serve_plant(out_dir: Path, scenario_path: Path, namespace: Optional[str], realtime: bool,
                 steps: int, say: Callable[[str], None], peer_timeout_s: float = PEER_TIMEOUT_S,
-                max_wall_s: Optional[float] = None) -> int:
+                max_wall_s: Optional[float] = None, plant_choice=None) -> int:
     """The plant side: its plant serving episodes, with the parameters the one-host graph
     gives it, until the coordinator's node has left the graph (0) or the plant exits (1).
     Each node of the graph is said as it is found; the plant's warnings and errors (a
-    controller not discovered, a lost one) on the console as they come."""
+    controller not discovered, a lost one) on the console as they come. ``plant_choice``: a
+    ``qg_stack.plants.PlantChoice`` (None: qg_plant_sim's)."""
     import os
     from dataclasses import replace
 
@@ -215,9 +216,11 @@ def serve_plant(out_dir: Path, scenario_path: Path, namespace: Optional[str], re
     # The one-host graph's plant (qg_stack.episodes.EpisodeGraph): a recorder expected.
     config = GraphConfig(steps=steps, scenario_file=scenario_path, bag=out_dir / 'unused',
                          plant_mode='realtime' if realtime else 'lockstep')
-    config = replace(config, plant_params={**config.plant_params, 'episodes': True})
+    module, params = (('qg_plant_sim.node', {}) if plant_choice is None
+                      else (plant_choice.module, plant_choice.params))
+    config = replace(config, plant_params={**config.plant_params, **params, 'episodes': True})
     try:
-        plant = group.start('qg_plant_sim.node', *config.plant_args(), name='plant')
+        plant = group.start(module, *config.plant_args(), name='plant')
         ns = normalized_namespace(namespace).rstrip('/')
         say(f'plant side: {ns}/plant serving episodes on ROS_DOMAIN_ID={domain}; expecting '
             f'{", ".join(f"{ns}/{n}" for n in ("controller", "recorder", COORDINATOR_NODE))} '

@@ -2,7 +2,7 @@
 
     python scripts/run_stack.py [--cycles N] [--scenario FILE] [--out DIR] [--realtime]
                                 [--composed] [--keep-running] [--json PATH] [--namespace NAME]
-                                [--yes]
+                                [--plant qg_plant_sim|mujoco] [--model FILE] [--yes]
     ros2 run qg_stack run_stack ...                          (where ros2 exists)
 
 Starts the plant, the controller and the recorder as separate processes (no launch) and runs,
@@ -13,6 +13,8 @@ on simulated time (lockstep; --realtime: the plant paced by the wall clock at 1 
 --composed: the three nodes of each case in one process on one executor (ROS 2 composition,
 ``qg_stack.composed``): the same topics, bags and numbers, without the transport between
 processes.
+--plant mujoco (or --model FILE alone): the plant is a MuJoCo model (``qg_mujoco``; default
+models/paper_stage.xml, the paper's stage), the scenario the controller's nominal model.
 Every case is recorded (rosbag2, MCAP). At the end: a table per case and reversal, the tuned
 (tau_s, g_s), figures like Fig. 6 and Fig. 9, and with --json a machine-readable summary.
 The nodes use the caller's ROS_DOMAIN_ID; discovery stays on this host unless the caller's
@@ -43,6 +45,7 @@ from qg_common.graph_guard import DISCOVERY_WAIT_S
 from qg_tuner.cases import run_cases as run_table
 
 from .graph import GraphError
+from .plants import PLANTS, check_plant, plant_choice
 from .preflight import (
     PreflightError,
     check_domain_free,
@@ -95,6 +98,16 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                         'run (default), the scenario\'s model table, or a table file')
     p.add_argument('--namespace', default=None, metavar='NAME',
                    help='put the whole graph under /NAME (two graphs on one ROS_DOMAIN_ID)')
+    p.add_argument('--plant', choices=PLANTS, default=None,
+                   help='the plant: qg_plant_sim\'s stage (default) or a MuJoCo model (qg_mujoco; '
+                        'the scenario is then the controller\'s nominal model)')
+    p.add_argument('--model', type=Path, default=None, metavar='FILE',
+                   help='the MJCF file of the MuJoCo plant (implies --plant mujoco; default: '
+                        'models/paper_stage.xml, the paper\'s stage)')
+    p.add_argument('--joint', default='', metavar='NAME',
+                   help='the MuJoCo model\'s joint of the axis (default: its only joint)')
+    p.add_argument('--actuator', default='', metavar='NAME',
+                   help='the MuJoCo model\'s actuator on that joint (default: its only one)')
     p.add_argument('--yes', action='store_true',
                    help='run even when the estimated wall time is over the limit')
     p.add_argument('--roles', default=None, metavar='plant|controller,recorder',
@@ -124,6 +137,15 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
             p.error(f'--{name.replace("_", "-")} must be within [0, 3600] s, got {value:g}')
     if args.cycles is not None and args.cycles < 1:
         p.error('--cycles must be >= 1')
+    mujoco_only = [o for o, v in (('--model', args.model), ('--joint', args.joint),
+                                  ('--actuator', args.actuator)) if v]
+    if args.plant is None:
+        args.plant = 'mujoco' if mujoco_only else 'qg_plant_sim'
+    if args.plant != 'mujoco' and mujoco_only:
+        p.error(f'{", ".join(mujoco_only)}: options of --plant mujoco')
+    if args.plant == 'mujoco' and args.composed:
+        p.error('--composed runs qg_plant_sim\'s plant only; --plant mujoco runs one process '
+                'per node')
     if args.friction_table not in ('identified', 'model') and not Path(args.friction_table).is_file():
         p.error(f'--friction-table: no table file {args.friction_table}')
     return args
@@ -151,6 +173,7 @@ def report(stack: Stack, tuning: List[dict], started: float, json_path: Optional
     figures = draw_figures(traces, metrics, stack.scenario, stack.out_dir / 'figures')
     result = summary(stack.scenario, metrics, tuning, stack.bags, figures,
                      stack.recorder_reports, stack.steps)
+    result['plant'] = stack.plant.as_json()
     result['friction_table'] = stack.friction_table
     result['time_offset_s'] = stack.time_offset['offset_s'] if stack.time_offset else None
     if stack.time_offset:
@@ -233,6 +256,11 @@ def preflight(args: argparse.Namespace, out_dir: Path) -> None:
     estimate = check_wall_time(scenario.reference.duration_s, args.realtime, args.yes)
     args.estimate_s = estimate
     args.steps = int(round(scenario.reference.duration_s / scenario.sample_period_s))
+    args.plant_choice = plant_choice(args.plant, args.model, args.joint, args.actuator)
+    # The model's mistakes before any node (a _Scaled scenario: the source's models).
+    from qg_common.scenario import load_scenario
+    check_plant(args.plant_choice, scenario if hasattr(scenario, 'nominal_model')
+                else load_scenario(args.scenario))
     args.found = check_domain_free(domain, args.namespace, args.discovery_wait, args.roles)
 
 
@@ -271,7 +299,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     out_dir = (args.out or (runs_dir or Path.cwd() / 'runs') / stamp).absolute()
     try:
         preflight(args, out_dir)
-    except (PreflightError, ScenarioError) as exc:
+    except (PreflightError, ScenarioError, QgError) as exc:     # QgError: a MuJoCo model's
         _error(str(exc))
         return EXIT_BAD_INPUT
     except OSError as exc:
@@ -307,16 +335,18 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
     if args.roles == PLANT_SIDE:
         try:
             return serve_plant(out_dir, scenario_path, args.namespace, args.realtime, args.steps,
-                               say, args.peer_timeout)
+                               say, args.peer_timeout, plant_choice=args.plant_choice)
         except KeyboardInterrupt:
             say('\ninterrupted: stopping the plant')
             return EXIT_INTERRUPTED
     _preload_figures()
     stack = Stack(out_dir, scenario_path, realtime=args.realtime, namespace=args.namespace,
-                  composed=args.composed, roles=args.roles)
+                  composed=args.composed, roles=args.roles, plant=args.plant_choice)
     say(f'qg: scenario "{stack.scenario.name}", {stack.scenario.reference.cycles} cycle(s), '
         f'{stack.steps} steps per case, {"real time" if args.realtime else "lockstep"}'
-        f'{", composed in one process" if args.composed else ""}, '
+        f'{", composed in one process" if args.composed else ""}'
+        + (f', MuJoCo plant {args.plant_choice.model_file}' if args.plant == 'mujoco' else '')
+        + f', '
         f'ROS_DOMAIN_ID={stack.group.domain_id}'
         + (f', namespace /{args.namespace}' if args.namespace else '')
         + f'; about {args.estimate_s:.0f} s of wall time; results in {out_dir}')

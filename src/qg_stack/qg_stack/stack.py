@@ -31,6 +31,7 @@ from .closed_loop import default_steps
 from .episodes import EpisodeGraph
 from .graph import GraphConfig
 from .monitor import Monitor
+from .plants import PlantChoice
 from .processes import ProcessGroup, ros_params
 from .run_scenario import write_run_scenario
 from .stack_figures import FRICTION_CASES
@@ -124,10 +125,12 @@ class Stack:
 
     def __init__(self, out_dir: Path, scenario_path: Path, realtime: bool = False,
                  namespace: Optional[str] = None, composed: bool = False,
-                 roles=None) -> None:
+                 roles=None, plant: Optional[PlantChoice] = None) -> None:
         """``roles``: those this host runs (``qg_stack.roles``; None: all); the others' nodes
-        are on another host, found on the network."""
+        are on another host, found on the network. ``plant``: which plant (``qg_stack.plants``;
+        None: qg_plant_sim's)."""
         from .roles import ALL_ROLES, RolesLauncher
+        self.plant = plant or PlantChoice()
         self.namespace = namespace
         self.composed = composed          # the graph's nodes in one process (qg_stack.composed)
         self.out_dir = out_dir
@@ -159,6 +162,7 @@ class Stack:
         episodes = EpisodeGraph(GraphConfig(
             steps=steps, mode=mode, scenario_file=self.scenario_path, bag=bag,
             plant_mode='realtime' if self.realtime else 'lockstep',
+            plant_module=self.plant.module, plant_params=self.plant.params,
             composed=self.composed), self.launcher, self.monitor)
         episodes.send_scenario_text = self.launcher is not self.group
         return episodes
@@ -302,13 +306,15 @@ class Stack:
                 sections={'controller': {'friction_table_file': str(table)}},
                 comment=f'the cases\' scenario, friction table: {table}')
             self.scenario = load_scenario(self.scenario_path)
+        # Against qg_plant_sim's true branch; a MuJoCo stage's friction is its model file's.
+        fidelity = (table_error_fraction_of_tc(self.scenario, table)
+                    if self.plant.name == 'qg_plant_sim' else None)
         self.friction_table = {
             'source': source if source in ('identified', 'model') else 'file',
-            'path': str(table),
-            'max_error_fraction_of_tc': table_error_fraction_of_tc(self.scenario, table)}
-        say(f'    friction table ({self.friction_table["source"]}): {table}; largest deviation '
-            'from the plant\'s branch over the pre-rolling region: '
-            f'{self.friction_table["max_error_fraction_of_tc"]:.2%} of Tc')
+            'path': str(table), 'max_error_fraction_of_tc': fidelity}
+        say(f'    friction table ({self.friction_table["source"]}): {table}' + (
+            '; largest deviation from the plant\'s branch over the pre-rolling region: '
+            f'{fidelity:.2%} of Tc' if fidelity is not None else ''))
 
     # -- the friction-table time offset ------------------------------------------------------
     def tune_time_offset(self, max_runs: int = 3) -> float:
@@ -365,7 +371,7 @@ class Stack:
                         else dict(mode='lockstep', real_time_factor=1.0))
         controller_args = ['--ros-args', '--params-file', str(self.out_dir / 'step_injection.yaml'),
                            '-p', f'scenario_file:={long_run}']
-        plant_args = ros_params(scenario_file=str(long_run), **plant_params)
+        plant_args = ros_params(scenario_file=str(long_run), **plant_params, **self.plant.params)
         if self.composed:
             nodes = [self.group.start('qg_stack.composed', '--ros-args', '--', '--node',
                                       'controller', *controller_args, '--node', 'plant',
@@ -373,7 +379,7 @@ class Stack:
         else:
             nodes = [self.group.start('qg_controller.node', *controller_args,
                                       name='controller_keep_running'),
-                     self.group.start('qg_plant_sim.node', *plant_args,
+                     self.group.start(self.plant.module, *plant_args,
                                       name='plant_keep_running')]
         how = ('in real time (deadline-paced, 1 kHz of the wall clock)' if self.realtime
                else 'paced lockstep at real-time factor 1 (never a missed deadline)')
