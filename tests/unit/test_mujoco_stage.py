@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from qg_mujoco.node import PAPER_STAGE_JOINT, paper_stage_file
+from qg_mujoco.node import paper_stage_file
 from qg_mujoco.stage import MujocoStage, MujocoStageError
 
 KT, R, TS = 0.715, 1.91e-3, 1e-3
@@ -15,7 +15,7 @@ PAPER = str(paper_stage_file())
 
 
 def paper_stage(**kw) -> MujocoStage:
-    return MujocoStage(PAPER, joint=PAPER_STAGE_JOINT, torque_constant_nm_per_a=KT,
+    return MujocoStage(PAPER, torque_constant_nm_per_a=KT,
                        lead_m_per_rad=R, sample_period_s=TS, encoder_resolution_m=1e-9, **kw)
 
 
@@ -129,6 +129,13 @@ def test_a_slide_is_the_axis_in_metres_and_the_current_its_force(tmp_path):
     assert stage.friction_torque_nm == pytest.approx(30.0 * R)     # sliding: F_c, as torque
 
 
+def test_several_joints_and_one_actuator_the_actuators_joint_is_the_axis():
+    """The paper's stage has its bristle's joint too: no name needed, its motor names it."""
+    axis = paper_stage().axis
+    assert (axis.joint, axis.joint_type, axis.actuator) == ('stage', 'hinge', 'motor')
+    assert axis.metres_per_unit == R and axis.control_per_amp == KT
+
+
 def test_reset_is_the_initial_state_again():
     stage = paper_stage(friction_substeps=False)
     first = run_torque(stage, 6.0, 50)
@@ -150,7 +157,8 @@ TWO = ('<worldbody><body><joint name="a" type="slide"/><geom size="0.1"/><body>'
 @pytest.mark.parametrize('body, names, wanted', [
     (None, {}, 'no such file'),
     ('<worldbody><body><joint type="slide"</worldbody>', {}, 'model_file'),
-    (TWO + '<actuator><motor joint="a"/></actuator>', {}, 'has 2 joints (a, b): name'),
+    (TWO + '<tendon><fixed name="t"><joint joint="a" coef="1"/></fixed></tendon>'
+           '<actuator><motor tendon="t"/></actuator>', {}, 'has 2 joints (a, b): name'),
     (TWO + '<actuator><motor joint="a"/></actuator>', {'joint': 'c'}, "no joint named 'c'"),
     (TWO + '<actuator><motor joint="a"/><motor joint="b"/></actuator>', {'joint': 'a'},
      'has 2 actuators'),

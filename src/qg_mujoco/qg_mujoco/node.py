@@ -29,18 +29,14 @@ from qg_plant_sim.node import PlantNode
 
 from .stage import MujocoStage, load_model
 
-__all__ = ['MUJOCO_PARAMETERS', 'PARAMETERS', 'PAPER_STAGE_JOINT', 'paper_stage_file',
-           'MujocoStageNode', 'main']
-
-# The joint of the paper's stage (models/paper_stage.xml): it has a second one, its bristle.
-PAPER_STAGE_JOINT = 'stage'
+__all__ = ['MUJOCO_PARAMETERS', 'PARAMETERS', 'paper_stage_file', 'MujocoStageNode', 'main']
 
 MUJOCO_PARAMETERS = (
     ParameterSpec('model_file', '', 'the MJCF file of the stage (empty: the paper\'s stage, '
-                  'models/paper_stage.xml, joint stage)', read_only=True),
+                  'models/paper_stage.xml)', read_only=True),
     ParameterSpec('joint', '', 'the stage\'s joint: a slide (m) or a hinge (the motor\'s '
-                  'angle, rad; x = lead x angle) (empty: the model\'s only joint)',
-                  read_only=True),
+                  'angle, rad; x = lead x angle) (empty: the model\'s only joint, else the '
+                  'one its actuator drives)', read_only=True),
     ParameterSpec('actuator', '', 'the force actuator on that joint (empty: the model\'s only '
                   'actuator)', read_only=True),
     ParameterSpec('torque_constant_nm_per_a', 0.0, 'K_T of the motor: the commanded current '
@@ -76,11 +72,11 @@ class MujocoStageNode(PlantNode):
         params = self.params                 # PlantNode declared them all
         if getattr(self, '_model', None) is None:
             self._model_file = params['model_file'] or str(paper_stage_file())
-            self._joint = params['joint'] or ('' if params['model_file'] else PAPER_STAGE_JOINT)
             self._model = load_model(self._model_file)      # once: each episode only resets
         nominal = scenario.nominal_model
         stage = MujocoStage(
-            self._model_file, model=self._model, joint=self._joint, actuator=params['actuator'],
+            self._model_file, model=self._model, joint=params['joint'],
+            actuator=params['actuator'],
             torque_constant_nm_per_a=(params['torque_constant_nm_per_a']
                                       or nominal.torque_constant_nm_per_a),
             lead_m_per_rad=params['lead_m_per_rad'] or nominal.lead_m_per_rad,

@@ -6,7 +6,8 @@ loop (``qg_plant_sim.plant_loop``) runs it as it runs qg_plant_sim's stages. Not
 imports rclpy.
 
 The stage's axis is one joint of the model, driven by one actuator:
-* a model with one joint and one actuator needs no names; otherwise each is named;
+* a model with one joint and one actuator needs no names; otherwise each is named, but for
+  the joint of a model's only actuator (the file names it there);
 * a slide joint is the axis in metres; a hinge joint is the motor's angle [rad], x = R theta
   with the lead R;
 * the commanded current i gives the joint's effort K_T i [Nm] (hinge) or K_T i / R [N]
@@ -117,17 +118,23 @@ def _pick(model: mujoco.MjModel, kind: mujoco.mjtObj, count: int, name: str, wha
 
 def map_axis(model: mujoco.MjModel, joint: str = '', actuator: str = '', *,
              torque_constant_nm_per_a: float, lead_m_per_rad: float) -> AxisMapping:
-    """The stage's axis of ``model`` (module docstring), or MujocoStageError (one line)."""
-    j = _pick(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt, joint, 'joint', 'joint')
+    """The stage's axis of ``model`` (module docstring), or MujocoStageError (one line).
+
+    The actuator: ``actuator``, else the model's only one. The joint: ``joint``, else the
+    model's only one, else the joint that actuator drives (the file names it there)."""
     a = _pick(model, mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu, actuator, 'actuator', 'actuator')
+    drives_joint = int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+    if not joint and model.njnt > 1 and drives_joint:
+        j = int(model.actuator_trnid[a, 0])
+    else:
+        j = _pick(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt, joint, 'joint', 'joint')
     joint_name = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)[j]
     actuator_name = _names(model, mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu)[a]
     kind = int(model.jnt_type[j])
     if kind not in (_SLIDE, _HINGE):
         raise MujocoStageError(f'joint {joint_name!r} is a {_JOINT_TYPES.get(kind, kind)} joint: '
                                'a stage\'s axis is a slide (m) or a hinge (the motor\'s angle, rad)')
-    if (int(model.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT)
-            or int(model.actuator_trnid[a, 0]) != j):
+    if not drives_joint or int(model.actuator_trnid[a, 0]) != j:
         raise MujocoStageError(f'actuator {actuator_name!r} does not drive joint {joint_name!r} '
                                '(a stage\'s actuator acts on its joint directly)')
     plain = (int(model.actuator_gaintype[a]) == int(mujoco.mjtGain.mjGAIN_FIXED)

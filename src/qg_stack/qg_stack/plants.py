@@ -49,9 +49,8 @@ def plant_choice(name: str, model: Optional[Path] = None, joint: str = '',
     """The plant of run_stack's ``--plant``/``--model``/``--joint``/``--actuator``."""
     if name != 'mujoco':
         return PlantChoice()
-    from qg_mujoco.node import PAPER_STAGE_JOINT, paper_stage_file
+    from qg_mujoco.node import paper_stage_file
     model_file = str(Path(model).resolve()) if model is not None else str(paper_stage_file())
-    joint = joint or ('' if model is not None else PAPER_STAGE_JOINT)
     params = {'model_file': model_file}
     params.update({k: v for k, v in (('joint', joint), ('actuator', actuator)) if v})
     return PlantChoice(name, model_file, joint, actuator, params)

@@ -105,7 +105,8 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='the MJCF file of the MuJoCo plant (implies --plant mujoco; default: '
                         'models/paper_stage.xml, the paper\'s stage)')
     p.add_argument('--joint', default='', metavar='NAME',
-                   help='the MuJoCo model\'s joint of the axis (default: its only joint)')
+                   help='the MuJoCo model\'s joint of the axis (default: its only joint, else the one '
+                        'its actuator drives)')
     p.add_argument('--actuator', default='', metavar='NAME',
                    help='the MuJoCo model\'s actuator on that joint (default: its only one)')
     p.add_argument('--yes', action='store_true',
