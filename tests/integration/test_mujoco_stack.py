@@ -113,7 +113,7 @@ def test_run_stack_on_the_paper_stage_in_mujoco(tmp_path):
 def test_run_stack_on_a_users_mjcf_by_model_alone(tmp_path):
     model = tmp_path / 'user_axis.xml'
     model.write_text(USER_AXIS)
-    out, summary = run_stack(tmp_path, '--model', str(model), '--cycles', '1')
+    out, summary = run_stack(tmp_path, '--model', str(model))
     check_the_flow(out, summary, str(model))
     assert summary['plant']['joint'] == ''                 # found by the file alone
     assert 'joint carriage_x (slide), actuator drive' in (out / 'logs' / 'plant.log').read_text()
