@@ -30,6 +30,7 @@ from qg_common.parameters import SCENARIO_FILE, reference_table  # noqa: E402
 
 # The node tables and the page that renders each.
 NODE_TABLES = {'plant': 'qg_plant_sim.node.PARAMETERS',
+               'plant (MuJoCo)': 'qg_mujoco.node.PARAMETERS',
                'controller': 'qg_controller.settings.PARAMETERS',
                'recorder': 'qg_recording.node.PARAMETERS'}
 # Each command a page names, by what its command line starts with, and its parser.
