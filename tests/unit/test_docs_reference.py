@@ -144,7 +144,8 @@ def test_the_json_keys_match_the_code(summary):
 def test_run_stack_s_json_keys_are_those_it_writes():
     top = qg_reference.JSON_SUMMARIES['run_stack'][0][2]
     assert list(top) == ['scenario', 'cases', 'tuning', 'bags', 'figures', 'recorder',
-                         'steps_per_case', 'friction_table', 'time_offset_s', 'time_offset_trials',
+                         'steps_per_case', 'plant', 'friction_table', 'time_offset_s',
+                         'time_offset_trials',
                          'time_offset_and_step_tuning', 'real_time_factors', 'learning',
                          'left_out', 'wall_time_s']
 
@@ -155,7 +156,9 @@ def test_the_runs_behind_the_result_pages_are_run_stack_summaries(run):
     out) and its provenance."""
     data = json.loads((qg_reference.RUNS / f'{run}.json').read_text())
     top = qg_reference.JSON_SUMMARIES['run_stack'][0][2]
-    assert set(data['summary']) == set(top) - {'bags', 'figures'}
+    # A run recorded before the key `plant` (issue 31) ran qg_plant_sim's stage, its only plant.
+    unwritten = {'bags', 'figures'} | ({'plant'} if 'plant' not in data['summary'] else set())
+    assert set(data['summary']) == set(top) - unwritten
     assert set(data['provenance']) == {'command', 'commit', 'regenerate', 'date', 'machine',
                                        'machine_at_end'}
 
