@@ -108,6 +108,10 @@ def test_run_stack_on_the_paper_stage_in_mujoco(tmp_path):
     expected = mujoco_positions(str(paper_stage_file()), diagnostics.current_total_a, 0.715,
                                 1.91e-3)
     np.testing.assert_array_equal(diagnostics.position_true_m[1:], expected[:-1])
+    # Composed in one process: the same numbers.
+    (tmp_path / 'composed').mkdir()
+    _, composed = run_stack(tmp_path / 'composed', '--plant', 'mujoco', '--composed')
+    assert composed['cases'] == summary['cases'] and composed['tuning'] == summary['tuning']
 
 
 def test_run_stack_on_a_users_mjcf_by_model_alone(tmp_path):
@@ -123,7 +127,6 @@ def test_run_stack_on_a_users_mjcf_by_model_alone(tmp_path):
     (['--model', '{tmp}/none.xml'], 'model_file {tmp}/none.xml: no such file'),
     (['--model', '{tmp}/bad.xml'], 'model_file {tmp}/bad.xml: XML parse error'),
     (['--model', '{tmp}/user.xml', '--joint', 'y'], "the model has no joint named 'y'"),
-    (['--plant', 'mujoco', '--composed'], '--composed runs qg_plant_sim'),
 ])
 def test_a_model_run_stack_cannot_run_is_one_line_before_any_node(tmp_path, options, wanted):
     (tmp_path / 'bad.xml').write_text('<mujoco><worldbody><body></worldbody></mujoco>')

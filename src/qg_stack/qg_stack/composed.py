@@ -1,6 +1,7 @@
 """The graph's nodes in one process on one executor (ROS 2 composition): plant, controller, recorder.
 
-    python -m qg_stack.composed [--plant-on-signal] [--ros-args EVERY NODE'S ... --] \\
+    python -m qg_stack.composed [--plant-module MODULE] [--plant-on-signal] \\
+        [--ros-args EVERY NODE'S ... --] \\
         [--node recorder --ros-args ...] --node controller --ros-args ... \\
         --node plant --ros-args ... [--node controller ... --node plant ...]
 
@@ -10,6 +11,9 @@ before the first section apply to every node (a namespace's remaps). The node cl
 of the separate processes, with the same topics, QoS and parameters, so the bag is the same and
 so are the numbers (bit-identical, tested). Only the transport changes: Fast DDS delivers
 within the process instead of through shared memory.
+
+``--plant-module``: the plants' node module (``qg_stack.plants``: ``qg_plant_sim.node``, the
+default, or ``qg_mujoco.node``, a MuJoCo stage).
 
 Several controllers and plants (the axes of an XY stage, each pair under its own namespace in
 its own sections): the plants' loops run in turn on the one executor (``PlantNode.steps``),
@@ -48,7 +52,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from qg_common.errors import NodeConfigError
 from qg_common.node_runner import run_node, stop_requested
 
-from .graph import EXIT_CODES_LINE, PLANT_ON_SIGNAL, START_SIGNAL
+from .graph import EXIT_CODES_LINE, PLANT_MODULE_OPTION, PLANT_ON_SIGNAL, START_SIGNAL
 
 __all__ = ['ROLES', 'ComposedGraph', 'Section', 'split_sections', 'run_plants', 'main']
 
@@ -117,9 +121,13 @@ class ComposedGraph:
     """The nodes of one process; ``run(executor)`` is ``qg_common.node_runner.run_node``'s
     loop, ``nodes`` what it adds to the executor and ends (the plant joins later)."""
 
-    def __init__(self, sections: Sequence[Section], plant_on_signal: bool) -> None:
+    def __init__(self, sections: Sequence[Section], plant_on_signal: bool,
+                 plant_module: str = 'qg_plant_sim.node') -> None:
         from qg_controller.node import ControllerNode
         from qg_recording.node import RecorderNode
+
+        from .plants import plant_node_class
+        self.plant_class = plant_node_class(plant_module)
         self.plant_args = [args for role, args in sections if role == 'plant']
         self.start_signal_seen = not plant_on_signal
         if plant_on_signal:
@@ -180,13 +188,12 @@ class ComposedGraph:
         return next((code for code in self.exit_codes.values() if code), 0)
 
     def run(self, executor) -> int:
-        from qg_plant_sim.node import PlantNode
         while not self._plant_may_start():
             if stop_requested():
                 return self.exit_code
             executor.spin_once(timeout_sec=WAIT_SLICE_S)
         for args in self.plant_args:
-            plant = PlantNode(cli_args=args)
+            plant = self.plant_class(cli_args=args)
             self.plants.append(plant)
             self.nodes.append(plant)
             executor.add_node(plant)
@@ -217,8 +224,14 @@ class ComposedGraph:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    plant_module = 'qg_plant_sim.node'
+    if argv[:1] == [PLANT_MODULE_OPTION]:
+        if len(argv) < 2:
+            raise SystemExit(f'error: {PLANT_MODULE_OPTION} needs a module')
+        plant_module, argv = argv[1], argv[2:]
     common, sections, on_signal = split_sections(argv)
-    return run_node(lambda: ComposedGraph(sections, on_signal), ['qg_stack.composed', *common])
+    return run_node(lambda: ComposedGraph(sections, on_signal, plant_module),
+                    ['qg_stack.composed', *common])
 
 
 if __name__ == '__main__':

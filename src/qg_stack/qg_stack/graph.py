@@ -40,6 +40,8 @@ __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 
 # The composed graph's process (qg_stack.composed): the option that holds its plant until
 # START_SIGNAL, and its last line, each node's exit code.
 PLANT_ON_SIGNAL = '--plant-on-signal'
+PLANT_MODULE_OPTION = '--plant-module'      # its first option: the plants' node module
+DEFAULT_PLANT_MODULE = 'qg_plant_sim.node'
 START_SIGNAL = signal.SIGUSR1
 EXIT_CODES_LINE = 'composed graph: exit codes'
 # The recorder ends this long [s] after its last message once every publisher of the graph has
@@ -156,7 +158,7 @@ class GraphConfig:
     plant_params: Mapping[str, object] = field(default_factory=dict)
     # The plant node's module (qg_stack.plants: qg_plant_sim's, or qg_mujoco's with its
     # model_file in plant_params).
-    plant_module: str = 'qg_plant_sim.node'
+    plant_module: str = DEFAULT_PLANT_MODULE
     name_suffix: str = ''
     composed: bool = False         # the nodes in one process on one executor (qg_stack.composed)
 
@@ -192,7 +194,9 @@ class GraphConfig:
     def composed_args(self, plant_on_signal: bool = False) -> List[str]:
         """``python -m qg_stack.composed`` arguments: each node's own section; the empty
         ``--ros-args --`` first is every node's (where a namespace's remaps go)."""
-        args = [PLANT_ON_SIGNAL] if plant_on_signal else []
+        args = ([PLANT_MODULE_OPTION, self.plant_module]
+                if self.plant_module != DEFAULT_PLANT_MODULE else [])
+        args += [PLANT_ON_SIGNAL] if plant_on_signal else []
         args += ['--ros-args', '--']
         if self.bag is not None:
             args += ['--node', 'recorder', *self.recorder_args()]

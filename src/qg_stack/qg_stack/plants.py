@@ -13,10 +13,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Optional
 
-__all__ = ['PLANTS', 'PLANT_MODULES', 'PlantChoice', 'plant_choice', 'check_plant']
+__all__ = ['PLANTS', 'PLANT_MODULES', 'PlantChoice', 'plant_choice', 'check_plant',
+           'plant_node_class']
 
 PLANT_MODULES = {'qg_plant_sim': 'qg_plant_sim.node', 'mujoco': 'qg_mujoco.node'}
 PLANTS = tuple(PLANT_MODULES)
+# Each plant module's node class (a composed graph builds it in its own process).
+_NODE_CLASSES = {'qg_plant_sim.node': 'PlantNode', 'qg_mujoco.node': 'MujocoStageNode'}
 MUJOCO_NOTE = ('the model file is the plant; the scenario\'s plant section (qg_plant_sim\'s '
                'physics) is not used but for the encoder resolution and the initial position: '
                'the scenario is the controller\'s nominal model')
@@ -67,3 +70,12 @@ def check_plant(choice: PlantChoice, scenario) -> None:
                 torque_constant_nm_per_a=nominal.torque_constant_nm_per_a,
                 lead_m_per_rad=nominal.lead_m_per_rad, sample_period_s=scenario.sample_period_s,
                 encoder_resolution_m=scenario.plant.encoder_resolution_m)
+
+
+def plant_node_class(module: str):
+    """The plant node class of ``module`` (``PLANT_MODULES``' values); SystemExit (one line)
+    for another."""
+    if module not in _NODE_CLASSES:
+        raise SystemExit(f'error: no plant module {module} (one of {", ".join(_NODE_CLASSES)})')
+    import importlib
+    return getattr(importlib.import_module(module), _NODE_CLASSES[module])

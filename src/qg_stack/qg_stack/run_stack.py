@@ -144,9 +144,6 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
         args.plant = 'mujoco' if mujoco_only else 'qg_plant_sim'
     if args.plant != 'mujoco' and mujoco_only:
         p.error(f'{", ".join(mujoco_only)}: options of --plant mujoco')
-    if args.plant == 'mujoco' and args.composed:
-        p.error('--composed runs qg_plant_sim\'s plant only; --plant mujoco runs one process '
-                'per node')
     if args.friction_table not in ('identified', 'model') and not Path(args.friction_table).is_file():
         p.error(f'--friction-table: no table file {args.friction_table}')
     return args

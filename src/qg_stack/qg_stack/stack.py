@@ -29,7 +29,7 @@ from qg_tuner.cases import Case
 
 from .closed_loop import default_steps
 from .episodes import EpisodeGraph
-from .graph import GraphConfig
+from .graph import DEFAULT_PLANT_MODULE, PLANT_MODULE_OPTION, GraphConfig
 from .monitor import Monitor
 from .plants import PlantChoice
 from .processes import ProcessGroup, ros_params
@@ -373,7 +373,9 @@ class Stack:
                            '-p', f'scenario_file:={long_run}']
         plant_args = ros_params(scenario_file=str(long_run), **plant_params, **self.plant.params)
         if self.composed:
-            nodes = [self.group.start('qg_stack.composed', '--ros-args', '--', '--node',
+            module = ([PLANT_MODULE_OPTION, self.plant.module]
+                      if self.plant.module != DEFAULT_PLANT_MODULE else [])
+            nodes = [self.group.start('qg_stack.composed', *module, '--ros-args', '--', '--node',
                                       'controller', *controller_args, '--node', 'plant',
                                       *plant_args, name='graph_keep_running')]
         else:
