@@ -284,11 +284,6 @@ class MujocoStage:
         return self._step_index
 
     @property
-    def time_s(self) -> float:
-        """Simulated time [s] = step_index * Ts."""
-        return self._step_index * self.sample_period_s
-
-    @property
     def encoder_counts(self) -> int:
         """round(x / resolution) [counts]."""
         return round(self.position_m / self.encoder_resolution_m)
