@@ -10,23 +10,28 @@
 
   The pre-rolling region: MuJoCo's frictionloss alone is velocity-level, a regularised dry
   friction: below T_c it does not hold a position, it lets the joint creep at a velocity set by
-  solref/solimp (the default solref 0.02 s and solimp 0.9 creep at ~0.4 mm/s under 3 Nm here,
-  no pre-rolling at all). So the model declares the pre-rolling element itself, a bristle in
-  series with the frictionloss (a Dahl/LuGre-like element, not qg_plant_sim's Maxwell-slip):
+  solref/solimp (with the defaults, solref 0.02 s and solimp 0.9, this stage creeps 6.4 mm in
+  1 s under 0.97 T_c, measured: no stick, no pre-rolling). So the model declares the
+  pre-rolling element itself, a bristle in series with the frictionloss (a Dahl-like element,
+  not qg_plant_sim's Maxwell-slip):
     stage --(spring k, damper c)-- bristle --(frictionloss T_c)-- ground
   * joint "bristle": a hinge on the stage's body, the bristle's deflection beta [rad] from the
     stage, stiffness k = 1300 Nm/rad: from -T_c to +T_c in 2 T_c / k = 5.2 mrad = 10 um of x
-    (the paper's pre-rolling width); damping c = 0.5 Nms/rad with the bristle's armature
-    1e-4 kg m^2: its own mode (570 Hz) damped, resolved by the 10 us step.
+    (the paper's pre-rolling width). Its armature 1e-3 kg m^2 acts on beta only (armature is
+    per degree of freedom, not a body's inertia): the stage's inertia stays J, while the
+    tendon's inverse inertia (1/J + 1/1e-3) stays moderate, which keeps the creep small.
+    Damping c = 1.6 Nms/rad: the bristle's own mode (180 Hz) damped, and the stage-on-spring
+    mode (47 Hz) to about 0.18 of critical; both resolved by the 10 us step.
   * tendon "contact" = theta + beta, the bristle's angle from ground: the frictionloss T_c acts
     there, so the stage feels the spring k beta (bounded by T_c) while the bristle sticks, and
     T_c once it slides.
   The stick is held by the friction constraint's softness set stiff: solreffriction with the
   smallest time constant MuJoCo keeps (2 timesteps, 20 us) and solimpfriction's impedance at
-  its maximum 0.9999: the creep velocity is (1 - d) / d * T / (m b), about 1e-10 m/s of x under
-  3 Nm (tests/unit/test_mujoco_stage.py bounds it). The implicitfast integrator takes the
-  damping implicitly (stable with the stiff bristle); the actuator's control is the joint
-  torque [Nm] (gear 1; ctrlrange none: the controller's current limit bounds it).
+  its maximum 0.9999: the creep velocity (1 - d) / d x a0 / b (a0 the bristle's unconstrained
+  acceleration, b = 2 / (d x 20 us)) is a few nm/s of x: 6 nm over 1 s under 0.97 T_c,
+  measured; tests/unit/test_mujoco_stage.py bounds it at 20 nm. The implicitfast integrator
+  takes the damping implicitly (stable with the stiff bristle); the actuator's control is the
+  joint torque [Nm] (gear 1; ctrlrange none: the controller's current limit bounds it).
 -->
 <mujoco model="paper_stage">
   <compiler angle="radian"/>
@@ -46,7 +51,7 @@
   </worldbody>
   <tendon>
     <!-- The bristle's angle from ground, theta + beta: where the rolling friction acts. -->
-    <fixed name="contact" frictionloss="3.4" solreffriction="2e-5 1" 
+    <fixed name="contact" frictionloss="3.4" solreffriction="2e-5 1"
            solimpfriction="0.9999 0.9999 0.001 0.5 2">
       <joint joint="stage" coef="1"/>
       <joint joint="bristle" coef="1"/>
