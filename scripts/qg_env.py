@@ -203,7 +203,8 @@ def _write_venv_local_setup():
 
 def _source_files():
     files = []
-    for root, dirs, names in os.walk(os.path.join(REPO, 'src')):
+    # followlinks: src/qg_mujoco/models is the repo's models/ (an edited model rebuilds).
+    for root, dirs, names in os.walk(os.path.join(REPO, 'src'), followlinks=True):
         dirs[:] = [d for d in dirs if d not in ('__pycache__', '.pytest_cache')]
         files += [os.path.join(root, n) for n in names if not n.endswith('.pyc')]
     return files
