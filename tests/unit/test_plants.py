@@ -46,3 +46,23 @@ def test_the_plant_classes():
     assert issubclass(MujocoStageNode, PlantNode)
     with pytest.raises(SystemExit, match='no plant module'):
         plant_node_class('os')
+
+
+def test_run_stack_s_plant_options():
+    from qg_stack.run_stack import parse_args
+    assert parse_args([]).plant == 'qg_plant_sim'
+    assert parse_args(['--model', 'axis.xml']).plant == 'mujoco'      # the model alone
+    assert parse_args(['--plant', 'mujoco', '--joint', 'x']).joint == 'x'
+
+
+@pytest.mark.parametrize('argv, wanted', [
+    (['--plant', 'qg_plant_sim', '--model', 'a.xml'], '--model: options of --plant mujoco'),
+    (['--actuator', 'm', '--plant', 'qg_plant_sim'], '--actuator: options of --plant mujoco'),
+    (['--plant', 'gazebo'], "invalid choice: 'gazebo'")])
+def test_run_stack_refuses_model_options_without_mujoco(argv, wanted, capsys):
+    from qg_stack.run_stack import parse_args
+    with pytest.raises(SystemExit) as end:
+        parse_args(argv)
+    assert end.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert 'error:' in last and wanted in last, last
