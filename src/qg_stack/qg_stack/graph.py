@@ -40,6 +40,8 @@ __all__ = ['GraphError', 'GraphConfig', 'GraphResult', 'Graph', 'GraphProcess', 
 # The composed graph's process (qg_stack.composed): the option that holds its plant until
 # START_SIGNAL, and its last line, each node's exit code.
 PLANT_ON_SIGNAL = '--plant-on-signal'
+PLANT_MODULE_OPTION = '--plant-module'      # its first option: the plants' node module
+DEFAULT_PLANT_MODULE = 'qg_plant_sim.node'
 START_SIGNAL = signal.SIGUSR1
 EXIT_CODES_LINE = 'composed graph: exit codes'
 # The recorder ends this long [s] after its last message once every publisher of the graph has
@@ -154,6 +156,9 @@ class GraphConfig:
     observers: Mapping[str, int] = field(default_factory=dict)
     controller_params: Mapping[str, object] = field(default_factory=dict)
     plant_params: Mapping[str, object] = field(default_factory=dict)
+    # The plant node's module (qg_stack.plants: qg_plant_sim's, or qg_mujoco's with its
+    # model_file in plant_params).
+    plant_module: str = DEFAULT_PLANT_MODULE
     name_suffix: str = ''
     composed: bool = False         # the nodes in one process on one executor (qg_stack.composed)
 
@@ -189,7 +194,9 @@ class GraphConfig:
     def composed_args(self, plant_on_signal: bool = False) -> List[str]:
         """``python -m qg_stack.composed`` arguments: each node's own section; the empty
         ``--ros-args --`` first is every node's (where a namespace's remaps go)."""
-        args = [PLANT_ON_SIGNAL] if plant_on_signal else []
+        args = ([PLANT_MODULE_OPTION, self.plant_module]
+                if self.plant_module != DEFAULT_PLANT_MODULE else [])
+        args += [PLANT_ON_SIGNAL] if plant_on_signal else []
         args += ['--ros-args', '--']
         if self.bag is not None:
             args += ['--node', 'recorder', *self.recorder_args()]
@@ -333,7 +340,7 @@ class Graph:
             os.kill(self.controller.pid, START_SIGNAL)
             self.plant = RoleView(self.controller.process, self.role_prefix + 'plant')
             return
-        self.plant = self.launcher.start('qg_plant_sim.node', *self.config.plant_args(),
+        self.plant = self.launcher.start(self.config.plant_module, *self.config.plant_args(),
                                          name=f'plant{self.config.name_suffix}')
 
     def wait_plant(self, timeout_s: Optional[float] = None,
