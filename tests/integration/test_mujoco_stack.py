@@ -4,17 +4,21 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
+from readme import shell_blocks
+from ros2cli import ros2_executable, run_interrupted
 
-pytest.importorskip('rclpy')
-mujoco = pytest.importorskip('mujoco')
-
-from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
+from qg_bench.soak import child_pids
+from qg_stack.processes import fresh_domain_id, ros_env, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -96,18 +100,82 @@ def mujoco_positions(model_file: str, currents, control_per_amp: float, metres_p
     return np.array(out)
 
 
-def test_run_stack_on_the_paper_stage_in_mujoco(tmp_path):
+GUIDE, SECTION = 'docs/guides/mujoco.md', '## The stage as a joint, live'
+
+
+def keep_running(tmp_path: Path, run_line: str, env):
+    """Shell 1 of the guide: ``run_line`` (its results in ``tmp_path``), until the graph is
+    kept; the process, its summary and its log."""
+    out, summary_path, log_path = tmp_path / 'run', tmp_path / 'summary.json', tmp_path / 'run.log'
+    command = f'{run_line} --out {out} --json {summary_path}'
+    with open(log_path, 'w') as sink:
+        shell1 = subprocess.Popen(['bash', '-c', f'exec {command}'], cwd=REPO, env=env,
+                                  stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
+    kept = wait_until(lambda: 'The graph keeps running' in log_path.read_text()
+                      or shell1.poll() is not None, 1500.0, interval=1.0)
+    assert kept and shell1.poll() is None, log_path.read_text()[-4000:]
+    return shell1, out, json.loads(summary_path.read_text()), log_path
+
+
+def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_path):
+    """The flow on the paper's MuJoCo stage, kept running as the guide's first block does; the
+    guide's second block as printed with the real ros2: /joint_states at 1 kHz; Ctrl-C ends
+    every node."""
     from qg_mujoco.node import paper_stage_file
     from qg_recording.bag import read_plant_diagnostics
-    out, summary = run_stack(tmp_path, '--plant', 'mujoco')
-    check_the_flow(out, summary, str(paper_stage_file()))
-    # The graph's plant is MuJoCo's own loop: the case's true positions from the commands it
-    # held, exactly (a later episode: the data rebuilt at the initial state).
-    diagnostics = read_plant_diagnostics(summary['bags']['conventional'])
-    assert diagnostics.friction_substeps_a.shape[1] == 100
-    expected = mujoco_positions(str(paper_stage_file()), diagnostics.current_total_a, 0.715,
-                                1.91e-3)
-    np.testing.assert_array_equal(diagnostics.position_true_m[1:], expected[:-1])
+    ros2_executable()                               # installs ros2cli, or skips with the reason
+    run_block, watch_block = shell_blocks(GUIDE, SECTION)[:2]
+    run_line = run_block.strip().splitlines()[0].split('#')[0].strip()
+    assert run_line == 'python scripts/run_stack.py --plant mujoco --keep-running', run_line
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    env.pop('QG_ENV_READY', None)
+    shell1, out, summary, log_path = keep_running(tmp_path, run_line, env)
+    try:
+        check_the_flow(out, summary, str(paper_stage_file()))
+        # The graph's plant is MuJoCo's own loop: the case's true positions from the commands
+        # it held, exactly (a later episode: the data rebuilt at the initial state).
+        diagnostics = read_plant_diagnostics(summary['bags']['conventional'])
+        assert diagnostics.friction_substeps_a.shape[1] == 100
+        expected = mujoco_positions(str(paper_stage_file()), diagnostics.current_total_a,
+                                    0.715, 1.91e-3)
+        np.testing.assert_array_equal(diagnostics.position_true_m[1:], expected[:-1])
+
+        # Shell 2, a new terminal: the block's lines one by one, the printed id for <id>.
+        printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log_path.read_text())
+        assert printed and int(printed.group(1)) == domain
+        user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
+        user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
+        prefix, outputs = '', {}
+        for line in watch_block.strip().splitlines():
+            command = line.split('#')[0].strip().replace('<id>', printed.group(1))
+            if command.startswith(('source ', 'export ')):
+                prefix += command + '\n'
+                continue
+            streams = 'Ctrl-C' in line
+            result = run_interrupted(['bash', '-c', f'{prefix}{command}'], user_env,
+                                     15.0 if streams else 120.0, cwd=REPO)
+            assert 'Traceback' not in result.stdout, (command, result.stdout)
+            if not streams:
+                assert result.returncode == 0, (command, result.stdout)
+            outputs[command.split()[2]] = result.stdout
+        [echo, hz] = outputs.values()
+        assert '- x_axis' in echo and 'position:' in echo and 'effort:' in echo, echo
+        rates = [float(r) for r in re.findall(r'average rate: ([\d.]+)', hz)]
+        # Paced at real-time factor 1: never faster than 1 kHz; ros2 topic hz takes a core of
+        # the two itself, so the graph may run below it while it measures.
+        assert rates and max(rates) >= 100.0 and all(r <= 1100.0 for r in rates), hz
+
+        children = child_pids(shell1.pid)
+        assert len(children) >= 2, children               # the kept plant and controller
+        os.killpg(shell1.pid, signal.SIGINT)
+        assert shell1.wait(timeout=30) == 130, log_path.read_text()[-3000:]
+        assert wait_until(lambda: not any(os.path.exists(f'/proc/{p}') for p in children), 5.0)
+        assert 'Traceback' not in log_path.read_text()
+    finally:
+        if shell1.poll() is None:
+            os.killpg(shell1.pid, signal.SIGKILL)
+            shell1.wait()
     # Composed in one process: the same numbers.
     (tmp_path / 'composed').mkdir()
     _, composed = run_stack(tmp_path / 'composed', '--plant', 'mujoco', '--composed')

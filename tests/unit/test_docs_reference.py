@@ -249,7 +249,8 @@ def test_the_pages_name_only_topics_the_graph_has():
 RUN_BLOCKS = {'docs/guides/recording.md': 1,      # tests/integration/test_readme_recipe.py
               'docs/guides/watching.md': 2,       # tests/integration/test_readme_watching.py
               'docs/guides/two-hosts.md': 2,      # tests/integration/test_two_hosts.py
-              'docs/guides/joint-interfaces.md': 1}   # tests/integration/test_joint_interfaces.py
+              'docs/guides/joint-interfaces.md': 1,   # tests/integration/test_joint_interfaces.py
+              'docs/guides/mujoco.md': 2}             # tests/integration/test_mujoco_stack.py
 
 
 def test_every_bash_block_of_the_guides_is_run_by_a_test():
