@@ -254,6 +254,22 @@ def services_markdown() -> List[str]:
 
 # -- commands ----------------------------------------------------------------------------------
 
+# Each command the commands page documents, by what its command line starts with, and its
+# parser (``module:function``, read by ``command_parser``): the one list of the user-facing
+# parsers (the page's tests and the walker of tests/option_coverage.py read it).
+COMMANDS: Dict[str, str] = {
+    'scripts/run_stack.py': 'qg_stack.run_stack:parse_args',
+    'qg_tuner.cli': 'qg_tuner.cli:_parser',
+    'qg_tuner.identify_cli': 'qg_tuner.identify_cli:_parser',
+    'qg_tuner.learn_cli': 'qg_tuner.learn_cli:_parser',
+    'scripts/circle_test.py': 'circle_test:_parser',
+    'scripts/sweep.py': 'qg_stack.sweep_cli:parse_args',
+    'scripts/bench.py': 'qg_bench.cli:parse_args',
+    'scripts/calibrate_friction.py': 'calibrate_friction:main',
+    'scripts/learning_study.py': 'qg_stack.learning_study:main',
+    'qg_recording.reindex': 'qg_recording.reindex:main',
+}
+
 class _Captured(Exception):
     def __init__(self, parser: argparse.ArgumentParser) -> None:
         super().__init__('parser captured')

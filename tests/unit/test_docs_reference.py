@@ -33,16 +33,7 @@ NODE_TABLES = {'plant': 'qg_plant_sim.node.PARAMETERS',
                'controller': 'qg_controller.settings.PARAMETERS',
                'recorder': 'qg_recording.node.PARAMETERS'}
 # Each command a page names, by what its command line starts with, and its parser.
-COMMANDS = {'scripts/run_stack.py': 'qg_stack.run_stack:parse_args',
-            'qg_tuner.cli': 'qg_tuner.cli:_parser',
-            'qg_tuner.identify_cli': 'qg_tuner.identify_cli:_parser',
-            'qg_tuner.learn_cli': 'qg_tuner.learn_cli:_parser',
-            'scripts/circle_test.py': 'circle_test:_parser',
-            'scripts/sweep.py': 'qg_stack.sweep_cli:parse_args',
-            'scripts/bench.py': 'qg_bench.cli:parse_args',
-            'scripts/calibrate_friction.py': 'calibrate_friction:main',
-            'scripts/learning_study.py': 'qg_stack.learning_study:main',
-            'qg_recording.reindex': 'qg_recording.reindex:main'}
+COMMANDS = qg_reference.COMMANDS
 # Options of other programs the pages use: ROS 2's command line, Sphinx, pytest, the
 # composed process's sections, the soak script (its parser is inside its __main__ block),
 # the pingpong benchmark, record_results.py (no parser: --name, --study).
@@ -99,6 +90,11 @@ def test_every_option_of_a_command_is_in_its_generated_table(command):
     for action in parser._actions:
         for option in action.option_strings:
             assert option == '-h' or option == '--help' or f'`{option}`' in table, option
+
+
+def test_the_commands_page_documents_the_listed_parsers_and_no_other():
+    page = (DOCS / 'reference' / 'commands.md').read_text()
+    assert sorted(re.findall(r'```\{qg-options\} (\S+)', page)) == sorted(COMMANDS.values())
 
 
 def test_the_issue_s_names_are_in_the_reference():
