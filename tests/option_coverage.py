@@ -10,10 +10,11 @@ on a command line:
   file imports count with it (their option lists end on its command lines);
 - *on a command line*: a token of a string constant of the code (split at white space and at
   ``=``, so ``'--cycles 2'`` and ``'--out=x'`` count, and the parts of an f-string) that is the
-  option. Not counted: docstrings, comments (not in the AST), anything inside an ``assert``
-  (its message and its checks: ``assert '--x' in out`` reads output, it passes nothing), the
-  operands of a comparison, and what is only said: the arguments of ``print``, ``pytest.fail``/
-  ``skip``/``xfail``, ``warnings.warn`` and the keywords ``reason``/``match``.
+  option. Not counted: docstrings, comments (not in the AST), an ``assert``'s message, a
+  string compared (``'--x' in out`` reads output, it passes nothing; a call inside a
+  comparison, ``assert tune(['--x']) == 0``, does pass it), and what is only said: the
+  arguments of ``print``, ``pytest.fail``/``skip``/``xfail``, ``warnings.warn`` and the
+  keywords ``reason``/``match``.
 
 Only the options with an option string (positionals are always passed), an option with its
 aliases as one (``--inertia``, ``--inertia-kgm2``: one dest); ``-h``/``--help`` is
@@ -64,7 +65,15 @@ def _call_name(node: ast.Call) -> str:
 def command_line_strings(tree: ast.AST) -> Iterator[str]:
     """The string constants of ``tree`` that may be on a command line (see the module)."""
     def walk(node: ast.AST) -> Iterator[str]:
-        if isinstance(node, (ast.Assert, ast.Compare)) or _is_docstring(node):
+        if _is_docstring(node):
+            return
+        if isinstance(node, ast.Assert):            # its checks run, its message is only said
+            yield from walk(node.test)
+            return
+        if isinstance(node, ast.Compare):           # '--x' in out reads output: not passed
+            for operand in [node.left, *node.comparators]:
+                if not (isinstance(operand, ast.Constant) and isinstance(operand.value, str)):
+                    yield from walk(operand)
             return
         if isinstance(node, ast.Call) and _call_name(node) in SAID:
             return

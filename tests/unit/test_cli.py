@@ -86,7 +86,10 @@ def test_both_forms_and_options(tmp_path, good_bag, capsys):
     assert rows[0]['eq10'] == 'window' and 'inverse lobe' in rows[0]['other_form']
     code, out, err = run([good_bag, '--dry-run', '--inertia', '0.02', '--bandwidth-hz', '30'],
                          capsys)
-    assert code == 0, err and 'inertia 0.02' in out and 'bandwidth 30' in out
+    assert code == 0, err
+    closed_loop = next(line for line in out.splitlines() if line.startswith('closed loop:'))
+    assert 'J_n = 0.02 kgm^2' in closed_loop and '-2 pi 30 Hz' in closed_loop
+    assert 'inertia 0.02' in closed_loop and 'bandwidth 30' in closed_loop
 
 
 def test_a_csv_trace(tmp_path, conventional, capsys):

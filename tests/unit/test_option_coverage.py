@@ -20,18 +20,12 @@ import qg_reference  # noqa: E402
 # Options no test passes yet, by command: the debt, to shrink (a listed option that a test
 # now passes fails the test too, so the list stays exact). Each needs a test of its effect.
 NOT_YET = {
-    'scripts/run_stack.py': ['--realtime', '--composed', '--keep-running'],
-    'qg_tuner.cli': ['--namespace', '--time-field', '--any-mode', '--reference-scale',
-                     '--position-scale', '--error-scale', '--time-scale', '--sample-period-s',
-                     '--max-gap-samples', '--csv-position-column', '--csv-delimiter',
-                     '--csv-decimal', '--csv-skip-rows', '--torque-constant', '--lead',
-                     '--viscosity', '--resolution-m', '--step-model', '--relaxation',
-                     '--glitch-tolerance', '--noise-floor-m', '--rounding', '--pool', '--window-s',
-                     '--hysteresis-m', '--min-subscribers'],
+    'scripts/run_stack.py': ['--realtime', '--composed'],
+    'qg_tuner.cli': ['--namespace', '--min-subscribers'],
     'qg_tuner.identify_cli': ['--scenario', '--encoder-topic', '--current-topic', '--min-repeats',
                               '--smoother-window'],
-    'qg_tuner.learn_cli': ['--conventional', '--scenario', '--namespace', '--regularization',
-                           '--learn-window-s', '--observe-window-s', '--json'],
+    'qg_tuner.learn_cli': ['--scenario', '--namespace', '--regularization', '--learn-window-s',
+                           '--observe-window-s'],
     'scripts/circle_test.py': ['--check-feeds', '--radius-mm', '--directions', '--turns',
                                '--lead-arc-deg', '--tuning-feed', '--no-figures', '--y-scenario',
                                '--processes'],
@@ -95,6 +89,8 @@ def test_an_option_passed_by_a_file_that_does_not_drive_the_command_does_not_cou
 def test_an_alias_a_command_string_or_a_helper_s_list_counts():
     alias = DRIVER + "\n\ndef test_alias():\n    main(['x', '--fresh-alias'])\n"
     assert missing_of({'unit/test_fake.py': alias}) == {}
+    checked = DRIVER + "\n\ndef test_checked():\n    assert main(['x', '--fresh']) == 0\n"
+    assert missing_of({'unit/test_fake.py': checked}) == {}
     line = DRIVER + "\n\ndef test_line():\n    shell('python -m fake_pkg.fake_tool x --fresh')\n"
     assert missing_of({'unit/test_fake.py': line}) == {}
     helper = "FRESH_OPTIONS = ['--fresh']\n"
