@@ -1,12 +1,13 @@
 """Recordings as other tools make them, from a run's r, x (AxisRecording): a plain CSV in SI
 units, a drive scope's export (preamble, tabs, decimal commas, German headers, the drive's
 x - r in um) and a bag of sensor_msgs/JointState with the setpoint on a std_msgs/Float64
-topic (rosbags' Writer, MCAP, the definitions embedded, as ``ros2 bag record`` writes them)."""
+topic (rosbags' Writer, MCAP, the definitions embedded, as ``ros2 bag record`` writes them);
+a bag with its topics renamed (a graph under a namespace)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List
+from typing import Dict, List
 
 import numpy as np
 
@@ -60,3 +61,18 @@ def write_joint_state_bag(path: Path, run: AxisRecording, period_ns: int = 1_000
             writer.write(states, ns, store.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
             writer.write(setpoints, ns, store.serialize_cdr(float64(data=r), 'std_msgs/msg/Float64'))
     return Path(path)
+
+
+def renamed_topics(bag: Path, to: Path, names: Dict[str, str]) -> Path:
+    """The bag copied to ``to`` with its topics renamed (``names``: old -> new), as a graph
+    under a namespace records them; the messages as they were."""
+    from rosbags.rosbag2 import Reader, Writer
+
+    from qg_recording.bag_types import qg_typestore
+    store = qg_typestore()
+    with Reader(bag) as reader, Writer(to, version=9) as writer:
+        out = {c.id: writer.add_connection(names.get(c.topic, c.topic), c.msgtype, typestore=store)
+               for c in reader.connections}
+        for connection, stamp, data in reader.messages():
+            writer.write(out[connection.id], stamp, data)
+    return Path(to)

@@ -5,15 +5,13 @@ the topics it reads, the scenario it compares with, the repeats it needs, its sm
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
+from foreign_recordings import renamed_topics
 from identification_data import identification_run, write_identification_bag
-from rosbags.rosbag2 import Reader, Writer
 
 from qg_common.scenario import load_scenario, scenario_directory
 from qg_controller.friction_table import load_table
-from qg_recording.bag_types import qg_typestore
 from qg_tuner import identify_cli
 from qg_tuner.friction_identification import identification_motion
 
@@ -38,19 +36,8 @@ def identified(*argv):
     return said
 
 
-def renamed(bag: Path, to: Path, names: dict) -> Path:
-    """The bag with its topics renamed (what another graph's namespace gives)."""
-    store = qg_typestore()
-    with Reader(bag) as reader, Writer(to, version=9) as writer:
-        out = {c.id: writer.add_connection(names.get(c.topic, c.topic), c.msgtype, typestore=store)
-               for c in reader.connections}
-        for connection, stamp, data in reader.messages():
-            writer.write(out[connection.id], stamp, data)
-    return to
-
-
 def test_the_topics_it_reads(tmp_path, bag):
-    axis = renamed(bag, tmp_path / 'axis', {'/encoder': '/axis/encoder',
+    axis = renamed_topics(bag, tmp_path / 'axis', {'/encoder': '/axis/encoder',
                                             '/current_command': '/axis/current'})
     code, _, errors = identify(axis, '--out', tmp_path / 'no.csv')
     assert code == 2 and '/encoder' in errors[0] and len(errors) == 1

@@ -21,11 +21,7 @@ import qg_reference  # noqa: E402
 # now passes fails the test too, so the list stays exact). Each needs a test of its effect.
 NOT_YET = {
     'scripts/run_stack.py': ['--realtime', '--composed'],
-    'qg_tuner.cli': ['--namespace', '--min-subscribers'],
-    'qg_tuner.identify_cli': ['--scenario', '--encoder-topic', '--current-topic', '--min-repeats',
-                              '--smoother-window'],
-    'qg_tuner.learn_cli': ['--scenario', '--namespace', '--regularization', '--learn-window-s',
-                           '--observe-window-s'],
+    'qg_tuner.cli': ['--min-subscribers'],
     'scripts/circle_test.py': ['--check-feeds', '--radius-mm', '--directions', '--turns',
                                '--lead-arc-deg', '--tuning-feed', '--no-figures', '--y-scenario',
                                '--processes'],

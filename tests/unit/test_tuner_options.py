@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from foreign_recordings import write_si_csv
+from foreign_recordings import renamed_topics, write_si_csv
 from planted import K_Z
 from recordings import planted_run, write_axis_bag, write_csv
 
@@ -282,3 +282,12 @@ def test_the_time_field(tmp_path, conventional):
     by_step = tuned(bag, '--time-field', 'step', '--time-scale', 1e-3)[-1]
     assert by_stamp['time_origin_s'] == pytest.approx(7.0) and by_step['time_origin_s'] == 0.0
     assert step({-1: by_step}) == pytest.approx(step({-1: by_stamp}), rel=1e-9)
+
+
+def test_the_namespace(tmp_path, conventional):
+    """--namespace axis reads /axis/tracking_error (a graph started under a namespace)."""
+    bag = write_axis_bag(tmp_path / 'plain', conventional)
+    axis = renamed_topics(bag, tmp_path / 'axis', {'/tracking_error': '/axis/tracking_error'})
+    code, _, errors = tune(axis)
+    assert code == 2 and '/tracking_error' in errors[0]
+    assert step(tuned(axis, '--namespace', 'axis')) == step(tuned(bag))
