@@ -33,19 +33,30 @@ def processes_mentioning(text: str) -> list:
     return found
 
 
-def test_run_stack_end_to_end(tmp_path):
-    out = tmp_path / 'run'
-    summary_path = tmp_path / 'summary.json'
+def short_run(folder: Path, *options: str):
+    """``run_stack.py --cycles 2`` (and ``options``) on a domain of its own: (its output, its
+    JSON summary, its run folder)."""
+    out = folder / 'run'
+    summary_path = folder / 'summary.json'
     env = ros_env(fresh_domain_id())
     result = subprocess.run(
         [sys.executable, str(REPO / 'scripts' / 'run_stack.py'), '--cycles', '2', '--out', str(out),
-         '--json', str(summary_path)],
+         '--json', str(summary_path), *options],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True,
         timeout=1500)   # 22 s simulated in all; 411 s measured on a loaded 2-core machine
     assert result.returncode == 0, result.stdout[-4000:]
     assert not processes_mentioning(str(out)), 'run_stack left processes behind'
+    return result.stdout, json.loads(summary_path.read_text()), out
 
-    summary = json.loads(summary_path.read_text())
+
+@pytest.fixture(scope='module')
+def separate(tmp_path_factory):
+    """The short run, each node its own process (the default)."""
+    return short_run(tmp_path_factory.mktemp('separate'))
+
+
+def test_run_stack_end_to_end(separate):
+    stdout, summary, out = separate
     five = ('none', 'conventional', 'proposed', 'time_offset', 'time_offset_and_step')
     assert set(summary['cases']) == set(five)
     # The paper's step leaves 0.2 % here: the learned case is left out, saying why, and no
@@ -98,7 +109,7 @@ def test_run_stack_end_to_end(tmp_path):
         assert o['glitch_um'] < c['glitch_um'], (t, c, o)
         assert b['inverse_peak_um'] <= 0.2 * c['inverse_peak_um'], (t, c, b)
         assert b['glitch_um'] <= 1.02 * c['glitch_um'], (t, c, b)
-    assert 'recorded' in result.stdout and ' 0 missing' in result.stdout
+    assert 'recorded' in stdout and ' 0 missing' in stdout
 
     # One tuner: the sweep's tuning of the recording of (b) is run_stack's step, exactly.
     from qg_common.scenario import load_scenario
@@ -109,6 +120,18 @@ def test_run_stack_end_to_end(tmp_path):
     assert {row['direction']: (row['tau_s'], row['g_s_a']) for row in summary['tuning']} == \
         {d: (r.tau_s, r.g_s_a) for d, r in sweep.results.items()}
 
+
+
+def test_composed_gives_the_numbers_of_the_separate_processes(separate, tmp_path):
+    """--composed: plant, controller and recorder of each case in one process; lockstep makes
+    every case the same run, so every number of the summary is the separate run's."""
+    stdout, composed, _ = short_run(tmp_path, '--composed')
+    assert 'composed in one process' in stdout and 'composed in one process' not in separate[0]
+    for key in ('cases', 'tuning', 'time_offset_s', 'time_offset_trials',
+                'time_offset_and_step_tuning', 'steps_per_case', 'left_out'):
+        assert composed[key] == separate[1][key], key
+    assert composed['friction_table']['max_error_fraction_of_tc'] == \
+        separate[1]['friction_table']['max_error_fraction_of_tc']
 
 def test_console_script_takes_the_same_options():
     """``ros2 run qg_stack run_stack`` runs the installed console script: the same main."""

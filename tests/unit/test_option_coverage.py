@@ -20,18 +20,15 @@ import qg_reference  # noqa: E402
 # Options no test passes yet, by command: the debt, to shrink (a listed option that a test
 # now passes fails the test too, so the list stays exact). Each needs a test of its effect.
 NOT_YET = {
-    'scripts/run_stack.py': ['--realtime', '--composed'],
+    'scripts/run_stack.py': ['--realtime'],
     'qg_tuner.cli': ['--min-subscribers'],
-    'scripts/circle_test.py': ['--check-feeds', '--radius-mm', '--directions', '--turns',
-                               '--lead-arc-deg', '--tuning-feed', '--no-figures', '--y-scenario',
-                               '--processes'],
+    'scripts/circle_test.py': ['--processes'],
     'scripts/sweep.py': ['--out', '--retune-above', '--retune-relaxation', '--quick', '--workers',
                          '--scheduler', '--serial'],
     'scripts/bench.py': ['--seconds', '--rt-seconds', '--rt-tricks-seconds', '--recorder-seconds',
                          '--skip-realtime', '--skip-main-job', '--skip-sweep', '--only-main-job',
                          '--skip-circle', '--only-circle', '--profile', '--what-if', '--json',
                          '--out', '--keep-bags'],
-    'scripts/calibrate_friction.py': ['--d-pr-um', '--n'],
     'scripts/learning_study.py': ['--figure'],
 }
 
