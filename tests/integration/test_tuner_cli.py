@@ -114,6 +114,12 @@ def test_publishes_to_a_running_controller(tmp_path, good_bag, ros_processes):
     probe = GraphProbe(ros_processes.domain_id)
     try:
         assert probe.wait_for_controller(), controller.log()
+        # --min-subscribers: one controller is not the two asked (a recorder too): exit 4
+        short = tune([good_bag, '--output', tmp_path / 'two.yaml', '--require-subscriber',
+                      '--min-subscribers', '2', '--wait-s', '3'], env=ros_processes.env,
+                     tmp_path=tmp_path)
+        assert short.returncode == 4, short.stdout + short.stderr
+        assert '1 of 2 subscriber(s) on /step_injection within 3 s' in short.stderr
         result = tune([good_bag, '--output', tmp_path / 'step.yaml', '--require-subscriber',
                        '--wait-s', '20'], env=ros_processes.env, tmp_path=tmp_path)
         assert result.returncode == 0, result.stdout + result.stderr

@@ -1,7 +1,9 @@
-"""What the options of the short scripts do, in-process: scripts/calibrate_friction.py's grid."""
+"""What the options of the short scripts do, in-process: scripts/calibrate_friction.py's grid,
+scripts/learning_study.py's figure and numbers."""
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -35,3 +37,20 @@ def test_the_calibration_grid_is_the_one_asked_and_its_curve_tunes_as_the_tuner(
     assert float(rows[1][2]) == pytest.approx(step['tau_s'] * 1e3, abs=0.05)
     assert float(rows[1][3]) == pytest.approx(step['g_s_a'], abs=5e-5)
     assert float(rows[0][3]) != float(rows[1][3])
+
+
+def test_the_learning_study_draws_its_figure_and_writes_its_numbers(tmp_path, capsys):
+    """scripts/learning_study.py --figure PNG --json PATH: the three panels (a PNG as tall as
+    its 9 x 11 in figure), and the numbers it printed."""
+    from matplotlib.image import imread
+
+    from qg_stack.learning_study import main
+    png, numbers = tmp_path / 'study.png', tmp_path / 'study.json'
+    assert main(['--figure', str(png), '--json', str(numbers)]) == 0
+    printed = capsys.readouterr().out
+    assert f'figure: {png}' in printed and f'numbers: {numbers}' in printed
+    height, width = imread(png).shape[:2]
+    assert height / width == pytest.approx(11 / 9, rel=0.1)
+    data = json.loads(numbers.read_text())
+    for step in data['single_steps']:
+        assert f'{step["name"]:<16}{step["tau_ms"]:>7.0f}{step["g_s_a"]:>8.4f}' in printed
