@@ -4,10 +4,13 @@ The commands and their parsers are the reference page's list (``qg_reference.COM
 option of command C counts as passed when a test source under tests/ that drives C holds it
 on a command line:
 
-- *drives C*: the file names C's module (an import of it, ``from qg_tuner import cli``, or the
-  module's dotted name in a string: ``-m qg_tuner.cli``) or its script (a string holding
-  ``run_stack.py``), or imports a helper module of tests/ that drives C; the helpers such a
-  file imports count with it (their option lists end on its command lines);
+- *drives C*: a top-level definition of a test source (a test, a fixture, a helper, a
+  constant) drives C when it, or a definition it uses (by name, its parameters included: a
+  fixture; in its own file or in a helper module of tests/ it imports), names C's module (an
+  import, ``from qg_tuner import cli`` then ``cli.run``, or the dotted name in a string:
+  ``-m qg_tuner.cli``) or its script (a string holding ``run_stack.py``); the options it and
+  what it uses hold count for C (a definition that runs two commands counts its options for
+  both: which argv goes where is not read);
 - *on a command line*: a token of a string constant of the code (split at white space and at
   ``=``, so ``'--cycles 2'`` and ``'--out=x'`` count, and the parts of an f-string) that is the
   option. Not counted: docstrings, comments (not in the AST), an ``assert``'s message, a
@@ -90,60 +93,111 @@ def tokens(strings: Iterable[str]) -> Set[str]:
     return {part for s in strings for word in s.split() for part in (word, word.split('=')[0])}
 
 
-def imported_modules(tree: ast.AST) -> Set[str]:
-    """Every module ``tree`` imports, and each ``package.name`` of ``from package import name``."""
-    found: Set[str] = set()
+def _bindings(tree: ast.Module, module: str) -> Dict[str, str]:
+    """Each name the module binds at its top -> what it stands for, dotted: ``cli`` ->
+    ``qg_tuner.cli`` (``from qg_tuner import cli``), ``main`` -> ``qg_tuner.learn_cli.main``,
+    a function or constant of its own -> ``<module>.<name>``."""
+    found: Dict[str, str] = {}
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
+            for a in node.names:
+                found[a.asname or a.name.split('.')[0]] = a.name if a.asname else a.name.split('.')[0]
         elif isinstance(node, ast.ImportFrom) and node.module:
-            found.add(node.module)
-            found.update(f'{node.module}.{a.name}' for a in node.names)
+            for a in node.names:
+                found[a.asname or a.name] = f'{node.module}.{a.name}'
+    for node in tree.body:
+        for name in _defined(node):
+            found[name] = f'{module}.{name}'
     return found
 
 
-def _helpers_of(files: Set[str], trees: Mapping[str, ast.AST],
-                imports: Mapping[str, Set[str]]) -> Set[str]:
-    """The modules of tests/ that ``files`` import, and those they import, ...: the options a
-    helper holds (foreign_recordings.DRIVE_SCOPE_OPTIONS) are on its importers' command lines."""
-    by_stem = {Path(f).stem: f for f in trees}
-    found: Set[str] = set()
-    todo = set(files)
+def _defined(node: ast.stmt) -> List[str]:
+    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        return [node.name]
+    targets = node.targets if isinstance(node, ast.Assign) else (
+        [node.target] if isinstance(node, (ast.AnnAssign, ast.AugAssign)) else [])
+    return [n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+
+
+def _used(node: ast.AST) -> Set[str]:
+    """The names ``node`` uses, its parameters too (a pytest fixture is named by them)."""
+    names = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+    names |= {a.arg for n in ast.walk(node) if isinstance(n, ast.arguments)
+              for a in n.posonlyargs + n.args + n.kwonlyargs}
+    return names
+
+
+class _Unit:
+    """A top-level definition of a test source (function, class, constant): what it says on
+    command lines, the modules it names, the definitions it uses."""
+
+    def __init__(self, node: ast.AST, bindings: Mapping[str, str]) -> None:
+        self.strings = list(command_line_strings(node))
+        used = _used(node)
+        self.names = {bindings[n] for n in used if n in bindings}
+        self.names |= {f'{bindings[n.value.id]}.{n.attr}' for n in ast.walk(node)
+                       if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
+                       and n.value.id in bindings}
+
+
+def _units(sources: Mapping[str, str]) -> Dict[str, _Unit]:
+    """Every top-level definition of ``sources`` by ``<module>.<name>`` (module: the file's
+    stem, as the tests import it); a file's other top-level code as ``<module>.``."""
+    units: Dict[str, _Unit] = {}
+    for path, text in sources.items():
+        tree = ast.parse(text)
+        module = Path(path).stem
+        bindings = _bindings(tree, module)
+        rest = []
+        for node in tree.body:
+            names = _defined(node)
+            if isinstance(node, (ast.Import, ast.ImportFrom)) or _is_docstring(node):
+                continue
+            if not names:
+                rest.append(node)
+            for name in names:
+                units[f'{module}.{name}'] = _Unit(node, bindings)
+        units[f'{module}.'] = _Unit(ast.Module(body=rest, type_ignores=[]), bindings)
+    return units
+
+
+def _closure(start: str, units: Mapping[str, _Unit]) -> Set[str]:
+    """``start`` and every definition of the sources it uses, and they use, ..."""
+    seen, todo = {start}, [start]
     while todo:
-        f = todo.pop()
-        for stem in imports[f] & by_stem.keys():
-            if by_stem[stem] not in found:
-                found.add(by_stem[stem])
-                todo.add(by_stem[stem])
-    return found
+        for name in units[todo.pop()].names:
+            if name in units and name not in seen:
+                seen.add(name)
+                todo.append(name)
+    return seen
+
+
+def _names_command(unit: _Unit, handles_of: Set[str]) -> bool:
+    return any(n == h or n.startswith(h + '.') for n in unit.names for h in handles_of) or \
+        any(h in s for h in handles_of for s in unit.strings)
 
 
 def uncovered_options(parsers: Mapping[str, argparse.ArgumentParser],
                       targets: Mapping[str, str],
                       sources: Mapping[str, str]) -> Dict[str, List[str]]:
-    """command -> its options (each by its first string) that no source driving it passes on
-    a command line (any of its aliases).
+    """command -> its options (each by its first string) that no test passes to it on a
+    command line (any of its aliases).
 
     ``parsers``: command -> its parser; ``targets``: command -> ``module:function``;
     ``sources``: a test file's path (``unit/recordings.py``: its stem is what others import)
     -> its text."""
-    trees = {name: ast.parse(text) for name, text in sources.items()}
-    imports = {name: imported_modules(tree) for name, tree in trees.items()}
-    said = {name: list(command_line_strings(tree)) for name, tree in trees.items()}
-    passed = {name: tokens(said[name]) for name in trees}
+    units = _units(sources)
+    closures = {name: _closure(name, units) for name in units}
+    passed = {name: tokens(unit.strings) for name, unit in units.items()}
+    reached = {name: set().union(*(passed[u] for u in closure)) for name, closure in closures.items()}
     missing: Dict[str, List[str]] = {}
     for command, parser in parsers.items():
         names = handles(command, targets[command])
-        drivers = {f for f in trees if names & imports[f]
-                   or any(n in s for n in names for s in said[f])}
-        grown = True
-        while grown:                    # a file that imports a helper of tests/ driving C
-            stems = {Path(d).stem for d in drivers}
-            more = {f for f in trees if f not in drivers and imports[f] & stems}
-            drivers |= more
-            grown = bool(more)
-        helpers = _helpers_of(drivers, trees, imports)
-        covered = set().union(*(passed[f] for f in drivers | helpers)) if drivers else set()
+        naming = {name for name, unit in units.items() if _names_command(unit, names)}
+        covered: Set[str] = set()
+        for name, closure in closures.items():
+            if not closure.isdisjoint(naming):
+                covered |= reached[name]
         left = [strings[0] for strings in user_options(parser) if not covered & set(strings)]
         if left:
             missing[command] = left

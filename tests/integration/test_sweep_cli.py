@@ -1,5 +1,6 @@
-"""What the options of ``scripts/sweep.py`` do: two quick sweeps as a user runs them (no ROS
-nodes; one serially, one on a local Dask cluster of 2 workers), their JSON compared."""
+"""What the options of ``scripts/sweep.py`` do: three quick sweeps as a user runs them (no ROS
+nodes; serially, on a running Dask scheduler, on a local cluster of 2 workers), their JSON
+compared."""
 
 from __future__ import annotations
 
@@ -32,32 +33,40 @@ def sweep(folder: Path, *options: str):
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory):
-    """Re-tune where the step leaves more than 50 %, rounds relaxed by cutoff, serially; and
-    wherever anything is left (0 %), rounds relaxed by inverse (the default), on 2 local
-    workers (the run with more rounds on more processes)."""
+    """Re-tune where the step leaves more than 50 %, rounds relaxed by cutoff, serially; more
+    than 20 %, rounds relaxed by inverse (the default), on a running scheduler of 2 workers;
+    nowhere (1000 %), on 2 local workers of its own."""
+    from dask.distributed import LocalCluster
     root = tmp_path_factory.mktemp('sweeps')
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        scheduler = sweep(root / 'scheduler', '--scheduler', address, '--retune-above', '20')
     return {'serial': sweep(root / 'serial', '--serial', '--retune-above', '50',
                             '--retune-relaxation', 'cutoff'),
-            'workers': sweep(root / 'workers', '--workers', '2', '--retune-above', '0')}
+            'scheduler': scheduler + (address,),
+            'workers': sweep(root / 'workers', '--workers', '2', '--retune-above', '1000')}
 
 
 def test_quick_is_the_quick_cases_in_order(runs):
     base = yaml.safe_load(default_scenario_path().read_text())
     quick = [(m.parameter, m.value) for m in mismatches(base, quick=True)]
     assert len(quick) < len(mismatches(base, quick=False))
-    for _, rows in runs.values():
+    for _, rows, *_ in runs.values():
         assert [(r['parameter'], r['value']) for r in rows] == quick
 
 
-def test_serial_and_workers_give_the_same_rows(runs):
-    (serial_out, serial), (workers_out, workers) = runs['serial'], runs['workers']
-    assert 'cases serially in' in serial_out and 'cases on 2 local workers in' in workers_out
-    for a, b in zip(serial, workers):
-        for key in ('conventional', 'tuned', 'proposed', 'time_offset'):
-            assert json.dumps(a[key]) == json.dumps(b[key]), (a['parameter'], a['value'], key)
+def test_serial_a_scheduler_and_workers_give_the_same_rows(runs):
+    assert 'cases serially in' in runs['serial'][0]
+    assert f'cases on {runs["scheduler"][2]} in' in runs['scheduler'][0]
+    assert 'cases on 2 local workers in' in runs['workers'][0]
+    for run in ('scheduler', 'workers'):
+        for a, b in zip(runs['serial'][1], runs[run][1]):
+            for key in ('conventional', 'tuned', 'proposed', 'time_offset'):
+                assert json.dumps(a[key]) == json.dumps(b[key]), (run, a['parameter'], key)
 
 
-@pytest.mark.parametrize('run, above', [('serial', 50.0), ('workers', 0.0)])
+@pytest.mark.parametrize('run, above', [('serial', 50.0), ('scheduler', 20.0),
+                                        ('workers', 1000.0)])
 def test_a_row_is_re_tuned_where_the_step_leaves_more_than_retune_above(runs, run, above):
     """--retune-above PCT: re-tuned exactly where the one-shot step leaves more than PCT % of
     the conventional inverse response (and there is one above the noise to re-tune)."""
@@ -67,13 +76,13 @@ def test_a_row_is_re_tuned_where_the_step_leaves_more_than_retune_above(runs, ru
     for r in rows:
         left = r['proposed']['inverse_um'] > above / 100.0 * r['conventional']['inverse_um']
         assert (r['retuned'] is not None) == left, (r['parameter'], r['value'])
-    assert sum(r['retuned'] is not None for r in runs['workers'][1]) > \
-        sum(r['retuned'] is not None for r in runs['serial'][1])
+    count = {name: sum(r['retuned'] is not None for r in runs[name][1]) for name in runs}
+    assert count['scheduler'] > count['serial'] > count['workers'] == 0
 
 
 def test_the_rounds_relaxation(runs):
     """Rows re-tuned in both runs: cutoff and inverse rounds end on other steps somewhere."""
-    both = [(a['retuned'], b['retuned']) for a, b in zip(runs['serial'][1], runs['workers'][1])
+    both = [(a['retuned'], b['retuned']) for a, b in zip(runs['serial'][1], runs['scheduler'][1])
             if a['retuned'] is not None and b['retuned'] is not None]
     assert both
     assert any((a['tau_s'], a['g_s_a']) != (b['tau_s'], b['g_s_a']) for a, b in both)

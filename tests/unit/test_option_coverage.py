@@ -18,18 +18,16 @@ sys.path.insert(0, str(REPO / 'scripts'))
 import qg_reference  # noqa: E402
 
 # Options no test passes yet, by command: the debt, to shrink (a listed option that a test
-# now passes fails the test too, so the list stays exact). Each needs a test of its effect.
+# now passes fails the test too, so the list stays exact). Each needs a test of its effect:
+# --realtime a paced run (as long as its simulated time), --processes the XY graph's five
+# processes (a minute), the bench's its sections (the bench branch's bench.py --quick).
 NOT_YET = {
     'scripts/run_stack.py': ['--realtime'],
-    'qg_tuner.cli': ['--min-subscribers'],
     'scripts/circle_test.py': ['--processes'],
-    'scripts/sweep.py': ['--out', '--retune-above', '--retune-relaxation', '--quick', '--workers',
-                         '--scheduler', '--serial'],
     'scripts/bench.py': ['--seconds', '--rt-seconds', '--rt-tricks-seconds', '--recorder-seconds',
                          '--skip-realtime', '--skip-main-job', '--skip-sweep', '--only-main-job',
                          '--skip-circle', '--only-circle', '--profile', '--what-if', '--json',
                          '--out', '--keep-bags'],
-    'scripts/learning_study.py': ['--figure'],
 }
 
 
@@ -80,17 +78,41 @@ def test_an_option_passed_by_a_file_that_does_not_drive_the_command_does_not_cou
 
 
 def test_an_alias_a_command_string_or_a_helper_s_list_counts():
-    alias = DRIVER + "\n\ndef test_alias():\n    main(['x', '--fresh-alias'])\n"
+    alias = DRIVER + "\n\ndef test_alias():\n    fake_tool.main(['x', '--fresh-alias'])\n"
     assert missing_of({'unit/test_fake.py': alias}) == {}
-    checked = DRIVER + "\n\ndef test_checked():\n    assert main(['x', '--fresh']) == 0\n"
+    checked = DRIVER + "\n\ndef test_checked():\n    assert fake_tool.main(['x', '--fresh']) == 0\n"
     assert missing_of({'unit/test_fake.py': checked}) == {}
     line = DRIVER + "\n\ndef test_line():\n    shell('python -m fake_pkg.fake_tool x --fresh')\n"
     assert missing_of({'unit/test_fake.py': line}) == {}
     helper = "FRESH_OPTIONS = ['--fresh']\n"
-    importer = DRIVER + "\nfrom fake_helpers import FRESH_OPTIONS\n"
+    importer = DRIVER + "\nfrom fake_helpers import FRESH_OPTIONS\n\n\ndef test_helped():\n" \
+        "    fake_tool.main(['x', *FRESH_OPTIONS])\n"
     assert missing_of({'unit/test_fake.py': importer, 'fake_helpers.py': helper}) == {}
-    assert missing_of({'unit/test_fake.py': DRIVER, 'fake_helpers.py': helper}) == \
-        {'fake': ['--fresh']}                   # the helper alone, imported by no driver
+    unused = DRIVER + "\nfrom fake_helpers import FRESH_OPTIONS\n"
+    assert missing_of({'unit/test_fake.py': unused, 'fake_helpers.py': helper}) == \
+        {'fake': ['--fresh']}                   # imported, but no test passes it to the tool
+
+
+def test_a_test_of_another_command_in_a_driving_file_does_not_count():
+    other = DRIVER + "\n\ndef test_other(tmp_path):\n    run(['other_tool', '--fresh'])\n"
+    assert missing_of({'unit/test_fake.py': other}) == {'fake': ['--fresh']}
+
+
+def test_a_fixture_running_the_command_counts_for_the_tests_using_it():
+    source = textwrap.dedent('''
+        import pytest
+        from fake_pkg.fake_tool import main
+
+
+        @pytest.fixture
+        def ran():
+            return main(['x', '--fresh'])
+
+
+        def test_it(ran):
+            assert ran == 0
+    ''')
+    assert missing_of({'unit/test_fake.py': source}) == {'fake': ['--old', '--glued']}
 
 
 def test_a_helper_that_drives_the_command_makes_its_importers_drivers():

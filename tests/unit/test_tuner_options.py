@@ -291,3 +291,11 @@ def test_the_namespace(tmp_path, conventional):
     code, _, errors = tune(axis)
     assert code == 2 and '/tracking_error' in errors[0]
     assert step(tuned(axis, '--namespace', 'axis')) == step(tuned(bag))
+
+
+def test_csv_whatever_the_suffix(drive_csv, tmp_path):
+    trace = tmp_path / 'trace.log'            # not .csv/.tsv/.txt/.dat: read as a bag
+    trace.write_text(drive_csv.read_text())
+    code, _, errors = tune(trace)
+    assert code == 2 and len(errors) == 1
+    assert step(tuned(trace, '--csv')) == step(tuned(drive_csv))
