@@ -36,6 +36,12 @@ def test_every_option_of_every_command_is_passed_by_a_test():
     missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
                                                 option_coverage.source_texts())
     assert missing == NOT_YET
+    # the same walk with an option added to the tuner's parser finds it
+    parsers['qg_tuner.cli'].add_argument('--an-option-no-test-passes', type=float)
+    missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
+                                                option_coverage.source_texts())
+    assert missing.pop('qg_tuner.cli') == ['--an-option-no-test-passes']
+    assert missing == NOT_YET
 
 
 def fake_parser() -> argparse.ArgumentParser:
