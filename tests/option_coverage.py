@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import argparse
 import ast
+from functools import lru_cache
 from pathlib import Path
-from typing import Dict, Iterable, Iterator, List, Mapping, Set
+from typing import Dict, Iterable, Iterator, List, Mapping, Set, Tuple
 
 TESTS = Path(__file__).resolve().parent
 HELP = {'-h', '--help'}
@@ -172,6 +173,17 @@ def _closure(start: str, units: Mapping[str, _Unit]) -> Set[str]:
     return seen
 
 
+@lru_cache(maxsize=4)
+def _walked(sources: Tuple[Tuple[str, str], ...]):
+    """The definitions of ``sources``, what each uses, the tokens it and they hold (once per
+    set of sources: a walk of tests/ parses a hundred files)."""
+    units = _units(dict(sources))
+    closures = {name: _closure(name, units) for name in units}
+    passed = {name: tokens(unit.strings) for name, unit in units.items()}
+    reached = {name: set().union(*(passed[u] for u in closure)) for name, closure in closures.items()}
+    return units, closures, reached
+
+
 def _names_command(unit: _Unit, handles_of: Set[str]) -> bool:
     return any(n == h or n.startswith(h + '.') for n in unit.names for h in handles_of) or \
         any(h in s for h in handles_of for s in unit.strings)
@@ -186,10 +198,7 @@ def uncovered_options(parsers: Mapping[str, argparse.ArgumentParser],
     ``parsers``: command -> its parser; ``targets``: command -> ``module:function``;
     ``sources``: a test file's path (``unit/recordings.py``: its stem is what others import)
     -> its text."""
-    units = _units(sources)
-    closures = {name: _closure(name, units) for name in units}
-    passed = {name: tokens(unit.strings) for name, unit in units.items()}
-    reached = {name: set().union(*(passed[u] for u in closure)) for name, closure in closures.items()}
+    units, closures, reached = _walked(tuple(sorted(sources.items())))
     missing: Dict[str, List[str]] = {}
     for command, parser in parsers.items():
         names = handles(command, targets[command])

@@ -35,7 +35,10 @@ def test_every_option_of_every_command_is_passed_by_a_test():
     parsers = {c: qg_reference.command_parser(t) for c, t in qg_reference.COMMANDS.items()}
     missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
                                                 option_coverage.source_texts())
-    assert missing == NOT_YET
+    new = {c: [o for o in m if o not in NOT_YET.get(c, [])] for c, m in missing.items()}
+    gone = {c: [o for o in m if o not in missing.get(c, [])] for c, m in NOT_YET.items()}
+    assert missing == NOT_YET, (f'no test passes {new} (add a test of each one\'s effect); a '
+                                f'test passes {gone} now (drop them from NOT_YET)')
     # the same walk with an option added to the tuner's parser finds it
     parsers['qg_tuner.cli'].add_argument('--an-option-no-test-passes', type=float)
     missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
