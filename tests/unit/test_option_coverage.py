@@ -19,10 +19,9 @@ import qg_reference  # noqa: E402
 
 # Options no test passes yet, by command: the debt, to shrink (a listed option that a test
 # now passes fails the test too, so the list stays exact). Each needs a test of its effect:
-# --realtime a paced run (as long as its simulated time), --processes the XY graph's five
-# processes (a minute), the bench's its sections (the bench branch's bench.py --quick).
+# --processes the XY graph's five processes (a minute), the bench's its sections (the bench
+# branch's bench.py --quick).
 NOT_YET = {
-    'scripts/run_stack.py': ['--realtime'],
     'scripts/circle_test.py': ['--processes'],
     'scripts/bench.py': ['--seconds', '--rt-seconds', '--rt-tricks-seconds', '--recorder-seconds',
                          '--skip-realtime', '--skip-main-job', '--skip-sweep', '--only-main-job',
