@@ -69,8 +69,8 @@ def scaled(model, factor):
             'its long name too': ['--lead-m-per-rad', model.lead_m_per_rad / factor]}
 
 
-@pytest.mark.parametrize('which', list(scaled(type('M', (), dict(
-    inertia_kgm2=1, viscosity_nms_per_rad=1, torque_constant_nm_per_a=1, lead_m_per_rad=1)), 1)))
+@pytest.mark.parametrize('which', ['inertia and viscosity', 'their long names', 'torque constant',
+                                   'its long name', 'lead', 'its long name too'])
 @pytest.mark.parametrize('factor', [2.0, 0.5])
 def test_a_plant_gain_scales_g_s_and_keeps_tau_s(drive_csv, model, which, factor):
     base = step(tuned(drive_csv))
