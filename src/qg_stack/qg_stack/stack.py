@@ -317,9 +317,13 @@ class Stack:
         ``time_offset``. Sets ``time_offset``; returns the offset [s]."""
         from qg_tuner.time_offset import tune_time_offset
         trial_bags: Dict[float, Path] = {}
+        trial_cases: List[str] = []
 
         def run(offset_s: float):
             case = f'time_offset_trial_{offset_s * 1e6:.0f}us'
+            if case in trial_cases:     # a trial within half a microsecond of an earlier one
+                case = f'{case}_{len(trial_cases) + 1}'
+            trial_cases.append(case)
             say(f'  trial: conventional, friction_table_time_offset_s = {offset_s:.6g} s')
             trial_bags[offset_s] = self.run_case(
                 case, 'conventional', controller_params={'friction_table_time_offset_s':
