@@ -124,13 +124,14 @@ def test_run_stack_end_to_end(separate):
 
 def test_realtime_paces_the_plant_by_the_wall_clock(tmp_path):
     """--realtime: the plant steps at 1 kHz of wall time, so no case runs faster than real
-    time (lockstep runs as fast as the nodes answer); one cycle, the model's table (short)."""
-    stdout, summary, _ = short_run(tmp_path, '--realtime', '--cycles', '1', '--friction-table',
-                                   'model')
+    time (lockstep runs as fast as the nodes answer); the model's table (no identification
+    run). Two cycles: paced on a loaded machine a window may lose samples, three reversals
+    leave the others (with one cycle its one window was the time offset's only one)."""
+    stdout, summary, _ = short_run(tmp_path, '--realtime', '--friction-table', 'model')
     start = next(line for line in stdout.splitlines() if line.startswith('qg: scenario'))
     assert 'steps per case, real time' in start and 'lockstep' not in start
     factors = summary['real_time_factors']
-    assert set(summary['cases']) <= set(factors) | {'time_offset'}
+    assert {'none', 'conventional', 'proposed'} <= set(factors)
     assert all(0.0 < f <= 1.02 for f in factors.values()), factors
 
 
