@@ -3,6 +3,7 @@ its parameter file loaded by a renamed, namespaced controller."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -119,7 +120,8 @@ def test_publishes_to_a_running_controller(tmp_path, good_bag, ros_processes):
                       '--min-subscribers', '2', '--wait-s', '3'], env=ros_processes.env,
                      tmp_path=tmp_path)
         assert short.returncode == 4, short.stdout + short.stderr
-        assert '1 of 2 subscriber(s) on /step_injection within 3 s' in short.stderr
+        # (the controller's subscription seen or not yet: the command waited for two)
+        assert re.search(r'\b[01] of 2 subscriber\(s\) on /step_injection within 3 s', short.stderr)
         result = tune([good_bag, '--output', tmp_path / 'step.yaml', '--require-subscriber',
                        '--wait-s', '20'], env=ros_processes.env, tmp_path=tmp_path)
         assert result.returncode == 0, result.stdout + result.stderr
