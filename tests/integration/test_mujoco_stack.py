@@ -72,8 +72,9 @@ def check_the_flow(out: Path, summary: dict, model_file: str) -> None:
     assert 'nominal model' in summary['plant']['note']
     assert summary['friction_table']['source'] == 'identified'
     assert set(CASES) <= set(summary['cases'])
-    assert sorted(p.name for p in (out / 'logs').iterdir()) == ['controller.log', 'plant.log',
-                                                                'recorder.log']
+    # The cases' graph (a kept graph's two nodes start after it: *_keep_running.log).
+    assert sorted(p.name for p in (out / 'logs').iterdir() if 'keep_running' not in p.name) \
+        == ['controller.log', 'plant.log', 'recorder.log']
     assert 'MuJoCo stage' in (out / 'logs' / 'plant.log').read_text()
     conventional = summary['cases']['conventional']['reversals']
     for name in [c for c in summary['cases'] if c.startswith('proposed')][:1]:
