@@ -2,7 +2,7 @@
 
     python scripts/bench.py [--seconds S] [--rt-seconds S] [--recorder-seconds S]
                             [--skip-realtime] [--skip-main-job] [--skip-sweep] [--json PATH]
-                            [--out DIR] [--keep-bags] [--what-if] [--profile]
+                            [--out DIR] [--keep-bags] [--what-if] [--profile] [--quick]
 
 Prints, with the machine's core count and load at start and end:
   1. the lockstep node graph (plant + controller [+ recorder] as separate processes over DDS,
@@ -27,6 +27,8 @@ Prints, with the machine's core count and load at start and end:
      nodes in one process) and with ``--processes`` (five), each as a whole process;
   7. the quick sweep serially and on a Dask LocalCluster of 1 and 2 workers (qg_bench.sweep_section);
   and the headline figures, from this run (qg_bench.headline; the JSON's top level).
+--quick runs every section at a small size (a test of the bench, about a minute; the same JSON
+keys, its figures not comparable with a full run's): qg_bench.sizes says each size.
 Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
 The lockstep section runs the graph as separate processes and composed in one process
 (qg_stack.composed), each beside its ceiling: the bare round trip between two processes, and
@@ -69,6 +71,7 @@ from .report_main import print_circle_graph, print_main_job, print_sweep
 from .report_realtime import print_realtime, print_realtime_tricks, print_recorder
 from .report_tuner import print_memory, print_tuner
 from .runner import BenchError, BenchRunner
+from .sizes import FULL, QUICK
 from .sweep_section import sweep
 from .text import describe_load, load_line, progress, say
 from .tuner_section import tuner
@@ -110,11 +113,18 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                    help='also lockstep runs with proposed changes applied at run time '
                         '(qg_bench.whatif: spin_until_future_complete loop; no diagnostics) and '
                         'the bare round trip with those variants')
+    p.add_argument('--quick', action='store_true',
+                   help='every section at a small size, about a minute (the same JSON keys; '
+                        'sets --seconds, --rt-seconds, --rt-tricks-seconds and '
+                        '--recorder-seconds: qg_bench.sizes.QUICK)')
     p.add_argument('--json', type=Path, default=None, help='write every figure as JSON here')
     p.add_argument('--out', type=Path, default=None,
                    help='folder for logs, bags and profiles (default: runs/bench-<timestamp>)')
     p.add_argument('--keep-bags', action='store_true', help='keep the bags (deleted by default)')
     args = p.parse_args(argv)
+    if args.quick:
+        for name, value in QUICK.durations.items():
+            setattr(args, name, value)
     if not (args.seconds > 0 and args.rt_seconds > 0 and args.recorder_seconds > 0):
         p.error('--seconds, --rt-seconds and --recorder-seconds must be > 0')
     return args
@@ -154,7 +164,7 @@ def run_sections(runner: BenchRunner, args: argparse.Namespace,
     if not args.skip_circle:
         _circle_graphs(runner, args, results)
     if not args.skip_sweep:
-        results['sweep'] = sweep()
+        results['sweep'] = sweep(cases=runner.sizes.sweep_cases)
         print_sweep(results['sweep'])
     figures = headline(results, runner.ts)
     results.update(figures)
@@ -203,7 +213,7 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None,
         f'{platform.python_version()}, {platform.machine()}, RMW '
         f'{os.environ.get("RMW_IMPLEMENTATION", "?")}, logs in {out_dir}')
     say(f'at start: {describe_load(load_start)}')
-    runner = BenchRunner(out_dir)
+    runner = BenchRunner(out_dir, QUICK if args.quick else FULL)
     results: Dict[str, object] = {'load_start': load_start, 'args': {
         k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}}
     verdicts: List[str] = []

@@ -159,7 +159,7 @@ def main_job(runner: BenchRunner, repo: Optional[Path], composed: bool = False) 
     out = runner.out_dir / name
     program = [str(repo / 'scripts' / 'run_stack.py')] if repo else ['-m', 'qg_stack.run_stack']
     cmd = [sys.executable, *program, '--out', str(out), '--json', str(out) + '.json']
-    cmd += ['--composed'] if composed else []
+    cmd += (['--composed'] if composed else []) + list(runner.sizes.main_job_args)
     lines, wall, started = run_stamped(name, cmd, dict(group.env), group.log_dir / f'{name}.log')
     return {'command': ' '.join(['python', 'scripts/run_stack.py' if repo else '-m qg_stack.run_stack']
                                 + cmd[1 + len(program):]),
@@ -178,7 +178,7 @@ def circle_graph(runner: BenchRunner, repo: Path, processes: bool = False) -> di
     out = runner.out_dir / name
     cmd = [sys.executable, str(repo / 'scripts' / 'circle_test.py'), '--graph', '--quick',
            '--quiet', '--out', str(out), '--json', str(out) + '.json']
-    cmd += ['--processes'] if processes else []
+    cmd += (['--processes'] if processes else []) + list(runner.sizes.circle_args)
     _, wall, started = run_stamped(name, cmd, dict(group.env), group.log_dir / f'{name}.log')
     steps = 0
     for log in (out / 'graph' / 'logs').glob('*.log'):

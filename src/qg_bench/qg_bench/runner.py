@@ -22,6 +22,7 @@ from .domains import DomainWatch, pick_quiet_domain
 from .graph_metrics import GraphRun, graph_result, memory
 from .probe import TopicProbe
 from .pyspy import PROFILE_RATE_HZ, start_profilers
+from .sizes import FULL, BenchSizes
 from .text import progress
 from .watcher import ProcessWatcher, Watched, WatchedLauncher
 
@@ -37,8 +38,9 @@ class BenchError(QgError, RuntimeError):
 class BenchRunner:
     """Groups, probes and watched processes of one bench; ``out_dir`` keeps their logs."""
 
-    def __init__(self, out_dir: Path) -> None:
+    def __init__(self, out_dir: Path, sizes: BenchSizes = FULL) -> None:
         self.out_dir = out_dir
+        self.sizes = sizes
         out_dir.mkdir(parents=True, exist_ok=True)
         self.watcher = ProcessWatcher(interval_s=0.2)
         self.groups: List[ProcessGroup] = []
@@ -52,7 +54,7 @@ class BenchRunner:
         it), with LOCALHOST discovery."""
         log_dir = self.out_dir / 'logs' / run
         log_dir.mkdir(parents=True, exist_ok=True)
-        domain = pick_quiet_domain(used=self.used_domains)
+        domain = pick_quiet_domain(used=self.used_domains, listen_s=self.sizes.quiet_listen_s)
         self.used_domains.append(domain)
         group = ProcessGroup(log_dir, domain_id=domain)
         self.groups.append(group)
@@ -170,10 +172,11 @@ class BenchRunner:
         return procs
 
     # -- the ceiling: a bare two-process round trip ---------------------------------------------
-    def pingpong(self, spin: str = 'once', depth: Optional[int] = None, count: int = 5000,
-                 composed: bool = False) -> dict:
+    def pingpong(self, spin: str = 'once', depth: Optional[int] = None,
+                 count: Optional[int] = None, composed: bool = False) -> dict:
         """``qg_bench.pingpong`` between two processes (``composed``: two nodes in one process
         on one executor): round trip, steps/s, CPU per step."""
+        count = count or self.sizes.round_trips
         run = (f'pingpong_{spin}' + (f'_depth{depth}' if depth else '')
                + ('_composed' if composed else ''))
         progress(f'{run}: {count} round trips')

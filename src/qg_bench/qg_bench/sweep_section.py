@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import time
-from typing import Dict
+from typing import Dict, Optional
 
 from .text import progress
 
@@ -20,14 +20,15 @@ __all__ = ['sweep', 'SWEEP_WORKERS']
 SWEEP_WORKERS = (1, 2)
 
 
-def sweep(quick: bool = True) -> Dict[str, object]:
+def sweep(quick: bool = True, cases: Optional[int] = None) -> Dict[str, object]:
+    """The quick sweep (``quick``; its first ``cases`` only, when given) three ways."""
     import yaml
 
     from qg_common.scenario import default_scenario_path
     from qg_stack.sweep import mismatches, run_sweep
     from qg_stack.sweep_report import summary
     base = yaml.safe_load(default_scenario_path().read_text())
-    selected = mismatches(base, quick)
+    selected = mismatches(base, quick)[:cases]
     progress(f'sweep: {len(selected)} cases serially')
     t0 = time.perf_counter()
     rows = run_sweep(base, selected=selected)

@@ -15,18 +15,17 @@ from typing import Dict
 from .runner import BenchError, BenchRunner
 from .text import progress
 
-__all__ = ['tuner', 'TUNER_BAG_SECONDS']
-
-TUNER_BAG_SECONDS = (1, 10, 60)
+__all__ = ['tuner']
 
 
 def write_bags(runner: BenchRunner, run: dict, ts: float) -> Dict[int, dict]:
-    """A bag of the first N seconds of ``run`` for each N: path, write time [s], size [B]."""
+    """A bag of the first N seconds of ``run`` for each N of the runner's sizes: path, write
+    time [s], size [B]."""
     from qg_recording.bag_writing import write_tracking_error_bag
     bag_dir = runner.out_dir / 'bags' / 'tuner'
     bag_dir.mkdir(parents=True, exist_ok=True)
     bags = {}
-    for seconds in TUNER_BAG_SECONDS:
+    for seconds in runner.sizes.tuner_bag_seconds:
         path = bag_dir / f'conventional_{seconds}s'
         t0 = time.perf_counter()
         write_tracking_error_bag(path, run, 'conventional', ts, steps=int(round(seconds / ts)))
@@ -71,7 +70,7 @@ def tuner(runner: BenchRunner) -> dict:
     from qg_stack.closed_loop import simulate
     from qg_tuner.cli import tune_bag
 
-    longest = max(TUNER_BAG_SECONDS)
+    longest = max(runner.sizes.tuner_bag_seconds)
     scenario_path = runner.scenario(longest)
     scenario = load_scenario(scenario_path)
     steps = int(round(longest / runner.ts))
@@ -99,7 +98,7 @@ def tuner(runner: BenchRunner) -> dict:
                          'cli_wall_s': cli['cli_wall_s'], 'read_s': measured['read_s'],
                          'tune_s': measured['tune_s'], 'cli_peak_rss_mb': cli['cli_peak_rss_mb'],
                          'cli_cpu_s': cli['cli_cpu_s'],
-                         'tuned': [{'direction': r.reversal_direction, 'tau_s': r['tau_s'],
+                         'tuned': [{'direction': r['direction'], 'tau_s': r['tau_s'],
                                     'g_s_a': r['g_s_a'], 'n_reversals': r['n_reversals']}
                                    for r in cli['tuned']]}
     return {'simulate_s': t_sim, 'simulated_steps': steps, 'cli_startup': startup,
