@@ -14,7 +14,8 @@ the episode's bag: waiting for the reliable acknowledgements instead took up to 
 the node, it says itself through ``start(request) -> reason or None``. A request's
 ``friction_substeps`` (the plant's diagnostics with the friction at each substep or without)
 is ``friction_substeps_field(True / False / None)`` on the caller's side, a bool or None (the
-plant's parameter) in ``EpisodeRequest``.
+plant's parameter) in ``EpisodeRequest``. A request repeated with its ``request_id`` (its
+answer was lost) gets the first answer again and starts nothing (``qg_common.repeats``).
 """
 
 from __future__ import annotations
@@ -73,11 +74,15 @@ class EpisodeEndpoint:
         from qg_msgs.srv import StartEpisode
 
         from .qos import latched_qos
+        from .repeats import RepeatedRequests
         self._node = node
         self._start = start
         self._status_type = EpisodeStatus
         self.status_pub = node.create_publisher(EpisodeStatus, EPISODE_STATUS_TOPIC, latched_qos())
-        node.create_service(StartEpisode, START_EPISODE_SERVICE, self._on_request)
+        repeats = RepeatedRequests()
+        node.create_service(StartEpisode, START_EPISODE_SERVICE,
+                            lambda request, response: repeats.answer(request, response,
+                                                                     self._on_request))
         self.current: Optional[EpisodeRequest] = None
         self.running = False
 

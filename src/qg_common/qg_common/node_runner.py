@@ -22,7 +22,7 @@ import os
 import signal
 import sys
 import time
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, List, Optional, Sequence, TypeVar
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -36,8 +36,10 @@ from .parameters import SCENARIO_FILE, declare_parameter
 from .scenario import Scenario, load_scenario
 
 __all__ = ['DropReporter', 'declare_scenario', 'make_executor', 'report_realtime_scheduling',
-           'run_node', 'spin_until_done', 'stop_requested', 'request_stop',
+           'run_node', 'spin_until_done', 'stop_requested', 'request_stop', 'stop_on_signals',
            'wait_until_delivered']
+
+AnyNode = TypeVar('AnyNode', bound=Node)
 
 _stop_signal: List[Optional[int]] = [None]
 STOP_DELIVERY_S = 0.5    # after a signal: the longest wait for subscribers' acknowledgements [s]
@@ -62,6 +64,21 @@ def install_stop_handlers(reset: bool = True) -> None:
         _stop_signal[0] = None
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, request_stop)
+
+
+def stop_on_signals(node: AnyNode, ask_stop: Callable[[AnyNode], None]) -> AnyNode:
+    """SIGINT/SIGTERM call ``ask_stop(node)`` (a node that finishes its work before it ends,
+    as the recorder its bag); a second signal ends the process the usual way. ``node``."""
+    signals: List[int] = []
+
+    def on_signal(signum, frame) -> None:
+        if signals:
+            raise KeyboardInterrupt
+        signals.append(signum)
+        ask_stop(node)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    return node
 
 
 def declare_scenario(node: Node) -> Scenario:

@@ -8,13 +8,13 @@ Parameters: ``PARAMETERS`` (all read-only; ``ros2 param describe /recorder NAME`
 ask it to stop: what DDS holds is written and the bag closed, so a bag on disk always opens.
 No transport profile of its own: one would bypass ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 ``~/split_bag`` (``qg_msgs/srv/SplitBag``) closes the bag and records on into the next one it
-names: one bag per episode of a graph that stays up.
+names: one bag per episode of a graph that stays up (:class:`~qg_recording.bag_splitter.BagSplitter`;
+a request repeated with its ``request_id``, its answer lost, gets the first answer again).
 """
 
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 from functools import partial
 from pathlib import Path
@@ -28,10 +28,12 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 
 from qg_common.errors import NodeConfigError
 from qg_common.graph_guard import refuse_if_taken
-from qg_common.node_runner import declare_scenario, run_node
+from qg_common.node_runner import declare_scenario, run_node, stop_on_signals
 from qg_common.parameters import ParameterSpec, ParameterTable
+from qg_common.repeats import RepeatedRequests
 
 from .bag_recorder import DEFAULT_TOPIC_NAMES, BagRecorder, RecordingError, TopicSpec, parse_topics
+from .bag_splitter import BagSplitter
 from .recording_session import TAKE_PERIOD_S, RecordingSession, StopRules
 
 __all__ = ['PARAMETERS', 'RECORD_DEPTH', 'SPLIT_BAG_SERVICE', 'PolledReaders', 'RecorderNode',
@@ -175,12 +177,13 @@ class RecorderNode(Node):
         # wait set; destroy_node gives them back to be destroyed). Their matched events stay.
         for sub in self._polled.values():
             self._subscriptions.remove(sub)
-        self._readers = PolledReaders(self, self._polled)
-        self.session = RecordingSession(bag, self._readers, self._rules, self.get_logger())
-        self._paused = False
-        self.create_timer(TAKE_PERIOD_S, self._poll)
+        self.bags = BagSplitter(bag, PolledReaders(self, self._polled), self._rules,
+                                self.get_logger(), self._new_bag)
+        self.create_timer(TAKE_PERIOD_S, self.bags.poll)
         from qg_msgs.srv import SplitBag
-        self.create_service(SplitBag, SPLIT_BAG_SERVICE, self._on_split)
+        repeats = RepeatedRequests()
+        self.create_service(SplitBag, SPLIT_BAG_SERVICE, lambda request, response:
+                            repeats.answer(request, response, self._on_split))
         self.get_logger().info(
             f'recording {len(specs)} topics into {bag.path} (MCAP, metadata v9): '
             + ', '.join(spec.name for spec in specs))
@@ -189,46 +192,20 @@ class RecorderNode(Node):
         return BagRecorder(path, self._specs, offered_qos=self._offered_qos,
                            clock_ns=lambda: self.get_clock().now().nanoseconds)
 
+    @property
+    def session(self) -> RecordingSession:
+        """The recording session of the bag open now."""
+        return self.bags.session
+
     def _on_split(self, request, response):
         """Close the bag (what DDS holds written first) and record on into ``output``; no
         output: record nothing until the next split names a bag."""
-        session = self.session
-        response.closed_bag = '' if self._paused else str(session.bag.path)
-        if session.failed or session.stop_requested:
-            response.success, response.message = False, 'the recorder is stopping'
-            return response
-        try:
-            bag = self._new_bag(Path(request.output)) if request.output else None
-        except RecordingError as exc:
-            response.success, response.message = False, str(exc)
-            self.get_logger().error(f'split refused: {exc}')
-            return response
-        if not self._paused:
-            named = {self.resolve_topic_name(topic): step
-                     for topic, step in zip(request.topics, request.last_steps)}
-            summary = session.close(target=session.target_at(named) if named else None)
-            response.report = summary.lines() if summary is not None else []
-            if session.exit_code != 0:   # the bag failed or mixes two graphs: the node ends
-                session.failed = True
-                if bag is not None:
-                    bag.close()
-                response.success = False
-                response.message = f'{session.bag.path} could not be finished cleanly'
-                return response
-        self._paused = bag is None
-        if bag is not None:
-            self.session = RecordingSession(bag, self._readers, self._rules, self.get_logger())
-        self.get_logger().info(f'bag {response.closed_bag or "(none)"} closed; '
-                               + (f'recording into {bag.path}' if bag else 'recording paused'))
-        response.success = True
-        response.message = f'recording into {bag.path}' if bag else 'recording paused'
+        answer = self.bags.split(request.output, {
+            self.resolve_topic_name(topic): step
+            for topic, step in zip(request.topics, request.last_steps)})
+        response.success, response.message = answer.success, answer.message
+        response.closed_bag, response.report = answer.closed_bag, answer.report
         return response
-
-    def _poll(self) -> None:
-        if self._paused:      # nothing between two episodes belongs to a bag
-            self._readers.discard_waiting()
-        else:
-            self.session.poll()
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         """The subscription's callback; not called while the readers are polled."""
@@ -259,23 +236,10 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def _stop_on_signals(node: RecorderNode) -> RecorderNode:
-    """SIGINT/SIGTERM ask the node to stop; a second signal ends the process the usual way (a
-    stop the node decided itself, its idle time, is not one)."""
-    signals = []
-
-    def on_signal(signum, frame) -> None:
-        if signals:
-            raise KeyboardInterrupt
-        signals.append(signum)
-        node.session.request_stop()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, on_signal)
-    return node
-
-
 def main(args: Optional[Sequence[str]] = None) -> None:
-    sys.exit(run_node(lambda: _stop_on_signals(RecorderNode()), args))
+    # SIGINT/SIGTERM ask the recorder to stop: what DDS holds is written, the bag closed.
+    sys.exit(run_node(lambda: stop_on_signals(RecorderNode(),
+                                              lambda node: node.session.request_stop()), args))
 
 
 if __name__ == '__main__':

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Callable, Dict, List, Mapping, Optional
 
 from qg_common.episodes import EPISODE_STATUS_TOPIC, friction_substeps_field
+from qg_common.repeats import new_request_id
 from qg_common.topics import (
     CLOCK_TOPIC,
     CURRENT_COMMAND_TOPIC,
@@ -75,7 +76,8 @@ def split_bag(monitor, bag: Optional[Path], last_steps: Optional[Mapping[str, in
     last_steps = dict(last_steps or {})
     response = _call(monitor, SplitBag, service, SplitBag.Request(
         output='' if bag is None else str(bag), topics=list(last_steps),
-        last_steps=[int(step) for step in last_steps.values()]), check_alive)
+        last_steps=[int(step) for step in last_steps.values()], request_id=new_request_id()),
+        check_alive)
     return list(response.report)
 
 
@@ -226,7 +228,8 @@ class EpisodeGraph:
             raise GraphError(f'the controller refused the parameters of {name}: {reason}')
         request = StartEpisode.Request(episode=self.episode, name=name,
                                        scenario_file=str(scenario_path), steps=int(steps),
-                                       friction_substeps=friction_substeps_field(friction_substeps))
+                                       friction_substeps=friction_substeps_field(friction_substeps),
+                                       request_id=new_request_id())
         self._call(StartEpisode, 'controller/start_episode', request)
         return request
 
@@ -235,6 +238,7 @@ class EpisodeGraph:
         from qg_msgs.srv import StartEpisode
         if self.send_scenario_text and request.scenario_file:
             request.scenario_yaml = Path(request.scenario_file).read_text()
+        request.request_id = new_request_id()     # the plant's own: not the controller's
         self._call(StartEpisode, 'plant/start_episode', request)
 
     def done(self) -> Optional[Dict[str, object]]:

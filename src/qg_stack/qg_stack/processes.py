@@ -215,16 +215,23 @@ def wait_until(predicate: Callable[[], object], timeout: float, interval: float 
 SERVICE_SLICE_S = 0.25     # a call looks at ``check`` this often while it waits [s]
 
 
+# A request asked again after this long without an answer (call_service's resend_after_s).
+RESEND_S = 2.0
+
+
 def call_service(node, executor, srv_type, name: str, request, timeout_s: float = 10.0,
                  check: Optional[Callable[[], None]] = None,
-                 resend_after_s: Optional[float] = None):
+                 resend_after_s: Optional[float] = RESEND_S):
     """The response of service ``name`` (relative: in ``node``'s namespace) to ``request``,
     called from ``node`` spun by ``executor``; None when it is not there or does not answer
     within ``timeout_s`` [s]. ``check()`` is called every SERVICE_SLICE_S while it waits and
-    may raise (a node of the graph has exited: it will never answer). ``resend_after_s``: for
-    a request that may be served twice (a read), send it again after that long without an
-    answer: Fast DDS drops a response when the client's response reader is not yet matched
-    100 ms after the request (rmw_fastrtps #467), and the client then waits for ever."""
+    may raise (a node of the graph has exited: it will never answer). ``resend_after_s``: the
+    request is sent again after that long without an answer (None: never): Fast DDS drops a
+    response when the client's response reader is not yet matched 100 ms after the request
+    (rmw_fastrtps #467), and the client then waits for ever. Every service the stack calls
+    may get a request twice: a read or a parameter set is served again alike, a request that
+    acts (start_episode, split_bag) carries a ``request_id`` whose repeat its server answers
+    without acting again (``qg_common.repeats``)."""
     # One client per service, kept on the node: a new one must first be matched with the
     # server on DDS (discovery of its two endpoints), each time, and run_stack calls the same
     # few services in every episode.
@@ -259,10 +266,6 @@ def call_service(node, executor, srv_type, name: str, request, timeout_s: float 
     return future.result() if future.done() else None
 
 
-# A read asked again after this long without an answer (call_service's resend_after_s).
-READ_RESEND_S = 2.0
-
-
 def get_node_parameters(node, executor, names, target: str = 'controller',
                         timeout_s: float = 10.0) -> Optional[dict]:
     """``names`` of the node ``target`` as Python values (as ``ros2 param get`` reads them),
@@ -271,8 +274,7 @@ def get_node_parameters(node, executor, names, target: str = 'controller',
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
     result = call_service(node, executor, GetParameters, f'{target}/get_parameters',
-                          GetParameters.Request(names=list(names)), timeout_s,
-                          resend_after_s=READ_RESEND_S)
+                          GetParameters.Request(names=list(names)), timeout_s)
     if result is None:
         return None
     return {n: parameter_value_to_python(v) for n, v in zip(names, result.values)}
@@ -284,7 +286,8 @@ def set_node_parameters(node, executor, values: dict, target: str = 'controller'
     """Set ``values`` (name -> Python value) on ``target`` all at once (its
     SetParametersAtomically service, as ``ros2 param set`` one by one): None when applied, else
     the node's reason (or that it did not answer). ``check``: as ``call_service``'s (raises
-    at once when the node has exited)."""
+    at once when the node has exited). Sent again when its answer is lost: the same values
+    set twice are the values set once."""
     from rcl_interfaces.srv import SetParametersAtomically
     from rclpy.parameter import Parameter
     request = SetParametersAtomically.Request(
