@@ -255,8 +255,7 @@ def test_typestore_hash_matches_rosidl():
     """The RIHS01 hash rosbags computes from the .msg equals rosidl's (ros2 bag info / readers check it)."""
     import json
     generated = REPO / 'ros2_ws' / 'install' / 'qg_msgs' / 'share' / 'qg_msgs' / 'msg' / 'TrackingError.json'
-    if not generated.is_file():
-        pytest.skip('qg_msgs is not built')
+    assert generated.is_file(), 'qg_msgs is not built (scripts/run_tests.py builds it)'
     hashes = json.loads(generated.read_text())['type_hashes']
     rosidl = next(h['hash_string'] for h in hashes if h['type_name'] == TRACKING_ERROR_TYPE)
     assert qg_typestore().hash_rihs01(TRACKING_ERROR_TYPE) == rosidl

@@ -6,23 +6,20 @@ import math
 from types import SimpleNamespace
 
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 
-pytest.importorskip('qg_msgs')
-
-from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-
-from qg_common.cdr import CdrError, encoder_sample_from_cdr, read_header  # noqa: E402
-from qg_common.stamps import step_stamp  # noqa: E402
-from qg_controller.law import ControlOutput  # noqa: E402
-from qg_controller.messages import (  # noqa: E402
+from qg_common.cdr import CdrError, encoder_sample_from_cdr, read_header
+from qg_common.stamps import step_stamp
+from qg_controller.law import ControlOutput
+from qg_controller.messages import (
     ControllerCdr,
     current_command_msg,
     sample_from_cdr,
     tracking_error_msg,
 )
-from qg_msgs.msg import EncoderSample  # noqa: E402
-from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_plant_sim.messages import (  # noqa: E402
+from qg_msgs.msg import EncoderSample
+from qg_plant_sim.factory import simulator_from_scenario
+from qg_plant_sim.messages import (
     PlantCdr,
     clock_msg,
     command_from_cdr,

@@ -87,7 +87,6 @@ def test_step_injection_response_is_eq_9(scenario):
 
 # -- with the plant core of qg_plant_sim ---------------------------------------------------------
 
-simulator = pytest.importorskip('qg_plant_sim.simulator')
 
 
 def _frictionless(scenario):

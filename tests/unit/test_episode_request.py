@@ -4,10 +4,8 @@ from types import SimpleNamespace
 
 import pytest
 
-pytest.importorskip('qg_msgs')
-
-from qg_common.episodes import EpisodeEndpoint, friction_substeps_field  # noqa: E402
-from qg_msgs.srv import StartEpisode  # noqa: E402
+from qg_common.episodes import EpisodeEndpoint, friction_substeps_field
+from qg_msgs.srv import StartEpisode
 
 
 class FakeNode:

@@ -2,15 +2,17 @@
 holds (random text or numbers as CSV, random or truncated bytes as MCAP or db3, NaN and inf,
 time going backwards, huge values, nothing at all) a reader gives a recording or raises one
 QgError, and the command gives a result or one ``error:`` line with exit 2, never a
-traceback, and writes nothing on error. Derandomized, with a bounded number of examples, so
-that the module takes a few seconds in CI."""
+traceback, and writes nothing on error. The undamaged inputs must read, and give the numbers
+written (a reader that refuses everything fails here); a damaged bag may still read (a byte
+flipped inside a number is another number: SQLite keeps no checksum of it), else one QgError.
+Derandomized, with a bounded number of examples, so that the module takes a few seconds in CI."""
 
 from __future__ import annotations
 
 import tempfile
 import warnings
 from pathlib import Path
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 import pytest
@@ -20,6 +22,7 @@ from hypothesis import strategies as st
 from recordings import trace_of_run, write_axis_bag
 
 from qg_common.errors import QgError
+from qg_recording.axis_recording import AxisRecording
 from qg_recording.bag import TopicFields, read_axis_recording, read_motion_recording
 from qg_recording.csv_reader import read_csv_motion, read_csv_trace
 from qg_tuner import cli
@@ -169,16 +172,25 @@ def test_damaged_traces_tune_or_fail_in_one_line(good_trace, mutations):
         assert_result_or_one_error(code, err, folder, {'trace.csv'})
         if not mutations:
             assert code == 0, err
+            read = read_csv_trace(path)
+            for name in ('t_s', 'reference_m', 'position_m'):
+                np.testing.assert_array_equal(getattr(read, name), getattr(good_trace, name))
 
 
 # -- bags ---------------------------------------------------------------------------------
 
 @pytest.fixture(scope='module')
-def good_bags(tmp_path_factory, good_trace):
+def short_trace(good_trace):
+    """The first 600 samples of the good trace: what the bags hold."""
+    return trace_of_run(good_trace, drop=np.arange(600, len(good_trace)))
+
+
+@pytest.fixture(scope='module')
+def good_bags(tmp_path_factory, short_trace):
     """The bytes of small bags (rosbags' Writer): /tracking_error with r, x, e as MCAP
     ('.mcap') and SQLite3 ('.db3'); /joint_states with the setpoint on /axis/setpoint ('js')."""
     folder = tmp_path_factory.mktemp('fuzz_bags')
-    short = trace_of_run(good_trace, drop=np.arange(600, len(good_trace)))
+    short = short_trace
     bags = {f'.{suffix}': next(write_axis_bag(folder / storage, short, bookkeeping=False,
                                               storage=storage).glob(f'*.{suffix}'))
             for storage, suffix in (('mcap', 'mcap'), ('sqlite3', 'db3'))}
@@ -198,14 +210,30 @@ JOINT_STATES = TopicFields(topic='/joint_states', position='position[0]',
                            reference='/axis/setpoint:data')
 
 
-def read_bag_file(kind: str, data: bytes) -> None:
-    """Every reader on ``data`` as a bare bag file (kind: a key of good_bags)."""
+def read_bag_file(kind: str, data: bytes, written: Optional[AxisRecording] = None) -> None:
+    """Every reader on ``data`` as a bare bag file (kind: a key of good_bags). ``written``:
+    the bag is undamaged and holds that trace: the reader of its topic gives its numbers, the
+    readers of topics it lacks one QgError each."""
     with tempfile.TemporaryDirectory() as name:
         path = Path(name) / ('bag.mcap' if kind == 'js' else f'bag{kind}')
         path.write_bytes(data)
-        read_or_qg_error(read_axis_recording, path, TopicFields(topic='/tracking_error'))
-        read_or_qg_error(read_axis_recording, path, JOINT_STATES)
-        read_or_qg_error(read_motion_recording, path)
+        own, other = ((JOINT_STATES, TopicFields(topic='/tracking_error')) if kind == 'js'
+                      else (TopicFields(topic='/tracking_error'), JOINT_STATES))
+        if written is None:
+            for fields in (own, other):
+                read_or_qg_error(read_axis_recording, path, fields)
+            read_or_qg_error(read_motion_recording, path)
+            return
+        read = read_axis_recording(path, own)
+        for name in ('reference_m', 'position_m'):
+            np.testing.assert_array_equal(getattr(read, name), getattr(written, name))
+        np.testing.assert_allclose(read.t_s - read.t_s[0], written.t_s - written.t_s[0],
+                                   rtol=0.0, atol=1e-9)     # stamps in whole nanoseconds
+        for lacking in (lambda: read_axis_recording(path, other),
+                        lambda: read_motion_recording(path)):
+            with pytest.raises(QgError) as refused:
+                lacking()
+            assert '\n' not in str(refused.value)
 
 
 @FUZZ
@@ -235,8 +263,9 @@ def damaged(data: bytes, cut: float, flips) -> bytes:
 @example(kind='.mcap', cut=1.0, flips=[])
 @example(kind='.db3', cut=1.0, flips=[])
 @example(kind='js', cut=1.0, flips=[])
-def test_truncated_or_damaged_bags(good_bags, kind, cut, flips):
-    read_bag_file(kind, damaged(good_bags[kind], cut, flips))
+def test_truncated_or_damaged_bags(good_bags, short_trace, kind, cut, flips):
+    data = damaged(good_bags[kind], cut, flips)
+    read_bag_file(kind, data, short_trace if data == good_bags[kind] else None)
 
 
 @FEW

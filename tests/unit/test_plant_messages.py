@@ -2,11 +2,9 @@
 
 import pytest
 
-pytest.importorskip('qg_msgs')
-
-from qg_common.stamps import step_stamp  # noqa: E402
-from qg_plant_sim.factory import simulator_from_scenario  # noqa: E402
-from qg_plant_sim.messages import clock_msg, encoder_sample_msg, plant_diagnostics_msg  # noqa: E402
+from qg_common.stamps import step_stamp
+from qg_plant_sim.factory import simulator_from_scenario
+from qg_plant_sim.messages import clock_msg, encoder_sample_msg, plant_diagnostics_msg
 
 
 @pytest.fixture
