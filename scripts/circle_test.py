@@ -38,62 +38,18 @@ import qg_env  # noqa: E402
 if __name__ == '__main__':
     qg_env.ensure()
 
-import argparse  # noqa: E402
 import datetime  # noqa: E402
 import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 
-def _parser() -> argparse.ArgumentParser:
-    from qg_stack.circle_study import (
-        DEFAULT_FEEDS_M_PER_MIN,
-        DEFAULT_LEAD_ARC_DEG,
-        DEFAULT_RADIUS_M,
-        DIRECTIONS,
-    )
-    p = argparse.ArgumentParser(prog='circle_test.py', description=__doc__.split('\n\n')[0])
-    p.add_argument('--feeds', type=float, nargs='+', metavar='MM_MIN',
-                   default=[f * 1000.0 for f in DEFAULT_FEEDS_M_PER_MIN],
-                   help='feeds to tune and test [mm/min] (default: %(default)s)')
-    p.add_argument('--check-feeds', type=float, nargs='*', metavar='MM_MIN',
-                   default=[2500.0, 3500.0],
-                   help='feeds tested but not tuned: the table interpolates (default: %(default)s)')
-    p.add_argument('--radius-mm', type=float, default=DEFAULT_RADIUS_M * 1e3,
-                   help='circle radius [mm] (default: %(default)s)')
-    p.add_argument('--directions', nargs='+', choices=DIRECTIONS, default=list(DIRECTIONS))
-    p.add_argument('--turns', type=int, default=2,
-                   help='whole turns, ramps included (default: %(default)s)')
-    p.add_argument('--lead-arc-deg', type=float, default=DEFAULT_LEAD_ARC_DEG,
-                   help='arc of the lead-in and lead-out ramps (default: %(default)s)')
-    p.add_argument('--tuning-feed', type=float, metavar='MM_MIN', default=None,
-                   help='feed whose step proposed uses (default: the middle --feeds)')
-    p.add_argument('--out', type=Path, default=None,
-                   help='folder for tables and figures (default: runs/circle/<time>)')
-    p.add_argument('--json', type=Path, default=None, help='write the summary here')
-    p.add_argument('--no-figures', action='store_true', help='no plots (faster)')
-    p.add_argument('--quick', action='store_true',
-                   help='ccw only, no check feeds, no figures (a test run, ~15 s)')
-    p.add_argument('--x-scenario', default=None, help='X axis scenario (default: circle_x.yaml)')
-    p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
-    p.add_argument('--quiet', action='store_true', help='no progress lines')
-    p.add_argument('--graph', action='store_true',
-                   help='run every case through the XY node graph (its nodes in one process, '
-                        'one bag per run; seconds per run): e.g. --graph --feeds 3000 '
-                        '--check-feeds --directions ccw')
-    p.add_argument('--processes', action='store_true',
-                   help='with --graph: each node its own process (five instead of one; the same '
-                        'topics, bags and numbers)')
-    return p
-
-
 def main(argv=None) -> int:
     from qg_common.errors import EXIT_USER_ERROR, QgError, one_line
     from qg_stack.circle import load_circle_scenarios
-    from qg_stack.circle_study import StudyOptions, format_table, run_study
+    from qg_stack.circle_cli import parse_args, print_summary
+    from qg_stack.circle_study import StudyOptions, run_study
 
-    args = _parser().parse_args(argv)
-    if args.quick:
-        args.directions, args.check_feeds, args.no_figures = ['ccw'], [], True
+    args = parse_args(argv)
     out = args.out or Path(qg_env.REPO) / 'runs' / 'circle' / datetime.datetime.now().strftime(
         '%Y%m%d-%H%M%S')
     say = (lambda _: None) if args.quiet else (lambda line: print(line, flush=True))
@@ -124,28 +80,7 @@ def main(argv=None) -> int:
     finally:
         if runner is not None:
             runner.close()
-    print()
-    print(format_table(summary))
-    print()
-    print(f'Tuned steps (tuning feed {summary["tuning_feed_mm_min"]:.0f} mm/min for '
-          'proposed):')
-    for row in summary['tuning_table']:
-        print(f'  {row["axis"]} d={row["direction"]:+d} a={row["acceleration_m_s2"]:.4f} m/s^2: '
-              f'tau_s = {row["tau_s"] * 1e3:.0f} ms, g_s = {row["g_s_a"]:.4f} A '
-              f'(glitch {row["glitch_um"]:.3f} um, relaxation {row["relaxation"]})')
-    print('Time offset (friction_table_time_offset_s) per axis: ' + ', '.join(
-        f'{axis} {offset * 1e3:.4g} ms' for axis, offset in summary['time_offset_s'].items()))
-    for axis, path in summary['table_files'].items():
-        print(f'table {axis}: {path}')
-    for path in summary['figures']:
-        print(f'figure: {path}')
-    limited = [(e['feed_mm_min'], e['direction'], c) for e in summary['feeds']
-               for c, m in e['cases'].items()
-               if any(m['axes'][a]['limited_samples'] for a in ('x', 'y'))]
-    if limited:
-        print(f'warning: the current limit cut the command in {len(limited)} run(s), e.g. '
-              f'{limited[0]}: the feed is too high for the drive')
-    print(f'wall time {summary["wall_time_s"]:.1f} s')
+    print_summary(summary)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=1) + '\n')
