@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.integration   # starts node processes over DDS
 
 from qg_common.scenario import load_scenario  # noqa: E402
 from qg_controller.learned_correction import LearnedCorrection, save_learned_correction  # noqa: E402

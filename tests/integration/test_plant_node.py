@@ -7,6 +7,7 @@ import math
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
+pytestmark = pytest.mark.integration   # starts node processes over DDS
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 

@@ -31,6 +31,7 @@ pytest.importorskip('rclpy')
 from graph_probe import GraphProbe  # noqa: E402
 from readme import REPO, shell_blocks  # noqa: E402
 from ros2cli import ros2_executable, run_interrupted  # noqa: E402
+from stop_time import assert_stopped_in_time  # noqa: E402
 
 from qg_bench.soak import child_pids  # noqa: E402
 from qg_stack.processes import fresh_domain_id, ros_env, wait_until  # noqa: E402
@@ -42,7 +43,6 @@ PAGE = 'docs/guides/watching.md'
 SECTION = '# Watching it, and changing it live'
 STREAMS_S = 15.0              # how long a line that streams runs before its Ctrl-C (start-up and
                               # discovery of the CLI take several seconds on a loaded machine)
-STOP_S = 2.0
 TS = 1e-3
 
 
@@ -193,7 +193,7 @@ def test_the_guides_watching_blocks_as_printed(tmp_path):
         code = shell1.wait(timeout=30)
         took = time.monotonic() - started
         assert code == 130, (code, log()[-3000:])           # run_stack's exit on Ctrl-C
-        assert took <= STOP_S + 1.0, took
+        assert_stopped_in_time(took, 'run_stack on Ctrl-C')
         assert wait_until(lambda: not any(os.path.exists(f'/proc/{p}') for p in children), 5.0), \
             [p for p in children if os.path.exists(f'/proc/{p}')]
         assert 'Traceback' not in log(), log()[-3000:]

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.integration   # starts node processes over DDS
 
 from qg_stack.processes import fresh_domain_id, ros_env  # noqa: E402
 

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.integration   # starts node processes over DDS
 
 from graph_probe import GraphProbe  # noqa: E402
 
@@ -21,10 +22,7 @@ from qg_recording.axis_recording import AxisRecording  # noqa: E402
 from qg_recording.bag_types import ENCODER_SAMPLE_TYPE  # noqa: E402
 from qg_recording.bag_writing import write_messages, write_tracking_error_bag  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_stack.processes import (
-    get_node_parameters,  # noqa: E402
-    ros_params,  # noqa: E402
-)
+from qg_stack.processes import get_node_parameters, ros_params  # noqa: E402
 from qg_tuner.parameter_file import read_parameter_file  # noqa: E402
 from qg_tuner.tune_recording import loop_from_scenario, tune_recording  # noqa: E402
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
+pytestmark = pytest.mark.integration   # starts node processes over DDS
 
 from graph_probe import GraphProbe  # noqa: E402
 

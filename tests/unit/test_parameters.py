@@ -133,6 +133,7 @@ def with_callbacks(node, table):
     return node
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_declare_gives_the_defaults_and_the_descriptors(context):
     node = make_node(context)
     try:
@@ -149,6 +150,7 @@ def test_declare_gives_the_defaults_and_the_descriptors(context):
         node.destroy_node()
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_an_integer_on_the_command_line_sets_a_double(context):
     node = make_node(context, 'tau_s:=1', 'steps:=7', 'names:=[/a]')
     try:
@@ -167,6 +169,7 @@ def test_an_integer_on_the_command_line_sets_a_double(context):
     ('steps:=many', "parameter steps must be an integer, got 'many'"),
     ('mode:=c', 'parameter mode must be one of a, b, got "c"'),
 ])
+@pytest.mark.integration   # an rclpy node on DDS
 def test_a_bad_value_on_the_command_line_is_a_config_error(context, override, reason):
     node = make_node(context, override)
     try:
@@ -177,6 +180,7 @@ def test_a_bad_value_on_the_command_line_is_a_config_error(context, override, re
         node.destroy_node()
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_a_set_integer_for_a_double_is_accepted_and_out_of_range_refused_for_the_range(context):
     node = make_node(context)
     try:
@@ -205,6 +209,7 @@ def test_a_set_integer_for_a_double_is_accepted_and_out_of_range_refused_for_the
     (Parameter('mode', value=2), 'Wrong parameter type'),
     (Parameter('steps', value=3), 'read-only'),
 ])
+@pytest.mark.integration   # an rclpy node on DDS
 def test_a_bad_set_is_refused_with_a_reason_and_the_value_stays(context, param, why):
     node = make_node(context)
     try:
@@ -251,6 +256,7 @@ def default_context(monkeypatch):
     rclpy.try_shutdown()
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_controller_takes_an_integer_for_its_doubles_on_the_command_line_and_live(default_context):
     from qg_controller.node import ControllerNode
     default_context('step_injection.to_negative.tau_s:=1', 'following_error_limit_m:=0',
@@ -288,6 +294,7 @@ def test_controller_takes_an_integer_for_its_doubles_on_the_command_line_and_liv
      'got 2.0'),
     ('step_waveform:=ramp', 'parameter step_waveform must be one of square, step, got "ramp"'),
 ])
+@pytest.mark.integration   # an rclpy node on DDS
 def test_controller_refuses_a_bad_command_line_value(default_context, override, reason):
     from qg_controller.node import ControllerNode
     default_context(override)
@@ -296,6 +303,7 @@ def test_controller_refuses_a_bad_command_line_value(default_context, override, 
     assert str(error.value) == reason
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_plant_takes_an_integer_timeout_and_refuses_an_unknown_loss_policy(default_context):
     from qg_plant_sim.node import PlantNode
     default_context('command_timeout_s:=1', 'min_encoder_subscribers:=0')
@@ -313,6 +321,7 @@ def test_plant_takes_an_integer_timeout_and_refuses_an_unknown_loss_policy(defau
         PlantNode()
 
 
+@pytest.mark.integration   # an rclpy node on DDS
 def test_plant_diagnostics_friction_substeps_from_its_parameter_and_each_episode(default_context):
     """diagnostics_friction_substeps false: the diagnostics without the friction array; an
     episode's request chooses for itself, or leaves it to the parameter."""
