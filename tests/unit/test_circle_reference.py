@@ -4,6 +4,7 @@ cosine reference left bit for bit as it was."""
 import copy
 import hashlib
 import math
+import os
 
 import numpy as np
 import pytest
@@ -219,8 +220,41 @@ DIGEST_KEYS = ('reference_m', 'position_true_m', 'position_m', 'error_m', 'curre
                'time_since_reversal_s', 'reversal_direction', 'friction_nm')
 
 
-def test_the_cosine_run_is_bit_identical():
-    result = simulate(load_scenario(scenario_directory() / 'paper_n2.yaml'), 'conventional')
+# The bits hold with that kernel only; the samples below (taken with it) hold on any BLAS, to
+# 0.1 nm (a tenth of the encoder's 1 nm) and 1 nA: another kernel rounds the ZOH matrices'
+# products otherwise, by ~1e-16 relative.
+HASWELL = os.environ.get('OPENBLAS_CORETYPE') == 'Haswell'
+SAMPLE_STEPS = (1, 99, 499, 500, 501, 777, 1000, 1499, 1999)
+SAMPLES = {
+    'position_true_m': ('0x1.a1f264d91666ep-24', '0x1.eb02ebefaf3d8p-11', '0x1.47ad40267b2e4p-7',
+                        '0x1.47ae14218b03ep-7', '0x1.47ad43346ba46p-7', '0x1.105b4e1c32c83p-8',
+                        '0x1.811b28a91c800p-33', '0x1.47ad404299341p-7', '0x1.a8dfa0d3c8141p-24'),
+    'position_m': ('0x1.a09ca0bdadd3ap-24', '0x1.eb02edc616a54p-11', '0x1.47ad3fe10deedp-7',
+                   '0x1.47ae147ae147bp-7', '0x1.47ad442c90e8ep-7', '0x1.105b4ed298603p-8',
+                   '0x0.0p+0', '0x1.47ad3fe10deedp-7', '0x1.a933a6b1c13eep-24'),
+    'current_total_a': ('-0x1.2fe621b3be220p+1', '0x1.f71302ecf7062p+2', '0x1.4bd019d63630dp+1',
+                        '0x1.4a83b8cf08007p+1', '0x1.2fe331f56710fp+1', '-0x1.a95d1dafe2133p+2',
+                        '-0x1.4a840a31a5217p+1', '0x1.4bd0b4c3d4863p+1', '-0x1.4bd019dec32d6p+1'),
+}
+SAMPLE_TOLERANCE = {'position_true_m': 1e-10, 'position_m': 1e-10, 'current_total_a': 1e-9}
+
+
+@pytest.fixture(scope='module')
+def paper_n2_conventional():
+    return simulate(load_scenario(scenario_directory() / 'paper_n2.yaml'), 'conventional')
+
+
+def test_the_cosine_run_holds_its_numbers_on_any_blas(paper_n2_conventional):
+    for key, samples in SAMPLES.items():
+        got = np.asarray(getattr(paper_n2_conventional, key))[list(SAMPLE_STEPS)]
+        np.testing.assert_allclose(got, [float.fromhex(s) for s in samples], rtol=0.0,
+                                   atol=SAMPLE_TOLERANCE[key], err_msg=key)
+
+
+@pytest.mark.skipif(not HASWELL, reason="the bits are those of OpenBLAS's Haswell kernel "
+                    '(scripts/qg_env.py sets it on x86_64 with AVX2); the samples hold on any')
+def test_the_cosine_run_is_bit_identical(paper_n2_conventional):
+    result = paper_n2_conventional
     digest = hashlib.sha256()
     for key in DIGEST_KEYS:
         digest.update(np.ascontiguousarray(getattr(result, key)).tobytes())

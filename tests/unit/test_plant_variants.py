@@ -8,6 +8,7 @@ experiment stand-in is built on it."""
 import copy
 import hashlib
 import math
+import os
 
 import numpy as np
 import pytest
@@ -121,8 +122,8 @@ BASELINE_COUNTS = [97, 5005559, 9987713, 4976530, -6773, 4999919, 9982378, 49754
 SAMPLE_INDICES = (0, 1, 99, 499, 500, 501, 777, 1000, 1499, 1999)
 
 
-@pytest.mark.parametrize('shortcut', [True, False])
-def test_rigid_scenario_simulator_is_bit_identical_to_before(shortcut):
+def rigid_baseline_run(shortcut: bool):
+    """(positions [m] after each period, encoder counts, friction sums, the simulator)."""
     scenario = load_scenario(PAPER_N2)
     assert scenario.plant.variants == ()
     sim = simulator_from_scenario(scenario, rolling_shortcut=shortcut)
@@ -133,8 +134,29 @@ def test_rigid_scenario_simulator_is_bit_identical_to_before(shortcut):
         positions.append(sim.position_m)
         counts.append(sim.encoder_counts)
         friction.append(sum(sim.last_period_friction_nm))
+    return np.array(positions), counts, friction, sim
+
+
+@pytest.mark.parametrize('shortcut', [True, False])
+def test_rigid_scenario_simulator_holds_its_numbers_on_any_blas(shortcut):
+    # To 0.1 nm, a tenth of the encoder's 1 nm: another kernel rounds the ZOH matrices'
+    # products otherwise (~1e-16 relative), which the digests below see.
+    positions, counts, _, sim = rigid_baseline_run(shortcut)
     expected = BASELINE[shortcut]
-    positions = np.array(positions)
+    np.testing.assert_allclose(positions[list(SAMPLE_INDICES)],
+                               [float.fromhex(s) for s in expected['samples']], rtol=0.0,
+                               atol=1e-10)
+    assert np.max(np.abs(np.array(counts[::250]) - BASELINE_COUNTS)) <= 1
+    assert abs(sim.velocity_mps - float.fromhex(expected['velocity'])) < 1e-9
+
+
+@pytest.mark.skipif(os.environ.get('OPENBLAS_CORETYPE') != 'Haswell',
+                    reason="the bits are those of OpenBLAS's Haswell kernel (scripts/qg_env.py "
+                           'sets it on x86_64 with AVX2); the test above holds on any')
+@pytest.mark.parametrize('shortcut', [True, False])
+def test_rigid_scenario_simulator_is_bit_identical_to_before(shortcut):
+    positions, counts, friction, sim = rigid_baseline_run(shortcut)
+    expected = BASELINE[shortcut]
     assert [positions[k].hex() for k in SAMPLE_INDICES] == expected['samples']
     assert hashlib.sha256(positions.tobytes()).hexdigest() == expected['positions']
     assert hashlib.sha256(np.array(friction).tobytes()).hexdigest() == expected['friction']
