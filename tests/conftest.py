@@ -18,9 +18,10 @@ def ros_processes(tmp_path):
 # The files that take longest (a minute or more of wall time each, measured with the suite's
 # --durations): collected first, so that the workers of scripts/run_tests.py (-n, one file per
 # worker at a time) start them at once instead of one of them running alone at the end.
-SLOW_FILES_FIRST = ('test_readme_watching.py', 'test_live.py', 'test_two_hosts.py',
-                    'test_careless_user.py', 'test_build_docs.py', 'test_episodes.py',
-                    'test_faults.py', 'test_who_moves_the_axis.py', 'test_pip_install.py')
+SLOW_FILES_FIRST = ('test_readme_watching.py', 'test_bench_quick.py', 'test_live.py',
+                    'test_two_hosts.py', 'test_careless_user.py', 'test_build_docs.py',
+                    'test_episodes.py', 'test_faults.py', 'test_who_moves_the_axis.py',
+                    'test_pip_install.py')
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -104,24 +104,27 @@ def dds():
         release_domain_id(domain)
 
 
-def test_a_read_is_asked_again_and_answered_when_its_first_answer_is_lost(dds):
+@pytest.fixture
+def lossy_reader(dds):
+    """(the server of /lossy/get_parameters, client node, its executor)."""
     context, start, client, executor = dds
     server = LossyNode('lossy', context=context, start_parameter_services=False)
     server.create_service(GetParameters, 'lossy/get_parameters',
                           lambda request, response: response)
     start(server)
+    return server, client, executor
+
+
+def test_a_read_is_asked_again_and_answered_when_its_first_answer_is_lost(lossy_reader):
+    server, client, executor = lossy_reader
     response = call_service(client, executor, GetParameters, '/lossy/get_parameters',
                             GetParameters.Request(names=['mode']), timeout_s=20.0,
                             resend_after_s=RESEND_S)
     assert response is not None and [list(r.names) for r in server.requests] == [['mode']] * 2
 
 
-def test_without_resend_a_lost_answer_is_no_answer(dds):
-    context, start, client, executor = dds
-    server = LossyNode('lossy', context=context, start_parameter_services=False)
-    server.create_service(GetParameters, 'lossy/get_parameters',
-                          lambda request, response: response)
-    start(server)
+def test_without_resend_a_lost_answer_is_no_answer(lossy_reader):
+    server, client, executor = lossy_reader
     assert call_service(client, executor, GetParameters, '/lossy/get_parameters',
                         GetParameters.Request(names=['mode']), timeout_s=2.0,
                         resend_after_s=None) is None
