@@ -38,9 +38,11 @@ def print_tuner(res: dict) -> List[str]:
         f'CLI {per_s_cli * 1e3:.1f} ms per bag second on top of {st["wall_s"]:.2f} s')
     linear = per_s_read_a > 0 and 0.67 <= per_s_read_b / per_s_read_a <= 1.5
     ok = hi['cli_wall_s'] < TARGET_TUNE_60S_S
-    say(f'   target: 60 s bag tuned in < {TARGET_TUNE_60S_S:g} s: {hi["cli_wall_s"]:.2f} s{mark(ok)};'
-        f' cost linear in bag length{mark(linear)}')
-    return [f'tuner on the 60 s bag {hi["cli_wall_s"]:.2f} s (< 3 s){mark(ok)}, linear{mark(linear)}']
+    # The target is the 60 s bag's; a --quick run's longest bag is shorter (said as it is).
+    say(f'   target: 60 s bag tuned in < {TARGET_TUNE_60S_S:g} s: the {keys[2]} s bag '
+        f'{hi["cli_wall_s"]:.2f} s{mark(ok)}; cost linear in bag length{mark(linear)}')
+    return [f'tuner on the {keys[2]} s bag {hi["cli_wall_s"]:.2f} s (< 3 s){mark(ok)}, '
+            f'linear{mark(linear)}']
 
 
 def print_memory(results: dict) -> None:
