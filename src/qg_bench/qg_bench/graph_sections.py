@@ -15,7 +15,7 @@ from typing import Dict
 
 from qg_common.realtime import REALTIME_PRIORITY
 
-from .runner import BenchRunner
+from .runner import BenchError, BenchRunner
 
 __all__ = ['lockstep', 'realtime', 'realtime_tricks', 'recorder', 'RECORDED_TOPICS', 'RT_TRICKS']
 
@@ -80,15 +80,21 @@ RT_TRICKS = (
 
 def realtime_tricks(runner: BenchRunner, args: argparse.Namespace) -> Dict[str, dict]:
     """Section 3b: the real-time graph with each trick of RT_TRICKS, ``args.rt_tricks_seconds``
-    each: missed deadlines, period p99 and max (probe), what was refused."""
+    each: missed deadlines, period p99 and max (probe), what was refused; a run whose plant
+    never finished (SCHED_FIFO threads of one priority on one CPU do not yield to one another:
+    seen on the loaded machine) is said in ``failed``, and the next trick runs."""
     steps = int(round(args.rt_tricks_seconds / runner.ts))
     scenario = runner.scenario(args.rt_tricks_seconds)
     out = {}
     for name, options, params in RT_TRICKS:
         run = 'rt_' + ''.join(c if c.isalnum() else '_' for c in name)
-        r = runner.run_graph(run, scenario, steps, mode='realtime', timed=('/clock',),
-                             whatif=('--loop', 'as-is', *options) if options else (),
-                             plant_params=params, controller_params=params)
+        try:
+            r = runner.run_graph(run, scenario, steps, mode='realtime', timed=('/clock',),
+                                 whatif=('--loop', 'as-is', *options) if options else (),
+                                 plant_params=params, controller_params=params)
+            failed = None
+        except BenchError as exc:
+            r, failed = {}, str(exc)
         period = r.get('step_interval_ms', {})
         refused = sorted({f'{log.stem}: {line.split(marker, 1)[1]}'
                           for log in (runner.out_dir / 'logs' / run).glob('*.log')
@@ -98,7 +104,7 @@ def realtime_tricks(runner: BenchRunner, args: argparse.Namespace) -> Dict[str, 
         out[name] = {'missed_fraction': (r['missed_deadlines_log'] / r['plant_steps']
                                          if r.get('plant_steps') else None),
                      'period_p99_ms': period.get('p99_ms'), 'period_max_ms': period.get('max_ms'),
-                     'refused': refused, 'exit_codes': r.get('exit_codes')}
+                     'refused': refused, 'exit_codes': r.get('exit_codes'), 'failed': failed}
     return out
 
 

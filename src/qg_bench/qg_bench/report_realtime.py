@@ -153,4 +153,4 @@ def print_realtime_tricks(res: dict, seconds: float) -> None:
         missed = r['missed_fraction']
         say(f'   {name:<38}{fmt(None if missed is None else missed * 100, ".3f") + " %":>10}'
             f'{fmt(r["period_p99_ms"], ".3f") + " ms":>12}{fmt(r["period_max_ms"], ".1f") + " ms":>9}'
-            f'   {"; ".join(r["refused"]) or "-"}')
+            f'   {"; ".join(r["refused"] + ([r["failed"]] if r.get("failed") else [])) or "-"}')

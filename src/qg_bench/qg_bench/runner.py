@@ -14,7 +14,7 @@ from typing import Dict, List, Mapping, Optional, Sequence
 
 from qg_common.errors import QgError
 from qg_common.scenario import load_scenario
-from qg_stack.graph import Graph, GraphConfig
+from qg_stack.graph import Graph, GraphConfig, GraphError
 from qg_stack.processes import ProcessGroup
 from qg_stack.run_scenario import cycles_for_seconds, write_run_scenario
 
@@ -125,8 +125,14 @@ class BenchRunner:
         domain = DomainWatch(probe.node)
         sim_s = steps * self.ts
         limit = 120.0 + (1.2 * sim_s if mode == 'realtime' else 3.0 * sim_s)
-        graph.wait_plant(limit, idle=lambda: (probe.drain(), domain.check(), time.sleep(0.02)),
-                         others_may_fail=True)
+        try:
+            graph.wait_plant(limit, idle=lambda: (probe.drain(), domain.check(),
+                                                  time.sleep(0.02)), others_may_fail=True)
+        except GraphError as exc:      # a plant that never finishes: this run's processes end
+            for process in graph.processes().values():
+                process.stop()
+            probe.close()
+            raise BenchError(f'{run}: {exc}') from None
         if graph.plant_stopped_early:
             progress(f'{run}: {EARLY_EXIT_NOTE}')
         others_failed = any(w.returncode not in (0, None) for w in graph.processes().values()
