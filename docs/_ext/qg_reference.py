@@ -57,14 +57,17 @@ SERVICES: Tuple[Tuple[str, str, str, str], ...] = (
      'with episodes:=true: a new simulator of the episode\'s scenario at its initial state '
      '(friction memory, integrator, encoder, step 0), then `steps` periods, its diagnostics '
      'with or without the friction at each substep (`friction_substeps`); refused while an '
-     'episode runs'),
+     'episode runs; the last `request_id` again (its answer lost) gets the same answer and '
+     'starts nothing'),
     ('qg_common.episodes.START_EPISODE_SERVICE', 'qg_msgs/srv/StartEpisode', 'controller',
      'with episodes:=true: the law built afresh from the episode\'s scenario and the live '
      'parameters (mode, time offset, step): PID at rest, reference from its start, no reversal '
-     'seen; answers samples 0 .. steps - 1; refused while an episode runs'),
+     'seen; answers samples 0 .. steps - 1; refused while an episode runs; the last '
+     '`request_id` again gets the same answer and starts nothing'),
     ('qg_recording.node.SPLIT_BAG_SERVICE', 'qg_msgs/srv/SplitBag', 'recorder',
      'closes the bag once it holds each named topic up to its last step, opens the next '
-     '(`output: \'\'`: records nothing until the next)'),
+     '(`output: \'\'`: records nothing until the next); the last `request_id` again gets '
+     'the same answer and splits nothing'),
 )
 
 # Modules whose *_TOPIC / *_SERVICE constants are the graph's names: each must be above.
