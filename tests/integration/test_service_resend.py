@@ -131,8 +131,8 @@ def test_without_resend_a_lost_answer_is_no_answer(lossy_reader):
     assert len(server.requests) == 1
 
 
-def test_parameters_set_atomically_are_set_when_the_first_answer_is_lost(dds, monkeypatch):
-    monkeypatch.setattr('qg_stack.processes.RESEND_S', RESEND_S)
+def test_parameters_set_atomically_are_set_when_the_first_answer_is_lost(dds):
+    # Sent again after processes.RESEND_S (2 s), as run_stack's calls are.
     context, start, client, executor = dds
     server = LossyNode('controller', context=context, start_parameter_services=False)
     server.declare_parameter('mode', 'none')
@@ -158,7 +158,7 @@ def test_parameters_set_atomically_are_set_when_the_first_answer_is_lost(dds, mo
     assert server.get_parameter('mode').value == 'proposed'
 
 
-def test_an_episode_asked_again_starts_once_and_its_caller_is_answered(dds, monkeypatch):
+def test_an_episode_asked_again_starts_once_and_its_caller_is_answered(dds):
     context, start, client, executor = dds
     server = LossyNode('plant', context=context)
     started = []
@@ -179,9 +179,7 @@ def test_an_episode_asked_again_starts_once_and_its_caller_is_answered(dds, monk
     assert refused is not None and not refused.success and started == [3]
 
 
-def test_a_split_asked_again_splits_once_and_its_caller_gets_the_report(dds, tmp_path,
-                                                                         monkeypatch):
-    monkeypatch.setattr('qg_stack.processes.RESEND_S', RESEND_S)
+def test_a_split_asked_again_splits_once_and_its_caller_gets_the_report(dds, tmp_path):
     context, start, client, executor = dds
     first, second = tmp_path / 'bag_1', tmp_path / 'bag_2'
     recorder = LossyRecorder(context=context, cli_args=[
