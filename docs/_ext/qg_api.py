@@ -2,7 +2,9 @@
 
 Written at the start of every build into ``reference/api/`` (not committed), from the modules
 found under ``src/<package>/<package>/``: a new module has its page section without an edit.
-Each module's members are its ``__all__`` (autodoc's rule), documented from their docstrings.
+Each module's members are its ``__all__`` (autodoc's rule), documented from their docstrings;
+a name a module only re-exports (a facade kept where a module was split, e.g.
+``qg_common.scenario`` for ``scenario_types``) is documented where it is defined, once.
 
 The docstrings are written to be read as plain text (``pydoc``, an editor), most of them valid
 reStructuredText too. One that is not (``|e|`` for a magnitude, an indented formula after a
@@ -31,6 +33,16 @@ def package_modules(package: str) -> List[str]:
     return [package] + [f'{package}.{name}' for name in names]
 
 
+def reexported_names(module: str) -> List[str]:
+    """The names of ``module``'s ``__all__`` defined in another module (a class or function
+    whose ``__module__`` is not ``module``): documented there, not twice."""
+    import importlib
+    mod = importlib.import_module(module)
+    return sorted(name for name in getattr(mod, '__all__', ())
+                  if getattr(getattr(mod, name, None), '__module__', module) not in (module, None)
+                  and callable(getattr(mod, name, None)))
+
+
 def package_description(package: str) -> str:
     import xml.etree.ElementTree as ElementTree
     root = ElementTree.parse(REPO / 'src' / package / 'package.xml').getroot()
@@ -47,7 +59,11 @@ def api_pages() -> Dict[Path, str]:
         lines = [title, '=' * len(title), '', package_description(package), '']
         for module in package_modules(package):
             heading = f'``{module}``'
-            lines += [heading, '-' * len(heading), '', f'.. automodule:: {module}', '']
+            lines += [heading, '-' * len(heading), '', f'.. automodule:: {module}']
+            elsewhere = reexported_names(module)
+            if elsewhere:
+                lines.append(f'   :exclude-members: {", ".join(elsewhere)}')
+            lines.append('')
         pages[API / f'{package}.rst'] = '\n'.join(lines)
     pages[API / 'index.rst'] = '\n'.join(index) + '\n'
     return pages
