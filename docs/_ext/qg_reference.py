@@ -94,7 +94,8 @@ JSON_SUMMARIES: Dict[str, Tuple[Tuple[str, Tuple[str, ...], Dict[str, str]], ...
             'real_time_factors': 'case -> simulated time per wall time, as its plant counted it',
             'learning': 'learned case -> its rounds (qg_tuner.learning): learned_from, runs, '
                         'kept_round, stop_reason, correction_file, options, rounds[] with each '
-                        'round\'s RMS, glitch check, peak current and reversals',
+                        'round\'s RMS, glitch check, the lifted response its update used '
+                        '(nominal, identified), peak current and reversals',
             'left_out': 'case -> why it was not run (the learned case where the paper\'s step '
                         'leaves little)',
             'wall_time_s': 'wall time of the whole run [s]',

@@ -128,3 +128,15 @@ def test_a_learned_case_is_left_out_with_its_reason_or_when_its_start_is():
     runner.fail_step = 'proposed'
     done = run_cases(runner, leave_out_on=(TuningError,))
     assert done.left_out['proposed_learned'] == 'proposed: no lobe'
+
+
+def test_a_runner_that_learns_without_a_step_learns_from_the_conventional_run():
+    """No tuning (the step's case left out): such a runner learns the correction alone."""
+    runner = Learner()
+    runner.learns_without_step = True
+    runner.fail_step = 'proposed'
+    done = run_cases(runner, leave_out_on=(TuningError,))
+    assert runner.calls[-1] == ('learn', 'proposed_learned', None, 'run conventional',
+                                'run conventional')
+    assert done.results['proposed_learned'] == 'learned from run conventional'
+    assert 'proposed' in done.left_out

@@ -47,7 +47,8 @@ def test_a_round_from_a_bag_is_the_learning_update_of_the_recorded_run(runs, cap
     ts = scenario.sample_period_s
     options = LearningOptions()
     response = error_response_matrix(design_from_scenario(scenario), scenario.nominal_model, ts,
-                                     150, 300)
+                                     round(options.learn_window_s / ts),
+                                     round(options.observe_window_s / ts))
     expected = learning_update(runs['start'], runs['proposed'], response, ts,
                                scenario.controller.current_limit_a, options)
     assert load_learned_correction(out) == expected

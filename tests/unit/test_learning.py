@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from identification_data import identification_run
@@ -24,9 +26,13 @@ from qg_tuner.friction_identification import (
 from qg_tuner.learning import (
     LearningOptions,
     error_response_matrix,
+    error_weights,
     learn_correction,
     learning_update,
+    lifted_response,
     needs_learning,
+    secant_response,
+    sized_learn_window,
 )
 from qg_tuner.step_response import unit_step_error
 
@@ -180,3 +186,127 @@ def test_on_the_experiment_stand_in_three_rounds_cut_the_inverse_response_by_80_
     for before, after in zip(conv, best.metrics):
         assert after.inverse_peak_m <= 0.2 * before.inverse_peak_m
         assert after.glitch_m <= 1.05 * before.glitch_m
+
+
+def _conventional_like(e_mirrored: np.ndarray) -> AxisRecording:
+    """A conventional run whose glitch is large (nothing the learning makes is larger)."""
+    return windows_recording(e_mirrored)
+
+
+DELAY = 1        # samples the 'true' loop lags the model by
+
+
+def _plant_unlike_its_model(design, scenario, n_learn, n_observe):
+    """(nominal P, the 'true' P of a loop unlike the model: its stage 1.5 times heavier and
+    one sample slower, the pulse response of another loop) and the error to remove."""
+    nominal = error_response_matrix(design, scenario.nominal_model, TS, n_learn, n_observe)
+    heavier = type(scenario.nominal_model)(**{**scenario.nominal_model.__dict__,
+                                              'inertia_kgm2': 1.5 * scenario.nominal_model
+                                              .inertia_kgm2})
+    true_pulse = np.concatenate((np.zeros(DELAY), error_response_matrix(
+        design, heavier, TS, 1, n_observe)[:-DELAY, 0]))
+    true = lifted_response(true_pulse, n_learn)
+    # An error the true loop's current can remove (made by a smooth waveform of it).
+    tau = np.arange(n_learn)
+    e0 = true @ (0.3 * np.exp(-0.5 * ((tau - 12) / 5.0) ** 2) - 0.1 * np.exp(-tau / 20.0))
+    return nominal, true, e0
+
+
+def _learn_on(true, e0, options, design, scenario, big_glitch=True):
+    """learn_correction on a linear 'plant' e = e0 + P_true w (every window alike)."""
+    n_learn = true.shape[1]
+
+    def recording_of(correction):
+        w = np.zeros(n_learn)
+        if correction is not None:
+            have = correction.waveform(-1)[:n_learn]
+            w[:have.size] = have
+        return windows_recording(e0 + true @ w)
+
+    start = recording_of(None)
+    conventional = windows_recording(-5e-6 * np.exp(-np.arange(e0.size) / 5.0)
+                                     + np.where(np.arange(e0.size) > 10, 2e-7, 0.0)) \
+        if big_glitch else start
+    runs = []
+
+    def run(correction):
+        runs.append(correction)
+        r = recording_of(correction)
+        return r, r
+    result = learn_correction(run, start, start, conventional, design, scenario.nominal_model,
+                              TS, 20.0, options)
+    return result, runs
+
+
+def test_learning_converges_on_a_loop_unlike_its_model_with_the_response_identified(
+        default_loop):
+    """A loop 1.5 times heavier and a sample late: three rounds on the response identified
+    from the rounds (Broyden's secant) leave less than 20 % of the error's RMS, and less than
+    the nominal response alone does; the secant's textbook properties: after a pair
+    P_identified dw = de exactly, and P is unchanged on what is orthogonal to dw."""
+    scenario, design = default_loop
+    n_learn, n_observe = 60, 90
+    nominal, true, e0 = _plant_unlike_its_model(design, scenario, n_learn, n_observe)
+    base = LearningOptions(learn_window_s=n_learn * TS, observe_window_s=n_observe * TS,
+                           size_window=False, tail_weight=1.0)
+    rms0 = float(np.sqrt(np.mean(e0 ** 2)))
+    with_identified, runs = _learn_on(true, e0, base, design, scenario)
+    nominal_only, _ = _learn_on(true, e0, dataclasses.replace(base, identify='none'), design,
+                                scenario)
+    assert len(runs) == 3 and with_identified.runs == 3
+    assert [r.response for r in with_identified.rounds] == [
+        'none', 'nominal', 'identified (secant) from 2 pair(s)',     # a pair per direction
+        'identified (secant) from 4 pair(s)']
+    assert with_identified.best.rms_m < 0.2 * rms0
+    assert with_identified.best.rms_m < 0.9 * nominal_only.best.rms_m
+    dw = np.random.default_rng(1).normal(size=n_learn)
+    secant = secant_response(nominal, [(dw, true @ dw)])
+    assert np.allclose(secant @ dw, true @ dw, rtol=0, atol=1e-12 * np.abs(true @ dw).max())
+    other = np.zeros(n_learn)
+    other[0] = 1.0
+    other -= dw * (dw @ other) / (dw @ dw)          # orthogonal to dw: left as it was
+    assert np.allclose(secant @ other, nominal @ other, rtol=0, atol=1e-15)
+
+
+def test_the_guard_builds_every_update_on_the_best_round_so_far(default_loop):
+    """A loop whose sign is the model's opposite: round 1 makes the error worse; round 2 is
+    built on round 0 (its waveform, its error), never on round 1, and round 0 is kept."""
+    scenario, design = default_loop
+    n_learn, n_observe = 40, 60
+    nominal, _, e0 = _plant_unlike_its_model(design, scenario, n_learn, n_observe)
+    options = LearningOptions(learn_window_s=n_learn * TS, observe_window_s=n_observe * TS,
+                              size_window=False, identify='none', rounds=2)
+    result, runs = _learn_on(-nominal, e0, options, design, scenario)
+    assert result.rounds[1].rms_m > result.rounds[0].rms_m
+    assert result.best.index == 0
+    # Built on round 0: the same update again (round 1's waveform), not one from round 1.
+    assert np.allclose(runs[1].waveform(-1), runs[0].waveform(-1))
+
+
+def test_the_learning_window_ends_where_the_error_does():
+    e = np.zeros(300)
+    e[10:50] = 1e-7                     # the error lasts 50 samples; a noise of 1 nm after it
+    e[50:] = 1e-9 * np.sin(np.arange(250))
+    assert sized_learn_window([e], 300, 2e-9, 30) == 49 + 30
+    assert sized_learn_window([e], 60, 2e-9, 30) == 60                 # at most the longest
+    assert sized_learn_window([np.zeros(300)], 300, 2e-9, 30) == 30    # at least the margin
+    later = e.copy()
+    later[120] = -5e-8                  # another direction's error lasts longer
+    assert sized_learn_window([e, later], 300, 2e-9, 30) == 150
+
+
+def test_the_weights_count_the_metrics_window_whole_and_the_tail_less():
+    w = error_weights(400, TS, LearningOptions(tail_weight=0.3))
+    assert np.all(w[:200] == 1.0) and np.all(w[200:] == 0.3)
+
+
+def test_learning_is_asked_where_the_step_leaves_nanometres_above_the_noise_or_a_larger_glitch():
+    from qg_tuner.evaluation import ReversalMetrics
+
+    def m(inverse, glitch=1e-6):
+        return [ReversalMetrics(0.5, -1, glitch, 0.008, inverse, 0.02, 1e-7)]
+    assert needs_learning(m(0.15e-6), m(1e-6), 0.1) is None               # 15 % > 10 %
+    assert needs_learning(m(0.05e-6), m(1e-6), 0.1) is not None           # 5 %
+    assert needs_learning(m(5e-9), m(20e-9), 0.1, 3e-9) is None           # 25 %, above 3 nm
+    assert needs_learning(m(2.5e-9), m(20e-9), 0.1, 3e-9) is not None     # under the noise
+    assert needs_learning(m(1e-9, 1.2e-6), m(1e-6), 0.1, 2e-9, 0.0, 1e-9) is None  # glitch

@@ -192,6 +192,7 @@ class Row:
     learned_glitch: float = math.nan
     learned_inverse: float = math.nan
     learned_note: str = ''
+    learning: Optional[dict] = None       # what the learning used (LearningResult.as_json)
 
     @staticmethod
     def _reduction(before: float, after: float) -> float:
@@ -267,6 +268,7 @@ class InProcessCases:
 
     several_accelerations = False
     learns = True
+    learns_without_step = True
 
     def __init__(self, scenario: Scenario,
                  learning_options: Optional[LearningOptions] = None) -> None:
@@ -299,8 +301,7 @@ class InProcessCases:
         result = learn_correction(run, start, start, conventional,
                                   design_from_scenario(self.scenario), self.scenario.nominal_model,
                                   ts, self.scenario.controller.current_limit_a,
-                                  self.learning_options,
-                                  floor_m=2.0 * self.scenario.plant.encoder_resolution_m)
+                                  self.learning_options, floor_m=noise_floor_m(self.scenario))
         self.learning[case.name] = result
         return result.best.result
 
@@ -315,6 +316,12 @@ class InProcessCases:
         self.offset_s = tune_time_offset(run, self.scenario.sample_period_s,
                                          conventional=conventional).offset_s
         return self.offset_s, runs[self.offset_s]
+
+
+def noise_floor_m(scenario: Scenario) -> float:
+    """What the encoder cannot tell from nothing [m]: two counts, or three sigma of its noise."""
+    plant = scenario.plant
+    return max(2.0 * plant.encoder_resolution_m, 3.0 * plant.encoder_noise_std_m)
 
 
 def sweep_cases(time_offset: bool) -> Tuple[TableCase, ...]:
@@ -346,6 +353,13 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
     conventional = runs['conventional']
     conv = at('conventional')
     row.conv_glitch, row.conv_inverse = conv.glitch_m, conv.inverse_peak_m
+    if 'proposed_learned' in runs:
+        learned = at('proposed_learned')
+        row.learned_runs = runner.learning['proposed_learned'].runs
+        row.learned_glitch, row.learned_inverse = learned.glitch_m, learned.inverse_peak_m
+        row.learning = runner.learning['proposed_learned'].as_json()
+    else:
+        row.learned_note = done.left_out.get('proposed_learned', '')
     if 'proposed' not in runs:
         row.note = f'no tuning ({done.left_out["proposed"]})'
         row.seconds = time.perf_counter() - start
@@ -369,12 +383,6 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
         row.offset_step_tau_s, row.offset_step_g_s = step.tau_s, step.g_s_a
         both = at('time_offset_and_step')
         row.offset_step_glitch, row.offset_step_inverse = both.glitch_m, both.inverse_peak_m
-    if 'proposed_learned' in runs:
-        learned = at('proposed_learned')
-        row.learned_runs = runner.learning['proposed_learned'].runs
-        row.learned_glitch, row.learned_inverse = learned.glitch_m, learned.inverse_peak_m
-    else:
-        row.learned_note = done.left_out.get('proposed_learned', '')
     if row.conv_inverse > 2.0 * floor \
             and row.prop_inverse > (retune_above / 100.0) * row.conv_inverse:
         loop = retune_loop(lambda injections: simulate(scenario, 'proposed',

@@ -141,7 +141,8 @@ def summary(rows: List[Row]) -> List[dict]:
                              'inverse_um': r.learned_inverse * 1e6,
                              'inverse_reduction_pct': r.learned_reduction,
                              'glitch_change_pct': r.learned_glitch_change,
-                             'left_out': r.learned_note},
+                             'left_out': r.learned_note,
+                             'learning': r.learning},
     } for r in rows]
 
 
@@ -149,7 +150,7 @@ def methods_table(rows: List[Row]) -> str:
     """Each method against the conventional compensation at the evaluated reversal: the
     inverse response left [um], its cut [%], the glitch's change [%] and the runs it needs
     after the conventional one (the step 1; the re-tuning 1 + its rounds; the learned
-    correction 1 + its rounds; '-': not run, the learned case where the step leaves <= 20 %)."""
+    correction 1 + its rounds; '-': not run, the learned case where the step leaves little)."""
     def cell(inverse: float, cut: float, glitch: float, runs: object) -> str:
         return (f'{_f(inverse * 1e6, ".3f", 7)}{_f(cut, ".0f", 5)}{_f(glitch, "+.1f", 7)}'
                 f'{runs if runs is not None else "-":>5}')

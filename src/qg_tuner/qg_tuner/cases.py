@@ -135,6 +135,8 @@ class CaseRunner(Protocol):
     # A runner with ``learns = True`` also has:
     #   learn(case, step, start_result, conventional_result) -> result
     # the learning rounds from ``start_result`` (the run of case.learned_from with ``step``).
+    # With ``learns_without_step = True`` a learned case whose learned_from case was left out
+    # (no tuning) learns from the conventional run with step None.
 
 
 @dataclass
@@ -160,11 +162,13 @@ def run_cases(runner: CaseRunner, cases: Sequence[Case] = CASES,
     for case in cases_for(runner.several_accelerations, cases, getattr(runner, 'learns', False)):
         if case.learned_from is not None:
             start = case.learned_from
-            if start not in out.results:
+            if start not in out.results and not getattr(runner, 'learns_without_step', False):
                 out.left_out[case.name] = f'{start}: {out.left_out.get(start, "not run")}'
                 continue
+            # Without the step (no tuning), from the conventional run: the correction alone.
+            begin = out.results.get(start, out.results['conventional'])
             try:
-                out.results[case.name] = runner.learn(case, steps.get(start), out.results[start],
+                out.results[case.name] = runner.learn(case, steps.get(start), begin,
                                                       out.results['conventional'])
             except leave_out_on as exc:
                 out.left_out[case.name] = str(exc)
