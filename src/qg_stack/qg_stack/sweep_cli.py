@@ -2,13 +2,16 @@
 
     python scripts/sweep.py [--out DIR] [--retune-above PCT] [--retune-relaxation R] [--quick]
                             [--workers N | --serial] [--scheduler ADDRESS]
+    python scripts/sweep.py --drift [--out DIR]
 
 Every mismatch of ``qg_stack.sweep`` (no ROS), the table of ``qg_stack.sweep_report`` printed,
 sweep.png and sweep.json saved in --out. The cases run in parallel on a Dask LocalCluster of
 --workers processes (default: one per core); --scheduler ADDRESS runs them on that running
 Dask cluster instead (``dask scheduler`` and ``dask worker ADDRESS``, in the qg environment on
 every machine); --serial one after the other in this process. The rows are the same however
-they ran.
+they ran. --drift runs the drift study instead (``qg_stack.sweep_drift``: a correction learned
+on one plant and applied on a changed one, with and without one automatic re-learning round)
+and writes drift.json in --out.
 """
 
 from __future__ import annotations
@@ -42,6 +45,11 @@ def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Nam
                         help="relaxation of the re-tuning rounds (default 'inverse': with "
                              "'cutoff' a round reproduces the one-shot step, see qg_stack.sweep)")
     parser.add_argument('--quick', action='store_true', help='every other value only')
+    parser.add_argument('--drift', action='store_true',
+                        help='the drift study instead: learn on a sweep row\'s plant, apply on '
+                             'a changed one (T_c +-20 %%, D +-50 %%, J +20 %%), with and without '
+                             'one automatic re-learning round; writes drift.json in --out '
+                             '(qg_stack.sweep_drift)')
     where = parser.add_mutually_exclusive_group()
     where.add_argument('--workers', type=int, default=None, metavar='N',
                        help='processes of the local Dask cluster (default: one per core)')
@@ -55,11 +63,31 @@ def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Nam
     return args
 
 
+def drift(base: dict, out: Path, start: float) -> int:
+    """The drift study (qg_stack.sweep_drift): its table printed, drift.json in ``out``."""
+    from .sweep_drift import drift_rows
+    rows = drift_rows(base, progress=lambda line: print(f'  {line}', file=sys.stderr,
+                                                         flush=True))
+    print(f'{"case":<16}{"change":<11}{"re-learning":<13}{"conventional":>13}{"left":>10}'
+          f'{"cut":>8}\n{"":<40}{"[um]":>13}{"[um]":>10}{"[%]":>8}')
+    for r in rows:
+        cut = '-' if r['cut_pct'] is None else f'{r["cut_pct"]:.1f}'
+        how = r['relearning'] + (' (ran)' if r['relearned'] else '')
+        print(f'{r["case"]:<16}{r["change"]:<11}{how:<13}{r["inverse_um_conventional"]:>13.4f}'
+              f'{r["inverse_um_left"]:>10.4f}{cut:>8}')
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'drift.json').write_text(json.dumps(rows, indent=1) + '\n')
+    print(f'\n{len(rows)} rows in {time.perf_counter() - start:.0f} s; data {out / "drift.json"}')
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) -> int:
     """The sweep; results in --out, else ``runs_dir`` (default ./runs) / sweep."""
     args = parse_args(argv, (runs_dir or Path.cwd() / 'runs') / 'sweep')
     base = yaml.safe_load(default_scenario_path().read_text())
     start = time.perf_counter()
+    if args.drift:
+        return drift(base, args.out, start)
     rows = run_sweep(base, args.quick, args.retune_above, args.retune_relaxation,
                      progress=lambda case, row: print(
                          f'  {case.parameter} = {case.label}: {row.seconds:.1f} s',

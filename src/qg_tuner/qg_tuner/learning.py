@@ -223,13 +223,15 @@ class LearningRound:
 
 @dataclass
 class LearningResult:
-    """The rounds run, the one kept (``best``), why the learning stopped, and the windows
-    used [s]: the waveform's length and the error observed."""
+    """The rounds run, the one kept (``best``), why the learning stopped, the windows used
+    [s] (the waveform's length, the error observed) and the lifted response identified from
+    every round (the nominal one without identification), for re-learning later."""
 
     rounds: List[LearningRound] = field(default_factory=list)
     stop_reason: str = ''
     window_s: float = math.nan
     observe_window_s: float = math.nan
+    response: Optional[np.ndarray] = None      # the lifted response identified from all rounds
 
     @property
     def best(self) -> LearningRound:
@@ -347,13 +349,18 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
                      nominal_model: NominalModel, sample_period_s: float,
                      current_limit_a: float, options: LearningOptions = LearningOptions(),
                      floor_m: float = 0.0,
-                     say: Callable[[str], object] = lambda line: None) -> LearningResult:
+                     say: Callable[[str], object] = lambda line: None,
+                     initial: Optional[LearnedCorrection] = None,
+                     initial_response: Optional[np.ndarray] = None) -> LearningResult:
     """Learning rounds from the run with the paper's step (``step_result``, its recording; or
     the conventional run where there is no step): ``run(correction)`` runs the motion again
     with the step and ``correction`` and returns (its result, its recording).
     ``conventional_recording``: the conventional case's run (the glitch bound, and whether
     learning is needed: ``needs_learning`` with ``floor_m`` [m], LearningError with its reason
-    where it is not).
+    where it is not). ``initial``: the correction round 0 already ran with (re-learning a
+    correction learned before, on a plant that has changed since); None: none.
+    ``initial_response``: a lifted response identified before (``LearningResult.response``,
+    observing as many samples) for round 1 in place of the nominal one.
 
     The waveform's length is sized to where round 0's error is (``sized_learn_window``, at
     most ``options.learn_window_s``). Round 1's update uses the nominal loop's lifted
@@ -375,6 +382,8 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
     n_learn = (sized_learn_window(list(first.values()), n_max, floor_m,
                                   _samples(options.window_margin_s, sample_period_s))
                if options.size_window else n_max)
+    if initial is not None:           # never shorter than the correction it starts from
+        n_learn = min(max(n_learn, max(initial.waveform(d).size for d in (-1, 1))), n_max)
     nominal = error_response_matrix(design, nominal_model, sample_period_s, n_learn, n_observe,
                                     options.step_model)
 
@@ -394,13 +403,23 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
 
     windows: Dict[int, Dict[int, np.ndarray]] = {}
     weights = error_weights(n_observe, sample_period_s, options)
-    out = LearningResult([measured(0, None, step_result, step_recording, 'none')],
+    out = LearningResult([measured(0, initial, step_result, step_recording, 'none')],
                          window_s=n_learn * sample_period_s,
-                         observe_window_s=n_observe * sample_period_s)
+                         observe_window_s=n_observe * sample_period_s, response=nominal)
+    if initial_response is not None:
+        if initial_response.shape[0] != n_observe:
+            raise LearningError(f'the response identified before observes '
+                                f'{initial_response.shape[0]} samples, these windows {n_observe}')
+        # Its columns where it has them (the waveform may have grown), the nominal ones after.
+        nominal = nominal.copy()
+        k = min(initial_response.shape[1], n_learn)
+        nominal[:, :k] = initial_response[:, :k]
     pairs: List[Tuple[np.ndarray, np.ndarray]] = []
     for index in range(1, options.rounds + 1):
         base = min(out.rounds, key=lambda r: (not r.glitch_ok, r.rms_m))
         response, regularization, used = nominal, options.regularization, 'nominal'
+        if initial_response is not None:
+            regularization, used = options.identified_regularization, 'identified before'
         if options.identify == 'secant' and pairs:
             response = secant_response(nominal, pairs)
             regularization = options.identified_regularization
@@ -416,4 +435,6 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
             if d in windows[base.index]:
                 pairs.append((new[d] - old[d], windows[index][d] - windows[base.index][d]))
     out.stop_reason = f'{options.rounds} rounds'
+    if options.identify == 'secant' and pairs:
+        out.response = secant_response(nominal, pairs)
     return out
