@@ -539,13 +539,15 @@ def learning_steps(data: dict) -> List[str]:
 def learning_rounds(data: dict) -> List[str]:
     """The learning study's rounds, at every reversal."""
     data = data['summary']
-    lines = ['| round | RMS over 300 ms [um] | peak current [A] | glitch [um] (per reversal) | '
-             'inverse [um] (per reversal) |', '|---|---|---|---|---|']
+    observed_ms = data['learning'].get('observe_window_s', 0.3) * 1e3
+    lines = [f'| round | response of its update | RMS over {observed_ms:.0f} ms [um] (weighted) | '
+             'peak current [A] | glitch [um] (per reversal) | inverse [um] (per reversal) |',
+             '|---|---|---|---|---|---|']
     for r in data['learning']['rounds']:
         glitch = ', '.join(f'{m["glitch_um"]:.4f}' for m in r['reversals'])
         inverse = ', '.join(f'{m["inverse_peak_um"]:.4f}' for m in r['reversals'])
-        lines.append(f'| {r["round"]} | {r["rms_um"]:.4f} | {r["peak_current_a"]:.3f} | '
-                     f'{glitch} | {inverse} |')
+        lines.append(f'| {r["round"]} | {r.get("response", "nominal")} | {r["rms_um"]:.4f} | '
+                     f'{r["peak_current_a"]:.3f} | {glitch} | {inverse} |')
     return lines
 
 

@@ -231,9 +231,7 @@ def summary(data: Dict[str, object]) -> Dict[str, object]:
                 float(v.predicted_m[int(round(v.tau_s / ts)):].max()), 0.0) * 1e6,
             'glitch_um': v.glitch_m * 1e6, 'inverse_um': v.inverse_m * 1e6} for v in data['variants']],
         'sweep_rows': [_row_methods(r) for r in data['sweep_rows']],
-        'learning': {'runs': learning.runs, 'kept_round': learning.best.index,
-                     'stop_reason': learning.stop_reason,
-                     'rounds': [r.as_json() for r in learning.rounds]},
+        'learning': learning.as_json(),
     }
 
 
