@@ -159,6 +159,18 @@ def mirrored_windows(recording: AxisRecording, sample_period_s: float,
     return out
 
 
+def _waveforms(correction: Optional[LearnedCorrection], n: int) -> Dict[int, np.ndarray]:
+    """{direction: the first n samples of its waveform [A], zero-padded (None: zeros)}."""
+    out = {}
+    for d in (-1, 1):
+        w = np.zeros(n)
+        if correction is not None:
+            have = correction.waveform(d)[:n]
+            w[:have.size] = have
+        out[d] = w
+    return out
+
+
 def error_weights(n_observe: int, sample_period_s: float,
                   options: LearningOptions) -> np.ndarray:
     """The weight of each observed sample's error in the update and the RMS: 1 over the
@@ -185,11 +197,7 @@ def learning_update(correction: Optional[LearnedCorrection], recording: AxisReco
     if windows is None:
         windows = mirrored_windows(recording, sample_period_s, n_observe)
     waveforms = {}
-    for d in (-1, 1):
-        old = np.zeros(n_learn)
-        if correction is not None:
-            w = correction.waveform(d)[:n_learn]
-            old[:w.size] = w
+    for d, old in _waveforms(correction, n_learn).items():
         if d in windows:
             step = -options.gain * np.linalg.solve(normal, weighted.T @ (
                 error_weights(n_observe, sample_period_s, options) * windows[d]))
@@ -331,17 +339,6 @@ def secant_response(nominal: np.ndarray,
 
 
 Runner = Callable[[LearnedCorrection], Tuple[object, AxisRecording]]
-
-
-def _waveforms(correction: Optional[LearnedCorrection], n: int) -> Dict[int, np.ndarray]:
-    out = {}
-    for d in (-1, 1):
-        w = np.zeros(n)
-        if correction is not None:
-            have = correction.waveform(d)[:n]
-            w[:have.size] = have
-        out[d] = w
-    return out
 
 
 def learn_correction(run: Runner, step_result: object, step_recording: AxisRecording,
