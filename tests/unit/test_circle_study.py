@@ -80,7 +80,8 @@ def test_the_summary_has_the_documented_shape(summary):
         assert feed['direction'] in ('ccw', 'cw')
         assert feed['acceleration_m_s2'] == pytest.approx((feed['feed_mm_min'] / 6e4) ** 2 / 0.025)
         assert set(feed['cases']) == {'none', 'conventional', 'proposed', 'proposed_table',
-                                      'time_offset', 'time_offset_and_step'}
+                                      'time_offset', 'time_offset_and_step',
+                                      'learned_correction'}
         for case in feed['cases'].values():
             assert {'circular_deviation_um', 'max_glitch_um', 'max_inverse_um'} <= set(case)
             for axis in ('x', 'y'):

@@ -213,13 +213,15 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
                     step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
                     step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
                     settle_s: float = 0.0, step_waveform: str = 'square',
-                    friction_table_time_offsets_s: Optional[Mapping[str, float]] = None
+                    friction_table_time_offsets_s: Optional[Mapping[str, float]] = None,
+                    learned_corrections: Optional[Mapping[str, object]] = None
                     ) -> CircleRun:
     """Run the circle with both axes in mode 'none' / 'conventional' / 'proposed'.
 
     step_injections / step_injection_tables: per axis ('x', 'y'), the fixed step or the table
     over acceleration (a table wins where both are given). friction_table_time_offsets_s: per
-    axis, the friction table read at the reference of t_k + offset [s] (default 0). settle_s:
+    axis, the friction table read at the reference of t_k + offset [s] (default 0).
+    learned_corrections: per axis, a LearnedCorrection added in mode 'proposed'. settle_s:
     samples run after the end of the motion [s]. Raises ControllerError / StepInjectionError
     for bad settings.
     """
@@ -227,7 +229,8 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
     step_injections = dict(step_injections or {})
     step_injection_tables = dict(step_injection_tables or {})
     offsets_s = dict(friction_table_time_offsets_s or {})
-    for given in (step_injections, step_injection_tables, offsets_s):
+    learned = dict(learned_corrections or {})
+    for given in (step_injections, step_injection_tables, offsets_s, learned):
         unknown = set(given) - set(AXES)
         if unknown:
             raise ValueError(f'axes are x and y, got {", ".join(sorted(unknown))}')
@@ -240,7 +243,8 @@ def simulate_circle(scenarios: CircleScenarios, mode: str, *,
             scenario, mode, step_injections=step_injections.get(axis),
             friction_table=scenario_friction_table(scenario), step_waveform=step_waveform,
             step_injection_table=step_injection_tables.get(axis),
-            friction_table_time_offset_s=offsets_s.get(axis, 0.0)))
+            friction_table_time_offset_s=offsets_s.get(axis, 0.0),
+            learned_correction=learned.get(axis)))
         plants.append(default_simulator(scenario))
     n = circle_samples(controllers[0].reference.path, scenarios.x.sample_period_s, settle_s)
     recorders = [_AxisRecorder(n) for _ in AXES]

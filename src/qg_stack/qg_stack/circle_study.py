@@ -15,7 +15,10 @@ direction (ccw, cw), both axes (``qg_stack.circle``) run the cases
   t_k + delta (``friction_table_time_offset_s``), delta tuned per axis at the tuning feed from
   recorded runs at trial offsets (``qg_tuner.time_offset``, as run_stack's time_offset case);
 * ``time_offset_and_step``: that offset and, on top, a step table over acceleration tuned as
-  for ``proposed_table`` but from the time_offset runs' error.
+  for ``proposed_table`` but from the time_offset runs' error;
+* ``learned_correction`` (in process only, ``StudyOptions.learned``): no step, a correction
+  current learned over repeats of the circle on top of the conventional compensation at each
+  tuned feed and interpolated over the acceleration at the others (``qg_stack.circle_learning``).
 
 Feeds listed as check feeds are run but not tuned: the table interpolates there. The ramps of
 the angular speed are given as an arc (``lead_arc_deg``, the same at every feed), so the peak
@@ -86,7 +89,8 @@ class StudyOptions:
     tuning_feed_m_per_min: the feed of the proposed case's step (None: the middle tuned feed).
     runner: runs one circle with the arguments of ``simulate_circle`` and returns its CircleRun
     (None: ``simulate_circle``, in process; ``qg_stack.xy_graph.CircleGraphRunner``: through
-    the XY node graph)."""
+    the XY node graph). learned: the case learned_correction too (in process only: with a
+    runner it is left out)."""
 
     radius_m: float = DEFAULT_RADIUS_M
     feeds_m_per_min: Sequence[float] = DEFAULT_FEEDS_M_PER_MIN
@@ -102,6 +106,7 @@ class StudyOptions:
     x_scenario: Optional[str] = None
     y_scenario: Optional[str] = None
     runner: Optional[Callable[..., CircleRun]] = None
+    learned: bool = True
     tuned_feed_set: Tuple[float, ...] = field(init=False, default=())
 
     def __post_init__(self) -> None:
@@ -377,6 +382,20 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     runner = CircleCases(options, base, circles, feeds, out, log)
     run_cases(runner, CASE_TABLE)
     reduced = runner.reduced
+    cases, learning = CASES, {}
+    if options.learned and options.runner is None:
+        from .circle_learning import CASE, learned_runs
+        log('learned correction: learning at the tuned feeds, interpolated at the others')
+        runs, learned = learned_runs(circles, options.feeds_m_per_min, feeds, options.directions,
+                                     options.tuning_window_s)
+        for (feed, direction), run in runs.items():
+            reduced[(feed, direction, CASE)] = _reduce(run, options.window_s, False,
+                                                       f'{feed * 1000:.0f} mm/min {direction}')
+        cases = CASES + (CASE,)
+        learning = {f'{feed * 1000:.0f}': {axis: {k: v for k, v in result.as_json().items()
+                                                  if k != 'rounds'}
+                                           for axis, result in per_axis.items()}
+                    for feed, per_axis in learned.items()}
     points, table_files, offsets = runner.points, runner.table_files, runner.offsets
     chosen = runner.chosen_offsets
 
@@ -388,7 +407,7 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
             entries.append({
                 'feed_mm_min': feed * 1000.0, 'acceleration_m_s2': acceleration,
                 'direction': direction, 'tuned': feed in options.feeds_m_per_min,
-                'cases': {c: reduced[(feed, direction, c)].metrics for c in CASES}})
+                'cases': {c: reduced[(feed, direction, c)].metrics for c in cases}})
         if options.figures and out is not None:
             paths = _figures(out, feed, acceleration, options.radius_m,
                              {(d, c): reduced[(feed, d, c)] for d in options.directions
@@ -416,6 +435,7 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
         'time_offset_trials': {axis: [{'offset_s': t.offset_s, 'glitch_um': t.glitch_m * 1e6,
                                        'inverse_um': t.inverse_m * 1e6} for t in tuning.trials]
                                for axis, tuning in offsets.items()},
+        'learning': learning,
         'figures': figures, 'wall_time_s': time.monotonic() - started,
     }
 
@@ -447,17 +467,18 @@ def format_table(summary: dict) -> str:
     """The feeds x cases table: G, and the largest glitch and inverse response of X / Y."""
     short = {'none': 'none', 'conventional': 'conv', 'proposed': 'fixed',
              'proposed_table': 'table', 'time_offset': 'offset',
-             'time_offset_and_step': 'offset + table'}
+             'time_offset_and_step': 'offset + table', 'learned_correction': 'learned'}
+    cases = list(summary['feeds'][0]['cases']) if summary['feeds'] else list(CASES)
     head1 = f'{"feed":>6} {"a":>7} {"dir":>4}  ' + ''.join(
-        f'| {short[c]:^26}' for c in CASES)
+        f'| {short[c]:^26}' for c in cases)
     head2 = f'{"mm/min":>6} {"m/s^2":>7} {"":>4}  ' + ''.join(
-        f'| {"G":>6} {"glitch":>6} {"inv x":>6} {"inv y":>6}' for _ in CASES)
+        f'| {"G":>6} {"glitch":>6} {"inv x":>6} {"inv y":>6}' for _ in cases)
     lines = [head1, head2, '-' * len(head2)]
     for entry in summary['feeds']:
         mark = '' if entry['tuned'] else '*'
         row = (f'{entry["feed_mm_min"]:>5.0f}{mark:1s} {entry["acceleration_m_s2"]:>7.4f} '
                f'{entry["direction"]:>4}  ')
-        for c in CASES:
+        for c in cases:
             m = entry['cases'][c]
             row += (f'| {_um(m["circular_deviation_um"])} {_um(m["max_glitch_um"])} '
                     f'{_um(m["axes"]["x"]["max_inverse_um"])} '

@@ -1,0 +1,124 @@
+"""A correction learned over the circle's reversals, per axis, over the reversal acceleration.
+
+The case ``learned_correction`` of the circle study (issue 33), the quadrant-error
+compensation learned as Siemens' learns it: no step and no model of the lobe, a current
+waveform after each axis reversal learned over repeats of the circle (``qg_tuner.learning``:
+the first update on the nominal loop, the later ones on the response identified from the
+repeats, the guard) on top of the conventional compensation, at each tuned feed (its
+acceleration v^2 / R), and at any other feed interpolated over the acceleration, sample by
+sample (``interpolated``, held at the ends), as the step table interpolates its steps.
+
+Each axis learns in its own repeats (the axes do not interact in the plants), the other axis
+running with what it has learned so far; the runs are of the first direction of the study and
+the correction serves both (an axis' reversals are the same at ccw and cw). Units: s, A, m.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Dict, Sequence, Tuple
+
+import numpy as np
+
+from qg_controller.design import design_from_scenario
+from qg_controller.learned_correction import LearnedCorrection
+from qg_tuner.learning import LearningOptions, LearningResult, learn_correction
+
+from .circle import AXES, CircleScenarios, simulate_circle
+
+__all__ = ['interpolated', 'learn_at_feed', 'learned_runs', 'mirrored_where_missing', 'CASE',
+           'CIRCLE_LEARNING']
+
+CASE = 'learned_correction'
+# The circle's reversals fall anywhere between two samples, and the correction starts at the
+# first sample after each: a smoother waveform (more regularization on the identified
+# response) is less sensitive to that sub-sample phase than the 1-D motion's default.
+CIRCLE_LEARNING = LearningOptions(identified_regularization=0.02)
+
+
+def interpolated(corrections: Dict[float, LearnedCorrection],
+                 acceleration_m_s2: float) -> LearnedCorrection:
+    """The correction at ``acceleration_m_s2`` [m/s^2] from those learned at the accelerations
+    of ``corrections``: each sample linear in the acceleration between the nearest two, held
+    beyond the ends; a shorter waveform is zero after its end."""
+    accelerations = sorted(corrections)
+    ts = corrections[accelerations[0]].sample_period_s
+    waveforms = {}
+    for d in (-1, 1):
+        n = max(corrections[a].waveform(d).size for a in accelerations)
+        if n == 0:
+            continue
+        table = np.zeros((len(accelerations), n))
+        for i, a in enumerate(accelerations):
+            w = corrections[a].waveform(d)
+            table[i, :w.size] = w
+        waveforms[d] = np.array([np.interp(acceleration_m_s2, accelerations, table[:, k])
+                                 for k in range(n)])
+    return LearnedCorrection.from_arrays(ts, waveforms)
+
+
+def learn_at_feed(circle: CircleScenarios, settle_s: float,
+                  options: LearningOptions = CIRCLE_LEARNING,
+                  say: Callable[[str], object] = lambda line: None
+                  ) -> Tuple[Dict[str, LearnedCorrection], Dict[str, LearningResult]]:
+    """({axis: the correction kept}, {axis: its learning}) on ``circle`` (one feed and
+    direction), from its conventional run; an axis whose round 0 is kept gets an empty one."""
+    conventional = simulate_circle(circle, 'conventional', settle_s=settle_s)
+    corrections: Dict[str, LearnedCorrection] = {}
+    results: Dict[str, LearningResult] = {}
+    for axis in AXES:
+        scenario = circle.axis(axis)
+        ts = scenario.sample_period_s
+
+        def run(correction: LearnedCorrection, axis: str = axis):
+            result = simulate_circle(circle, 'proposed', settle_s=settle_s,
+                                     learned_corrections={**corrections, axis: correction})
+            return result, result.axes[axis]
+
+        result = learn_correction(
+            run, conventional, conventional.axes[axis], conventional.axes[axis],
+            design_from_scenario(scenario), scenario.nominal_model, ts,
+            scenario.controller.current_limit_a, options,
+            floor_m=2.0 * scenario.plant.encoder_resolution_m,
+            say=lambda line, axis=axis: say(f'    {axis}: {line}'))
+        results[axis] = result
+        corrections[axis] = mirrored_where_missing(
+            result.best.correction or LearnedCorrection.from_arrays(ts, {}))
+    return corrections, results
+
+
+def mirrored_where_missing(correction: LearnedCorrection) -> LearnedCorrection:
+    """A direction the learning saw no complete window of takes the other direction's
+    waveform (in the paper's sign the two are alike: the mirrored frame)."""
+    waveforms = {d: correction.waveform(d) for d in (-1, 1)}
+    for d in (-1, 1):
+        if not waveforms[d].size:
+            waveforms[d] = waveforms[-d]
+    return LearnedCorrection.from_arrays(correction.sample_period_s,
+                                         {d: w for d, w in waveforms.items() if w.size})
+
+
+def learned_runs(circles: Dict[Tuple[float, str], CircleScenarios], tuned: Sequence[float],
+                 feeds: Sequence[float], directions: Sequence[str], settle_s: float,
+                 options: LearningOptions = CIRCLE_LEARNING,
+                 say: Callable[[str], object] = lambda line: None):
+    """{(feed, direction): the run with the correction} at every feed: learned at the ``tuned``
+    feeds (their first direction), interpolated over the acceleration at the others; and
+    {feed: {axis: LearningResult}} of the tuned ones."""
+    def acceleration(feed: float) -> float:
+        return circles[(feed, directions[0])].circle.reversal_acceleration_m_s2
+
+    per_axis: Dict[str, Dict[float, LearnedCorrection]] = {axis: {} for axis in AXES}
+    learning = {}
+    for feed in tuned:
+        say(f'  learning at {feed * 1000:.0f} mm/min ({directions[0]})')
+        corrections, learning[feed] = learn_at_feed(circles[(feed, directions[0])], settle_s,
+                                                    options, say)
+        for axis in AXES:
+            per_axis[axis][acceleration(feed)] = corrections[axis]
+    runs = {}
+    for feed in feeds:
+        at = {axis: interpolated(per_axis[axis], acceleration(feed)) for axis in AXES}
+        for direction in directions:
+            runs[(feed, direction)] = simulate_circle(circles[(feed, direction)], 'proposed',
+                                                      settle_s=settle_s, learned_corrections=at)
+    return runs, learning
