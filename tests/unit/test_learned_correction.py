@@ -23,6 +23,10 @@ def test_the_current_is_the_paper_sign_mirrored_per_direction_and_zero_outside()
     assert c.current_a(0.001, 1) == -0.2 and c.current_a(0.0009999999, 1) == -0.2  # on the grid
     assert c.current_a(0.002, 1) == 0.0 and c.current_a(0.001, -1) == 0.0
     assert c.current_a(-0.001, 1) == 0.0
+    # Between samples (a reversal between two of the controller's): linear in tau, 0 after.
+    assert c.current_a(0.0004, 1) == pytest.approx(-(0.1 + 0.4 * (0.2 - 0.1)))
+    assert c.current_a(0.0015, 1) == pytest.approx(-0.5 * 0.2)       # toward 0 after the last
+    assert c.current_a(0.0004, -1) == pytest.approx(0.6 * 0.3)
     assert c.peak_a() == 0.3
 
 

@@ -5,7 +5,9 @@ motion: one waveform per reversal direction d, sampled on the controller's grid,
 w_d[n] [A] at tau = n Ts after the reversal (n = 0 .. N-1), 0 after the last sample. It is
 signed as the paper's g_s (qg_controller.step_injection): the current applied is -d w_d[n],
 so that a positive w gives e_us <= 0 at the paper's reversal (d = -1) and the same shape
-mirrored at the other. The controller adds it in mode 'proposed', on top of the injected step,
+mirrored at the other; between two samples (a reversal between the controller's samples, on a
+circle) the current is linear in tau, so that it keeps its time after the reversal whatever
+the reversal's phase. The controller adds it in mode 'proposed', on top of the injected step,
 at every reversal but the start of motion (it is learned on reversals); it is part of
 ``current_step_injection_a`` on /tracking_error, the current injected after the reversal.
 
@@ -84,10 +86,16 @@ class LearnedCorrection:
     def current_a(self, time_since_reversal_s: float, direction: int) -> float:
         """The current to add [A] at tau [s] after a reversal of ``direction`` (+1 / -1)."""
         samples = self.to_positive if direction > 0 else self.to_negative
-        n = int(math.floor(time_since_reversal_s / self.sample_period_s + _GRID_SLACK))
-        if 0 <= n < len(samples):
-            return -samples[n] if direction > 0 else samples[n]
-        return 0.0
+        x = time_since_reversal_s / self.sample_period_s
+        n = int(math.floor(x + _GRID_SLACK))
+        if not 0 <= n < len(samples):
+            return 0.0
+        # Between samples (a reversal between two of the controller's, on a circle): linear
+        # in tau, so that the current keeps its time after the reversal; 0 after the last.
+        frac = x - n if x - n > _GRID_SLACK else 0.0      # on the grid: the sample itself
+        value = samples[n] + frac * ((samples[n + 1] if n + 1 < len(samples) else 0.0)
+                                     - samples[n])
+        return -value if direction > 0 else value
 
     def peak_a(self) -> float:
         """max |w| over both directions [A] (0 for none)."""

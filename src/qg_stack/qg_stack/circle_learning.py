@@ -29,10 +29,8 @@ __all__ = ['interpolated', 'learn_at_feed', 'learned_runs', 'mirrored_where_miss
            'CIRCLE_LEARNING']
 
 CASE = 'learned_correction'
-# The circle's reversals fall anywhere between two samples, and the correction starts at the
-# first sample after each: a smoother waveform (more regularization on the identified
-# response) is less sensitive to that sub-sample phase than the 1-D motion's default.
-CIRCLE_LEARNING = LearningOptions(identified_regularization=0.02)
+# Five repeats per feed and axis: the slowest feed's lobe (2000 mm/min) needs more than three.
+CIRCLE_LEARNING = LearningOptions(rounds=5)
 
 
 def interpolated(corrections: Dict[float, LearnedCorrection],
