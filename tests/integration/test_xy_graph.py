@@ -168,3 +168,30 @@ def test_a_composed_xy_graph_refuses_paced_plants_in_one_line(ros_processes, tmp
         monitor.close()
     assert '\n' not in str(raised.value)
     assert [p.returncode for p in ros_processes.processes] == [2]
+
+
+def test_a_learned_correction_through_the_xy_graph_equals_in_process(ros_processes, tmp_path):
+    """The learned case's runs on the graph: each axis' correction the controller's
+    learned_correction_file, the numbers those of simulate_circle, bit for bit (the file holds
+    every digit); an axis without one runs without."""
+    from qg_controller.learned_correction import LearnedCorrection, load_learned_correction
+    circle = load_circle_scenarios()
+    ts = circle.x.sample_period_s
+    tau = np.arange(60)
+    made = LearnedCorrection.from_arrays(ts, {1: 0.05 * np.exp(-tau / 15.0),
+                                              -1: 0.04 * np.exp(-tau / 20.0)})
+    runner = CircleGraphRunner(tmp_path, group=ros_processes, timeout_s=180.0, composed=True)
+    try:
+        graph = runner(circle, 'proposed', learned_corrections={'x': made}, steps=STEPS)
+    finally:
+        runner.close()
+    written = load_learned_correction(runner.last_bag.parent / 'learned_correction_x.csv')
+    assert written == made
+    alone = simulate_circle(circle, 'proposed', learned_corrections={'x': made})
+    for axis in ('x', 'y'):
+        for name in ('error_m', 'current_step_injection_a', 'current_total_a'):
+            np.testing.assert_array_equal(getattr(graph.axes[axis], name),
+                                          getattr(alone.axes[axis], name)[:STEPS],
+                                          err_msg=f'{axis} {name}')
+    assert np.abs(graph.axes['x'].current_step_injection_a).max() > 0.03   # it acted
+    assert not graph.axes['y'].current_step_injection_a.any()              # none on y

@@ -8,7 +8,8 @@ repeats, the guard) on top of the conventional compensation, at each tuned feed 
 acceleration v^2 / R), and at any other feed interpolated over the acceleration, sample by
 sample (``interpolated``, held at the ends), as the step table interpolates its steps.
 
-Each axis learns in its own repeats (the axes do not interact in the plants), the other axis
+In process or through the XY node graph (the controllers' learned_correction_file). Each axis
+learns in its own repeats (the axes do not interact in the plants), the other axis
 running with what it has learned so far; the runs are of the first direction of the study and
 the correction serves both (an axis' reversals are the same at ccw and cw). Units: s, A, m.
 """
@@ -23,7 +24,7 @@ from qg_controller.design import design_from_scenario
 from qg_controller.learned_correction import LearnedCorrection
 from qg_tuner.learning import LearningOptions, LearningResult, learn_correction
 
-from .circle import AXES, CircleScenarios, simulate_circle
+from .circle import AXES, CircleRun, CircleScenarios, simulate_circle
 
 __all__ = ['interpolated', 'learn_at_feed', 'learned_runs', 'mirrored_where_missing', 'CASE',
            'CIRCLE_LEARNING']
@@ -56,11 +57,14 @@ def interpolated(corrections: Dict[float, LearnedCorrection],
 
 def learn_at_feed(circle: CircleScenarios, settle_s: float,
                   options: LearningOptions = CIRCLE_LEARNING,
-                  say: Callable[[str], object] = lambda line: None
+                  say: Callable[[str], object] = lambda line: None,
+                  runner: Callable[..., CircleRun] = simulate_circle
                   ) -> Tuple[Dict[str, LearnedCorrection], Dict[str, LearningResult]]:
     """({axis: the correction kept}, {axis: its learning}) on ``circle`` (one feed and
-    direction), from its conventional run; an axis whose round 0 is kept gets an empty one."""
-    conventional = simulate_circle(circle, 'conventional', settle_s=settle_s)
+    direction), from its conventional run; an axis whose round 0 is kept gets an empty one.
+    ``runner``: runs a circle as ``simulate_circle`` (in process) does, or through the XY
+    graph (``qg_stack.xy_graph.CircleGraphRunner``)."""
+    conventional = runner(circle, 'conventional', settle_s=settle_s)
     corrections: Dict[str, LearnedCorrection] = {}
     results: Dict[str, LearningResult] = {}
     for axis in AXES:
@@ -68,8 +72,8 @@ def learn_at_feed(circle: CircleScenarios, settle_s: float,
         ts = scenario.sample_period_s
 
         def run(correction: LearnedCorrection, axis: str = axis):
-            result = simulate_circle(circle, 'proposed', settle_s=settle_s,
-                                     learned_corrections={**corrections, axis: correction})
+            result = runner(circle, 'proposed', settle_s=settle_s,
+                            learned_corrections={**corrections, axis: correction})
             return result, result.axes[axis]
 
         result = learn_correction(
@@ -98,7 +102,8 @@ def mirrored_where_missing(correction: LearnedCorrection) -> LearnedCorrection:
 def learned_runs(circles: Dict[Tuple[float, str], CircleScenarios], tuned: Sequence[float],
                  feeds: Sequence[float], directions: Sequence[str], settle_s: float,
                  options: LearningOptions = CIRCLE_LEARNING,
-                 say: Callable[[str], object] = lambda line: None):
+                 say: Callable[[str], object] = lambda line: None,
+                 runner: Callable[..., CircleRun] = simulate_circle):
     """{(feed, direction): the run with the correction} at every feed: learned at the ``tuned``
     feeds (their first direction), interpolated over the acceleration at the others; and
     {feed: {axis: LearningResult}} of the tuned ones."""
@@ -110,13 +115,13 @@ def learned_runs(circles: Dict[Tuple[float, str], CircleScenarios], tuned: Seque
     for feed in tuned:
         say(f'  learning at {feed * 1000:.0f} mm/min ({directions[0]})')
         corrections, learning[feed] = learn_at_feed(circles[(feed, directions[0])], settle_s,
-                                                    options, say)
+                                                    options, say, runner)
         for axis in AXES:
             per_axis[axis][acceleration(feed)] = corrections[axis]
     runs = {}
     for feed in feeds:
         at = {axis: interpolated(per_axis[axis], acceleration(feed)) for axis in AXES}
         for direction in directions:
-            runs[(feed, direction)] = simulate_circle(circles[(feed, direction)], 'proposed',
-                                                      settle_s=settle_s, learned_corrections=at)
+            runs[(feed, direction)] = runner(circles[(feed, direction)], 'proposed',
+                                             settle_s=settle_s, learned_corrections=at)
     return runs, learning

@@ -16,7 +16,7 @@ direction (ccw, cw), both axes (``qg_stack.circle``) run the cases
   recorded runs at trial offsets (``qg_tuner.time_offset``, as run_stack's time_offset case);
 * ``time_offset_and_step``: that offset and, on top, a step table over acceleration tuned as
   for ``proposed_table`` but from the time_offset runs' error;
-* ``learned_correction`` (in process only, ``StudyOptions.learned``): no step, a correction
+* ``learned_correction`` (``StudyOptions.learned``): no step, a correction
   current learned over repeats of the circle on top of the conventional compensation at each
   tuned feed and interpolated over the acceleration at the others (``qg_stack.circle_learning``).
 
@@ -89,8 +89,7 @@ class StudyOptions:
     tuning_feed_m_per_min: the feed of the proposed case's step (None: the middle tuned feed).
     runner: runs one circle with the arguments of ``simulate_circle`` and returns its CircleRun
     (None: ``simulate_circle``, in process; ``qg_stack.xy_graph.CircleGraphRunner``: through
-    the XY node graph). learned: the case learned_correction too (in process only: with a
-    runner it is left out)."""
+    the XY node graph). learned: the case learned_correction too."""
 
     radius_m: float = DEFAULT_RADIUS_M
     feeds_m_per_min: Sequence[float] = DEFAULT_FEEDS_M_PER_MIN
@@ -383,11 +382,12 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
     run_cases(runner, CASE_TABLE)
     reduced = runner.reduced
     cases, learning = CASES, {}
-    if options.learned and options.runner is None:
+    if options.learned:
         from .circle_learning import CASE, learned_runs
         log('learned correction: learning at the tuned feeds, interpolated at the others')
         runs, learned = learned_runs(circles, options.feeds_m_per_min, feeds, options.directions,
-                                     options.tuning_window_s)
+                                     options.tuning_window_s,
+                                     runner=options.runner or simulate_circle)
         for (feed, direction), run in runs.items():
             reduced[(feed, direction, CASE)] = _reduce(run, options.window_s, False,
                                                        f'{feed * 1000:.0f} mm/min {direction}')

@@ -49,6 +49,7 @@ from qg_common.topics import (
     TRACKING_ERROR_TOPIC,
     absolute_topic,
 )
+from qg_controller.learned_correction import LearnedCorrection, save_learned_correction
 from qg_controller.step_injection import (
     StepInjectionSet,
     StepInjectionTable,
@@ -346,10 +347,12 @@ class CircleGraphRunner:
                  step_injections: Optional[Mapping[str, StepInjectionSet]] = None,
                  step_injection_tables: Optional[Mapping[str, StepInjectionTable]] = None,
                  settle_s: float = 0.0, steps: Optional[int] = None,
-                 friction_table_time_offsets_s: Optional[Mapping[str, float]] = None
+                 friction_table_time_offsets_s: Optional[Mapping[str, float]] = None,
+                 learned_corrections: Optional[Mapping[str, LearnedCorrection]] = None
                  ) -> CircleRun:
-        """As ``simulate_circle`` (a table wins over a fixed step where both are given);
-        ``steps``: fewer samples than the whole circle (a test's short run)."""
+        """As ``simulate_circle`` (a table wins over a fixed step where both are given; a
+        learned correction is the controller's learned_correction_file, written in the run's
+        folder); ``steps``: fewer samples than the whole circle (a test's short run)."""
         scenarios.check()
         circle = scenarios.circle
         label = (f'{next(self._runs):03d}_F{circle.feed_m_per_min * 1000:.0f}_'
@@ -365,6 +368,11 @@ class CircleGraphRunner:
                 path = save_step_injection_table(folder / f'step_injection_table_{axis}.csv',
                                                  table)
                 params[axis]['step_injection_table_file'] = str(path)
+            params[axis]['learned_correction_file'] = ''       # none but this circle's
+            correction = (learned_corrections or {}).get(axis)
+            if correction is not None:
+                params[axis]['learned_correction_file'] = str(save_learned_correction(
+                    folder / f'learned_correction_{axis}.csv', correction))
             offset_s = (friction_table_time_offsets_s or {}).get(axis)
             if offset_s:
                 params[axis]['friction_table_time_offset_s'] = float(offset_s)
