@@ -62,7 +62,7 @@ def main(argv=None) -> int:
             directions=args.directions, turns=args.turns, lead_arc_deg=args.lead_arc_deg,
             tuning_feed_m_per_min=None if args.tuning_feed is None else args.tuning_feed / 1000.0,
             out_dir=out, figures=not args.no_figures, x_scenario=args.x_scenario,
-            y_scenario=args.y_scenario)
+            y_scenario=args.y_scenario, learned=args.learned)
         base = load_circle_scenarios(args.x_scenario, args.y_scenario)
         if args.graph:
             from qg_stack.xy_graph import CircleGraphRunner

@@ -95,3 +95,16 @@ def test_the_y_scenario_is_the_y_axis_plant(summary):
     x, y = data['time_offset_trials']['x'], data['time_offset_trials']['y']
     assert x[0]['offset_s'] == y[0]['offset_s'] == 0.0
     assert x[0]['glitch_um'] == pytest.approx(y[0]['glitch_um'], rel=1e-3)
+
+
+def test_without_quick_the_learned_case_runs_at_every_feed_check_feed_included(summary):
+    """The learned correction, learned at the tuned feeds and interpolated at the check feed,
+    is a case of every feed (--quick leaves it out: test_circle_study); on this short one-turn
+    circle it never makes the glitch or the inverse response worse than the conventional
+    compensation (+1 nm). What it removes at the default feeds: docs/guides/circle.md."""
+    data, _ = summary
+    for feed in data['feeds']:
+        learned, conventional = feed['cases']['learned_correction'], feed['cases']['conventional']
+        assert learned['max_inverse_um'] <= conventional['max_inverse_um'] + 1e-3, feed
+        assert learned['max_glitch_um'] <= conventional['max_glitch_um'] + 1e-3, feed
+    assert set(data['learning']) == {f'{f:.0f}' for f in FEEDS}       # learned where tuned

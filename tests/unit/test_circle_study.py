@@ -79,9 +79,9 @@ def test_the_summary_has_the_documented_shape(summary):
     for feed in summary['feeds']:
         assert feed['direction'] in ('ccw', 'cw')
         assert feed['acceleration_m_s2'] == pytest.approx((feed['feed_mm_min'] / 6e4) ** 2 / 0.025)
+        # --quick leaves the learned case out (test_circle_options' run has it)
         assert set(feed['cases']) == {'none', 'conventional', 'proposed', 'proposed_table',
-                                      'time_offset', 'time_offset_and_step',
-                                      'learned_correction'}
+                                      'time_offset', 'time_offset_and_step'}
         for case in feed['cases'].values():
             assert {'circular_deviation_um', 'max_glitch_um', 'max_inverse_um'} <= set(case)
             for axis in ('x', 'y'):

@@ -46,7 +46,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--json', type=Path, default=None, help='write the summary here')
     p.add_argument('--no-figures', action='store_true', help='no plots (faster)')
     p.add_argument('--quick', action='store_true',
-                   help='ccw only, no check feeds, no figures (a test run, ~15 s)')
+                   help='ccw only, no check feeds, no figures, no learned case (a test run, '
+                        '~15 s)')
     p.add_argument('--x-scenario', default=None, help='X axis scenario (default: circle_x.yaml)')
     p.add_argument('--y-scenario', default=None, help='Y axis scenario (default: circle_y.yaml)')
     p.add_argument('--quiet', action='store_true', help='no progress lines')
@@ -61,8 +62,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
-    """The options; --quick: ccw only, no check feeds, no figures."""
+    """The options; --quick: ccw only, no check feeds, no figures, and no learned case (its
+    five repeats per tuned feed and axis would be most of a quick run)."""
     args = parser().parse_args(argv)
+    args.learned = not args.quick
     if args.quick:
         args.directions, args.check_feeds, args.no_figures = ['ccw'], [], True
     return args

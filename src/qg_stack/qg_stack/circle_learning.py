@@ -16,13 +16,13 @@ the correction serves both (an axis' reversals are the same at ccw and cw). Unit
 
 from __future__ import annotations
 
-from typing import Callable, Dict, Sequence, Tuple
+from typing import Callable, Dict, Sequence, Tuple, Union
 
 import numpy as np
 
 from qg_controller.design import design_from_scenario
 from qg_controller.learned_correction import LearnedCorrection
-from qg_tuner.learning import LearningOptions, LearningResult, learn_correction
+from qg_tuner.learning import LearningError, LearningOptions, LearningResult, learn_correction
 
 from .circle import AXES, CircleRun, CircleScenarios, simulate_circle
 
@@ -59,9 +59,10 @@ def learn_at_feed(circle: CircleScenarios, settle_s: float,
                   options: LearningOptions = CIRCLE_LEARNING,
                   say: Callable[[str], object] = lambda line: None,
                   runner: Callable[..., CircleRun] = simulate_circle
-                  ) -> Tuple[Dict[str, LearnedCorrection], Dict[str, LearningResult]]:
+                  ) -> Tuple[Dict[str, LearnedCorrection], Dict[str, Union[LearningResult, str]]]:
     """({axis: the correction kept}, {axis: its learning}) on ``circle`` (one feed and
-    direction), from its conventional run; an axis whose round 0 is kept gets an empty one.
+    direction), from its conventional run; an axis whose round 0 is kept, or with nothing to
+    learn (its LearningError's reason in place of its learning), gets an empty one.
     ``runner``: runs a circle as ``simulate_circle`` (in process) does, or through the XY
     graph (``qg_stack.xy_graph.CircleGraphRunner``)."""
     conventional = runner(circle, 'conventional', settle_s=settle_s)
@@ -76,12 +77,18 @@ def learn_at_feed(circle: CircleScenarios, settle_s: float,
                             learned_corrections={**corrections, axis: correction})
             return result, result.axes[axis]
 
-        result = learn_correction(
-            run, conventional, conventional.axes[axis], conventional.axes[axis],
-            design_from_scenario(scenario), scenario.nominal_model, ts,
-            scenario.controller.current_limit_a, options,
-            floor_m=2.0 * scenario.plant.encoder_resolution_m,
-            say=lambda line, axis=axis: say(f'    {axis}: {line}'))
+        try:
+            result = learn_correction(
+                run, conventional, conventional.axes[axis], conventional.axes[axis],
+                design_from_scenario(scenario), scenario.nominal_model, ts,
+                scenario.controller.current_limit_a, options,
+                floor_m=2.0 * scenario.plant.encoder_resolution_m,
+                say=lambda line, axis=axis: say(f'    {axis}: {line}'))
+        except LearningError as exc:      # nothing to learn on this axis (e.g. no lobe): none
+            say(f'    {axis}: no learning: {exc}')
+            results[axis] = str(exc)
+            corrections[axis] = LearnedCorrection.from_arrays(ts, {})
+            continue
         results[axis] = result
         corrections[axis] = mirrored_where_missing(
             result.best.correction or LearnedCorrection.from_arrays(ts, {}))

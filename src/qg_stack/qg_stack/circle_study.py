@@ -392,8 +392,9 @@ def run_study(options: StudyOptions, base: Optional[CircleScenarios] = None,
             reduced[(feed, direction, CASE)] = _reduce(run, options.window_s, False,
                                                        f'{feed * 1000:.0f} mm/min {direction}')
         cases = CASES + (CASE,)
-        learning = {f'{feed * 1000:.0f}': {axis: {k: v for k, v in result.as_json().items()
-                                                  if k != 'rounds'}
+        learning = {f'{feed * 1000:.0f}': {axis: ({'left_out': result} if isinstance(result, str)
+                                                  else {k: v for k, v in result.as_json().items()
+                                                        if k != 'rounds'})
                                            for axis, result in per_axis.items()}
                     for feed, per_axis in learned.items()}
     points, table_files, offsets = runner.points, runner.table_files, runner.offsets
