@@ -59,7 +59,7 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from qg_stack.graph import GraphError
 
@@ -76,24 +76,27 @@ from .sweep_section import sweep
 from .text import describe_load, load_line, progress, say
 from .tuner_section import tuner
 
-__all__ = ['parse_args', 'run_sections', 'main']
+__all__ = ['SECTIONS', 'parse_args', 'plan', 'run_sections', 'main']
 
-RECORDER_SECONDS = 60
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
 
 
+def _defaults(name: str) -> str:
+    return f' (default {FULL.durations[name]:g}; --quick: {QUICK.durations[name]:g})'
+
+
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    p.add_argument('--seconds', type=float, default=10.0,
-                   help='simulated seconds of the lockstep runs and the core loop (default 10)')
-    p.add_argument('--rt-seconds', type=float, default=60.0,
-                   help='wall seconds of the real-time run (default 60)')
-    p.add_argument('--rt-tricks-seconds', type=float, default=20.0,
+    p.add_argument('--seconds', type=float, default=None,
+                   help='simulated seconds of the lockstep runs and the core loop' + _defaults('seconds'))
+    p.add_argument('--rt-seconds', type=float, default=None,
+                   help='wall seconds of the real-time run' + _defaults('rt_seconds'))
+    p.add_argument('--rt-tricks-seconds', type=float, default=None,
                    help='wall seconds of each real-time run with a trick (SCHED_FIFO, CPU '
-                        'affinity, gc off, mlockall; default 20)')
-    p.add_argument('--recorder-seconds', type=float, default=float(RECORDER_SECONDS),
-                   help='seconds at 1 kHz of the recorder run (default 60)')
+                        'affinity, gc off, mlockall)' + _defaults('rt_tricks_seconds'))
+    p.add_argument('--recorder-seconds', type=float, default=None,
+                   help='seconds at 1 kHz of the recorder run' + _defaults('recorder_seconds'))
     p.add_argument('--skip-realtime', action='store_true',
                    help='no real-time run; the recorder run in lockstep')
     p.add_argument('--skip-main-job', action='store_true',
@@ -115,78 +118,126 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
                         'the bare round trip with those variants')
     p.add_argument('--quick', action='store_true',
                    help='every section at a small size, about a minute (the same JSON keys; '
-                        'sets --seconds, --rt-seconds, --rt-tricks-seconds and '
-                        '--recorder-seconds: qg_bench.sizes.QUICK)')
+                        'the defaults of --seconds, --rt-seconds, --rt-tricks-seconds and '
+                        '--recorder-seconds are qg_bench.sizes.QUICK\'s)')
     p.add_argument('--json', type=Path, default=None, help='write every figure as JSON here')
     p.add_argument('--out', type=Path, default=None,
                    help='folder for logs, bags and profiles (default: runs/bench-<timestamp>)')
     p.add_argument('--keep-bags', action='store_true', help='keep the bags (deleted by default)')
     args = p.parse_args(argv)
-    if args.quick:
-        for name, value in QUICK.durations.items():
+    sizes = QUICK if args.quick else FULL
+    for name, value in sizes.durations.items():
+        if getattr(args, name) is None:         # what the user gave wins over --quick's
             setattr(args, name, value)
-    if not (args.seconds > 0 and args.rt_seconds > 0 and args.recorder_seconds > 0):
-        p.error('--seconds, --rt-seconds and --recorder-seconds must be > 0')
+    if not all(getattr(args, name) > 0 for name in FULL.durations):
+        p.error('--seconds, --rt-seconds, --rt-tricks-seconds and --recorder-seconds must be > 0')
     return args
+
+
+# The sections of a whole run, in order: what each writes into the JSON (its keys).
+SECTIONS = ('core', 'lockstep', 'realtime', 'tuner', 'recorder', 'main_job', 'circle_graph',
+            'sweep')
+SECTION_KEYS = {'core': ('core', 'message_costs'), 'lockstep': ('lockstep',),
+                'realtime': ('realtime', 'realtime_tricks'), 'tuner': ('tuner',),
+                'recorder': ('recorder',), 'main_job': ('main_job', 'main_job_composed'),
+                'circle_graph': ('circle_graph', 'circle_graph_processes'), 'sweep': ('sweep',)}
+
+
+def plan(args: argparse.Namespace) -> Tuple[str, ...]:
+    """The sections the options run, in order (``run_sections`` runs exactly these):
+    --only-main-job or --only-circle that one alone, else every one but the skipped."""
+    if args.only_main_job:
+        return ('main_job',)
+    if args.only_circle:
+        return ('circle_graph',)
+    skipped = {'realtime': args.skip_realtime, 'main_job': args.skip_main_job,
+               'circle_graph': args.skip_circle, 'sweep': args.skip_sweep}
+    return tuple(s for s in SECTIONS if not skipped.get(s, False))
 
 
 def run_sections(runner: BenchRunner, args: argparse.Namespace,
                  results: Dict[str, object]) -> List[str]:
-    """Every section, each printed once measured, into ``results``; the verdicts."""
+    """The sections of ``plan(args)``, each printed once measured, into ``results``; then the
+    headline figures; the verdicts."""
     verdicts: List[str] = []
-    if args.only_main_job or args.only_circle:
-        (_main_jobs if args.only_main_job else _circle_graphs)(runner, args, results)
-        figures = headline(results, runner.ts)
-        results.update(figures)
-        return verdicts + print_headline(figures, results['load_start'])
+    for section in plan(args):
+        verdicts += SECTION_RUNS[section](runner, args, results)
+    figures = headline(results, runner.ts)
+    results.update(figures)
+    return verdicts + print_headline(figures, results['load_start'])
+
+
+def _core(runner: BenchRunner, args: argparse.Namespace, results: Dict[str, object]) -> List[str]:
     progress('core loop')
     results['core'] = inprocess.core(runner.scenario(args.seconds), args.seconds)
     progress('per-message costs')
     results['message_costs'] = inprocess.message_costs(runner.new_group('message_costs').domain_id)
+    return []
+
+
+def _lockstep(runner: BenchRunner, args: argparse.Namespace,
+              results: Dict[str, object]) -> List[str]:
     results['lockstep'] = graph_sections.lockstep(runner, args)
-    verdicts += print_lockstep(results['lockstep'])
-    verdicts += print_core(results['core'])
-    print_costs(results['message_costs'])
-    if not args.skip_realtime:
-        results['realtime'] = graph_sections.realtime(runner, args)
-        verdicts += print_realtime(results['realtime'], args.rt_seconds)
-        results['realtime_tricks'] = graph_sections.realtime_tricks(runner, args)
-        print_realtime_tricks(results['realtime_tricks'], args.rt_tricks_seconds)
-    else:
+    verdicts = print_lockstep(results['lockstep'])
+    if 'core' in results:         # measured first (section 2), said after section 1
+        verdicts += print_core(results['core'])
+        print_costs(results['message_costs'])
+    if args.skip_realtime:
         say('\n3. Real time: skipped (--skip-realtime)')
-    results['tuner'] = tuner(runner)
-    verdicts += print_tuner(results['tuner'])
-    results['recorder'] = graph_sections.recorder(runner, args)
-    verdicts += print_recorder(results['recorder'])
-    print_memory(results)
-    if not args.skip_main_job:
-        _main_jobs(runner, args, results)
-    if not args.skip_circle:
-        _circle_graphs(runner, args, results)
-    if not args.skip_sweep:
-        results['sweep'] = sweep(cases=runner.sizes.sweep_cases)
-        print_sweep(results['sweep'])
-    figures = headline(results, runner.ts)
-    results.update(figures)
-    verdicts += print_headline(figures, results['load_start'])
     return verdicts
 
 
-def _main_jobs(runner: BenchRunner, args: argparse.Namespace, results: Dict[str, object]) -> None:
+def _realtime(runner: BenchRunner, args: argparse.Namespace,
+              results: Dict[str, object]) -> List[str]:
+    results['realtime'] = graph_sections.realtime(runner, args)
+    verdicts = print_realtime(results['realtime'], args.rt_seconds)
+    results['realtime_tricks'] = graph_sections.realtime_tricks(runner, args)
+    print_realtime_tricks(results['realtime_tricks'], args.rt_tricks_seconds)
+    return verdicts
+
+
+def _tuner(runner: BenchRunner, args: argparse.Namespace, results: Dict[str, object]) -> List[str]:
+    results['tuner'] = tuner(runner)
+    return print_tuner(results['tuner'])
+
+
+def _recorder(runner: BenchRunner, args: argparse.Namespace,
+              results: Dict[str, object]) -> List[str]:
+    results['recorder'] = graph_sections.recorder(runner, args)
+    verdicts = print_recorder(results['recorder'])
+    print_memory(results)
+    return verdicts
+
+
+def _sweep(runner: BenchRunner, args: argparse.Namespace, results: Dict[str, object]) -> List[str]:
+    results['sweep'] = sweep(cases=runner.sizes.sweep_cases)
+    print_sweep(results['sweep'])
+    return []
+
+
+def _main_jobs(runner: BenchRunner, args: argparse.Namespace,
+               results: Dict[str, object]) -> List[str]:
     for key, composed in (('main_job', False), ('main_job_composed', True)):
         results[key] = main_job(runner, args.repo, composed=composed)
         print_main_job(results[key])
+    return []
 
 
 def _circle_graphs(runner: BenchRunner, args: argparse.Namespace,
-                   results: Dict[str, object]) -> None:
+                   results: Dict[str, object]) -> List[str]:
     if args.repo is None:
         say('\n6b. The circular test on the XY graph: skipped (scripts/circle_test.py is a '
             'checkout\'s script)')
-        return
+        return []
     for key, processes in (('circle_graph', False), ('circle_graph_processes', True)):
         results[key] = circle_graph(runner, args.repo, processes=processes)
         print_circle_graph(results[key])
+    return []
+
+
+SECTION_RUNS = {'core': _core, 'lockstep': _lockstep, 'realtime': _realtime, 'tuner': _tuner,
+                'recorder': _recorder, 'main_job': _main_jobs, 'circle_graph': _circle_graphs,
+                'sweep': _sweep}
 
 
 def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None,

@@ -17,7 +17,7 @@ __all__ = ['BenchSizes', 'FULL', 'QUICK']
 class BenchSizes:
     """The sizes of one bench run."""
 
-    # The command line's durations [s] that --quick sets (argparse destinations).
+    # The command line's durations [s] when not given (argparse destinations).
     durations: Dict[str, float] = field(default_factory=dict)
     round_trips: int = 5000                    # the bare round trip's count (the ceiling)
     tuner_bag_seconds: Tuple[int, ...] = (1, 10, 60)   # the tuner's bags [s of recording]
@@ -27,7 +27,8 @@ class BenchSizes:
     quiet_listen_s: float = 1.0                # how long a new domain is watched for strangers
 
 
-FULL = BenchSizes()
+FULL = BenchSizes(durations={'seconds': 10.0, 'rt_seconds': 60.0, 'rt_tricks_seconds': 20.0,
+                             'recorder_seconds': 60.0})
 QUICK = BenchSizes(
     durations={'seconds': 1.0, 'rt_seconds': 2.0, 'rt_tricks_seconds': 0.5,
                'recorder_seconds': 1.0},
