@@ -213,7 +213,7 @@ def uncovered_options(parsers: Mapping[str, argparse.ArgumentParser],
     return missing
 
 
-# The walker's own test: its list of the options not yet passed names them all.
+# The walker's own test: the options of its fake sources and the one it adds are no test's.
 NOT_A_SOURCE = ('unit/test_option_coverage.py',)
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +21,10 @@ from typing import Iterator, Set
 
 import pytest
 
+from qg_bench.graph_sections import RT_TRICKS, WHATIF_RUNS
 from qg_bench.headline import TARGETS
+from qg_bench.sizes import QUICK
+from qg_common.scenario import load_scenario
 from qg_stack.processes import ros_env
 
 pytestmark = pytest.mark.integration
@@ -45,15 +49,31 @@ def test_key_paths_name_every_level_and_number_keys_alike():
     assert got == {'a', 'a/<n>', 'a/<n>/x', 'b'}
 
 
+# The durations asked, each other than --quick's own (qg_bench.sizes.QUICK), so that each
+# section's steps show which one it ran: lockstep and core, real time, each trick, recorder [s].
+ASKED = {'seconds': 0.5, 'rt_seconds': 1.5, 'rt_tricks_seconds': 0.3, 'recorder_seconds': 0.8}
+SECONDS, RT_SECONDS, RT_TRICKS_SECONDS, RECORDER_SECONDS = ASKED.values()
+
+
 @pytest.fixture(scope='module')
 def quick_run(tmp_path_factory):
+    """The quick bench with the durations above, its bags kept, the what-if runs and a run
+    under py-spy (a shorter lockstep pays for these)."""
     tmp = tmp_path_factory.mktemp('bench_quick')
     result = subprocess.run(
         [sys.executable, str(REPO / 'scripts' / 'bench.py'), '--quick', '--json',
-         str(tmp / 'B.json'), '--out', str(tmp / 'out')],
+         str(tmp / 'B.json'), '--out', str(tmp / 'out'), '--seconds', str(SECONDS),
+         '--rt-seconds', str(RT_SECONDS), '--rt-tricks-seconds', str(RT_TRICKS_SECONDS),
+         '--recorder-seconds', str(RECORDER_SECONDS), '--keep-bags', '--what-if', '--profile'],
         env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         universal_newlines=True, timeout=900)
     return result, tmp / 'B.json'
+
+
+def figures_of(quick_run) -> dict:
+    result, json_path = quick_run
+    assert result.returncode == 0, result.stdout[-4000:]
+    return json.loads(json_path.read_text())
 
 
 def test_the_quick_bench_completes_with_every_headline_figure_finite(quick_run):
@@ -80,3 +100,59 @@ def test_plant_cost_runs_and_prints_its_figures():
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, universal_newlines=True, timeout=300)
     assert result.returncode == 0, result.stdout[-4000:]
     assert 'Traceback' not in result.stdout and result.stdout.strip()
+
+
+def steps_of(seconds: float) -> int:
+    return int(round(seconds / load_scenario().sample_period_s))
+
+
+def test_each_section_runs_the_seconds_asked(quick_run):
+    assert all(QUICK.durations[name] != seconds for name, seconds in ASKED.items())
+    figures = figures_of(quick_run)
+    lockstep = figures['lockstep']
+    assert lockstep['steps'] == steps_of(SECONDS) == figures['core']['steps']
+    assert {run['plant_steps'] for run in lockstep['runs'].values()} == {steps_of(SECONDS)}
+    assert figures['realtime']['mode'] == 'realtime'
+    assert figures['realtime']['plant_steps'] == steps_of(RT_SECONDS)
+    assert figures['recorder']['plant_steps'] == steps_of(RECORDER_SECONDS)
+    assert figures['recorder']['published']['/tracking_error'] == steps_of(RECORDER_SECONDS)
+    # each trick's plant says what it ran in its log (the JSON keeps its periods only)
+    out = quick_run[1].parent / 'out'
+    ran = [re.findall(r'real time: (\d+) steps', (out / 'logs' / run / 'plant.log').read_text())
+           for run in sorted(p.name for p in (out / 'logs').glob('rt_*'))]
+    assert ran == [[str(steps_of(RT_TRICKS_SECONDS))]] * len(RT_TRICKS), ran
+
+
+def test_keep_bags_keeps_every_recorded_run_s_bag_in_out(quick_run):
+    figures = figures_of(quick_run)
+    recorded = [run for run in figures['lockstep']['runs'].values() if run['recorder']]
+    recorded.append(figures['recorder'])
+    assert len(recorded) >= 5
+    bags = {Path(run['bag']) for run in recorded}
+    out = quick_run[1].parent / 'out'
+    assert {bag.parent for bag in bags} == {out / 'bags'}
+    assert all(bag.is_dir() and any(bag.iterdir()) for bag in bags), sorted(bags)
+
+
+def test_what_if_adds_its_runs_and_round_trips_that_a_full_run_has_not(quick_run):
+    figures = figures_of(quick_run)
+    runs, ceiling = figures['lockstep']['runs'], figures['lockstep']['ceiling']
+    full_run = set(json.loads(FULL_RUN_KEYS.read_text()))       # without --what-if
+    for name, *_ in WHATIF_RUNS:
+        assert runs[name]['plant_steps'] == steps_of(SECONDS), name
+        assert runs[name]['probe_sim_per_wall'] > 0, name
+        assert f'lockstep/runs/{name}' not in full_run
+    for name in ('future', 'once_depth1'):
+        assert ceiling[name]['steps_per_s'] > 0 and f'lockstep/ceiling/{name}' not in full_run
+
+
+def test_profile_adds_a_run_with_a_py_spy_profile_of_each_node_in_out(quick_run):
+    figures = figures_of(quick_run)
+    profiled = figures['lockstep']['runs']['lockstep_recorder_profiled']
+    assert 'lockstep/runs/lockstep_recorder_profiled' not in json.loads(FULL_RUN_KEYS.read_text())
+    assert set(profiled['profiles']) == {'plant', 'controller', 'recorder'}
+    out = quick_run[1].parent / 'out'
+    for name, profile in profiled['profiles'].items():
+        assert profile and profile['samples'] > 0, (name, profile)
+        assert Path(profile['path']).parent == out / 'profiles' and Path(profile['path']).is_file()
+        assert sum(profile['categories'].values()) == pytest.approx(1.0)

@@ -6,6 +6,8 @@ tests/integration/test_bench_quick.py."""
 
 from __future__ import annotations
 
+import json
+import time
 from pathlib import Path
 from typing import List
 
@@ -151,3 +153,15 @@ def test_the_real_time_runs_last_what_is_asked():
     assert {r['mode'] for r in runner.runs} == {'realtime'}
     assert runner.runs[0]['steps'] == 400
     assert [r['steps'] for r in runner.runs[1:]] == [150] * len(graph_sections.RT_TRICKS)
+
+
+@pytest.mark.parametrize('options, kept', [([], False), (['--keep-bags'], True)],
+                         ids=['removed', 'keep-bags'])
+def test_the_bags_are_removed_at_the_end_unless_kept(tmp_path, options, kept):
+    bag = tmp_path / 'bags' / 'lockstep_recorder'
+    bag.mkdir(parents=True)
+    (bag / 'lockstep_recorder_0.mcap').write_bytes(b'\0')
+    args = cli.parse_args(['--quick', '--json', str(tmp_path / 'B.json'), *options])
+    cli.finish({}, [], time.monotonic(), tmp_path, args)
+    assert bag.exists() == kept
+    assert json.loads((tmp_path / 'B.json').read_text())['wall_time_s'] >= 0

@@ -17,33 +17,17 @@ sys.path.insert(0, str(REPO / 'scripts'))
 
 import qg_reference  # noqa: E402
 
-# Options no test passes yet, by command: the debt, to shrink (a listed option that a test
-# now passes fails the test too, so the list stays exact). Each needs a test of its effect:
-# --processes the XY graph's five processes (a minute), the bench's its sections (the bench
-# branch's bench.py --quick).
-NOT_YET = {
-    'scripts/circle_test.py': ['--processes'],
-    'scripts/bench.py': ['--seconds', '--rt-seconds', '--rt-tricks-seconds', '--recorder-seconds',
-                         '--skip-realtime', '--skip-main-job', '--skip-sweep', '--only-main-job',
-                         '--skip-circle', '--only-circle', '--profile', '--what-if', '--json',
-                         '--out', '--keep-bags'],
-}
-
 
 def test_every_option_of_every_command_is_passed_by_a_test():
     parsers = {c: qg_reference.command_parser(t) for c, t in qg_reference.COMMANDS.items()}
     missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
                                                 option_coverage.source_texts())
-    new = {c: [o for o in m if o not in NOT_YET.get(c, [])] for c, m in missing.items()}
-    gone = {c: [o for o in m if o not in missing.get(c, [])] for c, m in NOT_YET.items()}
-    assert missing == NOT_YET, (f'no test passes {new} (add a test of each one\'s effect); a '
-                                f'test passes {gone} now (drop them from NOT_YET)')
+    assert missing == {}, f'no test passes {missing} (add a test of each one\'s effect)'
     # the same walk with an option added to the tuner's parser finds it
     parsers['qg_tuner.cli'].add_argument('--an-option-no-test-passes', type=float)
     missing = option_coverage.uncovered_options(parsers, qg_reference.COMMANDS,
                                                 option_coverage.source_texts())
-    assert missing.pop('qg_tuner.cli') == ['--an-option-no-test-passes']
-    assert missing == NOT_YET
+    assert missing == {'qg_tuner.cli': ['--an-option-no-test-passes']}
 
 
 def fake_parser() -> argparse.ArgumentParser:
