@@ -28,7 +28,9 @@ Prints, with the machine's core count and load at start and end:
   7. the quick sweep serially and on a Dask LocalCluster of 1 and 2 workers (qg_bench.sweep_section);
   and the headline figures, from this run (qg_bench.headline; the JSON's top level).
 --quick runs every section at a small size (a test of the bench, about a minute; the same JSON
-keys, its figures not comparable with a full run's): qg_bench.sizes says each size.
+keys, its figures not comparable with a full run's): qg_bench.sizes says each size; a duration
+given on the command line wins over its. Which sections run is ``plan`` (the --skip-* and
+--only-* switches).
 Each figure is printed next to its target (goals, not assertions). Nothing is asserted.
 The lockstep section runs the graph as separate processes and composed in one process
 (qg_stack.composed), each beside its ceiling: the bare round trip between two processes, and
