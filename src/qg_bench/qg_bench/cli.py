@@ -136,13 +136,11 @@ def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     return args
 
 
-# The sections of a whole run, in order: what each writes into the JSON (its keys).
+# The sections of a whole run, in order (SECTION_RUNS: what runs each; its keys in the JSON:
+# core and message_costs, lockstep, realtime and realtime_tricks, tuner, recorder, main_job and
+# main_job_composed, circle_graph and circle_graph_processes, sweep).
 SECTIONS = ('core', 'lockstep', 'realtime', 'tuner', 'recorder', 'main_job', 'circle_graph',
             'sweep')
-SECTION_KEYS = {'core': ('core', 'message_costs'), 'lockstep': ('lockstep',),
-                'realtime': ('realtime', 'realtime_tricks'), 'tuner': ('tuner',),
-                'recorder': ('recorder',), 'main_job': ('main_job', 'main_job_composed'),
-                'circle_graph': ('circle_graph', 'circle_graph_processes'), 'sweep': ('sweep',)}
 
 
 def plan(args: argparse.Namespace) -> Tuple[str, ...]:
