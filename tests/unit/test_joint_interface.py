@@ -7,9 +7,6 @@ import struct
 from types import SimpleNamespace
 
 import pytest
-
-pytest.importorskip('sensor_msgs')
-
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
