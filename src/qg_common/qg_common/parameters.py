@@ -33,7 +33,7 @@ if TYPE_CHECKING:  # a node's ROS-free core holds its table without importing rc
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-__all__ = ['ParameterSpec', 'ParameterTable', 'SCENARIO_FILE', 'reference_table']
+__all__ = ['AUTOSTART', 'ParameterSpec', 'ParameterTable', 'SCENARIO_FILE', 'reference_table']
 
 ParameterValue = Union[bool, int, float, str, Tuple[str, ...]]
 
@@ -168,6 +168,11 @@ class ParameterTable:
         """
         return {name: declare_parameter(node, spec) for name, spec in self.specs.items()}
 
+    def values(self, node: Node) -> Dict[str, Any]:
+        """The node's value of every parameter now (after live sets), by name, as declared."""
+        return {name: spec.coerce(node.get_parameter(name).value)
+                for name, spec in self.specs.items()}
+
     def coerce(self, params: List[Parameter]) -> List[Parameter]:
         """The pre-set-parameters callback: an integer for a double parameter becomes a double.
 
@@ -251,3 +256,7 @@ def _default_text(value: ParameterValue) -> str:
 SCENARIO_FILE = ParameterSpec(
     'scenario_file', '', 'YAML scenario file read by every node; empty: the default scenario',
     read_only=True)
+
+AUTOSTART = ParameterSpec(
+    'autostart', True, 'configure and activate at start (false: come up unconfigured, as a '
+    'managed node, for ros2 lifecycle set NODE configure, then activate)', read_only=True)

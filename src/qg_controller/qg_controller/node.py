@@ -1,15 +1,14 @@
-"""The controller of Fig. 4 as a ROS 2 node: one current command per encoder sample.
+"""The controller of Fig. 4 as a ROS 2 managed node: one current command per encoder sample.
 
 Subscribes /encoder and /step_injection (transient local); publishes /current_command (the step
-of the sample it answers) and /tracking_error (every part of the current); or, by parameters,
-ROS's standard joint interfaces instead of /encoder and /current_command (a JointState in, a
-Float64MultiArray or JointState out: ``qg_common.joint_interface``). An adapter only: the
-control law is ``law``, which sample is answered ``sample_sequencing``, the parameters
-(``settings.PARAMETERS``) and their checks ``settings``, start, end and exit code
-``supervision``, the messages ``messages``. With ``episodes`` true it serves episodes
+of the sample it answers), /tracking_error (every part of the current) and /diagnostics; or, by
+parameters, ROS's joint interfaces instead of /encoder and /current_command (JointState in,
+Float64MultiArray or JointState out: ``qg_common.joint_interface``). An adapter: the law is
+``law``, which sample is answered ``sample_sequencing``, the parameters and their checks
+``settings``, start, end and exit code ``supervision``, the messages ``messages``, the
+transitions ``qg_common.managed``. With ``episodes`` true it serves episodes
 (``qg_common.episodes``): ``~/start_episode`` builds the law afresh from the episode's scenario
-and the live parameters (PID at rest, the reference from its start, no reversal seen) and
-answers samples 0 .. steps - 1; ``episode_status`` says each end; it runs until stopped.
+and the live parameters and answers samples 0 .. steps - 1, until stopped.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ if __name__ == '__main__':
     from qg_common.early_stop import exit_on_stop_during_imports
     exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
-import os
 import sys
 import time
 from typing import Any, List, Optional
@@ -26,17 +24,19 @@ from typing import Any, List, Optional
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from qg_common.cdr import CdrError
+from qg_common.diagnostics import HealthThresholds, LoopCounts, LoopView
+from qg_common.diagnostics_ros import DiagnosticsPublisher
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
+from qg_common.managed import ManagedNode
 from qg_common.node_runner import DropReporter, declare_scenario, report_realtime_scheduling, run_node
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
-from qg_common.scenario import Scenario, load_scenario
+from qg_common.scenario import Scenario
 from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 from qg_msgs.msg import TrackingError
@@ -47,11 +47,11 @@ from .messages import ControllerCdr, loop_endpoints, tuned_step_injections_from_
 from .sample_sequencing import SampleAction, SampleSequencer
 from .settings import (
     DIRECTIONS,
-    LOCK_LIVE_CHANGES,
     PARAMETERS,
     STEP_INJECTION_TABLE_FILE,
     ControllerSettings,
     controller_from_parameters,
+    episode_settings,
     injection_parameter,
     parameter_table,
     step_injection_changes,
@@ -62,24 +62,36 @@ __all__ = ['DIRECTIONS', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerN
            'injection_parameter', 'main', 'parameter_table']
 
 
-class ControllerNode(Node):
+class ControllerNode(ManagedNode):
+    """Parameters declared here; the law, topics and services made at ``configure``. Inactive,
+    it runs no law and answers each sample with 0 A (once it answered one; before, nothing)."""
+
     def __init__(self, **node_options: Any) -> None:
         # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
         # node of its one process its own parameters (qg_stack.composed).
         super().__init__('controller', **node_options)
         refuse_if_taken(self)        # started alone: not a second one of its name on the domain
         self.scenario = declare_scenario(self)
-        log = self.get_logger()
         self.table = parameter_table(self.scenario.controller.current_limit_a)
         params = self.table.declare(self)
+        self.settings: Optional[ControllerSettings] = None
+        self.add_pre_set_parameters_callback(self.table.coerce)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
+        self.cdr, self.counts = ControllerCdr(), LoopCounts()
+        self.drops = DropReporter(self.get_logger())
+        self.notices = DropReporter(self.get_logger())   # rate-limited warnings, not drops
+        self.episodes: Optional[EpisodeEndpoint] = None
+        # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
+        self.deliver_before_exit = True
+        self.start_managed(params['autostart'])
+
+    def configure(self) -> None:
+        log = self.get_logger()
+        params = self.table.values(self)
         self.settings = ControllerSettings(controller_from_parameters(self.scenario, params),
                                            self.table, params, log)
         log.info(self.controller.design.describe())
-        self.add_pre_set_parameters_callback(self.table.coerce)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-
-        # The 1 kHz messages as CDR bytes, their layouts built once (qg_common.cdr: why).
-        self.cdr = ControllerCdr()
         self.loop_io = io = loop_endpoints(self.scenario, params, self.cdr)
         self.command_pub = self.create_publisher(io.command_type, io.command_topic, loop_qos())
         self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
@@ -92,10 +104,6 @@ class ControllerNode(Node):
         self._begin(self.scenario, params['stop_after_steps'])
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
-        self.drops = DropReporter(log)
-        self.notices = DropReporter(log)   # rate-limited warnings, not drops
-        # Stopped by the alarm, the plant and a recorder are still there: deliver before exiting.
-        self.deliver_before_exit = True
         report_realtime_scheduling(self, params['realtime_priority'], CONTROLLER_CPU)
         log.info(self.settings.describe())
         # Said once when no plant is discovered (another host, another range): wall time.
@@ -103,11 +111,27 @@ class ControllerNode(Node):
                                   topic='/' + io.state_topic.lstrip('/'))
         self._peer_timer = self.create_timer(1.0, self._check_peers,
                                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.health = DiagnosticsPublisher(self, 'qg: controller',
+                                           HealthThresholds.from_parameters(params), self.counts,
+                                           self._health_view)
+
+    def release(self) -> None:
+        super().release()
+        self.settings = self.episodes = None
+
+    def _health_view(self) -> LoopView:
+        self.counts.late_commands = self.drops.total      # the samples it could not answer
+        monitor = self.monitor
+        return LoopView(self.lifecycle_state, self.count_publishers(self.loop_io.state_topic),
+                        self.active and self.sequencer.started and not monitor.done
+                        and (self.episodes is None or self.episodes.running), fault=monitor.fault)
 
     # What run_node reads: the end of the run and its exit code (qg_controller.supervision).
-    done = property(lambda self: self.episodes is None and self.monitor.done,
+    done = property(lambda self: self.settings is not None and self.episodes is None
+                    and self.monitor.done,
                     doc='True once stop_after_steps was answered (serving episodes: never)')
-    exit_code = property(lambda self: self.monitor.exit_code, doc='0, or 4: the alarm latched')
+    exit_code = property(lambda self: self.monitor.exit_code if self.settings else 0,
+                         doc='0, or 4: the alarm latched')
     controller = property(lambda self: self.settings.controller, doc='the control law')
 
     # -- episodes ----------------------------------------------------------------
@@ -119,28 +143,12 @@ class ControllerNode(Node):
 
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The law built afresh from ``request``'s scenario and the live parameters."""
-        if request.steps == 1:
-            return 'steps must be 0 (until stopped) or at least 2'
-        own = self.get_parameter('scenario_file').value
-        if (self.settings.locked and request.scenario_file
-                and os.path.realpath(request.scenario_file) != os.path.realpath(own or '')):
-            # Another scenario is another motion and another table: a change like a parameter's.
-            return (f'scenario {request.scenario_file} refused: this controller was started with '
-                    f'{LOCK_LIVE_CHANGES}:=true; an episode runs on its own scenario only')
-        try:
-            scenario = (load_scenario(request.scenario_file) if request.scenario_file
-                        else self.scenario)
-            if scenario.controller.current_limit_a != self.scenario.controller.current_limit_a:
-                return (f'the scenario\'s current limit {scenario.controller.current_limit_a:g} A '
-                        f'is not this controller\'s {self.scenario.controller.current_limit_a:g} '
-                        'A (the range of its step parameters)')
-            values = dict(self.settings.values)
-            settings = ControllerSettings(controller_from_parameters(scenario, values),
-                                          self.table, values, self.get_logger())
-        except QgError as exc:
-            return str(exc)
-        self.settings = settings
-        self.loop_io = loop_endpoints(scenario, values, self.cdr)   # its lead and K_T
+        started = episode_settings(request, self.get_parameter('scenario_file').value,
+                                   self.scenario, self.settings, self.get_logger())
+        if isinstance(started, str):
+            return started
+        scenario, self.settings = started
+        self.loop_io = loop_endpoints(scenario, self.settings.values, self.cdr)  # lead, K_T
         self._begin(scenario, max(request.steps - 1, 0))
         return None
 
@@ -151,11 +159,11 @@ class ControllerNode(Node):
 
     # -- parameters --------------------------------------------------------------
     def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
-        """rclpy has checked read-only, type and range by now; the settings check the rest."""
-        reason = self.settings.change(params)
-        if reason is not None:
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
+        """rclpy has checked read-only, type and range by now; the settings check the rest
+        (unconfigured: ``configure`` does)."""
+        reason = (self.settings.change(params) if self.settings is not None
+                  else self.table.reason(params))
+        return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _on_step_injection(self, msg: StepInjectionSetMsg) -> None:
         """The tuner's result: applied through the parameters, so ``ros2 param get`` shows it."""
@@ -175,12 +183,17 @@ class ControllerNode(Node):
 
     # -- loop --------------------------------------------------------------------
     def _on_sample(self, raw: bytes) -> None:
-        if self.monitor.done or (self.episodes is not None and not self.episodes.running):
+        self.counts.heard(time.monotonic())
+        if (not (self.active or self.sequencer.started) or self.monitor.done
+                or (self.episodes is not None and not self.episodes.running)):
             return
         try:
             sample = self.loop_io.read_sample(raw)     # (sec, nanosec, step, position [m])
         except (QgError, CdrError) as exc:             # a JointState without the joint
             self.drops.drop('malformed', f'dropped a sample: {exc}')
+            return
+        if not self.active:      # the drive's safe state, held: 0 A, the plant's loop goes on
+            self.command_pub.publish(self.loop_io.command(sample[2], *sample[:2], 0.0))
             return
         if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
             return                           # the last episode's, taken after the reset
@@ -210,6 +223,7 @@ class ControllerNode(Node):
         self.sequencer.answered(step, position_m)
         self.last_command = command
         mode = self.monitor.answered(step, out)
+        self.counts.answered(out.error_m, out.limited)
         self.error_pub.publish(self.cdr.tracking_error(step, sec, nanosec, out, mode))
         if self.monitor.done and self.episodes is not None:
             self.episodes.finished(step + 1, self.monitor.exit_code,

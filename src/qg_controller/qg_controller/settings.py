@@ -22,15 +22,17 @@ current limit (a step of up to the 20 A current limit at the next reversal is ot
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from typing import Any, Dict, Iterable, Iterator, List, Mapping, Optional, Protocol, Sequence, Tuple, Union
 
+from qg_common.diagnostics import DIAGNOSTICS_PARAMETERS
 from qg_common.drop_reporter import Logger
-from qg_common.errors import NodeConfigError
+from qg_common.errors import NodeConfigError, QgError
 from qg_common.joint_interface import COMMAND_PARAMETERS, STATE_PARAMETERS
-from qg_common.parameters import ParameterSpec, ParameterTable
+from qg_common.parameters import AUTOSTART, ParameterSpec, ParameterTable
 from qg_common.realtime import CONTROLLER_CPU, MAX_PRIORITY
-from qg_common.scenario import Scenario
+from qg_common.scenario import Scenario, load_scenario
 from qg_common.topics import CURRENT_COMMAND_TOPIC, TRACKING_ERROR_TOPIC
 
 from .errors import StepInjectionError
@@ -137,6 +139,7 @@ PARAMETERS = (
                   'system: none, said once)', read_only=True, integer_range=(0, MAX_PRIORITY)),
     # ROS's standard joint interfaces instead of /encoder and /current_command.
     *STATE_PARAMETERS, *COMMAND_PARAMETERS,
+    AUTOSTART, *DIAGNOSTICS_PARAMETERS,    # a managed node (qg_common.managed), /diagnostics
 )
 
 
@@ -357,3 +360,28 @@ class ControllerSettings:
         self._log.info(f'learned correction {path}: ' + ', '.join(
             f'{DIRECTION_NAMES[d]} {correction.waveform(d).size} samples' for d in (-1, 1))
             + f', peak {correction.peak_a():.4g} A')
+
+
+def episode_settings(request: Any, own_scenario_file: str, scenario: Scenario,
+                     settings: ControllerSettings, log: Logger
+                     ) -> Union[str, Tuple[Scenario, ControllerSettings]]:
+    """An episode's scenario and settings (the law built afresh from its scenario and the live
+    parameters), or the one-line reason to refuse ``request`` (``qg_common.episodes``)."""
+    if request.steps == 1:
+        return 'steps must be 0 (until stopped) or at least 2'
+    if (settings.locked and request.scenario_file and os.path.realpath(request.scenario_file)
+            != os.path.realpath(own_scenario_file or '')):
+        # Another scenario is another motion and another table: a change like a parameter's.
+        return (f'scenario {request.scenario_file} refused: this controller was started with '
+                f'{LOCK_LIVE_CHANGES}:=true; an episode runs on its own scenario only')
+    try:
+        episode = load_scenario(request.scenario_file) if request.scenario_file else scenario
+        if episode.controller.current_limit_a != scenario.controller.current_limit_a:
+            return (f'the scenario\'s current limit {episode.controller.current_limit_a:g} A '
+                    f'is not this controller\'s {scenario.controller.current_limit_a:g} '
+                    'A (the range of its step parameters)')
+        values = dict(settings.values)
+        return episode, ControllerSettings(controller_from_parameters(episode, values),
+                                           settings.table, values, log)
+    except QgError as exc:
+        return str(exc)

@@ -142,6 +142,12 @@ class RunMonitor:
         self.exit_code = 0
         self._log = log
 
+    @property
+    def fault(self) -> Optional[str]:
+        """The latched following-error alarm (one line), or None."""
+        return (self.controller.following_error_alarm.describe()
+                if self.exit_code == EXIT_FOLLOWING_ERROR else None)
+
     def answered(self, step: int, out: ControlOutput) -> str:
         """The node published the command ``out`` of ``step``; the mode /tracking_error shows."""
         if out.stopped:

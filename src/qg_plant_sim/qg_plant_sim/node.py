@@ -5,15 +5,16 @@ An adapter: the loop (handshake, lockstep, paced lockstep, real time, watchdog, 
 messages ``qg_plant_sim.messages``; the parameters are ``PARAMETERS`` (all read-only,
 ``node_parameters``). Topics: /encoder (unless ``publish_encoder`` is false), joint_states
 (sensor_msgs/JointState, unless ``publish_joint_states`` is false), /clock (unless
-``publish_clock`` is false), /plant/diagnostics, plant/status (1 Hz of wall time); subscribes
+``publish_clock`` is false), /plant/diagnostics, plant/status and /diagnostics (1 Hz of wall
+time); subscribes
 /current_command (or the command of ``command_interface``: ``qg_common.joint_interface``) and
 ``other_axis_encoder_topic``. Exit codes: 0 after ``stop_after_steps`` or a signal; 2 a bad
-scenario or parameter; 3 controller lost (``exit``).
-With ``episodes`` true it serves episodes instead (``qg_common.episodes``): ``~/start_episode``
-resets the stage to the episode's scenario (a new simulator: friction memory, integrator state,
-encoder, step 0) and runs its steps, its diagnostics with or without the friction at each
-substep as the request asks (else as ``diagnostics_friction_substeps``); ``episode_status``
-says each end; it runs until stopped.
+scenario or parameter; 3 controller lost (``exit``). A managed node (``qg_common.managed``;
+its transitions: ``managed_plant``). With ``episodes`` true it serves episodes instead
+(``qg_common.episodes``): ``~/start_episode`` resets the stage to the episode's scenario (a new
+simulator: friction memory, integrator state, encoder, step 0) and runs its steps, its
+diagnostics with or without the friction at each substep as the request asks (else as
+``diagnostics_friction_substeps``); ``episode_status`` says each end; it runs until stopped.
 """
 
 from __future__ import annotations
@@ -23,17 +24,20 @@ if __name__ == '__main__':
     exit_on_stop_during_imports()       # before the seconds of rclpy's imports
 
 import sys
+import time
 from dataclasses import replace
 from typing import List, Optional
 
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from qg_common.cdr import CdrError, encoder_sample_from_cdr
+from qg_common.diagnostics import HealthThresholds, LoopCounts
+from qg_common.diagnostics_ros import DiagnosticsPublisher
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
 from qg_common.errors import QgError
 from qg_common.graph_guard import discovery_hint, refuse_if_taken
+from qg_common.managed import ManagedNode
 from qg_common.node_runner import declare_scenario, report_realtime_scheduling, run_node, stop_requested
 from qg_common.parameters import ParameterTable
 from qg_common.qos import loop_qos
@@ -44,17 +48,16 @@ from qg_msgs.msg import EncoderSample, PlantDiagnostics, PlantStatus
 
 from .factory import simulator_from_scenario
 from .lockstep import SubscriberCount
+from .managed_plant import ManagedPlant
 from .messages import JointStatesOut, PlantCdr, command_in, plant_status_msg
 from .node_parameters import MIN_SUBSCRIBERS, PARAMETERS, loop_settings
 from .plant_loop import (
     MAX_LAG_S,
     STATUS_PERIOD_S,
     LoopSettings,
-    LoopSteps,
     PlantIo,
     PlantLoop,
     PlantStatusValues,
-    drive,
 )
 
 __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'STATUS_PERIOD_S', 'MAX_LAG_S', 'PlantNode', 'main']
@@ -63,12 +66,12 @@ __all__ = ['PARAMETERS', 'PLANT_STATUS_TOPIC', 'STATUS_PERIOD_S', 'MAX_LAG_S', '
 PLANT_STATUS_TOPIC = 'plant/status'
 
 
-class PlantNode(Node):
+class PlantNode(ManagedPlant, ManagedNode):
     """The plant: parameters and topics around a PlantLoop of the scenario's simulator.
 
     Another stage (another simulator, e.g. ``qg_mujoco``) is a subclass that adds its
     parameters to ``parameters`` and builds its simulator in ``make_simulator``: the loop,
-    the topics, the episodes and the exit codes are this class's.
+    the topics, the episodes, the transitions and the exit codes are this class's.
     """
 
     parameters = PARAMETERS
@@ -81,12 +84,10 @@ class PlantNode(Node):
         self.scenario = declare_scenario(self)
         self.params = params = ParameterTable(self.parameters).declare(self)
         self.settings = loop_settings(params)
-        self.publish_clock = params['publish_clock']
         self.friction_substeps = params['diagnostics_friction_substeps']
-        self.realtime_priority = params['realtime_priority']
         self.command_in = command_in(self.scenario, params)
-        self._create_topics(params['other_axis_encoder_topic'])
-        self._executor = None
+        self._executor = self.loop = self.episodes = None
+        self.counts = LoopCounts()
         self.io = PlantIo(publish_sample=self._publish_sample,
                           publish_diagnostics=self._publish_diagnostics,
                           publish_status=self._publish_status,
@@ -95,6 +96,11 @@ class PlantNode(Node):
                           command_publishers=lambda: self.count_publishers(self.command_in.topic),
                           discovery_hint=discovery_hint(),
                           command_topic='/' + self.command_in.topic.lstrip('/'))
+        self.start_managed(params['autostart'])
+
+    def configure(self) -> None:
+        params = self.params
+        self._create_topics(params['other_axis_encoder_topic'])
         self.episodes = (EpisodeEndpoint(self, self._start_episode) if params['episodes']
                          else None)
         self._reset(self.scenario, self.settings, self.friction_substeps)
@@ -104,8 +110,8 @@ class PlantNode(Node):
             f'{plant.substeps_per_sample} substeps, encoder {plant.encoder_resolution_m * 1e9:g} nm'
             + (f', real-time factor {self.loop.target_rtf:g}' if self.settings.mode == 'lockstep'
                else '') + ('; serving episodes (~/start_episode)' if self.episodes else ''))
-        if self.episodes is None:
-            self.loop.try_start(self.loop.io.clock())
+        self.health = DiagnosticsPublisher(self, 'qg: plant', HealthThresholds.from_parameters(
+            params), self.counts, self._health_view)
 
     def _reset(self, scenario: Scenario, settings: LoopSettings, friction_substeps: bool) -> None:
         """A new simulator of ``scenario`` at its initial state, and a new loop around it;
@@ -149,8 +155,8 @@ class PlantNode(Node):
         self.joint_pub = (self.create_publisher(JointState, params['joint_state_topic'], qos)
                           if params['publish_joint_states'] else None)
         # No publisher at all without the clock: one /clock per graph, one publisher on it.
-        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos) if self.publish_clock
-                          else None)
+        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, qos)
+                          if params['publish_clock'] else None)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
         self.create_subscription(self.command_in.msg_type, self.command_in.topic,
@@ -167,13 +173,16 @@ class PlantNode(Node):
             for name, topic, _ in MIN_SUBSCRIBERS if publishers[name] is not None]
 
     # -- the loop's state, as the node's (what run_node and the tests read) -------
-    done = property(lambda self: self.loop.done)
-    exit_code = property(lambda self: self.loop.exit_code)
+    done = property(lambda self: self.loop is not None and self.loop.done)
+    exit_code = property(lambda self: self.loop.exit_code if self.loop is not None else 0)
     watchdog = property(lambda self: self.loop.watchdog)
     dropped_commands = property(lambda self: self.loop.dropped_commands)
 
     # -- messages in: converted, given to the loop ------------------------------
     def _on_command(self, raw: bytes) -> None:
+        if not self.active:
+            return
+        self.counts.heard(time.monotonic())
         try:
             command = self.command_in.read(raw, self.sim.step_index)   # (step, current [A])
         except (CdrError, QgError) as exc:          # a JointState without the joint
@@ -182,7 +191,8 @@ class PlantNode(Node):
         self.loop.on_command(*command)
 
     def _on_other_axis_sample(self, raw: bytes) -> None:
-        self.loop.on_other_axis_sample(encoder_sample_from_cdr(raw)[2])
+        if self.active:
+            self.loop.on_other_axis_sample(encoder_sample_from_cdr(raw)[2])
 
     # -- the loop's outside ------------------------------------------------------
     def _subscriber_counts(self) -> List[SubscriberCount]:
@@ -211,32 +221,7 @@ class PlantNode(Node):
         self._executor.spin_once(timeout_sec=timeout_s)
 
     def _before_realtime(self) -> None:
-        report_realtime_scheduling(self, self.realtime_priority, PLANT_CPU)
-
-    def run(self, executor) -> int:
-        """The loop on ``executor`` until it ends (with episodes: each episode's, until
-        stopped); its exit code."""
-        self._executor = executor
-        return drive(self.steps(), self._spin_once)
-
-    def steps(self) -> LoopSteps:
-        """``run`` as a generator (``plant_loop.LoopSteps``) for an executor that drives
-        several plants (qg_stack.composed); it spins nothing itself."""
-        if self.episodes is None:
-            return (yield from self.loop.steps())
-        while not stop_requested():
-            if not self.episodes.running:
-                yield 0.05
-                continue
-            self.loop.try_start(self.io.clock())
-            code = yield from self.loop.steps()
-            if stop_requested():
-                break
-            self.episodes.finished(self.sim.step_index, code, self.loop.summary(),
-                                   self.loop.real_time_factor_of_run())
-            if code != 0:
-                return code      # on_controller_loss exit: as a plant without episodes
-        return self.loop.exit_code
+        report_realtime_scheduling(self, self.params['realtime_priority'], PLANT_CPU)
 
     def summary(self) -> str:
         return self.loop.summary()

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from qg_common.diagnostics import DIAGNOSTICS_PARAMETERS
 from qg_common.errors import NodeConfigError
 from qg_common.joint_interface import COMMAND_PARAMETERS, JOINT_PARAMETERS
-from qg_common.parameters import ParameterSpec
+from qg_common.parameters import AUTOSTART, ParameterSpec
 from qg_common.realtime import MAX_PRIORITY, PLANT_CPU, REALTIME_PRIORITY
 from qg_common.topics import CLOCK_TOPIC, ENCODER_TOPIC, JOINT_STATES_TOPIC, PLANT_DIAGNOSTICS_TOPIC
 
@@ -69,6 +70,7 @@ PARAMETERS = (
                   'the joint_states alone)', read_only=True),
     # ROS's standard joint interfaces: joint_states out, the command in by command_interface.
     *JOINT_PARAMETERS, *COMMAND_PARAMETERS,
+    AUTOSTART, *DIAGNOSTICS_PARAMETERS,    # a managed node (qg_common.managed), /diagnostics
 )
 
 

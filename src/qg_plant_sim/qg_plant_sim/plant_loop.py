@@ -36,7 +36,7 @@ from .lockstep import (
 )
 
 __all__ = ['STATUS_PERIOD_S', 'MAX_LAG_S', 'SteppedPlant', 'LoopSettings', 'PlantIo', 'PlantStatusValues',
-           'PlantLoop', 'LoopSteps', 'drive']
+           'PlantLoop', 'LoopSteps', 'drive', 'held_while']
 
 STATUS_PERIOD_S = 1.0        # wall time between two status reports [s]
 MAX_LAG_S = 0.1              # paced lockstep behind its deadlines by more: no catching up [s]
@@ -57,6 +57,23 @@ def drive(steps: LoopSteps, spin_once: Callable[[float], None]) -> int:
             timeout_s = next(steps)
     except StopIteration as end:
         return end.value
+
+
+def held_while(steps: LoopSteps, held: Callable[[], bool], abandoned: Callable[[], bool],
+               wait_s: float = 0.05) -> LoopSteps:
+    """``steps``, not advanced while ``held()`` (an inactive plant: its waits of ``wait_s``),
+    closed once ``abandoned()`` (its loop released: exit code 0); its exit code."""
+    while True:
+        while held() and not abandoned():
+            yield wait_s
+        if abandoned():
+            steps.close()
+            return 0
+        try:
+            timeout_s = next(steps)
+        except StopIteration as end:
+            return end.value
+        yield timeout_s
 
 
 class SteppedPlant(Protocol):
