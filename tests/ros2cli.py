@@ -22,11 +22,15 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 VENDOR = REPO.parent / 'shared' / 'vendor'
 PACKAGES = ('ros2cli', 'ros2topic', 'ros2param', 'ros2node', 'ros2service', 'ros2interface',
-            'ros2pkg', 'ros2run')
+            'ros2pkg', 'ros2run', 'ros2lifecycle')
 SUPPORT = ('argcomplete', 'packaging', 'psutil', 'catkin_pkg', 'setuptools', 'wheel')
 
 
 def _installed(ros2: Path) -> bool:
+    """``ros2`` runs and has every command of PACKAGES (one added later is installed then)."""
+    import importlib.util
+    if not all(importlib.util.find_spec(name) is not None for name in PACKAGES):
+        return False
     return ros2.exists() and subprocess.run(
         [str(ros2), '--help'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         timeout=60).returncode == 0

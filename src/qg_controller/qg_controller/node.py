@@ -194,6 +194,7 @@ class ControllerNode(ManagedNode):
             return
         if not self.active:      # the drive's safe state, held: 0 A, the plant's loop goes on
             self.command_pub.publish(self.loop_io.command(sample[2], *sample[:2], 0.0))
+            self.sequencer.answered(sample[2], sample[3])   # activated: the law from the next
             return
         if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
             return                           # the last episode's, taken after the reset
