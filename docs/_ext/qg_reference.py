@@ -62,6 +62,11 @@ TOPICS: Tuple[Tuple[str, str, str, str], ...] = (
     ('qg_common.episodes.EPISODE_STATUS_TOPIC', 'qg_msgs/msg/EpisodeStatus',
      'plant, controller (episodes:=true)', 'each node\'s end of an episode: steps done, exit '
      'code, real-time factor; latched, one message per node'),
+    ('qg_common.diagnostics.DIAGNOSTICS_TOPIC', 'diagnostic_msgs/msg/DiagnosticArray',
+     'plant, controller', 'once a second of wall time and at once when worse: each node\'s '
+     'DiagnosticStatus (`qg: plant`, `qg: controller`), OK / WARN / ERROR with missed '
+     'deadlines and late commands per second, following error, saturation, real-time factor, '
+     'peers ([the lifecycle guide](../guides/lifecycle.md#diagnostics))'),
 )
 
 # (the constant that names it, type, the node that serves it, what it does)
@@ -81,7 +86,8 @@ SERVICES: Tuple[Tuple[str, str, str, str], ...] = (
 )
 
 # Modules whose *_TOPIC / *_SERVICE constants are the graph's names: each must be above.
-NAME_MODULES = ('qg_common.topics', 'qg_common.episodes', 'qg_plant_sim.node', 'qg_recording.node')
+NAME_MODULES = ('qg_common.topics', 'qg_common.episodes', 'qg_common.diagnostics', 'qg_plant_sim.node',
+                'qg_recording.node')
 
 # -- the JSON summaries -------------------------------------------------------------------------
 

@@ -244,6 +244,7 @@ def test_the_pages_name_only_topics_the_graph_has():
 # The guides' ```bash blocks and the tests that run them as printed (tests/readme.py).
 RUN_BLOCKS = {'docs/guides/recording.md': 1,      # tests/integration/test_readme_recipe.py
               'docs/guides/watching.md': 2,       # tests/integration/test_readme_watching.py
+              'docs/guides/lifecycle.md': 2,      # tests/integration/test_lifecycle.py
               'docs/guides/two-hosts.md': 2,      # tests/integration/test_two_hosts.py
               'docs/guides/joint-interfaces.md': 1}   # tests/integration/test_joint_interfaces.py
 
