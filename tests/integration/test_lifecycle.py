@@ -1,0 +1,199 @@
+"""Managed nodes with the real ``ros2 lifecycle`` (docs/guides/lifecycle.md).
+
+1. The guide's two blocks as printed: ``run_stack.py --keep-running`` in shell 1, shell 2's
+   lines one by one as a user types them: both nodes active; deactivated, every command of the
+   controller 0 A; activated, the law's commands again within a second; /diagnostics shows
+   both nodes with their levels.
+2. A controller started by hand unconfigured with a table file that does not exist:
+   ``configure`` fails with the reason in its log, the node stays unconfigured; the parameter
+   set to a good value while unconfigured, ``configure`` and ``activate`` succeed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from readme import REPO, shell_blocks  # noqa: E402
+from ros2cli import ros2, ros2_executable, run_interrupted  # noqa: E402
+
+from qg_stack.processes import fresh_domain_id, ros_env, wait_until  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+PAGE = 'docs/guides/lifecycle.md'
+SECTION = '## Switching the kept graph'
+STREAMS_S = 15.0
+
+
+class CommandProbe:
+    """The controller's /current_command as it arrives: (wall time [s], step, current [A])."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+
+        from qg_common.qos import loop_qos
+        from qg_common.topics import CURRENT_COMMAND_TOPIC
+        from qg_msgs.msg import CurrentCommand
+        self.context = rclpy.context.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('command_probe', context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.commands = []
+        self.node.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, lambda m: (
+            self.commands.append((time.monotonic(), m.step, m.current_a))), loop_qos(10000))
+        self._spinning = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._spinning:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def since(self, t_s: float):
+        return [c for c in list(self.commands) if c[0] >= t_s]
+
+    def close(self) -> None:
+        self._spinning = False
+        self._thread.join(timeout=10)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def _user_shell(line: str, prefix: str, env, timeout_s: float) -> subprocess.CompletedProcess:
+    return run_interrupted(['bash', '-c', f'{prefix}\n{line}'], env, timeout_s, cwd=REPO)
+
+
+def test_the_guides_lifecycle_blocks_as_printed(tmp_path):
+    ros2_executable()                               # installs ros2cli, or skips with the reason
+    run_block, user_block = shell_blocks(PAGE, SECTION)[:2]
+    run_line = run_block.strip().splitlines()[0]
+    assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    env.pop('QG_ENV_READY', None)
+    log_path = tmp_path / 'shell1.log'
+    with open(log_path, 'w') as sink:
+        shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=REPO, env=env, stdout=sink,
+                                  stderr=subprocess.STDOUT, start_new_session=True)
+    probe = None
+    try:
+        def log() -> str:
+            return log_path.read_text()
+        assert wait_until(lambda: 'The graph keeps running' in log() or shell1.poll() is not None,
+                          900.0, interval=1.0), log()[-3000:]
+        assert shell1.poll() is None, log()[-3000:]
+        printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log())
+        assert printed and int(printed.group(1)) == domain, log()[:2000]
+        probe = CommandProbe(domain)
+        assert wait_until(lambda: len(probe.commands) >= 1000, 60.0), log()[-3000:]
+
+        user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
+        user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
+        prefix = ''
+        outputs = {}
+        for line in user_block.strip().splitlines():
+            command = line.split('#')[0].strip().replace('<id>', printed.group(1))
+            if command.startswith(('source ', 'export ')):
+                prefix += command + '\n'
+                continue
+            streams = 'Ctrl-C' in line
+            started = time.monotonic()
+            result = _user_shell(command, prefix, user_env, STREAMS_S if streams else 120.0)
+            outputs[command] = (result.stdout, started, time.monotonic())
+            assert 'Traceback' not in result.stdout, (command, result.stdout)
+            if not streams:
+                assert result.returncode == 0, (command, result.stdout)
+            if command.endswith('deactivate'):
+                time.sleep(2.0)               # the user looks at the stream of 0 A
+
+        def out(command: str):
+            return outputs[command]
+
+        assert out('ros2 lifecycle get /controller')[0].split()[0] == 'active'
+        assert out('ros2 lifecycle get /plant')[0].split()[0] == 'active'
+        text, _, deactivated = out('ros2 lifecycle set /controller deactivate')
+        assert 'Transitioning successful' in text, text
+        _, asked, activated = out('ros2 lifecycle set /controller activate')
+        inactive = [c for c in probe.since(deactivated) if c[0] < asked]
+        assert len(inactive) > 100 and all(c[2] == 0.0 for c in inactive), inactive[:5]
+        assert out('ros2 lifecycle get /controller')[0].split()[0] == 'inactive'
+        law = [c for c in probe.since(asked) if c[2] != 0.0]
+        assert law and law[0][0] - activated <= 1.0, (activated, law[:3])
+        steps = [c[1] for c in probe.since(deactivated)]
+        assert steps == sorted(steps) and len(set(steps)) > 1000     # the stream went on
+
+        echo = out('ros2 topic echo /diagnostics diagnostic_msgs/msg/DiagnosticArray')[0]
+        for name in ('qg: controller', 'qg: plant'):
+            assert re.search(rf"level: .*\n\s+name: '{name}'\n\s+message: running", echo), echo
+        assert 'hardware_id: x_axis' in echo and 'real-time factor' in echo, echo
+    finally:
+        if probe is not None:
+            probe.close()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(shell1.pid, signal.SIGINT)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            shell1.wait(timeout=30)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(shell1.pid, signal.SIGKILL)
+        ros2(env, 'daemon', 'stop', timeout=30)
+        results = re.search(r'results in (\S+)', log_path.read_text())
+        if results and Path(results.group(1)).parent == REPO / 'runs':
+            shutil.rmtree(results.group(1), ignore_errors=True)
+
+
+def test_a_refused_configure_leaves_the_node_unconfigured_until_the_parameter_is_fixed(tmp_path):
+    ros2_executable()
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    missing = tmp_path / 'missing.csv'
+    log_path = tmp_path / 'controller.log'
+    with open(log_path, 'w') as sink:
+        node = subprocess.Popen(
+            [sys.executable, '-m', 'qg_controller.node', '--ros-args', '-p', 'autostart:=false',
+             '-p', f'step_injection_table_file:={missing}'], env=env, stdout=sink,
+            stderr=subprocess.STDOUT)
+    try:
+        def state() -> str:
+            return ros2(env, 'lifecycle', 'get', '/controller').stdout.strip()
+        assert wait_until(lambda: state().startswith('unconfigured'), 60.0, interval=0.5), \
+            log_path.read_text()
+        refused = ros2(env, 'lifecycle', 'set', '/controller', 'configure')
+        assert 'Transitioning failed' in refused.stdout + refused.stderr, refused
+        assert wait_until(lambda: 'configure refused: parameter' in log_path.read_text(), 10.0)
+        line = [x for x in log_path.read_text().splitlines() if 'configure refused' in x][0]
+        assert str(missing) in line, line
+        assert state().startswith('unconfigured')
+        assert node.poll() is None, log_path.read_text()
+        fixed = ros2(env, 'param', 'set', '/controller', 'step_injection_table_file', "''")
+        assert 'Set parameter successful' in fixed.stdout, fixed
+        assert 'Transitioning successful' in ros2(env, 'lifecycle', 'set', '/controller',
+                                                  'configure').stdout
+        assert state().startswith('inactive')
+        assert 'Transitioning successful' in ros2(env, 'lifecycle', 'set', '/controller',
+                                                  'activate').stdout
+        assert state().startswith('active')
+        assert 'Traceback' not in log_path.read_text()
+    finally:
+        node.send_signal(signal.SIGINT)
+        try:
+            node.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            node.kill()
+            node.wait()
+        ros2(env, 'daemon', 'stop', timeout=30)
