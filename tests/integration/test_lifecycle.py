@@ -106,7 +106,7 @@ def test_the_guides_lifecycle_blocks_as_printed(tmp_path):
         user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
         user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
         prefix = ''
-        outputs = {}
+        outputs = []          # (command, its output, when typed, when it returned)
         for line in user_block.strip().splitlines():
             command = line.split('#')[0].strip().replace('<id>', printed.group(1))
             if command.startswith(('source ', 'export ')):
@@ -115,16 +115,18 @@ def test_the_guides_lifecycle_blocks_as_printed(tmp_path):
             streams = 'Ctrl-C' in line
             started = time.monotonic()
             result = _user_shell(command, prefix, user_env, STREAMS_S if streams else 120.0)
-            outputs[command] = (result.stdout, started, time.monotonic())
+            outputs.append((command, result.stdout, started, time.monotonic()))
             assert 'Traceback' not in result.stdout, (command, result.stdout)
             if not streams:
                 assert result.returncode == 0, (command, result.stdout)
             if command.endswith('deactivate'):
                 time.sleep(2.0)               # the user looks at the stream of 0 A
 
-        def out(command: str):
-            return outputs[command]
+        def out(command: str, nth: int = 0):
+            return [o[1:] for o in outputs if o[0] == command][nth]
 
+        assert sorted(out('ros2 lifecycle nodes --spin-time 5')[0].split()) == ['/controller',
+                                                                           '/plant']
         assert out('ros2 lifecycle get /controller')[0].split()[0] == 'active'
         assert out('ros2 lifecycle get /plant')[0].split()[0] == 'active'
         text, _, deactivated = out('ros2 lifecycle set /controller deactivate')
@@ -132,7 +134,7 @@ def test_the_guides_lifecycle_blocks_as_printed(tmp_path):
         _, asked, activated = out('ros2 lifecycle set /controller activate')
         inactive = [c for c in probe.since(deactivated) if c[0] < asked]
         assert len(inactive) > 100 and all(c[2] == 0.0 for c in inactive), inactive[:5]
-        assert out('ros2 lifecycle get /controller')[0].split()[0] == 'inactive'
+        assert out('ros2 lifecycle get /controller', 1)[0].split()[0] == 'inactive'
         law = [c for c in probe.since(asked) if c[2] != 0.0]
         assert law and law[0][0] - activated <= 1.0, (activated, law[:3])
         steps = [c[1] for c in probe.since(deactivated)]

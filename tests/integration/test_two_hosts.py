@@ -266,13 +266,30 @@ def test_a_link_cut_in_the_paced_graph_is_reported_and_the_graph_recovers_by_its
     plant = hosts.start('a', [sys.executable, '-m', 'qg_plant_sim.node', *ros_params(
         scenario_file=str(long_run), mode='lockstep', real_time_factor=1.0,
         command_timeout_s=1.0)], env, tmp_path / 'plant.log')
+    watcher = hosts.start('b', [sys.executable, '-c', DIAGNOSTICS_WATCHER], env,
+                          tmp_path / 'diagnostics.log')
     plant_log = tmp_path / 'plant.log'
     wait_for_line(plant_log, 'starting at step', plant, 120)
     started = time.monotonic()
     time.sleep(12.0)
+    cut_at = time.monotonic()
     hosts.cut(2.0)
+    back_at = time.monotonic()
     time.sleep(max(0.0, 30.0 - (time.monotonic() - started)))
     log = _interrupted_plant_log(controller, plant, plant_log, tmp_path / 'controller.log')
+    # The controller's /diagnostics, on its host: ERROR within 1 s of the cut, OK once back.
+    assert watcher.poll() is None, (tmp_path / 'diagnostics.log').read_text()[-3000:]
+    statuses = [(float(t), int(level)) for t, level, name in (
+        line.split(' ', 2) for line in (tmp_path / 'diagnostics.log').read_text().splitlines()
+        if line.count(' ') >= 2 and line[0].isdigit()) if name == 'qg: controller']
+    before = [level for t, level in statuses if started < t < cut_at]
+    assert before and max(before) == 0, statuses
+    errors = [t for t, level in statuses if cut_at <= t and level == 2]
+    assert errors and errors[0] - cut_at <= 1.0, (cut_at, statuses)
+    recovered = [t for t, level in statuses if t > back_at and level == 0]
+    assert recovered, (back_at, statuses)
+    print(f'controller /diagnostics: ERROR {errors[0] - cut_at:.2f} s after the cut, OK '
+          f'{recovered[0] - back_at:.2f} s after the link came back')
     lost = re.search(r'no current command for step (\d+) in [\d.]+ s: controller lost; waiting '
                      r'for a new one', log)
     resumed = re.search(r'commands resumed at step (\d+) after ([\d.]+) s', log)
@@ -346,6 +363,23 @@ def test_a_coordinator_that_finds_no_plant_says_so_with_the_likely_cause(tmp_pat
 
 
 # -- the sweep's Dask cluster across the two hosts ---------------------------------------------
+
+# /diagnostics as it arrives, one line per status: monotonic time [s], level, name.
+DIAGNOSTICS_WATCHER = '''
+import time
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+rclpy.init()
+node = rclpy.create_node('diagnostics_watcher')
+def show(msg):
+    for status in msg.status:
+        print(f'{time.monotonic():.3f} {status.level[0]} {status.name}', flush=True)
+node.create_subscription(DiagnosticArray, '/diagnostics', show, 100)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+'''
 
 SWEEP_CLIENT = '''
 import json, sys

@@ -1,7 +1,9 @@
 """The plant's loop without ROS: handshake, lockstep stepping, watchdog, real-time timeout."""
 
+import pytest
+
 from qg_plant_sim.lockstep import EXIT_CONTROLLER_LOST, SubscriberCount
-from qg_plant_sim.plant_loop import LoopSettings, PlantIo, PlantLoop
+from qg_plant_sim.plant_loop import LoopSettings, PlantIo, PlantLoop, held_while
 
 
 class Sim:
@@ -88,3 +90,46 @@ def test_real_time_takes_the_current_to_zero_after_the_timeout():
     loop.housekeeping(clock[0] + 5.0)
     assert not loop.commanding and loop.command_timeouts == 1
     assert any('current taken to 0 A' in line for _, line in log.lines)
+
+
+def test_held_while_holds_the_loop_then_runs_it_to_its_exit_code():
+    advanced = []
+
+    def loop():
+        for wait in (1.0, 2.0):
+            advanced.append(wait)
+            yield wait
+        return 7
+    held = [True]
+    steps = held_while(loop(), lambda: held[0], lambda: False, wait_s=0.5)
+    assert [next(steps), next(steps)] == [0.5, 0.5] and advanced == []
+    held[0] = False
+    assert [next(steps), next(steps)] == [1.0, 2.0]
+    with pytest.raises(StopIteration) as end:
+        next(steps)
+    assert end.value.value == 7
+
+
+def test_held_while_closes_an_abandoned_loop_with_exit_code_0():
+    closed = []
+
+    def loop():
+        try:
+            while True:
+                yield 1.0
+        finally:
+            closed.append(True)
+    abandoned = [False]
+    steps = held_while(loop(), lambda: True, lambda: abandoned[0])
+    assert next(steps) == 0.05
+    abandoned[0] = True
+    with pytest.raises(StopIteration) as end:
+        next(steps)
+    assert end.value.value == 0 and closed == []      # never started: nothing to close
+    started = [False]
+    steps = held_while(loop(), lambda: False, lambda: abandoned[0] and started[0])
+    assert next(steps) == 1.0
+    started[0] = True
+    with pytest.raises(StopIteration) as end:
+        next(steps)
+    assert end.value.value == 0 and closed == [True]

@@ -64,7 +64,8 @@ __all__ = ['DIRECTIONS', 'PARAMETERS', 'STEP_INJECTION_TABLE_FILE', 'ControllerN
 
 class ControllerNode(ManagedNode):
     """Parameters declared here; the law, topics and services made at ``configure``. Inactive,
-    it runs no law and answers each sample with 0 A (once it answered one; before, nothing)."""
+    it runs no law and answers each sample with 0 A (once it answered one; before, nothing);
+    the law's time waits meanwhile: activated, the motion resumes where it was left."""
 
     def __init__(self, **node_options: Any) -> None:
         # node_options (rclpy Node keywords, e.g. cli_args): a composed graph gives each
@@ -140,6 +141,7 @@ class ControllerNode(ManagedNode):
         self.sequencer = SampleSequencer(scenario.sample_period_s)
         self.monitor = RunMonitor(self.controller, stop_after_steps, self.get_logger())
         self.last_command: Optional[bytes] = None   # the command of the last answered (CDR)
+        self.paused_steps = 0        # answered inactive: the law's time (its reference) waited
 
     def _start_episode(self, request: EpisodeRequest) -> Optional[str]:
         """The law built afresh from ``request``'s scenario and the live parameters."""
@@ -194,6 +196,7 @@ class ControllerNode(ManagedNode):
             return
         if not self.active:      # the drive's safe state, held: 0 A, the plant's loop goes on
             self.command_pub.publish(self.loop_io.command(sample[2], *sample[:2], 0.0))
+            self.paused_steps += sample[2] - self.sequencer.last_step   # the reference waits
             self.sequencer.answered(sample[2], sample[3])   # activated: the law from the next
             return
         if self.episodes is not None and not self.sequencer.started and sample[2] != 0:
@@ -215,7 +218,7 @@ class ControllerNode(ManagedNode):
         """Run the law on the sample (stamped (sec, nanosec)), publish its command and its
         tracking error, stamped like the sample."""
         try:
-            out = self.controller.update(step, position_m)
+            out = self.controller.update(step - self.paused_steps, position_m)
         except ControllerError as exc:
             self.drops.drop('invalid', f'dropped encoder sample {step}: {exc}')
             return
