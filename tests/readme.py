@@ -55,3 +55,41 @@ def run_in_repository(script: str, folder: Path, timeout_s: float) -> Tuple[int,
             with contextlib.suppress(ProcessLookupError):   # every node the block started
                 os.killpg(shell.pid, signal.SIGKILL)
     return code, log.read_text()
+
+
+@contextlib.contextmanager
+def kept_graph_shell(run_line: str, log_path: Path):
+    """Shell 1 of a guide: ``run_line`` (``run_stack.py --keep-running``) run in the repository
+    on a domain of its own, until 'The graph keeps running'; yields (the shell, its env, the
+    ROS_DOMAIN_ID it printed). At the end its process group is killed, the ros2 daemon stopped
+    and its results folder under runs/ removed."""
+    import re
+    import shutil
+
+    from qg_stack.processes import fresh_domain_id, ros_env, wait_until
+    assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    env.pop('QG_ENV_READY', None)
+    with open(log_path, 'w') as sink:
+        # In the repository, as the guide says; its results go to runs/<time>, removed below.
+        shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=REPO, env=env, stdout=sink,
+                                  stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        def log() -> str:
+            return log_path.read_text()
+        assert wait_until(lambda: 'The graph keeps running' in log() or shell1.poll() is not None,
+                          900.0, interval=1.0), log()[-3000:]
+        assert shell1.poll() is None, log()[-3000:]
+        printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log())
+        assert printed and int(printed.group(1)) == domain, log()[:2000]
+        yield shell1, env, printed.group(1)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(shell1.pid, signal.SIGKILL)
+        from ros2cli import ros2_executable
+        subprocess.run([str(ros2_executable()), 'daemon', 'stop'], env=env,
+                       capture_output=True, timeout=30)
+        results = re.search(r'results in (\S+)', log_path.read_text())
+        if results and Path(results.group(1)).parent == REPO / 'runs':
+            shutil.rmtree(results.group(1), ignore_errors=True)

@@ -12,21 +12,18 @@
 from __future__ import annotations
 
 import contextlib
-import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip('rclpy')
 
-from readme import REPO, shell_blocks  # noqa: E402
+from readme import REPO, kept_graph_shell, shell_blocks  # noqa: E402
 from ros2cli import ros2, ros2_executable, run_interrupted  # noqa: E402
 
 from qg_stack.processes import fresh_domain_id, ros_env, wait_until  # noqa: E402
@@ -83,80 +80,61 @@ def test_the_guides_lifecycle_blocks_as_printed(tmp_path):
     ros2_executable()                               # installs ros2cli, or skips with the reason
     run_block, user_block = shell_blocks(PAGE, SECTION)[:2]
     run_line = run_block.strip().splitlines()[0]
-    assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
-    domain = fresh_domain_id()
-    env = ros_env(domain)
-    env.pop('QG_ENV_READY', None)
-    log_path = tmp_path / 'shell1.log'
-    with open(log_path, 'w') as sink:
-        shell1 = subprocess.Popen(['bash', '-c', run_line], cwd=REPO, env=env, stdout=sink,
-                                  stderr=subprocess.STDOUT, start_new_session=True)
-    probe = None
-    try:
-        def log() -> str:
-            return log_path.read_text()
-        assert wait_until(lambda: 'The graph keeps running' in log() or shell1.poll() is not None,
-                          900.0, interval=1.0), log()[-3000:]
-        assert shell1.poll() is None, log()[-3000:]
-        printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log())
-        assert printed and int(printed.group(1)) == domain, log()[:2000]
-        probe = CommandProbe(domain)
-        assert wait_until(lambda: len(probe.commands) >= 1000, 60.0), log()[-3000:]
+    with contextlib.ExitStack() as stack:
+        shell1, env, domain_id = stack.enter_context(kept_graph_shell(run_line,
+                                                                      tmp_path / 'shell1.log'))
+        probe = CommandProbe(int(domain_id))
+        stack.callback(probe.close)
+        _switch(user_block, env, domain_id, probe, tmp_path / 'shell1.log')
 
-        user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
-        user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
-        prefix = ''
-        outputs = []          # (command, its output, when typed, when it returned)
-        for line in user_block.strip().splitlines():
-            command = line.split('#')[0].strip().replace('<id>', printed.group(1))
-            if command.startswith(('source ', 'export ')):
-                prefix += command + '\n'
-                continue
-            streams = 'Ctrl-C' in line
-            started = time.monotonic()
-            result = _user_shell(command, prefix, user_env, STREAMS_S if streams else 120.0)
-            outputs.append((command, result.stdout, started, time.monotonic()))
-            assert 'Traceback' not in result.stdout, (command, result.stdout)
-            if not streams:
-                assert result.returncode == 0, (command, result.stdout)
-            if command.endswith('deactivate'):
-                time.sleep(2.0)               # the user looks at the stream of 0 A
 
-        def out(command: str, nth: int = 0):
-            return [o[1:] for o in outputs if o[0] == command][nth]
+def _switch(user_block: str, env, domain_id: str, probe: CommandProbe, log_path) -> None:
+    """Shell 2's lines one by one, then their effects."""
+    def log() -> str:
+        return log_path.read_text()
+    assert wait_until(lambda: len(probe.commands) >= 1000, 60.0), log()[-3000:]
 
-        assert sorted(out('ros2 lifecycle nodes --spin-time 5')[0].split()) == ['/controller',
-                                                                           '/plant']
-        assert out('ros2 lifecycle get /controller')[0].split()[0] == 'active'
-        assert out('ros2 lifecycle get /plant')[0].split()[0] == 'active'
-        text, _, deactivated = out('ros2 lifecycle set /controller deactivate')
-        assert 'Transitioning successful' in text, text
-        _, asked, activated = out('ros2 lifecycle set /controller activate')
-        inactive = [c for c in probe.since(deactivated) if c[0] < asked]
-        assert len(inactive) > 100 and all(c[2] == 0.0 for c in inactive), inactive[:5]
-        assert out('ros2 lifecycle get /controller', 1)[0].split()[0] == 'inactive'
-        law = [c for c in probe.since(asked) if c[2] != 0.0]
-        assert law and law[0][0] - activated <= 1.0, (activated, law[:3])
-        steps = [c[1] for c in probe.since(deactivated)]
-        assert steps == sorted(steps) and len(set(steps)) > 1000     # the stream went on
+    user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
+    user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
+    prefix = ''
+    outputs = []          # (command, its output, when typed, when it returned)
+    for line in user_block.strip().splitlines():
+        command = line.split('#')[0].strip().replace('<id>', domain_id)
+        if command.startswith(('source ', 'export ')):
+            prefix += command + '\n'
+            continue
+        streams = 'Ctrl-C' in line
+        started = time.monotonic()
+        result = _user_shell(command, prefix, user_env, STREAMS_S if streams else 120.0)
+        outputs.append((command, result.stdout, started, time.monotonic()))
+        assert 'Traceback' not in result.stdout, (command, result.stdout)
+        if not streams:
+            assert result.returncode == 0, (command, result.stdout)
+        if command.endswith('deactivate'):
+            time.sleep(2.0)               # the user looks at the stream of 0 A
 
-        echo = out('ros2 topic echo /diagnostics diagnostic_msgs/msg/DiagnosticArray')[0]
-        for name in ('qg: controller', 'qg: plant'):
-            assert re.search(rf"level: .*\n\s+name: '{name}'\n\s+message: running", echo), echo
-        assert 'hardware_id: x_axis' in echo and 'real-time factor' in echo, echo
-    finally:
-        if probe is not None:
-            probe.close()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(shell1.pid, signal.SIGINT)
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            shell1.wait(timeout=30)
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(shell1.pid, signal.SIGKILL)
-        ros2(env, 'daemon', 'stop', timeout=30)
-        results = re.search(r'results in (\S+)', log_path.read_text())
-        if results and Path(results.group(1)).parent == REPO / 'runs':
-            shutil.rmtree(results.group(1), ignore_errors=True)
+    def out(command: str, nth: int = 0):
+        return [o[1:] for o in outputs if o[0] == command][nth]
+
+    assert sorted(out('ros2 lifecycle nodes --spin-time 5')[0].split()) == ['/controller',
+                                                                       '/plant']
+    assert out('ros2 lifecycle get /controller')[0].split()[0] == 'active'
+    assert out('ros2 lifecycle get /plant')[0].split()[0] == 'active'
+    text, _, deactivated = out('ros2 lifecycle set /controller deactivate')
+    assert 'Transitioning successful' in text, text
+    _, asked, activated = out('ros2 lifecycle set /controller activate')
+    inactive = [c for c in probe.since(deactivated) if c[0] < asked]
+    assert len(inactive) > 100 and all(c[2] == 0.0 for c in inactive), inactive[:5]
+    assert out('ros2 lifecycle get /controller', 1)[0].split()[0] == 'inactive'
+    law = [c for c in probe.since(asked) if c[2] != 0.0]
+    assert law and law[0][0] - activated <= 1.0, (activated, law[:3])
+    steps = [c[1] for c in probe.since(deactivated)]
+    assert steps == sorted(steps) and len(set(steps)) > 1000     # the stream went on
+
+    echo = out('ros2 topic echo /diagnostics diagnostic_msgs/msg/DiagnosticArray')[0]
+    for name in ('qg: controller', 'qg: plant'):
+        assert re.search(rf"level: .*\n\s+name: '{name}'\n\s+message: running", echo), echo
+    assert 'hardware_id: x_axis' in echo and 'real-time factor' in echo, echo
 
 
 def test_a_refused_configure_leaves_the_node_unconfigured_until_the_parameter_is_fixed(tmp_path):
