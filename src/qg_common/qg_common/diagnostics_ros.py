@@ -24,12 +24,13 @@ REPORT_PERIOD_S = 1.0
 
 
 class DiagnosticsPublisher:
-    """``name``'s DiagnosticStatus (hardware_id: the axis frame) from ``counts`` and ``view``."""
+    """The node's DiagnosticStatus from ``counts`` and ``view``: named ``qg: <node>`` (with its
+    namespace, e.g. ``qg: x/plant``), hardware_id the axis frame."""
 
-    def __init__(self, node: Node, name: str, thresholds: HealthThresholds, counts: LoopCounts,
+    def __init__(self, node: Node, thresholds: HealthThresholds, counts: LoopCounts,
                  view: Callable[[], LoopView]) -> None:
         self._node = node
-        self._name = name
+        self._name = 'qg: ' + node.get_fully_qualified_name().lstrip('/')
         self._view = view
         now = time.monotonic()
         self.monitor = HealthMonitor(thresholds, counts, now)

@@ -63,10 +63,10 @@ class ManagedNode(LifecycleNode):
         finally:
             self._autostarting = False
         if self._refusal is not None:
-            raise self._refusal           # run_node: error: ... and exit code 2, as before
+            raise self._refusal   # run_node: a QgError is error: ... and exit code 2, as before
         self.trigger_activate()
 
-    _refusal: Optional[QgError] = None
+    _refusal: Optional[Exception] = None
     _autostarting = False
     _before_configure: Set[int] = frozenset()
 
@@ -78,12 +78,14 @@ class ManagedNode(LifecycleNode):
             for entity in entities}
         try:
             self.configure()
-        except QgError as exc:
+        except Exception as exc:  # noqa: BLE001 - rclpy would swallow it: kept, said, raised
             self._refusal = exc
             self.release()
             if not self._autostarting:
                 self.get_logger().error(f'configure refused: {one_line(exc)}')
-            return TransitionCallbackReturn.FAILURE
+            # A user's mistake fails the transition; a bug is the error state's (on_error).
+            return (TransitionCallbackReturn.FAILURE if isinstance(exc, QgError)
+                    else TransitionCallbackReturn.ERROR)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -112,9 +112,8 @@ class ControllerNode(ManagedNode):
                                   topic='/' + io.state_topic.lstrip('/'))
         self._peer_timer = self.create_timer(1.0, self._check_peers,
                                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
-        self.health = DiagnosticsPublisher(self, 'qg: controller',
-                                           HealthThresholds.from_parameters(params), self.counts,
-                                           self._health_view)
+        self.health = DiagnosticsPublisher(self, HealthThresholds.from_parameters(params),
+                                           self.counts, self._health_view)
 
     def release(self) -> None:
         super().release()

@@ -110,8 +110,8 @@ class PlantNode(ManagedPlant, ManagedNode):
             f'{plant.substeps_per_sample} substeps, encoder {plant.encoder_resolution_m * 1e9:g} nm'
             + (f', real-time factor {self.loop.target_rtf:g}' if self.settings.mode == 'lockstep'
                else '') + ('; serving episodes (~/start_episode)' if self.episodes else ''))
-        self.health = DiagnosticsPublisher(self, 'qg: plant', HealthThresholds.from_parameters(
-            params), self.counts, self._health_view)
+        self.health = DiagnosticsPublisher(self, HealthThresholds.from_parameters(params),
+                                           self.counts, self._health_view)
 
     def _reset(self, scenario: Scenario, settings: LoopSettings, friction_substeps: bool) -> None:
         """A new simulator of ``scenario`` at its initial state, and a new loop around it;
