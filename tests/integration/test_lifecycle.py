@@ -16,13 +16,13 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
 
 pytest.importorskip('rclpy')
 
+from graph_probe import GraphProbe  # noqa: E402
 from readme import REPO, kept_graph_shell, shell_blocks  # noqa: E402
 from ros2cli import ros2, ros2_executable, run_interrupted  # noqa: E402
 
@@ -35,41 +35,22 @@ SECTION = '## Switching the kept graph'
 STREAMS_S = 15.0
 
 
-class CommandProbe:
-    """The controller's /current_command as it arrives: (wall time [s], step, current [A])."""
+class CommandProbe(GraphProbe):
+    """The graph's probe, with the controller's /current_command as it arrives: (wall time
+    [s], step, current [A]); spun in the background from its start."""
 
     def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-
         from qg_common.qos import loop_qos
         from qg_common.topics import CURRENT_COMMAND_TOPIC
         from qg_msgs.msg import CurrentCommand
-        self.context = rclpy.context.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('command_probe', context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id)
         self.commands = []
         self.node.create_subscription(CurrentCommand, CURRENT_COMMAND_TOPIC, lambda m: (
             self.commands.append((time.monotonic(), m.step, m.current_a))), loop_qos(10000))
-        self._spinning = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._spinning:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spin_in_background()
 
     def since(self, t_s: float):
         return [c for c in list(self.commands) if c[0] >= t_s]
-
-    def close(self) -> None:
-        self._spinning = False
-        self._thread.join(timeout=10)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
 
 
 def _user_shell(line: str, prefix: str, env, timeout_s: float) -> subprocess.CompletedProcess:
