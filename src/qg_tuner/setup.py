@@ -23,7 +23,7 @@ setup(
     python_requires='>=3.10',
     install_requires=[sibling('qg_common'), sibling('qg_controller'), sibling('qg_recording'),
                       'numpy>=1.22', 'scipy>=1.8', 'control>=0.10', 'matplotlib>=3.6',
-                      'PyYAML>=6.0'],
+                      'PyYAML>=6.0', 'threadpoolctl>=3.1'],
     zip_safe=False,
     maintainer='qg developers',
     maintainer_email='qg@example.com',

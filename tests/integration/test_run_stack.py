@@ -126,9 +126,12 @@ def test_run_stack_end_to_end(separate):
 def test_realtime_paces_the_plant_by_the_wall_clock(tmp_path):
     """--realtime: the plant steps at 1 kHz of wall time, so no case runs faster than real
     time (lockstep runs as fast as the nodes answer); the model's table (no identification
-    run). Two cycles: paced on a loaded machine a window may lose samples, three reversals
-    leave the others (with one cycle its one window was the time offset's only one)."""
-    stdout, summary, _ = short_run(tmp_path, '--realtime', '--friction-table', 'model')
+    run). Composed in one process: a real-time loop across processes misses deadlines when
+    the suite's other worker loads the 2 cores (a run ended by the controller's alarm once),
+    one process on one executor holds them (ros-jazzy-wheels.md: 0.03 % missed). Two cycles:
+    a window that lost samples leaves the others."""
+    stdout, summary, _ = short_run(tmp_path, '--realtime', '--composed', '--friction-table',
+                                   'model')
     start = next(line for line in stdout.splitlines() if line.startswith('qg: scenario'))
     assert 'steps per case, real time' in start and 'lockstep' not in start
     factors = summary['real_time_factors']

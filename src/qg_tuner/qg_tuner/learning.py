@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from qg_common.scenario import NominalModel
 from qg_controller.design import PidDesign
@@ -366,6 +367,19 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
     waveform against the change of the error). The guard: each update starts from the best
     round so far (its waveform and its error), so that a round worse than it is never built
     on; the round kept is the best whose glitch passed. ``options.rounds`` runs at most."""
+    # On one BLAS thread: the order of a sum then does not depend on the process (a Dask
+    # worker runs BLAS on one thread, an interpreter on every core), so a sweep on a cluster
+    # learns the serial run's rounds bit for bit.
+    with threadpool_limits(limits=1, user_api='blas'):
+        return _learn_correction(run, step_result, step_recording, conventional_recording,
+                                 design, nominal_model, sample_period_s, current_limit_a, options,
+                                 floor_m, say, initial, initial_response)
+
+
+def _learn_correction(run, step_result, step_recording, conventional_recording, design,
+                      nominal_model, sample_period_s, current_limit_a, options, floor_m, say,
+                      initial, initial_response) -> LearningResult:
+    """learn_correction's rounds, on the threads the caller allows."""
     options.check()
     conventional = reversal_metrics(conventional_recording, sample_period_s)
     reason = needs_learning(reversal_metrics(step_recording, sample_period_s), conventional,
