@@ -67,7 +67,8 @@ def kept_graph_shell(run_line: str, log_path: Path):
     import shutil
 
     from qg_stack.processes import fresh_domain_id, ros_env, wait_until
-    assert run_line.startswith('python scripts/run_stack.py --keep-running'), run_line
+    assert run_line.startswith('python scripts/run_stack.py ') and '--keep-running' in run_line, \
+        run_line
     domain = fresh_domain_id()
     env = ros_env(domain)
     env.pop('QG_ENV_READY', None)

@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from readme import shell_blocks
+from readme import kept_graph_shell, shell_blocks
 from ros2cli import ros2_executable, run_interrupted
 
 from qg_bench.soak import child_pids
@@ -104,20 +104,6 @@ def mujoco_positions(model_file: str, currents, control_per_amp: float, metres_p
 GUIDE, SECTION = 'docs/guides/mujoco.md', '## The stage as a joint, live'
 
 
-def keep_running(tmp_path: Path, run_line: str, env):
-    """Shell 1 of the guide: ``run_line`` (its results in ``tmp_path``), until the graph is
-    kept; the process, its summary and its log."""
-    out, summary_path, log_path = tmp_path / 'run', tmp_path / 'summary.json', tmp_path / 'run.log'
-    command = f'{run_line} --out {out} --json {summary_path}'
-    with open(log_path, 'w') as sink:
-        shell1 = subprocess.Popen(['bash', '-c', f'exec {command}'], cwd=REPO, env=env,
-                                  stdout=sink, stderr=subprocess.STDOUT, start_new_session=True)
-    kept = wait_until(lambda: 'The graph keeps running' in log_path.read_text()
-                      or shell1.poll() is not None, 1500.0, interval=1.0)
-    assert kept and shell1.poll() is None, log_path.read_text()[-4000:]
-    return shell1, out, json.loads(summary_path.read_text()), log_path
-
-
 def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_path):
     """The flow on the paper's MuJoCo stage, kept running as the guide's first block does; the
     guide's second block as printed with the real ros2: /joint_states at 1 kHz; Ctrl-C ends
@@ -128,11 +114,10 @@ def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_
     run_block, watch_block = shell_blocks(GUIDE, SECTION)[:2]
     run_line = run_block.strip().splitlines()[0].split('#')[0].strip()
     assert run_line == 'python scripts/run_stack.py --plant mujoco --keep-running', run_line
-    domain = fresh_domain_id()
-    env = ros_env(domain)
-    env.pop('QG_ENV_READY', None)
-    shell1, out, summary, log_path = keep_running(tmp_path, run_line, env)
-    try:
+    out, summary_path, log_path = tmp_path / 'run', tmp_path / 'summary.json', tmp_path / 'run.log'
+    with kept_graph_shell(f'{run_line} --out {out} --json {summary_path}', log_path) as (
+            shell1, env, domain_id):
+        summary = json.loads(summary_path.read_text())
         check_the_flow(out, summary, str(paper_stage_file()))
         # The graph's plant is MuJoCo's own loop: the case's true positions from the commands
         # it held, exactly (a later episode: the data rebuilt at the initial state).
@@ -143,13 +128,11 @@ def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_
         np.testing.assert_array_equal(diagnostics.position_true_m[1:], expected[:-1])
 
         # Shell 2, a new terminal: the block's lines one by one, the printed id for <id>.
-        printed = re.search(r'ROS_DOMAIN_ID=(\d+)', log_path.read_text())
-        assert printed and int(printed.group(1)) == domain
         user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
         user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
         prefix, outputs = '', {}
         for line in watch_block.strip().splitlines():
-            command = line.split('#')[0].strip().replace('<id>', printed.group(1))
+            command = line.split('#')[0].strip().replace('<id>', domain_id)
             if command.startswith(('source ', 'export ')):
                 prefix += command + '\n'
                 continue
@@ -173,10 +156,6 @@ def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_
         assert shell1.wait(timeout=30) == 130, log_path.read_text()[-3000:]
         assert wait_until(lambda: not any(os.path.exists(f'/proc/{p}') for p in children), 5.0)
         assert 'Traceback' not in log_path.read_text()
-    finally:
-        if shell1.poll() is None:
-            os.killpg(shell1.pid, signal.SIGKILL)
-            shell1.wait()
     # Composed in one process: the same numbers.
     (tmp_path / 'composed').mkdir()
     _, composed = run_stack(tmp_path / 'composed', '--plant', 'mujoco', '--composed')
