@@ -113,7 +113,8 @@ def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_
     ros2_executable()                               # installs ros2cli, or skips with the reason
     run_block, watch_block = shell_blocks(GUIDE, SECTION)[:2]
     run_line = run_block.strip().splitlines()[0].split('#')[0].strip()
-    assert run_line == 'python scripts/run_stack.py --plant mujoco --keep-running', run_line
+    printed = ['python', 'scripts/run_stack.py', '--plant', 'mujoco', '--keep-running']
+    assert run_line.split() == printed, run_line
     out, summary_path, log_path = tmp_path / 'run', tmp_path / 'summary.json', tmp_path / 'run.log'
     with kept_graph_shell(f'{run_line} --out {out} --json {summary_path}', log_path) as (
             shell1, env, domain_id):
