@@ -99,3 +99,18 @@ def test_domain_ids_are_claimed_machine_wide_until_released():
         os.close(fd)
         for domain in ids[1:]:
             release_domain_id(domain)
+
+
+def test_a_domain_given_back_is_the_last_one_taken_again():
+    """What a test left on its domain (a node still ending, a participant DDS remembers after
+    a SIGKILL) is not the next graph's: a released id comes after every other free one, in
+    this process (its claims' order) and in any other (the lock file's time of release)."""
+    from qg_stack.processes import fresh_domain_id, release_domain_id
+    first = fresh_domain_id()
+    release_domain_id(first)
+    taken = [fresh_domain_id() for _ in range(10)]
+    try:
+        assert first not in taken and len(set(taken)) == 10
+    finally:
+        for domain in taken:
+            release_domain_id(domain)

@@ -25,6 +25,11 @@ PR_SET_PDEATHSIG = 1               # linux/prctl.h
 
 _domains = itertools.count()
 _held: Dict[int, int] = {}         # domain id -> the open, locked file that claims it
+# Domain ids this process has claimed, in the order of their claims: one given back is taken
+# again only once every other is, so that what a test left on it (a node still ending, a
+# participant DDS still remembers after a SIGKILL) is not the next test's graph.
+_claimed_order: List[int] = []
+RELEASE_COOLDOWN_S = 30.0          # a domain given back is taken again after this, if others are free
 DOMAIN_IDS = 100                   # 1..100, below Linux's ephemeral ports like the bench's
 
 
@@ -39,8 +44,18 @@ def fresh_domain_id() -> int:
     domain would exchange messages). The claim is an flock held until ``release_domain_id``
     or the end of this process; with every id claimed, one is shared."""
     start = (os.getpid() * 7 + next(_domains)) % DOMAIN_IDS
-    for offset in range(DOMAIN_IDS):
-        domain = 1 + (start + offset) % DOMAIN_IDS
+    candidates = [1 + (start + offset) % DOMAIN_IDS for offset in range(DOMAIN_IDS)]
+    age = {domain: i for i, domain in enumerate(_claimed_order)}
+    now = time.time()
+
+    def released_lately(domain: int) -> bool:      # by any process: its nodes may linger
+        try:
+            return now - os.stat(domain_lock_path(domain)).st_mtime < RELEASE_COOLDOWN_S
+        except OSError:
+            return False
+    # Never claimed here first, then the oldest claim; one given back lately by any process last.
+    candidates.sort(key=lambda domain: (released_lately(domain), age.get(domain, -1)))
+    for domain in candidates:
         if domain in _held:
             continue
         fd = os.open(domain_lock_path(domain), os.O_CREAT | os.O_RDWR, 0o666)
@@ -50,6 +65,9 @@ def fresh_domain_id() -> int:
             os.close(fd)
             continue
         _held[domain] = fd
+        if domain in _claimed_order:
+            _claimed_order.remove(domain)
+        _claimed_order.append(domain)
         return domain
     return 1 + start
 
@@ -58,6 +76,7 @@ def release_domain_id(domain_id: int) -> None:
     """Give back a claim of ``fresh_domain_id`` (nothing if this process holds none)."""
     fd = _held.pop(domain_id, None)
     if fd is not None:
+        os.utime(fd)        # when it was given back (fresh_domain_id's cool-down)
         os.close(fd)        # closing the file releases its flock
 
 
