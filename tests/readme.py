@@ -7,7 +7,7 @@ import os
 import signal
 import subprocess
 from pathlib import Path
-from typing import List, Tuple
+from typing import Dict, Iterator, List, Tuple
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,6 +35,28 @@ def shell_blocks(page: str, section: str) -> List[str]:
             current.append(line)
     assert blocks, f'no bash block under {section!r} in {page}'
     return blocks
+
+
+def new_terminal_env(env: Dict[str, str]) -> Dict[str, str]:
+    """A new terminal's environment: none of the project's or ROS's variables until the
+    guide's block sets them (its ``source`` and ``export`` lines)."""
+    user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
+    user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
+    return user_env
+
+
+def typed_lines(block: str, domain_id: str) -> Iterator[Tuple[str, str, str, bool]]:
+    """A block's lines as a user types them in one shell: (the line as printed, its command
+    with ``<id>`` replaced, the ``source``/``export`` lines before it, whether it streams until
+    the user's Ctrl-C); those source/export lines stay in force for the next and are not
+    yielded."""
+    prefix = ''
+    for line in block.strip().splitlines():
+        command = line.split('#')[0].strip().replace('<id>', domain_id)
+        if command.startswith(('source ', 'export ')):
+            prefix += command + '\n'
+            continue
+        yield line, command, prefix, 'Ctrl-C' in line
 
 
 def run_in_repository(script: str, folder: Path, timeout_s: float) -> Tuple[int, str]:

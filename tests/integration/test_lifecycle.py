@@ -23,7 +23,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from readme import REPO, kept_graph_shell, shell_blocks  # noqa: E402
+from readme import REPO, kept_graph_shell, new_terminal_env, shell_blocks, typed_lines  # noqa: E402
 from ros2cli import ros2, ros2_executable, run_interrupted  # noqa: E402
 
 from qg_stack.processes import fresh_domain_id, ros_env, wait_until  # noqa: E402
@@ -75,16 +75,9 @@ def _switch(user_block: str, env, domain_id: str, probe: CommandProbe, log_path)
         return log_path.read_text()
     assert wait_until(lambda: len(probe.commands) >= 1000, 60.0), log()[-3000:]
 
-    user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
-    user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
-    prefix = ''
+    user_env = new_terminal_env(env)
     outputs = []          # (command, its output, when typed, when it returned)
-    for line in user_block.strip().splitlines():
-        command = line.split('#')[0].strip().replace('<id>', domain_id)
-        if command.startswith(('source ', 'export ')):
-            prefix += command + '\n'
-            continue
-        streams = 'Ctrl-C' in line
+    for _, command, prefix, streams in typed_lines(user_block, domain_id):
         started = time.monotonic()
         result = _user_shell(command, prefix, user_env, STREAMS_S if streams else 120.0)
         outputs.append((command, result.stdout, started, time.monotonic()))

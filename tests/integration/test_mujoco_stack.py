@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from readme import kept_graph_shell, shell_blocks
+from readme import kept_graph_shell, new_terminal_env, shell_blocks, typed_lines
 from ros2cli import ros2_executable, run_interrupted
 
 from qg_bench.soak import child_pids
@@ -129,15 +129,8 @@ def test_run_stack_on_the_paper_stage_in_mujoco_and_the_guides_joint_blocks(tmp_
         np.testing.assert_array_equal(diagnostics.position_true_m[1:], expected[:-1])
 
         # Shell 2, a new terminal: the block's lines one by one, the printed id for <id>.
-        user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
-        user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
-        prefix, outputs = '', {}
-        for line in watch_block.strip().splitlines():
-            command = line.split('#')[0].strip().replace('<id>', domain_id)
-            if command.startswith(('source ', 'export ')):
-                prefix += command + '\n'
-                continue
-            streams = 'Ctrl-C' in line
+        user_env, outputs = new_terminal_env(env), {}
+        for _, command, prefix, streams in typed_lines(watch_block, domain_id):
             result = run_interrupted(['bash', '-c', f'{prefix}{command}'], user_env,
                                      15.0 if streams else 120.0, cwd=REPO)
             assert 'Traceback' not in result.stdout, (command, result.stdout)

@@ -27,7 +27,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from graph_probe import GraphProbe  # noqa: E402
-from readme import REPO, kept_graph_shell, shell_blocks  # noqa: E402
+from readme import REPO, kept_graph_shell, new_terminal_env, shell_blocks, typed_lines  # noqa: E402
 from ros2cli import ros2_executable, run_interrupted  # noqa: E402
 from stop_time import assert_stopped_in_time  # noqa: E402
 
@@ -93,18 +93,10 @@ def _watch(watch_block: str, shell1, env, domain_id, probe, log_path) -> None:
 
     # Shell 2: one line at a time; its source/export lines stay in force for the next.
     # A new terminal: none of the project's or ROS's variables until the block sets them.
-    user_env = {k: env[k] for k in ('HOME', 'LANG', 'TMPDIR', 'USER') if k in env}
-    user_env['PATH'] = '/usr/local/bin:/usr/bin:/bin'
-    prefix = ''
+    user_env = new_terminal_env(env)
     outputs = {}
     ended = {}            # the last step seen when each line had returned
-    for line in watch_block.strip().splitlines():
-        line = line.replace('<id>', domain_id)
-        command = line.split('#')[0].strip()
-        if command.startswith(('source ', 'export ')):
-            prefix += command + '\n'
-            continue
-        streams = 'Ctrl-C' in line
+    for line, command, prefix, streams in typed_lines(watch_block, domain_id):
         before = max(list(probe.errors))
         result = _shell(command, prefix, REPO, user_env, STREAMS_S if streams else 120.0)
         outputs[command] = (result, before)

@@ -168,7 +168,7 @@ class JointStateReader:
         self._slot = JointSlot(joint_name)
         self._field = _FIELDS[field]
         self._what = field
-        self._period_ns = int(round(sample_period_s * 1e9))
+        self._period_ns = int(round(sample_period_s * 1e9))   # as qg_common.stamps.period_ns
 
     def read(self, raw: bytes) -> Tuple[int, int, int, float]:
         """(sec, nanosec, step, value) of a message's bytes; CdrError or JointLookupError

@@ -27,7 +27,7 @@ from qg_common.joint_interface import (
     default_command_topic,
 )
 from qg_common.scenario import Scenario
-from qg_common.stamps import step_stamp
+from qg_common.stamps import period_ns, step_sec_nanosec, step_stamp
 from qg_common.topics import AXIS_FRAME_ID
 from qg_msgs.msg import CurrentCommand, EncoderSample, PlantDiagnostics, PlantStatus
 
@@ -107,7 +107,7 @@ class PlantCdr:
 
     def __init__(self, sample_period_s: float, substep_period_s: float,
                  torque_constant_nm_per_a: float, friction_substeps: bool = True) -> None:
-        self._period_ns = int(round(sample_period_s * 1e9))   # as qg_common.stamps.step_stamp
+        self._period_ns = period_ns(sample_period_s)
         self._frame = string_items(AXIS_FRAME_ID)
         self._encoder = stamped_layout(AXIS_FRAME_ID).add('Qqdd').struct()
         self._clock = Layout().add('iI').struct()
@@ -118,7 +118,7 @@ class PlantCdr:
 
     def stamp(self, step: int) -> Tuple[int, int]:
         """(sec, nanosec) of control step ``step``: t = k Ts in integer nanoseconds."""
-        return divmod(step * self._period_ns, 1_000_000_000)
+        return step_sec_nanosec(step, self._period_ns)
 
     def encoder_sample(self, sim: SimulatorState) -> bytes:
         step = sim.step_index
@@ -210,11 +210,11 @@ class JointStatesOut:
         self._unit = CommandUnit(values['command_unit'], plant.torque_constant_nm_per_a,
                                  plant.lead_m_per_rad)
         self._writer = JointStateWriter(AXIS_FRAME_ID, (values['joint_name'],))
-        self._period_ns = int(round(scenario.sample_period_s * 1e9))
+        self._period_ns = period_ns(scenario.sample_period_s)
 
     def pack(self, sim: SimulatorState, current_a: float) -> bytes:
         to_joint = self._view.to_joint
-        return self._writer.pack(*divmod(sim.step_index * self._period_ns, 1_000_000_000),
+        return self._writer.pack(*step_sec_nanosec(sim.step_index, self._period_ns),
                                  to_joint(sim.encoder_position_m), to_joint(sim.velocity_mps),
                                  self._unit.from_current(current_a))
 
