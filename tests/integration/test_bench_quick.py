@@ -115,7 +115,11 @@ def test_each_section_runs_the_seconds_asked(quick_run):
     assert figures['realtime']['mode'] == 'realtime'
     assert figures['realtime']['plant_steps'] == steps_of(RT_SECONDS)
     assert figures['recorder']['plant_steps'] == steps_of(RECORDER_SECONDS)
-    assert figures['recorder']['published']['/tracking_error'] == steps_of(RECORDER_SECONDS)
+    # Its graph runs in real time: a sample the controller answered too late for its deadline
+    # may be left unanswered (seen: 798 of 800 under the suite's load, 52 missed deadlines).
+    recorder = figures['recorder']
+    unanswered = steps_of(RECORDER_SECONDS) - recorder['published']['/tracking_error']
+    assert 0 <= unanswered <= recorder['missed_deadlines_log'], recorder['published']
     # each trick's plant says what it ran in its log (the JSON keeps its periods only)
     out = quick_run[1].parent / 'out'
     ran = [re.findall(r'real time: (\d+) steps', (out / 'logs' / run / 'plant.log').read_text())

@@ -192,17 +192,19 @@ def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
     probe = LiveProbe(ros_processes.domain_id)
     times = []
     failed_starts = []
+    remade = []
     try:
         for i in range(PLANT_STOPS):
             mode = 'realtime' if i % 2 else 'paced'
             controller, plant = start_graph(ros_processes, long_run, mode)
             # Not the last controller's messages still queued here: this plant's loop first.
             if not wait_until(lambda p=plant: 'loop closed' in p.log(), 30.0):
-                # Seen twice in some hundred starts on a loaded machine, and since the nodes
-                # became managed once or twice in 20 while the suite's other worker ran: a
-                # fresh controller that never answers step 0 (a start fault of its own, not
-                # the stop this test is about; open in the closing note of issue 34). Such a
-                # start is reported and started again; a third fails.
+                # A deaf start (a loop subscription that matched but hears nothing: about 1
+                # start in 40 with the other core busy) is the nodes' own to mend after 5 s
+                # (qg_common.deaf_start); seen once in 90 starts, both nodes deaf at once, and
+                # no new subscription helped: a start of its own, not the stop this test is
+                # about (the closing note of the deaf start). Such a start is reported and
+                # started again; a third fails.
                 failed_starts.append(f'start {i} ({mode}):\n{plant.log()[-1500:]}\n'
                                      f'{controller.log()[-1500:]}')
                 assert len(failed_starts) <= 2, '\n'.join(failed_starts)
@@ -216,9 +218,12 @@ def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
             probe.spin_until(lambda: False, 0.2)
             probe.errors.clear()
             assert probe.spin_until(lambda p=probe: len(p.errors) >= 20, 30.0), plant.log()[-2000:]
+            remade += [f'start {i} ({mode}): {line}' for p in (plant, controller)
+                       for line in p.log().splitlines() if 'subscription made again' in line]
             took, _ = assert_clean_stop(plant, signal.SIGINT, f'plant stop {i} ({mode})')
             times.append(took)
             controller.stop(signal.SIGTERM)
-        print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s')
+        print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s; '
+              f'{len(remade)} subscription(s) made again' + ''.join(f'\n  {r}' for r in remade))
     finally:
         probe.close()

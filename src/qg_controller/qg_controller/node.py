@@ -27,6 +27,8 @@ from rclpy.clock import ClockType
 from rclpy.parameter import Parameter
 
 from qg_common.cdr import CdrError
+from qg_common.deaf_start import CHECK_PERIOD_S as DEAF_CHECK_PERIOD_S
+from qg_common.deaf_start import DeafStart
 from qg_common.diagnostics import HealthThresholds, LoopCounts, LoopView
 from qg_common.diagnostics_ros import DiagnosticsPublisher
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest
@@ -96,8 +98,12 @@ class ControllerNode(ManagedNode):
         self.loop_io = io = loop_endpoints(self.scenario, params, self.cdr)
         self.command_pub = self.create_publisher(io.command_type, io.command_topic, loop_qos())
         self.error_pub = self.create_publisher(TrackingError, TRACKING_ERROR_TOPIC, loop_qos())
-        self.create_subscription(io.state_type, io.state_topic, self._on_sample, loop_qos(10),
-                                 raw=True)
+        self.samples_in = DeafStart(
+            lambda on_message: self.create_subscription(io.state_type, io.state_topic,
+                                                        on_message, loop_qos(10), raw=True),
+            self.destroy_subscription, lambda: self.count_publishers(io.state_topic),
+            self._on_sample, log, '/' + io.state_topic.lstrip('/'),
+            matched=lambda subscription: subscription.get_publisher_count())
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())
         self.gate = StartGate(params['min_command_subscribers'], params['min_error_subscribers'],
@@ -111,6 +117,8 @@ class ControllerNode(ManagedNode):
         self.peer_wait = PeerWait(time.monotonic(), discovery_hint(), log,
                                   topic='/' + io.state_topic.lstrip('/'))
         self._peer_timer = self.create_timer(1.0, self._check_peers,
+                                             clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self._deaf_timer = self.create_timer(DEAF_CHECK_PERIOD_S, self._check_deaf_start,
                                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.health = DiagnosticsPublisher(self, HealthThresholds.from_parameters(params),
                                            self.counts, self._health_view)
@@ -152,6 +160,10 @@ class ControllerNode(ManagedNode):
         self.loop_io = loop_endpoints(scenario, self.settings.values, self.cdr)  # lead, K_T
         self._begin(scenario, max(request.steps - 1, 0))
         return None
+
+    def _check_deaf_start(self) -> None:
+        if self.samples_in.check():
+            self._deaf_timer.cancel()
 
     def _check_peers(self) -> None:
         self.peer_wait.check(time.monotonic(), self.count_publishers(self.loop_io.state_topic))

@@ -31,6 +31,7 @@ class ManagedPlant:
     def release(self) -> None:
         super().release()     # qg_common.managed.ManagedNode's: the topics and services
         self.loop = self.episodes = None
+        self.inputs = []
 
     def _health_view(self) -> LoopView:
         loop = self.loop

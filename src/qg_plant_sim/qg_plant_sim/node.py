@@ -32,6 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from qg_common.cdr import CdrError, encoder_sample_from_cdr
+from qg_common.deaf_start import DeafStart
 from qg_common.diagnostics import HealthThresholds, LoopCounts
 from qg_common.diagnostics_ros import DiagnosticsPublisher
 from qg_common.episodes import EpisodeEndpoint, EpisodeRequest, episode_scenario
@@ -87,6 +88,7 @@ class PlantNode(ManagedPlant, ManagedNode):
         self.friction_substeps = params['diagnostics_friction_substeps']
         self.command_in = command_in(self.scenario, params)
         self._executor = self.loop = self.episodes = None
+        self.inputs: List[DeafStart] = []       # the loop subscriptions (configure)
         self.counts = LoopCounts()
         self.io = PlantIo(publish_sample=self._publish_sample,
                           publish_diagnostics=self._publish_diagnostics,
@@ -95,7 +97,8 @@ class PlantNode(ManagedPlant, ManagedNode):
                           stop_requested=stop_requested, before_realtime=self._before_realtime,
                           command_publishers=lambda: self.count_publishers(self.command_in.topic),
                           discovery_hint=discovery_hint(),
-                          command_topic='/' + self.command_in.topic.lstrip('/'))
+                          command_topic='/' + self.command_in.topic.lstrip('/'),
+                          check_deaf_start=lambda: [i.check() for i in self.inputs])
         self.start_managed(params['autostart'])
 
     def configure(self) -> None:
@@ -155,11 +158,16 @@ class PlantNode(ManagedPlant, ManagedNode):
                           if params['publish_clock'] else None)
         self.diag_pub = self.create_publisher(PlantDiagnostics, PLANT_DIAGNOSTICS_TOPIC, qos)
         self.status_pub = self.create_publisher(PlantStatus, PLANT_STATUS_TOPIC, 10)
-        self.create_subscription(self.command_in.msg_type, self.command_in.topic,
-                                 self._on_command, loop_qos(10), raw=True)
+        inputs = [(self.command_in.msg_type, self.command_in.topic, self._on_command)]
         if other_axis_topic:
-            self.create_subscription(EncoderSample, other_axis_topic, self._on_other_axis_sample,
-                                     loop_qos(10), raw=True)
+            inputs.append((EncoderSample, other_axis_topic, self._on_other_axis_sample))
+        self.inputs = [DeafStart(
+            lambda on_message, msg_type=msg_type, topic=topic: self.create_subscription(
+                msg_type, topic, on_message, loop_qos(10), raw=True),
+            self.destroy_subscription, lambda topic=topic: self.count_publishers(topic),
+            callback, self.get_logger(), '/' + topic.lstrip('/'),
+            matched=lambda subscription: subscription.get_publisher_count())
+            for msg_type, topic, callback in inputs]
         # What the start waits for: (topic, publisher, subscribers required) by name.
         publishers = {'encoder': self.encoder_pub, 'clock': self.clock_pub,
                       'diagnostics': self.diag_pub, 'joint_state': self.joint_pub}

@@ -120,6 +120,8 @@ class PlantIo:
     command_publishers: Callable[[], Optional[int]] = lambda: None
     discovery_hint: str = ''
     command_topic: str = '/current_command'
+    # The loop subscriptions' start check (qg_common.deaf_start), every watchdog period.
+    check_deaf_start: Callable[[], object] = lambda: None
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], None] = time.sleep
 
@@ -254,6 +256,8 @@ class PlantLoop:
         if now < self._next_watchdog_s:
             return
         self._next_watchdog_s = now + WATCHDOG_PERIOD_S
+        if self.started:      # sample 0 is out: from now on its answer is due
+            self.io.check_deaf_start()
         if self.mode == 'realtime' and self.loop_closed:
             self._realtime_timeout(now)
             return
