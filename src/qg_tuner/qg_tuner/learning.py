@@ -74,7 +74,12 @@ class LearningOptions:
     learn_window_s); identify 'secant': the rounds after the first on the lifted response
     identified from the rounds recorded (``secant_response``), with identified_regularization
     in place of regularization ('none': the nominal one throughout); tail_weight: the weight
-    of the error after the metrics' window (``error_weights``)."""
+    of the error after the metrics' window (``error_weights``); feedforward_basis: where round
+    0's error lasts to the end of learn_window_s, the correction over the whole half-period:
+    the feedforward's inertia and viscosity as two basis functions and the lobe
+    (``qg_tuner.basis_learning``; reversals evenly spaced, the reference recorded; off by
+    default: measured on the sweep it mends J/J_n 1.2 but not yet D/D_n 0.5, and a drift
+    re-learning round from it can be worse than none)."""
 
     regularization: float = 0.05
     gain: float = 1.0
@@ -90,6 +95,7 @@ class LearningOptions:
     identify: str = 'secant'
     tail_weight: float = 0.3
     identified_regularization: float = 1e-3
+    feedforward_basis: bool = False
 
     def check(self) -> None:
         """LearningError naming the first option out of range."""
@@ -118,6 +124,8 @@ class LearningOptions:
             raise bad('rounds', self.rounds, 'an integer >= 1')
         if self.identify not in IDENTIFICATIONS:
             raise bad('identify', self.identify, f'one of {", ".join(IDENTIFICATIONS)}')
+        if not isinstance(self.feedforward_basis, bool):
+            raise bad('feedforward_basis', self.feedforward_basis, 'true or false')
         if self.step_model not in STEP_MODELS:
             raise bad('step_model', self.step_model, f'one of {", ".join(STEP_MODELS)}')
 
@@ -395,6 +403,17 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
                if options.size_window else n_max)
     if initial is not None:           # never shorter than the correction it starts from
         n_learn = min(max(n_learn, max(initial.waveform(d).size for d in (-1, 1))), n_max)
+    learned_long = initial is not None and max(initial.waveform(d).size for d in (-1, 1)) > n_max
+    if options.feedforward_basis and options.size_window and (n_learn >= n_max or learned_long) \
+            and step_recording.reference_m is not None:
+        # The error lasts the window: the feedforward's own too (qg_tuner.basis_learning).
+        from .basis_learning import learn_basis_and_lobe, reversal_spacing
+        spacing = reversal_spacing(step_recording, sample_period_s)
+        if spacing is not None and spacing >= n_observe:
+            return learn_basis_and_lobe(run, step_result, step_recording, conventional, design,
+                                        nominal_model, sample_period_s, current_limit_a,
+                                        options, spacing, n_max, say, initial,
+                                        initial_response)
     nominal = error_response_matrix(design, nominal_model, sample_period_s, n_learn, n_observe,
                                     options.step_model)
 

@@ -1,0 +1,190 @@
+"""Learning an error that lasts the whole half-period: the feedforward's own, and the lobe (no rclpy).
+
+``qg_tuner.learning.LearningOptions.feedforward_basis`` (off by default) chooses it.
+
+Where the error after a reversal lasts to the end of the learning window
+(``qg_tuner.learning.sized_learn_window`` reaches ``learn_window_s``), it is not the friction
+lobe alone: a plant whose inertia or viscosity differs from the feedforward's model has an
+error all along the motion, e_J ~ (J - J_n) a and e_D ~ (D - D_n) v through the loop's
+sensitivity (the sweep's J/J_n and D/D_n rows; their frictionless plant shows it: 0.226 um at
+J/J_n 1.2). A waveform that starts at the reversal and stops after 0.3 s cannot cancel it:
+the error at the reversal was made before it (measured: the peak left at 3 ms after the
+reversal), and what it leaves after 0.3 s is seen in the next window.
+
+So the correction here is, over the whole half-period of N samples between two reversals,
+
+    w_d[n] = theta_a psi_a[n] + theta_v psi_v[n] + l_d[n]        (n < N; l_d[n] = 0, n >= L)
+
+with psi_a, psi_v the reference's acceleration and velocity after the reversal in the
+mirrored frame (scaled to a peak of 1), the two coefficients [A] the feedforward's inertia
+and viscosity corrections (ILC with basis functions: van de Wijdeven and Bosgra 2010, Bolder
+and Oomen 2015), and l_d the free lobe of L = ``learn_window_s`` samples per direction. The
+lifted model of one half-period is periodic: the waveform of the reversal before, applied
+with the other direction's sign, acts on this window through the tail of the loop's pulse
+response (``period_response``: P[k, j] = p[k - j], Q[k, j] = p[k + N - j]). Rounds as in
+``qg_tuner.learning``: the first on the nominal loop, each later one on the response
+identified from the rounds (Broyden's secant on the parameters), from the best round so far.
+
+Only the windows that follow another reversal's window are learned and measured (the first
+reversal after the start of motion has no correction before it: it is the transient of the
+first repeat, as in any repetitive process). Units: s, A, m.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, List, Optional, Set, Tuple
+
+import numpy as np
+
+from qg_controller.learned_correction import LearnedCorrection
+from qg_recording.axis_recording import AxisRecording
+
+from .evaluation import reversal_metrics
+from .tuning import split_reversals
+
+__all__ = ['reversal_spacing', 'period_response', 'steady_means', 'feedforward_basis',
+           'learn_basis_and_lobe']
+
+
+def reversal_spacing(recording: AxisRecording, sample_period_s: float) -> Optional[int]:
+    """Samples between consecutive reversals when they are all equal, else None."""
+    windows = split_reversals(recording.time_since_reversal_s, recording.reversal_direction,
+                              sample_period_s, t=recording.t_s)
+    gaps = np.diff(np.asarray(windows.starts))
+    if gaps.size == 0 or gaps.max() != gaps.min():
+        return None
+    return int(gaps[0])
+
+
+def period_response(pulse: np.ndarray, n: int) -> np.ndarray:
+    """The lifted response [m/A] of one half-period of n samples, both directions stacked
+    (rows: e_m of the window of d = -1, then +1; columns: w_-1[0..n), then w_+1[0..n)) from
+    the loop's pulse response ``pulse`` (at least 2n samples): the window's own waveform
+    through P, the reversal before's through -Q (its current has the other sign here). Exact
+    where the pulse response has died out within a half-period (the reversals before that
+    one are then past it; the loop here settles within about 0.1 s of a 0.5 s half-period)."""
+    lags = np.arange(n)[:, None] - np.arange(n)[None, :]
+    own = np.where(lags >= 0, pulse[np.clip(lags, 0, None)], 0.0)
+    before = -pulse[lags + n]
+    return np.block([[own, before], [before, own]])
+
+
+def _steady_starts(recording: AxisRecording, sample_period_s: float,
+                   n: int) -> List[Tuple[int, int]]:
+    """(start, direction) of the complete windows of n samples that follow another one."""
+    windows = split_reversals(recording.time_since_reversal_s, recording.reversal_direction,
+                              sample_period_s, t=recording.t_s, window_s=n * sample_period_s)
+    starts: Set[int] = {int(s) for s in windows.starts}
+    return [(int(s), int(d)) for s, d in zip(windows.starts, windows.directions)
+            if int(s) - n in starts]
+
+
+def steady_means(recording: AxisRecording, values: np.ndarray, sample_period_s: float,
+                 n: int) -> Dict[int, np.ndarray]:
+    """{d: the mean of -d values over the windows of d that follow another window}."""
+    values = np.asarray(values, dtype=float)
+    out = {}
+    for d in (-1, 1):
+        mine = [s for s, dd in _steady_starts(recording, sample_period_s, n) if dd == d]
+        if mine:
+            out[d] = -d * np.mean([values[s:s + n] for s in mine], axis=0)
+    return out
+
+
+def feedforward_basis(recording: AxisRecording, sample_period_s: float, n: int) -> np.ndarray:
+    """(2n, 2): the reference's acceleration and velocity after the reversal, mirrored, both
+    directions stacked, each scaled to a peak of 1."""
+    velocity = np.gradient(np.asarray(recording.reference_m, dtype=float), sample_period_s)
+    columns = []
+    for signal in (np.gradient(velocity, sample_period_s), velocity):
+        means = steady_means(recording, signal, sample_period_s, n)
+        column = np.concatenate([means[-1], means[1]])
+        columns.append(column / np.max(np.abs(column)))
+    return np.array(columns).T
+
+
+def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conventional,
+                         design, nominal_model, sample_period_s: float, current_limit_a: float,
+                         options, n: int, n_lobe: int, say, initial: Optional[LearnedCorrection],
+                         initial_response: Optional[np.ndarray]):
+    """``qg_tuner.learning.learn_correction``'s rounds with the correction of the module
+    docstring over half-periods of n samples (the lobe n_lobe); ``conventional``: the
+    conventional run's metrics. ``initial``: the correction round 0 ran with (re-learning);
+    the basis and the lobe are added to it. ``initial_response``: a response identified
+    before in this parametrisation (``LearningResult.response``)."""
+    from .errors import LearningError
+    from .learning import (
+        LearningResult,
+        LearningRound,
+        _glitch_ok,
+        _rms,
+        _waveforms,
+        error_response_matrix,
+        error_weights,
+        secant_response,
+    )
+    ts = sample_period_s
+    pulse = error_response_matrix(design, nominal_model, ts, 1, 2 * n, options.step_model)[:, 0]
+    lobe = np.zeros((2 * n, 2 * n_lobe))
+    lobe[:n_lobe, :n_lobe] = np.eye(n_lobe)
+    lobe[n:n + n_lobe, n_lobe:] = np.eye(n_lobe)
+    basis = np.hstack([feedforward_basis(step_recording, ts, n), lobe])
+    nominal = period_response(pulse, n) @ basis
+    if initial_response is not None:
+        if initial_response.shape != nominal.shape:
+            raise LearningError(f'the response identified before has the shape '
+                                f'{initial_response.shape}, this learning {nominal.shape}')
+        nominal = initial_response
+    old = _waveforms(initial, n)
+    start = np.concatenate([old[-1], old[1]])
+    weights = error_weights(n, ts, options)
+    stacked_weights = np.concatenate([weights, weights])
+    steady = {round(float(step_recording.t_s[s] - step_recording.time_since_reversal_s[s]), 6)
+              for s, _ in _steady_starts(step_recording, ts, n)}
+    conventional = [m for m in conventional if round(m.t_s, 6) in steady]
+    errors: Dict[int, np.ndarray] = {}
+
+    def measured(index, correction, result, recording, response) -> LearningRound:
+        metrics = tuple(m for m in reversal_metrics(recording, ts) if round(m.t_s, 6) in steady)
+        windows = steady_means(recording, recording.error_m, ts, n)
+        if set(windows) != {-1, 1}:
+            raise LearningError('learning over the half-period needs reversals of both '
+                                'directions after the first')
+        errors[index] = np.concatenate([windows[-1], windows[1]])
+        round_ = LearningRound(index, correction, metrics, _rms(windows, weights),
+                               _glitch_ok(metrics, conventional, options.glitch_tolerance,
+                                          options.glitch_slack_m), result, response)
+        say(f'round {index} ({response}): RMS {round_.rms_m * 1e6:.4f} um over {n} samples, '
+            + ', '.join(f'{m.t_s:.3f} s glitch {m.glitch_m * 1e6:.4f} um inverse '
+                        f'{m.inverse_peak_m * 1e6:.4f} um' for m in metrics)
+            + ('' if round_.glitch_ok else ', glitch above the bound'))
+        return round_
+
+    out = LearningResult([measured(0, initial, step_result, step_recording, 'none')],
+                         window_s=n * ts, observe_window_s=n * ts, response=nominal)
+    parameters = {0: np.zeros(basis.shape[1])}
+    pairs: List[Tuple[np.ndarray, np.ndarray]] = []
+    for index in range(1, options.rounds + 1):
+        base = min(out.rounds, key=lambda r: (not r.glitch_ok, r.rms_m))
+        response, regularization = nominal, options.regularization
+        used = ('identified before' if initial_response is not None else 'nominal') + \
+            ', feedforward basis and lobe'
+        if pairs:
+            response = secant_response(nominal, pairs)
+            regularization = options.identified_regularization
+            used = f'identified (secant) from {len(pairs)} pair(s), feedforward basis and lobe'
+        weighted = stacked_weights[:, None] * response
+        rho = regularization * float(np.linalg.norm(weighted, 2)) ** 2
+        step = -options.gain * np.linalg.solve(
+            weighted.T @ weighted + rho * np.eye(basis.shape[1]),
+            weighted.T @ (stacked_weights * errors[base.index]))
+        parameters[index] = parameters[base.index] + step
+        waveform = np.clip(start + basis @ parameters[index], -current_limit_a, current_limit_a)
+        correction = LearnedCorrection.from_arrays(ts, {-1: waveform[:n], 1: waveform[n:]})
+        result, recording = run(correction)
+        out.rounds.append(measured(index, correction, result, recording, used))
+        pairs.append((step, errors[index] - errors[base.index]))
+    out.stop_reason = f'{options.rounds} rounds (feedforward basis and lobe, half-period)'
+    if pairs:
+        out.response = secant_response(nominal, pairs)
+    return out

@@ -1,0 +1,80 @@
+"""qg_tuner.basis_learning: the feedforward's own error and the lobe, over the half-period."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import yaml
+
+from qg_common.scenario import default_scenario_path
+from qg_stack import sweep
+from qg_tuner.basis_learning import period_response
+from qg_tuner.learning import LearningOptions
+
+
+def test_the_period_response_is_the_pulse_response_of_the_periodic_input():
+    """Two half-periods of n samples, the waveforms w_-1 then w_+1 applied with the signs of
+    their reversals, repeated: the error of the last window of each direction, mirrored, is
+    what the lifted model says (a direct convolution over the whole history)."""
+    rng = np.random.default_rng(3)
+    n = 12
+    # A loop that settles within the half-period (its pulse response 0 from n samples on).
+    pulse = np.where(np.arange(2 * n) < n, np.exp(-np.arange(2 * n) / 5.0)
+                     * np.sin(np.arange(2 * n) / 2.0), 0.0)
+    w = {-1: rng.normal(size=n), 1: rng.normal(size=n)}
+    directions = [-1, 1, -1, 1, -1, 1]
+    # The current applied is -d w_d (the learned correction's sign), window after window.
+    current = np.concatenate([-d * w[d] for d in directions])
+    error = np.convolve(current, pulse)[:current.size]       # e[k] = sum_j pulse[k-j] u[j]
+    model = period_response(pulse, n) @ np.concatenate([w[-1], w[1]])
+    for block, d in enumerate((-1, 1)):
+        last = max(i for i, dd in enumerate(directions) if dd == d)
+        measured = -d * error[last * n:(last + 1) * n]
+        assert np.allclose(model[block * n:(block + 1) * n], measured, atol=1e-12)
+
+
+@pytest.fixture(scope='module')
+def base():
+    return yaml.safe_load(default_scenario_path().read_text())
+
+
+def row(base, parameter, label, **options):
+    mismatch = next(m for m in sweep.mismatches(base, quick=False)
+                    if (m.parameter, m.label) == (parameter, label))
+    if options:
+        scenario = sweep.scenario_for(base, mismatch)
+        runner = sweep.InProcessCases(scenario, dataclasses.replace(LearningOptions(), **options))
+        original = sweep.InProcessCases
+        sweep.InProcessCases = lambda scenario: runner
+        try:
+            return sweep.run_case(base, mismatch, 20.0, 'inverse')
+        finally:
+            sweep.InProcessCases = original
+    return sweep.run_case(base, mismatch, 20.0, 'inverse')
+
+
+def test_the_feedforwards_inertia_error_is_learned_where_the_lobe_alone_fell_short(base):
+    """J/J_n = 1.2: the frictionless plant's own error (the feedforward's inertia) lasts the
+    half-period; the lobe alone (the default) leaves 57.7 nm, over the bound of 10 % (41.5 nm),
+    the basis and the lobe less than it in three rounds, no glitch larger."""
+    now = row(base, 'J/J_n', '1.2', feedforward_basis=True)
+    lobe_only = row(base, 'J/J_n', '1.2')
+    bound = 0.1 * now.conv_inverse
+    assert lobe_only.learned_inverse > bound
+    assert now.learned_inverse < 0.7 * bound and now.learned_runs == 3
+    assert now.learned_glitch <= now.conv_glitch + 1e-9
+    assert all('feedforward basis and lobe' in r for r in now.learning['responses'])
+    assert 'feedforward basis and lobe' not in ' '.join(lobe_only.learning['responses'])
+    assert now.learning['learn_window_s'] == pytest.approx(0.5)      # the half-period
+
+
+def test_a_lobe_that_ends_in_the_window_keeps_the_lobe_alone(base):
+    """f_ar = 300 Hz: the error ends in the window: the basis is not used, the numbers are
+    the lobe's (the same with the option off)."""
+    now = row(base, 'f_ar [Hz]', '300', feedforward_basis=True)
+    lobe_only = row(base, 'f_ar [Hz]', '300')
+    assert 'feedforward basis and lobe' not in ' '.join(now.learning['responses'])
+    assert now.learned_inverse == lobe_only.learned_inverse
+    assert now.learning['learn_window_s'] < 0.3
