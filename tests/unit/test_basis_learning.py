@@ -11,6 +11,7 @@ import yaml
 from qg_common.scenario import default_scenario_path
 from qg_stack import sweep
 from qg_tuner.basis_learning import period_response
+from qg_tuner.errors import LearningError
 from qg_tuner.learning import LearningOptions
 
 
@@ -78,3 +79,10 @@ def test_a_lobe_that_ends_in_the_window_keeps_the_lobe_alone(base):
     assert 'feedforward basis and lobe' not in ' '.join(now.learning['responses'])
     assert now.learned_inverse == lobe_only.learned_inverse
     assert now.learning['learn_window_s'] < 0.3
+
+
+@pytest.mark.parametrize('name, value', [('glitch_weight', 0.0), ('glitch_window_s', -0.01),
+                                         ('feedforward_basis', 1)])
+def test_the_half_period_options_are_checked(name, value):
+    with pytest.raises(LearningError, match=name):
+        dataclasses.replace(LearningOptions(), **{name: value}).check()

@@ -23,7 +23,9 @@ lifted model of one half-period is periodic: the waveform of the reversal before
 with the other direction's sign, acts on this window through the tail of the loop's pulse
 response (``period_response``: P[k, j] = p[k - j], Q[k, j] = p[k + N - j]). Rounds as in
 ``qg_tuner.learning``: the first on the nominal loop, each later one on the response
-identified from the rounds (Broyden's secant on the parameters), from the best round so far.
+identified from the rounds (Broyden's secant on the parameters), from the best round so far;
+the update weighs the first ``glitch_window_s`` after each reversal ``glitch_weight`` times
+(where the glitch is: with the feedforward's error gone, the friction's dip is left).
 
 Only the windows that follow another reversal's window are learned and measured (the first
 reversal after the start of motion has no correction before it: it is the transient of the
@@ -138,7 +140,11 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
     old = _waveforms(initial, n)
     start = np.concatenate([old[-1], old[1]])
     weights = error_weights(n, ts, options)
-    stacked_weights = np.concatenate([weights, weights])
+    # The glitch's part of the window counts more: removing the feedforward's error there
+    # exposes the friction's dip, which the lobe must then take too.
+    update_weights = weights.copy()
+    update_weights[:int(round(options.glitch_window_s / ts))] *= options.glitch_weight
+    stacked_weights = np.concatenate([update_weights, update_weights])
     steady = {round(float(step_recording.t_s[s] - step_recording.time_since_reversal_s[s]), 6)
               for s, _ in _steady_starts(step_recording, ts, n)}
     conventional = [m for m in conventional if round(m.t_s, 6) in steady]

@@ -77,7 +77,8 @@ class LearningOptions:
     of the error after the metrics' window (``error_weights``); feedforward_basis: where round
     0's error lasts to the end of learn_window_s, the correction over the whole half-period:
     the feedforward's inertia and viscosity as two basis functions and the lobe
-    (``qg_tuner.basis_learning``; reversals evenly spaced, the reference recorded; off by
+    (``qg_tuner.basis_learning``, its update weighing the first glitch_window_s [s] after
+    the reversal glitch_weight times; reversals evenly spaced, the reference recorded; off by
     default: measured on the sweep it mends J/J_n 1.2 but not yet D/D_n 0.5, and a drift
     re-learning round from it can be worse than none)."""
 
@@ -96,6 +97,8 @@ class LearningOptions:
     tail_weight: float = 0.3
     identified_regularization: float = 1e-3
     feedforward_basis: bool = False
+    glitch_window_s: float = 0.04
+    glitch_weight: float = 2.0
 
     def check(self) -> None:
         """LearningError naming the first option out of range."""
@@ -103,7 +106,8 @@ class LearningOptions:
             return LearningError(f'learning option {name} must be {what}, got {value!r}')
         for name in ('regularization', 'learn_window_s', 'observe_window_s', 'glitch_tolerance',
                      'needed_above', 'gain', 'glitch_slack_m', 'window_margin_s',
-                     'identified_regularization', 'tail_weight'):
+                     'identified_regularization', 'tail_weight', 'glitch_window_s',
+                     'glitch_weight'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
@@ -117,13 +121,16 @@ class LearningOptions:
             raise bad('learn_window_s', self.learn_window_s, '> 0 s')
         if self.observe_window_s < self.learn_window_s:
             raise bad('observe_window_s', self.observe_window_s, '>= learn_window_s')
-        for name in ('glitch_tolerance', 'needed_above', 'glitch_slack_m', 'tail_weight'):
+        for name in ('glitch_tolerance', 'needed_above', 'glitch_slack_m', 'tail_weight',
+                     'glitch_window_s'):
             if getattr(self, name) < 0.0:
                 raise bad(name, getattr(self, name), '>= 0')
         if isinstance(self.rounds, bool) or not isinstance(self.rounds, int) or self.rounds < 1:
             raise bad('rounds', self.rounds, 'an integer >= 1')
         if self.identify not in IDENTIFICATIONS:
             raise bad('identify', self.identify, f'one of {", ".join(IDENTIFICATIONS)}')
+        if self.glitch_weight <= 0.0:
+            raise bad('glitch_weight', self.glitch_weight, '> 0')
         if not isinstance(self.feedforward_basis, bool):
             raise bad('feedforward_basis', self.feedforward_basis, 'true or false')
         if self.step_model not in STEP_MODELS:
