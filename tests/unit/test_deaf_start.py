@@ -82,6 +82,22 @@ def test_the_first_message_ends_the_checks_and_reaches_the_callback():
     assert start.check() is True and graph.destroyed == [] and log.lines == []
 
 
+def test_nothing_due_starts_the_wait_again():
+    graph, got, log = Graph(), [], Log()
+    start = graph.start(got, log)
+    graph.publishers = 1
+    start.check()
+    for _ in range(5):                     # an episode not started: nothing is due
+        graph.now_s += REMAKE_AFTER_S
+        start.not_due()
+    start.check()
+    graph.now_s += REMAKE_AFTER_S - 0.01
+    assert start.check() is False and start.remakes == 0
+    graph.now_s += 0.01
+    start.check()
+    assert start.remakes == 1
+
+
 def test_a_peer_lost_before_anything_was_heard_starts_the_wait_again():
     graph, got, log = Graph(), [], Log()
     start = graph.start(got, log, after_s=1.0)

@@ -63,6 +63,11 @@ class DeafStart(Generic[Sub]):
         self._since: Optional[float] = None     # the peer discovered, nothing heard since
         self.subscription: Sub = make(self.on_message)
 
+    def not_due(self) -> None:
+        """Nothing is due now (a plant that serves episodes waits for the next): the wait
+        starts again at the next ``check``."""
+        self._since = None
+
     def on_message(self, message) -> None:
         self.heard = True
         self._callback(message)

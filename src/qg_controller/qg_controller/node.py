@@ -162,7 +162,9 @@ class ControllerNode(ManagedNode):
         return None
 
     def _check_deaf_start(self) -> None:
-        if self.samples_in.check():
+        if self.episodes is not None and not self.episodes.running:
+            self.samples_in.not_due()      # the plant sends once an episode is started
+        elif self.samples_in.check():
             self._deaf_timer.cancel()
 
     def _check_peers(self) -> None:
