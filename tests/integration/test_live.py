@@ -31,7 +31,7 @@ from qg_common.scenario import load_scenario  # noqa: E402
 from qg_msgs.msg import PlantStatus  # noqa: E402
 from qg_plant_sim.node import MAX_LAG_S, PLANT_STATUS_TOPIC, STATUS_PERIOD_S  # noqa: E402
 from qg_stack.closed_loop import simulate  # noqa: E402
-from qg_stack.processes import ros_params, wait_until  # noqa: E402
+from qg_stack.processes import ProcessGroup, ros_params, wait_until  # noqa: E402
 from qg_stack.run_scenario import write_run_scenario  # noqa: E402
 
 pytestmark = pytest.mark.integration
@@ -186,44 +186,54 @@ def test_each_node_stops_cleanly(ros_processes, long_run, plant_mode, sig):
         probe.close()
 
 
-def test_plant_stops_cleanly_in_a_loop(ros_processes, long_run):
+def fresh_start(log_dir, scenario_file, mode):
+    """A graph on a domain of its own, its probe first (the controller waits for it)."""
+    log_dir.mkdir(parents=True)
+    group = ProcessGroup(log_dir)
+    probe = LiveProbe(group.domain_id)
+    controller, plant = start_graph(group, scenario_file, mode)
+    return group, probe, controller, plant
+
+
+def test_plant_stops_cleanly_in_a_loop(tmp_path, long_run):
     """The intermittent race: start, first samples answered, SIGINT, exit 0 within 2 s, 20 times
-    (alternately real time and paced lockstep; a fresh controller each time, at step 0)."""
-    probe = LiveProbe(ros_processes.domain_id)
+    (alternately real time and paced lockstep; a fresh controller each time, at step 0).
+
+    Each start on a domain of its own: on the domain the last graph had just left, a start was
+    at times deaf both ways (both readers matched, nothing heard, readers made again no
+    better; 3 of 20 once, in a fresh-clone CI run on the shared machine), a fault of the start
+    (the closing note of the deaf start), not of the stop this test is about."""
     times = []
     failed_starts = []
     remade = []
-    try:
-        for i in range(PLANT_STOPS):
-            mode = 'realtime' if i % 2 else 'paced'
-            controller, plant = start_graph(ros_processes, long_run, mode)
-            # Not the last controller's messages still queued here: this plant's loop first.
+    for i in range(PLANT_STOPS):
+        mode = 'realtime' if i % 2 else 'paced'
+        group, probe, controller, plant = fresh_start(tmp_path / f'start_{i}', long_run, mode)
+        try:
             if not wait_until(lambda p=plant: 'loop closed' in p.log(), 30.0):
-                # A deaf start (a loop subscription that matched but hears nothing: about 1
-                # start in 40 with the other core busy) is the nodes' own to mend after 5 s
-                # (qg_common.deaf_start); seen once in 90 starts, both nodes deaf at once, and
-                # no new subscription helped: a start of its own, not the stop this test is
-                # about (the closing note of the deaf start). Such a start is reported and
+                # A deaf start the nodes could not mend (qg_common.deaf_start): reported and
                 # started again; a third fails.
                 failed_starts.append(f'start {i} ({mode}):\n{plant.log()[-1500:]}\n'
                                      f'{controller.log()[-1500:]}')
                 assert len(failed_starts) <= 2, '\n'.join(failed_starts)
                 warnings.warn(f'a start whose loop did not close, started again: '
                               f'{failed_starts[-1]}', stacklevel=1)
-                plant.stop(signal.SIGTERM)
-                controller.stop(signal.SIGTERM)
-                controller, plant = start_graph(ros_processes, long_run, mode)
+                probe.close()
+                group.stop_all()
+                group, probe, controller, plant = fresh_start(tmp_path / f'start_{i}_again',
+                                                              long_run, mode)
                 assert wait_until(lambda p=plant: 'loop closed' in p.log(), 60.0), \
                     plant.log() + controller.log()
-            probe.spin_until(lambda: False, 0.2)
-            probe.errors.clear()
-            assert probe.spin_until(lambda p=probe: len(p.errors) >= 20, 30.0), plant.log()[-2000:]
+            assert probe.spin_until(lambda p=probe: len(p.errors) >= 20, 30.0), \
+                plant.log()[-2000:]
             remade += [f'start {i} ({mode}): {line}' for p in (plant, controller)
                        for line in p.log().splitlines() if 'subscription made again' in line]
             took, _ = assert_clean_stop(plant, signal.SIGINT, f'plant stop {i} ({mode})')
             times.append(took)
             controller.stop(signal.SIGTERM)
-        print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s; '
-              f'{len(remade)} subscription(s) made again' + ''.join(f'\n  {r}' for r in remade))
-    finally:
-        probe.close()
+        finally:
+            probe.close()
+            group.stop_all()
+    print(f'plant stops: max {max(times):.3f} s, mean {sum(times) / len(times):.3f} s; '
+          f'{len(failed_starts)} start(s) started again, {len(remade)} subscription(s) made '
+          'again' + ''.join(f'\n  {r}' for r in remade))
