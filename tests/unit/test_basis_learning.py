@@ -44,16 +44,8 @@ def base():
 def row(base, parameter, label, **options):
     mismatch = next(m for m in sweep.mismatches(base, quick=False)
                     if (m.parameter, m.label) == (parameter, label))
-    if options:
-        scenario = sweep.scenario_for(base, mismatch)
-        runner = sweep.InProcessCases(scenario, dataclasses.replace(LearningOptions(), **options))
-        original = sweep.InProcessCases
-        sweep.InProcessCases = lambda scenario: runner
-        try:
-            return sweep.run_case(base, mismatch, 20.0, 'inverse')
-        finally:
-            sweep.InProcessCases = original
-    return sweep.run_case(base, mismatch, 20.0, 'inverse')
+    return sweep.run_case(base, mismatch, 20.0, 'inverse',
+                          learning_options=dataclasses.replace(LearningOptions(), **options))
 
 
 def test_the_feedforwards_inertia_error_is_learned_where_the_lobe_alone_fell_short(base):

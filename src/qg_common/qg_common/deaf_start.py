@@ -45,14 +45,15 @@ class DeafStart(Generic[Sub]):
     callback); ``destroy(subscription)`` undoes it; ``peers()`` the publishers discovered on
     its topic now; ``callback`` the node's own, given every message; ``what`` names it in the
     warning (e.g. ``'/encoder'``), with ``matched(subscription)``, the publishers its reader
-    matched (what tells a match that failed from data that never came). Times [s] from
+    matched (what tells a match that failed from data that never came; default an rclpy
+    Subscription's ``get_publisher_count``). Times [s] from
     ``clock``."""
 
     def __init__(self, make: Callable[[Callable[[object], None]], Sub],
                  destroy: Callable[[Sub], None], peers: Callable[[], int],
                  callback: Callable[[object], None], log: Logger, what: str,
                  after_s: float = REMAKE_AFTER_S,
-                 matched: Callable[[Sub], int] = lambda subscription: -1,
+                 matched: Callable[[Sub], int] = lambda sub: sub.get_publisher_count(),
                  clock: Callable[[], float] = time.monotonic) -> None:
         self._matched = matched
         self._make, self._destroy, self._peers = make, destroy, peers

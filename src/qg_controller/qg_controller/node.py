@@ -39,7 +39,7 @@ from qg_common.node_runner import DropReporter, declare_scenario, report_realtim
 from qg_common.qos import latched_qos, loop_qos
 from qg_common.realtime import CONTROLLER_CPU
 from qg_common.scenario import Scenario
-from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC
+from qg_common.topics import STEP_INJECTION_TOPIC, TRACKING_ERROR_TOPIC, absolute_topic
 from qg_msgs.msg import StepInjectionSet as StepInjectionSetMsg
 from qg_msgs.msg import TrackingError
 
@@ -102,8 +102,7 @@ class ControllerNode(ManagedNode):
             lambda on_message: self.create_subscription(io.state_type, io.state_topic,
                                                         on_message, loop_qos(10), raw=True),
             self.destroy_subscription, lambda: self.count_publishers(io.state_topic),
-            self._on_sample, log, '/' + io.state_topic.lstrip('/'),
-            matched=lambda subscription: subscription.get_publisher_count())
+            self._on_sample, log, absolute_topic(io.state_topic))
         self.create_subscription(StepInjectionSetMsg, STEP_INJECTION_TOPIC, self._on_step_injection,
                                  latched_qos())
         self.gate = StartGate(params['min_command_subscribers'], params['min_error_subscribers'],

@@ -44,7 +44,7 @@ from qg_common.parameters import ParameterTable
 from qg_common.qos import loop_qos
 from qg_common.realtime import PLANT_CPU
 from qg_common.scenario import Scenario
-from qg_common.topics import CLOCK_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC
+from qg_common.topics import CLOCK_TOPIC, ENCODER_TOPIC, PLANT_DIAGNOSTICS_TOPIC, absolute_topic
 from qg_msgs.msg import EncoderSample, PlantDiagnostics, PlantStatus
 
 from .factory import simulator_from_scenario
@@ -165,8 +165,7 @@ class PlantNode(ManagedPlant, ManagedNode):
             lambda on_message, msg_type=msg_type, topic=topic: self.create_subscription(
                 msg_type, topic, on_message, loop_qos(10), raw=True),
             self.destroy_subscription, lambda topic=topic: self.count_publishers(topic),
-            callback, self.get_logger(), '/' + topic.lstrip('/'),
-            matched=lambda subscription: subscription.get_publisher_count())
+            callback, self.get_logger(), absolute_topic(topic))
             for msg_type, topic, callback in inputs]
         # What the start waits for: (topic, publisher, subscribers required) by name.
         publishers = {'encoder': self.encoder_pub, 'clock': self.clock_pub,

@@ -330,9 +330,11 @@ def sweep_cases(time_offset: bool) -> Tuple[TableCase, ...]:
 
 
 def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxation: str,
-             time_offset: bool = True) -> Row:
+             time_offset: bool = True,
+             learning_options: Optional[LearningOptions] = None) -> Row:
     """One mismatch: the case table in process, its metrics at the evaluated reversal; the
-    re-tuning loop where the one-shot step leaves more than ``retune_above`` percent."""
+    re-tuning loop where the one-shot step leaves more than ``retune_above`` percent;
+    ``learning_options`` the learned case's (None: the defaults)."""
     start = time.perf_counter()
     scenario = scenario_for(base, mismatch)
     row = Row(mismatch, loop_spectral_radius(scenario))
@@ -343,7 +345,7 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
     # without compensation (the feedforward's model mismatch; 0 for P_n).
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
     row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
-    runner = InProcessCases(scenario)
+    runner = InProcessCases(scenario, learning_options)
     done = run_cases(runner, sweep_cases(time_offset), leave_out_on=(TuningError, LearningError))
     runs = done.results
 

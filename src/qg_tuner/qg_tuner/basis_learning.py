@@ -65,9 +65,9 @@ def period_response(pulse: np.ndarray, n: int) -> np.ndarray:
     through P, the reversal before's through -Q (its current has the other sign here). Exact
     where the pulse response has died out within a half-period (the reversals before that
     one are then past it; the loop here settles within about 0.1 s of a 0.5 s half-period)."""
-    lags = np.arange(n)[:, None] - np.arange(n)[None, :]
-    own = np.where(lags >= 0, pulse[np.clip(lags, 0, None)], 0.0)
-    before = -pulse[lags + n]
+    from .learning import lifted_response
+    own = lifted_response(np.asarray(pulse, dtype=float)[:n], n)
+    before = -pulse[np.arange(n)[:, None] + n - np.arange(n)[None, :]]
     return np.block([[own, before], [before, own]])
 
 

@@ -79,8 +79,8 @@ class LearningOptions:
     the feedforward's inertia and viscosity as two basis functions and the lobe
     (``qg_tuner.basis_learning``, its update weighing the first glitch_window_s [s] after
     the reversal glitch_weight times; reversals evenly spaced, the reference recorded; off by
-    default: measured on the sweep it mends J/J_n 1.2 but not yet D/D_n 0.5, and a drift
-    re-learning round from it can be worse than none)."""
+    default: measured on the sweep it mends J/J_n 1.2 and 1.5 but not D/D_n 0.5, and a
+    drift re-learning round from it can be worse than none)."""
 
     regularization: float = 0.05
     gain: float = 1.0
@@ -408,10 +408,9 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
     n_learn = (sized_learn_window(list(first.values()), n_max, floor_m,
                                   _samples(options.window_margin_s, sample_period_s))
                if options.size_window else n_max)
-    if initial is not None:           # never shorter than the correction it starts from
-        n_learn = min(max(n_learn, max(initial.waveform(d).size for d in (-1, 1))), n_max)
-    learned_long = initial is not None and max(initial.waveform(d).size for d in (-1, 1)) > n_max
-    if options.feedforward_basis and options.size_window and (n_learn >= n_max or learned_long) \
+    n_initial = 0 if initial is None else max(initial.waveform(d).size for d in (-1, 1))
+    n_learn = min(max(n_learn, n_initial), n_max)   # never shorter than the one it starts from
+    if options.feedforward_basis and options.size_window and max(n_learn, n_initial) >= n_max \
             and step_recording.reference_m is not None:
         # The error lasts the window: the feedforward's own too (qg_tuner.basis_learning).
         from .basis_learning import learn_basis_and_lobe, reversal_spacing
