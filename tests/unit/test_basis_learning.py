@@ -10,7 +10,7 @@ import yaml
 
 from qg_common.scenario import default_scenario_path
 from qg_stack import sweep
-from qg_tuner.basis_learning import period_response
+from qg_tuner.basis_learning import feedforward_basis, parameter_update, period_response
 from qg_tuner.errors import LearningError
 from qg_tuner.learning import LearningOptions
 
@@ -50,10 +50,11 @@ def row(base, parameter, label, **options):
 
 def test_the_feedforwards_inertia_error_is_learned_where_the_lobe_alone_fell_short(base):
     """J/J_n = 1.2: the frictionless plant's own error (the feedforward's inertia) lasts the
-    half-period; the lobe alone (the default) leaves 57.7 nm, over the bound of 10 % (41.5 nm),
-    the basis and the lobe less than it in three rounds, no glitch larger."""
-    now = row(base, 'J/J_n', '1.2', feedforward_basis=True)
-    lobe_only = row(base, 'J/J_n', '1.2')
+    half-period; the lobe alone (feedforward_basis off) leaves 57.7 nm, over the bound of 10 %
+    (41.5 nm), the basis and the lobe (the default) less than it in three rounds, no glitch
+    larger."""
+    now = row(base, 'J/J_n', '1.2')
+    lobe_only = row(base, 'J/J_n', '1.2', feedforward_basis=False)
     bound = 0.1 * now.conv_inverse
     assert lobe_only.learned_inverse > bound
     assert now.learned_inverse < 0.7 * bound and now.learned_runs == 3
@@ -66,8 +67,8 @@ def test_the_feedforwards_inertia_error_is_learned_where_the_lobe_alone_fell_sho
 def test_a_lobe_that_ends_in_the_window_keeps_the_lobe_alone(base):
     """f_ar = 300 Hz: the error ends in the window: the basis is not used, the numbers are
     the lobe's (the same with the option off)."""
-    now = row(base, 'f_ar [Hz]', '300', feedforward_basis=True)
-    lobe_only = row(base, 'f_ar [Hz]', '300')
+    now = row(base, 'f_ar [Hz]', '300')
+    lobe_only = row(base, 'f_ar [Hz]', '300', feedforward_basis=False)
     assert 'feedforward basis and lobe' not in ' '.join(now.learning['responses'])
     assert now.learned_inverse == lobe_only.learned_inverse
     assert now.learning['learn_window_s'] < 0.3
@@ -78,3 +79,36 @@ def test_a_lobe_that_ends_in_the_window_keeps_the_lobe_alone(base):
 def test_the_half_period_options_are_checked(name, value):
     with pytest.raises(LearningError, match=name):
         dataclasses.replace(LearningOptions(), **{name: value}).check()
+
+
+def test_each_parameter_is_regularized_against_its_own_curvature():
+    """Two parameters whose columns differ in size by 1000: with rho = r ||R_i||^2 each is
+    moved by the same fraction 1 / (1 + r) of its least-squares step (orthogonal columns);
+    a single rho over sigma_max^2 would leave the small one nearly where it was."""
+    response = np.zeros((4, 2))
+    response[0, 0], response[1, 1] = 1000.0, 1.0
+    error = np.array([-2000.0, -3.0, 0.0, 0.0])
+    step = parameter_update(response, error, np.ones(4), regularization=0.25)
+    assert step == pytest.approx([2.0 / 1.25, 3.0 / 1.25])
+
+
+def test_the_friction_level_is_a_basis_function_where_the_table_current_is_recorded(base):
+    """The reference's acceleration and velocity and the table's current, each of peak 1, the
+    table's the sign of the motion after the pre-rolling (mirrored: the same for both
+    directions); without the table's current, the two of the feedforward's inertia and
+    viscosity."""
+    from qg_stack.closed_loop import simulate
+    from qg_tuner.basis_learning import reversal_spacing
+    scenario = sweep.scenario_for(base, next(m for m in sweep.mismatches(base, quick=False)
+                                             if (m.parameter, m.label) == ('J/J_n', '1.2')))
+    recording = simulate(scenario, 'conventional')
+    ts = scenario.sample_period_s
+    n = reversal_spacing(recording, ts)
+    basis = feedforward_basis(recording, ts, n)
+    assert basis.shape == (2 * n, 3)
+    assert np.max(np.abs(basis), axis=0) == pytest.approx([1.0, 1.0, 1.0])
+    friction = basis[:, 2]
+    assert friction[n // 2] == pytest.approx(friction[n + n // 2])      # mirrored alike
+    assert np.all(np.abs(friction[n // 4:n // 2]) > 0.99)        # past the pre-rolling: +-T_c
+    without = dataclasses.replace(recording, current_friction_compensation_a=None)
+    assert feedforward_basis(without, ts, n).shape == (2 * n, 2)

@@ -124,6 +124,26 @@ def test_a_later_dip_deeper_than_the_glitch_does_not_hide_the_lobe_before_it():
     assert inverse == pytest.approx(0.45, rel=0.02) and tau_p == pytest.approx(0.018)
 
 
+
+@pytest.mark.parametrize('lobe, counted', [(0.9, True), (0.1, False)])
+def test_a_lobe_of_the_inverse_sign_before_a_smaller_dip_is_the_inverse_response(lobe, counted):
+    """A table larger than the stage's friction: the error goes the inverse way first (6.5 um
+    at J/J_n 1.1 with T_c -20 %) and dips a little after it. Where that lobe is larger than
+    the glitch it is the inverse response; a smaller one before a real glitch (the error
+    carried to the reversal) is not."""
+    tau = np.arange(80)
+    e_m = (lobe * np.exp(-0.5 * ((tau - 10) / 3.0) ** 2)
+           - 0.3 * np.exp(-0.5 * ((tau - 30) / 4.0) ** 2)
+           + 0.05 * np.exp(-0.5 * ((tau - 50) / 5.0) ** 2))
+    glitch, tau_q, inverse, tau_p = window_metrics(e_m, -1, TS)
+    assert glitch == pytest.approx(0.3, rel=0.02) and tau_q == pytest.approx(0.030)
+    if counted:
+        assert inverse == pytest.approx(lobe, rel=0.01) and tau_p == pytest.approx(0.010)
+    else:
+        assert inverse == pytest.approx(0.05, rel=0.05) and tau_p == pytest.approx(0.050)
+    # Mirrored at the other reversal, the same numbers.
+    assert window_metrics(-e_m, 1, TS) == (glitch, tau_q, inverse, tau_p)
+
 def test_learning_refuses_where_the_step_leaves_little(default_loop):
     """On the default scenario the paper's step leaves 0.2 %: no round is run."""
     scenario, design = default_loop

@@ -44,7 +44,8 @@ def test_drift_json_has_each_change_without_and_with_the_automatic_round(base, t
                                                                         monkeypatch):
     """``--drift`` writes the rows; re-learning runs exactly where the correction as learned
     leaves more than the learning's bound on the changed plant (10 % of the conventional
-    inverse response, two encoder counts), and never leaves more than without it."""
+    inverse response, two encoder counts, or a larger glitch), and where its round is kept
+    the peak error about the reversal (glitch or inverse response) is smaller than without it."""
     monkeypatch.setattr(sweep_drift, 'drift_rows', functools.partial(
         sweep_drift.drift_rows, cases=CASE, changes=CHANGES))
     assert main(['--drift', '--out', str(tmp_path)]) == 0
@@ -53,13 +54,42 @@ def test_drift_json_has_each_change_without_and_with_the_automatic_round(base, t
         (name, how) for name, _, _ in CHANGES for how in ('off', 'auto')]
     for off, auto in zip(rows[::2], rows[1::2]):
         assert {'case', 'change', 'inverse_um_conventional', 'inverse_um_left',
-                'relearned'} <= set(off)
+                'relearned', 'relearning_kept'} <= set(off)
         assert off['case'] == 'J/J_n 1.1' and not off['relearned']
         assert off['inverse_um_conventional'] == auto['inverse_um_conventional']
         above = off['inverse_um_left'] > max(0.1 * off['inverse_um_conventional'], 2e-3) \
             or off['glitch_um_left'] > off['glitch_um_conventional'] + 1e-3
         assert auto['relearned'] == above
-        assert auto['inverse_um_left'] <= off['inverse_um_left'] + 1e-9
-        if not auto['relearned']:
-            assert auto['inverse_um_left'] == off['inverse_um_left']
-    assert any(r['relearned'] for r in rows)          # the option does something here
+        assert auto['relearning_kept'] <= auto['relearned']
+        if auto['relearning_kept']:
+            assert max(auto['inverse_um_left'], auto['glitch_um_left']) \
+                < max(off['inverse_um_left'], off['glitch_um_left'])
+        else:
+            assert (auto['inverse_um_left'], auto['glitch_um_left']) \
+                == (off['inverse_um_left'], off['glitch_um_left'])
+    assert any(r['relearning_kept'] for r in rows)     # the option does something here
+
+
+def test_one_round_over_the_half_period_brings_back_the_cut_of_a_coulomb_level_20_percent_low(
+        base):
+    """T_c -20 %: the table over-compensates, a lobe of 6.6 um at J/J_n 1.1, which the
+    correction as learned keeps (a waveform after the reversal cannot move the integrator's
+    share); one automatic round over the half-period, with the friction level as a basis
+    function, cuts it by more than 90 % (the issue's bar) with a peak error smaller."""
+    off, auto = sweep_drift.drift_rows(base, cases=CASE, changes=(('T_c -20 %', 'coulomb', 0.8),))
+    assert off['inverse_um_conventional'] > 5.0
+    assert off['cut_pct'] < 80.0
+    assert auto['relearned'] and auto['relearning_kept']
+    assert auto['cut_pct'] >= 90.0
+    assert max(auto['inverse_um_left'], auto['glitch_um_left']) < 0.1 * off['inverse_um_left']
+
+
+def test_the_peak_error_is_the_larger_of_glitch_and_inverse_response_at_the_worst_reversal():
+    from qg_tuner.evaluation import ReversalMetrics
+    from qg_tuner.learning import LearningRound
+
+    def metrics(glitch, inverse):
+        return ReversalMetrics(1.0, 1, glitch, 0.01, inverse, 0.02, 0.0)
+    round_ = LearningRound(1, None, (metrics(0.3e-6, 0.1e-6), metrics(0.2e-6, 0.5e-6)), 0.0,
+                           True)
+    assert sweep_drift.peak_error_m(round_) == pytest.approx(0.5e-6)

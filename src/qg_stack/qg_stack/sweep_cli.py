@@ -69,12 +69,15 @@ def drift(base: dict, out: Path, start: float) -> int:
     rows = drift_rows(base, progress=lambda line: print(f'  {line}', file=sys.stderr,
                                                          flush=True))
     print(f'{"case":<16}{"change":<11}{"re-learning":<13}{"conventional":>13}{"left":>10}'
-          f'{"cut":>8}\n{"":<40}{"[um]":>13}{"[um]":>10}{"[%]":>8}')
+          f'{"cut":>8}{"glitch conv.":>14}{"left":>8}\n{"":<40}{"[um]":>13}{"[um]":>10}'
+          f'{"[%]":>8}{"[um]":>14}{"[um]":>8}')
     for r in rows:
         cut = '-' if r['cut_pct'] is None else f'{r["cut_pct"]:.1f}'
-        how = r['relearning'] + (' (ran)' if r['relearned'] else '')
+        how = r['relearning'] + (' (kept)' if r['relearning_kept'] else
+                                 ' (ran)' if r['relearned'] else '')
         print(f'{r["case"]:<16}{r["change"]:<11}{how:<13}{r["inverse_um_conventional"]:>13.4f}'
-              f'{r["inverse_um_left"]:>10.4f}{cut:>8}')
+              f'{r["inverse_um_left"]:>10.4f}{cut:>8}{r["glitch_um_conventional"]:>14.4f}'
+              f'{r["glitch_um_left"]:>8.4f}')
     out.mkdir(parents=True, exist_ok=True)
     (out / 'drift.json').write_text(json.dumps(rows, indent=1) + '\n')
     print(f'\n{len(rows)} rows in {time.perf_counter() - start:.0f} s; data {out / "drift.json"}')

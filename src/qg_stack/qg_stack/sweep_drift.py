@@ -12,8 +12,16 @@ they were):
 * the step and the correction as learned, unchanged (``relearned`` false);
 * with automatic re-learning: where that run leaves more than the learning's own bound
   (``qg_tuner.learning.needs_learning``: 10 % of the conventional inverse response and the
-  noise floor, or a larger glitch), one learning round from it (``relearned`` true), kept
-  only if it is better (the learning's guard).
+  noise floor, or a larger glitch), one learning round from it over the half-period (the
+  change acts all along the motion: ``qg_tuner.basis_learning``, the feedforward's inertia,
+  viscosity and friction level and the lobe; ``relearned`` true), kept only where its peak
+  error about the reversals (``peak_error_m``: the glitch or the inverse response, whichever
+  is larger) is smaller than the correction's as learned (``relearning_kept``; else the
+  row is the correction's as learned). Not the learning's own guard (a
+  glitch no larger than the conventional one's): with T_c -20 % the table over-compensates
+  and the conventional glitch is nearly nothing (0.13 um under a lobe of 6.6 um at J/J_n
+  1.1), so that any round which takes the over-compensation away, and shows the friction's
+  dip again, would be refused however much smaller its error.
 
 ``drift_rows`` returns the rows of drift.json (``python scripts/sweep.py --drift --out DIR``),
 inverse responses at the sweep's evaluated reversal (1.5 s) [um].
@@ -27,10 +35,10 @@ from typing import Callable, Dict, List, Sequence, Tuple
 
 from qg_tuner.errors import LearningError
 from qg_tuner.evaluation import reversal_metrics
-from qg_tuner.learning import learn_correction, needs_learning
+from qg_tuner.learning import LearningRound, learn_correction, needs_learning
 from qg_tuner.tuning import TuningError
 
-__all__ = ['DRIFT_CASES', 'DRIFT_CHANGES', 'changed_mismatch', 'drift_rows']
+__all__ = ['DRIFT_CASES', 'DRIFT_CHANGES', 'changed_mismatch', 'peak_error_m', 'drift_rows']
 
 DRIFT_CASES: Tuple[Tuple[str, str], ...] = (('f_ar [Hz]', '300'), ('J/J_n', '1.1'),
                                             ('D/D_n', '0.8'))
@@ -66,6 +74,12 @@ def changed_mismatch(base: dict, mismatch, quantity: str, factor: float):
         raise ValueError(f'no drift quantity {quantity!r}')
     return dataclasses.replace(mismatch, plant=plant,
                                label=f'{mismatch.label}, {quantity} x{factor:g}')
+
+
+def peak_error_m(round_: LearningRound) -> float:
+    """The largest error a round makes about its reversals [m]: its glitch or its inverse
+    response, whichever is larger, at the worst reversal (what the machine's path shows)."""
+    return max((max(m.glitch_m, m.inverse_peak_m) for m in round_.metrics), default=0.0)
 
 
 def drift_rows(base: dict, cases: Sequence[Tuple[str, str]] = DRIFT_CASES,
@@ -121,33 +135,38 @@ def drift_rows(base: dict, cases: Sequence[Tuple[str, str]] = DRIFT_CASES,
             rows.append({**common, 'inverse_um_left': left.inverse_peak_m * 1e6,
                          'glitch_um_left': left.glitch_m * 1e6,
                          'glitch_um_conventional': conv.glitch_m * 1e6,
-                         'relearning': 'off', 'relearned': False})
+                         'relearning': 'off', 'relearned': False, 'relearning_kept': False})
             options = runner.learning_options
             floor = noise_floor_m(plant)
             reason = needs_learning(reversal_metrics(applied, ts),
                                     reversal_metrics(conventional, ts), options.needed_above,
                                     floor, options.glitch_tolerance, options.glitch_slack_m)
-            after, relearned = left, False
+            after, relearned, round_kept = left, False, False
             if reason is None:
                 def run(c, plant=plant, injections=injections):
                     recording = simulate(plant, 'proposed', step_injections=injections,
                                          learned_correction=c)
                     return recording, recording
-                # From the correction and the response identified when it was learned.
+                # Over the half-period from the correction as learned: the change acts all
+                # along the motion (qg_tuner.basis_learning), on the nominal response (the
+                # one identified when it was learned is of the lobe alone).
                 result = learn_correction(
                     run, applied, applied, conventional, design_from_scenario(plant),
                     plant.nominal_model, ts, plant.controller.current_limit_a,
-                    dataclasses.replace(options, rounds=1),
-                    floor_m=floor, initial=correction, initial_response=learned.response)
-                relearned = True
-                after = at_reversal(plant, result.best.result, EVALUATED_REVERSAL_S)
+                    dataclasses.replace(options, rounds=1, feedforward_basis=True),
+                    floor_m=floor, initial=correction)
+                kept = min(result.rounds, key=peak_error_m)
+                relearned, round_kept = True, kept.index > 0
+                after = at_reversal(plant, kept.result, EVALUATED_REVERSAL_S)
             rows.append({**common, 'inverse_um_left': after.inverse_peak_m * 1e6,
                          'glitch_um_left': after.glitch_m * 1e6,
                          'glitch_um_conventional': conv.glitch_m * 1e6,
-                         'relearning': 'auto', 'relearned': relearned})
+                         'relearning': 'auto', 'relearned': relearned,
+                         'relearning_kept': round_kept})
             progress(f'{case}, {name}: conventional {conv.inverse_peak_m * 1e9:.1f} nm, left '
                      f'{left.inverse_peak_m * 1e9:.1f} nm'
-                     + (f', re-learned {after.inverse_peak_m * 1e9:.1f} nm' if relearned else ''))
+                     + (f', re-learned {after.inverse_peak_m * 1e9:.1f} nm' if round_kept else
+                        ', the re-learned round not kept' if relearned else ''))
     for row in rows:
         row['cut_pct'] = (1.0 - row['inverse_um_left'] / row['inverse_um_conventional']) * 100.0 \
             if row['inverse_um_conventional'] > 0.0 else None

@@ -11,14 +11,22 @@ J/J_n 1.2). A waveform that starts at the reversal and stops after 0.3 s cannot 
 the error at the reversal was made before it (measured: the peak left at 3 ms after the
 reversal), and what it leaves after 0.3 s is seen in the next window.
 
+A friction level unlike the table's (T_c drifts +-20 % with temperature, lubrication and
+wear) acts along the whole motion too: the table's current steps by 2 T_c / K_T at each
+reversal and the integrator must move as far; a waveform that stops after 0.3 s only reshapes
+that error (the integral of the error the integrator needs is the same), it cannot remove it.
+
 So the correction here is, over the whole half-period of N samples between two reversals,
 
-    w_d[n] = theta_a psi_a[n] + theta_v psi_v[n] + l_d[n]        (n < N; l_d[n] = 0, n >= L)
+    w_d[n] = theta_a psi_a[n] + theta_v psi_v[n] + theta_f psi_f[n] + l_d[n]
+                                                             (n < N; l_d[n] = 0, n >= L)
 
-with psi_a, psi_v the reference's acceleration and velocity after the reversal in the
-mirrored frame (scaled to a peak of 1), the two coefficients [A] the feedforward's inertia
-and viscosity corrections (ILC with basis functions: van de Wijdeven and Bosgra 2010, Bolder
-and Oomen 2015), and l_d the free lobe of L = ``learn_window_s`` samples per direction. The
+with psi_a, psi_v the reference's acceleration and velocity after the reversal and psi_f
+the friction table's current, in the mirrored frame (scaled to a peak of 1), the three
+coefficients [A] the feedforward's inertia, viscosity and friction-level corrections (ILC
+with basis functions: van de Wijdeven and Bosgra 2010, Bolder and Oomen 2015), and l_d the
+free lobe of L = ``learn_window_s`` samples per direction. Each update is regularized per
+parameter against its own column's curvature (``parameter_update``). The
 lifted model of one half-period is periodic: the waveform of the reversal before, applied
 with the other direction's sign, acts on this window through the tail of the loop's pulse
 response (``period_response``: P[k, j] = p[k - j], Q[k, j] = p[k + N - j]). Rounds as in
@@ -45,7 +53,7 @@ from .evaluation import reversal_metrics
 from .tuning import split_reversals
 
 __all__ = ['reversal_spacing', 'period_response', 'steady_means', 'feedforward_basis',
-           'learn_basis_and_lobe']
+           'parameter_update', 'learn_basis_and_lobe']
 
 
 def reversal_spacing(recording: AxisRecording, sample_period_s: float) -> Optional[int]:
@@ -94,15 +102,35 @@ def steady_means(recording: AxisRecording, values: np.ndarray, sample_period_s: 
 
 
 def feedforward_basis(recording: AxisRecording, sample_period_s: float, n: int) -> np.ndarray:
-    """(2n, 2): the reference's acceleration and velocity after the reversal, mirrored, both
-    directions stacked, each scaled to a peak of 1."""
+    """(2n, k): the feedforward's model terms after the reversal, mirrored, both directions
+    stacked, each scaled to a peak of 1: the reference's acceleration (inertia) and velocity
+    (viscosity), and the friction table's current (the Coulomb level) where the recording
+    has it (``current_friction_compensation_a``) and it is not zero."""
     velocity = np.gradient(np.asarray(recording.reference_m, dtype=float), sample_period_s)
+    signals = [np.gradient(velocity, sample_period_s), velocity]
+    if recording.current_friction_compensation_a is not None:
+        signals.append(np.asarray(recording.current_friction_compensation_a, dtype=float))
     columns = []
-    for signal in (np.gradient(velocity, sample_period_s), velocity):
+    for signal in signals:
         means = steady_means(recording, signal, sample_period_s, n)
         column = np.concatenate([means[-1], means[1]])
-        columns.append(column / np.max(np.abs(column)))
+        peak = float(np.max(np.abs(column)))
+        if peak > 0.0:
+            columns.append(column / peak)
     return np.array(columns).T
+
+
+def parameter_update(response: np.ndarray, error_m: np.ndarray, weights: np.ndarray,
+                     regularization: float, gain: float = 1.0) -> np.ndarray:
+    """The change of the parameters [A] that minimises ||W (e + R dp)||^2 + dp^T Rho dp, with
+    W = diag(weights) and Rho = regularization diag(||W R_i||^2): each parameter regularized
+    against its own column's curvature (Marquardt's scaling). A single rho over sigma_max^2
+    would be set by the basis functions, whose half-period columns are far larger than one
+    sample of the lobe's, and would freeze the lobe and the weaker basis functions."""
+    weighted = weights[:, None] * response
+    normal = weighted.T @ weighted
+    return -gain * np.linalg.solve(normal + regularization * np.diag(np.diag(normal)),
+                                   weighted.T @ (weights * error_m))
 
 
 def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conventional,
@@ -179,11 +207,8 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
             response = secant_response(nominal, pairs)
             regularization = options.identified_regularization
             used = f'identified (secant) from {len(pairs)} pair(s), feedforward basis and lobe'
-        weighted = stacked_weights[:, None] * response
-        rho = regularization * float(np.linalg.norm(weighted, 2)) ** 2
-        step = -options.gain * np.linalg.solve(
-            weighted.T @ weighted + rho * np.eye(basis.shape[1]),
-            weighted.T @ (stacked_weights * errors[base.index]))
+        step = parameter_update(response, errors[base.index], stacked_weights, regularization,
+                                options.gain)
         parameters[index] = parameters[base.index] + step
         waveform = np.clip(start + basis @ parameters[index], -current_limit_a, current_limit_a)
         correction = LearnedCorrection.from_arrays(ts, {-1: waveform[:n], 1: waveform[n:]})

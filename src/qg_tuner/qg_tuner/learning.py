@@ -96,7 +96,7 @@ class LearningOptions:
     identify: str = 'secant'
     tail_weight: float = 0.3
     identified_regularization: float = 1e-3
-    feedforward_basis: bool = False
+    feedforward_basis: bool = True
     glitch_window_s: float = 0.04
     glitch_weight: float = 2.0
 
@@ -410,9 +410,10 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
                if options.size_window else n_max)
     n_initial = 0 if initial is None else max(initial.waveform(d).size for d in (-1, 1))
     n_learn = min(max(n_learn, n_initial), n_max)   # never shorter than the one it starts from
-    if options.feedforward_basis and options.size_window and max(n_learn, n_initial) >= n_max \
-            and step_recording.reference_m is not None:
-        # The error lasts the window: the feedforward's own too (qg_tuner.basis_learning).
+    if options.feedforward_basis and step_recording.reference_m is not None and (
+            initial is not None or options.size_window and max(n_learn, n_initial) >= n_max):
+        # The error lasts the window, or the plant changed since the correction was learned:
+        # the feedforward's own error too, all along the motion (qg_tuner.basis_learning).
         from .basis_learning import learn_basis_and_lobe, reversal_spacing
         spacing = reversal_spacing(step_recording, sample_period_s)
         if spacing is not None and spacing >= n_observe:
