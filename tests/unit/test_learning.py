@@ -125,24 +125,32 @@ def test_a_later_dip_deeper_than_the_glitch_does_not_hide_the_lobe_before_it():
 
 
 
-@pytest.mark.parametrize('lobe, counted', [(0.9, True), (0.1, False)])
-def test_a_lobe_of_the_inverse_sign_before_a_smaller_dip_is_the_inverse_response(lobe, counted):
-    """A table larger than the stage's friction: the error goes the inverse way first (6.5 um
-    at J/J_n 1.1 with T_c -20 %) and dips a little after it. Where that lobe is larger than
-    the glitch it is the inverse response; a smaller one before a real glitch (the error
-    carried to the reversal) is not."""
+@pytest.mark.parametrize('lobe', [0.9, 0.1])
+def test_a_lobe_of_the_inverse_sign_before_the_dip_is_the_inverse_response(lobe):
+    """A table larger than the stage's friction (6.5 um at J/J_n 1.1 with T_c -20 %), or a
+    learned waveform that pushes too early: the error rises the inverse way after the reversal
+    and dips after it. That lobe is the inverse response where it is the larger, whether or not
+    it exceeds the glitch."""
     tau = np.arange(80)
     e_m = (lobe * np.exp(-0.5 * ((tau - 10) / 3.0) ** 2)
            - 0.3 * np.exp(-0.5 * ((tau - 30) / 4.0) ** 2)
            + 0.05 * np.exp(-0.5 * ((tau - 50) / 5.0) ** 2))
     glitch, tau_q, inverse, tau_p = window_metrics(e_m, -1, TS)
     assert glitch == pytest.approx(0.3, rel=0.02) and tau_q == pytest.approx(0.030)
-    if counted:
-        assert inverse == pytest.approx(lobe, rel=0.01) and tau_p == pytest.approx(0.010)
-    else:
-        assert inverse == pytest.approx(0.05, rel=0.05) and tau_p == pytest.approx(0.050)
+    assert inverse == pytest.approx(lobe, rel=0.01) and tau_p == pytest.approx(0.010)
     # Mirrored at the other reversal, the same numbers.
     assert window_metrics(-e_m, 1, TS) == (glitch, tau_q, inverse, tau_p)
+
+
+def test_the_error_carried_to_the_reversal_is_not_its_inverse_response():
+    """J/J_n = 0.8: the feedforward's inertia error before the reversal leaves e_m = 37 nm at
+    tau = 0, falling into the glitch; the inverse response is the lobe after the dip."""
+    tau = np.arange(80)
+    e_m = (0.037 * np.exp(-tau / 2.0) - 0.6 * np.exp(-0.5 * ((tau - 8) / 3.0) ** 2)
+           + 0.02 * np.exp(-0.5 * ((tau - 30) / 5.0) ** 2))
+    glitch, tau_q, inverse, tau_p = window_metrics(e_m, -1, TS)
+    assert inverse == pytest.approx(0.02, rel=0.05) and tau_p == pytest.approx(0.030)
+
 
 def test_learning_refuses_where_the_step_leaves_little(default_loop):
     """On the default scenario the paper's step leaves 0.2 %: no round is run."""

@@ -8,11 +8,12 @@ e_m = -d e, so the glitch is negative and the inverse response positive for both
   (the first sample below half the glitch), and its time after the reversal (0 when the
   error never crosses zero, as without compensation). With one dip, tau_i is the first
   zero crossing after tau_q; where a later dip is deeper than the first (a step too large
-  makes one), the glitch is that dip's and the lobe between the two still counts. Where the
-  error goes the inverse way first, further than the glitch, before the first dip (a
-  friction table larger than the stage's friction: T_c -20 %, a pre-rolling shape unlike
-  the table's), that lobe is the inverse response: the paper's "tracking error in the
-  direction opposite to the quadrant glitch", whatever its order;
+  makes one), the glitch is that dip's and the lobe between the two still counts. A lobe
+  of the inverse sign that rises after the reversal before the first dip (a friction table
+  larger than the stage's friction: T_c -20 %, a pre-rolling shape unlike the table's; a
+  learned waveform that pushes too early) counts as well, where it is the larger: the
+  paper's "tracking error in the direction opposite to the quadrant glitch", whatever its
+  order; the error at the reversal itself (tau = 0), carried from before it, does not;
 * RMS of e over the window.
 
 Magnitudes are >= 0 and in metres here; callers convert. The start of motion is not a
@@ -73,11 +74,12 @@ def window_metrics(e_window: np.ndarray, direction: int, sample_period_s: float)
     if crossing.size:
         k_i = k_first + 1 + int(crossing[0])
         k_p = k_i + int(np.argmax(e_m[k_i:]))
-    # A lobe of the inverse sign before the first dip and larger than the glitch (a table
-    # that over-compensates: the error goes the inverse way first) is the inverse response.
+    # A lobe of the inverse sign that rises after the reversal, before the first dip (a table
+    # that over-compensates, a learned waveform that pushes too early), counts too; the error
+    # at the reversal itself (k = 0), carried from before it, does not.
     if k_first > 0:
         k_pre = int(np.argmax(e_m[:k_first]))
-        if e_m[k_pre] > glitch and (k_p is None or e_m[k_pre] > e_m[k_p]):
+        if k_pre > 0 and e_m[k_pre] > 0.0 and (k_p is None or e_m[k_pre] > e_m[k_p]):
             k_p = k_pre
     if k_p is None:
         return glitch, k_q * sample_period_s, 0.0, float('nan')
