@@ -63,7 +63,7 @@ def parser() -> argparse.ArgumentParser:
 
 def parse_args(argv: Optional[Sequence[str]] = None) -> argparse.Namespace:
     """The options; --quick: ccw only, no check feeds, no figures, and no learned case (its
-    five repeats per tuned feed and axis would be most of a quick run)."""
+    eight repeats per tuned feed and axis would be most of a quick run)."""
     args = parser().parse_args(argv)
     args.learned = not args.quick
     if args.quick:

@@ -5,8 +5,9 @@ compensation learned as Siemens' learns it: no step and no model of the lobe, a 
 waveform after each axis reversal learned over repeats of the circle (``qg_tuner.learning``:
 the first update on the nominal loop, the later ones on the response identified from the
 repeats, the guard) on top of the conventional compensation, at each tuned feed (its
-acceleration v^2 / R), and at any other feed interpolated over the acceleration, sample by
-sample (``interpolated``, held at the ends), as the step table interpolates its steps.
+acceleration v^2 / R), and at any other feed interpolated over the acceleration in the
+pre-rolling's own time (``interpolated``: each waveform read at tau sqrt(a_i / a)), as the
+step table interpolates its steps.
 
 In process or through the XY node graph (the controllers' learned_correction_file). Each axis
 learns in its own repeats (the axes do not interact in the plants), the other axis
@@ -26,32 +27,53 @@ from qg_tuner.learning import LearningError, LearningOptions, LearningResult, le
 
 from .circle import AXES, CircleRun, CircleScenarios, simulate_circle
 
-__all__ = ['interpolated', 'learn_at_feed', 'learned_runs', 'mirrored_where_missing', 'CASE',
+__all__ = ['interpolated', 'time_scaled', 'learn_at_feed', 'learned_runs', 'mirrored_where_missing', 'CASE',
            'CIRCLE_LEARNING']
 
 CASE = 'learned_correction'
-# Five repeats per feed and axis: the slowest feed's lobe (2000 mm/min) needs more than three.
-CIRCLE_LEARNING = LearningOptions(rounds=5)
+# Eight repeats per feed and axis: the slowest feed's (2000 mm/min) rounds still swing at five
+# (measured: 41 % of its inverse response left after five, 6 % after eight).
+CIRCLE_LEARNING = LearningOptions(rounds=8)
+
+
+def time_scaled(waveform_a: np.ndarray, scale: float, n: int) -> np.ndarray:
+    """``waveform_a`` [A] on the sample grid, read at tau * ``scale``: n samples, linear
+    between samples, zero after its end."""
+    tau = np.arange(n) * scale
+    grid = np.arange(waveform_a.size)
+    return np.where(tau <= grid[-1], np.interp(tau, grid, waveform_a), 0.0) \
+        if waveform_a.size else np.zeros(n)
 
 
 def interpolated(corrections: Dict[float, LearnedCorrection],
                  acceleration_m_s2: float) -> LearnedCorrection:
     """The correction at ``acceleration_m_s2`` [m/s^2] from those learned at the accelerations
-    of ``corrections``: each sample linear in the acceleration between the nearest two, held
-    beyond the ends; a shorter waveform is zero after its end."""
+    of ``corrections``, in the pre-rolling's own time: the displacement after a reversal is
+    a tau^2 / 2, so that the friction the waveform answers is the same at tau sqrt(a_i / a)
+    for the waveform learned at a_i. Each of the nearest two is read at that time and the two
+    are weighed linearly in the acceleration (the nearest one alone beyond the ends). Sample by
+    sample at equal tau instead, two lobes at different times average into two half lobes
+    (measured: the check feed 2500 mm/min kept 54 % of its inverse response)."""
     accelerations = sorted(corrections)
     ts = corrections[accelerations[0]].sample_period_s
+    a = float(acceleration_m_s2)
+    upper = int(np.clip(np.searchsorted(accelerations, a), 1, max(len(accelerations) - 1, 1)))
+    pair = accelerations[max(upper - 1, 0):upper + 1]
+    weight = 0.0 if len(pair) == 1 else float(np.clip((a - pair[0]) / (pair[1] - pair[0]),
+                                                      0.0, 1.0))
+    weights = [1.0 - weight, weight][:len(pair)]
     waveforms = {}
     for d in (-1, 1):
-        n = max(corrections[a].waveform(d).size for a in accelerations)
+        learned = [corrections[ai].waveform(d) for ai in pair]
+        scales = [np.sqrt(a / ai) for ai in pair]
+        # The samples each covers: tau scale <= its last sample.
+        n = max((int(np.floor((w.size - 1) / scale + 1e-9)) + 1
+                 for w, scale, wi in zip(learned, scales, weights) if w.size and wi > 0.0),
+                default=0)
         if n == 0:
             continue
-        table = np.zeros((len(accelerations), n))
-        for i, a in enumerate(accelerations):
-            w = corrections[a].waveform(d)
-            table[i, :w.size] = w
-        waveforms[d] = np.array([np.interp(acceleration_m_s2, accelerations, table[:, k])
-                                 for k in range(n)])
+        waveforms[d] = sum(wi * time_scaled(w, scale, n)
+                           for wi, w, scale in zip(weights, learned, scales) if wi > 0.0)
     return LearnedCorrection.from_arrays(ts, waveforms)
 
 
