@@ -1,6 +1,7 @@
 """Learning an error that lasts the whole half-period: the feedforward's own, and the lobe (no rclpy).
 
-``qg_tuner.learning.LearningOptions.feedforward_basis`` (off by default) chooses it.
+``qg_tuner.learning.LearningOptions.feedforward_basis`` (the default; False keeps the lobe alone)
+chooses it.
 
 Where the error after a reversal lasts to the end of the learning window
 (``qg_tuner.learning.sized_learn_window`` reaches ``learn_window_s``), it is not the friction

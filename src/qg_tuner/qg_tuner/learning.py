@@ -75,12 +75,13 @@ class LearningOptions:
     identified from the rounds recorded (``secant_response``), with identified_regularization
     in place of regularization ('none': the nominal one throughout); tail_weight: the weight
     of the error after the metrics' window (``error_weights``); feedforward_basis: where round
-    0's error lasts to the end of learn_window_s, the correction over the whole half-period:
-    the feedforward's inertia and viscosity as two basis functions and the lobe
+    0's error lasts to the end of learn_window_s, or round 0 ran with a correction learned
+    before (re-learning on a changed plant), the correction over the whole half-period: the
+    feedforward's inertia, viscosity and friction level as basis functions and the lobe
     (``qg_tuner.basis_learning``, its update weighing the first glitch_window_s [s] after
-    the reversal glitch_weight times; reversals evenly spaced, the reference recorded; off by
-    default: measured on the sweep it mends J/J_n 1.2 and 1.5 but not D/D_n 0.5, and a
-    drift re-learning round from it can be worse than none)."""
+    the reversal glitch_weight times; reversals evenly spaced, the reference recorded; on by
+    default: measured on the sweep it brings J/J_n 1.2 and 1.5 and D/D_n 0.5 within their
+    bounds; False: the lobe alone)."""
 
     regularization: float = 0.05
     gain: float = 1.0
