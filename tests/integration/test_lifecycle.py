@@ -127,7 +127,19 @@ def test_a_refused_configure_leaves_the_node_unconfigured_until_the_parameter_is
             return ros2(env, 'lifecycle', 'get', '/controller').stdout.strip()
         assert wait_until(lambda: state().startswith('unconfigured'), 60.0, interval=0.5), \
             log_path.read_text()
-        refused = ros2(env, 'lifecycle', 'set', '/controller', 'configure')
+
+        def transition(name: str):
+            # ros2cli's look-up of the node can miss it for a moment under load ("Node not
+            # found" just after `lifecycle get` saw it, once in a full suite): nothing was
+            # asked of the node then, so asking again is what a user does.
+            done = []
+
+            def attempt() -> bool:
+                done.append(ros2(env, 'lifecycle', 'set', '/controller', name))
+                return 'Node not found' not in done[-1].stdout + done[-1].stderr
+            wait_until(attempt, 20.0, interval=0.5)
+            return done[-1]
+        refused = transition('configure')
         assert 'Transitioning failed' in refused.stdout + refused.stderr, refused
         assert wait_until(lambda: 'configure refused: parameter' in log_path.read_text(), 10.0)
         line = [x for x in log_path.read_text().splitlines() if 'configure refused' in x][0]
@@ -136,11 +148,9 @@ def test_a_refused_configure_leaves_the_node_unconfigured_until_the_parameter_is
         assert node.poll() is None, log_path.read_text()
         fixed = ros2(env, 'param', 'set', '/controller', 'step_injection_table_file', "''")
         assert 'Set parameter successful' in fixed.stdout, fixed
-        assert 'Transitioning successful' in ros2(env, 'lifecycle', 'set', '/controller',
-                                                  'configure').stdout
+        assert 'Transitioning successful' in transition('configure').stdout
         assert state().startswith('inactive')
-        assert 'Transitioning successful' in ros2(env, 'lifecycle', 'set', '/controller',
-                                                  'activate').stdout
+        assert 'Transitioning successful' in transition('activate').stdout
         assert state().startswith('active')
         assert 'Traceback' not in log_path.read_text()
     finally:

@@ -91,3 +91,36 @@ def test_the_namespace(tmp_path, bag, capsys):
     assert '/tracking_error' in capsys.readouterr().err
     assert learn(axis, tmp_path / 'a.csv', '--namespace', 'axis', capsys=capsys)[0] == \
         learn(bag, tmp_path / 'b.csv', capsys=capsys)[0]
+
+
+def test_half_period_learns_over_the_whole_half_period_from_a_bag(tmp_path, capsys):
+    """--half-period: on a plant 20 % heavier than its model (the feedforward's inertia error
+    lasts the half-period) the round spans the 500 ms between reversals, is
+    qg_tuner.basis_learning.half_period_update of the recorded run, and, run again, leaves a
+    smaller error over the windows than the lobe's round from the same bag."""
+    import yaml
+
+    from qg_common.scenario import default_scenario_path
+    from qg_controller.design import design_from_scenario
+    from qg_stack import sweep
+    from qg_tuner.basis_learning import half_period_update, steady_means
+    from qg_tuner.learning import LearningOptions
+    base = yaml.safe_load(default_scenario_path().read_text())
+    heavy = sweep.scenario_for(base, next(m for m in sweep.mismatches(base, quick=False)
+                                          if (m.parameter, m.label) == ('J/J_n', '1.2')))
+    ts = heavy.sample_period_s
+    run = simulate(heavy, 'proposed', step_injections=STEP)
+    bag = write_tracking_error_bag(tmp_path / 'proposed', run, 'proposed', ts)
+    half, printed = learn(bag, tmp_path / 'half.csv', '--half-period', capsys=capsys)
+    lobe, _ = learn(bag, tmp_path / 'lobe.csv', capsys=capsys)
+    assert samples(half) == 500 and samples(lobe) == 300
+    expected = half_period_update(None, run, design_from_scenario(load_scenario(None)),
+                                  load_scenario(None).nominal_model, ts,
+                                  heavy.controller.current_limit_a, LearningOptions())
+    assert half == expected
+
+    def rms_after(correction):
+        again = simulate(heavy, 'proposed', step_injections=STEP, learned_correction=correction)
+        windows = steady_means(again, again.error_m, ts, 500)
+        return float(np.sqrt(np.mean(np.concatenate(list(windows.values())) ** 2)))
+    assert rms_after(half) < 0.5 * rms_after(lobe)

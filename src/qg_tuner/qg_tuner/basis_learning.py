@@ -54,7 +54,7 @@ from .evaluation import reversal_metrics
 from .tuning import split_reversals
 
 __all__ = ['reversal_spacing', 'period_response', 'steady_means', 'feedforward_basis',
-           'parameter_update', 'learn_basis_and_lobe']
+           'parameter_update', 'half_period_model', 'half_period_update', 'learn_basis_and_lobe']
 
 
 def reversal_spacing(recording: AxisRecording, sample_period_s: float) -> Optional[int]:
@@ -134,6 +134,57 @@ def parameter_update(response: np.ndarray, error_m: np.ndarray, weights: np.ndar
                                    weighted.T @ (weights * error_m))
 
 
+def half_period_model(recording: AxisRecording, design, nominal_model, sample_period_s: float,
+                      options, n: int, n_lobe: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the basis (2n, k + 2 n_lobe) [A per parameter]: the feedforward's terms of
+    ``recording`` and the lobe's samples; the nominal loop's lifted response of the parameters
+    (2n, k + 2 n_lobe) [m]; the update's weight of each of the 2n errors: the metrics' window
+    1, the tail ``options.tail_weight``, the first ``glitch_window_s`` ``glitch_weight`` times)."""
+    from .learning import error_response_matrix, error_weights
+    ts = sample_period_s
+    pulse = error_response_matrix(design, nominal_model, ts, 1, 2 * n, options.step_model)[:, 0]
+    lobe = np.zeros((2 * n, 2 * n_lobe))
+    lobe[:n_lobe, :n_lobe] = np.eye(n_lobe)
+    lobe[n:n + n_lobe, n_lobe:] = np.eye(n_lobe)
+    basis = np.hstack([feedforward_basis(recording, ts, n), lobe])
+    # The glitch's part of the window counts more: removing the feedforward's error there
+    # exposes the friction's dip, which the lobe must then take too.
+    weights = error_weights(n, ts, options)
+    weights[:int(round(options.glitch_window_s / ts))] *= options.glitch_weight
+    return basis, period_response(pulse, n) @ basis, np.concatenate([weights, weights])
+
+
+def half_period_update(correction: Optional[LearnedCorrection], recording: AxisRecording,
+                       design, nominal_model, sample_period_s: float, current_limit_a: float,
+                       options) -> LearnedCorrection:
+    """One round over the half-period from a recorded run (``qg_tuner.learn_cli
+    --half-period``): ``correction`` (None: none) moved by ``parameter_update`` on the nominal
+    loop's response, from the mean mirrored error of the windows that follow another; currents
+    clipped to +-current_limit_a [A]. LearningError (one line) where the reversals are not
+    evenly spaced, the reference is not recorded or a direction has no such window."""
+    from .errors import LearningError
+    from .learning import _samples, _waveforms
+    ts = sample_period_s
+    if recording.reference_m is None:
+        raise LearningError('learning over the half-period needs the reference recorded')
+    n = reversal_spacing(recording, ts)
+    if n is None:
+        raise LearningError('learning over the half-period needs evenly spaced reversals')
+    n_lobe = min(_samples(options.learn_window_s, ts), n)
+    basis, nominal, weights = half_period_model(recording, design, nominal_model, ts, options,
+                                                n, n_lobe)
+    windows = steady_means(recording, recording.error_m, ts, n)
+    if set(windows) != {-1, 1}:
+        raise LearningError('learning over the half-period needs reversals of both directions '
+                            'after the first')
+    step = parameter_update(nominal, np.concatenate([windows[-1], windows[1]]), weights,
+                            options.regularization, options.gain)
+    old = _waveforms(correction, n)
+    waveform = np.clip(np.concatenate([old[-1], old[1]]) + basis @ step, -current_limit_a,
+                       current_limit_a)
+    return LearnedCorrection.from_arrays(ts, {-1: waveform[:n], 1: waveform[n:]})
+
+
 def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conventional,
                          design, nominal_model, sample_period_s: float, current_limit_a: float,
                          options, n: int, n_lobe: int, say, initial: Optional[LearnedCorrection],
@@ -150,17 +201,12 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
         _glitch_ok,
         _rms,
         _waveforms,
-        error_response_matrix,
         error_weights,
         secant_response,
     )
     ts = sample_period_s
-    pulse = error_response_matrix(design, nominal_model, ts, 1, 2 * n, options.step_model)[:, 0]
-    lobe = np.zeros((2 * n, 2 * n_lobe))
-    lobe[:n_lobe, :n_lobe] = np.eye(n_lobe)
-    lobe[n:n + n_lobe, n_lobe:] = np.eye(n_lobe)
-    basis = np.hstack([feedforward_basis(step_recording, ts, n), lobe])
-    nominal = period_response(pulse, n) @ basis
+    basis, nominal, stacked_weights = half_period_model(step_recording, design, nominal_model,
+                                                        ts, options, n, n_lobe)
     if initial_response is not None:
         if initial_response.shape != nominal.shape:
             raise LearningError(f'the response identified before has the shape '
@@ -169,11 +215,6 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
     old = _waveforms(initial, n)
     start = np.concatenate([old[-1], old[1]])
     weights = error_weights(n, ts, options)
-    # The glitch's part of the window counts more: removing the feedforward's error there
-    # exposes the friction's dip, which the lobe must then take too.
-    update_weights = weights.copy()
-    update_weights[:int(round(options.glitch_window_s / ts))] *= options.glitch_weight
-    stacked_weights = np.concatenate([update_weights, update_weights])
     steady = {round(float(step_recording.t_s[s] - step_recording.time_since_reversal_s[s]), 6)
               for s, _ in _steady_starts(step_recording, ts, n)}
     conventional = [m for m in conventional if round(m.t_s, 6) in steady]

@@ -14,8 +14,11 @@ and run the motion again. BAG must be the run with CURRENT.csv applied (the upda
 without --correction, the run with the step alone). The tool prints the run's glitch and
 inverse response per reversal (with --conventional BAG, against the conventional run's) and
 the RMS of the error it minimises; the loop is the scenario's (--scenario, default the
-project's), as for the tuner. Stop when a round no longer lowers the RMS, or its glitch grows
-(``run_stack.py`` does these rounds on the simulated stage: the case ``proposed_learned``).
+project's), as for the tuner. --half-period: the round over the whole half-period
+(``qg_tuner.basis_learning``), for an error that lasts the window (the feedforward's inertia,
+viscosity or friction level unlike the stage's); each call's update is on the nominal loop.
+Stop when a round no longer lowers the RMS, or its glitch grows (``run_stack.py`` does these
+rounds on the simulated stage: the case ``proposed_learned``).
 
 Exit codes: 0 done; 2 a bad bag, correction file, scenario or option (one line ``error: ...``
 on stderr, nothing written).
@@ -33,6 +36,8 @@ from typing import Callable, Optional, Sequence
 from qg_common.errors import QgError, one_line
 from qg_common.topics import TRACKING_ERROR_TOPIC, absolute_topic
 
+from .basis_learning import half_period_update
+from .errors import LearningError
 from .learning import LearningOptions, error_response_matrix, learning_update, mirrored_windows
 
 __all__ = ['main', 'run', 'parse_args']
@@ -61,6 +66,11 @@ def _parser() -> argparse.ArgumentParser:
                    help='the waveform\'s length after a reversal [s] (default %(default)g)')
     p.add_argument('--observe-window-s', type=float, default=_DEFAULTS.observe_window_s,
                    help='the error minimised after a reversal [s] (default %(default)g)')
+    p.add_argument('--half-period', action='store_true',
+                   help='the round over the whole half-period (qg_tuner.basis_learning: the '
+                        'feedforward\'s inertia, viscosity and friction level and the lobe; '
+                        'what run_stack\'s learning does where the error lasts the window): '
+                        'needs evenly spaced reversals and the reference recorded')
     p.add_argument('--json', type=Path, default=None, help='write what was measured here')
     return p
 
@@ -113,11 +123,20 @@ def run(args: argparse.Namespace, say: Callable[[str], object] = print) -> int:
         if c is not None:
             line += (f' (conventional {c.glitch_m * 1e9:.1f} / {c.inverse_peak_m * 1e9:.1f} nm)')
         say(line)
-    response = error_response_matrix(design_from_scenario(scenario), scenario.nominal_model, ts,
-                                     n_learn, n_observe, options.step_model)
-    learned = learning_update(correction, recording, response, ts,
-                              scenario.controller.current_limit_a, options)
-    source = f'from {args.bag}' + (f' run with {args.correction}' if args.correction else '')
+    design = design_from_scenario(scenario)
+    if args.half_period:
+        try:
+            learned = half_period_update(correction, recording, design, scenario.nominal_model,
+                                         ts, scenario.controller.current_limit_a, options)
+        except LearningError as exc:
+            raise QgError(f'{args.bag}: {exc}') from None
+    else:
+        response = error_response_matrix(design, scenario.nominal_model, ts, n_learn, n_observe,
+                                         options.step_model)
+        learned = learning_update(correction, recording, response, ts,
+                                  scenario.controller.current_limit_a, options)
+    source = f'from {args.bag}' + (f' run with {args.correction}' if args.correction else '') \
+        + (' over the half-period' if args.half_period else '')
     save_learned_correction(args.out, learned, comments=[
         f'learned by qg_tuner.learn_cli {source}', f'options: {dataclasses.asdict(options)}'])
     say(f'next correction: {args.out} (peak {learned.peak_a():.4g} A); apply it with: ros2 param '
@@ -126,6 +145,7 @@ def run(args: argparse.Namespace, say: Callable[[str], object] = print) -> int:
         args.json.write_text(json.dumps({
             'bag': str(args.bag), 'correction': str(args.correction) if args.correction else None,
             'out': str(args.out), 'rms_um': rms_m * 1e6, 'peak_current_a': learned.peak_a(),
+            'half_period': args.half_period,
             'options': dataclasses.asdict(options),
             'reversals': [m.as_json() for m in metrics]}, indent=2) + '\n')
     return 0
