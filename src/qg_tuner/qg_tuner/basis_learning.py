@@ -50,6 +50,7 @@ import numpy as np
 from qg_controller.learned_correction import LearnedCorrection
 from qg_recording.axis_recording import AxisRecording
 
+from .errors import LearningError
 from .evaluation import reversal_metrics
 from .tuning import split_reversals
 
@@ -102,6 +103,22 @@ def steady_means(recording: AxisRecording, values: np.ndarray, sample_period_s: 
     return out
 
 
+def stacked(per_direction: Dict[int, np.ndarray]) -> np.ndarray:
+    """Both directions' windows in the order of ``period_response``: d = -1, then +1."""
+    return np.concatenate([per_direction[-1], per_direction[1]])
+
+
+def steady_errors(recording: AxisRecording, sample_period_s: float,
+                  n: int) -> Dict[int, np.ndarray]:
+    """``steady_means`` of the error [m]; LearningError where a direction has no window that
+    follows another."""
+    windows = steady_means(recording, recording.error_m, sample_period_s, n)
+    if set(windows) != {-1, 1}:
+        raise LearningError('learning over the half-period needs reversals of both directions '
+                            'after the first')
+    return windows
+
+
 def feedforward_basis(recording: AxisRecording, sample_period_s: float, n: int) -> np.ndarray:
     """(2n, k): the feedforward's model terms after the reversal, mirrored, both directions
     stacked, each scaled to a peak of 1: the reference's acceleration (inertia) and velocity
@@ -114,7 +131,7 @@ def feedforward_basis(recording: AxisRecording, sample_period_s: float, n: int) 
     columns = []
     for signal in signals:
         means = steady_means(recording, signal, sample_period_s, n)
-        column = np.concatenate([means[-1], means[1]])
+        column = stacked(means)
         peak = float(np.max(np.abs(column)))
         if peak > 0.0:
             columns.append(column / peak)
@@ -162,7 +179,6 @@ def half_period_update(correction: Optional[LearnedCorrection], recording: AxisR
     loop's response, from the mean mirrored error of the windows that follow another; currents
     clipped to +-current_limit_a [A]. LearningError (one line) where the reversals are not
     evenly spaced, the reference is not recorded or a direction has no such window."""
-    from .errors import LearningError
     from .learning import _samples, _waveforms
     ts = sample_period_s
     if recording.reference_m is None:
@@ -173,15 +189,10 @@ def half_period_update(correction: Optional[LearnedCorrection], recording: AxisR
     n_lobe = min(_samples(options.learn_window_s, ts), n)
     basis, nominal, weights = half_period_model(recording, design, nominal_model, ts, options,
                                                 n, n_lobe)
-    windows = steady_means(recording, recording.error_m, ts, n)
-    if set(windows) != {-1, 1}:
-        raise LearningError('learning over the half-period needs reversals of both directions '
-                            'after the first')
-    step = parameter_update(nominal, np.concatenate([windows[-1], windows[1]]), weights,
+    step = parameter_update(nominal, stacked(steady_errors(recording, ts, n)), weights,
                             options.regularization, options.gain)
     old = _waveforms(correction, n)
-    waveform = np.clip(np.concatenate([old[-1], old[1]]) + basis @ step, -current_limit_a,
-                       current_limit_a)
+    waveform = np.clip(stacked(old) + basis @ step, -current_limit_a, current_limit_a)
     return LearnedCorrection.from_arrays(ts, {-1: waveform[:n], 1: waveform[n:]})
 
 
@@ -194,7 +205,6 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
     conventional run's metrics. ``initial``: the correction round 0 ran with (re-learning);
     the basis and the lobe are added to it. ``initial_response``: a response identified
     before in this parametrisation (``LearningResult.response``)."""
-    from .errors import LearningError
     from .learning import (
         LearningResult,
         LearningRound,
@@ -213,7 +223,7 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
                                 f'{initial_response.shape}, this learning {nominal.shape}')
         nominal = initial_response
     old = _waveforms(initial, n)
-    start = np.concatenate([old[-1], old[1]])
+    start = stacked(old)
     weights = error_weights(n, ts, options)
     steady = {round(float(step_recording.t_s[s] - step_recording.time_since_reversal_s[s]), 6)
               for s, _ in _steady_starts(step_recording, ts, n)}
@@ -222,11 +232,8 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
 
     def measured(index, correction, result, recording, response) -> LearningRound:
         metrics = tuple(m for m in reversal_metrics(recording, ts) if round(m.t_s, 6) in steady)
-        windows = steady_means(recording, recording.error_m, ts, n)
-        if set(windows) != {-1, 1}:
-            raise LearningError('learning over the half-period needs reversals of both '
-                                'directions after the first')
-        errors[index] = np.concatenate([windows[-1], windows[1]])
+        windows = steady_errors(recording, ts, n)
+        errors[index] = stacked(windows)
         round_ = LearningRound(index, correction, metrics, _rms(windows, weights),
                                _glitch_ok(metrics, conventional, options.glitch_tolerance,
                                           options.glitch_slack_m), result, response)

@@ -412,7 +412,7 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
     n_initial = 0 if initial is None else max(initial.waveform(d).size for d in (-1, 1))
     n_learn = min(max(n_learn, n_initial), n_max)   # never shorter than the one it starts from
     if options.feedforward_basis and step_recording.reference_m is not None and (
-            initial is not None or options.size_window and max(n_learn, n_initial) >= n_max):
+            initial is not None or options.size_window and n_learn >= n_max):
         # The error lasts the window, or the plant changed since the correction was learned:
         # the feedforward's own error too, all along the motion (qg_tuner.basis_learning).
         from .basis_learning import learn_basis_and_lobe, reversal_spacing
