@@ -65,10 +65,10 @@ def test_the_feedforwards_inertia_error_is_learned_where_the_lobe_alone_fell_sho
 
 
 def test_a_lobe_that_ends_in_the_window_keeps_the_lobe_alone(base):
-    """f_ar = 300 Hz: the error ends in the window: the basis is not used, the numbers are
+    """tau_i = 1 ms: the error ends in the window: the basis is not used, the numbers are
     the lobe's (the same with the option off)."""
-    now = row(base, 'f_ar [Hz]', '300')
-    lobe_only = row(base, 'f_ar [Hz]', '300', feedforward_basis=False)
+    now = row(base, 'tau_i [ms]', '1')
+    lobe_only = row(base, 'tau_i [ms]', '1', feedforward_basis=False)
     assert 'feedforward basis and lobe' not in ' '.join(now.learning['responses'])
     assert now.learned_inverse == lobe_only.learned_inverse
     assert now.learning['learn_window_s'] < 0.3

@@ -7,7 +7,8 @@ lockstep, so both must give the same numbers.
 
 from __future__ import annotations
 
-from typing import Callable, Optional
+import copy
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -20,7 +21,8 @@ from qg_plant_sim.factory import simulator_from_scenario
 from qg_plant_sim.friction_table_writer import model_friction_table
 from qg_recording.axis_recording import AxisRecording
 
-__all__ = ['default_simulator', 'scenario_friction_table', 'simulate', 'default_steps']
+__all__ = ['default_simulator', 'scenario_friction_table', 'simulate', 'default_steps',
+           'paused_loop', 'error_after']
 
 SimulatorFactory = Callable[[Scenario], object]
 
@@ -133,3 +135,44 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
         current_total_a=u_, current_limited=limited, friction_nm=fr_, friction_a=fr_ / k_t,
         friction_substeps_a=None if substeps is None else substeps / k_t,
         time_source='simulated time', source=f'the simulation of "{scenario.name}", {mode}')
+
+
+PausedLoop = Tuple[int, Controller, object]
+
+
+def paused_loop(scenario: Scenario, mode: str, k: int,
+                step_injections: Optional[StepInjectionSet] = None,
+                learned_correction: Optional[LearnedCorrection] = None) -> PausedLoop:
+    """(k, the controller, the plant) after samples 0 .. k-1 of ``simulate`` with these
+    arguments: what ``error_after`` continues, so that n samples from k cost n, not k + n."""
+    controller = Controller(scenario, mode, step_injections=step_injections,
+                            friction_table=scenario_friction_table(scenario),
+                            learned_correction=learned_correction)
+    plant = default_simulator(scenario)
+    for j in range(int(k)):
+        plant.step(controller.update(j, plant.encoder_position_m).current_total_a)
+    return int(k), controller, plant
+
+
+def error_after(paused: PausedLoop, n: int, learned_correction: Optional[LearnedCorrection],
+                reference_m: Optional[np.ndarray] = None, settled_m: float = 0.0,
+                quiet_samples: int = 0, after: int = 0) -> np.ndarray:
+    """e = r - x_encoder [m] at samples k .. k + n - 1 of a copy of ``paused`` (left as it
+    was) run on with ``learned_correction`` from sample k: ``simulate``'s error there when
+    the correction differs only after sample k. With ``reference_m`` (n samples: the error
+    without the change): the run stops once, from sample ``after`` on, it has stayed within
+    ``settled_m`` [m] of it for ``quiet_samples``, and the rest is the reference's."""
+    k, controller, plant = copy.deepcopy(paused)
+    controller.set_learned_correction(learned_correction)
+    out = np.empty(int(n))
+    quiet = 0
+    for j in range(int(n)):
+        step = controller.update(k + j, plant.encoder_position_m)
+        plant.step(step.current_total_a)
+        out[j] = step.error_m
+        if reference_m is not None and j >= after:
+            quiet = quiet + 1 if abs(out[j] - reference_m[j]) <= settled_m else 0
+            if quiet_samples and quiet >= quiet_samples:
+                out[j + 1:] = reference_m[j + 1:n]
+                break
+    return out

@@ -24,6 +24,9 @@ and the tuner keep the nominal model P_n and the friction table of ``friction_mo
   4. the friction-table time offset tuned from runs at trial offsets
      (qg_tuner.time_offset), and the paper's step tuned on the chosen offset's e_c and
      applied with it;
+  5. the learned correction (qg_tuner.learning) from the step's run, its rounds on the
+     response of a two-inertia model identified from the row's runs where they show a
+     resonance (qg_stack.stage_identification; the rigid model's elsewhere);
 and evaluates the reversal at 1.5 s (direction -1, after the first cycle, so the injected
 square wave is at full height). The table, figure and JSON are ``qg_stack.sweep_report``'s.
 """
@@ -57,6 +60,7 @@ from qg_tuner.tune_recording import TuneOptions, TuningReport, loop_from_scenari
 from qg_tuner.tuning import TuningError
 
 from .closed_loop import simulate
+from .stage_identification import IdentifiedStage, two_inertia_params
 
 __all__ = ['Mismatch', 'Row', 'mismatches', 'run_case', 'run_sweep', 'InProcessCases',
            'tune_step', 'EVALUATED_REVERSAL_S']
@@ -72,13 +76,13 @@ MOTOR_SIDE_FRICTION_FRACTION = 0.3
 
 def two_inertia_section(anti_resonance_hz: float, total_inertia_kgm2: float = 0.015) -> dict:
     """plant: two_inertia for a 100 kg table (J_t = M R^2) at anti-resonance f_ar [Hz]."""
-    j_t = TABLE_MASS_KG * R * R
-    j_m = total_inertia_kgm2 - j_t
-    k = j_t * (2.0 * math.pi * anti_resonance_hz) ** 2
-    j_reduced = j_m * j_t / (j_m + j_t)
-    return {'motor_inertia_kgm2': j_m, 'table_inertia_kgm2': j_t, 'stiffness_nm_per_rad': k,
-            'damping_nms_per_rad': 2.0 * TWO_INERTIA_DAMPING_RATIO * math.sqrt(k * j_reduced),
-            'motor_side_friction_fraction': MOTOR_SIDE_FRICTION_FRACTION}
+    two = two_inertia_params(total_inertia_kgm2, TABLE_MASS_KG, R, anti_resonance_hz,
+                             TWO_INERTIA_DAMPING_RATIO, MOTOR_SIDE_FRICTION_FRACTION)
+    return {'motor_inertia_kgm2': two.motor_inertia_kgm2,
+            'table_inertia_kgm2': two.table_inertia_kgm2,
+            'stiffness_nm_per_rad': two.stiffness_nm_per_rad,
+            'damping_nms_per_rad': two.damping_nms_per_rad,
+            'motor_side_friction_fraction': two.motor_side_friction_fraction}
 
 
 @dataclass
@@ -298,10 +302,13 @@ class InProcessCases:
                                  learned_correction=correction)
             return recording, recording
 
+        # The stage as the runs show it (a two-inertia model where a resonance is evident).
+        stage = IdentifiedStage(self.scenario, TABLE_MASS_KG, conventional, start, step)
         result = learn_correction(run, start, start, conventional,
                                   design_from_scenario(self.scenario), self.scenario.nominal_model,
                                   ts, self.scenario.controller.current_limit_a,
-                                  self.learning_options, floor_m=noise_floor_m(self.scenario))
+                                  self.learning_options, floor_m=noise_floor_m(self.scenario),
+                                  stage_model=stage)
         self.learning[case.name] = result
         return result.best.result
 

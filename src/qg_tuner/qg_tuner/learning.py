@@ -36,7 +36,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Protocol, Sequence, Tuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -54,7 +54,7 @@ from .tuning import split_reversals
 __all__ = ['LearningError', 'LearningOptions', 'LearningRound', 'LearningResult',
            'error_response_matrix', 'mirrored_windows', 'learning_update', 'learn_correction',
            'needs_learning', 'lifted_response', 'secant_response', 'sized_learn_window',
-           'error_weights', 'IDENTIFICATIONS']
+           'error_weights', 'IDENTIFICATIONS', 'StageModel']
 
 
 IDENTIFICATIONS = ('secant', 'none')
@@ -81,7 +81,10 @@ class LearningOptions:
     (``qg_tuner.basis_learning``, its update weighing the first glitch_window_s [s] after
     the reversal glitch_weight times; reversals evenly spaced, the reference recorded; on by
     default: measured on the sweep it brings J/J_n 1.2 and 1.5 and D/D_n 0.5 within their
-    bounds; False: the lobe alone)."""
+    bounds; False: the lobe alone); model_regularization: rho over sigma_max^2 of the rounds
+    on a stage model's response (``learn_correction``'s ``stage_model``; measured on the sweep's
+    f_ar 150 Hz with the true stage's response: 1e-3 clips at the current limit and leaves
+    3.8 um after three rounds, 1e-2 0.23 um, 1e-1 4.4 um)."""
 
     regularization: float = 0.05
     gain: float = 1.0
@@ -100,6 +103,7 @@ class LearningOptions:
     feedforward_basis: bool = True
     glitch_window_s: float = 0.04
     glitch_weight: float = 2.0
+    model_regularization: float = 1e-2
 
     def check(self) -> None:
         """LearningError naming the first option out of range."""
@@ -108,12 +112,13 @@ class LearningOptions:
         for name in ('regularization', 'learn_window_s', 'observe_window_s', 'glitch_tolerance',
                      'needed_above', 'gain', 'glitch_slack_m', 'window_margin_s',
                      'identified_regularization', 'tail_weight', 'glitch_window_s',
-                     'glitch_weight'):
+                     'glitch_weight', 'model_regularization'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
                 raise bad(name, value, 'a finite number')
-        for name in ('regularization', 'identified_regularization', 'window_margin_s'):
+        for name in ('regularization', 'identified_regularization', 'window_margin_s',
+                     'model_regularization'):
             if getattr(self, name) <= 0.0:
                 raise bad(name, getattr(self, name), '> 0')
         if not 0.0 < self.gain <= 1.0:
@@ -257,6 +262,7 @@ class LearningResult:
     window_s: float = math.nan
     observe_window_s: float = math.nan
     response: Optional[np.ndarray] = None      # the lifted response identified from all rounds
+    stage_model: Optional[dict] = None         # the stage model's as_json (None: none given)
 
     @property
     def best(self) -> LearningRound:
@@ -278,6 +284,7 @@ class LearningResult:
         return {'runs': self.runs, 'kept_round': self.best.index, 'stop_reason': self.stop_reason,
                 'learn_window_s': self.window_s, 'observe_window_s': self.observe_window_s,
                 'responses': [r.response for r in self.rounds[1:]],
+                'stage_model': self.stage_model,
                 'rounds': [r.as_json() for r in self.rounds]}
 
 
@@ -358,6 +365,23 @@ def secant_response(nominal: np.ndarray,
 Runner = Callable[[LearnedCorrection], Tuple[object, AxisRecording]]
 
 
+class StageModel(Protocol):
+    """A model of the stage the rounds can use in place of the rigid loop's lifted response
+    (e.g. ``qg_stack.stage_identification.IdentifiedStage``)."""
+
+    @property
+    def name(self) -> str:
+        """What the rounds' ``response`` says they used."""
+
+    def response(self, correction: Optional[LearnedCorrection], n_learn: int,
+                 n_observe: int) -> Optional[np.ndarray]:
+        """The lifted response (n_observe, n_learn) [m/A] about the run with ``correction``
+        (None: without one); None where the model has none (the rigid one is kept)."""
+
+    def as_json(self) -> dict:
+        """What the model is, for the learning's JSON."""
+
+
 def learn_correction(run: Runner, step_result: object, step_recording: AxisRecording,
                      conventional_recording: AxisRecording, design: PidDesign,
                      nominal_model: NominalModel, sample_period_s: float,
@@ -365,7 +389,8 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
                      floor_m: float = 0.0,
                      say: Callable[[str], object] = lambda line: None,
                      initial: Optional[LearnedCorrection] = None,
-                     initial_response: Optional[np.ndarray] = None) -> LearningResult:
+                     initial_response: Optional[np.ndarray] = None,
+                     stage_model: Optional[StageModel] = None) -> LearningResult:
     """Learning rounds from the run with the paper's step (``step_result``, its recording; or
     the conventional run where there is no step): ``run(correction)`` runs the motion again
     with the step and ``correction`` and returns (its result, its recording).
@@ -374,7 +399,9 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
     where it is not). ``initial``: the correction round 0 already ran with (re-learning a
     correction learned before, on a plant that has changed since); None: none.
     ``initial_response``: a lifted response identified before (``LearningResult.response``,
-    observing as many samples) for round 1 in place of the nominal one.
+    observing as many samples) for round 1 in place of the nominal one. ``stage_model``: where
+    it has a response, every round of the lobe's path uses it, about the best round's
+    correction, with ``options.model_regularization`` (and no secant).
 
     The waveform's length is sized to where round 0's error is (``sized_learn_window``, at
     most ``options.learn_window_s``). Round 1's update uses the nominal loop's lifted
@@ -389,12 +416,12 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
     with threadpool_limits(limits=1, user_api='blas'):
         return _learn_correction(run, step_result, step_recording, conventional_recording,
                                  design, nominal_model, sample_period_s, current_limit_a, options,
-                                 floor_m, say, initial, initial_response)
+                                 floor_m, say, initial, initial_response, stage_model)
 
 
 def _learn_correction(run, step_result, step_recording, conventional_recording, design,
                       nominal_model, sample_period_s, current_limit_a, options, floor_m, say,
-                      initial, initial_response) -> LearningResult:
+                      initial, initial_response, stage_model) -> LearningResult:
     """learn_correction's rounds, on the threads the caller allows."""
     options.check()
     conventional = reversal_metrics(conventional_recording, sample_period_s)
@@ -462,6 +489,11 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
             response = secant_response(nominal, pairs)
             regularization = options.identified_regularization
             used = f'identified (secant) from {len(pairs)} pair(s)'
+        modelled = None if stage_model is None else stage_model.response(base.correction,
+                                                                         n_learn, n_observe)
+        if modelled is not None:
+            response, regularization, used = modelled, options.model_regularization, \
+                stage_model.name
         correction = learning_update(
             base.correction, step_recording, response,
             sample_period_s, current_limit_a,
@@ -473,6 +505,7 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
             if d in windows[base.index]:
                 pairs.append((new[d] - old[d], windows[index][d] - windows[base.index][d]))
     out.stop_reason = f'{options.rounds} rounds'
+    out.stage_model = None if stage_model is None else stage_model.as_json()
     if options.identify == 'secant' and pairs:
         out.response = secant_response(nominal, pairs)
     return out
