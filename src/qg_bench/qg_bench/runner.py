@@ -7,6 +7,7 @@ every process is watched (memory, CPU) and ended by ``close`` whatever happened.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import time
 from pathlib import Path
@@ -121,10 +122,10 @@ class BenchRunner:
         graph.start()
         result = GraphRun(run, mode, steps, group.domain_id, graph.plant, graph.controller,
                           graph.recorder, probe, bag)
-        profilers = self._profile(result) if profile else []
-        domain = DomainWatch(probe.node)
         sim_s = steps * self.ts
         limit = 120.0 + (1.2 * sim_s if mode == 'realtime' else 3.0 * sim_s)
+        profilers = self._profile(result, limit) if profile else []
+        domain = DomainWatch(probe.node)
         try:
             graph.wait_plant(limit, idle=lambda: (probe.drain(), domain.check(),
                                                   time.sleep(0.02)), others_may_fail=True)
@@ -161,15 +162,18 @@ class BenchRunner:
                      + ', '.join(run.foreign_nodes) + ' (figures of this run suspect)')
         return graph_result(run, self.ts)
 
-    def _profile(self, run: GraphRun) -> List[subprocess.Popen]:
-        """py-spy on the plant, the controller (and the recorder) over the steady loop (from
-        the plant's first step, for 40 % of the simulated time: ends before the plant at <= 2.5x)."""
-        deadline = time.monotonic() + 60.0
-        while 'subscribers matched' not in run.plant.log() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        run.profile_duration_s = max(2, int(run.steps * self.ts * 0.4))
-        run.profile_rate_hz = PROFILE_RATE_HZ
+    def _profile(self, run: GraphRun, limit_s: float) -> List[subprocess.Popen]:
+        """py-spy on the plant, the controller (and the recorder), each from its first log line
+        (its interpreter is up) to its exit, at most ``limit_s``. Not from the loop's start:
+        the quick bench's loop lasts 0.3 s, less than py-spy's attach took there (a profile of
+        0 samples). py-spy leaves idle threads out, so the discovery before the loop adds
+        few samples."""
         profiled = [w for w in (run.plant, run.controller, run.recorder) if w is not None]
+        deadline = time.monotonic() + 60.0
+        while not all(w.log() for w in profiled) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        run.profile_duration_s = int(math.ceil(limit_s))
+        run.profile_rate_hz = PROFILE_RATE_HZ
         run.profiles = {w.name: self.out_dir / 'profiles' / f'{run.run}_{w.name}.txt'
                         for w in profiled}
         procs = start_profilers({w.pid: run.profiles[w.name] for w in profiled},
