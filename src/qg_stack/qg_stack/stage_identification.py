@@ -55,7 +55,7 @@ from qg_common.scenario_types import TwoInertiaParams
 from qg_controller.learned_correction import LearnedCorrection
 from qg_controller.step_injection import StepInjectionSet
 from qg_recording.axis_recording import AxisRecording
-from qg_tuner.learning import _waveforms, mirrored_windows
+from qg_tuner.learning import mirrored_windows, padded_waveforms
 from qg_tuner.tuning import split_reversals
 
 from .closed_loop import error_after, paused_loop, simulate
@@ -244,7 +244,7 @@ class IdentifiedStage:
         # learns one response for both, and averaging the two doubled the cost for a
         # difference of 17 % (f_ar 150 Hz).
         start, last = max((int(s), int(d)) for s, d in zip(windows.starts, windows.directions))
-        waveforms = _waveforms(correction, n_learn)
+        waveforms = padded_waveforms(correction, n_learn)
         limit = model.controller.current_limit_a
         columns: List[np.ndarray] = []
         paused = paused_loop(model, 'proposed', start, self._step, correction)

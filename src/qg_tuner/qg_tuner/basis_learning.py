@@ -179,7 +179,7 @@ def half_period_update(correction: Optional[LearnedCorrection], recording: AxisR
     loop's response, from the mean mirrored error of the windows that follow another; currents
     clipped to +-current_limit_a [A]. LearningError (one line) where the reversals are not
     evenly spaced, the reference is not recorded or a direction has no such window."""
-    from .learning import _samples, _waveforms
+    from .learning import _samples, padded_waveforms
     ts = sample_period_s
     if recording.reference_m is None:
         raise LearningError('learning over the half-period needs the reference recorded')
@@ -191,7 +191,7 @@ def half_period_update(correction: Optional[LearnedCorrection], recording: AxisR
                                                 n, n_lobe)
     step = parameter_update(nominal, stacked(steady_errors(recording, ts, n)), weights,
                             options.regularization, options.gain)
-    old = _waveforms(correction, n)
+    old = padded_waveforms(correction, n)
     waveform = np.clip(stacked(old) + basis @ step, -current_limit_a, current_limit_a)
     return LearnedCorrection.from_arrays(ts, {-1: waveform[:n], 1: waveform[n:]})
 
@@ -210,8 +210,8 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
         LearningRound,
         _glitch_ok,
         _rms,
-        _waveforms,
         error_weights,
+        padded_waveforms,
         secant_response,
     )
     ts = sample_period_s
@@ -222,7 +222,7 @@ def learn_basis_and_lobe(run, step_result, step_recording: AxisRecording, conven
             raise LearningError(f'the response identified before has the shape '
                                 f'{initial_response.shape}, this learning {nominal.shape}')
         nominal = initial_response
-    old = _waveforms(initial, n)
+    old = padded_waveforms(initial, n)
     start = stacked(old)
     weights = error_weights(n, ts, options)
     steady = {round(float(step_recording.t_s[s] - step_recording.time_since_reversal_s[s]), 6)

@@ -54,7 +54,7 @@ from .tuning import split_reversals
 __all__ = ['LearningError', 'LearningOptions', 'LearningRound', 'LearningResult',
            'error_response_matrix', 'mirrored_windows', 'learning_update', 'learn_correction',
            'needs_learning', 'lifted_response', 'secant_response', 'sized_learn_window',
-           'error_weights', 'IDENTIFICATIONS', 'StageModel']
+           'error_weights', 'IDENTIFICATIONS', 'StageModel', 'padded_waveforms']
 
 
 IDENTIFICATIONS = ('secant', 'none')
@@ -181,7 +181,7 @@ def mirrored_windows(recording: AxisRecording, sample_period_s: float,
     return out
 
 
-def _waveforms(correction: Optional[LearnedCorrection], n: int) -> Dict[int, np.ndarray]:
+def padded_waveforms(correction: Optional[LearnedCorrection], n: int) -> Dict[int, np.ndarray]:
     """{direction: the first n samples of its waveform [A], zero-padded (None: zeros)}."""
     out = {}
     for d in (-1, 1):
@@ -219,7 +219,7 @@ def learning_update(correction: Optional[LearnedCorrection], recording: AxisReco
     if windows is None:
         windows = mirrored_windows(recording, sample_period_s, n_observe)
     waveforms = {}
-    for d, old in _waveforms(correction, n_learn).items():
+    for d, old in padded_waveforms(correction, n_learn).items():
         if d in windows:
             step = -options.gain * np.linalg.solve(normal, weighted.T @ (
                 error_weights(n_observe, sample_period_s, options) * windows[d]))
@@ -500,7 +500,7 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
             dataclasses.replace(options, regularization=regularization), windows[base.index])
         result, recording = run(correction)
         out.rounds.append(measured(index, correction, result, recording, used))
-        old, new = _waveforms(base.correction, n_learn), _waveforms(correction, n_learn)
+        old, new = padded_waveforms(base.correction, n_learn), padded_waveforms(correction, n_learn)
         for d in windows[index]:
             if d in windows[base.index]:
                 pairs.append((new[d] - old[d], windows[index][d] - windows[base.index][d]))
