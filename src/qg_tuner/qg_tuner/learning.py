@@ -84,7 +84,7 @@ class LearningOptions:
     bounds; False: the lobe alone); model_regularization: rho over sigma_max^2 of the rounds
     on a stage model's response (``learn_correction``'s ``stage_model``; measured on the sweep's
     f_ar 150 Hz with the true stage's response: 1e-3 clips at the current limit and leaves
-    3.8 um after three rounds, 1e-2 0.23 um, 1e-1 4.4 um)."""
+    3.6 um after three rounds, 1e-2 0.23 um, 1e-1 4.4 um)."""
 
     regularization: float = 0.05
     gain: float = 1.0
