@@ -98,7 +98,14 @@ def _switch(user_block: str, env, domain_id: str, probe: CommandProbe, log_path)
     assert 'Transitioning successful' in text, text
     _, asked, activated = out('ros2 lifecycle set /controller activate')
     inactive = [c for c in probe.since(deactivated) if c[0] < asked]
-    assert len(inactive) > 100 and all(c[2] == 0.0 for c in inactive), inactive[:5]
+    # The probe stamps a command when its background spin takes it: under load a few sent
+    # before the transition are taken after ros2cli returned (5 once in CI). Those come before
+    # every 0 A one, and are few.
+    zeros = [c for c in inactive if c[2] == 0.0]
+    sent_before = [c for c in inactive if c[2] != 0.0]
+    assert len(zeros) > 100 and len(sent_before) <= 50, inactive[:5]
+    assert all(c[1] < min(z[1] for z in zeros) for c in sent_before), (sent_before[:5],
+                                                                         zeros[:5])
     assert out('ros2 lifecycle get /controller', 1)[0].split()[0] == 'inactive'
     law = [c for c in probe.since(asked) if c[2] != 0.0]
     assert law and law[0][0] - activated <= 1.0, (activated, law[:3])
