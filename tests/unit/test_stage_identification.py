@@ -16,6 +16,7 @@ from qg_stack import sweep
 from qg_stack.closed_loop import error_after, paused_loop, simulate
 from qg_stack.stage_identification import (
     PROBE_A,
+    SCAN_HZ,
     SETTLED_M_PER_A,
     IdentifiedStage,
     identify_two_inertia,
@@ -93,7 +94,11 @@ def test_the_screw_is_identified_from_the_conventional_run(base):
     assert fit.damping_ratio == pytest.approx(0.05, abs=0.02)
     assert fit.motor_side_friction_fraction == pytest.approx(0.3, abs=0.01)
     assert fit.residual_ratio < 1e-3 and fit.step_residual_ratio < 1e-3
-    assert fit.as_json()['model'] == 'two-inertia' and fit.simulations > 0
+    assert fit.as_json()['model'] == 'two-inertia' and fit.simulations > len(SCAN_HZ)
+    # Again in this process, every model run now cached: the same fit, the same count (a
+    # sweep's rows are the same whichever process ran which row before).
+    again = identify_two_inertia(scenario, sweep.TABLE_MASS_KG, conventional, step_run, step)
+    assert again == fit
 
 
 def test_no_model_where_the_runs_show_no_resonance(base):

@@ -24,7 +24,7 @@ checked on the paper's step's run, which the fit does not see:
    rigid one;
 2. scipy's least_squares from the scan's best over (f_ar, zeta, phi), to a relative
    ``FIT_TOLERANCE`` (on the f_ar 150 Hz row: 150.0003 Hz, 0.0500, 0.3000 for the true
-   150 Hz, 0.05, 0.30, in 46 simulations; the step's run predicted to 7e-9 of the rigid
+   150 Hz, 0.05, 0.30, in 47 model runs; the step's run predicted to 7e-9 of the rigid
    stage's squared residual).
 
 The sweep's two-inertia plants are of this model's class, so the fit is exact there; what it
@@ -125,7 +125,8 @@ class TwoInertiaFit:
     """The identified screw: f_ar [Hz], zeta, phi (the motor side's share of the friction);
     residual_ratio: its squared residual on the conventional run over the rigid stage's;
     step_residual_ratio: the same on the step's run, which the fit did not see (how well it
-    predicts); simulations: what it cost (the scan's are shared by the rows of a sweep)."""
+    predicts); simulations: the model runs it used (the scan's are run once per process and
+    shared by the rows of a sweep)."""
 
     anti_resonance_hz: float
     damping_ratio: float
@@ -168,9 +169,13 @@ def identify_two_inertia(scenario: Scenario, table_mass_kg: float,
     from scipy.optimize import least_squares
     ts = scenario.sample_period_s
     measured = _windows(conventional, ts)
-    before = _model_windows.cache_info().misses
+    # The model runs the fit asks for (a count that does not depend on what an earlier row of
+    # this process left in the cache, so that a sweep's rows are the same in any process).
+    simulations = 0
 
     def residual(parameters) -> np.ndarray:
+        nonlocal simulations
+        simulations += 1
         model = two_inertia_stage(scenario, table_mass_kg, parameters)
         return (_model_windows(model, 'conventional') - measured) * 1e6
 
@@ -187,6 +192,8 @@ def identify_two_inertia(scenario: Scenario, table_mass_kg: float,
                         max_nfev=FIT_EVALUATIONS)
 
     def step_residual(parameters) -> float:
+        nonlocal simulations
+        simulations += 1
         model = two_inertia_stage(scenario, table_mass_kg, parameters)
         return float(np.sum((_model_windows(model, 'proposed', step_injections)
                              - _windows(step_run, ts)) ** 2))
@@ -194,7 +201,7 @@ def identify_two_inertia(scenario: Scenario, table_mass_kg: float,
     return TwoInertiaFit(float(fit.x[0]), float(fit.x[1]), float(fit.x[2]),
                          float(np.sum(fit.fun ** 2)) / max(rigid, 1e-300),
                          step_residual(tuple(fit.x)) / max(step_residual(None), 1e-300),
-                         _model_windows.cache_info().misses - before)
+                         simulations)
 
 
 class IdentifiedStage:
