@@ -47,6 +47,22 @@ def default_steps(scenario: Scenario) -> int:
     return int(round(scenario.reference.duration_s / scenario.sample_period_s))
 
 
+def _at_rest(scenario: Scenario, mode: str, step_injections: Optional[StepInjectionSet],
+             learned_correction: Optional[LearnedCorrection],
+             friction_table: Optional[FrictionTable] = None, step_waveform: str = 'square',
+             friction_table_time_offset_s: float = 0.0,
+             simulator_factory: Optional[SimulatorFactory] = None) -> Tuple[Controller, object]:
+    """The controller and the plant of a run, before its first sample."""
+    if friction_table is None:
+        friction_table = scenario_friction_table(scenario)
+    controller = Controller(scenario, mode, step_injections=step_injections,
+                            friction_table=friction_table,
+                            step_waveform=step_waveform,
+                            friction_table_time_offset_s=friction_table_time_offset_s,
+                            learned_correction=learned_correction)
+    return controller, (simulator_factory or default_simulator)(scenario)
+
+
 def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
              step_injections: Optional[StepInjectionSet] = None,
              simulator_factory: Optional[SimulatorFactory] = None,
@@ -70,13 +86,9 @@ def simulate(scenario: Scenario, mode: str, steps: Optional[int] = None,
     simulator_factory(scenario) -> object with step(current_a), position_m,
     encoder_position_m and optionally last_period_friction_nm (a sequence of N torques).
     """
-    if friction_table is None:
-        friction_table = scenario_friction_table(scenario)
-    controller = Controller(scenario, mode, step_injections=step_injections,
-                            friction_table=friction_table, step_waveform=step_waveform,
-                            friction_table_time_offset_s=friction_table_time_offset_s,
-                            learned_correction=learned_correction)
-    plant = (simulator_factory or default_simulator)(scenario)
+    controller, plant = _at_rest(scenario, mode, step_injections, learned_correction,
+                                 friction_table, step_waveform, friction_table_time_offset_s,
+                                 simulator_factory)
     n = default_steps(scenario) if steps is None else int(steps)
     if n < 0:
         raise ValueError(f'steps must be >= 0, got {steps!r}')
@@ -145,10 +157,7 @@ def paused_loop(scenario: Scenario, mode: str, k: int,
                 learned_correction: Optional[LearnedCorrection] = None) -> PausedLoop:
     """(k, the controller, the plant) after samples 0 .. k-1 of ``simulate`` with these
     arguments: what ``error_after`` continues, so that n samples from k cost n, not k + n."""
-    controller = Controller(scenario, mode, step_injections=step_injections,
-                            friction_table=scenario_friction_table(scenario),
-                            learned_correction=learned_correction)
-    plant = default_simulator(scenario)
+    controller, plant = _at_rest(scenario, mode, step_injections, learned_correction)
     for j in range(int(k)):
         plant.step(controller.update(j, plant.encoder_position_m).current_total_a)
     return int(k), controller, plant
