@@ -1,6 +1,6 @@
 """What the options of ``scripts/sweep.py`` do: three quick sweeps as a user runs them (no ROS
-nodes; serially, on a running Dask scheduler, on a local cluster of 2 workers), their JSON
-compared."""
+nodes; serially, on a running Dask scheduler, on a local cluster of 2 workers; the last two
+without the learned case), their JSON compared."""
 
 from __future__ import annotations
 
@@ -35,16 +35,19 @@ def sweep(folder: Path, *options: str):
 def runs(tmp_path_factory):
     """Re-tune where the step leaves more than 50 %, rounds relaxed by cutoff, serially; more
     than 20 %, rounds relaxed by inverse (the default), on a running scheduler of 2 workers;
-    nowhere (1000 %), on 2 local workers of its own."""
+    nowhere (1000 %), on 2 local workers of its own. The last two with --no-learning (the
+    learning's rounds are most of a sweep's time; test_sweep_cluster compares learned rows)."""
     from dask.distributed import LocalCluster
     root = tmp_path_factory.mktemp('sweeps')
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
         address = cluster.scheduler_address
-        scheduler = sweep(root / 'scheduler', '--scheduler', address, '--retune-above', '20')
+        scheduler = sweep(root / 'scheduler', '--scheduler', address, '--retune-above', '20',
+                          '--no-learning')
     return {'serial': sweep(root / 'serial', '--serial', '--retune-above', '50',
                             '--retune-relaxation', 'cutoff'),
             'scheduler': scheduler + (address,),
-            'workers': sweep(root / 'workers', '--workers', '2', '--retune-above', '1000')}
+            'workers': sweep(root / 'workers', '--workers', '2', '--retune-above', '1000',
+                             '--no-learning')}
 
 
 def test_quick_is_the_quick_cases_in_order(runs):
@@ -86,3 +89,12 @@ def test_the_rounds_relaxation(runs):
             if a['retuned'] is not None and b['retuned'] is not None]
     assert both
     assert any((a['tau_s'], a['g_s_a']) != (b['tau_s'], b['g_s_a']) for a, b in both)
+
+
+def test_no_learning_leaves_out_the_learned_case_and_nothing_else(runs):
+    """--no-learning: no row has a learned correction, where the serial sweep (learning) has
+    some; every other case is the same (test_serial_a_scheduler_and_workers_give_the_same_rows)."""
+    assert any(r['proposed_learned']['runs'] is not None for r in runs['serial'][1])
+    for run in ('scheduler', 'workers'):
+        assert all(r['proposed_learned']['runs'] is None and not r['proposed_learned']['learning']
+                   for r in runs[run][1]), run

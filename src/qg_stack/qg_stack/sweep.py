@@ -52,7 +52,7 @@ from qg_recording.axis_recording import AxisRecording
 from qg_tuner.cases import CASES, run_cases
 from qg_tuner.cases import Case as TableCase
 from qg_tuner.errors import LearningError
-from qg_tuner.evaluation import ReversalMetrics, reversal_metrics
+from qg_tuner.evaluation import ReversalMetrics, reversal_metrics, window_metrics
 from qg_tuner.learning import LearningOptions, LearningResult, learn_correction
 from qg_tuner.retune import retune_loop
 from qg_tuner.time_offset import tune_time_offset
@@ -63,7 +63,7 @@ from .closed_loop import simulate
 from .stage_identification import IdentifiedStage, two_inertia_params
 
 __all__ = ['Mismatch', 'Row', 'mismatches', 'run_case', 'run_sweep', 'InProcessCases',
-           'tune_step', 'EVALUATED_REVERSAL_S']
+           'tune_step', 'noise_alone_inverse_m', 'EVALUATED_REVERSAL_S']
 
 EVALUATED_REVERSAL_S = 1.5
 WINDOW_SAMPLES = 200          # the metrics' window, qg_tuner.evaluation.DEFAULT_WINDOW_S / Ts
@@ -148,6 +148,25 @@ def frictionless(scenario: Scenario) -> Scenario:
         plant, friction=friction, encoder_noise_std_m=0.0))
 
 
+def noise_alone_inverse_m(scenario: Scenario, conventional: AxisRecording) -> float:
+    """The inverse response [m] the encoder's noise alone reads at the evaluated reversal: the
+    metric (qg_tuner.evaluation.window_metrics) of e of the ``conventional`` run minus e of the
+    same run without noise, that is the noise and the stage's motion under the loop's answer
+    to it. A compensation that leaves nothing of the friction's, and cannot know the noise,
+    reads about this much; 0 without noise."""
+    if scenario.plant.encoder_noise_std_m <= 0.0:
+        return 0.0
+    ts = scenario.sample_period_s
+    k0 = int(round(EVALUATED_REVERSAL_S / ts))
+    quiet = dataclasses.replace(scenario, plant=dataclasses.replace(
+        scenario.plant, encoder_noise_std_m=0.0))
+    clean = simulate(quiet, 'conventional', steps=k0 + WINDOW_SAMPLES)
+    window = slice(k0, k0 + WINDOW_SAMPLES)
+    noise_part = np.asarray(conventional.error_m)[window] - np.asarray(clean.error_m)[window]
+    direction = int(clean.reversal_direction[k0])
+    return window_metrics(noise_part, direction, ts)[2]
+
+
 def loop_spectral_radius(scenario: Scenario) -> float:
     """Largest |pole| of the sampled loop: Tustin PID with the ZOH plant (linear part and
     current lag, no friction), current -> encoder position. >= 1: unstable."""
@@ -176,6 +195,7 @@ class Row:
     predicted_inverse: float = math.nan
     superposition_error: float = math.nan
     linear_error: float = math.nan
+    noise_inverse: float = math.nan       # noise_alone_inverse_m: the noise's own reading
     prop_glitch: float = math.nan
     prop_inverse: float = math.nan
     rounds: Optional[int] = None
@@ -331,17 +351,20 @@ def noise_floor_m(scenario: Scenario) -> float:
     return max(2.0 * plant.encoder_resolution_m, 3.0 * plant.encoder_noise_std_m)
 
 
-def sweep_cases(time_offset: bool) -> Tuple[TableCase, ...]:
-    """The case table's cases the sweep evaluates (all with a compensation)."""
-    return tuple(c for c in CASES if c.name != 'none' and (time_offset or not c.time_offset))
+def sweep_cases(time_offset: bool, learning: bool = True) -> Tuple[TableCase, ...]:
+    """The case table's cases the sweep evaluates (all with a compensation; ``learning``: the
+    learned one too)."""
+    return tuple(c for c in CASES if c.name != 'none' and (time_offset or not c.time_offset)
+                 and (learning or c.learned_from is None))
 
 
 def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxation: str,
              time_offset: bool = True,
-             learning_options: Optional[LearningOptions] = None) -> Row:
+             learning_options: Optional[LearningOptions] = None, learning: bool = True) -> Row:
     """One mismatch: the case table in process, its metrics at the evaluated reversal; the
     re-tuning loop where the one-shot step leaves more than ``retune_above`` percent;
-    ``learning_options`` the learned case's (None: the defaults)."""
+    ``learning_options`` the learned case's (None: the defaults; ``learning`` False: no
+    learned case)."""
     start = time.perf_counter()
     scenario = scenario_for(base, mismatch)
     row = Row(mismatch, loop_spectral_radius(scenario))
@@ -353,13 +376,15 @@ def run_case(base: dict, mismatch: Mismatch, retune_above: float, retune_relaxat
     linear = simulate(frictionless(scenario), 'none', steps=k0 + WINDOW_SAMPLES)
     row.linear_error = float(np.max(np.abs(linear.error_m[k0:k0 + WINDOW_SAMPLES])))
     runner = InProcessCases(scenario, learning_options)
-    done = run_cases(runner, sweep_cases(time_offset), leave_out_on=(TuningError, LearningError))
+    done = run_cases(runner, sweep_cases(time_offset, learning),
+                     leave_out_on=(TuningError, LearningError))
     runs = done.results
 
     def at(case: str) -> Optional[ReversalMetrics]:
         return at_reversal(scenario, runs[case], EVALUATED_REVERSAL_S) if case in runs else None
 
     conventional = runs['conventional']
+    row.noise_inverse = noise_alone_inverse_m(scenario, conventional)
     conv = at('conventional')
     row.conv_glitch, row.conv_inverse = conv.glitch_m, conv.inverse_peak_m
     if 'proposed_learned' in runs:
@@ -415,9 +440,9 @@ def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
               progress: Callable[[Mismatch, Row], object] = lambda case, row: None,
               time_offset: bool = True, parallel: bool = False, workers: Optional[int] = None,
               scheduler: Optional[str] = None,
-              selected: Optional[Sequence[Mismatch]] = None) -> List[Row]:
+              selected: Optional[Sequence[Mismatch]] = None, learning: bool = True) -> List[Row]:
     """Every case of ``mismatches(base, quick)`` (or ``selected``), ``progress(case, row)`` after
-    each; ``time_offset``: the time-offset cases too.
+    each; ``time_offset``: the time-offset cases too; ``learning``: the learned case too.
 
     ``parallel``: on a Dask cluster (``qg_stack.cluster``: a LocalCluster of ``workers``
     processes, default one per core, or the running one at ``scheduler``); else one after the
@@ -426,7 +451,8 @@ def run_sweep(base: dict, quick: bool = False, retune_above: float = 20.0,
     """
     todo = list(mismatches(base, quick) if selected is None else selected)
     one = functools.partial(run_case, base, retune_above=retune_above,
-                            retune_relaxation=retune_relaxation, time_offset=time_offset)
+                            retune_relaxation=retune_relaxation, time_offset=time_offset,
+                            learning=learning)
     if parallel or scheduler is not None:
         from .cluster import map_on_cluster
         return map_on_cluster(one, todo, workers=workers, scheduler=scheduler, done=progress)

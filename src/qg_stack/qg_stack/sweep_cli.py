@@ -1,7 +1,7 @@
 """Robustness of the proposed compensation to a plant that differs from the design model.
 
     python scripts/sweep.py [--out DIR] [--retune-above PCT] [--retune-relaxation R] [--quick]
-                            [--workers N | --serial] [--scheduler ADDRESS]
+                            [--no-learning] [--workers N | --serial] [--scheduler ADDRESS]
     python scripts/sweep.py --drift [--out DIR]
 
 Every mismatch of ``qg_stack.sweep`` (no ROS), the table of ``qg_stack.sweep_report`` printed,
@@ -45,6 +45,10 @@ def parse_args(argv: Optional[Sequence[str]], default_out: Path) -> argparse.Nam
                         help="relaxation of the re-tuning rounds (default 'inverse': with "
                              "'cutoff' a round reproduces the one-shot step, see qg_stack.sweep)")
     parser.add_argument('--quick', action='store_true', help='every other value only')
+    parser.add_argument('--no-learning', action='store_true',
+                        help='no learned case (proposed_learned): the paper\'s step, its '
+                             're-tuning and the time offset only; the learning\'s rounds are '
+                             'most of the sweep\'s time')
     parser.add_argument('--drift', action='store_true',
                         help='the drift study instead: learn on a sweep row\'s plant, apply on '
                              'a changed one (T_c +-20 %%, D +-50 %%, J +20 %%), with and without '
@@ -95,7 +99,8 @@ def main(argv: Optional[Sequence[str]] = None, runs_dir: Optional[Path] = None) 
                      progress=lambda case, row: print(
                          f'  {case.parameter} = {case.label}: {row.seconds:.1f} s',
                          file=sys.stderr, flush=True),
-                     parallel=not args.serial, workers=args.workers, scheduler=args.scheduler)
+                     parallel=not args.serial, workers=args.workers, scheduler=args.scheduler,
+                     learning=not args.no_learning)
     print(table(rows))
     print('\nGlitch / inverse response [um]: conventional, step, time offset, offset + step:\n'
           + offset_table(rows))

@@ -6,7 +6,9 @@ the inverse response superposition (4) predicted (inv_pred) and the largest diff
 the measured and the predicted e_p (sup_err), the spectral radius of the linearised sampled
 loop (rho, >= 1: unstable), the largest error of the same plant without friction and without
 compensation in the window (lin: the feedforward's model mismatch, which a friction-compensation
-step cannot cancel and the metric counts as inverse response or glitch: J and D rows), and the
+step cannot cancel and the metric counts as inverse response or glitch: J and D rows), the
+inverse response the encoder's noise alone reads (inv_n, qg_stack.sweep.noise_alone_inverse_m:
+what a compensation that leaves nothing of the friction's shows; noise rows), and the
 re-tuning rounds with their result (rounds, tau_s, g_s, inv_r, red, dgl).
 """
 
@@ -30,11 +32,13 @@ def _f(value: float, fmt: str, width: int) -> str:
 
 
 def table(rows: List[Row]) -> str:
-    head = (f'{"parameter":<14}{"value":>6}{"rho":>7}{"lin":>7}{"glitch_c":>9}{"inv_c":>7}{"relax":>8}'
+    head = (f'{"parameter":<14}{"value":>6}{"rho":>7}{"lin":>7}{"inv_n":>7}{"glitch_c":>9}'
+            f'{"inv_c":>7}{"relax":>8}'
             f'{"tau_s":>6}{"g_s":>7}{"inv_pred":>9}{"sup_err":>8}{"glitch_p":>9}{"dgl":>7}'
             f'{"inv_p":>7}{"red":>5}{"rounds":>7}{"tau_s":>6}{"g_s":>7}{"inv_r":>7}{"red":>5}'
             f'{"dgl":>7}')
-    units = (f'{"":<14}{"":>6}{"":>7}{"[um]":>7}{"[um]":>9}{"[um]":>7}{"[ms]":>8}{"[ms]":>6}{"[A]":>7}'
+    units = (f'{"":<14}{"":>6}{"":>7}{"[um]":>7}{"[um]":>7}{"[um]":>9}{"[um]":>7}{"[ms]":>8}'
+             f'{"[ms]":>6}{"[A]":>7}'
              f'{"[um]":>9}{"[um]":>8}{"[um]":>9}{"[%]":>7}{"[um]":>7}{"[%]":>5}{"":>7}'
              f'{"[ms]":>6}{"[A]":>7}{"[um]":>7}{"[%]":>5}{"[%]":>7}')
     lines = [head, units]
@@ -45,7 +49,7 @@ def table(rows: List[Row]) -> str:
         elif relax.startswith('inverse'):
             relax = 'inverse'
         line = (f'{r.mismatch.parameter:<14}{r.mismatch.label:>6}{r.radius:>7.3f}'
-                f'{_f(r.linear_error * 1e6, ".3f", 7)}'
+                f'{_f(r.linear_error * 1e6, ".3f", 7)}{_f(r.noise_inverse * 1e6, ".3f", 7)}'
                 f'{_f(r.conv_glitch * 1e6, ".3f", 9)}{_f(r.conv_inverse * 1e6, ".3f", 7)}'
                 f'{relax:>8}{_f(r.tau_s * 1e3, ".0f", 6)}{_f(r.g_s, ".3f", 7)}'
                 f'{_f(r.predicted_inverse * 1e6, ".3f", 9)}'
@@ -120,6 +124,7 @@ def summary(rows: List[Row]) -> List[dict]:
     return [{
         'parameter': r.mismatch.parameter, 'value': r.mismatch.value, 'plant': r.mismatch.plant,
         'loop_spectral_radius': r.radius, 'linear_error_um': r.linear_error * 1e6,
+        'noise_alone_inverse_um': r.noise_inverse * 1e6,
         'conventional': {'glitch_um': r.conv_glitch * 1e6, 'inverse_um': r.conv_inverse * 1e6},
         'tuned': {'tau_s': r.tau_s, 'g_s_a': r.g_s, 'relaxation': r.relaxation,
                   'predicted_inverse_um': r.predicted_inverse * 1e6,
