@@ -16,7 +16,7 @@ from qg_recording.axis_recording import AxisRecording
 from qg_stack.closed_loop import simulate
 from qg_stack.sweep import injections_of, tune_step
 from qg_tuner.errors import LearningError
-from qg_tuner.evaluation import reversal_metrics, window_metrics
+from qg_tuner.evaluation import ReversalMetrics, reversal_metrics, window_metrics
 from qg_tuner.friction_identification import (
     IdentificationModel,
     IdentificationOptions,
@@ -25,6 +25,8 @@ from qg_tuner.friction_identification import (
 )
 from qg_tuner.learning import (
     LearningOptions,
+    LearningResult,
+    LearningRound,
     error_response_matrix,
     error_weights,
     learn_correction,
@@ -309,6 +311,22 @@ def test_the_guard_builds_every_update_on_the_best_round_so_far(default_loop):
     assert result.best.index == 0
     # Built on round 0: the same update again (round 1's waveform), not one from round 1.
     assert np.allclose(runs[1].waveform(-1), runs[0].waveform(-1))
+
+
+def test_below_the_floor_the_rms_decides_which_round_is_kept():
+    """The kept round: the smallest inverse response, then the RMS; inverse responses below
+    the floor (what the encoder cannot tell from nothing) are equal, so a round 0.02 nm
+    'better' under a 2 nm floor does not win over one of half the RMS."""
+    def round_(index, inverse_nm, rms_nm, glitch_ok=True):
+        metric = ReversalMetrics(1.5, -1, 500e-9, 0.01, inverse_nm * 1e-9, 0.1, rms_nm * 1e-9)
+        return LearningRound(index, None, (metric,), rms_nm * 1e-9, glitch_ok)
+
+    rounds = [round_(0, 40.0, 300.0), round_(1, 0.60, 100.0), round_(2, 0.62, 50.0),
+              round_(3, 0.1, 10.0, glitch_ok=False)]
+    assert LearningResult(rounds).best.index == 1                 # no floor: 0.60 < 0.62
+    assert LearningResult(rounds, floor_m=2e-9).best.index == 2   # both below 2 nm: the RMS
+    above = [round_(0, 40.0, 300.0), round_(1, 3.0, 100.0), round_(2, 3.5, 50.0)]
+    assert LearningResult(above, floor_m=2e-9).best.index == 1    # above it the inverse decides
 
 
 def test_the_learning_window_ends_where_the_error_does():

@@ -263,16 +263,19 @@ class LearningResult:
     observe_window_s: float = math.nan
     response: Optional[np.ndarray] = None      # the lifted response identified from all rounds
     stage_model: Optional[dict] = None         # the stage model's as_json (None: none given)
+    floor_m: float = 0.0                       # what the encoder cannot tell from nothing [m]
 
     @property
     def best(self) -> LearningRound:
         """The round of the smallest inverse response (its largest over the reversals, then
-        the RMS) among those whose glitch passed; of the smallest RMS if none passed."""
+        the RMS) among those whose glitch passed; of the smallest RMS if none passed. Inverse
+        responses below ``floor_m`` count as equal: below what the encoder can tell, which is
+        smaller is its count and noise, and the RMS decides."""
         kept = [r for r in self.rounds if r.glitch_ok]
         if not kept:
             return min(self.rounds, key=lambda r: r.rms_m)
-        return min(kept, key=lambda r: (max((m.inverse_peak_m for m in r.metrics), default=0.0),
-                                        r.rms_m))
+        return min(kept, key=lambda r: (max([m.inverse_peak_m for m in r.metrics]
+                                            + [self.floor_m]), r.rms_m))
 
     @property
     def runs(self) -> int:
@@ -409,14 +412,17 @@ def learn_correction(run: Runner, step_result: object, step_recording: AxisRecor
     from the rounds recorded so far (``secant_response``: each round's change of the
     waveform against the change of the error). The guard: each update starts from the best
     round so far (its waveform and its error), so that a round worse than it is never built
-    on; the round kept is the best whose glitch passed. ``options.rounds`` runs at most."""
+    on; the round kept is the best whose glitch passed (``LearningResult.best``: inverse
+    responses below ``floor_m`` equal). ``options.rounds`` runs at most."""
     # On one BLAS thread: the order of a sum then does not depend on the process (a Dask
     # worker runs BLAS on one thread, an interpreter on every core), so a sweep on a cluster
     # learns the serial run's rounds bit for bit.
     with threadpool_limits(limits=1, user_api='blas'):
-        return _learn_correction(run, step_result, step_recording, conventional_recording,
-                                 design, nominal_model, sample_period_s, current_limit_a, options,
-                                 floor_m, say, initial, initial_response, stage_model)
+        result = _learn_correction(run, step_result, step_recording, conventional_recording,
+                                   design, nominal_model, sample_period_s, current_limit_a,
+                                   options, floor_m, say, initial, initial_response, stage_model)
+    result.floor_m = floor_m
+    return result
 
 
 def _learn_correction(run, step_result, step_recording, conventional_recording, design,
