@@ -42,6 +42,11 @@ SECTION = '# Watching it, and changing it live'
 STREAMS_S = 15.0              # how long a line that streams runs before its Ctrl-C (start-up and
                               # discovery of the CLI take several seconds on a loaded machine)
 TS = 1e-3
+# Switched on mid-motion, the square wave's held level is a step of g_s / 2 at the switch; a
+# reversal just after it is still in that step's answer, not the proposed mode's own (in
+# process, switched 5 / 1 / 0 samples before a reversal: 82 / 48 / 45 nm; 20 or more: 0.7 nm;
+# seen once here: 59 nm). The first reversal counted is this long after the switch.
+SWITCH_SETTLE_STEPS = 250
 
 
 def _shell(line: str, prefix: str, cwd, env, timeout_s: float) -> subprocess.CompletedProcess:
@@ -139,7 +144,8 @@ def _watch(watch_block: str, shell1, env, domain_id, probe, log_path) -> None:
     g, before_g = out('ros2 param set /controller step_injection.to_negative.g_s_a 0.2')
     assert 'Set parameter successful' in g, g
     back = _reversal_inverse_m(probe, k_c, 'conventional')
-    gone = [w for w in _reversal_inverse_m(probe, k_p, 'proposed') if w[0] + 200 < before_g]
+    gone = [w for w in _reversal_inverse_m(probe, k_p + SWITCH_SETTLE_STEPS, 'proposed')
+            if w[0] + 200 < before_g]
     where = (k_c, k_p, before_c, before_p, {k: v[1] for k, v in outputs.items()})
     assert back and min(v for _, _, v in back) > 0.2e-6, (back, where)   # conventional: 0.3 um
     assert gone and max(v for _, _, v in gone) < 0.05e-6, (gone, where)  # proposed: removed
