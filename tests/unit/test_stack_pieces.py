@@ -101,6 +101,46 @@ def test_domain_ids_are_claimed_machine_wide_until_released():
             release_domain_id(domain)
 
 
+def test_a_domain_a_node_of_the_project_runs_on_here_is_not_claimed():
+    """A graph started on a domain without its lock (seen: a /recorder on a test's domain in a
+    fresh-clone CI) holds its nodes' name claims: that domain is not claimed until they end."""
+    from qg_common.graph_guard import claim_names
+    from qg_stack.processes import (
+        claim_domain_id,
+        fresh_domain_id,
+        project_nodes_running,
+        release_domain_id,
+    )
+    domain = fresh_domain_id()
+    release_domain_id(domain)
+    held, taken = claim_names(domain, None, ('recorder',))      # as a recorder node does
+    try:
+        assert not taken and project_nodes_running(domain) == ['/recorder']
+        assert not claim_domain_id(domain)
+    finally:
+        for sock in held.values():
+            sock.close()
+    assert project_nodes_running(domain) == []
+    assert claim_domain_id(domain)
+    release_domain_id(domain)
+
+
+def test_the_bench_claims_the_quiet_domain_it_picks_as_the_tests_claim_theirs():
+    import fcntl
+    import os
+
+    from qg_bench.domains import pick_quiet_domain
+    from qg_stack.processes import domain_lock_path, release_domain_id
+    domain = pick_quiet_domain(listen_s=0.05)
+    fd = os.open(domain_lock_path(domain), os.O_RDWR)
+    try:
+        with pytest.raises(OSError):            # a test's fresh_domain_id cannot take it
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    finally:
+        os.close(fd)
+        release_domain_id(domain)
+
+
 def test_a_domain_given_back_is_the_last_one_taken_again():
     """What a test left on its domain (a node still ending, a participant DDS remembers after
     a SIGKILL) is not the next graph's: a released id comes after every other free one, in

@@ -24,10 +24,15 @@ def pick_quiet_domain(used: Sequence[int] = (), listen_s: float = 1.0) -> int:
     """A domain id on which no ROS node is seen for ``listen_s``: another run or test on this
     machine with the same id would exchange messages with ours. Prefers 215..232 not used yet
     by this run, then those used longest ago (their processes are gone), the last one never;
-    1..101 (the tests' range) only when all of those are busy."""
+    1..101 (the tests' range) only when all of those are busy. Each is claimed first as the
+    tests claim theirs (qg_stack.processes.claim_domain_id: its lock free, no node of this
+    project on it on this host), and the one picked stays claimed while this process lives, so
+    that a test started meanwhile does not take it."""
     import random
 
     import rclpy
+
+    from qg_stack.processes import claim_domain_id, release_domain_id
     order = {d: i for i, d in enumerate(used)}
     last = used[-1] if used else None
     high = [d for d in QUIET_DOMAIN_CANDIDATES if d >= 215 and d != last]
@@ -36,6 +41,8 @@ def pick_quiet_domain(used: Sequence[int] = (), listen_s: float = 1.0) -> int:
     low = [d for d in QUIET_DOMAIN_CANDIDATES if d < 215 and d != last]
     random.shuffle(low)
     for domain in high + low:
+        if domain not in used and not claim_domain_id(domain):
+            continue                    # a used one is this run's own claim already
         context = rclpy.context.Context()
         rclpy.init(context=context, domain_id=domain)
         try:
@@ -49,6 +56,8 @@ def pick_quiet_domain(used: Sequence[int] = (), listen_s: float = 1.0) -> int:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
+        if domain not in used:
+            release_domain_id(domain)
     raise RuntimeError('no quiet ROS domain found')
 
 

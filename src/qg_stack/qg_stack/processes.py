@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
-from qg_common.graph_guard import CLAIMED_DOMAIN_ENV
+from qg_common.graph_guard import CLAIMED_DOMAIN_ENV, PROJECT_NODES, claim_names
 
 PR_SET_PDEATHSIG = 1               # linux/prctl.h
 
@@ -38,11 +38,44 @@ def domain_lock_path(domain_id: int) -> str:
     return os.path.join(tempfile.gettempdir(), f'qg-ros-domain-{domain_id}.lock')
 
 
+def project_nodes_running(domain_id: int) -> List[str]:
+    """The nodes of this project some process of this host runs on ``domain_id`` in the root
+    namespace, by their name claims (qg_common.graph_guard.claim_names, each probed and let go
+    at once): a graph started without a claim of its domain (a bench, a straggler of a test)."""
+    held, taken = claim_names(domain_id, None, PROJECT_NODES)
+    for sock in held.values():
+        sock.close()
+    return taken
+
+
+def claim_domain_id(domain_id: int) -> bool:
+    """Claim ``domain_id`` for this process as ``fresh_domain_id`` does (its flock, held until
+    ``release_domain_id`` or the end of this process) where no other process holds it and no
+    node of this project runs on it on this host; False, nothing held, otherwise."""
+    if domain_id in _held:
+        return False
+    fd = os.open(domain_lock_path(domain_id), os.O_CREAT | os.O_RDWR, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return False
+    if project_nodes_running(domain_id):
+        os.close(fd)                    # its flock goes with it
+        return False
+    _held[domain_id] = fd
+    if domain_id in _claimed_order:
+        _claimed_order.remove(domain_id)
+    _claimed_order.append(domain_id)
+    return True
+
+
 def fresh_domain_id() -> int:
     """A domain id not used by another test of this run, nor claimed by another process on
     this machine that took its id here (other test runs share the machine: two graphs on one
-    domain would exchange messages). The claim is an flock held until ``release_domain_id``
-    or the end of this process; with every id claimed, one is shared."""
+    domain would exchange messages), nor one a node of this project runs on here
+    (``claim_domain_id``). The claim is an flock held until ``release_domain_id`` or the end
+    of this process; with every id claimed, one is shared."""
     start = (os.getpid() * 7 + next(_domains)) % DOMAIN_IDS
     candidates = [1 + (start + offset) % DOMAIN_IDS for offset in range(DOMAIN_IDS)]
     age = {domain: i for i, domain in enumerate(_claimed_order)}
@@ -56,19 +89,8 @@ def fresh_domain_id() -> int:
     # Never claimed here first, then the oldest claim; one given back lately by any process last.
     candidates.sort(key=lambda domain: (released_lately(domain), age.get(domain, -1)))
     for domain in candidates:
-        if domain in _held:
-            continue
-        fd = os.open(domain_lock_path(domain), os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            continue
-        _held[domain] = fd
-        if domain in _claimed_order:
-            _claimed_order.remove(domain)
-        _claimed_order.append(domain)
-        return domain
+        if claim_domain_id(domain):
+            return domain
     return 1 + start
 
 
