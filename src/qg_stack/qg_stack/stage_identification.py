@@ -125,8 +125,8 @@ class TwoInertiaFit:
     """The identified screw: f_ar [Hz], zeta, phi (the motor side's share of the friction);
     residual_ratio: its squared residual on the conventional run over the rigid stage's;
     step_residual_ratio: the same on the step's run, which the fit did not see (how well it
-    predicts); simulations: the model runs it used (the scan's are run once per process and
-    shared by the rows of a sweep)."""
+    predicts); simulations: the model runs it asked for (the scan's models are simulated once
+    per process and shared by the rows of a sweep, so fewer may have run)."""
 
     anti_resonance_hz: float
     damping_ratio: float
@@ -213,15 +213,10 @@ class IdentifiedStage:
                  step_run: AxisRecording, step_injections: Optional[StepInjectionSet]):
         self._scenario, self._mass = scenario, table_mass_kg
         self._runs, self._step = (conventional, step_run), step_injections
-        self._fit: Optional[TwoInertiaFit] = None
-        self._identified = False
 
-    @property
+    @functools.cached_property
     def fit(self) -> Optional[TwoInertiaFit]:
-        if not self._identified:
-            self._fit = identify_two_inertia(self._scenario, self._mass, *self._runs, self._step)
-            self._identified = True
-        return self._fit
+        return identify_two_inertia(self._scenario, self._mass, *self._runs, self._step)
 
     @property
     def name(self) -> str:

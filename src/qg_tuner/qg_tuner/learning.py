@@ -491,15 +491,15 @@ def _learn_correction(run, step_result, step_recording, conventional_recording, 
         response, regularization, used = nominal, options.regularization, 'nominal'
         if initial_response is not None:
             regularization, used = options.identified_regularization, 'identified before'
-        if options.identify == 'secant' and pairs:
-            response = secant_response(nominal, pairs)
-            regularization = options.identified_regularization
-            used = f'identified (secant) from {len(pairs)} pair(s)'
         modelled = None if stage_model is None else stage_model.response(base.correction,
                                                                          n_learn, n_observe)
         if modelled is not None:
             response, regularization, used = modelled, options.model_regularization, \
                 stage_model.name
+        elif options.identify == 'secant' and pairs:
+            response = secant_response(nominal, pairs)
+            regularization = options.identified_regularization
+            used = f'identified (secant) from {len(pairs)} pair(s)'
         correction = learning_update(
             base.correction, step_recording, response,
             sample_period_s, current_limit_a,
